@@ -1,0 +1,45 @@
+# pivot-nav: every target creates .venv and installs what it needs on first use.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-dev
+
+.PHONY: demo test lint bench install ouster lock clean
+
+$(STAMP): pyproject.toml constraints.txt
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+## Main job: one closed-loop trial of geometry-only and PIVOT over the paper's route.
+demo: $(STAMP)
+	$(BIN)/pivot demo
+
+## The whole test suite (sample-data tests skip when ../shared/data is absent).
+test: $(STAMP) ouster
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/mypy
+
+## All benchmarks (numbers printed, nothing asserted).
+bench: $(STAMP)
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[bench]'
+	$(BIN)/python benchmarks/run_all.py
+
+## Optional Ouster pcap/osf reader: ouster-sdk without its stale rosbags/psutil pins.
+ouster: $(VENV)/.installed-ouster
+$(VENV)/.installed-ouster: $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-deps -c constraints-ouster.txt ouster-sdk
+	$(BIN)/python -m pip install --quiet -c constraints.txt -c constraints-ouster.txt -r requirements-ouster.txt
+	@touch $@
+
+lock:
+	$(BIN)/python -m pip freeze --exclude-editable | grep -v -i '^ouster-sdk' > constraints.txt
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

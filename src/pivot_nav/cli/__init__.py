@@ -1,0 +1,1 @@
+"""The ``pivot`` command line (typer). Nothing imports this package."""

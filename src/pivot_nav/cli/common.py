@@ -1,0 +1,104 @@
+"""Helpers shared by the CLI subcommands: config loading, run directories, error exits."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from pivot_nav.config import PivotConfig, load_config
+from pivot_nav.errors import PivotError
+from pivot_nav.io.rundir import RunDir
+
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_FAILED",
+    "console",
+    "err_console",
+    "exit_on_error",
+    "load_cli_config",
+    "make_run",
+    "parse_floats",
+    "print_json",
+]
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 3
+
+console = Console()
+err_console = Console(stderr=True)
+
+T = TypeVar("T")
+
+
+def load_cli_config(config: Path | None, overrides: list[str] | None) -> PivotConfig:
+    """Load ``--config`` and ``--set section.field=value`` overrides."""
+    return load_config(config, overrides or [])
+
+
+def make_run(cfg: PivotConfig, name: str, out: Path | None = None) -> RunDir:
+    """Create the run directory (``runs/<timestamp>-name`` or ``out``) with the config used."""
+    command = " ".join(shlex.quote(a) for a in ["pivot", *sys.argv[1:]])
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        from pivot_nav.config import save_config
+
+        save_config(cfg, out / "config.yaml")
+        (out / "command.txt").write_text(command + "\n", encoding="utf-8")
+        return RunDir(out)
+    return RunDir.create("runs", name=name, config=cfg, command=command)
+
+
+def print_json(obj: Any) -> None:
+    """Print one JSON object on stdout (no rich markup)."""
+    sys.stdout.write(json.dumps(obj, default=_json_default) + "\n")
+    sys.stdout.flush()
+
+
+def _json_default(o: Any) -> Any:
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def parse_floats(text: str, n: int | tuple[int, ...], what: str) -> list[float]:
+    """Parse ``"a,b,c"`` into floats, accepting the counts in ``n``; exit 2 otherwise."""
+    counts = (n,) if isinstance(n, int) else n
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) not in counts or not all(v == v and abs(v) != float("inf") for v in vals):
+        err_console.print(f"[red]error:[/] {what} must be {' or '.join(map(str, counts))} finite "
+                          f"comma-separated numbers, got {text!r}")
+        raise typer.Exit(EXIT_BAD_INPUT)
+    return vals
+
+
+@contextmanager
+def exit_on_error(json_mode: bool = False, code: int = EXIT_BAD_INPUT) -> Iterator[None]:
+    """Turn a :class:`PivotError` into a message and exit ``code`` (JSON on stdout in --json)."""
+    try:
+        yield
+    except PivotError as exc:
+        if json_mode:
+            print_json({"error": {"type": type(exc).__name__, "message": str(exc)}})
+        else:
+            err_console.print(f"[red]error ({type(exc).__name__}):[/] {exc}")
+        raise typer.Exit(code) from None
+
+

@@ -1,0 +1,128 @@
+"""One typed configuration tree for the whole system, loadable from YAML.
+
+``PivotConfig`` has one section per part (``robot``, ``geometry``, ``planner``, ``semantic``,
+``grounding``, ``navigation``, ``sim``). ``load_config`` reads YAML, ``apply_overrides``
+takes ``section.field=value`` strings from the command line, ``save_config`` writes what a
+run actually used.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import Field, ValidationError
+
+from pivot_nav.config.base import Section
+from pivot_nav.config.geometry import GeometryConfig
+from pivot_nav.config.grounding import GroundingConfig
+from pivot_nav.config.navigation import NavigationConfig
+from pivot_nav.config.planner import PlannerConfig
+from pivot_nav.config.robot import RobotConfig
+from pivot_nav.config.semantic import SemanticConfig
+from pivot_nav.config.sim import SimConfig
+from pivot_nav.errors import ConfigError
+
+__all__ = [
+    "GeometryConfig",
+    "GroundingConfig",
+    "NavigationConfig",
+    "PivotConfig",
+    "PlannerConfig",
+    "RobotConfig",
+    "SemanticConfig",
+    "Section",
+    "SimConfig",
+    "apply_overrides",
+    "load_config",
+    "save_config",
+]
+
+
+class PivotConfig(Section):
+    """The root of the configuration tree."""
+
+    robot: RobotConfig = Field(default_factory=RobotConfig)
+    geometry: GeometryConfig = Field(default_factory=GeometryConfig)
+    planner: PlannerConfig = Field(default_factory=PlannerConfig)
+    semantic: SemanticConfig = Field(default_factory=SemanticConfig)
+    grounding: GroundingConfig = Field(default_factory=GroundingConfig)
+    navigation: NavigationConfig = Field(default_factory=NavigationConfig)
+    sim: SimConfig = Field(default_factory=SimConfig)
+
+
+def _validate(data: dict[str, Any], source: str) -> PivotConfig:
+    try:
+        return PivotConfig.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}" for err in exc.errors()
+        )
+        raise ConfigError(f"invalid configuration in {source}: {problems}") from None
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> PivotConfig:
+    """Load a config from YAML (defaults when ``path`` is None) and apply overrides.
+
+    Args:
+        path: YAML file whose keys are section names; missing keys keep their defaults.
+        overrides: ``section.field=value`` strings, values parsed as YAML scalars.
+
+    Raises:
+        ConfigError: the file is missing, not YAML, not a mapping, or fails validation.
+    """
+    data: dict[str, Any] = {}
+    source = "defaults"
+    if path is not None:
+        p = Path(path)
+        source = str(p)
+        if not p.is_file():
+            raise ConfigError(f"config file {p} does not exist")
+        try:
+            loaded = yaml.safe_load(p.read_text(encoding="utf-8"))
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"config file {p} is not valid YAML: {exc}") from None
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"config file {p} must hold a mapping of sections, got {type(loaded).__name__}")
+        data = loaded
+    cfg = _validate(data, source)
+    if overrides:
+        cfg = apply_overrides(cfg, overrides)
+    return cfg
+
+
+def apply_overrides(cfg: PivotConfig, overrides: list[str]) -> PivotConfig:
+    """Return a copy of ``cfg`` with ``section.field=value`` overrides applied.
+
+    Raises:
+        ConfigError: an override is malformed, names an unknown key or fails validation.
+    """
+    data = cfg.model_dump(mode="python")
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or len(parts) < 2 or not all(parts):
+            raise ConfigError(f"override {item!r} must look like section.field=value")
+        node: Any = data
+        for part in parts[:-1]:
+            if not isinstance(node, dict) or part not in node:
+                raise ConfigError(f"override {item!r}: unknown section {part!r}")
+            node = node[part]
+        if not isinstance(node, dict) or parts[-1] not in node:
+            raise ConfigError(f"override {item!r}: unknown field {parts[-1]!r}")
+        try:
+            node[parts[-1]] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            node[parts[-1]] = raw
+    return _validate(data, "overrides")
+
+
+def save_config(cfg: PivotConfig, path: str | Path) -> Path:
+    """Write ``cfg`` as YAML to ``path`` and return the path."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False), encoding="utf-8")
+    return p
