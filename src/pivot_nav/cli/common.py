@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import shlex
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
@@ -83,8 +83,10 @@ def parse_floats(text: str, n: int | tuple[int, ...], what: str) -> list[float]:
     except ValueError:
         vals = []
     if len(vals) not in counts or not all(v == v and abs(v) != float("inf") for v in vals):
-        err_console.print(f"[red]error:[/] {what} must be {' or '.join(map(str, counts))} finite "
-                          f"comma-separated numbers, got {text!r}")
+        err_console.print(
+            f"[red]error:[/] {what} must be {' or '.join(map(str, counts))} finite "
+            f"comma-separated numbers, got {text!r}"
+        )
         raise typer.Exit(EXIT_BAD_INPUT)
     return vals
 
@@ -100,5 +102,3 @@ def exit_on_error(json_mode: bool = False, code: int = EXIT_BAD_INPUT) -> Iterat
         else:
             err_console.print(f"[red]error ({type(exc).__name__}):[/] {exc}")
         raise typer.Exit(code) from None
-
-

@@ -54,5 +54,3 @@ def build_app() -> typer.Typer:
 def main() -> None:
     """Entry point of the ``pivot`` console script."""
     build_app()()
-
-

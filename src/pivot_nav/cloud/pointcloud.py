@@ -78,7 +78,7 @@ class PointCloud:
 
     def valid_mask(self) -> NDArray[np.bool_]:
         """Boolean (N,) mask of points with finite coordinates."""
-        return np.isfinite(self.xyz).all(axis=1)
+        return np.asarray(np.isfinite(self.xyz).all(axis=1))
 
     def select(self, mask: NDArray[np.bool_]) -> PointCloud:
         """Return the unorganised sub-cloud of the points where ``mask`` is True."""
@@ -103,8 +103,12 @@ class PointCloud:
         object.__setattr__(out, "dropped_nonfinite", self.dropped_nonfinite + int((~mask).sum()))
         return out
 
-    def transformed(self, rotation: NDArray[np.floating[Any]], translation: NDArray[np.floating[Any]],
-                    frame_id: str | None = None) -> PointCloud:
+    def transformed(
+        self,
+        rotation: NDArray[np.floating[Any]],
+        translation: NDArray[np.floating[Any]],
+        frame_id: str | None = None,
+    ) -> PointCloud:
         """Return the cloud with ``R @ p + t`` applied to every point (layout kept)."""
         r = np.asarray(rotation, dtype=np.float64).reshape(3, 3)
         t = np.asarray(translation, dtype=np.float64).reshape(3)
@@ -121,8 +125,9 @@ class PointCloud:
         )
 
     @staticmethod
-    def from_array(points: NDArray[Any], *, shape: tuple[int, int] | None = None,
-                   frame_id: str = "lidar") -> PointCloud:
+    def from_array(
+        points: NDArray[Any], *, shape: tuple[int, int] | None = None, frame_id: str = "lidar"
+    ) -> PointCloud:
         """Build a cloud from an (N, 3) or (N, 4) array (4th column: intensity).
 
         Non-finite points are dropped and counted unless ``shape`` keeps the cloud organised,
@@ -136,10 +141,16 @@ class PointCloud:
         return PointCloud.from_columns(xyz, intensity=inten, shape=shape, frame_id=frame_id)
 
     @staticmethod
-    def from_columns(xyz: NDArray[Any], *, intensity: NDArray[Any] | None = None,
-                     ring: NDArray[Any] | None = None, shape: tuple[int, int] | None = None,
-                     fields: dict[str, NDArray[Any]] | None = None, frame_id: str = "lidar",
-                     stamp_ns: int | None = None) -> PointCloud:
+    def from_columns(
+        xyz: NDArray[Any],
+        *,
+        intensity: NDArray[Any] | None = None,
+        ring: NDArray[Any] | None = None,
+        shape: tuple[int, int] | None = None,
+        fields: dict[str, NDArray[Any]] | None = None,
+        frame_id: str = "lidar",
+        stamp_ns: int | None = None,
+    ) -> PointCloud:
         """Build a cloud from columns, handling non-finite points by the layout rule.
 
         Organised (``shape`` given): a point with any non-finite coordinate becomes all-NaN and
@@ -157,13 +168,29 @@ class PointCloud:
             if n_bad:
                 xyz = xyz.copy()
                 xyz[bad] = np.nan
-            return PointCloud(xyz=xyz, intensity=inten, ring=ring, shape=shape, fields=fields,
-                              frame_id=frame_id, stamp_ns=stamp_ns, dropped_nonfinite=n_bad)
+            return PointCloud(
+                xyz=xyz,
+                intensity=inten,
+                ring=ring,
+                shape=shape,
+                fields=fields,
+                frame_id=frame_id,
+                stamp_ns=stamp_ns,
+                dropped_nonfinite=n_bad,
+            )
         if n_bad:
             keep = ~bad
             xyz = xyz[keep]
             inten = None if inten is None else inten[keep]
             ring = None if ring is None else np.asarray(ring)[keep]
             fields = {k: np.asarray(v)[keep] for k, v in fields.items()}
-        return PointCloud(xyz=xyz, intensity=inten, ring=ring, shape=None, fields=fields,
-                          frame_id=frame_id, stamp_ns=stamp_ns, dropped_nonfinite=n_bad)
+        return PointCloud(
+            xyz=xyz,
+            intensity=inten,
+            ring=ring,
+            shape=None,
+            fields=fields,
+            frame_id=frame_id,
+            stamp_ns=stamp_ns,
+            dropped_nonfinite=n_bad,
+        )

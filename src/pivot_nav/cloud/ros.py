@@ -45,8 +45,9 @@ def _field_dtype(msg: Any, source: str) -> np.dtype[Any]:
     if int(msg.point_step) <= 0:
         raise CloudError(f"{source}: PointCloud2 point_step must be positive, got {msg.point_step}")
     try:
-        return np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                         "itemsize": int(msg.point_step)})
+        return np.dtype(
+            {"names": names, "formats": formats, "offsets": offsets, "itemsize": int(msg.point_step)}
+        )
     except ValueError as exc:
         raise CloudError(f"{source}: PointCloud2 fields do not fit point_step: {exc}") from None
 
@@ -60,16 +61,14 @@ def decode_pointcloud2(msg: Any, *, source: str = "PointCloud2") -> PointCloud:
     dtype = _field_dtype(msg, source)
     missing = [k for k in ("x", "y", "z") if k not in (dtype.names or ())]
     if missing:
-        raise CloudError(
-            f"{source}: PointCloud2 lacks fields {missing}; it has {list(dtype.names or ())}"
-        )
+        raise CloudError(f"{source}: PointCloud2 lacks fields {missing}; it has {list(dtype.names or ())}")
     h, w = int(msg.height), int(msg.width)
     step, row_step = int(msg.point_step), int(msg.row_step)
     data = np.asarray(msg.data, dtype=np.uint8)
     if row_step < w * step:
         row_step = w * step
     need = h * row_step
-    if data.size < need or h * w == 0 and data.size:
+    if data.size < need or (h * w == 0 and data.size):
         raise CloudError(
             f"{source}: PointCloud2 data is truncated ({data.size} bytes, expected {need} "
             f"for {h} x {w} points)"
@@ -93,8 +92,13 @@ def decode_pointcloud2(msg: Any, *, source: str = "PointCloud2") -> PointCloud:
         if zero.any():
             xyz[zero] = np.nan
     return PointCloud.from_columns(
-        xyz, intensity=inten, ring=ring, shape=shape, fields=extra,
-        frame_id=str(msg.header.frame_id) or "lidar", stamp_ns=stamp_ns,
+        xyz,
+        intensity=inten,
+        ring=ring,
+        shape=shape,
+        fields=extra,
+        frame_id=str(msg.header.frame_id) or "lidar",
+        stamp_ns=stamp_ns,
     )
 
 
@@ -109,9 +113,14 @@ def make_header(typestore: Any, stamp_ns: int, frame_id: str) -> Any:
     return header_t(stamp=stamp, frame_id=frame_id)
 
 
-def encode_pointcloud2(cloud: PointCloud, typestore: Any, *, stamp_ns: int | None = None,
-                       frame_id: str | None = None,
-                       extra_fields: tuple[str, ...] | None = None) -> Any:
+def encode_pointcloud2(
+    cloud: PointCloud,
+    typestore: Any,
+    *,
+    stamp_ns: int | None = None,
+    frame_id: str | None = None,
+    extra_fields: tuple[str, ...] | None = None,
+) -> Any:
     """Encode a cloud as a ``sensor_msgs/PointCloud2`` message object of ``typestore``.
 
     Fields: x, y, z (float32), intensity (float32) when present, ring (uint16) when present,
@@ -119,7 +128,9 @@ def encode_pointcloud2(cloud: PointCloud, typestore: Any, *, stamp_ns: int | Non
     Organised clouds keep (H, W) with NaN for no return.
     """
     cols: list[tuple[str, NDArray[Any]]] = [
-        ("x", cloud.xyz[:, 0]), ("y", cloud.xyz[:, 1]), ("z", cloud.xyz[:, 2])
+        ("x", cloud.xyz[:, 0]),
+        ("y", cloud.xyz[:, 1]),
+        ("z", cloud.xyz[:, 2]),
     ]
     if cloud.intensity is not None:
         cols.append(("intensity", cloud.intensity.astype(np.float32)))
@@ -136,17 +147,28 @@ def encode_pointcloud2(cloud: PointCloud, typestore: Any, *, stamp_ns: int | Non
     for n, v in cols:
         arr[n] = v
     field_t = typestore.types["sensor_msgs/msg/PointField"]
+    layout = dtype.fields or {}
     fields = [
-        field_t(name=n, offset=int(dtype.fields[n][1]),  # type: ignore[index]
-                datatype=_NUMPY_TO_POINTFIELD[dtype.fields[n][0].str[1:]], count=1)  # type: ignore[index]
+        field_t(
+            name=n,
+            offset=int(layout[n][1]),
+            datatype=_NUMPY_TO_POINTFIELD[layout[n][0].str[1:]],
+            count=1,
+        )
         for n, _ in cols
     ]
     h, w = cloud.shape if cloud.shape is not None else (1, len(cloud))
     msg_t = typestore.types["sensor_msgs/msg/PointCloud2"]
     return msg_t(
-        header=make_header(typestore, stamp_ns if stamp_ns is not None else (cloud.stamp_ns or 0),
-                           frame_id or cloud.frame_id),
-        height=h, width=w, fields=fields, is_bigendian=False,
-        point_step=dtype.itemsize, row_step=dtype.itemsize * w,
-        data=arr.view(np.uint8).copy(), is_dense=cloud.shape is None,
+        header=make_header(
+            typestore, stamp_ns if stamp_ns is not None else (cloud.stamp_ns or 0), frame_id or cloud.frame_id
+        ),
+        height=h,
+        width=w,
+        fields=fields,
+        is_bigendian=False,
+        point_step=dtype.itemsize,
+        row_step=dtype.itemsize * w,
+        data=arr.view(np.uint8).copy(),
+        is_dense=cloud.shape is None,
     )

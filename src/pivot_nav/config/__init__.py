@@ -31,8 +31,8 @@ __all__ = [
     "PivotConfig",
     "PlannerConfig",
     "RobotConfig",
-    "SemanticConfig",
     "Section",
+    "SemanticConfig",
     "SimConfig",
     "apply_overrides",
     "load_config",
@@ -56,9 +56,7 @@ def _validate(data: dict[str, Any], source: str) -> PivotConfig:
     try:
         return PivotConfig.model_validate(data)
     except ValidationError as exc:
-        problems = "; ".join(
-            f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}" for err in exc.errors()
-        )
+        problems = "; ".join(f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}" for err in exc.errors())
         raise ConfigError(f"invalid configuration in {source}: {problems}") from None
 
 

@@ -16,9 +16,7 @@ class GeometryConfig(Section):
     size_x: float = Field(40.0, gt=0, description="Grid extent along x (m), robot-centred.")
     size_y: float = Field(40.0, gt=0, description="Grid extent along y (m), robot-centred.")
     resolution: float = Field(0.2, gt=0, description="Cell size (m).")
-    voxel_size: float = Field(
-        0.0, ge=0, description="Voxel downsampling edge (m); 0 disables downsampling."
-    )
+    voxel_size: float = Field(0.0, ge=0, description="Voxel downsampling edge (m); 0 disables downsampling.")
     min_range: float = Field(0.5, ge=0, description="Points closer to the sensor are ignored (m).")
     max_range: float = Field(60.0, gt=0, description="Points farther from the sensor are ignored (m).")
     min_plane_points: int = Field(4, ge=3, description="Points needed for a plane fit in a cell.")

@@ -42,6 +42,7 @@ class Costmap:
         slope, roughness, density, height, step: (H, W) float32 feature layers (NaN unknown).
         inscribed: (H, W) bool, cells made lethal only by footprint inflation.
         frame_id: frame of ``origin`` (normally the odometry frame).
+        meta: facts about how the map was made (points in/used, timings); not saved.
     """
 
     cost: NDArray[np.float32]
@@ -56,6 +57,7 @@ class Costmap:
     step: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     inscribed: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), bool))
     frame_id: str = "odom"
+    meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         cost = np.asarray(self.cost, dtype=np.float32)
@@ -82,8 +84,9 @@ class Costmap:
         self.resolution = float(self.resolution)
 
     @staticmethod
-    def _bool_layer(name: str, layer: Any, shape: tuple[int, ...], allow_empty: bool = False
-                    ) -> NDArray[np.bool_]:
+    def _bool_layer(
+        name: str, layer: Any, shape: tuple[int, ...], allow_empty: bool = False
+    ) -> NDArray[np.bool_]:
         arr = np.asarray(layer, dtype=bool)
         if arr.size == 0 and allow_empty:
             return np.zeros(shape, dtype=bool)
@@ -93,9 +96,17 @@ class Costmap:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def empty(cls, *, size_x: float, size_y: float, resolution: float,
-              center: tuple[float, float] = (0.0, 0.0), cost: float = 0.0,
-              unknown: bool = False, frame_id: str = "odom") -> Costmap:
+    def empty(
+        cls,
+        *,
+        size_x: float,
+        size_y: float,
+        resolution: float,
+        center: tuple[float, float] = (0.0, 0.0),
+        cost: float = 0.0,
+        unknown: bool = False,
+        frame_id: str = "odom",
+    ) -> Costmap:
         """A grid of ``size_x`` x ``size_y`` metres centred on ``center`` with uniform cost."""
         w = max(1, round(size_x / resolution))
         h = max(1, round(size_y / resolution))
@@ -113,10 +124,16 @@ class Costmap:
         """A deep copy (every layer copied)."""
         return replace(
             self,
-            cost=self.cost.copy(), lethal=self.lethal.copy(), unknown=self.unknown.copy(),
-            slope=self.slope.copy(), roughness=self.roughness.copy(),
-            density=self.density.copy(), height=self.height.copy(), step=self.step.copy(),
+            cost=self.cost.copy(),
+            lethal=self.lethal.copy(),
+            unknown=self.unknown.copy(),
+            slope=self.slope.copy(),
+            roughness=self.roughness.copy(),
+            density=self.density.copy(),
+            height=self.height.copy(),
+            step=self.step.copy(),
             inscribed=self.inscribed.copy(),
+            meta=dict(self.meta),
         )
 
     # ------------------------------------------------------------------ geometry
@@ -210,7 +227,7 @@ class Costmap:
         r_cells = int(np.floor(radius / self.resolution + 1e-9))
         if r_cells == 0 or not self.lethal.any():
             return out
-        yy, xx = np.mgrid[-r_cells:r_cells + 1, -r_cells:r_cells + 1]
+        yy, xx = np.mgrid[-r_cells : r_cells + 1, -r_cells : r_cells + 1]
         disk = (xx**2 + yy**2) <= (radius / self.resolution) ** 2 + 1e-9
         grown = ndimage.binary_dilation(self.lethal, structure=disk)
         added = grown & ~self.lethal
@@ -226,7 +243,7 @@ class Costmap:
         out[self.unknown] = 255
         out[self.inscribed] = 253
         out[self.lethal & ~self.inscribed] = 254
-        return out
+        return np.asarray(out, dtype=np.uint8)
 
     def to_occupancy_grid(self) -> NDArray[np.int8]:
         """``nav_msgs/OccupancyGrid`` data (int8, 0..100, -1 unknown), row-major from (0, 0).
@@ -243,9 +260,15 @@ class Costmap:
         p.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(
             p,
-            cost=self.cost, lethal=self.lethal, unknown=self.unknown,
-            slope=self.slope, roughness=self.roughness, density=self.density,
-            height=self.height, step=self.step, inscribed=self.inscribed,
+            cost=self.cost,
+            lethal=self.lethal,
+            unknown=self.unknown,
+            slope=self.slope,
+            roughness=self.roughness,
+            density=self.density,
+            height=self.height,
+            step=self.step,
+            inscribed=self.inscribed,
             origin=np.asarray(self.origin, dtype=np.float64),
             resolution=np.float64(self.resolution),
             frame_id=np.asarray(self.frame_id),
@@ -269,15 +292,15 @@ class Costmap:
         with data:
             missing = [k for k in ("cost", "lethal", "unknown", "origin", "resolution") if k not in data]
             if missing:
-                raise CostmapError(
-                    f"costmap file {p} lacks keys {missing}; expected keys {list(_NPZ_KEYS)}"
-                )
+                raise CostmapError(f"costmap file {p} lacks keys {missing}; expected keys {list(_NPZ_KEYS)}")
             layers = {k: data[k] for k in FEATURE_LAYERS if k in data}
             origin = np.asarray(data["origin"], dtype=np.float64).reshape(-1)
             if origin.shape[0] < 2:
                 raise CostmapError(f"costmap file {p}: origin must hold (x, y)")
             return cls(
-                cost=data["cost"], lethal=data["lethal"], unknown=data["unknown"],
+                cost=data["cost"],
+                lethal=data["lethal"],
+                unknown=data["unknown"],
                 origin=(float(origin[0]), float(origin[1])),
                 resolution=float(np.asarray(data["resolution"]).reshape(-1)[0]),
                 inscribed=data["inscribed"] if "inscribed" in data else np.zeros((0, 0), bool),

@@ -68,8 +68,7 @@ def render_costmap(
         if len(regions):
             handles.append(Patch(facecolor="none", edgecolor="cyan", label="blocking region"))
         if robot_xy is not None:
-            (dot,) = ax.plot([robot_xy[0]], [robot_xy[1]], "o", color="tab:blue", ms=7,
-                             label="robot")
+            (dot,) = ax.plot([robot_xy[0]], [robot_xy[1]], "o", color="tab:blue", ms=7, label="robot")
             handles.append(dot)
         ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
         ax.set_xlabel(f"x [m] ({costmap.frame_id})")

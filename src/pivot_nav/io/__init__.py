@@ -2,7 +2,15 @@
 
 from __future__ import annotations
 
-from pivot_nav.io.bags import BagWriter, TopicInfo, default_typestore, find_topic, is_bag, list_topics, open_bag
+from pivot_nav.io.bags import (
+    BagWriter,
+    TopicInfo,
+    default_typestore,
+    find_topic,
+    is_bag,
+    list_topics,
+    open_bag,
+)
 from pivot_nav.io.rundir import RunDir
 
 __all__ = [

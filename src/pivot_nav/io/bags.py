@@ -105,8 +105,9 @@ def _describe(topics: list[TopicInfo]) -> str:
     return "available topics: " + ", ".join(f"{t.topic} [{t.msgtype}, {t.count}]" for t in topics)
 
 
-def find_topic(reader: Any, msgtypes: Sequence[str], topic: str | None = None,
-               *, what: str = "messages") -> list[Any]:
+def find_topic(
+    reader: Any, msgtypes: Sequence[str], topic: str | None = None, *, what: str = "messages"
+) -> list[Any]:
     """Connections of the topic to read: ``topic`` if given, else the only one of ``msgtypes``.
 
     Raises:
@@ -145,8 +146,13 @@ class BagWriter:
             w.write("/imu", "sensor_msgs/msg/Imu", t_ns, msg)
     """
 
-    def __init__(self, path: str | Path, *,
-                 storage: Literal["mcap", "sqlite3", "ros1"] = "mcap", distro: str = "humble") -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        storage: Literal["mcap", "sqlite3", "ros1"] = "mcap",
+        distro: str = "humble",
+    ) -> None:
         self.path = Path(path)
         self.storage = storage
         self.typestore = default_typestore("noetic" if storage == "ros1" else distro)

@@ -20,8 +20,14 @@ class RunDir:
     path: Path
 
     @classmethod
-    def create(cls, root: str | Path = "runs", *, name: str | None = None,
-               config: PivotConfig | None = None, command: str | None = None) -> RunDir:
+    def create(
+        cls,
+        root: str | Path = "runs",
+        *,
+        name: str | None = None,
+        config: PivotConfig | None = None,
+        command: str | None = None,
+    ) -> RunDir:
         """Make ``root/<timestamp>[-name]/``, write ``config.yaml``, point ``root/latest`` at it."""
         base = Path(root)
         base.mkdir(parents=True, exist_ok=True)
