@@ -147,7 +147,7 @@ def encode_pointcloud2(
     for n, v in cols:
         arr[n] = v
     field_t = typestore.types["sensor_msgs/msg/PointField"]
-    layout = dtype.fields or {}
+    layout: dict[str, Any] = dict(dtype.fields or {})
     fields = [
         field_t(
             name=n,
