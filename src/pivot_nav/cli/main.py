@@ -27,6 +27,13 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+
+
+@app.callback()
+def _root() -> None:
+    """PIVOT: LiDAR-only off-road navigation with a physically grounded VLM fallback."""
+
+
 # Subcommand modules; each defines ``register(app)``.
 _COMMANDS = ("demo", "costmap", "plan", "assess", "ground", "teach", "sim", "bench")
 
