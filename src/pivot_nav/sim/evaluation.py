@@ -1,0 +1,467 @@
+"""Closed-loop metrics as the paper defines them (section IV-C, table of online performance).
+
+Per trial and per route segment:
+
+- autonomy ``alpha = 100 d_auto / d_route`` where ``d_auto`` is the route distance completed
+  under autonomous control and ``d_route`` the segment's length along the taught path;
+- human interventions: each continuous operator takeover is one, a true positive (TP) when the
+  terrain really was non-traversable, a false positive (FP) otherwise; it counts in the segment
+  where the takeover began;
+- MDBI ``= d_auto / N_int`` (None, printed "-", when there was no intervention);
+- traversal time.
+
+Over repeated trials the table reports mean and standard deviation of autonomy and time and
+the interventions per trial; MDBI is the mean autonomous distance over the mean number of
+interventions per trial (equal to the per-trial value when every trial has the same count),
+which is how the paper's table reads: ``1277 m x 0.970 / 3 = 412.9 m``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.errors import PivotError
+
+__all__ = [
+    "COMPLETE",
+    "METHODS",
+    "SEGMENT_LABELS",
+    "SEGMENT_NAMES",
+    "EvaluationError",
+    "InterventionRecord",
+    "MethodSummary",
+    "SegmentMetrics",
+    "Track",
+    "TrialMetrics",
+    "format_table_markdown",
+    "format_table_rich",
+    "mdbi",
+    "results_document",
+    "summarize",
+    "trial_metrics",
+]
+
+SEGMENT_NAMES = ("building", "grass", "woods", "parking-lot")
+COMPLETE = "complete"
+METHODS = ("geometry", "pivot")
+SEGMENT_LABELS = {
+    "building": "Building Segment",
+    "grass": "Grass Segment",
+    "woods": "Woods Segment",
+    "parking-lot": "Parking Lot Segment",
+    COMPLETE: "Complete Route",
+}
+METHOD_LABELS = {"geometry": "Geometry", "pivot": "PIVOT"}
+
+
+class EvaluationError(PivotError, ValueError):
+    """Inputs to the metrics are inconsistent (shapes, unknown segments, empty trials)."""
+
+
+def mdbi(d_auto_m: float, n_interventions: float) -> float | None:
+    """Mean distance between interventions ``d_auto / N_int`` (m); None without interventions."""
+    if n_interventions <= 0:
+        return None
+    return float(d_auto_m) / float(n_interventions)
+
+
+@dataclass(frozen=True)
+class InterventionRecord:
+    """One continuous operator takeover.
+
+    Attributes:
+        start_m, end_m: route progress (m along the taught path) where it began and ended.
+        x, y: odom position where the robot asked for help.
+        true_positive: the blocked terrain really was non-traversable.
+        t_s: simulation time at the request (s).
+        manual_m: distance the operator drove (m).
+        reason: why the navigator asked (e.g. "no-path", "assessor-failed", "no-go").
+    """
+
+    start_m: float
+    end_m: float
+    x: float
+    y: float
+    true_positive: bool
+    t_s: float = 0.0
+    manual_m: float = 0.0
+    reason: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict."""
+        return {
+            "start_m": self.start_m,
+            "end_m": self.end_m,
+            "x": self.x,
+            "y": self.y,
+            "true_positive": self.true_positive,
+            "t_s": self.t_s,
+            "manual_m": self.manual_m,
+            "reason": self.reason,
+        }
+
+
+@dataclass
+class Track:
+    """What a trial recorded over time, enough to compute every metric.
+
+    Attributes:
+        t_s: (N,) sample times (s), non-decreasing.
+        p_m: (N,) route progress (m along the taught path) at each sample.
+        manual: (N,) True when the step from sample k to k+1 was driven by the operator
+            (the last entry is ignored).
+        xy: optional (N, 2) odom positions, for maps.
+    """
+
+    t_s: NDArray[np.float64]
+    p_m: NDArray[np.float64]
+    manual: NDArray[np.bool_]
+    xy: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        self.t_s = np.asarray(self.t_s, dtype=np.float64).reshape(-1)
+        self.p_m = np.asarray(self.p_m, dtype=np.float64).reshape(-1)
+        self.manual = np.asarray(self.manual, dtype=bool).reshape(-1)
+        n = self.t_s.shape[0]
+        if self.p_m.shape[0] != n or self.manual.shape[0] != n:
+            raise EvaluationError(
+                f"track arrays differ in length: t_s {n}, p_m {self.p_m.shape[0]}, "
+                f"manual {self.manual.shape[0]}"
+            )
+        if n and np.any(np.diff(self.t_s) < 0):
+            raise EvaluationError("track times t_s must be non-decreasing")
+        if self.xy is not None:
+            self.xy = np.asarray(self.xy, dtype=np.float64).reshape(-1, 2)
+            if self.xy.shape[0] != n:
+                raise EvaluationError(f"track xy has {self.xy.shape[0]} rows for {n} samples")
+
+
+@dataclass
+class SegmentMetrics:
+    """Metrics of one trial over one route segment (or the complete route)."""
+
+    name: str
+    distance_m: float
+    d_auto_m: float
+    interventions: int
+    tp: int
+    fp: int
+    time_s: float
+    collisions: int = 0
+
+    @property
+    def autonomy(self) -> float:
+        """Autonomy rate ``100 d_auto / d_route`` (%)."""
+        if self.distance_m <= 0:
+            return 100.0
+        return 100.0 * self.d_auto_m / self.distance_m
+
+    @property
+    def mdbi_m(self) -> float | None:
+        """``d_auto / N_int`` (m), None without interventions."""
+        return mdbi(self.d_auto_m, self.interventions)
+
+    @property
+    def time_min(self) -> float:
+        """Traversal time (min)."""
+        return self.time_s / 60.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict (with derived autonomy, MDBI and minutes)."""
+        return {
+            "distance_m": self.distance_m,
+            "d_auto_m": self.d_auto_m,
+            "autonomy": self.autonomy,
+            "interventions": self.interventions,
+            "tp": self.tp,
+            "fp": self.fp,
+            "mdbi_m": self.mdbi_m,
+            "time_min": self.time_min,
+            "collisions": self.collisions,
+        }
+
+
+@dataclass
+class TrialMetrics:
+    """Metrics of one trial: one entry per segment plus ``"complete"``."""
+
+    method: str
+    seed: int
+    segments: dict[str, SegmentMetrics] = field(default_factory=dict)
+    vlm_queries: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict."""
+        return {
+            "method": self.method,
+            "seed": self.seed,
+            "vlm_queries": self.vlm_queries,
+            "segments": {k: v.to_dict() for k, v in self.segments.items()},
+        }
+
+
+def _overlap(a0: NDArray[np.float64], a1: NDArray[np.float64], s0: float, s1: float) -> NDArray[np.float64]:
+    return np.asarray(np.clip(np.minimum(a1, s1) - np.maximum(a0, s0), 0.0, None), dtype=np.float64)
+
+
+def trial_metrics(
+    track: Track,
+    segments: Sequence[tuple[str, float, float]],
+    interventions: Sequence[InterventionRecord],
+    *,
+    method: str,
+    seed: int,
+    collisions: Sequence[float] = (),
+    vlm_queries: int = 0,
+) -> TrialMetrics:
+    """Per-segment and complete-route metrics of one trial.
+
+    Route distance is counted once: the progress along the taught path is its running maximum,
+    and each new stretch goes to the autonomous or manual account of the step that covered it.
+    A stretch never reached (trial ended early) is neither. Time goes to the segment the robot
+    was in at the start of each step; an intervention and a collision count in the segment of
+    their route position.
+
+    Args:
+        track: the trial's samples.
+        segments: ``(name, start_m, end_m)`` along the taught path, in route order.
+        interventions: the operator takeovers.
+        method: "geometry" or "pivot".
+        seed: the trial's seed.
+        collisions: route positions (m) of collisions.
+        vlm_queries: number of assessor queries in the trial.
+
+    Raises:
+        EvaluationError: no segment, or a segment with end before start.
+    """
+    if not segments:
+        raise EvaluationError("trial_metrics needs at least one segment (name, start_m, end_m)")
+    for name, s0, s1 in segments:
+        if s1 < s0:
+            raise EvaluationError(f"segment {name!r} ends ({s1} m) before it starts ({s0} m)")
+    progress = np.maximum.accumulate(track.p_m) if track.p_m.size else track.p_m
+    a0, a1 = progress[:-1], progress[1:]
+    step_manual = track.manual[:-1]
+    dt = np.diff(track.t_s)
+    out = TrialMetrics(method=method, seed=seed, vlm_queries=int(vlm_queries))
+    route0 = float(segments[0][1])
+    route1 = float(segments[-1][2])
+    bounds = [(str(n), float(s0), float(s1)) for n, s0, s1 in segments]
+    bounds.append((COMPLETE, route0, route1))
+    for name, s0, s1 in bounds:
+        last = name == COMPLETE or s1 >= route1
+        auto = float(_overlap(a0[~step_manual], a1[~step_manual], s0, s1).sum())
+        start_p = a0
+        in_seg = (start_p >= s0) & ((start_p <= s1) if last else (start_p < s1))
+        ivs = [
+            iv for iv in interventions if s0 <= iv.start_m and (iv.start_m <= s1 if last else iv.start_m < s1)
+        ]
+        n_col = sum(1 for c in collisions if s0 <= c and (c <= s1 if last else c < s1))
+        tp = sum(1 for iv in ivs if iv.true_positive)
+        out.segments[name] = SegmentMetrics(
+            name=name,
+            distance_m=s1 - s0,
+            d_auto_m=min(auto, s1 - s0),
+            interventions=len(ivs),
+            tp=tp,
+            fp=len(ivs) - tp,
+            time_s=float(dt[in_seg].sum()),
+            collisions=n_col,
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class MethodSummary:
+    """One method over repeated trials on one segment (one row of the paper's table).
+
+    ``interventions``, ``tp``, ``fp`` and ``collisions`` are per trial (means over trials);
+    ``mdbi_m`` = mean autonomous distance / mean interventions per trial, None without any.
+    """
+
+    autonomy_mean: float
+    autonomy_std: float
+    interventions: float
+    tp: float
+    fp: float
+    mdbi_m: float | None
+    time_min_mean: float
+    time_min_std: float
+    collisions: float
+    trials: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """The method object of ``results.json``."""
+        return {
+            "autonomy_mean": self.autonomy_mean,
+            "autonomy_std": self.autonomy_std,
+            "interventions": _intish(self.interventions),
+            "tp": _intish(self.tp),
+            "fp": _intish(self.fp),
+            "mdbi_m": self.mdbi_m,
+            "time_min_mean": self.time_min_mean,
+            "time_min_std": self.time_min_std,
+            "collisions": _intish(self.collisions),
+        }
+
+
+def _intish(v: float) -> int | float:
+    return round(v) if abs(v - round(v)) < 1e-9 else float(v)
+
+
+def _std(values: NDArray[np.float64]) -> float:
+    # Sample standard deviation over repeated trials; a single trial has none.
+    return float(np.std(values, ddof=1)) if values.size > 1 else 0.0
+
+
+def summarize(rows: Sequence[SegmentMetrics]) -> MethodSummary:
+    """Mean and standard deviation over trials of one method on one segment.
+
+    Raises:
+        EvaluationError: no trials, or trials of different segments.
+    """
+    if not rows:
+        raise EvaluationError("summarize needs the metrics of at least one trial")
+    names = {r.name for r in rows}
+    if len(names) != 1:
+        raise EvaluationError(f"summarize got metrics of several segments: {sorted(names)}")
+    autonomy = np.array([r.autonomy for r in rows], dtype=np.float64)
+    minutes = np.array([r.time_min for r in rows], dtype=np.float64)
+    n_int = float(np.mean([r.interventions for r in rows]))
+    d_auto = float(np.mean([r.d_auto_m for r in rows]))
+    return MethodSummary(
+        autonomy_mean=float(autonomy.mean()),
+        autonomy_std=_std(autonomy),
+        interventions=n_int,
+        tp=float(np.mean([r.tp for r in rows])),
+        fp=float(np.mean([r.fp for r in rows])),
+        mdbi_m=mdbi(d_auto, n_int),
+        time_min_mean=float(minutes.mean()),
+        time_min_std=_std(minutes),
+        collisions=float(np.mean([r.collisions for r in rows])),
+        trials=len(rows),
+    )
+
+
+def results_document(
+    trials: Sequence[TrialMetrics],
+    *,
+    wall_s: float,
+    segment_names: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """The ``results.json`` object.
+
+    Shape: ``{"route_m", "trials", "vlm_queries", "wall_s", "segments": {NAME: {"distance_m",
+    METHOD: {autonomy_mean, autonomy_std, interventions, tp, fp, mdbi_m, time_min_mean,
+    time_min_std, collisions}}}}`` with NAME the segments driven plus ``"complete"`` and METHOD
+    each method that ran. ``trials`` is the number of trials per method; ``vlm_queries`` the
+    assessor queries over all trials.
+
+    Raises:
+        EvaluationError: no trials, or a requested segment missing from a trial.
+    """
+    if not trials:
+        raise EvaluationError("results_document needs at least one trial")
+    names = list(segment_names) if segment_names is not None else list(trials[0].segments)
+    if COMPLETE not in names:
+        names.append(COMPLETE)
+    methods = [m for m in METHODS if any(t.method == m for t in trials)]
+    methods += sorted({t.method for t in trials} - set(methods))
+    per_method = {m: [t for t in trials if t.method == m] for m in methods}
+    segments: dict[str, Any] = {}
+    for name in names:
+        entry: dict[str, Any] = {}
+        for m in methods:
+            rows = []
+            for t in per_method[m]:
+                if name not in t.segments:
+                    raise EvaluationError(
+                        f"trial (method {t.method}, seed {t.seed}) has no segment {name!r}; "
+                        f"it has {sorted(t.segments)}"
+                    )
+                rows.append(t.segments[name])
+            entry["distance_m"] = rows[0].distance_m
+            entry[m] = summarize(rows).to_dict()
+        segments[name] = entry
+    return {
+        "route_m": segments[COMPLETE]["distance_m"],
+        "trials": max(len(v) for v in per_method.values()),
+        "vlm_queries": int(sum(t.vlm_queries for t in trials)),
+        "wall_s": float(wall_s),
+        "segments": segments,
+    }
+
+
+# ---------------------------------------------------------------------------- table
+TABLE_HEADER = (
+    "Route",
+    "Distance (m)",
+    "Method",
+    "Autonomy Mean (%)",
+    "Autonomy Std",
+    "Interventions Total",
+    "TP",
+    "FP",
+    "MDBI (m)",
+    "Time Mean (min)",
+    "Time Std",
+)
+
+
+def _fmt_count(v: Any) -> str:
+    f = float(v)
+    return str(round(f)) if abs(f - round(f)) < 1e-9 else f"{f:.1f}"
+
+
+def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
+    """The table's rows in the paper's layout (one per segment and method) as strings."""
+    rows: list[list[str]] = []
+    for name, entry in results["segments"].items():
+        methods = [m for m in entry if m != "distance_m"]
+        for k, m in enumerate(methods):
+            s = entry[m]
+            rows.append(
+                [
+                    SEGMENT_LABELS.get(name, name) if k == 0 else "",
+                    f"{entry['distance_m']:.0f}" if k == 0 else "",
+                    METHOD_LABELS.get(m, m),
+                    f"{s['autonomy_mean']:.1f}",
+                    f"±{s['autonomy_std']:.1f}",
+                    _fmt_count(s["interventions"]),
+                    _fmt_count(s["tp"]),
+                    _fmt_count(s["fp"]),
+                    "-" if s["mdbi_m"] is None else f"{s['mdbi_m']:.1f}",
+                    f"{s['time_min_mean']:.1f}",
+                    f"±{s['time_min_std']:.1f}",
+                ]
+            )
+    return rows
+
+
+def format_table_markdown(results: Mapping[str, Any]) -> str:
+    """The paper's table as GitHub markdown."""
+    lines = [
+        "| " + " | ".join(TABLE_HEADER) + " |",
+        "|" + "|".join([":---"] + [":---:"] * (len(TABLE_HEADER) - 1)) + "|",
+    ]
+    lines += ["| " + " | ".join(r) + " |" for r in table_rows(results)]
+    return "\n".join(lines) + "\n"
+
+
+def format_table_rich(results: Mapping[str, Any], *, title: str | None = None) -> Any:
+    """The paper's table as a ``rich.table.Table`` (PIVOT rows in bold)."""
+    from rich.table import Table
+
+    table = Table(title=title or "Online navigation performance", show_lines=False)
+    for k, h in enumerate(TABLE_HEADER):
+        table.add_column(h, justify="left" if k < 3 else "center")
+    rows = table_rows(results)
+    for k, r in enumerate(rows):
+        end = k + 1 < len(rows) and rows[k + 1][0] != ""
+        table.add_row(*r, style="bold" if r[2] == "PIVOT" else None, end_section=end)
+    return table
