@@ -1,4 +1,4 @@
-"""Two-level navigator parameters."""
+"""Two-level navigator parameters (paper sections III-A and III-D)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,35 @@ from pivot_nav.config.base import Section
 
 
 class NavigationConfig(Section):
-    """Navigator and tracker settings."""
+    """Navigator state machine, semantic costmap revision and tracker settings."""
 
     semantic: bool = Field(True, description="Enable the semantic level (False: geometry-only).")
     lookahead_m: float = Field(1.5, gt=0, description="Pure-pursuit lookahead (m).")
     cruise_speed: float = Field(1.0, gt=0, description="Nominal speed (m/s).")
     caution_speed: float = Field(0.5, gt=0, description="Speed inside caution regions (m/s).")
+    clear_cost_scale: float = Field(
+        1.0, ge=0, le=1, description="Clear cells get cost clear_cost_scale * tau (lethal removed)."
+    )
+    caution_cost: float = Field(
+        0.85, ge=0, le=1, description="Caution cells get cost max(tau, caution_cost) (lethal removed)."
+    )
+    roi_margin_m: float = Field(
+        0.4, ge=0, description="Margin added around a blocking region when it is revised and matched (m)."
+    )
+    reuse_overlap: float = Field(
+        0.3,
+        gt=0,
+        le=1,
+        description="Fraction of a new blocking region inside a remembered one that reuses its assessment.",
+    )
+    max_queries_per_event: int = Field(
+        3, ge=1, description="Assessor queries allowed for one planning failure before a human is asked."
+    )
+    replan_budget_ms: float | None = Field(
+        None, gt=0, description="Planner budget of the semantic replan (ms); None: the planner's own."
+    )
+    caution_lookahead_m: float = Field(
+        3.0, ge=0, description="Slow down when the plan enters a caution region within this distance (m)."
+    )
+    goal_tolerance_m: float = Field(1.0, gt=0, description="Route end reached within this distance (m).")
+    save_views: bool = Field(False, description="Render and save the five views of every query.")

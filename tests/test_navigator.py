@@ -1,0 +1,364 @@
+"""The two-level navigator's state machine, with small fakes shaped like the contract's types.
+
+The world: a straight taught path along +x; a lethal patch across it (x in [8, 10]) that the fake
+planner cannot cross. The fake planner returns ``NoPath`` whenever a lethal cell lies inside the
+corridor ahead of the robot, a straight ``Plan`` otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+
+from pivot_nav.cloud import PointCloud
+from pivot_nav.config import PivotConfig
+from pivot_nav.costmap import Costmap
+from pivot_nav.navigation import AssessmentRecord, NavigationError, Navigator, NavState, revise_costmap
+from pivot_nav.navigation.navigator import robot_frame_cloud
+from pivot_nav.semantic import Assessment, AssessmentError, AssessorTimeout, fuse
+
+PATCH = (8.0, 10.0, -4.0, 4.0)  # x0, x1, y0, y1 of the lethal patch (odom)
+
+
+@dataclass
+class FakePlan:
+    xy: np.ndarray
+    yaw: np.ndarray
+    pq: np.ndarray
+    cost: float
+    length: float
+    first_solution_ms: float = 1.0
+    elapsed_ms: float = 1.0
+    iterations: int = 1
+
+
+@dataclass
+class FakeNoPath:
+    blocking_mask: np.ndarray
+    blocking_cells: np.ndarray
+    regions: list[np.ndarray]
+    elapsed_ms: float = 1.0
+    reason: str = "corridor blocked"
+
+
+class FakePath:
+    """Straight taught path along +x: p = x, q = y."""
+
+    def __init__(self, length: float) -> None:
+        self.length = length
+
+    def project(self, x: float, y: float, *, last_p: float | None = None) -> tuple[float, float]:
+        return (float(np.clip(x, 0.0, self.length)), float(y))
+
+    def to_pq(self, xy: Any, *, p_hint: float | None = None, window: float | None = None) -> np.ndarray:
+        return np.asarray(xy, dtype=np.float64).reshape(-1, 2).copy()
+
+
+class FakePlanner:
+    def __init__(self, window: float = 12.0, q_max: float = 2.5) -> None:
+        self.window, self.q_max = window, q_max
+        self.calls: list[str] = []
+        self.seen: list[Costmap] = []
+
+    def _solve(self, pose: Any, costmap: Costmap) -> FakePlan | FakeNoPath:
+        X, Y = costmap.cell_centers()
+        x0 = pose[0]
+        corridor = (x0 <= X) & (x0 + self.window >= X) & (np.abs(Y) <= self.q_max)
+        blocking = corridor & costmap.lethal
+        if blocking.any():
+            i, j = np.nonzero(blocking)
+            xy = costmap.cell_to_world(i, j)
+            lo, hi = xy.min(axis=0), xy.max(axis=0)
+            poly = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+            return FakeNoPath(blocking, np.stack([i, j], axis=1), [poly])
+        xs = np.linspace(x0, x0 + self.window, 25)
+        xy = np.stack([xs, np.zeros_like(xs)], axis=1)
+        c = float(costmap.lookup(xy)["cost"].mean())
+        return FakePlan(xy, np.zeros(25), xy.copy(), cost=c, length=self.window)
+
+    def plan(self, robot_pose: Any, costmap: Costmap, *, budget_ms: float | None = None) -> Any:
+        self.calls.append("plan")
+        self.seen.append(costmap)
+        return self._solve(robot_pose, costmap)
+
+    def update(self, robot_pose: Any, costmap: Costmap, *, budget_ms: float | None = None) -> Any:
+        self.calls.append("update")
+        self.seen.append(costmap)
+        return self._solve(robot_pose, costmap)
+
+
+@dataclass(frozen=True)
+class Cmd:
+    v: float
+    omega: float
+    done: bool
+
+
+class FakeTracker:
+    def __init__(self, cruise: float = 1.0) -> None:
+        self.cruise = cruise
+
+    def command(self, pose: Any, plan: Any, *, speed_limit: float | None = None) -> Cmd:
+        v = self.cruise if speed_limit is None else min(self.cruise, speed_limit)
+        return Cmd(v, 0.0, False)
+
+
+def fake_costmapper(scan: PointCloud, sensor_pose: Any) -> Costmap:
+    """A 20 m x 20 m grid at 0.2 m centred on the sensor, lethal on PATCH, cost 0.1 elsewhere."""
+    sp = np.asarray(sensor_pose, dtype=np.float64)
+    cm = Costmap.empty(
+        size_x=20.0, size_y=20.0, resolution=0.2, center=(float(sp[0]), float(sp[1])), cost=0.1
+    )
+    X, Y = cm.cell_centers()
+    x0, x1, y0, y1 = PATCH
+    patch = (x0 <= X) & (x1 >= X) & (y0 <= Y) & (y1 >= Y)
+    cm.lethal[patch] = True
+    cm.cost[patch] = 1.0
+    return cm
+
+
+@dataclass
+class FakeAssessor:
+    scores: tuple[float, float, float] = (0.2, 0.2, 0.2)
+    name: str = "fake"
+    simulated: bool = True
+    raises: BaseException | None = None
+    latency_s: float = 7.5
+    queries: list[Any] = field(default_factory=list)
+
+    def assess(self, query: Any) -> Assessment:
+        self.queries.append(query)
+        if self.raises is not None:
+            raise self.raises
+        p, v, s = self.scores
+        return Assessment(
+            power=p,
+            vibration=v,
+            slip=s,
+            reasoning="fake",
+            raw="{}",
+            model="fake-vlm (simulated)",
+            latency_s=self.latency_s,
+            simulated=True,
+        )
+
+
+SCAN = PointCloud.from_columns(np.array([[9.0, 0.0, -0.5], [20.0, 0.0, -0.9], [5.0, 1.0, -0.9]], np.float32))
+
+
+def make(semantic: bool = True, assessor: Any = None, **nav: Any) -> tuple[Navigator, FakePlanner]:
+    cfg = PivotConfig()
+    for k, v in nav.items():
+        setattr(cfg.navigation, k, v)
+    planner = FakePlanner()
+    navi = Navigator(
+        FakePath(60.0),
+        cfg,
+        assessor=assessor if assessor is not None else (FakeAssessor() if semantic else None),
+        planner=planner,
+        tracker=FakeTracker(),
+        costmapper=fake_costmapper,
+        semantic=semantic,
+    )
+    return navi, planner
+
+
+def pose6(x: float, y: float = 0.0) -> np.ndarray:
+    return np.array([x, y, 0.95, 0.0, 0.0, 0.0])
+
+
+def test_open_terrain_plans_without_a_query() -> None:
+    navi, planner = make(assessor=FakeAssessor())
+    step = navi.tick(SCAN, (-20.0, 0.0, 0.0), pose6(-20.0), t_s=0.0)
+    assert step.state is NavState.NOMINAL and step.plan is not None
+    assert (step.v, step.omega) == (1.0, 0.0)
+    assert step.queries == [] and navi.queries == 0 and navi.events == []
+    assert planner.calls == ["plan"]
+    navi.tick(SCAN, (-19.0, 0.0, 0.0), pose6(-19.0), t_s=1.0)
+    assert planner.calls == ["plan", "update"]
+
+
+def test_geometry_only_asks_for_a_human_on_no_path() -> None:
+    navi, _ = make(semantic=False)
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=3.0)
+    assert step.state is NavState.INTERVENTION
+    req = step.intervention
+    assert req is not None and req.reason == "no-path" and req.region_ids == ()
+    assert req.p_m == pytest.approx(2.0)
+    # blocking cells span x in [8.1, 9.9] (cell centres) -> operator drives past 9.9 m
+    assert req.block_end_m == pytest.approx(9.9)
+    assert (step.v, step.omega) == (0.0, 0.0) and navi.queries == 0
+    kinds = [e.kind for e in navi.events]
+    assert kinds == ["transition", "intervention"]
+    assert navi.events[0].data == {"src": "nominal", "dst": "intervention", "why": "no path (geometry-only)"}
+    with pytest.raises(NavigationError, match="resume"):
+        navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=4.0)
+    navi.resume((11.0, 0.0, 0.0), t_s=20.0)
+    assert navi.state is NavState.NOMINAL
+    step = navi.tick(SCAN, (11.0, 0.0, 0.0), pose6(11.0), t_s=21.0)
+    assert step.state is NavState.NOMINAL and step.plan is not None
+
+
+def test_clear_region_is_queried_once_revised_and_driven_through() -> None:
+    fake = FakeAssessor(scores=(0.3, 0.2, 0.1))
+    navi, planner = make(assessor=fake)
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=5.0)
+    tau = 0.37 * 0.3 + 0.34 * 0.2 + 0.29 * 0.1
+    assert step.state is NavState.NOMINAL and step.plan is not None
+    assert len(step.queries) == 1 and navi.queries == 1
+    rec = step.queries[0]
+    assert rec.cls == "clear" and rec.tau == pytest.approx(tau) and not rec.failed
+    assert rec.scores == (0.3, 0.2, 0.1) and rec.latency_s == 7.5
+    assert step.wait_s == pytest.approx(7.5)
+    # the query: robot-frame ROI (odom x - 2), pose and the scan moved down to the ground
+    q = fake.queries[0]
+    assert q.pose == (2.0, 0.0, 0.0)
+    assert q.roi_world()[:, 0].min() == pytest.approx(8.1)
+    assert q.roi_polygon[:, 0].min() == pytest.approx(6.1)
+    assert q.cloud.xyz[0].tolist() == pytest.approx([9.0, 0.0, 0.45], abs=1e-6)  # sensor 0.95 m up
+    # the replan saw the revised map: patch not lethal inside the corridor, cost tau there
+    revised = planner.seen[-1]
+    assert planner.calls == ["plan", "plan"]
+    inside = revised.lookup(np.array([[9.0, 0.0], [9.0, 2.4]]))
+    assert not inside["lethal"].any()
+    assert inside["cost"] == pytest.approx([tau, tau], abs=1e-6)
+    # outside the region (and its 0.4 m margin) the patch stays lethal
+    assert revised.lookup(np.array([[9.0, 3.5]]))["lethal"].all()
+    kinds = [(e.kind, e.data.get("dst")) for e in navi.events]
+    assert kinds == [
+        ("transition", "semantic"),
+        ("query", None),
+        ("replan", None),
+        ("transition", "nominal"),
+    ]
+    q_event = navi.events[1].data
+    assert q_event["class"] == "clear" and q_event["scores"] == {"power": 0.3, "vibration": 0.2, "slip": 0.1}
+    # the next scan builds a fresh geometric map: the remembered assessment is applied again
+    step2 = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=6.0)
+    assert step2.state is NavState.NOMINAL and step2.queries == [] and navi.queries == 1
+    assert planner.calls[-1] == "update"
+    assert not planner.seen[-1].lookup(np.array([[9.0, 0.0]]))["lethal"].any()
+
+
+def test_caution_slows_down_and_no_go_intervenes() -> None:
+    navi, planner = make(assessor=FakeAssessor(scores=(0.6, 0.5, 0.55)))
+    step = navi.tick(SCAN, (6.0, 0.0, 0.0), pose6(6.0), t_s=0.0)
+    tau = 0.37 * 0.6 + 0.34 * 0.5 + 0.29 * 0.55
+    assert step.queries[0].cls == "caution"
+    assert step.speed_limit == 0.5 and step.v == 0.5
+    assert planner.seen[-1].lookup(np.array([[9.0, 0.0]]))["cost"][0] == pytest.approx(max(tau, 0.85))
+
+    navi, planner = make(assessor=FakeAssessor(scores=(0.9, 0.8, 0.7)))
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    assert step.state is NavState.INTERVENTION
+    assert step.intervention is not None and step.intervention.reason == "no-go"
+    assert step.intervention.region_ids == ("r1",)
+    assert step.queries[0].cls == "no-go" and planner.calls == ["plan"]  # nothing to replan
+    navi.resume((2.0, 0.0, 0.0), t_s=1.0)
+    # still in view: the same region is not asked again, a human is asked straight away
+    step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=2.0)
+    assert step.intervention is not None and step.intervention.reason == "no-go"
+    assert step.queries == [] and navi.queries == 1
+    assert [e.kind for e in navi.events].count("reuse") == 1
+
+
+@pytest.mark.parametrize(
+    ("exc", "wait"),
+    [
+        (AssessorTimeout("request timed out after 60 s"), 60.0),
+        (AssessmentError("the answer is not strict JSON", raw="garbage"), 0.0),
+        (RuntimeError("connection reset"), 0.0),
+    ],
+)
+def test_assessor_failure_is_no_go_never_clear(exc: BaseException, wait: float) -> None:
+    navi, planner = make(assessor=FakeAssessor(raises=exc))
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    assert step.state is NavState.INTERVENTION
+    assert step.intervention is not None and step.intervention.reason == "assessor-failed"
+    rec = step.queries[0]
+    assert rec.failed and rec.cls == "no-go" and rec.tau == 1.0 and rec.scores is None
+    assert type(exc).__name__ in (rec.error or "")
+    assert step.wait_s == pytest.approx(wait, abs=0.05)
+    assert planner.calls == ["plan"]
+    assert step.costmap is not None and step.costmap.lookup(np.array([[9.0, 0.0]]))["lethal"].all()
+
+
+def test_region_is_forgotten_when_out_of_view() -> None:
+    navi, _ = make(assessor=FakeAssessor())
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    assert len(navi.memory) == 1
+    navi.tick(SCAN, (25.0, 0.0, 0.0), pose6(25.0), t_s=30.0)  # 20 m map centred at 25: patch gone
+    assert navi.memory == []
+
+
+def test_route_end_is_done() -> None:
+    navi, _ = make(semantic=False)
+    step = navi.tick(SCAN, (59.5, 0.0, 0.0), pose6(59.5), t_s=0.0)
+    assert step.done and step.state is NavState.DONE and (step.v, step.omega) == (0.0, 0.0)
+
+
+def test_semantic_needs_an_assessor() -> None:
+    cfg = PivotConfig()
+    with pytest.raises(NavigationError, match="needs an assessor"):
+        Navigator(FakePath(10), cfg, planner=FakePlanner(), tracker=FakeTracker(), costmapper=fake_costmapper)
+
+
+def _rec(cls: str, tau: float, xy: list[list[float]]) -> AssessmentRecord:
+    return AssessmentRecord(
+        region_id=cls,
+        cls=cls,
+        tau=tau,
+        cells_xy=np.array(xy, float),
+        resolution=1.0,
+        polygon=np.array([[0, 0], [1, 0], [1, 1.0]]),
+    )
+
+
+def test_revise_costmap_classes_and_no_go_wins() -> None:
+    cm = Costmap.empty(size_x=4.0, size_y=1.0, resolution=1.0, center=(2.0, 0.5), cost=0.2)
+    cm.lethal[0, :] = True
+    cm.cost[0, :] = 1.0
+    cm.cost[0, 3] = 0.2
+    cm.lethal[0, 3] = False
+    recs = [
+        _rec("clear", 0.3, [[0.5, 0.5], [2.5, 0.5], [3.5, 0.5]]),
+        _rec("caution", 0.6, [[1.5, 0.5]]),
+        _rec("no-go", 0.9, [[2.5, 0.5]]),
+    ]
+    out, caution = revise_costmap(cm, recs, caution_cost=0.85)
+    assert out.lethal[0].tolist() == [False, False, True, False]
+    assert out.cost[0].tolist() == pytest.approx([0.3, 0.85, 1.0, 0.2])
+    assert caution[0].tolist() == [False, True, False, False]
+    assert cm.lethal[0, 0]  # the geometric map is left alone
+
+
+def test_robot_frame_cloud_levels_and_rotates() -> None:
+    cloud = PointCloud.from_columns(np.array([[1.0, 0.0, 0.0]], np.float32))
+    yaw = np.pi / 2
+    out = robot_frame_cloud(cloud, [3.0, 4.0, 1.0, 0.0, 0.0, yaw], (3.0, 4.0, yaw), lidar_height=0.95)
+    # sensor looks along +y of odom; the point is 1 m ahead of the robot, 0.95 m above the ground
+    assert out.xyz[0].tolist() == pytest.approx([1.0, 0.0, 0.95], abs=1e-6)
+    assert out.frame_id == "base_link"
+
+
+def test_registered_fake_assessor_drives_the_navigator() -> None:
+    from pivot_nav.semantic import available_assessors, make_assessor, register_assessor
+
+    register_assessor("test-fake-nav", lambda cfg, **kw: FakeAssessor(scores=(0.1, 0.1, 0.1)))
+    assert "test-fake-nav" in available_assessors()
+    cfg = PivotConfig()
+    navi = Navigator(
+        FakePath(60.0),
+        cfg,
+        assessor=make_assessor("test-fake-nav", cfg.semantic),
+        planner=FakePlanner(),
+        tracker=FakeTracker(),
+        costmapper=fake_costmapper,
+    )
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    assert step.queries[0].tau == pytest.approx(fuse(FakeAssessor(scores=(0.1, 0.1, 0.1)).assess(None)))
+    assert step.state is NavState.NOMINAL
+    assert navi.events_jsonl().count("\n") == 4
