@@ -173,7 +173,7 @@ def cloud_from_structured(
     fields = {
         name: np.ascontiguousarray(flat[name])
         for name in names
-        if name.lower() not in ("x", "y", "z") and name != "_"
+        if name.lower() not in ("x", "y", "z") and not name.startswith("_")
     }
     return PointCloud.from_columns(
         xyz,
