@@ -2,26 +2,106 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Literal
+
+from pydantic import Field, model_validator
 
 from pivot_nav.config.base import Section
 
+__all__ = ["SemanticConfig"]
+
 
 class SemanticConfig(Section):
-    """Prompt, endpoint and fusion settings of the semantic assessor."""
+    """Prompt, views, endpoint, cache and fusion settings of the semantic assessor."""
 
+    # Assessor and prompt.
     assessor: str = Field("openai", description="Assessor backend name in the registry.")
     platform: str = Field("an unmodified Clearpath Warthog", description="Platform text of the prompt.")
     sensor: str = Field("Ouster", description="LiDAR name in the prompt.")
+
+    # Endpoint.
     model: str = Field("gpt-5", description="Model name sent to the endpoint.")
     base_url: str | None = Field(None, description="OpenAI-compatible endpoint (None: SDK default).")
     api: str = Field("responses", pattern="^(responses|chat)$", description="responses or chat.")
     api_key_env: str = Field("OPENAI_API_KEY", description="Environment variable holding the key.")
+    reasoning_effort: Literal["minimal", "low", "medium", "high"] | None = Field(
+        None, description="Reasoning effort sent to reasoning models (None: the endpoint's default)."
+    )
+    image_detail: Literal["auto", "low", "high"] = Field(
+        "high", description="Image detail of each image part."
+    )
+    max_output_tokens: int | None = Field(None, gt=0, description="Output token cap (None: no cap).")
     timeout_s: float = Field(60.0, gt=0, description="Timeout of one request (s).")
     retries: int = Field(3, ge=0, description="Retries on 429, 5xx and timeouts.")
     deadline_s: float = Field(180.0, gt=0, description="Total deadline of one query (s).")
+    backoff_base_s: float = Field(1.0, gt=0, description="First retry delay before jitter (s); doubles.")
+    backoff_max_s: float = Field(30.0, gt=0, description="Cap of one retry delay (s).")
+    seed: int = Field(0, description="Seed of the retry-jitter generator.")
+
+    # Batch mode.
+    concurrency: int = Field(8, ge=1, description="Requests in flight at once in batch mode.")
+    requests_per_minute: float | None = Field(
+        500.0, gt=0, description="At most this many requests start in any 60 s window (None: no limit)."
+    )
+
+    # Cache, recording, replay.
+    cache: bool = Field(True, description="Content-addressed answer cache on disk.")
+    cache_dir: str | None = Field(None, description="Cache directory (None: the user cache directory).")
+    record_path: str | None = Field(None, description="Append every live answer to this JSONL (for replay).")
+    replay_path: str | None = Field(
+        None, description="JSONL of recorded answers read by the replay assessor."
+    )
+
+    # Views: encoding.
+    image_format: Literal["png", "jpeg"] = Field("png", description="Encoding of the five images.")
+    png_compress_level: int = Field(3, ge=0, le=9, description="zlib level of PNG encoding.")
+    jpeg_quality: int = Field(90, ge=1, le=95, description="JPEG quality.")
+
+    # Views 1-2: intensity image.
+    intensity_rings: int = Field(
+        64, ge=4, description="Rows of the spherical projection (unorganised clouds)."
+    )
+    intensity_columns: int = Field(1024, ge=16, description="Columns of the spherical projection.")
+    intensity_percentiles: tuple[float, float] = Field(
+        (1.0, 99.0), description="Contrast stretch: these intensity percentiles map to black and white."
+    )
+    intensity_gamma: float = Field(0.5, gt=0, description="Gamma applied after the stretch (<1 brightens).")
+    intensity_min_height: int = Field(
+        256, ge=1, description="Rows are repeated until the image is this tall."
+    )
+    center_forward: bool = Field(True, description="Roll organised images so +x is the centre column.")
+
+    # Views 3-5: point-cloud renderings.
+    view_angles_deg: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = Field(
+        ((90.0, -90.0), (20.0, 180.0), (10.0, 90.0)),
+        description="(elevation, azimuth) of the top-down, forward and left-side renderings (deg).",
+    )
+    render_width: int = Field(
+        768, ge=64, description="Width of each rendering (px); height follows the view."
+    )
+    render_radius_m: float = Field(15.0, gt=0, description="Horizontal radius of the rendered scene (m).")
+    render_point_px: int = Field(2, ge=1, le=8, description="Side of each point's square splat (px).")
+    render_shading: Literal["height", "intensity"] = Field("height", description="Colour of non-ROI points.")
+    render_clip_behind_m: float | None = Field(
+        1.0, description="Side views drop points nearer the camera than this behind the robot (None: keep)."
+    )
+    render_background: tuple[int, int, int] = Field((255, 255, 255), description="Background RGB.")
+    triad_length_m: float = Field(2.0, gt=0, description="Length of each axis of the robot triad (m).")
+
+    # Fusion.
     weights: tuple[float, float, float] = Field(
         (0.37, 0.34, 0.29), description="Fusion weights (power, vibration, slip); the paper's."
     )
     clear_max_tau: float = Field(0.45, ge=0, le=1, description="tau at or below: clear.")
     caution_max_tau: float = Field(0.65, ge=0, le=1, description="tau at or below: caution; above: no-go.")
+
+    @model_validator(mode="after")
+    def _check(self) -> SemanticConfig:
+        if self.clear_max_tau > self.caution_max_tau:
+            raise ValueError("clear_max_tau must not exceed caution_max_tau")
+        lo, hi = self.intensity_percentiles
+        if not 0.0 <= lo < hi <= 100.0:
+            raise ValueError("intensity_percentiles must satisfy 0 <= low < high <= 100")
+        if any(w < 0 for w in self.weights) or sum(self.weights) <= 0:
+            raise ValueError("weights must be non-negative with a positive sum")
+        return self
