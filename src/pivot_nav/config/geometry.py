@@ -2,45 +2,83 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from pivot_nav.config.base import Section
 
 
 class GeometryConfig(Section):
-    """Grid, plane-fit and cost thresholds of the geometric costmap.
+    """Grid, ground, plane-fit and cost thresholds of the geometric costmap.
 
-    Defaults are sized for a Clearpath Warthog (0.25 m belly clearance, 0.83 m tall).
+    Defaults are sized for a Clearpath Warthog (0.25 m belly clearance, 0.83 m tall, climbs
+    well beyond 30 degrees but is kept below it). The clearance band's top is the robot's
+    height (``RobotConfig.height``) plus ``overhang_margin``.
     """
 
-    size_x: float = Field(40.0, gt=0, description="Grid extent along x (m), robot-centred.")
-    size_y: float = Field(40.0, gt=0, description="Grid extent along y (m), robot-centred.")
+    size_x: float = Field(40.0, gt=0, description="Grid extent along x (m), centred on the sensor.")
+    size_y: float = Field(40.0, gt=0, description="Grid extent along y (m), centred on the sensor.")
     resolution: float = Field(0.2, gt=0, description="Cell size (m).")
-    voxel_size: float = Field(0.0, ge=0, description="Voxel downsampling edge (m); 0 disables downsampling.")
-    min_range: float = Field(0.5, ge=0, description="Points closer to the sensor are ignored (m).")
+    voxel_size: float = Field(
+        0.0, ge=0, description="Voxel downsampling edge (m), centroid per voxel; 0 disables it."
+    )
+    min_range: float = Field(
+        1.0, ge=0, description="Points closer to the sensor are ignored (m): Warthog body hits, zero returns."
+    )
     max_range: float = Field(60.0, gt=0, description="Points farther from the sensor are ignored (m).")
-    min_plane_points: int = Field(4, ge=3, description="Points needed for a plane fit in a cell.")
-    max_slope_deg: float = Field(30.0, gt=0, lt=90, description="Slope at which a cell is lethal.")
-    max_step: float = Field(0.25, gt=0, description="Step to a neighbour at which a cell is lethal (m).")
-    max_roughness: float = Field(
-        0.10, gt=0, description="Roughness (m) that alone gives cost 1 (not lethal)."
+    ground_window: int = Field(
+        7,
+        ge=1,
+        description=(
+            "Odd window (cells) of the ground estimate: a grey opening (minimum then maximum "
+            "filter) of the per-cell lowest point. Objects narrower than it are not ground."
+        ),
     )
     min_obstacle_height: float = Field(
-        0.25, gt=0, description="Band bottom above local ground: points higher are obstacles (m)."
+        0.25,
+        gt=0,
+        description=(
+            "Top of the ground band above the local ground (m); points higher are obstacle or "
+            "overhang points. The Warthog's belly clearance."
+        ),
     )
     overhang_margin: float = Field(
-        0.2, ge=0, description="Points higher than robot height + margin are overhangs (m)."
+        0.2, ge=0, description="Points higher than robot height + this above the ground are overhangs (m)."
     )
     min_band_points: int = Field(
-        2, ge=1, description="Points in the clearance band that make a cell occupied."
+        2, ge=1, description="Clearance-band points that make a cell occupied (lethal)."
     )
-    ground_window: int = Field(
-        5, ge=1, description="Odd window (cells) of the local ground estimate (minimum filter)."
+    plane_window: int = Field(
+        3, ge=1, description="Odd window (cells) whose ground points support each cell's plane fit."
     )
-    slope_weight: float = Field(0.5, ge=0, description="Weight of slope/max_slope in the cost.")
-    roughness_weight: float = Field(0.3, ge=0, description="Weight of roughness/max_roughness.")
-    step_weight: float = Field(0.2, ge=0, description="Weight of step/max_step in the cost.")
-    sparse_density: float = Field(
-        5.0, ge=0, description="Cells with fewer points per m^2 get an uncertainty penalty."
+    min_plane_points: int = Field(6, ge=3, description="Ground-band points needed for a plane fit.")
+    min_plane_spread: float = Field(
+        0.05,
+        ge=0,
+        description=(
+            "Horizontal std (m, along the narrower axis) of the ground points supporting a plane "
+            "fit; less means they lie on a line (one scan ring) and the slope is undefined."
+        ),
     )
-    sparse_penalty: float = Field(0.1, ge=0, le=1, description="Cost added to sparse cells.")
+    max_slope_deg: float = Field(30.0, gt=0, lt=90, description="Slope at which a cell is lethal (deg).")
+    max_step: float = Field(
+        0.25, gt=0, description="Ground-height difference to a neighbour at which a cell is lethal (m)."
+    )
+    max_roughness: float = Field(
+        0.10, gt=0, description="Roughness (m, residual std about the plane) that alone gives cost 1."
+    )
+    slope_weight: float = Field(0.5, ge=0, description="Weight of slope / max_slope in the cost.")
+    roughness_weight: float = Field(0.3, ge=0, description="Weight of roughness / max_roughness in the cost.")
+    step_weight: float = Field(0.2, ge=0, description="Weight of step / max_step in the cost.")
+    sparse_penalty: float = Field(
+        0.05, ge=0, le=1, description="Cost added to observed cells without a valid plane fit."
+    )
+    unknown_cost: float = Field(
+        0.5, ge=0, le=1, description="Cost written into unknown cells (the unknown layer flags them)."
+    )
+
+    @field_validator("ground_window", "plane_window")
+    @classmethod
+    def _odd_window(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError(f"window must be an odd number of cells, got {v}")
+        return v
