@@ -470,6 +470,20 @@ class Navigator:
         self._log(t_s, "resume", pose=list(map(float, pose)), p_m=self.p_m, why=why)
         self._goto(NavState.NOMINAL, t_s, why)
 
+    def request_intervention(
+        self, pose: Pose2, t_s: float, *, reason: str, ahead_m: float = 2.0
+    ) -> InterventionRequest:
+        """Ask for a human outside a planning failure (e.g. the robot is stuck); logged like any other."""
+        pose = _pose2(pose)
+        p = self.progress(pose)
+        self.plan = None
+        self._goto(NavState.INTERVENTION, t_s, reason)
+        req = InterventionRequest(
+            t_s=float(t_s), pose=pose, p_m=p, reason=reason, regions=[], block_end_m=p + float(ahead_m)
+        )
+        self._log(t_s, "intervention", **req.to_dict())
+        return req
+
     def control(self, pose: Pose2) -> tuple[float, float]:
         """Velocity command following the current plan between scans (zero without one)."""
         if self.plan is None or self.state is not NavState.NOMINAL:

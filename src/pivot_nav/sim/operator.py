@@ -1,0 +1,111 @@
+"""The human operator of the closed-loop experiment (paper section IV-C).
+
+On an intervention request the operator takes over, drives past the blocking region along the
+taught path and hands back. It records the manual distance and whether the takeover was
+necessary: a true positive when the blocked terrain really was non-traversable (ground truth
+from the scenario), a false positive when the robot could have driven through.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.sim.evaluation import InterventionRecord
+
+__all__ = ["Operator", "OperatorEnv", "Takeover"]
+
+
+class OperatorEnv(Protocol):
+    """What the operator needs from the simulator environment."""
+
+    @property
+    def time_s(self) -> float:
+        """Simulation time (s)."""
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """Estimated robot pose (x, y, yaw) in odom."""
+
+
+@dataclass(frozen=True)
+class Takeover:
+    """What one takeover did: the record for the metrics plus the track of the manual drive."""
+
+    record: InterventionRecord
+    t_end_s: float
+    p_end_m: float
+
+
+@dataclass
+class Operator:
+    """Takes over on request and drives past the blockage.
+
+    Args:
+        scenario: ground truth (``is_traversable_region``).
+        path: the taught path (``TaughtPath``).
+        clearance_m: how far past the blocking region's far edge the operator hands back (m).
+        min_advance_m: the operator always drives at least this far (m).
+        speed: manual driving speed (m/s).
+        reaction_s: time from the request until the operator drives (s).
+    """
+
+    scenario: Any
+    path: Any
+    clearance_m: float = 3.0
+    min_advance_m: float = 3.0
+    speed: float = 0.8
+    reaction_s: float = 15.0
+
+    def necessary(self, regions: list[NDArray[np.float64]], *, p_m: float, block_end_m: float) -> bool:
+        """Ground truth: was the blocked terrain really non-traversable (a true positive)?
+
+        Each blocking polygon is asked; without polygons the corridor ahead of the robot up to
+        the blocking end is asked.
+        """
+        polys = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in regions]
+        polys = [r for r in polys if r.shape[0] >= 3]
+        if not polys:
+            p0, p1 = p_m, max(block_end_m, p_m + 1.0)
+            polys = [self._corridor(p0, p1, 1.0)]
+        return any(not bool(self.scenario.is_traversable_region(poly)) for poly in polys)
+
+    def _corridor(self, p0: float, p1: float, half_width: float) -> NDArray[np.float64]:
+        ps = np.linspace(p0, p1, 8)
+        left = self.path.to_xy(ps, half_width)
+        right = self.path.to_xy(ps[::-1], -half_width)
+        return np.asarray(np.concatenate([left, right]), dtype=np.float64)
+
+    def handover_p(self, p_m: float, block_end_m: float) -> float:
+        """Route progress where the operator hands back (m along the taught path)."""
+        target = max(block_end_m + self.clearance_m, p_m + self.min_advance_m)
+        return float(min(target, self.path.length))
+
+    def take_over(self, env: Any, request: Any, *, p_m: float) -> Takeover:
+        """Drive the robot past the blockage and return what happened.
+
+        The drive follows the taught path: the environment places the robot on the path at the
+        handover point (``env.teleport_along_path``) and the clock advances by the reaction time
+        plus the manual distance at the operator's speed.
+        """
+        t0 = float(env.time_s)
+        x0, y0 = float(request.pose[0]), float(request.pose[1])
+        tp = self.necessary(list(request.regions), p_m=p_m, block_end_m=float(request.block_end_m))
+        p1 = self.handover_p(p_m, float(request.block_end_m))
+        manual = max(0.0, p1 - p_m)
+        duration = self.reaction_s + manual / self.speed
+        env.teleport_along_path(p1, duration_s=duration, distance_m=manual)
+        record = InterventionRecord(
+            start_m=float(p_m),
+            end_m=float(p1),
+            x=x0,
+            y=y0,
+            true_positive=tp,
+            t_s=t0,
+            manual_m=manual,
+            reason=str(request.reason),
+        )
+        return Takeover(record=record, t_end_s=float(env.time_s), p_end_m=p1)
