@@ -2,16 +2,89 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from pivot_nav.config.base import Section
 
 
 class GroundingConfig(Section):
-    """Distance windows, vibration band and normalisation of the physical metrics."""
+    """Distance windows, signal handling, vibration band and normalisation of the physical metrics."""
 
-    window_m: float = Field(2.0, gt=0, description="Window length along travelled distance (m).")
+    window_m: float = Field(2.0, gt=0, description="Window length dd along travelled distance (m).")
     stride_m: float = Field(2.0, gt=0, description="Distance between window centres (m).")
     band_hz: tuple[float, float] = Field((1.0, 30.0), description="Vibration band [f_min, f_max] (Hz).")
-    max_gap_s: float = Field(0.5, gt=0, description="Sensor gap that invalidates a window (s).")
-    normalisation: str = Field("minmax", pattern="^(minmax|percentile)$", description="Scaler kind.")
+    max_gap_s: float = Field(
+        0.5,
+        gt=0,
+        description="A sensor gap longer than this invalidates the windows it touches; a backward "
+        "time step longer than this is a clock jump (error) (s).",
+    )
+    normalisation: str = Field(
+        "minmax", pattern="^(minmax|percentile)$", description="Scaler kind: minmax or percentile."
+    )
+    percentiles: tuple[float, float] = Field(
+        (5.0, 95.0), description="Lower/upper percentiles of the robust 'percentile' scaler."
+    )
+    gravity: str = Field(
+        "auto",
+        pattern="^(auto|orientation|lowpass|none)$",
+        description="Gravity compensation: IMU orientation when valid (auto), always orientation, "
+        "low-pass estimate, or none.",
+    )
+    gravity_lowpass_hz: float = Field(0.3, gt=0, description="Cut-off of the low-pass gravity estimate (Hz).")
+    resample_hz: float | None = Field(
+        None, description="Uniform IMU rate for the PSD (Hz); None: the median IMU rate."
+    )
+    nperseg: int = Field(
+        0,
+        ge=0,
+        description="Welch segment length in samples; 0: the largest power of two that fits twice "
+        "into the shortest (5th percentile) window, capped by nperseg_max.",
+    )
+    nperseg_max: int = Field(256, ge=8, description="Upper bound of the automatic Welch segment length.")
+    min_step_m: float = Field(
+        0.02,
+        ge=0,
+        description="Odometry moves shorter than this from the last counted position do not add to the "
+        "travelled distance (suppresses jitter while stationary) (m).",
+    )
+    min_speed_mps: float = Field(
+        0.05, ge=0, description="Windows slower than this on average are skipped as stationary (m/s)."
+    )
+    current_sign: str = Field(
+        "auto",
+        pattern="^(auto|as-is|negate)$",
+        description="Battery current sign: auto negates when V*I is negative on average (the ROS "
+        "BatteryState convention is negative while discharging).",
+    )
+    time_source: str = Field(
+        "header",
+        pattern="^(header|bag)$",
+        description="Message time: header stamp (bag time where the stamp is zero) or bag receive time.",
+    )
+    bulk_decode: bool = Field(True, description="Decode fixed-layout messages in bulk with numpy.")
+    topics: dict[str, str] = Field(
+        default_factory=dict, description="Topic per signal: keys battery, imu, cmd, odom."
+    )
+
+    @field_validator("band_hz")
+    @classmethod
+    def _band(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not (0 <= v[0] < v[1]):
+            raise ValueError(f"band_hz must satisfy 0 <= f_min < f_max, got {v}")
+        return v
+
+    @field_validator("percentiles")
+    @classmethod
+    def _pct(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not (0 <= v[0] < v[1] <= 100):
+            raise ValueError(f"percentiles must satisfy 0 <= lo < hi <= 100, got {v}")
+        return v
+
+    @field_validator("topics")
+    @classmethod
+    def _topics(cls, v: dict[str, str]) -> dict[str, str]:
+        bad = set(v) - {"battery", "imu", "cmd", "odom"}
+        if bad:
+            raise ValueError(f"unknown signal(s) {sorted(bad)} in topics; accepted: battery, imu, cmd, odom")
+        return v
