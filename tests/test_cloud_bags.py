@@ -43,6 +43,7 @@ def test_bag_round_trip_and_selection(tmp_path: Path, rng: np.random.Generator, 
     np.testing.assert_array_equal(first.intensity, clouds[0].intensity)
     np.testing.assert_array_equal(first.fields["material"], clouds[0].fields["material"])
     assert first.frame_id == "os_sensor" and first.stamp_ns == 1_000_000_000
+    assert read_cloud(path, frame_id="base_link").frame_id == "base_link"
     assert len(read_cloud(path, topic="/points", index=2)) == 32
     assert len(read_cloud(path, index=-2)) == 31
     assert len(read_cloud(path, time=1.19)) == 32  # nearest bag time: 1.2 s

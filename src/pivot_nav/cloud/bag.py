@@ -7,6 +7,7 @@ whose bag time is nearest: ``int`` nanoseconds or ``float`` seconds).
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +84,4 @@ def read_bag_cloud(
             raise
         raise CloudError(str(exc)) from None
     cloud = decode_pointcloud2(msg, source=f"{p}:{name}")
-    if frame_id is not None:
-        object.__setattr__(cloud, "frame_id", frame_id)
-    return cloud
+    return cloud if frame_id is None else dataclasses.replace(cloud, frame_id=frame_id)
