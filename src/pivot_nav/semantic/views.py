@@ -315,7 +315,7 @@ def _orient_organised(
     # Destagger: roll each row so its columns sit at their azimuth (+x in the centre column).
     c = cols[good]
     ideal = (math.pi - az) / (2 * math.pi) * w
-    ang = 2 * math.pi * (ideal - c) / w
+    ang = 2 * math.pi * (ideal - 0.5 - c) / w  # column c spans [c, c + 1) of ideal
     shift_rad = np.arctan2(
         np.bincount(r, weights=np.sin(ang), minlength=h), np.bincount(r, weights=np.cos(ang), minlength=h)
     )
