@@ -1,0 +1,99 @@
+"""``pivot costmap`` in-process: JSON summary, run directory, npz and PNG, bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from pivot_nav.cli.main import build_app
+from pivot_nav.costmap import Costmap
+from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
+
+
+@pytest.fixture
+def scan_file(tmp_path: Path) -> Path:
+    scene = SyntheticScene(boxes=(SceneBox(center=(5.0, 0.0), size=(1.0, 1.0, 0.6)),))
+    cloud = synthetic_scan(scene, rng=np.random.default_rng(7))
+    pts = np.concatenate([cloud.xyz, np.zeros((len(cloud), 1), np.float32)], axis=1)
+    path = tmp_path / "scan.npy"
+    np.save(path, pts)
+    return path
+
+
+def test_costmap_json_and_outputs(tmp_path: Path, scan_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(
+        build_app(),
+        ["costmap", str(scan_file), "--pose", "0,0,1,0,0,0", "--set", "geometry.resolution=0.25", "--json"],
+    )
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["shape"] == [160, 160] and out["resolution"] == 0.25
+    assert out["points_in"] + out["dropped_nonfinite"] == 128 * 1024
+    assert 0 < out["points_used"] < out["points_in"]
+    assert 0 < out["lethal_fraction"] < 0.01
+    assert 0.5 < out["unknown_fraction"] < 1.0
+    assert 0 < out["mean_cost"] < 0.2
+    assert out["elapsed_ms"] > 0
+    run = Path(out["run_dir"])
+    assert run.parent == Path("runs") and (Path("runs") / "latest").exists()
+    assert "resolution: 0.25" in (run / "config.yaml").read_text()
+    m = Costmap.load(out["npz"])
+    assert Path(out["npz"]).parent == run and Path(out["png"]).read_bytes()[:4] == b"\x89PNG"
+    assert m.lookup(np.array([[4.6, 0.0]]))["lethal"][0]
+    assert m.lethal.mean() == pytest.approx(out["lethal_fraction"])
+
+
+def test_costmap_explicit_paths_and_rich_output(
+    tmp_path: Path, scan_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(
+        build_app(), ["costmap", str(scan_file), "--pose", "2,3,1", "--out", "m.npz", "--png", "m.png"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "lethal" in res.stdout and "m.npz" in res.stdout
+    m = Costmap.load(tmp_path / "m.npz")
+    assert m.origin == pytest.approx((2.0 - 20.0, 3.0 - 20.0))
+    assert (tmp_path / "m.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "needle"),
+    [
+        (["missing.bin"], 2, "does not exist"),
+        (["SCAN", "--pose", "1,2"], 2, "--pose"),
+        (["SCAN", "--set", "geometry.resolution=-1"], 2, "resolution"),
+        (["SCAN", "--set", "geometry.nope=1"], 2, "nope"),
+    ],
+)
+def test_costmap_bad_input_exits_2(
+    tmp_path: Path, scan_file: Path, monkeypatch: pytest.MonkeyPatch, args: list[str], code: int, needle: str
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    argv = ["costmap", *[str(scan_file) if a == "SCAN" else a for a in args]]
+    res = CliRunner().invoke(build_app(), argv)
+    assert res.exit_code == code
+    assert needle in res.output
+
+
+def test_costmap_json_error_object(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(build_app(), ["costmap", "missing.bin", "--json"])
+    assert res.exit_code == 2
+    err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
+    assert err["type"] == "CloudError" and "missing.bin" in err["message"]
+
+
+@pytest.mark.sample_data
+def test_costmap_on_rellis_scan(tmp_path: Path, sample_data: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(build_app(), ["costmap", str(sample_data / "rellis3d" / "000104.bin"), "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["points_in"] + out["dropped_nonfinite"] == 131072
+    assert 0.02 < out["lethal_fraction"] < 0.08  # measured 0.042
