@@ -74,16 +74,17 @@ class Grid:
 
 @dataclass(frozen=True)
 class CellFeatures:
-    """Per-cell features (H, W); NaN where a feature is undefined."""
+    """Per-cell quantities (H, W) from the point pass and the plane fits; NaN where undefined."""
 
+    n_ground: NDArray[np.float64]
+    band_points: NDArray[np.int32]
+    top: NDArray[np.float64]
+    ground: NDArray[np.float64]
+    surface: NDArray[np.float64]
     slope: NDArray[np.float64]
     roughness: NDArray[np.float64]
-    density: NDArray[np.float64]
-    height: NDArray[np.float64]
     step: NDArray[np.float64]
-    band_points: NDArray[np.int32]
     plane_valid: NDArray[np.bool_]
-    observed: NDArray[np.bool_]
     counts: dict[str, int]
 
 
@@ -226,92 +227,60 @@ def cell_features(
         cfg.min_plane_points, cfg.min_plane_spread,
     )  # fmt: skip
     shape = grid.shape
-    n_ground = mom[:, 0].reshape(shape)
-    band2 = band.reshape(shape)
-    observed = (n_ground + band2) > 0
     surface = surf.reshape(shape) + ref[2]
-    band2 = _confirm_band(band2, top.reshape(shape), ground, surface, cfg)
-    step = kernels.max_step(surface)
-    with np.errstate(invalid="ignore"):
-        height = np.where(observed, top.reshape(shape) - ground, np.nan)
     counts = {
-        "points_ground": int(n_ground.sum()),
+        "points_ground": int(mom[:, 0].sum()),
         "points_band": int(band.sum()),
         "points_overhang": int(over.sum()),
     }
     return CellFeatures(
+        n_ground=mom[:, 0].reshape(shape),
+        band_points=band.reshape(shape),
+        top=top.reshape(shape),
+        ground=ground,
+        surface=surface,
         slope=slope.reshape(shape),
         roughness=rough.reshape(shape),
-        density=np.where(observed, (n_ground + band2) / grid.resolution**2, np.nan),
-        height=height,
-        step=step,
-        band_points=band2,
+        step=kernels.max_step(surface),
         plane_valid=valid.reshape(shape),
-        observed=observed,
         counts=counts,
     )
 
 
-def _confirm_band(
-    band: NDArray[np.int32],
-    top: NDArray[np.float64],
-    ground: NDArray[np.float64],
-    surface: NDArray[np.float64],
-    cfg: GeometryConfig,
-) -> NDArray[np.int32]:
-    """Keep band counts only where the highest point also rises above the fitted ground surface.
-
-    At the edge of what was seen on a slope, the opening's window holds only downhill cells
-    and puts the ground too low, so the last observed ground looks like an obstacle. The
-    surface of the cell's own ground plane (or, without one, the highest neighbouring ground
-    surface) is the better reference there; elsewhere it agrees with the opening.
-    """
-    from scipy import ndimage
-
-    neighbour = ndimage.maximum_filter(
-        np.nan_to_num(surface, nan=-np.inf), size=3, mode="constant", cval=-np.inf
-    )
-    reference = np.where(np.isfinite(surface), surface, neighbour)
-    reference = np.where(np.isfinite(reference), np.maximum(reference, ground), ground)
-    with np.errstate(invalid="ignore"):
-        rises = top - reference > cfg.min_obstacle_height
-    return np.where(rises, band, 0).astype(np.int32)
-
-
 def fuse_costmap(features: CellFeatures, grid: Grid, cfg: GeometryConfig) -> Costmap:
-    """Weighted sum of normalised slope, roughness and step; lethal limits; unknown cells."""
-    max_slope = np.deg2rad(cfg.max_slope_deg)
-    terms = (
-        (cfg.slope_weight, features.slope / max_slope),
-        (cfg.roughness_weight, features.roughness / cfg.max_roughness),
-        (cfg.step_weight, features.step / cfg.max_step),
-    )
-    total = sum(w for w, _ in terms) or 1.0
-    cost = np.zeros(grid.shape)
-    for weight, term in terms:
-        cost += weight * np.clip(np.nan_to_num(term, nan=0.0), 0.0, 1.0)
-    cost /= total
-    observed = features.observed
-    cost += np.where(observed & ~features.plane_valid, cfg.sparse_penalty, 0.0)
-    with np.errstate(invalid="ignore"):
-        lethal = observed & (
-            (features.slope > max_slope)
-            | (features.step > cfg.max_step)
-            | (features.band_points >= cfg.min_band_points)
-        )
-    cost = np.clip(cost, 0.0, 1.0)
-    cost[lethal] = 1.0
-    cost[~observed] = cfg.unknown_cost
+    """Occupied band, lethal limits (slope, step, band) and the weighted, normalised cost.
+
+    cost = (w_s min(1, slope / max_slope) + w_r min(1, roughness / max_roughness)
+    + w_t min(1, step / max_step)) / (w_s + w_r + w_t), plus ``sparse_penalty`` without a valid
+    plane; 1 where lethal; ``unknown_cost`` where nothing was seen. Band points count only where
+    the cell's highest point also rises ``min_obstacle_height`` above the fitted ground surface
+    (own, else the highest neighbouring one): at the edge of what was seen on a slope the
+    opening's window holds only downhill cells and puts the ground too low.
+    """
+    from pivot_nav.terrain import kernels
+
+    params = np.array(
+        [
+            cfg.min_obstacle_height, cfg.min_band_points, np.deg2rad(cfg.max_slope_deg), cfg.max_step,
+            cfg.max_roughness, cfg.slope_weight, cfg.roughness_weight, cfg.step_weight,
+            cfg.sparse_penalty, cfg.unknown_cost, grid.resolution**2,
+        ]
+    )  # fmt: skip
+    f = features
+    cost, lethal, unknown, density, height = kernels.fuse_cells(
+        f.n_ground, f.band_points, f.top, f.ground, f.surface, f.slope, f.roughness, f.step,
+        f.plane_valid, params,
+    )  # fmt: skip
     return Costmap(
-        cost=cost.astype(np.float32),
+        cost=cost,
         lethal=lethal,
-        unknown=~observed,
+        unknown=unknown,
         origin=(grid.origin_x, grid.origin_y),
         resolution=grid.resolution,
-        slope=features.slope.astype(np.float32),
-        roughness=features.roughness.astype(np.float32),
-        density=features.density.astype(np.float32),
-        height=features.height.astype(np.float32),
-        step=features.step.astype(np.float32),
+        slope=f.slope.astype(np.float32),
+        roughness=f.roughness.astype(np.float32),
+        density=density,
+        height=height,
+        step=f.step.astype(np.float32),
         frame_id="odom",
     )

@@ -17,6 +17,7 @@ __all__ = [
     "accumulate_moments",
     "bin_points",
     "fit_planes",
+    "fuse_cells",
     "max_step",
     "transform_finite",
 ]
@@ -330,3 +331,91 @@ def max_step(surface: NDArray[np.float64]) -> NDArray[np.float64]:
                             best = d
             out[i, j] = best
     return out
+
+
+@njit(cache=True)
+def fuse_cells(
+    n_ground: NDArray[np.float64],
+    band: NDArray[np.int32],
+    top: NDArray[np.float64],
+    ground: NDArray[np.float64],
+    surface: NDArray[np.float64],
+    slope: NDArray[np.float64],
+    rough: NDArray[np.float64],
+    step: NDArray[np.float64],
+    valid: NDArray[np.bool_],
+    params: NDArray[np.float64],
+) -> tuple[
+    NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float32], NDArray[np.float32]
+]:
+    """Per cell (H, W): occupied band, lethal limits and the weighted cost.
+
+    ``params`` = (min_obstacle_height, min_band_points, max_slope rad, max_step, max_roughness,
+    slope_weight, roughness_weight, step_weight, sparse_penalty, unknown_cost, cell area).
+    Band points count only where the cell's highest point also rises ``min_obstacle_height``
+    above the fitted ground surface (own, else the highest neighbouring one, never below the
+    opening). Returns (cost, lethal, unknown, density, height).
+    """
+    h, w = n_ground.shape
+    min_obst, min_band, max_slope, max_step_, max_rough = (
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+    )
+    ws, wr, wst, sparse, unknown_cost, area = (
+        params[5],
+        params[6],
+        params[7],
+        params[8],
+        params[9],
+        params[10],
+    )
+    total = ws + wr + wst
+    if total <= 0.0:
+        total = 1.0
+    cost = np.empty((h, w), dtype=np.float32)
+    lethal = np.zeros((h, w), dtype=np.bool_)
+    unknown = np.zeros((h, w), dtype=np.bool_)
+    density = np.full((h, w), np.nan, dtype=np.float32)
+    height = np.full((h, w), np.nan, dtype=np.float32)
+    for i in range(h):
+        for j in range(w):
+            n = n_ground[i, j] + band[i, j]
+            if n <= 0:
+                unknown[i, j] = True
+                cost[i, j] = unknown_cost
+                continue
+            density[i, j] = n / area
+            height[i, j] = top[i, j] - ground[i, j]
+            occupied = False
+            if band[i, j] >= min_band:
+                ref = surface[i, j]
+                if not math.isfinite(ref):
+                    ref = -np.inf
+                    for ii in range(max(0, i - 1), min(h, i + 2)):
+                        for jj in range(max(0, j - 1), min(w, j + 2)):
+                            s = surface[ii, jj]
+                            if math.isfinite(s) and s > ref:
+                                ref = s
+                ref = max(ref, ground[i, j])
+                occupied = top[i, j] - ref > min_obst
+            c = 0.0
+            s = slope[i, j]
+            if math.isfinite(s):
+                c += ws * min(1.0, s / max_slope)
+            r = rough[i, j]
+            if math.isfinite(r):
+                c += wr * min(1.0, r / max_rough)
+            st = step[i, j]
+            if math.isfinite(st):
+                c += wst * min(1.0, st / max_step_)
+            c /= total
+            if not valid[i, j]:
+                c += sparse
+            if occupied or (math.isfinite(s) and s > max_slope) or (math.isfinite(st) and st > max_step_):
+                lethal[i, j] = True
+                c = 1.0
+            cost[i, j] = min(1.0, max(0.0, c))
+    return cost, lethal, unknown, density, height
