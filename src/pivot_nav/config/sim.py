@@ -1,4 +1,4 @@
-"""Simulator parameters."""
+"""Simulator parameters: world raster, material table, LiDAR, robot response, sensor rates, simulated VLM."""
 
 from __future__ import annotations
 
@@ -6,12 +6,156 @@ from pydantic import Field
 
 from pivot_nav.config.base import Section
 
+__all__ = [
+    "DEFAULT_MATERIALS",
+    "LidarConfig",
+    "MaterialSpec",
+    "RatesConfig",
+    "ResponseConfig",
+    "SimConfig",
+    "SimVlmConfig",
+]
+
+
+class MaterialSpec(Section):
+    """What the robot and the LiDAR feel on one material.
+
+    ``porosity`` is the probability per metre that a LiDAR ray travelling inside the material
+    is stopped; 1.0 means solid (every ray stops at the surface).
+    """
+
+    traversable: bool = Field(True, description="Can the robot drive over / through it.")
+    rolling_resistance: float = Field(0.02, ge=0, description="Rolling resistance coefficient Crr.")
+    roughness: float = Field(0.01, ge=0, description="Surface roughness PSD amplitude (m).")
+    slip: float = Field(0.02, ge=0, le=1, description="Longitudinal slip tendency (fraction at level).")
+    friction: float = Field(0.8, gt=0, description="Tyre friction coefficient mu.")
+    reflectivity: float = Field(0.2, ge=0, le=1, description="Reflectivity at 865 nm (0-1).")
+    porosity: float = Field(1.0, gt=0, le=1, description="Ray stop probability per metre (1 = solid).")
+    drag: float = Field(0.0, ge=0, description="Vegetation drag per unit speed (N s/m).")
+
+
+def _m(**kw: float | bool) -> MaterialSpec:
+    return MaterialSpec.model_validate(kw)
+
+
+# Physical defaults (Crr of tyres on each surface, typical 865 nm reflectances: vegetation is
+# bright in the near infrared, asphalt and mud are dark).
+DEFAULT_MATERIALS: dict[str, dict[str, float | bool]] = {
+    "asphalt": dict(rolling_resistance=0.015, roughness=0.003, slip=0.01, friction=0.9, reflectivity=0.09),
+    "concrete": dict(rolling_resistance=0.015, roughness=0.004, slip=0.01, friction=0.9, reflectivity=0.30),
+    "gravel": dict(rolling_resistance=0.05, roughness=0.030, slip=0.06, friction=0.6, reflectivity=0.22),
+    "short-grass": dict(rolling_resistance=0.06, roughness=0.012, slip=0.05, friction=0.6, reflectivity=0.50),
+    "tall-grass": dict(
+        rolling_resistance=0.09,
+        roughness=0.016,
+        slip=0.08,
+        friction=0.5,
+        reflectivity=0.55,
+        porosity=0.55,
+        drag=120.0,
+    ),
+    "brush": dict(
+        rolling_resistance=0.10,
+        roughness=0.024,
+        slip=0.09,
+        friction=0.5,
+        reflectivity=0.48,
+        porosity=0.65,
+        drag=160.0,
+    ),
+    "leaf-litter": dict(rolling_resistance=0.07, roughness=0.020, slip=0.10, friction=0.5, reflectivity=0.35),
+    "snow": dict(rolling_resistance=0.10, roughness=0.010, slip=0.20, friction=0.3, reflectivity=0.80),
+    "mud": dict(rolling_resistance=0.18, roughness=0.014, slip=0.30, friction=0.35, reflectivity=0.12),
+    "tree-trunk": dict(traversable=False, roughness=0.0, reflectivity=0.30),
+    "building-wall": dict(traversable=False, roughness=0.0, reflectivity=0.35),
+    "fence": dict(traversable=False, roughness=0.0, reflectivity=0.28),
+    "closed-door": dict(traversable=False, roughness=0.0, reflectivity=0.25),
+    "fallen-branch": dict(traversable=False, roughness=0.0, reflectivity=0.30),
+    "manikin": dict(traversable=False, roughness=0.0, reflectivity=0.30),
+    "car": dict(traversable=False, roughness=0.0, reflectivity=0.40),
+}
+
+
+def _default_materials() -> dict[str, MaterialSpec]:
+    return {name: _m(**kw) for name, kw in DEFAULT_MATERIALS.items()}
+
+
+class LidarConfig(Section):
+    """Ouster-like spinning LiDAR; ``model`` sets the vertical field of view unless given."""
+
+    model: str = Field("OS1", pattern="^(OS0|OS1|OS2)$", description="OS0 +-45, OS1 +-22.5, OS2 +-11.25 deg.")
+    vfov_deg: tuple[float, float] | None = Field(None, description="(min, max) elevation; None: model's.")
+    max_range: float = Field(100.0, gt=0, description="Maximum range (m).")
+    min_range: float = Field(0.5, ge=0, description="Minimum range (m); closer returns are dropped.")
+    range_noise: float = Field(0.015, ge=0, description="Range noise standard deviation (m).")
+    intensity_noise: float = Field(3.0, ge=0, description="Intensity noise standard deviation.")
+    intensity_scale: float = Field(255.0, gt=0, description="Intensity of a reflectivity-1 surface at 0 m.")
+    intensity_range: float = Field(40.0, gt=0, description="Range (m) at which intensity halves.")
+    mount_xyz: tuple[float, float, float] = Field(
+        (0.25, 0.0, 0.0), description="LiDAR offset in base_link; z is added to robot.lidar_height."
+    )
+    mount_rpy: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="LiDAR mount angles (rad).")
+
+
+class ResponseConfig(Section):
+    """Drive-train, battery and IMU response of the simulated platform."""
+
+    battery_voltage: float = Field(48.0, gt=0, description="Open-circuit battery voltage (V).")
+    internal_resistance: float = Field(0.05, ge=0, description="Battery internal resistance (ohm).")
+    idle_power: float = Field(180.0, ge=0, description="Electrical draw at standstill (W).")
+    drivetrain_efficiency: float = Field(0.7, gt=0, le=1, description="Wheel power / electrical power.")
+    current_noise: float = Field(0.4, ge=0, description="Current measurement noise (A).")
+    voltage_noise: float = Field(0.05, ge=0, description="Voltage measurement noise (V).")
+    accel_time_constant: float = Field(0.3, gt=0, description="Speed response time constant (s).")
+    max_accel: float = Field(1.5, gt=0, description="Longitudinal acceleration limit (m/s^2).")
+    slope_slip_gain: float = Field(0.5, ge=0, description="Extra slip per unit uphill grade.")
+    slip_noise: float = Field(0.01, ge=0, description="Slip fluctuation standard deviation.")
+    vibration_gain: float = Field(100.0, ge=0, description="Vibration RMS accel per (m roughness * m/s).")
+    imu_accel_noise: float = Field(0.03, ge=0, description="IMU accelerometer white noise (m/s^2).")
+    imu_gyro_noise: float = Field(0.003, ge=0, description="IMU gyro white noise (rad/s).")
+    odom_velocity_noise: float = Field(0.01, ge=0, description="Odometry twist noise (m/s).")
+    odom_drift: float = Field(0.05, ge=0, description="Amplitude of the smooth localisation drift (m).")
+    odom_yaw_drift: float = Field(0.005, ge=0, description="Amplitude of the smooth yaw drift (rad).")
+    collision_height: float = Field(
+        0.2, ge=0, description="Objects lower than this above the ground are driven over (m)."
+    )
+
+
+class RatesConfig(Section):
+    """Measurement rates (Hz) of the recorded topics."""
+
+    battery_hz: float = Field(10.0, gt=0, description="/battery rate.")
+    imu_hz: float = Field(200.0, gt=0, description="/imu/data rate.")
+    cmd_hz: float = Field(20.0, gt=0, description="/cmd_vel rate.")
+    odom_hz: float = Field(50.0, gt=0, description="/odom and /tf rate.")
+    scan_hz: float = Field(10.0, gt=0, description="Scan rate when scans are timed, not spaced.")
+
+
+class SimVlmConfig(Section):
+    """Simulated VLM: ground-truth materials under the ROI plus noise and confusion."""
+
+    noise: float = Field(0.12, ge=0, description="Score noise standard deviation.")
+    confusion_rate: float = Field(0.12, ge=0, le=1, description="Probability of answering another material.")
+    latency_s: float = Field(4.0, ge=0, description="Mean simulated latency (s).")
+    latency_jitter_s: float = Field(1.0, ge=0, description="Latency standard deviation (s).")
+    sleep: bool = Field(False, description="Actually wait for the latency (off: report it only).")
+    model: str = Field("sim-vlm (simulated)", description="Model label in every output.")
+
 
 class SimConfig(Section):
     """World, LiDAR and robot-response settings of the field simulator."""
 
     cell_size: float = Field(0.1, gt=0, description="World raster cell size (m).")
     lidar_rings: int = Field(64, description="LiDAR rings (32, 64 or 128).")
-    lidar_columns: int = Field(1024, description="LiDAR columns per revolution.")
+    lidar_columns: int = Field(1024, description="LiDAR columns per revolution (512, 1024 or 2048).")
     scan_spacing_m: float = Field(0.5, gt=0, description="Distance between LiDAR scans (m).")
     seed: int = Field(0, description="Default scenario seed.")
+    margin_m: float = Field(25.0, gt=0, description="World margin around the route (m).")
+    teach_speed: float = Field(1.0, gt=0, description="Speed of the scripted teach operator (m/s).")
+    control_dt: float = Field(0.05, gt=0, description="Control step of the teach operator (s).")
+    predictions_window_m: float = Field(2.0, gt=0, description="Window of the teach predictions (m).")
+    lidar: LidarConfig = Field(default_factory=LidarConfig)
+    response: ResponseConfig = Field(default_factory=ResponseConfig)
+    rates: RatesConfig = Field(default_factory=RatesConfig)
+    vlm: SimVlmConfig = Field(default_factory=SimVlmConfig)
+    materials: dict[str, MaterialSpec] = Field(default_factory=_default_materials)

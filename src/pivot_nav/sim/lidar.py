@@ -1,0 +1,167 @@
+"""Ouster-like spinning LiDAR: beam pattern, ray marching over the world, noise, intensity.
+
+Beams: ``rings`` elevations spread evenly over the model's vertical field of view (row 0 is the
+highest beam, as in Ouster images) and ``columns`` azimuths; the middle column looks along +x
+of the sensor and azimuth decreases with the column index (clockwise seen from above), as in a
+destaggered Ouster image. The output is an organised :class:`PointCloud` (rings, columns) in the
+sensor frame with NaN for no return, ``intensity`` and ``fields["material"]`` (uint8 ids,
+255 for no return).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.cloud.pointcloud import PointCloud
+from pivot_nav.config.sim import LidarConfig
+from pivot_nav.sim.errors import SimError
+from pivot_nav.sim.materials import NO_MATERIAL
+from pivot_nav.sim.world import BLOCK, World
+from pivot_nav.transforms import pose_to_matrix
+
+__all__ = ["VFOV_DEG", "Lidar"]
+
+VFOV_DEG: dict[str, tuple[float, float]] = {
+    "OS0": (-45.0, 45.0),
+    "OS1": (-22.5, 22.5),
+    "OS2": (-11.25, 11.25),
+}
+"""Vertical field of view (min, max elevation, degrees) per Ouster model."""
+
+_RINGS = (16, 32, 64, 128)
+_COLUMNS = (256, 512, 1024, 2048)
+# cos(incidence) assigned to returns from inside porous vegetation (random leaf orientation).
+_POROUS_COS = 0.7
+
+
+@dataclass
+class Lidar:
+    """A spinning LiDAR model; :meth:`scan` renders one revolution of a :class:`World`."""
+
+    rings: int = 64
+    columns: int = 1024
+    vfov_deg: tuple[float, float] = (-22.5, 22.5)
+    max_range: float = 100.0
+    min_range: float = 0.5
+    range_noise: float = 0.015
+    intensity_noise: float = 3.0
+    intensity_scale: float = 255.0
+    intensity_range: float = 40.0
+    frame_id: str = "os_sensor"
+
+    def __post_init__(self) -> None:
+        if self.rings not in _RINGS:
+            raise SimError(f"LiDAR rings must be one of {_RINGS}, got {self.rings}")
+        if self.columns not in _COLUMNS:
+            raise SimError(f"LiDAR columns must be one of {_COLUMNS}, got {self.columns}")
+        lo, hi = self.vfov_deg
+        if not -90.0 < lo < hi < 90.0:
+            raise SimError(f"vertical field of view {self.vfov_deg} must satisfy -90 < min < max < 90")
+        el = np.deg2rad(np.linspace(hi, lo, self.rings))
+        az = np.pi - 2.0 * np.pi * (np.arange(self.columns) + 0.5) / self.columns
+        self.elevation = el
+        self.azimuth = az
+        ce, se = np.cos(el)[:, None], np.sin(el)[:, None]
+        d = np.stack(
+            [ce * np.cos(az)[None, :], ce * np.sin(az)[None, :], np.broadcast_to(se, (self.rings, self.columns))],
+            axis=-1,
+        )
+        self._dirs = np.ascontiguousarray(d.reshape(-1, 3))
+
+    @classmethod
+    def from_config(cls, cfg: LidarConfig, *, rings: int = 64, columns: int = 1024) -> Lidar:
+        """Build from ``cfg.sim.lidar`` with ``cfg.sim.lidar_rings`` / ``lidar_columns``."""
+        vfov = cfg.vfov_deg if cfg.vfov_deg is not None else VFOV_DEG[cfg.model]
+        return cls(
+            rings=rings,
+            columns=columns,
+            vfov_deg=(float(vfov[0]), float(vfov[1])),
+            max_range=cfg.max_range,
+            min_range=cfg.min_range,
+            range_noise=cfg.range_noise,
+            intensity_noise=cfg.intensity_noise,
+            intensity_scale=cfg.intensity_scale,
+            intensity_range=cfg.intensity_range,
+        )
+
+    @property
+    def directions(self) -> NDArray[np.float64]:
+        """Unit beam directions (rings * columns, 3) in the sensor frame, row-major."""
+        return self._dirs
+
+    def march(
+        self, world: World, sensor_pose: Any, rng: np.random.Generator
+    ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]:
+        """Noise-free range (NaN: none), material id and incidence cosine of every beam."""
+        from pivot_nav.sim._raymarch import march_rays
+
+        m = pose_to_matrix(sensor_pose)
+        dirs_w = np.ascontiguousarray(self._dirs @ m[:3, :3].T)
+        n = dirs_w.shape[0]
+        tau = rng.standard_exponential(n)
+        rng_out = np.empty(n, dtype=np.float64)
+        mat_out = np.empty(n, dtype=np.uint8)
+        cos_out = np.empty(n, dtype=np.float64)
+        mats = world.materials
+        march_rays(
+            np.ascontiguousarray(m[:3, 3]),
+            dirs_w,
+            tau,
+            world.ground_z,
+            world.ground_mat,
+            world.obj_bottom,
+            world.obj_top,
+            world.obj_mat,
+            world.obj_density,
+            world.block_zmax,
+            BLOCK,
+            float(world.origin[0]),
+            float(world.origin[1]),
+            float(world.resolution),
+            mats.stop_rate,
+            float(self.max_range),
+            float(world.z_max) + 0.01,
+            int(world.default_material),
+            _POROUS_COS,
+            rng_out,
+            mat_out,
+            cos_out,
+        )
+        return rng_out, mat_out, cos_out
+
+    def scan(
+        self, world: World, sensor_pose: Any, rng: np.random.Generator, *, stamp_ns: int | None = None
+    ) -> PointCloud:
+        """One revolution from ``sensor_pose`` (x, y, z, roll, pitch, yaw in the world) as an organised cloud."""
+        r, mat, cos = self.march(world, sensor_pose, rng)
+        n = r.shape[0]
+        r = r + self.range_noise * rng.standard_normal(n)
+        valid = np.isfinite(r) & (r >= self.min_range) & (r <= self.max_range)
+        r = np.where(valid, r, np.nan)
+        mat = np.where(valid, mat, NO_MATERIAL).astype(np.uint8)
+        refl = np.zeros(n)
+        refl[valid] = world.materials.reflectivity[mat[valid]]
+        inten = (
+            self.intensity_scale
+            * refl
+            * (0.3 + 0.7 * np.clip(cos, 0.0, 1.0))
+            / (1.0 + (np.nan_to_num(r) / self.intensity_range) ** 2)
+        )
+        inten = np.clip(inten + self.intensity_noise * rng.standard_normal(n), 0.0, None)
+        inten[~valid] = 0.0
+        xyz = (self._dirs * r[:, None]).astype(np.float32)
+        ring = np.repeat(np.arange(self.rings, dtype=np.int32), self.columns)
+        return PointCloud(
+            xyz=xyz,
+            intensity=inten.astype(np.float32),
+            ring=ring,
+            shape=(self.rings, self.columns),
+            fields={"material": mat},
+            frame_id=self.frame_id,
+            stamp_ns=stamp_ns,
+            dropped_nonfinite=int((~valid).sum()),
+        )

@@ -1,0 +1,198 @@
+"""Warthog-sized skid-steer robot: unicycle kinematics, slip, drag, power draw, collisions, IMU signal.
+
+The wheels follow the commanded speed with a first-order lag and an acceleration limit; the body
+moves at the wheel speed times (1 - slip), where slip grows with the material's slip tendency
+and the uphill grade. Electrical power is idle draw plus (rolling resistance + grade + vegetation
+drag + inertia) times wheel speed plus a skid-steer turning loss, over the drive-train efficiency.
+Footprint contact with a non-traversable object in the robot's height band is a collision: the
+move is undone and the robot stops.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.config.robot import RobotConfig
+from pivot_nav.config.sim import ResponseConfig
+from pivot_nav.sim.materials import NO_MATERIAL
+from pivot_nav.sim.world import World
+from pivot_nav.transforms import wrap_angle
+
+__all__ = ["GRAVITY", "Robot", "RobotState", "Surface"]
+
+GRAVITY = 9.80665
+
+
+@dataclass
+class RobotState:
+    """True state of the robot in the world (odom) frame."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    z: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    v: float = 0.0
+    omega: float = 0.0
+    v_wheel: float = 0.0
+    accel: float = 0.0
+
+
+@dataclass(frozen=True)
+class Surface:
+    """Footprint-averaged terrain the robot is on."""
+
+    material: int
+    rolling_resistance: float
+    roughness: float
+    slip: float
+    friction: float
+    drag: float
+    grade: float
+
+
+@dataclass
+class Robot:
+    """Physics of the platform on a :class:`World`; :meth:`step` advances it by ``dt``."""
+
+    robot: RobotConfig
+    response: ResponseConfig
+    state: RobotState = field(default_factory=RobotState)
+    slip: float = 0.0
+    power_w: float = 0.0
+    voltage: float = 48.0
+    current: float = 0.0
+    surface: Surface | None = None
+    collided: bool = False
+
+    def __post_init__(self) -> None:
+        L, W = self.robot.length, self.robot.width
+        # Footprint samples: a 5 x 5 interior grid for the surface, the perimeter for contact.
+        gx, gy = np.meshgrid(np.linspace(-0.4 * L, 0.4 * L, 5), np.linspace(-0.4 * W, 0.4 * W, 5))
+        self._surface_pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
+        step = 0.08
+        nx, ny = max(2, int(np.ceil(L / step)) + 1), max(2, int(np.ceil(W / step)) + 1)
+        xs, ys = np.linspace(-L / 2, L / 2, nx), np.linspace(-W / 2, W / 2, ny)
+        edge = [np.stack([xs, np.full(nx, -W / 2)], 1), np.stack([xs, np.full(nx, W / 2)], 1)]
+        edge += [np.stack([np.full(ny, -L / 2), ys], 1), np.stack([np.full(ny, L / 2), ys], 1)]
+        inner = np.stack(np.meshgrid(xs[::3], ys[::3]), -1).reshape(-1, 2)
+        self._contact_pts = np.concatenate([*edge, inner], axis=0)
+        self._slope_pts = np.array([[L / 2, 0.0], [-L / 2, 0.0], [0.0, W / 2], [0.0, -W / 2]])
+        self.voltage = self.response.battery_voltage
+
+    @staticmethod
+    def _to_world(pts: NDArray[np.float64], x: float, y: float, yaw: float) -> NDArray[np.float64]:
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]], axis=1)
+
+    def footprint(self, x: float | None = None, y: float | None = None, yaw: float | None = None) -> NDArray[np.float64]:
+        """Footprint rectangle (4, 2) in the world at a pose (default: the current one)."""
+        st = self.state
+        L, W = self.robot.length / 2, self.robot.width / 2
+        corners = np.array([[L, W], [-L, W], [-L, -W], [L, -W]])
+        return self._to_world(corners, st.x if x is None else x, st.y if y is None else y, st.yaw if yaw is None else yaw)
+
+    def collides(self, world: World, x: float, y: float, yaw: float) -> bool:
+        """True when the footprint at (x, y, yaw) touches a non-traversable object in its height band."""
+        pts = self._to_world(self._contact_pts, x, y, yaw)
+        hit = world.blocking_at(pts, clearance=self.response.collision_height, height=self.robot.height)
+        return bool(hit.any())
+
+    def settle(self, world: World) -> None:
+        """Set z, roll and pitch from the ground under the footprint."""
+        st = self.state
+        z = world.ground_height_at(self._to_world(self._slope_pts, st.x, st.y, st.yaw))
+        zf, zb, zl, zr = (float(v) for v in z)
+        st.z = 0.5 * (zf + zb)
+        st.pitch = -math.atan2(zf - zb, self.robot.length)
+        st.roll = math.atan2(zl - zr, self.robot.width)
+
+    def surface_at(self, world: World) -> Surface:
+        """Footprint-averaged material parameters and the uphill grade along the heading."""
+        st = self.state
+        pts = self._to_world(self._surface_pts, st.x, st.y, st.yaw)
+        mats = world.materials
+        obj = world.object_material_at(pts)
+        ground = world.ground_material_at(pts)
+        # Traversable objects (vegetation, curbs) are what the wheels and the body push through.
+        use_obj = (obj != NO_MATERIAL) & mats.traversable[np.where(obj != NO_MATERIAL, obj, 0)]
+        m = np.where(use_obj, obj, ground)
+        veg_drag = float(np.mean(np.where(use_obj, mats.drag[np.where(use_obj, obj, 0)], 0.0)))
+        vals, counts = np.unique(m, return_counts=True)
+        return Surface(
+            material=int(vals[np.argmax(counts)]),
+            rolling_resistance=float(np.mean(mats.rolling_resistance[m])),
+            roughness=float(np.mean(mats.roughness[m])),
+            slip=float(np.mean(mats.slip[m])),
+            friction=float(np.mean(mats.friction[m])),
+            drag=veg_drag,
+            grade=-math.tan(st.pitch),
+        )
+
+    def step(self, world: World, v_cmd: float, omega_cmd: float, dt: float, rng: np.random.Generator) -> bool:
+        """Advance by ``dt`` under a velocity command; returns True when the move collided."""
+        rc, rsp, st = self.robot, self.response, self.state
+        v_cmd = float(np.clip(v_cmd, -rc.max_speed, rc.max_speed))
+        omega_cmd = float(np.clip(omega_cmd, -rc.max_yaw_rate, rc.max_yaw_rate))
+        surf = self.surface_at(world)
+        self.surface = surf
+        # Wheel speed: first-order lag with an acceleration limit.
+        dv = (v_cmd - st.v_wheel) * (1.0 - math.exp(-dt / rsp.accel_time_constant))
+        dv = float(np.clip(dv, -rsp.max_accel * dt, rsp.max_accel * dt))
+        v_wheel = st.v_wheel + dv
+        slip = surf.slip + rsp.slope_slip_gain * max(surf.grade, 0.0) + rsp.slip_noise * float(rng.standard_normal())
+        slip = float(np.clip(slip, 0.0, 0.95))
+        v = v_wheel * (1.0 - slip)
+        omega = omega_cmd * (1.0 - 0.5 * slip)
+        yaw_mid = st.yaw + 0.5 * omega * dt
+        nx = st.x + v * math.cos(yaw_mid) * dt
+        ny = st.y + v * math.sin(yaw_mid) * dt
+        nyaw = float(wrap_angle(st.yaw + omega * dt))
+        collided = self.collides(world, nx, ny, nyaw)
+        accel = (v - st.v) / dt
+        wheel_accel = dv / dt
+        if collided:
+            v_wheel, v, omega, accel, wheel_accel = 0.0, 0.0, 0.0, -st.v / dt, 0.0
+        else:
+            st.x, st.y, st.yaw = nx, ny, nyaw
+            self.settle(world)
+        st.accel = accel
+        st.v, st.omega, st.v_wheel = v, omega, v_wheel
+        self.slip = slip
+        self.collided = collided
+        self._update_power(surf, v_wheel, omega, wheel_accel, rng)
+        return collided
+
+    def _update_power(
+        self, surf: Surface, v_wheel: float, omega: float, wheel_accel: float, rng: np.random.Generator
+    ) -> None:
+        rc, rsp = self.robot, self.response
+        mg = rc.mass * GRAVITY
+        cos_t = 1.0 / math.sqrt(1.0 + surf.grade**2)
+        force = (
+            mg * surf.rolling_resistance * cos_t
+            + mg * surf.grade * cos_t
+            + surf.drag * abs(v_wheel)
+            + rc.mass * wheel_accel
+        )
+        p_drive = max(force * abs(v_wheel), 0.0)
+        # Skid-steer turning scrubs the tyres sideways.
+        p_turn = 0.25 * mg * surf.friction * (rc.width / 2) * abs(omega)
+        p = rsp.idle_power + (p_drive + p_turn) / rsp.drivetrain_efficiency
+        v_oc, r_int = rsp.battery_voltage, rsp.internal_resistance
+        disc = max(v_oc * v_oc - 4.0 * r_int * p, 0.0)
+        current = (v_oc - math.sqrt(disc)) / (2.0 * r_int) if r_int > 0 else p / v_oc
+        voltage = v_oc - r_int * current
+        self.current = current + rsp.current_noise * float(rng.standard_normal())
+        self.voltage = voltage + rsp.voltage_noise * float(rng.standard_normal())
+        self.power_w = self.voltage * self.current
+
+    def vibration_rms(self) -> float:
+        """RMS of the terrain-induced vertical acceleration at the current speed (m/s^2)."""
+        rough = self.surface.roughness if self.surface is not None else 0.0
+        return float(self.response.vibration_gain * rough * abs(self.state.v))

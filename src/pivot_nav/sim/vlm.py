@@ -1,0 +1,129 @@
+"""Simulated VLM: answers the three PIVOT scores from the ground-truth materials under the ROI.
+
+The answer is the ROI's area-weighted physical scores (power from rolling resistance and
+vegetation drag, vibration from roughness, slip from slip tendency; non-traversable materials
+score 1) plus Gaussian noise, and with probability ``confusion_rate`` the scores of a different,
+randomly chosen traversable material. Every answer is marked ``simulated=True`` and carries the
+model label "sim-vlm (simulated)". The latency is drawn and reported, not waited for, unless
+``sleep`` is set.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.config.sim import SimVlmConfig
+from pivot_nav.sim.materials import NO_MATERIAL, MaterialTable
+from pivot_nav.sim.robot import GRAVITY
+from pivot_nav.sim.world import World
+
+__all__ = ["SimAssessor", "material_scores", "region_scores", "sim_assessor_factory"]
+
+# Normalisers mapping physical parameters to [0, 1] scores.
+_POWER_FULL = 0.25
+_VIB_FULL = 0.03
+_SLIP_FULL = 0.35
+
+
+def material_scores(materials: MaterialTable, *, mass: float = 280.0) -> NDArray[np.float64]:
+    """Noise-free (power, vibration, slip) scores (M, 3) of every material id."""
+    effort = materials.rolling_resistance + materials.drag / (mass * GRAVITY)
+    out = np.stack(
+        [
+            np.clip(effort / _POWER_FULL, 0.0, 1.0),
+            np.clip(materials.roughness / _VIB_FULL, 0.0, 1.0),
+            np.clip(materials.slip / _SLIP_FULL, 0.0, 1.0),
+        ],
+        axis=1,
+    )
+    out[~materials.traversable] = 1.0
+    return out
+
+
+def _roi_materials(world: World, polygon: NDArray[np.float64]) -> NDArray[np.intp]:
+    pts = world.cell_centers_in(polygon)
+    obj = world.object_material_at(pts)
+    return np.where(obj != NO_MATERIAL, obj, world.ground_material_at(pts))
+
+
+def region_scores(
+    world: World,
+    polygon: Any,
+    rng: np.random.Generator,
+    cfg: SimVlmConfig | None = None,
+    *,
+    mass: float = 280.0,
+) -> tuple[float, float, float, str]:
+    """Noisy (power, vibration, slip) for a world polygon, and the material it answered for."""
+    cfg = cfg or SimVlmConfig()
+    poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
+    table = material_scores(world.materials, mass=mass)
+    mats = _roi_materials(world, poly)
+    ids, counts = np.unique(mats, return_counts=True)
+    dominant = int(ids[np.argmax(counts)])
+    scores = (table[ids] * counts[:, None]).sum(axis=0) / counts.sum()
+    if rng.uniform() < cfg.confusion_rate:
+        others = [m.id for m in world.materials.materials if m.traversable and m.id != dominant]
+        if others:
+            dominant = int(rng.choice(others))
+            scores = table[dominant].copy()
+    scores = np.clip(scores + cfg.noise * rng.standard_normal(3), 0.0, 1.0)
+    return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
+
+
+class SimAssessor:
+    """The ``sim`` assessor of the semantic registry (see :mod:`pivot_nav.semantic`)."""
+
+    simulated = True
+
+    def __init__(self, world: World, cfg: SimVlmConfig | None = None, *, seed: int = 0, mass: float = 280.0) -> None:
+        self.world = world
+        self.cfg = cfg or SimVlmConfig()
+        self.name = "sim"
+        self.model = self.cfg.model
+        self.mass = mass
+        self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7007]))
+        self._count = 0
+
+    def assess(self, query: Any) -> Any:
+        """Answer a :class:`pivot_nav.semantic.Query` with an ``Assessment`` (simulated=True)."""
+        from pivot_nav.semantic import Assessment
+
+        roi = np.asarray(query.roi_world(), dtype=np.float64)
+        p, v, s, material = region_scores(self.world, roi, self._rng, self.cfg, mass=self.mass)
+        latency = max(0.0, float(self.cfg.latency_s + self.cfg.latency_jitter_s * self._rng.standard_normal()))
+        if self.cfg.sleep:
+            time.sleep(latency)
+        self._count += 1
+        reasoning = f"simulated: ground truth under the ROI is mostly {material}"
+        raw = {"vibration score": v, "power consumption score": p, "wheel slip score": s, "reasoning": reasoning}
+        return Assessment(
+            power=p,
+            vibration=v,
+            slip=s,
+            reasoning=reasoning,
+            raw=raw,
+            model=self.model,
+            latency_s=latency,
+            usage={},
+            request_id=f"sim-{self._count}",
+            cached=False,
+            simulated=True,
+        )
+
+
+def sim_assessor_factory(cfg: Any = None, **kwargs: Any) -> SimAssessor:
+    """Registry factory: ``make_assessor("sim", semantic_cfg, world=..., sim_cfg=..., seed=...)``."""
+    world = kwargs.get("world")
+    if world is None:
+        from pivot_nav.sim.errors import SimError
+
+        raise SimError("the sim assessor needs world=<pivot_nav.sim.world.World> (make_assessor('sim', cfg, world=...))")
+    vlm_cfg = kwargs.get("vlm_cfg") or kwargs.get("sim_cfg")
+    if vlm_cfg is not None and hasattr(vlm_cfg, "vlm"):
+        vlm_cfg = vlm_cfg.vlm
+    return SimAssessor(world, vlm_cfg, seed=int(kwargs.get("seed", 0)), mass=float(kwargs.get("mass", 280.0)))
