@@ -42,6 +42,11 @@ class GroundingConfig(Section):
         "into the shortest (5th percentile) window, capped by nperseg_max.",
     )
     nperseg_max: int = Field(256, ge=8, description="Upper bound of the automatic Welch segment length.")
+    detrend: str = Field(
+        "linear",
+        pattern="^(linear|constant)$",
+        description="Detrend of each Welch segment; linear keeps slow body motion out of the band.",
+    )
     min_step_m: float = Field(
         0.02,
         ge=0,
@@ -50,6 +55,9 @@ class GroundingConfig(Section):
     )
     min_speed_mps: float = Field(
         0.05, ge=0, description="Windows slower than this on average are skipped as stationary (m/s)."
+    )
+    max_stop_s: float = Field(
+        2.0, gt=0, description="Windows holding a standstill longer than this are skipped as stationary (s)."
     )
     current_sign: str = Field(
         "auto",

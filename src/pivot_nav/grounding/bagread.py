@@ -189,8 +189,8 @@ def _decode_signal(
                 keys = np.where(in_conn, sizes, -1)
             for key in np.unique(keys[in_conn]):
                 idx = np.flatnonzero(in_conn & (keys == key))
-                if key < 16:
-                    continue
+                if key < 0 or sizes[idx].min() < 16:
+                    continue  # too short to hold a header: per message
                 first = reader.deserialize(raws[idx[0]], msgtype)
                 offsets = _battery_offsets(first) if msgtype == "sensor_msgs/msg/BatteryState" else None
                 group_sizes = np.unique(sizes[idx])

@@ -3,7 +3,7 @@
 * Power: (1/dt_k) * integral of V(t) I(t) dt over W_k, trapezoidal with the boundary values
   interpolated (exact for piecewise-linear V*I).
 * Vibration: gravity-compensated acceleration resampled to a uniform rate, Welch PSD per axis
-  (Hann window, 50 % overlap, constant detrend, density scaling, as ``scipy.signal.welch``),
+  (Hann window, 50 % overlap, linear detrend, density scaling, as ``scipy.signal.welch``),
   summed over the three axes and integrated over [f_min, f_max] (capped at Nyquist). Segments
   sit on one grid over the whole drive and a window averages the segments lying inside it; the
   segment length (``nperseg``) is the largest power of two that fits twice into the shortest
@@ -99,10 +99,13 @@ def mean_over(
     t1 = np.asarray(t1, dtype=np.float64)
     if len(t) == 1:
         return np.full(t0.shape, float(y[0]))
+    # Integrate y - y[0] and add y[0] back: a constant signal gives its value exactly.
+    ref = float(y[0])
+    y = y - ref
     c = _cumulative(t, y, hold)
     dur = t1 - t0
     num = _integral_to(t, y, c, t1, hold) - _integral_to(t, y, c, t0, hold)
-    out: NDArray[np.float64] = np.where(dur > 0, num / np.where(dur > 0, dur, 1.0), np.nan)
+    out: NDArray[np.float64] = np.where(dur > 0, ref + num / np.where(dur > 0, dur, 1.0), np.nan)
     return out
 
 
@@ -194,9 +197,12 @@ def vibration_metric(
     resample_hz: float | None = None,
     nperseg: int = 0,
     nperseg_max: int = 256,
+    detrend: str = "linear",
 ) -> tuple[NDArray[np.float64], VibrationInfo]:
     """Welch band power of the gravity-compensated acceleration per window ((m/s^2)^2).
 
+    ``detrend`` per segment: ``linear`` (default; keeps slow body motion out of the band
+    with the short segments a distance window allows) or ``constant`` (scipy's default).
     Windows too short for one Welch segment get NaN (reported in ``info.notes``).
     """
     from scipy.signal import get_window
@@ -245,6 +251,10 @@ def vibration_metric(
     if nperseg % 2 == 0:
         one_sided[-1] = 1.0
     weights = (one_sided * scale * df * in_band)[None, :]
+    if detrend not in ("linear", "constant"):
+        raise SignalError(f"detrend must be 'linear' or 'constant', got {detrend!r}")
+    ramp = np.arange(nperseg) - (nperseg - 1) / 2.0
+    ramp_ss = float(np.sum(ramp * ramp))
     n_seg = (n - nperseg) // hop + 1
     band = np.zeros(n_seg)
     chunk = 4096
@@ -254,6 +264,8 @@ def vibration_metric(
         for k in range(3):
             seg = acc[idx, k]
             seg = seg - seg.mean(axis=1, keepdims=True)
+            if detrend == "linear":
+                seg = seg - (seg @ ramp / ramp_ss)[:, None] * ramp[None, :]
             spec = np.fft.rfft(seg * win[None, :], axis=1)
             band[s0:s1] += np.sum((spec.real**2 + spec.imag**2) * weights, axis=1)
     csum = np.concatenate([[0.0], np.cumsum(band)])

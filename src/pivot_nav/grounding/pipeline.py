@@ -199,7 +199,7 @@ def compute_metrics(
     streams = {n: s for n in ("battery", "imu", "cmd") if (s := signals.get(n)) is not None}
     windows = make_windows(
         odom, window_m=cfg.window_m, stride_m=cfg.stride_m, min_step_m=cfg.min_step_m,
-        min_speed_mps=cfg.min_speed_mps, max_gap_s=cfg.max_gap_s, signals=streams,
+        min_speed_mps=cfg.min_speed_mps, max_stop_s=cfg.max_stop_s, max_gap_s=cfg.max_gap_s, signals=streams,
     )  # fmt: skip
     if len(windows) == 0:
         raise InsufficientDataError(
@@ -220,7 +220,7 @@ def compute_metrics(
         vib, vinfo = vibration_metric(
             signals.imu, windows, band_hz=cfg.band_hz, gravity=cfg.gravity,
             gravity_lowpass_hz=cfg.gravity_lowpass_hz, resample_hz=cfg.resample_hz,
-            nperseg=cfg.nperseg, nperseg_max=cfg.nperseg_max,
+            nperseg=cfg.nperseg, nperseg_max=cfg.nperseg_max, detrend=cfg.detrend,
         )  # fmt: skip
     if signals.cmd is not None:
         od = odom

@@ -5,7 +5,7 @@ The travelled distance d(t) accumulates odometry displacements; a move shorter t
 robot stands still does not grow d. The window boundary times t_k-, t_k+ are the first times d
 reaches the boundaries (linear interpolation between odometry samples), so stationary time
 creates no window. A window is skipped, with its reason, when the robot is slower than
-``min_speed_mps`` across it, when it touches a gap longer than ``max_gap_s`` in a signal, or
+``min_speed_mps`` across it or stands still inside it for longer than ``max_stop_s``, when it touches a gap longer than ``max_gap_s`` in a signal, or
 when it lies outside a signal's time span.
 """
 
@@ -131,6 +131,7 @@ def make_windows(
     stride_m: float,
     min_step_m: float = 0.02,
     min_speed_mps: float = 0.05,
+    max_stop_s: float = 2.0,
     max_gap_s: float = 0.5,
     signals: Mapping[str, Series] | None = None,
 ) -> Windows:
@@ -164,6 +165,18 @@ def make_windows(
     for k in np.flatnonzero(speed < min_speed_mps):
         keep[k] = False
         reasons[k] = f"stationary: mean speed {speed[k]:.3f} m/s below min_speed_mps = {min_speed_mps}"
+    # Standstills inside a window: no counted move for longer than max_stop_s.
+    moved = np.flatnonzero(np.diff(d) > 0) + 1
+    t_moves = odom.t[np.concatenate([[0], moved])]
+    stops = np.flatnonzero(np.diff(t_moves) > max_stop_s)
+    for s0, s1 in zip(t_moves[stops], t_moves[stops + 1], strict=True):
+        # The last standstill sample is where the robot starts again: strict overlap only.
+        hit = keep & (t0 < s1 - 1e-6) & (t1 > s0 + 1e-6) & (t1 - t0 > max_stop_s)
+        for k in np.flatnonzero(hit):
+            keep[k] = False
+            reasons[k] = (
+                f"stationary: a {s1 - s0:.1f} s standstill at t = {s0:.3f} s (max_stop_s = {max_stop_s})"
+            )
     streams: dict[str, Series] = {"odom": odom, **dict(signals or {})}
     for name, s in streams.items():
         lo, hi = s.span
