@@ -14,7 +14,7 @@ __all__ = ["register"]
 
 
 def bench(
-    names: list[str] = typer.Argument(None, help="Benchmarks to run (e.g. costmap planner); all when omitted."),
+    names: list[str] = typer.Argument(None, help="Benchmarks to run (e.g. costmap planner); default all."),
     root: Path = typer.Option(Path("benchmarks"), help="Folder holding bench_*.py (a source checkout)."),
 ) -> None:
     """Run the benchmarks and print their figures (targets are quoted, never asserted).
