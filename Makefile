@@ -36,6 +36,8 @@ ouster: $(VENV)/.installed-ouster
 $(VENV)/.installed-ouster: $(STAMP)
 	$(BIN)/python -m pip install --quiet --no-deps -c constraints-ouster.txt ouster-sdk
 	$(BIN)/python -m pip install --quiet -c constraints.txt -c constraints-ouster.txt -r requirements-ouster.txt
+	@echo "ouster-sdk installed without its rosbags==0.9.23/psutil<6 pins (see docs/formats.md);"
+	@echo "pip's resolver complaints about those pins above are expected."
 	@touch $@
 
 lock:
