@@ -125,6 +125,9 @@ class FakeVLM:
         self._server: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
         self._count = 0
+        self._inflight = 0
+        #: Most requests the server was handling at the same moment.
+        self.max_in_flight = 0
 
     @property
     def url(self) -> str:
@@ -161,12 +164,21 @@ class FakeVLM:
                     body = json.loads(raw or b"{}")
                 except json.JSONDecodeError:
                     body = {}
-                reply = fake._record(self.path, dict(self.headers.items()), body, raw)
-                if reply.delay_s > 0 and fake._stopping.wait(reply.delay_s):
-                    return
+                reply = fake._record(self.path, {k.lower(): v for k, v in self.headers.items()}, body, raw)
+                try:
+                    if reply.delay_s > 0 and fake._stopping.wait(reply.delay_s):
+                        return
+                    self._answer(reply, body)
+                finally:
+                    with fake._lock:
+                        fake._inflight -= 1
+
+            def _answer(self, reply: Reply, body: dict[str, Any]) -> None:
+                known = self.path.rstrip("/").endswith(("/responses", "/chat/completions"))
+                status = reply.status_code if known else 404
                 payload = fake._render(self.path, body, reply).encode()
                 try:
-                    self.send_response(reply.status_code)
+                    self.send_response(status)
                     self.send_header("Content-Type", reply.content_type)
                     self.send_header("Content-Length", str(len(payload)))
                     self.send_header("x-request-id", f"req_fake_{len(fake.requests)}")
@@ -179,7 +191,9 @@ class FakeVLM:
 
         self._server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self._server.daemon_threads = True
-        self._thread = threading.Thread(target=self._server.serve_forever, daemon=True)
+        self._thread = threading.Thread(
+            target=self._server.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True
+        )
         self._thread.start()
         return self
 
@@ -203,6 +217,8 @@ class FakeVLM:
         with self._lock:
             self.requests.append(Recorded(path=path, headers=headers, body=body, raw=raw))
             self._count += 1
+            self._inflight += 1
+            self.max_in_flight = max(self.max_in_flight, self._inflight)
             return self._script.pop(0) if self._script else self._default
 
     def _render(self, path: str, body: dict[str, Any], reply: Reply) -> str:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import asyncio
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -31,9 +31,16 @@ BatchResult = Assessment | PivotError
 class RateLimiter:
     """Sliding window: at most ``per_minute`` acquisitions in any 60 s (None: unlimited)."""
 
-    def __init__(self, per_minute: float | None, *, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        per_minute: float | None,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
+    ) -> None:
         self.capacity = None if per_minute is None else max(1, int(per_minute))
         self.clock = clock
+        self.sleep = sleep
         self.starts: deque[float] = deque()
 
     async def acquire(self) -> None:
@@ -47,7 +54,7 @@ class RateLimiter:
             if len(self.starts) < self.capacity:
                 self.starts.append(now)
                 return
-            await asyncio.sleep(self.starts[0] + 60.0 - now)
+            await self.sleep(self.starts[0] + 60.0 - now)
 
 
 def assess_batch(
