@@ -5,8 +5,9 @@ The travelled distance d(t) accumulates odometry displacements; a move shorter t
 robot stands still does not grow d. The window boundary times t_k-, t_k+ are the first times d
 reaches the boundaries (linear interpolation between odometry samples), so stationary time
 creates no window. A window is skipped, with its reason, when the robot is slower than
-``min_speed_mps`` across it or stands still inside it for longer than ``max_stop_s``, when it touches a gap longer than ``max_gap_s`` in a signal, or
-when it lies outside a signal's time span.
+``min_speed_mps`` across it or stands still inside it for longer than ``max_stop_s``, when
+it touches a gap longer than ``max_gap_s`` in a signal, or when it lies outside a signal's
+time span.
 """
 
 from __future__ import annotations
