@@ -1,4 +1,10 @@
-"""C-BIT* planner parameters (paper section III-D; Sehn, Wu and Barfoot 2023)."""
+"""C-BIT* planner parameters (paper section III-D; Sehn, Wu and Barfoot 2023).
+
+Lengths are metres along (p, q) of the taught path: p is arc length, q the lateral offset
+(+q to the left). The edge cost is the integral of ``1 + alpha q^2 + beta c(x, y)`` over the
+edge's length in the odometry frame; lethal cells (and, when ``unknown_is_lethal``, unknown
+cells) make it infinite.
+"""
 
 from __future__ import annotations
 
@@ -16,9 +22,72 @@ class PlannerConfig(Section):
     batch_size: int = Field(150, ge=1, description="Samples per later batch.")
     alpha: float = Field(0.5, ge=0, description="Weight of the lateral term alpha*q^2.")
     beta: float = Field(2.0, ge=0, description="Weight of the costmap term beta*c(x,y).")
-    connection_radius: float = Field(1.5, gt=0, description="Neighbour radius in (p,q) (m).")
-    edge_step: float = Field(0.05, gt=0, description="Edge discretisation for cost checks (m).")
+    connection_radius: float = Field(
+        1.5,
+        gt=0,
+        description="Neighbour radius in (p,q) for the first batch (m); later batches shrink it "
+        "with the BIT* rate sqrt(log n / n), never below min_connection_radius.",
+    )
+    min_connection_radius: float = Field(0.6, gt=0, description="Floor of the shrinking radius (m).")
+    edge_step: float = Field(
+        0.05,
+        gt=0,
+        description="Edge discretisation (m): edges are mapped to x,y as chords of this length "
+        "along p,q; every chord is checked cell by cell (exact grid traversal).",
+    )
     budget_ms: float = Field(200.0, gt=0, description="Time budget of one plan/update (ms).")
-    unknown_is_lethal: bool = Field(False, description="Treat unknown cells as lethal.")
+    unknown_is_lethal: bool = Field(False, description="Treat unknown cells (and outside the map) as lethal.")
     unknown_cost: float = Field(0.5, ge=0, le=1, description="Cost of unknown cells when not lethal.")
     seed: int = Field(0, description="Seed of the planner's random generator.")
+    inflation_radius: float | None = Field(
+        None,
+        ge=0,
+        description="Footprint inflation of lethal cells (m); None = robot.inscribed_radius. "
+        "The robot is then planned as a point on the inflated map.",
+    )
+    circumscribed_cost: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="Minimum cost of cells within robot.circumscribed_radius of a lethal cell "
+        "(a soft margin for the corners of the footprint); 0 disables it.",
+    )
+    seed_spacing: float = Field(
+        0.5, gt=0, description="Spacing of the q = 0 seed samples on the taught path (m)."
+    )
+    end_segment: bool = Field(
+        True,
+        description="The window end is the segment p = p_end, |q| <= q_max (a plan may end anywhere "
+        "on it); False = the single point (p_end, 0), slid to the nearest free q when blocked.",
+    )
+    end_spacing: float = Field(0.25, gt=0, description="Spacing of the roots along the window end (m).")
+    guide_seeds: bool = Field(
+        True,
+        description="Seed samples along a coarse grid path through the corridor (found by a "
+        "Dijkstra search on the (p,q) raster) whenever no current solution exists.",
+    )
+    raster_step: float = Field(
+        0.1, gt=0, description="(p,q) raster step of the connectivity check and the guide path (m)."
+    )
+    reroot_distance: float = Field(
+        3.0,
+        ge=0,
+        description="update() keeps the tree until the robot has advanced this far since the tree "
+        "was rooted; then it re-roots at the new window end and plans afresh.",
+    )
+    stall_batches: int = Field(
+        3,
+        ge=0,
+        description="Stop before the budget after this many consecutive batches improving the "
+        "cost by less than stall_tolerance (0 = always use the whole budget).",
+    )
+    stall_tolerance: float = Field(1e-3, ge=0, description="Relative improvement counted as a stall.")
+    max_start_offset: float | None = Field(
+        None,
+        gt=0,
+        description="Largest |q| of the robot accepted (m); None = q_max. A robot farther from "
+        "the taught path is a PlanningError.",
+    )
+    projection_window: float = Field(
+        5.0, gt=0, description="How far ahead of the last p the robot's projection searches (m)."
+    )

@@ -1,0 +1,326 @@
+"""The planning grid (footprint-inflated costmap) and the corridor raster used for connectivity.
+
+Footprint: lethal cells (plus unknown cells when ``unknown_is_lethal``) are dilated by a disk
+of the robot's inscribed radius and the robot is planned as a point on the result; cells within
+the circumscribed radius may get a minimum cost (``circumscribed_cost``) as a soft margin for
+the footprint's corners.
+
+Blocking region: the corridor is rasterised in (p, q); free raster nodes reachable from the
+robot form region R. Inflated-obstacle components (8-connected, in the raster) that touch R
+and also touch another free region (larger than ``_MIN_POCKET_M2``) or the window end are the
+ones that cut the corridor; the blocking cells are the UN-inflated lethal cells inside the
+corridor that belong to those components.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from pivot_nav.costmap import Costmap
+from pivot_nav.planning.path import TaughtPath
+
+__all__ = [
+    "Field",
+    "Raster",
+    "blocking_cells",
+    "build_field",
+    "guide_nodes",
+    "rasterise",
+    "regions_from_cells",
+]
+
+_MIN_POCKET_M2 = 0.5
+_EIGHT = np.ones((3, 3), bool)
+
+
+@dataclass
+class Field:
+    """The grid the planner checks against (all arrays (H, W), costmap frame)."""
+
+    blocked: NDArray[np.uint8]
+    raw: NDArray[np.bool_]
+    cost: NDArray[np.float32]
+    prm: NDArray[np.float64]
+    costmap: Costmap
+    escaped: int = 0
+
+    def blocked_at(self, xy: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether world points (N, 2) fall in blocked cells (outside = the unknown policy)."""
+        i, j = self.costmap.world_to_cell(xy)
+        inside = self.costmap.in_bounds(i, j)
+        out = np.full(len(i), bool(self.prm[3] > 0.5))
+        out[inside] = self.blocked[i[inside], j[inside]] != 0
+        return out
+
+    def raw_at(self, xy: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether world points (N, 2) fall in un-inflated lethal cells (outside: unknown policy)."""
+        i, j = self.costmap.world_to_cell(xy)
+        inside = self.costmap.in_bounds(i, j)
+        out = np.full(len(i), bool(self.prm[3] > 0.5))
+        out[inside] = self.raw[i[inside], j[inside]]
+        return out
+
+    def cost_at(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Planning cost at world points (N, 2)."""
+        i, j = self.costmap.world_to_cell(xy)
+        inside = self.costmap.in_bounds(i, j)
+        out = np.full(len(i), float(self.prm[4]))
+        out[inside] = self.cost[i[inside], j[inside]]
+        return out
+
+
+def _disk(radius: float, res: float) -> NDArray[np.bool_] | None:
+    r = int(np.floor(radius / res + 1e-9))
+    if r <= 0:
+        return None
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return np.asarray((xx**2 + yy**2) <= (radius / res) ** 2 + 1e-9)
+
+
+def build_field(
+    costmap: Costmap,
+    *,
+    inflation: float,
+    circumscribed: float,
+    circumscribed_cost: float,
+    unknown_is_lethal: bool,
+    unknown_cost: float,
+    alpha: float,
+    beta: float,
+    edge_step: float,
+    start_xy: tuple[float, float],
+) -> Field:
+    """Inflate the costmap for a point robot; free an escape disk if the start is only inflated."""
+    res = costmap.resolution
+    raw = costmap.lethal.copy()
+    if unknown_is_lethal:
+        raw |= costmap.unknown
+    cost = np.nan_to_num(costmap.cost.astype(np.float32), nan=unknown_cost)
+    cost = np.where(costmap.unknown & ~raw, np.float32(unknown_cost), cost)
+    cost = np.clip(cost, 0.0, 1.0).astype(np.float32)
+    disk = _disk(inflation, res)
+    blocked = ndimage.binary_dilation(raw, structure=disk) if disk is not None and raw.any() else raw.copy()
+    if circumscribed_cost > 0 and raw.any() and circumscribed > inflation:
+        ring = _disk(circumscribed, res)
+        if ring is not None:
+            near = ndimage.binary_dilation(raw, structure=ring)
+            cost = np.where(near, np.maximum(cost, np.float32(circumscribed_cost)), cost).astype(np.float32)
+    escaped = 0
+    i0, j0 = costmap.world_to_cell(np.array([start_xy]))
+    if costmap.in_bounds(i0, j0)[0] and blocked[i0[0], j0[0]] and not raw[i0[0], j0[0]]:
+        # The robot sits in the inflation of an obstacle (noise, a new return close by): let it
+        # leave. Inflated-only cells within the inflation radius of the robot become free at
+        # the highest cost, so the plan leaves them by the shortest way.
+        X, Y = costmap.cell_centers()
+        near = (X - start_xy[0]) ** 2 + (Y - start_xy[1]) ** 2 <= (inflation + res) ** 2
+        free_now = near & blocked & ~raw
+        escaped = int(free_now.sum())
+        blocked = blocked & ~free_now
+        cost = np.where(free_now, np.float32(1.0), cost).astype(np.float32)
+    x0, y0 = costmap.origin
+    prm = np.array(
+        [x0, y0, res, 1.0 if unknown_is_lethal else 0.0, unknown_cost, alpha, beta, edge_step],
+        dtype=np.float64,
+    )
+    return Field(
+        blocked=np.ascontiguousarray(blocked.astype(np.uint8)),
+        raw=raw,
+        cost=np.ascontiguousarray(cost),
+        prm=prm,
+        costmap=costmap,
+        escaped=escaped,
+    )
+
+
+@dataclass
+class Raster:
+    """The corridor sampled on a (p, q) lattice: node (a, b) is (pp[a], qq[b])."""
+
+    pp: NDArray[np.float64]
+    qq: NDArray[np.float64]
+    xy: NDArray[np.float64]
+    free: NDArray[np.bool_]
+    weight: NDArray[np.float64]
+    dist: NDArray[np.float64]
+    start: tuple[int, int]
+
+    @property
+    def reachable(self) -> NDArray[np.bool_]:
+        """Free nodes connected to the robot."""
+        return np.asarray(np.isfinite(self.dist))
+
+
+def rasterise(
+    path: TaughtPath,
+    field: Field,
+    *,
+    p_lo: float,
+    p_hi: float,
+    q_max: float,
+    step: float,
+    start_pq: tuple[float, float],
+    alpha: float,
+    beta: float,
+) -> Raster:
+    """Sample the corridor, then run Dijkstra from the robot's node (8-connected)."""
+    from pivot_nav.planning._kernels import dijkstra_raster, map_pq
+
+    n_p = max(2, int(np.ceil((p_hi - p_lo) / step - 1e-9)) + 1)
+    n_q = max(3, 2 * int(np.ceil(q_max / step - 1e-9)) + 1)
+    pp = np.linspace(p_lo, p_hi, n_p)
+    qq = np.linspace(-q_max, q_max, n_q)
+    P, Q = np.meshgrid(pp, qq, indexing="ij")
+    pq = np.ascontiguousarray(np.stack([P.ravel(), Q.ravel()], axis=1))
+    xy = map_pq(path.array, pq)[:, :2]
+    free = ~field.blocked_at(xy).reshape(n_p, n_q)
+    weight = (1.0 + alpha * Q**2 + beta * field.cost_at(xy).reshape(n_p, n_q)).astype(np.float64)
+    a = int(np.clip(round((start_pq[0] - p_lo) / (pp[1] - pp[0])), 0, n_p - 1))
+    b = int(np.clip(round((start_pq[1] + q_max) / (qq[1] - qq[0])), 0, n_q - 1))
+    if not free[a, b]:
+        # The robot's own point is free (checked by the caller); its nearest node may not be.
+        best = None
+        for da in range(-2, 3):
+            for db in range(-2, 3):
+                aa, bb = a + da, b + db
+                if 0 <= aa < n_p and 0 <= bb < n_q and free[aa, bb]:
+                    d = da * da + db * db
+                    if best is None or d < best[0]:
+                        best = (d, aa, bb)
+        if best is not None:
+            a, b = best[1], best[2]
+    dist = dijkstra_raster(free, weight, float(pp[1] - pp[0]), float(qq[1] - qq[0]), a, b)
+    return Raster(pp=pp, qq=qq, xy=xy.reshape(n_p, n_q, 2), free=free, weight=weight, dist=dist, start=(a, b))
+
+
+def guide_nodes(raster: Raster, end: tuple[int, int]) -> NDArray[np.int64]:
+    """Raster nodes (M, 2) of the steepest-descent path from ``end`` back to the robot's node."""
+    dist = raster.dist
+    n_p, n_q = dist.shape
+    a, b = end
+    out = [(a, b)]
+    for _ in range(n_p * n_q):
+        if (a, b) == raster.start:
+            break
+        best = (dist[a, b], a, b)
+        for da in (-1, 0, 1):
+            for db in (-1, 0, 1):
+                aa, bb = a + da, b + db
+                if 0 <= aa < n_p and 0 <= bb < n_q and dist[aa, bb] < best[0]:
+                    best = (dist[aa, bb], aa, bb)
+        if (best[1], best[2]) == (a, b):
+            break
+        a, b = best[1], best[2]
+        out.append((a, b))
+    return np.asarray(out, dtype=np.int64)
+
+
+def blocking_cells(
+    path: TaughtPath,
+    field: Field,
+    raster: Raster,
+    *,
+    p_lo: float,
+    p_hi: float,
+    q_max: float,
+    p_hint: float,
+) -> NDArray[np.bool_]:
+    """(H, W) mask of the un-inflated lethal cells in the corridor that separate robot and window end."""
+    reach = raster.reachable
+    blocked = ~raster.free
+    lab_b, n_b = ndimage.label(blocked, structure=_EIGHT)
+    mask = np.zeros(field.raw.shape, bool)
+    if n_b == 0:
+        return mask
+    other = raster.free & ~reach
+    lab_f, n_f = ndimage.label(other, structure=_EIGHT)
+    cell_area = (raster.pp[1] - raster.pp[0]) * (raster.qq[1] - raster.qq[0])
+    sizes = np.bincount(lab_f.ravel(), minlength=n_f + 1)
+    big = sizes * cell_area >= _MIN_POCKET_M2
+    big[0] = False
+    touches_far = np.zeros(n_f + 1, bool)
+    if n_f:
+        touches_far[np.unique(lab_f[-1][lab_f[-1] > 0])] = True
+    significant = big | touches_far
+    sig_other = significant[lab_f] & other
+    near_r = ndimage.binary_dilation(reach, structure=_EIGHT)
+    near_o = ndimage.binary_dilation(sig_other, structure=_EIGHT)
+    ids = np.arange(n_b + 1)
+    touch_r = np.isin(ids, np.unique(lab_b[blocked & near_r]))
+    touch_o = np.isin(ids, np.unique(lab_b[blocked & near_o]))
+    touch_end = np.isin(ids, np.unique(lab_b[-1][lab_b[-1] > 0]))
+    qualifying = touch_r & (touch_o | touch_end)
+    qualifying[0] = False
+    if not qualifying.any():
+        return mask
+    # Un-inflated lethal cells whose centre lies inside the corridor window.
+    _x0, _x1, _y0, _y1 = field.costmap.extent
+    xy_all = raster.xy.reshape(-1, 2)
+    pad = 2 * field.costmap.resolution
+    lo = xy_all.min(axis=0) - pad
+    hi = xy_all.max(axis=0) + pad
+    ii, jj = np.nonzero(field.raw)
+    if len(ii) == 0:
+        return mask
+    centres = field.costmap.cell_to_world(ii, jj)
+    box = (
+        (centres[:, 0] >= lo[0])
+        & (centres[:, 0] <= hi[0])
+        & (centres[:, 1] >= lo[1])
+        & (centres[:, 1] <= hi[1])
+    )
+    ii, jj, centres = ii[box], jj[box], centres[box]
+    if len(ii) == 0:
+        return mask
+    window = max(p_hi - p_lo, 1.0) + 2.0
+    pq = path.to_pq(centres, p_hint=p_hint, window=window)
+    tol = 1e-6
+    inside = (pq[:, 0] >= p_lo - tol) & (pq[:, 0] <= p_hi + tol) & (np.abs(pq[:, 1]) <= q_max + tol)
+    # Consistency: the cell must round-trip (not in a folded/clamped part of the corridor).
+    back = path.to_xy(pq[:, 0], pq[:, 1])
+    inside &= np.hypot(*(back - centres).T) < 1e-3
+    ii, jj, pq = ii[inside], jj[inside], pq[inside]
+    if len(ii) == 0:
+        return mask
+    dp = raster.pp[1] - raster.pp[0]
+    dq = raster.qq[1] - raster.qq[0]
+    a = np.clip(np.rint((pq[:, 0] - raster.pp[0]) / dp).astype(int), 0, len(raster.pp) - 1)
+    b = np.clip(np.rint((pq[:, 1] - raster.qq[0]) / dq).astype(int), 0, len(raster.qq) - 1)
+    lab = lab_b[a, b]
+    # A raw cell whose nearest node is free (tiny inflation): take any blocked neighbour's label.
+    for k in np.nonzero(lab == 0)[0]:
+        for da in (-1, 0, 1):
+            for db in (-1, 0, 1):
+                aa, bb = a[k] + da, b[k] + db
+                if 0 <= aa < lab_b.shape[0] and 0 <= bb < lab_b.shape[1] and lab_b[aa, bb]:
+                    lab[k] = lab_b[aa, bb]
+    sel = qualifying[lab]
+    mask[ii[sel], jj[sel]] = True
+    return mask
+
+
+def regions_from_cells(
+    mask: NDArray[np.bool_], costmap: Costmap, robot_xy: tuple[float, float]
+) -> list[NDArray[np.float64]]:
+    """Polygons (convex hulls of 8-connected clusters of cells, CCW), nearest to the robot first."""
+    from scipy.spatial import ConvexHull
+
+    lab, n = ndimage.label(mask, structure=_EIGHT)
+    out: list[tuple[float, NDArray[np.float64]]] = []
+    res = costmap.resolution
+    x0, y0 = costmap.origin
+    for k in range(1, n + 1):
+        ii, jj = np.nonzero(lab == k)
+        corners = np.concatenate(
+            [np.stack([x0 + (jj + dx) * res, y0 + (ii + dy) * res], axis=1) for dx in (0, 1) for dy in (0, 1)]
+        )
+        hull = ConvexHull(corners)
+        poly = corners[hull.vertices]
+        centres = costmap.cell_to_world(ii, jj)
+        d = float(np.min(np.hypot(centres[:, 0] - robot_xy[0], centres[:, 1] - robot_xy[1])))
+        out.append((d, poly))
+    out.sort(key=lambda t: t[0])
+    return [p for _, p in out]

@@ -1,0 +1,274 @@
+"""C-BIT*: known answers, the NoPath region, replanning, the footprint, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from pivot_nav.config import PlannerConfig, RobotConfig
+from pivot_nav.costmap import Costmap
+from pivot_nav.planning import CBitStar, NoPath, Plan, PlanningError, TaughtPath
+
+ROBOT = RobotConfig()
+R_IN = ROBOT.inscribed_radius
+STRAIGHT = TaughtPath.from_points([[0.0, 0.0], [40.0, 0.0]])
+# Deterministic runs: a generous clock, stopping by convergence.
+CFG = PlannerConfig(budget_ms=20000, stall_tolerance=2e-3)
+
+
+def _map(center: tuple[float, float] = (10.1, 0.1)) -> Costmap:
+    # Centre offset by half a cell: cell centres fall on multiples of 0.2 m, never on |q| = 2.5.
+    return Costmap.empty(size_x=40, size_y=40, resolution=0.2, center=center)
+
+
+def _box(cm: Costmap, x0: float, x1: float, y0: float, y1: float, *, cost: float | None = None) -> np.ndarray:
+    X, Y = cm.cell_centers()
+    m = (x0 <= X) & (x1 >= X) & (y0 <= Y) & (y1 >= Y)
+    if cost is None:
+        cm.lethal[m] = True
+        cm.cost[m] = 1.0
+    else:
+        cm.cost[m] = cost
+    return m
+
+
+def _assert_clear(plan: Plan, cm: Costmap) -> None:
+    """The plan never touches a lethal (or inflated) cell, checked every 2 cm."""
+    xy = plan.xy
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    fine = np.arange(0.0, s[-1], 0.02)
+    pts = np.c_[np.interp(fine, s, xy[:, 0]), np.interp(fine, s, xy[:, 1])]
+    assert not cm.lookup(pts)["lethal"].any()
+    assert not cm.inflate(R_IN).lookup(pts)["lethal"].any()
+
+
+def _grid_optimum(cm: Costmap, start: tuple[float, float], x_end: float, cfg: PlannerConfig) -> float:
+    """Fine-grid (5 cm, 16-connected) Dijkstra on the straight corridor, same cost function."""
+    h = 0.05
+    xs = np.arange(start[0], x_end + 1e-9, h)
+    ys = np.arange(-cfg.q_max, cfg.q_max + 1e-9, h)
+    nx, ny = len(xs), len(ys)
+    infl = cm.inflate(R_IN)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    rows, cols, vals = [], [], []
+    offsets = [(1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (2, -1), (1, 2), (1, -2)]
+    for di, dj in offsets:
+        i0 = np.arange(max(0, -di), nx - max(0, di))
+        j0 = np.arange(max(0, -dj), ny - max(0, dj))
+        I, J = np.meshgrid(i0, j0, indexing="ij")
+        a, b = idx[I, J].ravel(), idx[I + di, J + dj].ravel()
+        x0, y0 = xs[I].ravel(), ys[J].ravel()
+        L = h * np.hypot(di, dj)
+        n = 12
+        t = (np.arange(n) + 0.5) / n
+        px = x0[:, None] + t[None, :] * di * h
+        py = y0[:, None] + t[None, :] * dj * h
+        look = infl.lookup(np.c_[px.ravel(), py.ravel()])
+        dense = np.linspace(0, 1, 4 * n + 1)
+        lx = x0[:, None] + dense[None, :] * di * h
+        ly = y0[:, None] + dense[None, :] * dj * h
+        bad = infl.lookup(np.c_[lx.ravel(), ly.ravel()])["lethal"].reshape(len(a), -1).any(axis=1)
+        integrand = 1 + cfg.alpha * py.ravel() ** 2 + cfg.beta * look["cost"]
+        c = L * integrand.reshape(len(a), n).mean(axis=1)
+        keep = ~bad
+        rows += [a[keep], b[keep]]
+        cols += [b[keep], a[keep]]
+        vals += [c[keep], c[keep]]
+    g = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nx * ny,) * 2)
+    j_start = int(np.argmin(np.abs(ys - start[1])))
+    d = dijkstra(g.tocsr(), indices=int(idx[0, j_start]))
+    return float(d[idx[-1]].min())
+
+
+def test_empty_corridor_is_the_taught_path() -> None:
+    plan = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), _map())
+    assert isinstance(plan, Plan)
+    assert np.abs(plan.pq[:, 1]).max() < 1e-9
+    assert plan.cost == pytest.approx(12.0, abs=1e-9)
+    assert plan.length == pytest.approx(12.0, abs=1e-9)
+    assert plan.xy[0].tolist() == pytest.approx([2.0, 0.0])
+    assert plan.xy[-1].tolist() == pytest.approx([14.0, 0.0])
+    assert np.abs(plan.yaw).max() < 1e-9
+
+
+def test_single_box_detour_within_three_percent_of_grid_optimum() -> None:
+    cm = _map()
+    _box(cm, 7.4, 8.6, -0.6, 0.6)
+    plan = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(plan, Plan)
+    _assert_clear(plan, cm)
+    ref = _grid_optimum(cm, (2.0, 0.0), 14.0, CFG)
+    assert plan.cost / ref == pytest.approx(1.0, abs=0.03)
+    assert np.abs(plan.pq[:, 1]).max() > 0.6 + R_IN - 0.2
+
+
+def test_wall_gives_nopath_with_exactly_its_cells_in_the_corridor() -> None:
+    cm = _map()
+    wall = _box(cm, 7.9, 8.3, -6.0, 6.0)
+    side = _box(cm, 4.9, 5.3, 1.7, 2.1)  # beside the corridor's edge: not blocking
+    res = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(res, NoPath)
+    _X, Y = cm.cell_centers()
+    expected = wall & (np.abs(Y) <= 2.5)
+    assert expected.sum() == 2 * 25
+    assert (res.blocking_mask == expected).all()
+    assert not (res.blocking_mask & side).any()
+    assert sorted(map(tuple, res.blocking_cells.tolist())) == sorted(
+        map(tuple, np.argwhere(expected).tolist())
+    )
+    assert len(res.regions) == 1
+    poly = res.regions[0]
+    assert poly[:, 0].min() == pytest.approx(7.9) and poly[:, 0].max() == pytest.approx(8.3)
+    assert poly[:, 1].min() == pytest.approx(-2.5) and poly[:, 1].max() == pytest.approx(2.5)
+    assert res.elapsed_ms < 1000
+
+
+def test_two_walls_regions_nearest_first() -> None:
+    cm = _map()
+    _box(cm, 5.9, 6.3, -1.0, 6.0)
+    _box(cm, 5.9, 6.3, -6.0, -1.9)  # a 0.9 m gap: closed by the 0.69 m footprint inflation
+    res = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(res, NoPath)
+    assert len(res.regions) == 2
+    X, Y = cm.cell_centers()
+    assert res.blocking_mask.sum() == ((np.abs(X - 6.1) < 0.2) & (np.abs(Y) <= 2.5) & cm.lethal).sum()
+
+
+def test_graded_cost_avoided_when_cheap_and_crossed_when_not() -> None:
+    cfg = CFG.model_copy(update={"beta": 4.0})
+    cm = _map()
+    patch = _box(cm, 7.0, 9.0, -1.0, 1.0, cost=0.9)
+    plan = CBitStar(STRAIGHT, cfg).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(plan, Plan)
+    inside = cm.lookup(plan.xy)["cost"] > 0.5
+    assert not inside.any()
+    cm2 = _map()
+    _box(cm2, 7.0, 9.0, -3.0, 3.0, cost=0.9)
+    plan2 = CBitStar(STRAIGHT, cfg).plan((2.0, 0.0, 0.0), cm2)
+    assert isinstance(plan2, Plan)
+    assert (cm2.lookup(plan2.xy)["cost"] > 0.5).any()
+    # Straight through: length 12 m plus beta * 0.9 over the 2 m of patch.
+    assert plan2.cost == pytest.approx(12.0 + 4.0 * 0.9 * 2.0, rel=0.01)
+    assert patch.any()
+
+
+def test_update_after_one_metre_reuses_the_tree() -> None:
+    cm = _map()
+    _box(cm, 7.4, 8.6, -0.6, 0.6)
+    planner = CBitStar(STRAIGHT, CFG)
+    first = planner.plan((2.0, 0.0, 0.0), cm)
+    again = planner.update((3.0, 0.0, 0.0), cm)
+    assert isinstance(first, Plan) and isinstance(again, Plan)
+    assert again.reused
+    _assert_clear(again, cm)
+    assert again.xy[0].tolist() == pytest.approx([3.0, 0.0])
+    assert 3 * again.first_solution_evaluations <= first.first_solution_evaluations
+    work_scratch = first.edge_evaluations
+    work_update = again.edge_evaluations + again.rechecked_edges
+    assert 3 * work_update <= work_scratch
+    fresh = CBitStar(STRAIGHT, CFG).plan((3.0, 0.0, 0.0), cm)
+    assert isinstance(fresh, Plan)
+    assert again.cost <= fresh.cost * 1.03
+
+
+def test_new_obstacle_on_the_path_is_repaired() -> None:
+    planner = CBitStar(STRAIGHT, CFG)
+    first = planner.plan((2.0, 0.0, 0.0), _map())
+    assert isinstance(first, Plan) and np.abs(first.pq[:, 1]).max() < 1e-9
+    cm = _map()
+    _box(cm, 7.8, 8.2, -0.2, 0.2)
+    fixed = planner.update((2.5, 0.0, 0.0), cm)
+    assert isinstance(fixed, Plan)
+    assert fixed.reused
+    _assert_clear(fixed, cm)
+    assert np.abs(fixed.pq[:, 1]).max() > 0.6
+
+
+def test_curved_path_with_box_stays_clear() -> None:
+    th = np.linspace(0, np.pi, 300)
+    path = TaughtPath.from_points(np.c_[15 * np.sin(th), 15 * (1 - np.cos(th))])
+    cm = Costmap.empty(size_x=40, size_y=40, resolution=0.2, center=(5.0, 3.0))
+    xy = path.to_xy(7.0, 0.0)[0]
+    _box(cm, xy[0] - 0.5, xy[0] + 0.5, xy[1] - 0.5, xy[1] + 0.5)
+    plan = CBitStar(path, CFG).plan((*path.to_xy(0.5, 0.0)[0], 0.0), cm)
+    assert isinstance(plan, Plan)
+    _assert_clear(plan, cm)
+    assert plan.pq[-1, 0] == pytest.approx(12.5, abs=1e-6)
+
+
+def test_deterministic_for_a_seed() -> None:
+    cm = _map()
+    _box(cm, 7.4, 8.6, -0.6, 0.6)
+    a = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    b = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(a, Plan) and isinstance(b, Plan)
+    assert np.array_equal(a.xy, b.xy) and a.cost == b.cost
+
+
+def test_start_inside_the_inflation_leaves_it() -> None:
+    cm = _map()
+    _box(cm, 2.3, 2.7, 0.3, 0.7)  # 0.3 m from the robot: inside its inscribed radius
+    plan = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(plan, Plan)
+    assert not cm.lookup(plan.xy)["lethal"].any()
+    later = plan.xy[np.hypot(plan.xy[:, 0] - 2.0, plan.xy[:, 1]) > R_IN + 0.3]
+    assert not cm.inflate(R_IN).lookup(later)["lethal"].any()
+
+
+def test_start_inside_a_lethal_cell_is_nopath() -> None:
+    cm = _map()
+    cell = _box(cm, 1.7, 2.3, -0.3, 0.3)
+    res = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(res, NoPath)
+    assert "inside a lethal cell" in res.reason
+    assert (res.blocking_mask == (cell & cm.lethal)).all()
+
+
+def test_blocked_window_end_slides_along_it() -> None:
+    cm = _map()
+    _box(cm, 13.5, 14.9, -0.5, 0.5)
+    plan = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(plan, Plan) and plan.pq[-1, 0] == pytest.approx(14.0)
+    assert abs(plan.pq[-1, 1]) >= 0.5 + R_IN - 0.2
+    point = CBitStar(STRAIGHT, CFG.model_copy(update={"end_segment": False})).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(point, Plan)
+    _assert_clear(point, cm)
+    assert abs(point.pq[-1, 1]) == pytest.approx(1.1, abs=0.06)  # first free cell centre past the inflation
+
+
+def test_window_beyond_the_costmap_is_unknown() -> None:
+    cm = Costmap.empty(size_x=10, size_y=10, resolution=0.2, center=(5.0, 0.0))
+    plan = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(plan, Plan)
+    # 4 m outside the map at unknown_cost 0.5 and beta 2: 8 m + 4 m * 2.
+    assert plan.cost == pytest.approx(8.0 + 4.0 * 2.0, abs=1e-6)
+    res = CBitStar(STRAIGHT, CFG.model_copy(update={"unknown_is_lethal": True})).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(res, NoPath)
+    assert "outside the costmap" in res.reason
+
+
+@pytest.mark.parametrize("budget", [0.0, -5.0, float("nan"), float("inf")])
+def test_bad_budget_raises(budget: float) -> None:
+    with pytest.raises(PlanningError, match="budget_ms"):
+        CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), _map(), budget_ms=budget)
+
+
+def test_bad_start_raises() -> None:
+    planner = CBitStar(STRAIGHT, CFG)
+    with pytest.raises(PlanningError, match="from the taught path"):
+        planner.plan((5.0, 3.0, 0.0), _map())
+    with pytest.raises(PlanningError, match="outside the costmap"):
+        planner.plan((35.0, 0.0, 0.0), _map())
+    with pytest.raises(PlanningError, match="finite"):
+        planner.plan((np.nan, 0.0, 0.0), _map())
+
+
+def test_small_budget_still_returns_within_reason() -> None:
+    cm = _map()
+    _box(cm, 7.4, 8.6, -0.6, 0.6)
+    res = CBitStar(STRAIGHT, PlannerConfig()).plan((2.0, 0.0, 0.0), cm, budget_ms=1.0)
+    assert isinstance(res, Plan)  # the collision-checked raster guide path at worst
+    _assert_clear(res, cm)
