@@ -56,16 +56,18 @@ def main() -> None:
     q = Query(cloud, roi_polygon=roi)
     cfg = SemanticConfig()
     render_views(q, cfg)  # warm-up: numba kernel load
-    times = []
+    times, cpu = [], []
     for _ in range(15):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         render_views(q, cfg)
         times.append(1000 * (time.perf_counter() - t0))
+        cpu.append(1000 * (time.process_time() - c0))
     req = prepare_request(q, cfg)
     print(f"scan: {source}, {len(cloud)} points, {int(q.roi_points_mask().sum())} ROI points")
     print(
         f"five views (render + PNG encode): median {statistics.median(times):.1f} ms, "
-        f"min {min(times):.1f} ms over {len(times)} runs (target median <= 150 ms)"
+        f"min {min(times):.1f} ms over {len(times)} runs, median CPU time {statistics.median(cpu):.1f} ms "
+        f"(target median <= 150 ms; wall time grows when other processes share the cores)"
     )
     shapes = [im.shape[:2] for im in req.views.images]
     print(f"image sizes {shapes}, encoded {[len(b) for b in req.views.encoded]} bytes")
