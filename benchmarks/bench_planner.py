@@ -1,0 +1,304 @@
+"""C-BIT* benchmark: a seeded suite of local planning problems vs a fine-grid reference and OMPL BIT*.
+
+Problems: 12 m window, q_max 2.5 m, 0.2 m costmaps; straight, curved (R 8-30 m) and S-shaped
+taught paths; box and blob obstacles; graded-cost patches; some unsolvable (a wall across).
+For each problem it reports success, time to the first solution, the cost at 50/100/200 ms and
+the reference: a 16-connected Dijkstra on a 5 cm (p, q) lattice whose edges are integrated
+with the planner's own exact edge-cost kernel (same cost function, same footprint). On the
+straight-path, binary-obstacle subset (alpha = beta = 0, a point goal) OMPL's BIT* runs on the
+same inflated map for the same times.
+
+Run: ``.venv/bin/python benchmarks/bench_planner.py [--problems 54] [--seed 0] [--no-ompl]``
+(OMPL comes from the ``bench`` extra: ``pip install 'pivot-nav[bench]'``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from pivot_nav.config import PlannerConfig, RobotConfig
+from pivot_nav.costmap import Costmap
+from pivot_nav.planning import CBitStar, Plan, TaughtPath
+from pivot_nav.planning import _kernels as K
+from pivot_nav.planning.field import build_field
+
+TIMES_MS = (50.0, 100.0, 200.0)
+
+
+@dataclass
+class Problem:
+    name: str
+    kind: str
+    path: TaughtPath
+    costmap: Costmap
+    start: tuple[float, float, float]
+    cfg: PlannerConfig
+    solvable_hint: bool
+    binary_straight: bool
+
+
+def _path(kind: str, rng: np.random.Generator) -> TaughtPath:
+    if kind == "straight":
+        return TaughtPath.from_points([[0.0, 0.0], [40.0, 0.0]])
+    if kind == "curved":
+        r = rng.uniform(8.0, 30.0)
+        th = np.linspace(0.0, 30.0 / r, 400)
+        sign = rng.choice([-1.0, 1.0])
+        return TaughtPath.from_points(np.c_[r * np.sin(th), sign * r * (1 - np.cos(th))])
+    s = np.linspace(0.0, 40.0, 800)
+    amp = rng.uniform(1.5, 3.0)
+    return TaughtPath.from_points(np.c_[s, amp * np.sin(s / rng.uniform(4.0, 7.0))])
+
+
+def _stamp(cm: Costmap, mask: np.ndarray, cost: float | None) -> None:
+    if cost is None:
+        cm.lethal |= mask
+        cm.cost[mask] = 1.0
+    else:
+        cm.cost[mask] = np.maximum(cm.cost[mask], cost)
+
+
+def make_suite(n: int, seed: int) -> list[Problem]:
+    """The seeded problems: every 9th is unsolvable, a third use graded costs, the rest binary."""
+    rng = np.random.default_rng(seed)
+    out: list[Problem] = []
+    kinds = ("straight", "curved", "s")
+    for k in range(n):
+        kind = kinds[k % 3]
+        path = _path(kind, rng)
+        p0 = 1.0
+        sx, sy = path.to_xy(p0, 0.0)[0]
+        centre = path.to_xy(p0 + 6.0, 0.0)[0]
+        cm = Costmap.empty(size_x=40, size_y=40, resolution=0.2, center=(float(centre[0]), float(centre[1])))
+        X, Y = cm.cell_centers()
+        graded = k % 3 == 1
+        unsolvable = k % 9 == 8
+        binary_straight = kind == "straight" and not graded and not unsolvable
+        n_obs = int(rng.integers(1, 5))
+        for _ in range(n_obs):
+            pc = rng.uniform(p0 + 2.5, p0 + 10.5)
+            qc = rng.uniform(-1.8, 1.8)
+            cx, cy = path.to_xy(pc, qc)[0]
+            if rng.random() < 0.5:
+                hx, hy = rng.uniform(0.2, 0.7, 2)
+                mask = (np.abs(X - cx) <= hx) & (np.abs(Y - cy) <= hy)
+            else:
+                r = rng.uniform(0.3, 0.8)
+                ang = np.arctan2(Y - cy, X - cx)
+                rad = r * (1 + 0.3 * np.sin(3 * ang + rng.uniform(0, 6.28)))
+                mask = np.hypot(X - cx, Y - cy) <= rad
+            _stamp(cm, mask, None)
+        if graded:
+            for _ in range(int(rng.integers(1, 3))):
+                pc = rng.uniform(p0 + 3.0, p0 + 10.0)
+                qc = rng.uniform(-1.5, 1.5)
+                cx, cy = path.to_xy(pc, qc)[0]
+                mask = np.hypot(X - cx, Y - cy) <= rng.uniform(0.8, 1.8)
+                _stamp(cm, mask & ~cm.lethal, float(rng.uniform(0.3, 0.9)))
+        if unsolvable:
+            pw = rng.uniform(p0 + 4.0, p0 + 10.0)
+            pts = path.to_xy(np.full(61, pw), np.linspace(-4.0, 4.0, 61))
+            for x, y in pts:
+                _stamp(cm, np.hypot(X - x, Y - y) <= 0.25, None)
+        if binary_straight:
+            cfg = PlannerConfig(alpha=0.0, beta=0.0, end_segment=False, stall_batches=0)
+        else:
+            cfg = PlannerConfig(stall_batches=0)
+        out.append(
+            Problem(f"{k:02d}-{kind}{'-graded' if graded else ''}{'-wall' if unsolvable else ''}",
+                    kind, path, cm, (float(sx), float(sy), 0.0), cfg, not unsolvable, binary_straight)
+        )  # fmt: skip
+    return out
+
+
+def reference_cost(prob: Problem, h: float = 0.05) -> float:
+    """16-connected Dijkstra on a (p, q) lattice, edges integrated exactly like the planner's."""
+    cfg = prob.cfg
+    robot = RobotConfig()
+    p_r, q_r = prob.path.project(prob.start[0], prob.start[1])
+    p_end = p_r + cfg.window_length
+    f = build_field(
+        prob.costmap, inflation=robot.inscribed_radius, circumscribed=robot.circumscribed_radius,
+        circumscribed_cost=cfg.circumscribed_cost, unknown_is_lethal=cfg.unknown_is_lethal,
+        unknown_cost=cfg.unknown_cost, alpha=cfg.alpha, beta=cfg.beta, edge_step=cfg.edge_step,
+        start_xy=(prob.start[0], prob.start[1]),
+    )  # fmt: skip
+    ps = np.linspace(p_r, p_end, round((p_end - p_r) / h) + 1)
+    qs = np.linspace(-cfg.q_max, cfg.q_max, round(2 * cfg.q_max / h) + 1)
+    n_p, n_q = len(ps), len(qs)
+    idx = np.arange(n_p * n_q).reshape(n_p, n_q)
+    rows, cols, vals = [], [], []
+    for di, dj in [(1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (2, -1), (1, 2), (1, -2)]:
+        i0 = np.arange(max(0, -di), n_p - max(0, di))
+        j0 = np.arange(max(0, -dj), n_q - max(0, dj))
+        I, J = np.meshgrid(i0, j0, indexing="ij")
+        a, b = idx[I, J].ravel(), idx[I + di, J + dj].ravel()
+        edges = np.ascontiguousarray(
+            np.c_[ps[I.ravel()], qs[J.ravel()], ps[I.ravel() + di], qs[J.ravel() + dj]]
+        )
+        c = K.edge_costs(prob.path.array, f.blocked, f.cost, f.prm, edges)
+        ok = np.isfinite(c)
+        rows += [a[ok], b[ok]]
+        cols += [b[ok], a[ok]]
+        vals += [c[ok], c[ok]]
+    g = coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_p * n_q,) * 2
+    )
+    start = int(idx[0, int(np.argmin(np.abs(qs - q_r)))])
+    d = dijkstra(g.tocsr(), indices=start)
+    if cfg.end_segment:
+        return float(d[idx[-1]].min())
+    # Point goal: the planner's root is (p_end, 0) slid to the nearest free q.
+    end_xy = prob.path.to_xy(np.full(n_q, p_end), qs)
+    free = ~f.blocked_at(end_xy)
+    order = np.argsort(np.abs(qs), kind="stable")
+    first = next((j for j in order if free[j]), None)
+    return float(d[idx[-1, first]]) if first is not None else float("inf")
+
+
+def run_ompl(prob: Problem, budget_ms: float, seed: int) -> float:
+    """OMPL BIT* (Euclidean length) in (p, q) = (x, y) on the same inflated map; inf if unsolved."""
+    try:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError:  # pragma: no cover - optional
+        raise SystemExit("OMPL is missing: pip install 'pivot-nav[bench]' (or --no-ompl)") from None
+    cfg = prob.cfg
+    robot = RobotConfig()
+    f = build_field(
+        prob.costmap, inflation=robot.inscribed_radius, circumscribed=robot.circumscribed_radius,
+        circumscribed_cost=0.0, unknown_is_lethal=False, unknown_cost=0.5, alpha=0.0, beta=0.0,
+        edge_step=cfg.edge_step, start_xy=(prob.start[0], prob.start[1]),
+    )  # fmt: skip
+    p_r, _ = prob.path.project(prob.start[0], prob.start[1])
+    p_end = p_r + cfg.window_length
+    qs = np.linspace(0.0, cfg.q_max, 51)
+    qs = np.r_[qs, -qs[1:]]
+    qs = qs[np.argsort(np.abs(qs), kind="stable")]
+    free_q = [q for q in qs if not f.blocked_at(np.array([[p_end, q]]))[0]]
+    if not free_q:
+        return float("inf")
+    ou.setLogLevel(ou.LOG_WARN)
+    ou.RNG.setSeed(seed + 1)
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0, p_r - 0.5)
+    bounds.setHigh(0, p_end)
+    bounds.setLow(1, -cfg.q_max)
+    bounds.setHigh(1, cfg.q_max)
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    blocked, res, (ox, oy) = f.blocked, prob.costmap.resolution, prob.costmap.origin
+    h, w = blocked.shape
+
+    def valid(state: Any) -> bool:
+        j = int((state[0] - ox) // res)
+        i = int((state[1] - oy) // res)
+        return bool(0 <= i < h and 0 <= j < w and not blocked[i, j])
+
+    checker = valid
+    si.setStateValidityChecker(checker)
+    si.setStateValidityCheckingResolution(cfg.edge_step / max(space.getMaximumExtent(), 1e-9) * 0.5)
+    si.setup()
+    start, goal = space.allocState(), space.allocState()
+    start[0], start[1] = prob.start[0], prob.start[1]
+    goal[0], goal[1] = p_end, float(free_q[0])
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(start, goal)
+    pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    planner = og.BITstar(si)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    solved = planner.solve(budget_ms / 1000.0)
+    keep = (checker, start, goal)  # the bindings need these alive until here
+    del keep
+    if not solved or not pdef.hasExactSolution():
+        return float("inf")
+    return float(pdef.getSolutionPath().length())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--problems", type=int, default=54)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-ompl", action="store_true")
+    args = ap.parse_args(argv)
+    suite = make_suite(args.problems, args.seed)
+    warm = CBitStar(suite[0].path, suite[0].cfg)
+    warm.plan(suite[0].start, suite[0].costmap, budget_ms=50)
+    rows = []
+    print(f"{'problem':<22}{'ok':>4}{'first ms':>10}{'c@50':>9}{'c@100':>9}{'c@200':>9}{'ref':>9}"
+          f"{'ratio':>7}{'ompl@200':>10}{'nopath ms':>10}{'upd ms':>8}")  # fmt: skip
+    for prob in suite:
+        costs: dict[float, float] = {}
+        first = float("nan")
+        nopath_ms = float("nan")
+        for t in TIMES_MS:
+            res = CBitStar(prob.path, prob.cfg).plan(prob.start, prob.costmap, budget_ms=t)
+            if isinstance(res, Plan):
+                costs[t] = res.cost
+                first = res.first_solution_ms
+            else:
+                costs[t] = float("inf")
+                nopath_ms = res.elapsed_ms
+        # Replanning: plan, advance 1 m along the taught path, update.
+        planner = CBitStar(prob.path, prob.cfg.model_copy(update={"stall_batches": 3}))
+        upd_ms = float("nan")
+        if isinstance(planner.plan(prob.start, prob.costmap, budget_ms=200), Plan):
+            p_r, _ = prob.path.project(prob.start[0], prob.start[1])
+            nx, ny = prob.path.to_xy(p_r + 1.0, 0.0)[0]
+            t0 = time.perf_counter()
+            up = planner.update((float(nx), float(ny), 0.0), prob.costmap, budget_ms=200)
+            upd_ms = 1000 * (time.perf_counter() - t0) if isinstance(up, Plan) else float("nan")
+            upd_first = up.first_solution_ms if isinstance(up, Plan) else float("nan")
+        else:
+            upd_first = float("nan")
+        ref = reference_cost(prob)
+        ompl = (
+            run_ompl(prob, 200.0, args.seed) if (prob.binary_straight and not args.no_ompl) else float("nan")
+        )
+        ok = np.isfinite(costs[200.0])
+        ratio = costs[200.0] / ref if ok and np.isfinite(ref) else float("nan")
+        rows.append(dict(name=prob.name, ok=ok, solvable=np.isfinite(ref), first=first, c=costs, ref=ref,
+                         ratio=ratio, ompl=ompl, nopath=nopath_ms, upd=upd_ms, upd_first=upd_first,
+                         binary=prob.binary_straight))  # fmt: skip
+        print(f"{prob.name:<22}{'y' if ok else 'n':>4}{first:>10.1f}{costs[50.0]:>9.3f}{costs[100.0]:>9.3f}"
+              f"{costs[200.0]:>9.3f}{ref:>9.3f}{ratio:>7.3f}{ompl:>10.3f}{nopath_ms:>10.1f}{upd_ms:>8.1f}")  # fmt: skip
+    solv = [r for r in rows if r["solvable"]]
+    uns = [r for r in rows if not r["solvable"]]
+
+    def med(v: list[float]) -> float:
+        v = [x for x in v if np.isfinite(x)]
+        return statistics.median(v) if v else float("nan")
+
+    print()
+    print(f"problems {len(rows)}: solvable {len(solv)}, unsolvable {len(uns)}")
+    print(f"success on solvable: {sum(r['ok'] for r in solv)}/{len(solv)}")
+    print(f"false success on unsolvable: {sum(r['ok'] for r in uns)}/{len(uns)}")
+    print(f"median first solution: {med([r['first'] for r in solv]):.1f} ms (target <= 20)")
+    for t in TIMES_MS:
+        print(f"median cost ratio at {t:.0f} ms: {med([r['c'][t] / r['ref'] for r in solv]):.4f}")
+    print(f"median cost at 200 ms / reference: {med([r['ratio'] for r in solv]):.4f} (target <= 1.03)")
+    binr = [r for r in solv if r["binary"] and np.isfinite(r["ompl"])]
+    if binr:
+        print(f"OMPL subset ({len(binr)}): median C-BIT*/OMPL at 200 ms = {med([r['c'][200.0] / r['ompl'] for r in binr]):.4f}"
+              f", C-BIT* <= OMPL on {sum(r['c'][200.0] <= r['ompl'] * 1.0001 for r in binr)}/{len(binr)}")  # fmt: skip
+    print(f"NoPath decided in (median/max): {med([r['nopath'] for r in uns]):.1f} / "
+          f"{max([r['nopath'] for r in uns] or [float('nan')]):.1f} ms (budget 200)")  # fmt: skip
+    print(f"update after 1 m: median first solution {med([r['upd_first'] for r in solv]):.1f} ms, "
+          f"median whole update {med([r['upd'] for r in solv]):.1f} ms")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
