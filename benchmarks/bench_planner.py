@@ -28,7 +28,7 @@ from scipy.sparse.csgraph import dijkstra
 from pivot_nav.config import PlannerConfig, RobotConfig
 from pivot_nav.costmap import Costmap
 from pivot_nav.planning import CBitStar, Plan, TaughtPath
-from pivot_nav.planning import _kernels as K
+from pivot_nav.planning import _kernels as kernels
 from pivot_nav.planning.field import build_field
 
 TIMES_MS = (50.0, 100.0, 200.0)
@@ -145,7 +145,7 @@ def reference_cost(prob: Problem, h: float = 0.05) -> float:
         edges = np.ascontiguousarray(
             np.c_[ps[I.ravel()], qs[J.ravel()], ps[I.ravel() + di], qs[J.ravel() + dj]]
         )
-        c = K.edge_costs(prob.path.array, f.blocked, f.cost, f.prm, edges)
+        c = kernels.edge_costs(prob.path.array, f.blocked, f.cost, f.prm, edges)
         ok = np.isfinite(c)
         rows += [a[ok], b[ok]]
         cols += [b[ok], a[ok]]
@@ -273,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
                          ratio=ratio, ompl=ompl, nopath=nopath_ms, upd=upd_ms, upd_first=upd_first,
                          binary=prob.binary_straight))  # fmt: skip
         print(f"{prob.name:<22}{'y' if ok else 'n':>4}{first:>10.1f}{costs[50.0]:>9.3f}{costs[100.0]:>9.3f}"
-              f"{costs[200.0]:>9.3f}{ref:>9.3f}{ratio:>7.3f}{ompl:>10.3f}{nopath_ms:>10.1f}{upd_ms:>8.1f}")  # fmt: skip
+              f"{costs[200.0]:>9.3f}{ref:>9.3f}{ratio:>7.3f}{ompl:>10.3f}"
+              f"{nopath_ms:>10.1f}{upd_ms:>8.1f}")  # fmt: skip
     solv = [r for r in rows if r["solvable"]]
     uns = [r for r in rows if not r["solvable"]]
 
@@ -291,10 +292,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"median cost at 200 ms / reference: {med([r['ratio'] for r in solv]):.4f} (target <= 1.03)")
     binr = [r for r in solv if r["binary"] and np.isfinite(r["ompl"])]
     if binr:
-        print(f"OMPL subset ({len(binr)}): median C-BIT*/OMPL at 200 ms = {med([r['c'][200.0] / r['ompl'] for r in binr]):.4f}"
-              f", C-BIT* <= OMPL on {sum(r['c'][200.0] <= r['ompl'] * 1.0001 for r in binr)}/{len(binr)}")  # fmt: skip
-    print(f"NoPath decided in (median/max): {med([r['nopath'] for r in uns]):.1f} / "
-          f"{max([r['nopath'] for r in uns] or [float('nan')]):.1f} ms (budget 200)")  # fmt: skip
+        ratio_o = med([r["c"][200.0] / r["ompl"] for r in binr])
+        wins = sum(r["c"][200.0] <= r["ompl"] * 1.0001 for r in binr)
+        print(
+            f"OMPL subset ({len(binr)}): median C-BIT*/OMPL at 200 ms = {ratio_o:.4f}, "
+            f"C-BIT* <= OMPL on {wins}/{len(binr)}"
+        )
+    worst = max([r["nopath"] for r in uns] or [float("nan")])
+    print(
+        f"NoPath decided in (median/max): {med([r['nopath'] for r in uns]):.1f} / {worst:.1f} ms (budget 200)"
+    )
     print(f"update after 1 m: median first solution {med([r['upd_first'] for r in solv]):.1f} ms, "
           f"median whole update {med([r['upd'] for r in solv]):.1f} ms")  # fmt: skip
     return 0

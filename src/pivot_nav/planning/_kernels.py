@@ -301,7 +301,7 @@ def sample_edge(path: np.ndarray, prm: np.ndarray, p0: float, q0: float, p1: flo
 def dijkstra_raster(
     free: np.ndarray, weight: np.ndarray, step_p: float, step_q: float, si: int, sj: int
 ) -> np.ndarray:
-    """8-connected Dijkstra on a (p, q) raster from (si, sj); returns the distance array.
+    """8-connected Dijkstra (no corner cutting) on a (p, q) raster from (si, sj); returns distances.
 
     ``weight`` is the per-node cost density; an edge costs its length times the mean weight
     of its two nodes. Unreachable or blocked nodes keep ``inf``.
@@ -326,6 +326,10 @@ def dijkstra_raster(
                 if ni < 0 or nj < 0 or ni >= n_p or nj >= n_q or not free[ni, nj]:
                     continue
                 if di != 0 and dj != 0:
+                    # No corner cutting: a diagonal step needs both orthogonal neighbours free,
+                    # as the exact chord check refuses a path through a blocked cell's corner.
+                    if not (free[i + di, j] and free[i, j + dj]):
+                        continue
                     length = diag
                 elif di != 0:
                     length = step_p

@@ -236,7 +236,7 @@ def blocking_cells(
     if n_b == 0:
         return mask
     other = raster.free & ~reach
-    lab_f, n_f = ndimage.label(other, structure=_EIGHT)
+    lab_f, n_f = ndimage.label(other)  # 4-connected, like the corner-free raster search
     cell_area = (raster.pp[1] - raster.pp[0]) * (raster.qq[1] - raster.qq[0])
     sizes = np.bincount(lab_f.ravel(), minlength=n_f + 1)
     big = sizes * cell_area >= _MIN_POCKET_M2
