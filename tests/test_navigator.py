@@ -216,8 +216,9 @@ def test_clear_region_is_queried_once_revised_and_driven_through() -> None:
     # the query: robot-frame ROI (odom x - 2), pose and the scan moved down to the ground
     q = fake.queries[0]
     assert q.pose == (2.0, 0.0, 0.0)
-    assert q.roi_world()[:, 0].min() == pytest.approx(8.1)
-    assert q.roi_polygon[:, 0].min() == pytest.approx(6.1)
+    # the whole visible patch in the corridor (cell edges from x = 8.0) is the ROI
+    assert q.roi_world()[:, 0].min() == pytest.approx(8.0)
+    assert q.roi_polygon[:, 0].min() == pytest.approx(6.0)
     assert q.cloud.xyz[0].tolist() == pytest.approx([9.0, 0.0, 0.45], abs=1e-6)  # sensor 0.95 m up
     # the replan saw the revised map: patch not lethal inside the corridor, cost tau there
     revised = planner.seen[-1]
@@ -226,7 +227,7 @@ def test_clear_region_is_queried_once_revised_and_driven_through() -> None:
     assert not inside["lethal"].any()
     assert inside["cost"] == pytest.approx([tau, tau], abs=1e-6)
     # outside the region (and its 0.4 m margin) the patch stays lethal
-    assert revised.lookup(np.array([[9.0, 3.5]]))["lethal"].all()
+    assert revised.lookup(np.array([[9.0, 3.9]]))["lethal"].all()
     kinds = [(e.kind, e.data.get("dst")) for e in navi.events]
     assert kinds == [
         ("transition", "semantic"),

@@ -23,6 +23,11 @@ class NavigationConfig(Section):
     roi_margin_m: float = Field(
         0.4, ge=0, description="Margin added around a blocking region when it is revised and matched (m)."
     )
+    roi_cluster_m: float = Field(
+        2.0,
+        ge=0,
+        description="Blocking fragments closer than this form one region of interest (one query) (m).",
+    )
     reuse_overlap: float = Field(
         0.3,
         gt=0,
@@ -34,6 +39,11 @@ class NavigationConfig(Section):
     )
     replan_budget_ms: float | None = Field(
         None, gt=0, description="Planner budget of the semantic replan (ms); None: the planner's own."
+    )
+    retry_budget_ms: float = Field(
+        600.0,
+        gt=0,
+        description="Budget (ms) of the from-scratch retry of a NoPath without blocking cells (time ran out).",
     )
     caution_lookahead_m: float = Field(
         3.0, ge=0, description="Slow down when the plan enters a caution region within this distance (m)."

@@ -53,6 +53,7 @@ __all__ = [
     "Navigator",
     "PlannerLike",
     "TrackerLike",
+    "group_regions",
     "revise_costmap",
     "robot_frame_cloud",
 ]
@@ -115,6 +116,15 @@ class PathLike(Protocol):
 
     def to_pq(self, xy: Any, *, p_hint: float | None = None, window: float | None = None) -> Any:
         """(N, 2) curvilinear coordinates of points."""
+
+
+@dataclass
+class _Blocking:
+    """A NoPath-shaped result the navigator builds from the corridor's lethal cells."""
+
+    blocking_mask: NDArray[np.bool_]
+    regions: list[NDArray[np.float64]]
+    reason: str
 
 
 # ----------------------------------------------------------------------------- records
@@ -435,7 +445,8 @@ class Navigator:
         self.queries = 0
         self._fresh = True
         self._ids = itertools.count(1)
-        self._weights = tuple(cfg.semantic.weights)
+        w = cfg.semantic.weights
+        self._weights: tuple[float, float, float] = (float(w[0]), float(w[1]), float(w[2]))
 
     # ------------------------------------------------------------------ logging
     def _log(self, t_s: float, kind: str, /, **data: Any) -> None:
@@ -547,8 +558,55 @@ class Navigator:
             result = self.planner.plan(pose, costmap, budget_ms=budget)
         else:
             result = self.planner.update(pose, costmap, budget_ms=budget)
+        if isinstance(result, NoPathLike) and not _has_blocking(result):
+            # Nothing cuts the corridor: the search ran out of time, so search again, longer.
+            result = self.planner.plan(pose, costmap, budget_ms=self.nav.retry_budget_ms)
+            if isinstance(result, NoPathLike) and not _has_blocking(result):
+                # Still no path and no cut reported: the lethal cells of the corridor ahead
+                # (with the footprint they close the gaps between them) are the blocking region.
+                result = self._corridor_blocking(pose, costmap, result)
         timings["plan"] += (time.perf_counter() - t0) * 1e3
         return result
+
+    def _rois(self, pose: Pose2, geometric: Costmap, result: Any) -> list[NDArray[np.float64]]:
+        """Regions of interest of a NoPath: its fragments with the corridor's lethal cells near them.
+
+        The planner reports the cells that cut the corridor; the obstacle they belong to (a
+        grass patch seen deeper as the robot comes closer) is the lethal cells of the corridor
+        within ``roi_cluster_m`` of them, so the whole visible patch is one ROI and one query.
+        """
+        own = list(result.regions)
+        extra = self._corridor_blocking(pose, geometric, None)
+        more = list(extra.regions) if extra is not None else []
+        groups = group_regions([*own, *more], gap_m=self.nav.roi_cluster_m, pad=0.0, members=True)
+        return [poly for poly, idx in groups if any(k < len(own) for k in idx)]
+
+    def _corridor_blocking(self, pose: Pose2, costmap: Costmap, result: Any) -> Any:
+        lethal = costmap.lethal & ~costmap.inscribed
+        i, j = np.nonzero(lethal)
+        if i.size == 0:
+            return result
+        xy = costmap.cell_to_world(i, j)
+        p0 = self.progress(pose)
+        pq = np.asarray(self.path.to_pq(xy, p_hint=p0, window=self.cfg.planner.window_length + 5.0))
+        pq = pq.reshape(-1, 2)
+        margin = self.cfg.robot.inscribed_radius
+        keep = (
+            (pq[:, 0] >= p0)
+            & (pq[:, 0] <= p0 + self.cfg.planner.window_length)
+            & (np.abs(pq[:, 1]) <= self.cfg.planner.q_max + margin)
+        )
+        if not keep.any():
+            return result
+        mask = np.zeros(costmap.shape, dtype=bool)
+        mask[i[keep], j[keep]] = True
+        h = 0.5 * costmap.resolution
+        corners = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
+        cells = xy[keep]
+        order = np.argsort(pq[keep, 0])
+        regions = [c + corners for c in cells[order]]
+        reason = "corridor lethal cells" if result is None else f"{result.reason}; corridor lethal cells"
+        return _Blocking(blocking_mask=mask, regions=regions, reason=reason)
 
     def _revised(self, geometric: Costmap) -> Costmap:
         if not self.memory:
@@ -647,10 +705,7 @@ class Navigator:
         budget = self.nav.replan_budget_ms
         for _ in range(self.nav.max_queries_per_event + 3):
             changed = False
-            for poly in result.regions:
-                poly = _as_roi_polygon(poly, geometric.resolution)
-                if poly is None:
-                    continue
+            for poly in self._rois(pose, geometric, result):
                 mask = self._region_cells(geometric, poly, np.asarray(result.blocking_mask, dtype=bool))
                 rec = self._match(geometric, mask)
                 if rec is not None:
@@ -811,6 +866,61 @@ class Navigator:
         return step
 
 
+def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: bool = False) -> list[Any]:
+    """Merge the planner's blocking fragments into regions of interest.
+
+    A cut through sparse returns (vegetation) comes back as many small fragments; fragments whose
+    bounding boxes are closer than ``gap_m`` form one ROI, the convex hull of their vertices
+    grown by ``pad / 2``. Order: the cluster of the first (nearest) fragment first. With
+    ``members`` each item is ``(polygon, indices of the fragments in it)``.
+    """
+    pairs = [(k, _as_roi_polygon(r, max(pad, 0.05))) for k, r in enumerate(regions)]
+    index = [k for k, q in pairs if q is not None]
+    polys = [q for _, q in pairs if q is not None]
+    if not polys:
+        return []
+    lo = np.array([p.min(axis=0) for p in polys])
+    hi = np.array([p.max(axis=0) for p in polys])
+    n = len(polys)
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    gap = np.maximum(0.0, np.maximum(lo[:, None, :] - hi[None, :, :], lo[None, :, :] - hi[:, None, :]))
+    close = np.hypot(gap[..., 0], gap[..., 1]) <= gap_m
+    for a, b in zip(*np.nonzero(np.triu(close, 1)), strict=True):
+        ra, rb = find(int(a)), find(int(b))
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    groups: dict[int, list[int]] = {}
+    for k in range(n):
+        groups.setdefault(find(k), []).append(k)
+    out = []
+    h = 0.5 * pad
+    corners = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
+    for group in groups.values():
+        pts = np.concatenate([polys[k] for k in group])
+        pts = (pts[:, None, :] + corners[None, :, :]).reshape(-1, 2)
+        hull = _hull(pts)
+        out.append((hull, [index[k] for k in group]) if members else hull)
+    return out
+
+
+def _hull(pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(pts)
+    except QhullError:
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    return np.asarray(pts[hull.vertices], dtype=np.float64)
+
+
 def _as_roi_polygon(poly: Any, resolution: float) -> NDArray[np.float64] | None:
     """A query-ready polygon (>= 3 vertices with area); a degenerate one becomes its padded box."""
     pts = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
@@ -825,6 +935,10 @@ def _as_roi_polygon(poly: Any, resolution: float) -> NDArray[np.float64] | None:
     lo = pts.min(axis=0) - 0.5 * resolution
     hi = pts.max(axis=0) + 0.5 * resolution
     return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+
+
+def _has_blocking(result: Any) -> bool:
+    return bool(len(result.regions)) or bool(np.asarray(result.blocking_mask).any())
 
 
 def _pose2(pose: Any) -> Pose2:

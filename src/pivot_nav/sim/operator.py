@@ -87,17 +87,22 @@ class Operator:
     def take_over(self, env: Any, request: Any, *, p_m: float) -> Takeover:
         """Drive the robot past the blockage and return what happened.
 
-        The drive follows the taught path: the environment places the robot on the path at the
-        handover point (``env.teleport_along_path``) and the clock advances by the reaction time
-        plus the manual distance at the operator's speed.
+        The drive follows the taught path: after the reaction time (the robot stands), the
+        environment places the robot on the path at the handover point
+        (``env.teleport_along_path``), counting the distance and advancing the clock at the
+        operator's speed.
         """
         t0 = float(env.time_s)
         x0, y0 = float(request.pose[0]), float(request.pose[1])
         tp = self.necessary(list(request.regions), p_m=p_m, block_end_m=float(request.block_end_m))
         p1 = self.handover_p(p_m, float(request.block_end_m))
         manual = max(0.0, p1 - p_m)
-        duration = self.reaction_s + manual / self.speed
-        env.teleport_along_path(p1, duration_s=duration, distance_m=manual)
+        remaining = self.reaction_s
+        while remaining > 1e-9:
+            dt = min(1.0, remaining)
+            env.step(0.0, 0.0, dt)
+            remaining -= dt
+        env.teleport_along_path(p1, count_distance=True, speed=self.speed)
         record = InterventionRecord(
             start_m=float(p_m),
             end_m=float(p1),

@@ -569,6 +569,13 @@ def run_trial(
             break
     if recorder is not None:
         recorder.close()
+    route_end = max(float(scenario.segments[-1].end_m), path.length)
+    if completed and ps[-1] < route_end:
+        # Within the goal tolerance the route counts as driven (autonomously) to its end.
+        ts.append(ts[-1])
+        ps.append(route_end)
+        manual.append(False)
+        xys.append(xys[-1])
     track = Track(
         t_s=np.asarray(ts),
         p_m=np.asarray(ps),

@@ -1,0 +1,173 @@
+"""``pivot sim``: closed-loop trials of geometry-only vs PIVOT over the simulated route.
+
+Examples::
+
+    pivot sim --method both --trials 5 --workers 2
+    pivot sim --segment grass --trials 1 --json
+    pivot sim --method pivot --fault vlm-timeout --segment woods
+    pivot sim --assessor openai --set semantic.base_url=http://localhost:8000/v1 --segment grass
+
+The run directory gets ``results.json``, ``table.md``, ``route_map.png``, ``trials.json``, one
+ROS 2 bag per trial under ``bags/`` and the config used. Closed-loop speed settings (LiDAR
+columns, planner budget, costmap size) default to :data:`FAST_OVERRIDES`; ``--set`` wins.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from pivot_nav.cli.common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    console,
+    err_console,
+    exit_on_error,
+    load_cli_config,
+    make_run,
+    print_json,
+)
+
+__all__ = ["FAST_OVERRIDES", "register", "run_sim_command", "sim"]
+
+#: Closed-loop fidelity/speed defaults applied before the user's ``--set`` overrides.
+FAST_OVERRIDES = [
+    "sim.lidar_columns=512",
+    "planner.budget_ms=50",
+    "geometry.size_x=30",
+    "geometry.size_y=30",
+]
+
+
+def _methods(method: str) -> list[str]:
+    if method == "both":
+        return ["geometry", "pivot"]
+    if method in ("geometry", "pivot"):
+        return [method]
+    err_console.print(f"[red]error:[/] --method must be geometry, pivot or both, got {method!r}")
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+def run_sim_command(
+    *,
+    name: str,
+    method: str,
+    trials: int,
+    seed: int,
+    assessor: str,
+    segment: str,
+    workers: int,
+    fault: str | None,
+    out: Path | None,
+    json_out: bool,
+    config: Path | None,
+    overrides: list[str] | None,
+    bags: bool = True,
+    title: str | None = None,
+) -> dict[str, Any]:
+    """Shared body of ``pivot sim`` and ``pivot demo``: run, print, write; returns results.json."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from pivot_nav.sim.evaluation import format_table_rich
+    from pivot_nav.sim.experiment import build_scenario, run_experiment, write_outputs
+
+    methods = _methods(method)
+    with exit_on_error(json_out):
+        cfg = load_cli_config(config, [*FAST_OVERRIDES, *(overrides or [])])
+    run = make_run(cfg, name, out)
+    total = trials * len(methods)
+    with exit_on_error(json_out, code=EXIT_BAD_INPUT):
+        from pivot_nav.sim.experiment import _validate
+
+        _validate(methods, trials, segment, workers, fault)
+    progress = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.0f}/{task.total:.0f} m"),
+        TimeElapsedColumn(),
+        console=err_console,
+        disable=json_out,
+        transient=False,
+    )
+    tasks: dict[int, Any] = {}
+    labels = [f"{m} #{k}" for k in range(trials) for m in methods]
+
+    def on_progress(job: int, p: float, length: float) -> None:
+        if job not in tasks:
+            tasks[job] = progress.add_task(labels[job] if job < len(labels) else str(job), total=length)
+        progress.update(tasks[job], completed=min(p, length))
+
+    with progress, exit_on_error(json_out, code=EXIT_FAILED):
+        exp = run_experiment(
+            cfg,
+            methods=methods,
+            trials=trials,
+            seed=seed,
+            segment=segment,
+            assessor=assessor,
+            fault=fault,
+            workers=workers,
+            bag_dir=run.path / "bags" if bags else None,
+            progress=on_progress,
+        )
+    if total and len(exp.trials) != total:  # pragma: no cover - defensive
+        raise typer.Exit(EXIT_FAILED)
+    scenario = build_scenario(seed=seed, segment=segment, cfg_json=cfg.model_dump_json())
+    paths = write_outputs(run.path, exp, scenario)
+    if json_out:
+        print_json(exp.results)
+    else:
+        simulated = assessor == "sim" and "pivot" in methods
+        caption = title or f"{segment} route, {trials} trial(s) per method, seed {seed}"
+        if simulated:
+            caption += " — VLM: sim-vlm (simulated)"
+        console.print(format_table_rich(exp.results, title=caption))
+        queries = exp.results["vlm_queries"]
+        console.print(
+            f"VLM queries: {queries}   wall time: {exp.wall_s:.1f} s   "
+            f"run directory: {run.path}   map: {paths['map'].name}"
+        )
+    return exp.results
+
+
+def sim(
+    method: Annotated[str, typer.Option(help="geometry, pivot or both.")] = "both",
+    trials: Annotated[int, typer.Option(help="Trials per method.")] = 5,
+    seed: Annotated[int, typer.Option(help="Route seed; trial k uses environment seed seed+k.")] = 0,
+    assessor: Annotated[str, typer.Option(help="PIVOT's assessor: sim, openai or replay.")] = "sim",
+    segment: Annotated[str, typer.Option(help="all, building, grass, woods or parking-lot.")] = "all",
+    workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
+    fault: Annotated[
+        str | None, typer.Option(help="Inject an assessor fault: vlm-timeout or vlm-garbage.")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>-sim).")] = None,
+    no_bags: Annotated[bool, typer.Option("--no-bags", help="Do not write a bag per trial.")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print results.json on stdout.")] = False,
+    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
+    overrides: Annotated[
+        list[str] | None, typer.Option("--set", help="Override section.field=value (repeatable).")
+    ] = None,
+) -> None:
+    """Run closed-loop trials of geometry-only vs PIVOT; print the paper's table."""
+    run_sim_command(
+        name="sim",
+        method=method,
+        trials=trials,
+        seed=seed,
+        assessor=assessor,
+        segment=segment,
+        workers=workers,
+        fault=fault,
+        out=out,
+        json_out=json_out,
+        config=config,
+        overrides=overrides,
+        bags=not no_bags,
+    )
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``pivot sim``."""
+    app.command("sim")(sim)

@@ -1,0 +1,122 @@
+"""Closed-loop trials on short simulated scenarios (tens of metres), real components end to end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pivot_nav.config import PivotConfig, apply_overrides
+from pivot_nav.io import list_topics, open_bag
+from pivot_nav.sim.scenario import make_test_scenario
+from pivot_nav.sim.trial import TrialError, TrialOptions, run_trial
+
+FAST = ["sim.lidar_columns=512", "planner.budget_ms=50", "geometry.size_x=30", "geometry.size_y=30"]
+
+
+@pytest.fixture(scope="module")
+def cfg() -> PivotConfig:
+    return apply_overrides(PivotConfig(), FAST)
+
+
+def _run(kind: str, method: str, cfg: PivotConfig, **kw):
+    return run_trial(make_test_scenario(kind, 0), method, 0, cfg=cfg, **kw)
+
+
+def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfig) -> None:
+    geo = _run("tall-grass", "geometry", cfg)
+    piv = _run("tall-grass", "pivot", cfg)
+    g, p = geo.metrics.segments["complete"], piv.metrics.segments["complete"]
+    # geometry-only stops at the grass and asks for a human, who was not needed
+    assert (g.interventions, g.tp, g.fp) == (1, 0, 1)
+    assert geo.interventions[0].reason == "no-path"
+    assert geo.queries == [] and geo.completed
+    # PIVOT asks once, hears "clear", drives through on its own
+    assert len(piv.queries) == 1 and piv.queries[0]["class"] == "clear"
+    assert piv.queries[0]["simulated"] and piv.queries[0]["tau"] <= cfg.semantic.clear_max_tau
+    assert p.interventions == 0 and p.autonomy == pytest.approx(100.0)
+    assert piv.completed and piv.collisions == []
+    assert p.autonomy > g.autonomy
+    # the robot waited for the VLM: the query latency is in the traversal time
+    assert piv.queries[0]["latency_s"] > 0
+
+
+@pytest.mark.parametrize("kind", ["door", "branch"])
+def test_stopper_geometry_true_positive(kind: str, cfg: PivotConfig) -> None:
+    geo = _run(kind, "geometry", cfg)
+    m = geo.metrics.segments["complete"]
+    assert (m.interventions, m.tp, m.fp) == (1, 1, 0)
+    assert geo.collisions == [] and geo.completed
+
+
+@pytest.mark.xfail(
+    reason="the simulated VLM area-averages materials under the ROI, so a thin closed door or "
+    "branch across a blocking ROI reads as clear/caution (sim/vlm.py region_scores)",
+    strict=False,
+)
+@pytest.mark.parametrize("kind", ["door", "branch"])
+def test_stopper_pivot_true_positive_without_collision(kind: str, cfg: PivotConfig) -> None:
+    piv = _run(kind, "pivot", cfg)
+    m = piv.metrics.segments["complete"]
+    assert (m.interventions, m.tp, m.fp) == (1, 1, 0)
+    assert piv.collisions == []
+    assert all(q["class"] == "no-go" for q in piv.queries)
+
+
+def test_asphalt_no_query_same_time(cfg: PivotConfig) -> None:
+    geo = _run("asphalt", "geometry", cfg)
+    piv = _run("asphalt", "pivot", cfg)
+    assert piv.queries == [] and piv.metrics.vlm_queries == 0
+    assert piv.interventions == [] and geo.interventions == []
+    assert piv.sim_time_s == pytest.approx(geo.sim_time_s)
+    assert piv.metrics.segments["complete"].autonomy == pytest.approx(100.0)
+    np.testing.assert_allclose(piv.track.p_m[-1], geo.track.p_m[-1])
+
+
+@pytest.mark.parametrize("fault", ["vlm-timeout", "vlm-garbage"])
+def test_faults_intervene_instead_of_clear(fault: str, cfg: PivotConfig) -> None:
+    piv = _run("tall-grass", "pivot", cfg, fault=fault)
+    m = piv.metrics.segments["complete"]
+    assert piv.completed and piv.collisions == []
+    assert len(piv.queries) == 1
+    q = piv.queries[0]
+    assert q["failed"] and q["class"] == "no-go" and q["tau"] == 1.0
+    assert ("AssessorTimeout" if fault == "vlm-timeout" else "AssessmentError") in q["error"]
+    assert m.interventions == 1 and piv.interventions[0].reason == "assessor-failed"
+    if fault == "vlm-timeout":
+        # the robot stood for the whole timeout before asking a human
+        assert piv.queries[0]["latency_s"] == cfg.semantic.timeout_s
+
+
+def test_trial_bag_has_navigation_topics(cfg: PivotConfig, tmp_path) -> None:
+    bag = tmp_path / "trial"
+    piv = _run(
+        "tall-grass", "pivot", cfg, options=TrialOptions(bag=bag, bag_scan_every=5, bag_costmap_every=5)
+    )
+    with open_bag(bag) as reader:
+        topics = {t.topic: (t.msgtype, t.count) for t in list_topics(reader)}
+        assert topics["/navigation/costmap"][0] == "nav_msgs/msg/OccupancyGrid"
+        assert topics["/navigation/plan"][0] == "nav_msgs/msg/Path"
+        assert topics["/ouster/points"][0] == "sensor_msgs/msg/PointCloud2"
+        n_assess = sum(e["kind"] in ("query", "reuse") for e in piv.events)
+        assert topics["/navigation/assessment"] == ("std_msgs/msg/String", n_assess)
+        assert topics["/odom"][0] == "nav_msgs/msg/Odometry"
+        assert topics["/ouster/points"][1] == -(-piv.ticks // 5)
+        conns = [c for c in reader.connections if c.topic == "/navigation/assessment"]
+        _, _, raw = next(iter(reader.messages(connections=conns)))
+        msg = reader.deserialize(raw, conns[0].msgtype)
+        assert json.loads(msg.data)["class"] == "clear"
+        conns = [c for c in reader.connections if c.topic == "/navigation/costmap"]
+        _, _, raw = next(iter(reader.messages(connections=conns)))
+        grid = reader.deserialize(raw, conns[0].msgtype)
+        assert grid.info.width == 150 and grid.info.height == 150
+        assert grid.info.resolution == pytest.approx(0.2)
+
+
+def test_unknown_method_and_fault(cfg: PivotConfig) -> None:
+    sc = make_test_scenario("asphalt", 0)
+    with pytest.raises(TrialError, match="unknown method"):
+        run_trial(sc, "lidar-only", 0, cfg=cfg)
+    with pytest.raises(TrialError, match="unknown fault"):
+        run_trial(sc, "pivot", 0, cfg=cfg, fault="vlm-slow")
