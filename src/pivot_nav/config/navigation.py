@@ -43,7 +43,7 @@ class NavigationConfig(Section):
     retry_budget_ms: float = Field(
         600.0,
         gt=0,
-        description="Budget (ms) of the from-scratch retry of a NoPath without blocking cells (time ran out).",
+        description="Budget (ms) of the from-scratch retry of a NoPath without blocking cells.",
     )
     caution_lookahead_m: float = Field(
         3.0, ge=0, description="Slow down when the plan enters a caution region within this distance (m)."
