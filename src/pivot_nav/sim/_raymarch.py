@@ -8,7 +8,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["march_rays"]
+__all__ = ["finish_scan", "march_rays"]
 
 _INF = np.inf
 
@@ -24,9 +24,10 @@ def _ground_cos(gz: Any, i: int, j: int, res: float, dx: float, dy: float, dz: f
     return abs(-sx * dx - sy * dy + dz) / n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def march_rays(
     origin: Any,
+    rot: Any,
     dirs: Any,
     tau: Any,
     ground_z: Any,
@@ -49,7 +50,7 @@ def march_rays(
     out_mat: Any,
     out_cos: Any,
 ) -> None:
-    """March each ray from ``origin`` along unit ``dirs`` (N, 3) in the world frame.
+    """March each ray from ``origin`` along ``rot @ dirs[k]`` (unit sensor-frame directions).
 
     ``tau`` (N,) are Exp(1) optical-depth budgets: a ray stops inside porous material when the
     accumulated stop rate times length exceeds its budget. Results: range (NaN: no return),
@@ -62,8 +63,11 @@ def march_rays(
     gx_max = x0 + w * res
     gy_max = y0 + h * res
     n = dirs.shape[0]
-    for k in range(n):
-        dx, dy, dz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+    for k in numba.prange(n):
+        sx, sy, sz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+        dx = rot[0, 0] * sx + rot[0, 1] * sy + rot[0, 2] * sz
+        dy = rot[1, 0] * sx + rot[1, 1] * sy + rot[1, 2] * sz
+        dz = rot[2, 0] * sx + rot[2, 1] * sy + rot[2, 2] * sz
         out_range[k] = np.nan
         out_mat[k] = 255
         out_cos[k] = 0.0
@@ -206,3 +210,42 @@ def march_rays(
                 out_range[k] = tg
                 out_mat[k] = default_mat
                 out_cos[k] = -dz
+
+
+@numba.njit(cache=True)
+def finish_scan(
+    rng_m: Any,
+    mat: Any,
+    cos: Any,
+    dirs: Any,
+    reflectivity: Any,
+    range_noise: Any,
+    intensity_noise: Any,
+    min_range: float,
+    max_range: float,
+    scale: float,
+    half_range: float,
+    xyz: Any,
+    intensity: Any,
+) -> int:
+    """Noisy points (sensor frame), intensity and material of marched rays; returns no-return count."""
+    n = rng_m.shape[0]
+    missing = 0
+    for k in range(n):
+        r = rng_m[k] + range_noise[k]
+        if not (r >= min_range and r <= max_range):
+            xyz[k, 0] = np.nan
+            xyz[k, 1] = np.nan
+            xyz[k, 2] = np.nan
+            intensity[k] = 0.0
+            mat[k] = 255
+            missing += 1
+            continue
+        xyz[k, 0] = dirs[k, 0] * r
+        xyz[k, 1] = dirs[k, 1] * r
+        xyz[k, 2] = dirs[k, 2] * r
+        c = min(max(cos[k], 0.0), 1.0)
+        q = r / half_range
+        v = scale * reflectivity[mat[k]] * (0.3 + 0.7 * c) / (1.0 + q * q) + intensity_noise[k]
+        intensity[k] = v if v > 0.0 else 0.0
+    return missing

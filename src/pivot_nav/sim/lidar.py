@@ -71,6 +71,7 @@ class Lidar:
             axis=-1,
         )
         self._dirs = np.ascontiguousarray(d.reshape(-1, 3))
+        self._ring = np.repeat(np.arange(self.rings, dtype=np.int32), self.columns)
 
     @classmethod
     def from_config(cls, cfg: LidarConfig, *, rings: int = 64, columns: int = 1024) -> Lidar:
@@ -100,8 +101,7 @@ class Lidar:
         from pivot_nav.sim._raymarch import march_rays
 
         m = pose_to_matrix(sensor_pose)
-        dirs_w = np.ascontiguousarray(self._dirs @ m[:3, :3].T)
-        n = dirs_w.shape[0]
+        n = self._dirs.shape[0]
         tau = rng.standard_exponential(n)
         rng_out = np.empty(n, dtype=np.float64)
         mat_out = np.empty(n, dtype=np.uint8)
@@ -109,7 +109,8 @@ class Lidar:
         mats = world.materials
         march_rays(
             np.ascontiguousarray(m[:3, 3]),
-            dirs_w,
+            np.ascontiguousarray(m[:3, :3]),
+            self._dirs,
             tau,
             world.ground_z,
             world.ground_mat,
@@ -137,31 +138,37 @@ class Lidar:
         self, world: World, sensor_pose: Any, rng: np.random.Generator, *, stamp_ns: int | None = None
     ) -> PointCloud:
         """One revolution from ``sensor_pose`` (x, y, z, roll, pitch, yaw in the world) as an organised cloud."""
+        from pivot_nav.sim._raymarch import finish_scan
+
         r, mat, cos = self.march(world, sensor_pose, rng)
         n = r.shape[0]
-        r = r + self.range_noise * rng.standard_normal(n)
-        valid = np.isfinite(r) & (r >= self.min_range) & (r <= self.max_range)
-        r = np.where(valid, r, np.nan)
-        mat = np.where(valid, mat, NO_MATERIAL).astype(np.uint8)
-        refl = np.zeros(n)
-        refl[valid] = world.materials.reflectivity[mat[valid]]
-        inten = (
-            self.intensity_scale
-            * refl
-            * (0.3 + 0.7 * np.clip(cos, 0.0, 1.0))
-            / (1.0 + (np.nan_to_num(r) / self.intensity_range) ** 2)
+        noise = rng.standard_normal((2, n))
+        noise[0] *= self.range_noise
+        noise[1] *= self.intensity_noise
+        xyz = np.empty((n, 3), dtype=np.float32)
+        inten = np.empty(n, dtype=np.float32)
+        missing = finish_scan(
+            r,
+            mat,
+            cos,
+            self._dirs,
+            world.materials.reflectivity,
+            noise[0],
+            noise[1],
+            float(self.min_range),
+            float(self.max_range),
+            float(self.intensity_scale),
+            float(self.intensity_range),
+            xyz,
+            inten,
         )
-        inten = np.clip(inten + self.intensity_noise * rng.standard_normal(n), 0.0, None)
-        inten[~valid] = 0.0
-        xyz = (self._dirs * r[:, None]).astype(np.float32)
-        ring = np.repeat(np.arange(self.rings, dtype=np.int32), self.columns)
         return PointCloud(
             xyz=xyz,
-            intensity=inten.astype(np.float32),
-            ring=ring,
+            intensity=inten,
+            ring=self._ring,
             shape=(self.rings, self.columns),
             fields={"material": mat},
             frame_id=self.frame_id,
             stamp_ns=stamp_ns,
-            dropped_nonfinite=int((~valid).sum()),
+            dropped_nonfinite=int(missing),
         )

@@ -49,8 +49,11 @@ TEST_KINDS = (
     "short-grass",
     "leaf-litter",
     "concrete",
+    "mixed",
 )
 """Kinds accepted by :func:`make_test_scenario`."""
+
+_MIXED = ("asphalt", "gravel", "short-grass", "tall-grass", "mud", "leaf-litter", "brush", "snow", "concrete")
 
 _PATH_STEP = 0.1
 _TAUGHT_STEP = 0.25
@@ -561,7 +564,7 @@ def make_test_scenario(kind: str, seed: int = 0, *, length: float = 40.0, featur
         cmds = [("S", length * 0.3, 0.0), ("A", 0.3, length * 0.4 / 0.3), ("S", length * 0.3, 0.0)]
     poses = _turtle(cmds)
     f = _Frame(poses)
-    ground = {"tall-grass": "short-grass", "brush": "leaf-litter", "door": "leaf-litter", "branch": "leaf-litter", "wall": "concrete", "manikin": "concrete"}.get(kind, kind)
+    ground = {"tall-grass": "short-grass", "brush": "leaf-litter", "door": "leaf-litter", "branch": "leaf-litter", "wall": "concrete", "manikin": "concrete", "mixed": "asphalt"}.get(kind, kind)
     c = _Content()
     s = feature_at
     if kind == "tall-grass":
@@ -583,11 +586,26 @@ def make_test_scenario(kind: str, seed: int = 0, *, length: float = 40.0, featur
     elif kind == "wall":
         a, b = f.at(s + 0.15, -10.0)[0], f.at(s + 0.15, 10.0)[0]
         c.obj(WorldObject.segment("wall", "building-wall", tuple(a), tuple(b), 0.3, top=3.0, kind="stopper"), on_path=True, s_m=s, seg=kind, mats=mats)
+    elif kind == "mixed":
+        # Consecutive stretches of each terrain, in a seeded order (calibration-style drive).
+        order = list(rng.permutation(len(_MIXED)))
+        step = length / len(_MIXED)
+        for k, idx in enumerate(order):
+            name = _MIXED[idx]
+            a = k * step
+            if name in ("tall-grass", "brush"):
+                poly = f.band(a, a + step, -4.0, 4.0)
+                o = WorldObject(f"{name}-{k}", name, poly, 0.0, float(rng.uniform(0.7, 1.0)), float(rng.uniform(0.7, 1.0)), "vegetation")
+                c.obj(o, on_path=True, s_m=a, seg=kind, mats=mats)
+            else:
+                c.patch(f.band(a, a + step, -4.0, 4.0), name, name=f"{name}-{k}", s_m=a, seg=kind)
     elif kind == "manikin":
         c.obj(WorldObject.circle("manikin", "manikin", tuple(f.at(s, 0.0)[0]), 0.25, top=1.75, kind="stopper"), on_path=True, s_m=s - 0.25, seg=kind, mats=mats)
     margin = 15.0
     lo, hi = poses[:, :2].min(axis=0) - margin, poses[:, :2].max(axis=0) + margin
     b = WorldBuilder((lo[0], lo[1], hi[0], hi[1]), resolution=cfg.sim.cell_size, ground_material=ground, materials=mats)
+    for poly, material in c.ground:
+        b.paint_polygon(poly, material)
     for o in c.objects:
         b.add(o)
     world = b.build()

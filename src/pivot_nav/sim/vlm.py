@@ -10,6 +10,7 @@ model label "sim-vlm (simulated)". The latency is drawn and reported, not waited
 
 from __future__ import annotations
 
+import json
 import time
 from typing import Any
 
@@ -100,7 +101,9 @@ class SimAssessor:
             time.sleep(latency)
         self._count += 1
         reasoning = f"simulated: ground truth under the ROI is mostly {material}"
-        raw = {"vibration score": v, "power consumption score": p, "wheel slip score": s, "reasoning": reasoning}
+        raw = json.dumps(
+            {"vibration score": v, "power consumption score": p, "wheel slip score": s, "reasoning": reasoning}
+        )
         return Assessment(
             power=p,
             vibration=v,

@@ -1,0 +1,95 @@
+"""``pivot teach``: record the simulated teach drive of the paper's route as a ROS 2 bag."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pivot_nav.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, console, exit_on_error, load_cli_config, make_run, print_json
+
+__all__ = ["register", "teach"]
+
+
+def teach(
+    segment: Annotated[
+        str, typer.Option(help="Route segment: building, grass, woods, parking-lot or all.")
+    ] = "all",
+    seed: Annotated[int | None, typer.Option(help="Scenario seed (default sim.seed).")] = None,
+    out: Annotated[Path | None, typer.Option(help="Output directory (default runs/<timestamp>-teach).")] = None,
+    scan_spacing: Annotated[
+        float | None, typer.Option("--scan-spacing", help="Metres between LiDAR scans (default sim.scan_spacing_m).")
+    ] = None,
+    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
+    overrides: Annotated[
+        list[str] | None, typer.Option("--set", help="Override: section.field=value (repeatable).")
+    ] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+) -> None:
+    """Drive the taught path through everything traversable and record the calibration bag.
+
+    Writes bag/ (ROS 2, mcap: /battery, /imu/data, /cmd_vel, /odom, /ouster/points, /tf),
+    taught_path.csv, predictions.csv (the simulated VLM's window scores, labelled simulated)
+    and summary.json.
+
+    Examples:
+
+        pivot teach --segment grass --seed 1 --out teach/
+
+        pivot teach --segment all --json --set sim.lidar_rings=32 --set sim.lidar_columns=512
+
+        pivot ground teach/bag --predictions teach/predictions.csv
+    """
+    import json
+
+    from pivot_nav.sim.scenario import make_route
+    from pivot_nav.sim.teach import run_teach
+
+    with exit_on_error(json_out, EXIT_BAD_INPUT):
+        cfg = load_cli_config(config, overrides)
+        if scan_spacing is not None and not scan_spacing > 0:
+            from pivot_nav.sim.errors import SimError
+
+            raise SimError(f"--scan-spacing must be positive, got {scan_spacing}")
+        s = cfg.sim.seed if seed is None else seed
+        scenario = make_route(s, segment, cfg)
+    with exit_on_error(json_out, EXIT_FAILED):
+        run = make_run(cfg, "teach", out)
+        bag = run.path / "bag"
+        if bag.exists():
+            from pivot_nav.sim.errors import SimError
+
+            raise SimError(f"bag output {bag} already exists; choose a new --out")
+        result = run_teach(
+            scenario, cfg, seed=s, bag=bag, predictions=run.file("predictions.csv"), scan_spacing_m=scan_spacing
+        )
+        path_csv = run.file("taught_path.csv")
+        with path_csv.open("w", newline="", encoding="utf-8") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(["x", "y"])
+            wr.writerows([(f"{x:.3f}", f"{y:.3f}") for x, y in scenario.taught_path])
+        summary = {
+            "segment": segment,
+            "seed": s,
+            "run_dir": str(run.path),
+            "taught_path": str(path_csv),
+            "route_length_m": round(scenario.length, 3),
+            "segments": [{"name": g.name, "start_m": round(g.start_m, 3), "end_m": round(g.end_m, 3)} for g in scenario.segments],
+            **result.summary(),
+        }
+        run.file("summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    if json_out:
+        print_json(summary)
+        return
+    console.print(f"[bold]teach drive[/] {segment} (seed {s}) -> {bag}")
+    console.print(f"  distance {result.distance_m:.1f} m, duration {result.duration_s:.1f} s, scans {result.scans}")
+    for topic, n in sorted(result.counts.items()):
+        console.print(f"  {topic:<16} {n:>7} messages")
+    console.print(f"  predictions (simulated VLM): {result.predictions_path}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``pivot teach`` to the app."""
+    app.command("teach")(teach)

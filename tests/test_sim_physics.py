@@ -1,0 +1,175 @@
+"""Simulator physics: LiDAR geometry, porous vegetation, intensity, robot response, collisions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pivot_nav.config import PivotConfig
+from pivot_nav.sim.env import SimEnvironment
+from pivot_nav.sim.lidar import Lidar
+from pivot_nav.sim.materials import MATERIALS, NO_MATERIAL
+from pivot_nav.sim.recorder import MemoryRecorder
+from pivot_nav.sim.scenario import make_test_scenario
+from pivot_nav.sim.world import WorldBuilder, WorldObject
+
+H = 0.95
+
+
+def _flat(material: str = "asphalt") -> WorldBuilder:
+    return WorldBuilder((-30.0, -30.0, 30.0, 30.0), resolution=0.1, ground_material=material)
+
+
+def _scan(world, pose=(0.0, 0.0, H, 0.0, 0.0, 0.0), seed: int = 0, **kw):
+    lidar = Lidar(**kw)
+    cloud = lidar.scan(world, pose, np.random.default_rng(seed))
+    return lidar, cloud
+
+
+def test_wall_at_10m_returns_10m_within_noise() -> None:
+    b = _flat()
+    b.add(WorldObject.segment("wall", "building-wall", (10.15, -6.0), (10.15, 6.0), 0.3, top=4.0))
+    lidar, cloud = _scan(b.build(), range_noise=0.015)
+    xyz = cloud.xyz.reshape(64, 1024, 3)
+    mat = cloud.fields["material"].reshape(64, 1024)
+    wall = MATERIALS.id("building-wall")
+    fwd = xyz[:, 508:516][mat[:, 508:516] == wall]
+    assert fwd.shape[0] > 100
+    # Horizontal distance to the face at x = 10 m: range noise (1.5 cm) only.
+    assert np.median(fwd[:, 0]) == pytest.approx(10.0, abs=0.01)
+    assert np.abs(fwd[:, 0] - 10.0).max() < 0.08
+    # Highest beam reaching the wall at +22.5 deg: 10 tan(22.5) + 0.95 = 5.09 m > 4 m top, so some miss.
+    assert fwd[:, 2].max() < 4.0 - H + 0.05
+
+
+def test_ground_appears_at_the_right_height_for_each_ring() -> None:
+    lidar, cloud = _scan(_flat().build(), range_noise=0.0)
+    xyz = cloud.xyz.reshape(64, 1024, 3)
+    checked = 0
+    for ring, el in enumerate(lidar.elevation):
+        expect = H / np.tan(-el) if el < 0 else np.inf
+        if not 0.6 < expect < 25.0:
+            continue
+        pts = xyz[ring]
+        assert np.isfinite(pts[:, 0]).all()
+        np.testing.assert_allclose(pts[:, 2], -H, atol=1e-3)
+        np.testing.assert_allclose(np.hypot(pts[:, 0], pts[:, 1]), expect, rtol=1e-3, atol=2e-3)
+        checked += 1
+    assert checked >= 25
+    # Upward beams see nothing in an empty world.
+    assert np.isnan(xyz[lidar.elevation > 0.01]).all()
+
+
+def test_tall_grass_is_partly_penetrated_and_looks_occupied_but_is_traversable() -> None:
+    sc = make_test_scenario("tall-grass", 0)
+    grass = sc.obstacles[0]
+    x0 = float(grass.polygon[:, 0].min())
+    x1 = float(grass.polygon[:, 0].max())
+    env = SimEnvironment(sc, PivotConfig(), seed=0)
+    env.teleport((x0 - 6.0, 0.0, 0.0), count_distance=False)
+    cloud = env.scan(record=False)
+    pts = cloud.transformed(np.eye(3), env.sensor_pose(true=True)[:3]).xyz
+    mat = cloud.fields["material"]
+    tg = MATERIALS.id("tall-grass")
+    ok = np.isfinite(pts[:, 0]) & (np.abs(pts[:, 1]) < 4.0)
+    inside = ok & (pts[:, 0] > x0 + 0.3) & (pts[:, 0] < x1) & (mat == tg)
+    behind = ok & (pts[:, 0] > x1 + 0.2)
+    # Rays stop inside the patch (not only on its face) and some pass through it.
+    assert inside.sum() > 300
+    assert behind.sum() > 5
+    band = inside & (pts[:, 2] > 0.3) & (pts[:, 2] < 1.2)
+    assert band.sum() > 200
+    # Ground truth: traversable; and the robot really drives through it.
+    assert grass.traversable
+    assert sc.is_traversable_region(grass.polygon)
+    for _ in range(320):
+        r = env.step(1.0, 0.0, 0.05)
+        assert not r.collided
+    assert env.true_pose[0] > x1
+
+
+def test_geometric_costmap_marks_tall_grass_high_cost() -> None:
+    terrain = pytest.importorskip("pivot_nav.terrain")
+    cfg = PivotConfig()
+    sc = make_test_scenario("tall-grass", 0)
+    grass = sc.obstacles[0]
+    x0 = float(grass.polygon[:, 0].min())
+    env = SimEnvironment(sc, cfg, seed=1)
+    env.teleport((x0 - 5.0, 0.0, 0.0), count_distance=False)
+    cmap = terrain.assess_geometry(env.scan(record=False), env.sensor_pose(), cfg.geometry, robot=cfg.robot)
+    front = np.array([[x0 + 0.2, -2.0], [x0 + 2.0, -2.0], [x0 + 2.0, 2.0], [x0 + 0.2, 2.0]])
+    mask = cmap.polygon_mask(front)
+    high = cmap.lethal[mask] | (cmap.cost[mask] >= 0.7)
+    # The false positive PIVOT fixes: most of the patch front is lethal / high cost.
+    assert high.mean() > 0.5
+    assert sc.is_traversable_region(front)
+
+
+def test_vegetation_is_brighter_than_asphalt() -> None:
+    b = _flat("asphalt")
+    b.add(WorldObject.box("grass", "tall-grass", (0.0, 8.0), (6.0, 4.0), top=1.0))
+    _, cloud = _scan(b.build())
+    mat = cloud.fields["material"]
+    veg = cloud.intensity[mat == MATERIALS.id("tall-grass")]
+    asp = cloud.intensity[mat == MATERIALS.id("asphalt")]
+    assert veg.size > 100 and asp.size > 1000
+    assert np.median(veg) > 3.0 * np.median(asp)
+    assert (cloud.fields["material"][~cloud.valid_mask()] == NO_MATERIAL).all()
+
+
+def _drive(kind: str, seconds: float = 8.0, v: float = 1.0) -> dict[str, np.ndarray]:
+    sc = make_test_scenario(kind, 3)
+    rec = MemoryRecorder()
+    env = SimEnvironment(sc, PivotConfig(), seed=3, recorder=rec)
+    env.teleport((2.0, 0.0, 0.0), count_distance=False)
+    t_settled = env.time_ns + 2_000_000_000
+    while env.time_ns < t_settled + seconds * 1e9:
+        env.step(v, 0.0, 0.05)
+    a = rec.arrays()
+    t_ok = a["battery_t"] > t_settled
+    imu_ok = a["imu_t"] > t_settled
+    odom_ok = a["odom_t"] > t_settled
+    cmd_ok = a["cmd_t"] > t_settled
+    acc = a["accel"][imu_ok]
+    return {
+        "power": np.mean(a["voltage"][t_ok] * a["current"][t_ok]),
+        "vibration": float(np.sum(np.var(acc, axis=0))),
+        "slip": abs(float(np.mean(a["cmd_v"][cmd_ok]) - np.mean(a["odom_v"][odom_ok]))),
+    }
+
+
+def test_power_vibration_and_slip_follow_the_terrain() -> None:
+    asphalt, mud, gravel = _drive("asphalt"), _drive("mud"), _drive("gravel")
+    assert mud["power"] > asphalt["power"] + 100.0
+    assert gravel["vibration"] > 5.0 * asphalt["vibration"]
+    assert mud["slip"] > asphalt["slip"] + 0.15
+    assert asphalt["slip"] < 0.05
+
+
+def test_power_on_tall_grass_exceeds_asphalt() -> None:
+    cfg = PivotConfig()
+    rec_a, rec_g = MemoryRecorder(), MemoryRecorder()
+    for kind, rec in (("asphalt", rec_a), ("tall-grass", rec_g)):
+        sc = make_test_scenario(kind, 0)
+        env = SimEnvironment(sc, cfg, seed=0, recorder=rec)
+        env.teleport((20.2, 0.0, 0.0), count_distance=False)
+        t_end = env.time_s + 3.0
+        while env.time_s < t_end:
+            env.step(1.0, 0.0, 0.05)
+        assert env.robot.surface is not None
+        assert env.world.materials.name(env.robot.surface.material) == ("asphalt" if kind == "asphalt" else "tall-grass")
+    pa, pg = (np.mean(np.prod(np.asarray(r.battery_vi)[10:], axis=1)) for r in (rec_a, rec_g))
+    assert pg > pa + 150.0
+
+
+def test_collision_with_a_wall_stops_the_robot() -> None:
+    sc = make_test_scenario("wall", 0)
+    env = SimEnvironment(sc, PivotConfig(), seed=0)
+    hit = False
+    for _ in range(600):
+        hit |= env.step(1.0, 0.0, 0.05).collided
+    assert hit and env.collisions > 0
+    # Wall face at s = 20 m; the front of the 1.52 m robot stops at it.
+    assert env.true_pose[0] + 0.76 == pytest.approx(20.0, abs=0.12)
+    assert env.velocity[0] == 0.0
+    assert not sc.is_traversable_region(sc.obstacles[0].polygon)
