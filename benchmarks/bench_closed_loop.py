@@ -1,0 +1,73 @@
+"""Closed-loop wall time: one full-route trial per method, and 5 trials x 2 methods on all cores.
+
+Reports wall time and the per-tick breakdown (scan, costmap, plan, views, assessor) of every
+trial. Targets (issue): one trial of both methods <= 60 s; 5 x 2 <= 5 min.
+
+    python benchmarks/bench_closed_loop.py            # one trial per method, 2 workers
+    python benchmarks/bench_closed_loop.py --trials 5 --workers 2
+    python benchmarks/bench_closed_loop.py --segment grass --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from pivot_nav.cli.cmd_sim import FAST_OVERRIDES
+from pivot_nav.config import PivotConfig, apply_overrides
+from pivot_nav.sim.experiment import run_experiment
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--segment", default="all")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--set", action="append", default=[], dest="overrides")
+    args = ap.parse_args(argv)
+    cfg = apply_overrides(PivotConfig(), [*FAST_OVERRIDES, *args.overrides])
+    exp = run_experiment(cfg, trials=args.trials, seed=args.seed, segment=args.segment, workers=args.workers)
+    rows = []
+    for t in exp.trials:
+        per_tick = {k: v["total_ms"] / max(t.ticks, 1) for k, v in t.timings.items()}
+        rows.append(
+            {
+                "method": t.method,
+                "seed": t.seed,
+                "wall_s": round(t.wall_s, 2),
+                "sim_min": round(t.sim_time_s / 60, 2),
+                "ticks": t.ticks,
+                "per_tick_ms": {k: round(v, 2) for k, v in per_tick.items()},
+                "vlm_queries": t.metrics.vlm_queries,
+            }
+        )
+    out = {
+        "segment": args.segment,
+        "trials_per_method": args.trials,
+        "workers": args.workers,
+        "total_wall_s": round(exp.wall_s, 2),
+        "target_s": 60.0 if args.trials == 1 else 300.0,
+        "trials": rows,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(
+            f"segment {args.segment}, {args.trials} trial(s) x 2 methods, {args.workers} workers: "
+            f"{exp.wall_s:.1f} s (target {out['target_s']:.0f} s)"
+        )
+        for r in rows:
+            tick = ", ".join(f"{k} {v:.1f}" for k, v in r["per_tick_ms"].items())
+            print(
+                f"  {r['method']:8s} seed {r['seed']}: {r['wall_s']:.1f} s wall, {r['ticks']} ticks, "
+                f"per tick (ms): {tick}"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""Experiments: results.json, table.md and the route map from real trials; the full route (slow)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pivot_nav.cli.cmd_sim import FAST_OVERRIDES
+from pivot_nav.config import PivotConfig, apply_overrides
+from pivot_nav.sim.experiment import ExperimentError, build_scenario, run_experiment, write_outputs
+
+
+@pytest.fixture(scope="module")
+def cfg() -> PivotConfig:
+    return apply_overrides(PivotConfig(), FAST_OVERRIDES)
+
+
+def test_experiment_outputs_on_a_short_scenario(cfg: PivotConfig, tmp_path) -> None:
+    seen: list[tuple[int, float]] = []
+    exp = run_experiment(
+        cfg, trials=1, seed=0, workers=1, test_kind="tall-grass", progress=lambda j, p, n: seen.append((j, p))
+    )
+    doc = exp.results
+    assert doc["trials"] == 1 and doc["vlm_queries"] == 1
+    seg = doc["segments"]["tall-grass"]
+    assert seg["geometry"]["fp"] == 1 and seg["geometry"]["tp"] == 0
+    assert seg["pivot"]["interventions"] == 0 and seg["pivot"]["mdbi_m"] is None
+    assert seg["pivot"]["autonomy_mean"] == pytest.approx(100.0)
+    assert (
+        doc["segments"]["complete"]["pivot"]["autonomy_mean"]
+        > doc["segments"]["complete"]["geometry"]["autonomy_mean"]
+    )
+    assert {j for j, _ in seen} == {0, 1}
+    scenario = build_scenario(seed=0, segment="all", cfg_json=cfg.model_dump_json(), test_kind="tall-grass")
+    paths = write_outputs(tmp_path, exp, scenario)
+    assert json.loads(paths["results"].read_text()) == json.loads(json.dumps(doc))
+    table = paths["table"].read_text()
+    assert "| tall-grass | 40 | Geometry |" in table and "| Complete Route | 40 | Geometry |" in table
+    assert paths["map"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_experiment_rejects_bad_arguments(cfg: PivotConfig) -> None:
+    with pytest.raises(ExperimentError, match="unknown method"):
+        run_experiment(cfg, methods=["lidar"], trials=1)
+    with pytest.raises(ExperimentError, match="segment"):
+        run_experiment(cfg, trials=1, segment="desert")
+    with pytest.raises(ExperimentError, match="trials"):
+        run_experiment(cfg, trials=0)
+
+
+def test_openai_assessor_against_fake_server(cfg: PivotConfig) -> None:
+    from fakevlm import GOOD_ANSWER, FakeVLM, Reply
+    from pivot_nav.sim.scenario import make_test_scenario
+    from pivot_nav.sim.trial import make_trial_assessor, run_trial
+
+    with FakeVLM() as vlm:
+        vlm.script(Reply.answer(GOOD_ANSWER))
+        c = cfg.model_copy(deep=True)
+        c.semantic.base_url = vlm.url
+        c.semantic.api_key_env = "PIVOT_TEST_FAKE_KEY"
+        import os
+
+        os.environ["PIVOT_TEST_FAKE_KEY"] = "sk-test"
+        sc = make_test_scenario("tall-grass", 0)
+        r = run_trial(sc, "pivot", 0, cfg=c, assessor=make_trial_assessor(sc, c, name="openai"))
+    assert len(vlm.requests) == 1 and len(vlm.requests[0].images) == 5
+    q = r.queries[0]
+    assert q["class"] == "clear" and not q["simulated"]
+    assert q["tau"] == pytest.approx(0.37 * 0.4 + 0.34 * 0.3 + 0.29 * 0.2)
+    assert r.completed and r.interventions == []
+
+
+@pytest.mark.slow
+def test_full_route_one_trial_per_method(cfg: PivotConfig) -> None:
+    exp = run_experiment(cfg, trials=1, seed=0, workers=2)
+    seg = exp.results["segments"]
+    geo, piv = seg["complete"]["geometry"], seg["complete"]["pivot"]
+    assert piv["autonomy_mean"] > geo["autonomy_mean"]
+    assert piv["fp"] == 0 and piv["tp"] == piv["interventions"]
+    assert seg["grass"]["geometry"]["fp"] > 0 and seg["woods"]["geometry"]["fp"] > 0
+    assert seg["parking-lot"]["geometry"]["autonomy_mean"] == pytest.approx(
+        seg["parking-lot"]["pivot"]["autonomy_mean"]
+    )
