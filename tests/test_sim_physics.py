@@ -29,7 +29,7 @@ def _scan(world, pose=(0.0, 0.0, H, 0.0, 0.0, 0.0), seed: int = 0, **kw):
 def test_wall_at_10m_returns_10m_within_noise() -> None:
     b = _flat()
     b.add(WorldObject.segment("wall", "building-wall", (10.15, -6.0), (10.15, 6.0), 0.3, top=4.0))
-    lidar, cloud = _scan(b.build(), range_noise=0.015)
+    _lidar, cloud = _scan(b.build(), range_noise=0.015)
     xyz = cloud.xyz.reshape(64, 1024, 3)
     mat = cloud.fields["material"].reshape(64, 1024)
     wall = MATERIALS.id("building-wall")
@@ -157,7 +157,9 @@ def test_power_on_tall_grass_exceeds_asphalt() -> None:
         while env.time_s < t_end:
             env.step(1.0, 0.0, 0.05)
         assert env.robot.surface is not None
-        assert env.world.materials.name(env.robot.surface.material) == ("asphalt" if kind == "asphalt" else "tall-grass")
+        assert env.world.materials.name(env.robot.surface.material) == (
+            "asphalt" if kind == "asphalt" else "tall-grass"
+        )
     pa, pg = (np.mean(np.prod(np.asarray(r.battery_vi)[10:], axis=1)) for r in (rec_a, rec_g))
     assert pg > pa + 150.0
 

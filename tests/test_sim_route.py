@@ -1,4 +1,4 @@
-"""Simulator task and logs: the paper's route, ground truth, teach bags, determinism, grounding, sim VLM, CLI."""
+"""Simulator task and logs: route, ground truth, teach bags, determinism, grounding, sim VLM, CLI."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def test_teach_bag_topics_types_and_determinism(tmp_path: Path) -> None:
     cfg = _small_cfg()
     sc = make_test_scenario("door", 2, length=12.0, feature_at=6.0)
     r1 = run_teach(sc, cfg, seed=5, bag=tmp_path / "a", scan_spacing_m=2.0)
-    r2 = run_teach(sc, cfg, seed=5, bag=tmp_path / "b", scan_spacing_m=2.0)
+    run_teach(sc, cfg, seed=5, bag=tmp_path / "b", scan_spacing_m=2.0)
     # The door is open during teach: the drive goes through without a collision.
     assert r1.collisions == 0 and r1.distance_m == pytest.approx(11.7, abs=0.4)
     with open_bag(tmp_path / "a") as reader:
@@ -121,14 +121,18 @@ def test_teach_bag_with_sim_predictions_gives_positive_r(tmp_path: Path) -> None
     grounding = pytest.importorskip("pivot_nav.grounding")
     cfg = PivotConfig()
     sc = make_test_scenario("mixed", 1, length=180.0)
-    res = run_teach(sc, cfg, seed=1, bag=tmp_path / "bag", predictions=tmp_path / "pred.csv", scan_spacing_m=1e9)
+    res = run_teach(
+        sc, cfg, seed=1, bag=tmp_path / "bag", predictions=tmp_path / "pred.csv", scan_spacing_m=1e9
+    )
     with (tmp_path / "pred.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert set(rows[0]) >= {"d", "power", "vibration", "slip", "simulated"}
     assert all(r["simulated"] == "1" for r in rows)
     assert len(rows) == len(res.predictions) >= 80
     signals = grounding.read_signals(tmp_path / "bag", cfg.grounding)
-    out = grounding.ground(signals, cfg.grounding, predictions=grounding.FilePredictions.load(tmp_path / "pred.csv"))
+    out = grounding.ground(
+        signals, cfg.grounding, predictions=grounding.FilePredictions.load(tmp_path / "pred.csv")
+    )
     for m in ("power", "vibration", "slip"):
         corr = out.correlations[m]
         assert corr is not None and corr.r > 0.4, (m, corr)

@@ -8,7 +8,15 @@ from typing import Annotated
 
 import typer
 
-from pivot_nav.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, console, exit_on_error, load_cli_config, make_run, print_json
+from pivot_nav.cli.common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    console,
+    exit_on_error,
+    load_cli_config,
+    make_run,
+    print_json,
+)
 
 __all__ = ["register", "teach"]
 
@@ -18,9 +26,12 @@ def teach(
         str, typer.Option(help="Route segment: building, grass, woods, parking-lot or all.")
     ] = "all",
     seed: Annotated[int | None, typer.Option(help="Scenario seed (default sim.seed).")] = None,
-    out: Annotated[Path | None, typer.Option(help="Output directory (default runs/<timestamp>-teach).")] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Output directory (default runs/<timestamp>-teach).")
+    ] = None,
     scan_spacing: Annotated[
-        float | None, typer.Option("--scan-spacing", help="Metres between LiDAR scans (default sim.scan_spacing_m).")
+        float | None,
+        typer.Option("--scan-spacing", help="Metres between LiDAR scans (default sim.scan_spacing_m)."),
     ] = None,
     config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
     overrides: Annotated[
@@ -63,7 +74,12 @@ def teach(
 
             raise SimError(f"bag output {bag} already exists; choose a new --out")
         result = run_teach(
-            scenario, cfg, seed=s, bag=bag, predictions=run.file("predictions.csv"), scan_spacing_m=scan_spacing
+            scenario,
+            cfg,
+            seed=s,
+            bag=bag,
+            predictions=run.file("predictions.csv"),
+            scan_spacing_m=scan_spacing,
         )
         path_csv = run.file("taught_path.csv")
         with path_csv.open("w", newline="", encoding="utf-8") as fh:
@@ -76,7 +92,10 @@ def teach(
             "run_dir": str(run.path),
             "taught_path": str(path_csv),
             "route_length_m": round(scenario.length, 3),
-            "segments": [{"name": g.name, "start_m": round(g.start_m, 3), "end_m": round(g.end_m, 3)} for g in scenario.segments],
+            "segments": [
+                {"name": g.name, "start_m": round(g.start_m, 3), "end_m": round(g.end_m, 3)}
+                for g in scenario.segments
+            ],
             **result.summary(),
         }
         run.file("summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
@@ -84,7 +103,9 @@ def teach(
         print_json(summary)
         return
     console.print(f"[bold]teach drive[/] {segment} (seed {s}) -> {bag}")
-    console.print(f"  distance {result.distance_m:.1f} m, duration {result.duration_s:.1f} s, scans {result.scans}")
+    console.print(
+        f"  distance {result.distance_m:.1f} m, duration {result.duration_s:.1f} s, scans {result.scans}"
+    )
     for topic, n in sorted(result.counts.items()):
         console.print(f"  {topic:<16} {n:>7} messages")
     console.print(f"  predictions (simulated VLM): {result.predictions_path}")

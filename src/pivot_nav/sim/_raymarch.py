@@ -21,7 +21,7 @@ def _ground_cos(gz: Any, i: int, j: int, res: float, dx: float, dy: float, dz: f
     sx = (gz[i, j1] - gz[i, j0]) / (max(j1 - j0, 1) * res)
     sy = (gz[i1, j] - gz[i0, j]) / (max(i1 - i0, 1) * res)
     n = math.sqrt(sx * sx + sy * sy + 1.0)
-    return abs(-sx * dx - sy * dy + dz) / n
+    return float(abs(-sx * dx - sy * dy + dz) / n)
 
 
 @numba.njit(cache=True, parallel=True)

@@ -135,10 +135,10 @@ class SimEnvironment:
         self._cmd = (0.0, 0.0)
         rates = self.cfg.sim.rates
         self._period = {
-            "battery": int(round(_NS / rates.battery_hz)),
-            "imu": int(round(_NS / rates.imu_hz)),
-            "cmd": int(round(_NS / rates.cmd_hz)),
-            "odom": int(round(_NS / rates.odom_hz)),
+            "battery": round(_NS / rates.battery_hz),
+            "imu": round(_NS / rates.imu_hz),
+            "cmd": round(_NS / rates.cmd_hz),
+            "odom": round(_NS / rates.odom_hz),
         }
         self._next = dict.fromkeys(self._period, 0)
         self._prev_v = 0.0
@@ -207,7 +207,7 @@ class SimEnvironment:
         if not (math.isfinite(v_cmd) and math.isfinite(omega_cmd)) or not dt > 0:
             raise SimError(f"step needs finite (v, omega) and dt > 0, got ({v_cmd}, {omega_cmd}), dt={dt}")
         self._cmd = (float(v_cmd), float(omega_cmd))
-        n = max(1, int(math.ceil(dt / _MAX_SUBSTEP - 1e-9)))
+        n = max(1, math.ceil(dt / _MAX_SUBSTEP - 1e-9))
         h = dt / n
         collided = False
         for _ in range(n):
@@ -218,12 +218,14 @@ class SimEnvironment:
                 self.collisions += 1
                 collided = True
             self.distance_m += math.hypot(self.robot.state.x - x0, self.robot.state.y - y0)
-            t1 = self._t_ns + int(round(h * _NS))
+            t1 = self._t_ns + round(h * _NS)
             self._emit(self._t_ns, t1)
             self._t_ns = t1
         return self._result(collided)
 
-    def teleport(self, pose: tuple[float, float, float], *, count_distance: bool = True, speed: float | None = None) -> StepResult:
+    def teleport(
+        self, pose: tuple[float, float, float], *, count_distance: bool = True, speed: float | None = None
+    ) -> StepResult:
         """Move the robot to ``pose`` (an operator takeover), at rest.
 
         The straight-line distance is added to ``distance_m`` when ``count_distance``; time
@@ -237,7 +239,7 @@ class SimEnvironment:
         self.robot.settle(self.world)
         if count_distance:
             self.distance_m += d
-        self._t_ns += int(round(d / (speed or self.cfg.sim.teach_speed) * _NS))
+        self._t_ns += round(d / (speed or self.cfg.sim.teach_speed) * _NS)
         for k in self._next:
             self._next[k] = max(self._next[k], self._t_ns)
         return self._result(False)

@@ -19,7 +19,6 @@ from numpy.typing import NDArray
 from pivot_nav.cloud.pointcloud import PointCloud
 from pivot_nav.config.sim import LidarConfig
 from pivot_nav.sim.errors import SimError
-from pivot_nav.sim.materials import NO_MATERIAL
 from pivot_nav.sim.world import BLOCK, World
 from pivot_nav.transforms import pose_to_matrix
 
@@ -67,7 +66,11 @@ class Lidar:
         self.azimuth = az
         ce, se = np.cos(el)[:, None], np.sin(el)[:, None]
         d = np.stack(
-            [ce * np.cos(az)[None, :], ce * np.sin(az)[None, :], np.broadcast_to(se, (self.rings, self.columns))],
+            [
+                ce * np.cos(az)[None, :],
+                ce * np.sin(az)[None, :],
+                np.broadcast_to(se, (self.rings, self.columns)),
+            ],
             axis=-1,
         )
         self._dirs = np.ascontiguousarray(d.reshape(-1, 3))
@@ -137,7 +140,7 @@ class Lidar:
     def scan(
         self, world: World, sensor_pose: Any, rng: np.random.Generator, *, stamp_ns: int | None = None
     ) -> PointCloud:
-        """One revolution from ``sensor_pose`` (x, y, z, roll, pitch, yaw in the world) as an organised cloud."""
+        """One revolution from ``sensor_pose`` (x, y, z, roll, pitch, yaw in the world), organised."""
         from pivot_nav.sim._raymarch import finish_scan
 
         r, mat, cos = self.march(world, sensor_pose, rng)

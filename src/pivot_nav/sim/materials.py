@@ -45,7 +45,9 @@ class MaterialTable:
         if len(specs) >= NO_MATERIAL:
             raise SimError(f"at most {NO_MATERIAL - 1} materials are supported, got {len(specs)}")
         # Default materials keep their ids whatever the config order; extra ones follow.
-        names = [n for n in DEFAULT_MATERIALS if n in specs] + [n for n in specs if n not in DEFAULT_MATERIALS]
+        names = [n for n in DEFAULT_MATERIALS if n in specs] + [
+            n for n in specs if n not in DEFAULT_MATERIALS
+        ]
         self.materials: tuple[Material, ...] = tuple(Material(i, n, specs[n]) for i, n in enumerate(names))
         self._by_name = {m.name: m for m in self.materials}
 
@@ -62,7 +64,9 @@ class MaterialTable:
         self.drag = col("drag")
         # Optical depth per metre (Poisson stop rate) of porous materials; solid: inf.
         with np.errstate(divide="ignore"):
-            self.stop_rate = np.where(self.porosity >= 1.0, np.inf, -np.log1p(-np.minimum(self.porosity, 0.999999)))
+            self.stop_rate = np.where(
+                self.porosity >= 1.0, np.inf, -np.log1p(-np.minimum(self.porosity, 0.999999))
+            )
 
     @classmethod
     def from_config(cls, specs: Mapping[str, MaterialSpec]) -> MaterialTable:

@@ -55,13 +55,21 @@ class Recorder(Protocol):
     def battery(self, t_ns: int, voltage: float, current: float) -> None:
         """One battery sample."""
 
-    def imu(self, t_ns: NDArray[np.int64], accel: NDArray[np.float64], gyro: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
+    def imu(
+        self,
+        t_ns: NDArray[np.int64],
+        accel: NDArray[np.float64],
+        gyro: NDArray[np.float64],
+        quat: NDArray[np.float64],
+    ) -> None:
         """A batch of IMU samples: accel (n, 3), gyro (n, 3), orientation quaternions (n, 4) xyzw."""
 
     def cmd(self, t_ns: int, v: float, omega: float) -> None:
         """One commanded-velocity sample."""
 
-    def odom(self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float) -> None:
+    def odom(
+        self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float
+    ) -> None:
         """One odometry sample: position (x, y, z), orientation xyzw, body twist."""
 
     def scan(self, t_ns: int, cloud: PointCloud) -> None:
@@ -77,13 +85,21 @@ class NullRecorder:
     def battery(self, t_ns: int, voltage: float, current: float) -> None:
         """Discard."""
 
-    def imu(self, t_ns: NDArray[np.int64], accel: NDArray[np.float64], gyro: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
+    def imu(
+        self,
+        t_ns: NDArray[np.int64],
+        accel: NDArray[np.float64],
+        gyro: NDArray[np.float64],
+        quat: NDArray[np.float64],
+    ) -> None:
         """Discard."""
 
     def cmd(self, t_ns: int, v: float, omega: float) -> None:
         """Discard."""
 
-    def odom(self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float) -> None:
+    def odom(
+        self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float
+    ) -> None:
         """Discard."""
 
     def scan(self, t_ns: int, cloud: PointCloud) -> None:
@@ -114,7 +130,13 @@ class MemoryRecorder:
         self.battery_t.append(t_ns)
         self.battery_vi.append((voltage, current))
 
-    def imu(self, t_ns: NDArray[np.int64], accel: NDArray[np.float64], gyro: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
+    def imu(
+        self,
+        t_ns: NDArray[np.int64],
+        accel: NDArray[np.float64],
+        gyro: NDArray[np.float64],
+        quat: NDArray[np.float64],
+    ) -> None:
         """Keep a batch of IMU samples."""
         self.imu_t.append(np.asarray(t_ns))
         self.imu_accel.append(np.asarray(accel))
@@ -125,7 +147,9 @@ class MemoryRecorder:
         self.cmd_t.append(t_ns)
         self.cmd_vw.append((v, omega))
 
-    def odom(self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float) -> None:
+    def odom(
+        self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float
+    ) -> None:
         """Keep one odometry sample."""
         self.odom_t.append(t_ns)
         self.odom_pose.append(pose)
@@ -136,7 +160,7 @@ class MemoryRecorder:
         self.scans.append((t_ns, cloud))
 
     def arrays(self) -> dict[str, NDArray[Any]]:
-        """Everything as arrays: battery_t, voltage, current, imu_t, accel, gyro, cmd_t, cmd_v, odom_t, odom_v, ..."""
+        """Everything as arrays: battery_t, voltage, current, imu_t, accel, gyro, cmd_t, cmd_v, odom_t, ..."""
         bvi = np.asarray(self.battery_vi, dtype=np.float64).reshape(-1, 2)
         cvw = np.asarray(self.cmd_vw, dtype=np.float64).reshape(-1, 2)
         ovw = np.asarray(self.odom_vw, dtype=np.float64).reshape(-1, 2)
@@ -194,14 +218,18 @@ class BagRecorder:
         self._closed = False
 
     def _header(self, t_ns: int, frame: str) -> Any:
-        stamp = self._t["builtin_interfaces/msg/Time"](sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000))
+        stamp = self._t["builtin_interfaces/msg/Time"](
+            sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000)
+        )
         return self._t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
 
     def _vec(self, x: float, y: float, z: float) -> Any:
         return self._t["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z))
 
     def _quat(self, q: NDArray[np.float64]) -> Any:
-        return self._t["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+        return self._t["geometry_msgs/msg/Quaternion"](
+            x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+        )
 
     def _write(self, topic: str, t_ns: int, msg: Any) -> None:
         msgtype = _TYPES[topic]
@@ -231,7 +259,13 @@ class BagRecorder:
         )
         self._write("/battery", t_ns, msg)
 
-    def imu(self, t_ns: NDArray[np.int64], accel: NDArray[np.float64], gyro: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
+    def imu(
+        self,
+        t_ns: NDArray[np.int64],
+        accel: NDArray[np.float64],
+        gyro: NDArray[np.float64],
+        quat: NDArray[np.float64],
+    ) -> None:
         """Write a batch of sensor_msgs/Imu."""
         imu_t = self._t["sensor_msgs/msg/Imu"]
         for k in range(len(t_ns)):
@@ -253,12 +287,16 @@ class BagRecorder:
         msg = self._t["geometry_msgs/msg/TwistStamped"](header=self._header(t_ns, self.base_frame), twist=tw)
         self._write("/cmd_vel", t_ns, msg)
 
-    def odom(self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float) -> None:
+    def odom(
+        self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float
+    ) -> None:
         """Write one nav_msgs/Odometry and the matching odom -> base_link transform on /tf."""
         T = self._t
         point = T["geometry_msgs/msg/Point"](x=float(pose[0]), y=float(pose[1]), z=float(pose[2]))
         q = self._quat(quat)
-        pwc = T["geometry_msgs/msg/PoseWithCovariance"](pose=T["geometry_msgs/msg/Pose"](position=point, orientation=q), covariance=self._odom_cov)
+        pwc = T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=T["geometry_msgs/msg/Pose"](position=point, orientation=q), covariance=self._odom_cov
+        )
         twc = T["geometry_msgs/msg/TwistWithCovariance"](
             twist=T["geometry_msgs/msg/Twist"](linear=self._vec(v, 0, 0), angular=self._vec(0, 0, omega)),
             covariance=self._odom_cov,

@@ -90,12 +90,16 @@ class Robot:
         c, s = math.cos(yaw), math.sin(yaw)
         return np.stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]], axis=1)
 
-    def footprint(self, x: float | None = None, y: float | None = None, yaw: float | None = None) -> NDArray[np.float64]:
+    def footprint(
+        self, x: float | None = None, y: float | None = None, yaw: float | None = None
+    ) -> NDArray[np.float64]:
         """Footprint rectangle (4, 2) in the world at a pose (default: the current one)."""
         st = self.state
         L, W = self.robot.length / 2, self.robot.width / 2
         corners = np.array([[L, W], [-L, W], [-L, -W], [L, -W]])
-        return self._to_world(corners, st.x if x is None else x, st.y if y is None else y, st.yaw if yaw is None else yaw)
+        return self._to_world(
+            corners, st.x if x is None else x, st.y if y is None else y, st.yaw if yaw is None else yaw
+        )
 
     def collides(self, world: World, x: float, y: float, yaw: float) -> bool:
         """True when the footprint at (x, y, yaw) touches a non-traversable object in its height band."""
@@ -145,7 +149,11 @@ class Robot:
         dv = (v_cmd - st.v_wheel) * (1.0 - math.exp(-dt / rsp.accel_time_constant))
         dv = float(np.clip(dv, -rsp.max_accel * dt, rsp.max_accel * dt))
         v_wheel = st.v_wheel + dv
-        slip = surf.slip + rsp.slope_slip_gain * max(surf.grade, 0.0) + rsp.slip_noise * float(rng.standard_normal())
+        slip = (
+            surf.slip
+            + rsp.slope_slip_gain * max(surf.grade, 0.0)
+            + rsp.slip_noise * float(rng.standard_normal())
+        )
         slip = float(np.clip(slip, 0.0, 0.95))
         v = v_wheel * (1.0 - slip)
         omega = omega_cmd * (1.0 - 0.5 * slip)

@@ -9,6 +9,7 @@ manikin) are absent during the teach drive (:meth:`Scenario.teach_world`).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -186,7 +187,7 @@ def _turtle(commands: list[tuple[str, float, float]], step: float = _PATH_STEP) 
     out = [(x, y, th)]
     for kind, a, b in commands:
         length = a if kind == "S" else abs(a) * b
-        n = max(1, int(round(length / step)))
+        n = max(1, round(length / step))
         ds = length / n
         k = 0.0 if kind == "S" else math.copysign(1.0 / b, a)
         for _ in range(n):
@@ -228,7 +229,12 @@ def _layout(name: str, rng: np.random.Generator) -> list[tuple[str, float, float
     else:
         r = u(7.0, 9.0)
         cmds = [("S", u(60, 80), 0.0), ("A", math.pi / 2, r), ("S", u(18, 26), 0.0), ("A", -math.pi / 2, r)]
-        cmds += [("S", u(100, 130), 0.0), ("A", -math.pi / 2, r), ("S", u(18, 26), 0.0), ("A", math.pi / 2, r)]
+        cmds += [
+            ("S", u(100, 130), 0.0),
+            ("A", -math.pi / 2, r),
+            ("S", u(18, 26), 0.0),
+            ("A", math.pi / 2, r),
+        ]
     return _fit(cmds, total)
 
 
@@ -253,14 +259,16 @@ class _Frame:
         """Path heading at ``s``."""
         return float(np.interp(s, self.s, np.unwrap(self.poses[:, 2])))
 
-    def pieces(self, s0: float, s1: float, q0: float, q1: float, chunk: float = 5.0) -> list[NDArray[np.float64]]:
+    def pieces(
+        self, s0: float, s1: float, q0: float, q1: float, chunk: float = 5.0
+    ) -> list[NDArray[np.float64]]:
         """:meth:`band` split into pieces of at most ``chunk`` m along the path."""
         edges = np.append(np.arange(s0, s1, chunk), s1)
-        return [self.band(a, b, q0, q1) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+        return [self.band(a, b, q0, q1) for a, b in itertools.pairwise(edges) if b > a]
 
     def band(self, s0: float, s1: float, q0: float, q1: float, step: float = 0.5) -> NDArray[np.float64]:
         """Polygon covering s in [s0, s1], q in [q0, q1] (follows the path's curvature)."""
-        ss = np.linspace(s0, s1, max(2, int(math.ceil((s1 - s0) / step)) + 1))
+        ss = np.linspace(s0, s1, max(2, math.ceil((s1 - s0) / step) + 1))
         right = self.at(ss, q0)
         left = self.at(ss[::-1], q1)
         return np.concatenate([right, left], axis=0)
@@ -275,7 +283,9 @@ class _Content:
     ground: list[tuple[NDArray[np.float64], str]] = field(default_factory=list)
     obstacles: list[Obstacle] = field(default_factory=list)
 
-    def obj(self, o: WorldObject, *, on_path: bool = False, s_m: float = 0.0, seg: str = "", mats: MaterialTable) -> None:
+    def obj(
+        self, o: WorldObject, *, on_path: bool = False, s_m: float = 0.0, seg: str = "", mats: MaterialTable
+    ) -> None:
         self.objects.append(o)
         if on_path:
             trav = bool(mats.get(o.material).traversable) or o.kind == "curb"
@@ -335,26 +345,56 @@ def _building(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTa
         q = side * rng.uniform(3.5, 5.5)
         length = rng.uniform(12, 25)
         a, b = f.at(s, q)[0], f.at(s + length, q)[0]
-        c.obj(WorldObject.segment(f"wall-{k}", "building-wall", tuple(a), tuple(b), 0.3, top=6.0, kind="wall"), mats=mats)
+        c.obj(
+            WorldObject.segment(f"wall-{k}", "building-wall", tuple(a), tuple(b), 0.3, top=6.0, kind="wall"),
+            mats=mats,
+        )
         out = f.at(s + length, q + side * rng.uniform(5, 10))[0]
-        c.obj(WorldObject.segment(f"wall-{k}b", "building-wall", tuple(b), tuple(out), 0.3, top=6.0, kind="wall"), mats=mats)
+        c.obj(
+            WorldObject.segment(
+                f"wall-{k}b", "building-wall", tuple(b), tuple(out), 0.3, top=6.0, kind="wall"
+            ),
+            mats=mats,
+        )
         k += 1
     # One narrow passage between two walls.
     sg = float(rng.uniform(s0 + 30, s0 + 50))
     half = rng.uniform(1.5, 1.8)
     for side in (-1.0, 1.0):
         a, b = f.at(sg, side * (half + 0.15))[0], f.at(sg + rng.uniform(8, 12), side * (half + 0.15))[0]
-        c.obj(WorldObject.segment(f"gap-wall-{int(side)}", "building-wall", tuple(a), tuple(b), 0.3, top=4.0, kind="wall"), mats=mats)
+        c.obj(
+            WorldObject.segment(
+                f"gap-wall-{int(side)}", "building-wall", tuple(a), tuple(b), 0.3, top=4.0, kind="wall"
+            ),
+            mats=mats,
+        )
     # Bushes beside the path.
     for j, (s, q) in enumerate(_scatter(f, rng, s0 + 5, s1 - 5, 10, 2.6, 3.5)):
         xy = f.at(s, q)[0]
         r = rng.uniform(0.6, 1.0)
         if _clear_of_path(xy, f.poses[:, :2], r + 1.5):
-            c.obj(WorldObject.circle(f"bush-{j}", "brush", tuple(xy), r, top=rng.uniform(0.8, 1.4), density=rng.uniform(0.7, 1.0), kind="vegetation"), mats=mats)
+            c.obj(
+                WorldObject.circle(
+                    f"bush-{j}",
+                    "brush",
+                    tuple(xy),
+                    r,
+                    top=rng.uniform(0.8, 1.4),
+                    density=rng.uniform(0.7, 1.0),
+                    kind="vegetation",
+                ),
+                mats=mats,
+            )
     # The manikin standing on the path.
     sm = float(rng.uniform(s0 + 150, s1 - 30))
     xy = f.at(sm, rng.uniform(-0.3, 0.3))[0]
-    c.obj(WorldObject.circle("manikin", "manikin", tuple(xy), 0.25, top=1.75, kind="stopper"), on_path=True, s_m=sm - 0.25, seg=seg, mats=mats)
+    c.obj(
+        WorldObject.circle("manikin", "manikin", tuple(xy), 0.25, top=1.75, kind="stopper"),
+        on_path=True,
+        s_m=sm - 0.25,
+        seg=seg,
+        mats=mats,
+    )
 
 
 def _grass(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTable) -> None:
@@ -365,12 +405,30 @@ def _grass(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTable
         width = rng.uniform(6, 14)
         qc = rng.uniform(-1.0, 1.0)
         poly = f.band(s, s + length, qc - width / 2, qc + width / 2)
-        o = WorldObject(f"tall-grass-{k}", "tall-grass", poly, 0.0, float(rng.uniform(0.6, 1.2)), float(rng.uniform(0.6, 1.0)), "vegetation")
+        o = WorldObject(
+            f"tall-grass-{k}",
+            "tall-grass",
+            poly,
+            0.0,
+            float(rng.uniform(0.6, 1.2)),
+            float(rng.uniform(0.6, 1.0)),
+            "vegetation",
+        )
         c.obj(o, on_path=True, s_m=s, seg=seg, mats=mats)
     for j, (s, q) in enumerate(_scatter(f, rng, s0, s1, 12, 6.0, 18.0)):
         xy = f.at(s, q)[0]
         if _clear_of_path(xy, f.poses[:, :2], 5.0):
-            c.obj(WorldObject.circle(f"grass-tree-{j}", "tree-trunk", tuple(xy), rng.uniform(0.15, 0.35), top=rng.uniform(6, 10), kind="tree"), mats=mats)
+            c.obj(
+                WorldObject.circle(
+                    f"grass-tree-{j}",
+                    "tree-trunk",
+                    tuple(xy),
+                    rng.uniform(0.15, 0.35),
+                    top=rng.uniform(6, 10),
+                    kind="tree",
+                ),
+                mats=mats,
+            )
 
 
 def _woods(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTable) -> None:
@@ -382,11 +440,29 @@ def _woods(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTable
         xy = f.at(s, q)[0]
         r = float(rng.uniform(0.12, 0.35))
         if _clear_of_path(xy, path_xy, r + 2.1):
-            c.obj(WorldObject.circle(f"tree-{j}", "tree-trunk", tuple(xy), r, top=float(rng.uniform(6, 12)), kind="tree", sides=10), mats=mats)
+            c.obj(
+                WorldObject.circle(
+                    f"tree-{j}",
+                    "tree-trunk",
+                    tuple(xy),
+                    r,
+                    top=float(rng.uniform(6, 12)),
+                    kind="tree",
+                    sides=10,
+                ),
+                mats=mats,
+            )
     # A gravel trail over part of the segment and a mud patch on the path.
     g0 = float(rng.uniform(s0 + 40, s0 + 120))
     g1 = g0 + float(rng.uniform(40, 80))
-    c.patch(f.band(g0, g1, -1.5, 1.5), "gravel", name="gravel-trail", s_m=g0, seg=seg, pieces=f.pieces(g0, g1, -1.5, 1.5))
+    c.patch(
+        f.band(g0, g1, -1.5, 1.5),
+        "gravel",
+        name="gravel-trail",
+        s_m=g0,
+        seg=seg,
+        pieces=f.pieces(g0, g1, -1.5, 1.5),
+    )
     stops = _spots(rng, s0 + 30, s1 - 20, 6, 25.0)
     rng.shuffle(stops)
     sm = stops[0]
@@ -396,16 +472,35 @@ def _woods(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTable
         length, width = rng.uniform(2, 5), rng.uniform(5, 10)
         qc = rng.uniform(-1.0, 1.0)
         poly = f.band(s, s + length, qc - width / 2, qc + width / 2)
-        o = WorldObject(f"undergrowth-{k}", "brush", poly, 0.0, float(rng.uniform(0.5, 1.0)), float(rng.uniform(0.6, 1.0)), "vegetation")
+        o = WorldObject(
+            f"undergrowth-{k}",
+            "brush",
+            poly,
+            0.0,
+            float(rng.uniform(0.5, 1.0)),
+            float(rng.uniform(0.6, 1.0)),
+            "vegetation",
+        )
         c.obj(o, on_path=True, s_m=s, seg=seg, mats=mats)
     # A fence across the path with a closed door on it.
     sf = stops[4]
     door_half = rng.uniform(1.05, 1.25)
     for side in (-1.0, 1.0):
         a, b = f.at(sf, side * door_half)[0], f.at(sf, side * 15.0)[0]
-        c.obj(WorldObject.segment(f"fence-{int(side)}", "fence", tuple(a), tuple(b), 0.08, top=1.6, kind="fence"), mats=mats)
+        c.obj(
+            WorldObject.segment(
+                f"fence-{int(side)}", "fence", tuple(a), tuple(b), 0.08, top=1.6, kind="fence"
+            ),
+            mats=mats,
+        )
     a, b = f.at(sf, -door_half)[0], f.at(sf, door_half)[0]
-    c.obj(WorldObject.segment("door", "closed-door", tuple(a), tuple(b), 0.08, top=1.6, kind="stopper"), on_path=True, s_m=sf - 0.04, seg=seg, mats=mats)
+    c.obj(
+        WorldObject.segment("door", "closed-door", tuple(a), tuple(b), 0.08, top=1.6, kind="stopper"),
+        on_path=True,
+        s_m=sf - 0.04,
+        seg=seg,
+        mats=mats,
+    )
     # A fallen branch across the path.
     sb = stops[5]
     ang = rng.uniform(-0.35, 0.35)
@@ -414,10 +509,22 @@ def _woods(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTable
     th = f.heading(sb) + math.pi / 2 + ang
     a = (ctr[0] - half * math.cos(th), ctr[1] - half * math.sin(th))
     b = (ctr[0] + half * math.cos(th), ctr[1] + half * math.sin(th))
-    br = WorldObject.segment("branch", "fallen-branch", a, b, float(rng.uniform(0.2, 0.3)), top=float(rng.uniform(0.3, 0.4)), kind="stopper")
+    br = WorldObject.segment(
+        "branch",
+        "fallen-branch",
+        a,
+        b,
+        float(rng.uniform(0.2, 0.3)),
+        top=float(rng.uniform(0.3, 0.4)),
+        kind="stopper",
+    )
     c.obj(br, on_path=True, s_m=sb - half * abs(math.sin(ang)) - 0.2, seg=seg, mats=mats)
     # Trees must not stand in the fence line's door or on the branch.
-    keep = [o for o in c.objects if not (o.kind == "tree" and (_near(o, f.at(sf, 0.0)[0], 3.0) or _near(o, ctr, 3.5)))]
+    keep = [
+        o
+        for o in c.objects
+        if not (o.kind == "tree" and (_near(o, f.at(sf, 0.0)[0], 3.0) or _near(o, ctr, 3.5)))
+    ]
     c.objects[:] = keep
 
 
@@ -431,14 +538,21 @@ def _parking(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTab
     # A curb across the path where it enters the lot, and curbs along the lot edges.
     sc = s0 + float(rng.uniform(4, 8))
     a, b = f.at(sc, -12.0)[0], f.at(sc, 12.0)[0]
-    curb = WorldObject.segment("curb-entry", "concrete", tuple(a), tuple(b), 0.2, top=float(rng.uniform(0.08, 0.14)), kind="curb")
+    curb = WorldObject.segment(
+        "curb-entry", "concrete", tuple(a), tuple(b), 0.2, top=float(rng.uniform(0.08, 0.14)), kind="curb"
+    )
     c.obj(curb, on_path=True, s_m=sc - 0.1, seg=seg, mats=mats)
     for side in (-1.0, 1.0):
         for k, s in enumerate(np.arange(s0 + 15, s1 - 15, 30.0)):
             if abs(f.heading(s + 20) - f.heading(s)) > 0.05:
                 continue
             a, b = f.at(s, side * 9.5)[0], f.at(s + 20, side * 9.5)[0]
-            c.obj(WorldObject.segment(f"curb-{int(side)}-{k}", "concrete", tuple(a), tuple(b), 0.2, top=0.15, kind="curb"), mats=mats)
+            c.obj(
+                WorldObject.segment(
+                    f"curb-{int(side)}-{k}", "concrete", tuple(a), tuple(b), 0.2, top=0.15, kind="curb"
+                ),
+                mats=mats,
+            )
     # Parked cars, nose to the path, in rows on both sides.
     occupancy = rng.uniform(0.55, 0.9)
     k = 0
@@ -450,7 +564,16 @@ def _parking(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTab
                 continue
             q = side * (2.6 + float(rng.uniform(0.0, 0.6)) + 2.25)
             ctr = f.at(s, q)[0]
-            car = WorldObject.box(f"car-{k}", "car", tuple(ctr), (4.5, 1.8), yaw=f.heading(s) + math.pi / 2 + rng.uniform(-0.08, 0.08), bottom=0.0, top=float(rng.uniform(1.4, 1.9)), kind="car")
+            car = WorldObject.box(
+                f"car-{k}",
+                "car",
+                tuple(ctr),
+                (4.5, 1.8),
+                yaw=f.heading(s) + math.pi / 2 + rng.uniform(-0.08, 0.08),
+                bottom=0.0,
+                top=float(rng.uniform(1.4, 1.9)),
+                kind="car",
+            )
             c.obj(car, mats=mats)
             k += 1
 
@@ -461,7 +584,12 @@ _BUILDERS: dict[str, Callable[[_Frame, np.random.Generator, _Content, MaterialTa
     "woods": _woods,
     "parking-lot": _parking,
 }
-_GROUND = {"building": "short-grass", "grass": "short-grass", "woods": "leaf-litter", "parking-lot": "asphalt"}
+_GROUND = {
+    "building": "short-grass",
+    "grass": "short-grass",
+    "woods": "leaf-litter",
+    "parking-lot": "asphalt",
+}
 _RELIEF = {"building": 0.3, "grass": 0.8, "woods": 1.0, "parking-lot": 0.1}
 
 
@@ -509,7 +637,12 @@ def make_route(seed: int, segment: str = "all", cfg: PivotConfig | None = None) 
     poses = np.concatenate(poses_all, axis=0)
     margin = cfg.sim.margin_m
     lo, hi = poses[:, :2].min(axis=0) - margin, poses[:, :2].max(axis=0) + margin
-    b = WorldBuilder((lo[0], lo[1], hi[0], hi[1]), resolution=cfg.sim.cell_size, ground_material=_GROUND[chosen[0]], materials=mats)
+    b = WorldBuilder(
+        (lo[0], lo[1], hi[0], hi[1]),
+        resolution=cfg.sim.cell_size,
+        ground_material=_GROUND[chosen[0]],
+        materials=mats,
+    )
     terrain_rng = _segment_seed(seed, 99)
     phases = terrain_rng.uniform(0, 2 * np.pi, 4)
     centers = [(x_edges[k] + x_edges[k + 1]) / 2 for k in range(len(chosen))]
@@ -518,13 +651,17 @@ def make_route(seed: int, segment: str = "all", cfg: PivotConfig | None = None) 
     def height(X: NDArray[np.float64], Y: NDArray[np.float64]) -> NDArray[np.float64]:
         amp = np.interp(X, centers, reliefs) if len(centers) > 1 else np.full_like(X, reliefs[0])
         z = 0.45 * np.sin(2 * np.pi * X / 70.0 + phases[0]) * np.cos(2 * np.pi * Y / 55.0 + phases[1])
-        z += 0.2 * np.sin(2 * np.pi * (X + Y) / 31.0 + phases[2]) + 0.1 * np.cos(2 * np.pi * (X - Y) / 13.0 + phases[3])
+        z += 0.2 * np.sin(2 * np.pi * (X + Y) / 31.0 + phases[2]) + 0.1 * np.cos(
+            2 * np.pi * (X - Y) / 13.0 + phases[3]
+        )
         return np.asarray(amp * z)
 
     b.set_ground_height(height)
     xs, _ = b.cell_centers()
     for k, name in enumerate(chosen):
-        cols = (xs >= x_edges[k] - (margin if k == 0 else 0.0)) & (xs < (x_edges[k + 1] if k + 1 < len(chosen) else np.inf))
+        cols = (xs >= x_edges[k] - (margin if k == 0 else 0.0)) & (
+            xs < (x_edges[k + 1] if k + 1 < len(chosen) else np.inf)
+        )
         b.ground_mat[:, cols] = mats.id(_GROUND[name])
     for poly, material in content.ground:
         b.paint_polygon(poly, material)
@@ -540,13 +677,21 @@ def make_route(seed: int, segment: str = "all", cfg: PivotConfig | None = None) 
 def _resample(xy: NDArray[np.float64], step: float) -> NDArray[np.float64]:
     d = np.hypot(*np.diff(xy, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(d)])
-    n = max(2, int(round(s[-1] / step)) + 1)
+    n = max(2, round(s[-1] / step) + 1)
     t = np.linspace(0.0, s[-1], n)
     return np.stack([np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])], axis=1)
 
 
-def make_test_scenario(kind: str, seed: int = 0, *, length: float = 40.0, feature_at: float = 20.0, cfg: PivotConfig | None = None, curved: bool = False) -> Scenario:
-    """A straight (or gently curved) stretch of ``length`` m with one feature across the path at ``feature_at``.
+def make_test_scenario(
+    kind: str,
+    seed: int = 0,
+    *,
+    length: float = 40.0,
+    feature_at: float = 20.0,
+    cfg: PivotConfig | None = None,
+    curved: bool = False,
+) -> Scenario:
+    """A straight (or gently curved) ``length`` m stretch with one feature across the path at ``feature_at``.
 
     Kinds: "tall-grass", "brush" (traversable vegetation), "door", "branch", "wall", "manikin"
     (stoppers), or a ground material name ("asphalt", "mud", "gravel", ...) for plain ground.
@@ -564,28 +709,89 @@ def make_test_scenario(kind: str, seed: int = 0, *, length: float = 40.0, featur
         cmds = [("S", length * 0.3, 0.0), ("A", 0.3, length * 0.4 / 0.3), ("S", length * 0.3, 0.0)]
     poses = _turtle(cmds)
     f = _Frame(poses)
-    ground = {"tall-grass": "short-grass", "brush": "leaf-litter", "door": "leaf-litter", "branch": "leaf-litter", "wall": "concrete", "manikin": "concrete", "mixed": "asphalt"}.get(kind, kind)
+    ground = {
+        "tall-grass": "short-grass",
+        "brush": "leaf-litter",
+        "door": "leaf-litter",
+        "branch": "leaf-litter",
+        "wall": "concrete",
+        "manikin": "concrete",
+        "mixed": "asphalt",
+    }.get(kind, kind)
     c = _Content()
     s = feature_at
     if kind == "tall-grass":
         poly = f.band(s, s + rng.uniform(4.0, 6.0), -5.0, 5.0)
-        c.obj(WorldObject("tall-grass-0", "tall-grass", poly, 0.0, float(rng.uniform(0.9, 1.1)), float(rng.uniform(0.85, 1.0)), "vegetation"), on_path=True, s_m=s, seg=kind, mats=mats)
+        c.obj(
+            WorldObject(
+                "tall-grass-0",
+                "tall-grass",
+                poly,
+                0.0,
+                float(rng.uniform(0.9, 1.1)),
+                float(rng.uniform(0.85, 1.0)),
+                "vegetation",
+            ),
+            on_path=True,
+            s_m=s,
+            seg=kind,
+            mats=mats,
+        )
     elif kind == "brush":
         poly = f.band(s, s + rng.uniform(3.0, 5.0), -4.0, 4.0)
-        c.obj(WorldObject("undergrowth-0", "brush", poly, 0.0, float(rng.uniform(0.7, 0.9)), float(rng.uniform(0.85, 1.0)), "vegetation"), on_path=True, s_m=s, seg=kind, mats=mats)
+        c.obj(
+            WorldObject(
+                "undergrowth-0",
+                "brush",
+                poly,
+                0.0,
+                float(rng.uniform(0.7, 0.9)),
+                float(rng.uniform(0.85, 1.0)),
+                "vegetation",
+            ),
+            on_path=True,
+            s_m=s,
+            seg=kind,
+            mats=mats,
+        )
     elif kind == "door":
         half = 1.15
         for side in (-1.0, 1.0):
             a, b = f.at(s, side * half)[0], f.at(s, side * 12.0)[0]
-            c.obj(WorldObject.segment(f"fence-{int(side)}", "fence", tuple(a), tuple(b), 0.08, top=1.6, kind="fence"), mats=mats)
+            c.obj(
+                WorldObject.segment(
+                    f"fence-{int(side)}", "fence", tuple(a), tuple(b), 0.08, top=1.6, kind="fence"
+                ),
+                mats=mats,
+            )
         a, b = f.at(s, -half)[0], f.at(s, half)[0]
-        c.obj(WorldObject.segment("door", "closed-door", tuple(a), tuple(b), 0.08, top=1.6, kind="stopper"), on_path=True, s_m=s - 0.04, seg=kind, mats=mats)
+        c.obj(
+            WorldObject.segment("door", "closed-door", tuple(a), tuple(b), 0.08, top=1.6, kind="stopper"),
+            on_path=True,
+            s_m=s - 0.04,
+            seg=kind,
+            mats=mats,
+        )
     elif kind == "branch":
         a, b = f.at(s, -2.5)[0], f.at(s + rng.uniform(-0.5, 0.5), 2.5)[0]
-        c.obj(WorldObject.segment("branch", "fallen-branch", tuple(a), tuple(b), 0.25, top=0.35, kind="stopper"), on_path=True, s_m=s - 0.7, seg=kind, mats=mats)
+        c.obj(
+            WorldObject.segment(
+                "branch", "fallen-branch", tuple(a), tuple(b), 0.25, top=0.35, kind="stopper"
+            ),
+            on_path=True,
+            s_m=s - 0.7,
+            seg=kind,
+            mats=mats,
+        )
     elif kind == "wall":
         a, b = f.at(s + 0.15, -10.0)[0], f.at(s + 0.15, 10.0)[0]
-        c.obj(WorldObject.segment("wall", "building-wall", tuple(a), tuple(b), 0.3, top=3.0, kind="stopper"), on_path=True, s_m=s, seg=kind, mats=mats)
+        c.obj(
+            WorldObject.segment("wall", "building-wall", tuple(a), tuple(b), 0.3, top=3.0, kind="stopper"),
+            on_path=True,
+            s_m=s,
+            seg=kind,
+            mats=mats,
+        )
     elif kind == "mixed":
         # Consecutive stretches of each terrain, in a seeded order (calibration-style drive).
         order = list(rng.permutation(len(_MIXED)))
@@ -595,15 +801,31 @@ def make_test_scenario(kind: str, seed: int = 0, *, length: float = 40.0, featur
             a = k * step
             if name in ("tall-grass", "brush"):
                 poly = f.band(a, a + step, -4.0, 4.0)
-                o = WorldObject(f"{name}-{k}", name, poly, 0.0, float(rng.uniform(0.7, 1.0)), float(rng.uniform(0.7, 1.0)), "vegetation")
+                o = WorldObject(
+                    f"{name}-{k}",
+                    name,
+                    poly,
+                    0.0,
+                    float(rng.uniform(0.7, 1.0)),
+                    float(rng.uniform(0.7, 1.0)),
+                    "vegetation",
+                )
                 c.obj(o, on_path=True, s_m=a, seg=kind, mats=mats)
             else:
                 c.patch(f.band(a, a + step, -4.0, 4.0), name, name=f"{name}-{k}", s_m=a, seg=kind)
     elif kind == "manikin":
-        c.obj(WorldObject.circle("manikin", "manikin", tuple(f.at(s, 0.0)[0]), 0.25, top=1.75, kind="stopper"), on_path=True, s_m=s - 0.25, seg=kind, mats=mats)
+        c.obj(
+            WorldObject.circle("manikin", "manikin", tuple(f.at(s, 0.0)[0]), 0.25, top=1.75, kind="stopper"),
+            on_path=True,
+            s_m=s - 0.25,
+            seg=kind,
+            mats=mats,
+        )
     margin = 15.0
     lo, hi = poses[:, :2].min(axis=0) - margin, poses[:, :2].max(axis=0) + margin
-    b = WorldBuilder((lo[0], lo[1], hi[0], hi[1]), resolution=cfg.sim.cell_size, ground_material=ground, materials=mats)
+    b = WorldBuilder(
+        (lo[0], lo[1], hi[0], hi[1]), resolution=cfg.sim.cell_size, ground_material=ground, materials=mats
+    )
     for poly, material in c.ground:
         b.paint_polygon(poly, material)
     for o in c.objects:

@@ -57,7 +57,9 @@ class TeachResult:
         }
 
 
-def _pursuit(env: SimEnvironment, s_hint: float, lookahead: float, speed: float) -> tuple[float, float, float]:
+def _pursuit(
+    env: SimEnvironment, s_hint: float, lookahead: float, speed: float
+) -> tuple[float, float, float]:
     sc = env.scenario
     x, y, yaw = env.pose
     s, _ = sc.project((x, y))
@@ -181,7 +183,9 @@ def run_teach(
     env = SimEnvironment(scenario, cfg, seed=seed, recorder=rec, world=world)
     try:
         spacing = cfg.sim.scan_spacing_m if scan_spacing_m is None else scan_spacing_m
-        traj, odom_d, scans = follow_path(env, speed=cfg.sim.teach_speed, dt=cfg.sim.control_dt, scan_spacing_m=spacing)
+        traj, odom_d, scans = follow_path(
+            env, speed=cfg.sim.teach_speed, dt=cfg.sim.control_dt, scan_spacing_m=spacing
+        )
     finally:
         rec.close()
     counts = dict(getattr(rec, "counts", {}))

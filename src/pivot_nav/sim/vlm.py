@@ -81,7 +81,9 @@ class SimAssessor:
 
     simulated = True
 
-    def __init__(self, world: World, cfg: SimVlmConfig | None = None, *, seed: int = 0, mass: float = 280.0) -> None:
+    def __init__(
+        self, world: World, cfg: SimVlmConfig | None = None, *, seed: int = 0, mass: float = 280.0
+    ) -> None:
         self.world = world
         self.cfg = cfg or SimVlmConfig()
         self.name = "sim"
@@ -96,13 +98,20 @@ class SimAssessor:
 
         roi = np.asarray(query.roi_world(), dtype=np.float64)
         p, v, s, material = region_scores(self.world, roi, self._rng, self.cfg, mass=self.mass)
-        latency = max(0.0, float(self.cfg.latency_s + self.cfg.latency_jitter_s * self._rng.standard_normal()))
+        latency = max(
+            0.0, float(self.cfg.latency_s + self.cfg.latency_jitter_s * self._rng.standard_normal())
+        )
         if self.cfg.sleep:
             time.sleep(latency)
         self._count += 1
         reasoning = f"simulated: ground truth under the ROI is mostly {material}"
         raw = json.dumps(
-            {"vibration score": v, "power consumption score": p, "wheel slip score": s, "reasoning": reasoning}
+            {
+                "vibration score": v,
+                "power consumption score": p,
+                "wheel slip score": s,
+                "reasoning": reasoning,
+            }
         )
         return Assessment(
             power=p,
@@ -125,7 +134,9 @@ def sim_assessor_factory(cfg: Any = None, **kwargs: Any) -> SimAssessor:
     if world is None:
         from pivot_nav.sim.errors import SimError
 
-        raise SimError("the sim assessor needs world=<pivot_nav.sim.world.World> (make_assessor('sim', cfg, world=...))")
+        raise SimError(
+            "the sim assessor needs world=<pivot_nav.sim.world.World> (make_assessor('sim', cfg, world=...))"
+        )
     vlm_cfg = kwargs.get("vlm_cfg") or kwargs.get("sim_cfg")
     if vlm_cfg is not None and hasattr(vlm_cfg, "vlm"):
         vlm_cfg = vlm_cfg.vlm

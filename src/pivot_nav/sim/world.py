@@ -101,7 +101,15 @@ class WorldObject:
         center = (float((p0[0] + p1[0]) / 2), float((p0[1] + p1[1]) / 2))
         yaw = float(np.arctan2(d[1], d[0]))
         return WorldObject.box(
-            name, material, center, (length, width), yaw=yaw, bottom=bottom, top=top, density=density, kind=kind
+            name,
+            material,
+            center,
+            (length, width),
+            yaw=yaw,
+            bottom=bottom,
+            top=top,
+            density=density,
+            kind=kind,
         )
 
 
@@ -209,7 +217,7 @@ class World:
         xs = np.arange(np.floor(lo[0] / r) * r + r / 2, hi[0], r)
         ys = np.arange(np.floor(lo[1] / r) * r + r / 2, hi[1], r)
         if xs.size == 0 or ys.size == 0:
-            return poly.mean(axis=0, keepdims=True)
+            return np.asarray(poly.mean(axis=0, keepdims=True), dtype=np.float64)
         gx, gy = np.meshgrid(xs, ys)
         pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
         inside = points_in_polygon(pts, poly)
@@ -340,7 +348,10 @@ class WorldBuilder:
             raise SimError(f"world bounds {bounds} must have x_max > x_min, y_max > y_min and resolution > 0")
         self.materials = materials or MATERIALS
         self.resolution = float(resolution)
-        self.origin = (float(np.floor(x_min / resolution) * resolution), float(np.floor(y_min / resolution) * resolution))
+        self.origin = (
+            float(np.floor(x_min / resolution) * resolution),
+            float(np.floor(y_min / resolution) * resolution),
+        )
         w = int(np.ceil((x_max - self.origin[0]) / resolution))
         h = int(np.ceil((y_max - self.origin[1]) / resolution))
         self.shape = (h, w)
@@ -354,9 +365,11 @@ class WorldBuilder:
         h, w = self.shape
         xs = self.origin[0] + (np.arange(w) + 0.5) * self.resolution
         ys = self.origin[1] + (np.arange(h) + 0.5) * self.resolution
-        return xs, ys
+        return np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
 
-    def set_ground_height(self, fn: Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[Any]]) -> None:
+    def set_ground_height(
+        self, fn: Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[Any]]
+    ) -> None:
         """Set the ground height from ``fn(X, Y)`` evaluated on the cell-centre grid (row by row blocks)."""
         xs, ys = self.cell_centers()
         step = max(1, 2_000_000 // max(1, xs.size))
@@ -376,7 +389,10 @@ class WorldBuilder:
             return
         jj, ii = np.meshgrid(np.arange(j0, j1), np.arange(i0, i1))
         pts = np.stack(
-            [self.origin[0] + (jj.ravel() + 0.5) * self.resolution, self.origin[1] + (ii.ravel() + 0.5) * self.resolution],
+            [
+                self.origin[0] + (jj.ravel() + 0.5) * self.resolution,
+                self.origin[1] + (ii.ravel() + 0.5) * self.resolution,
+            ],
             axis=1,
         )
         inside = points_in_polygon(pts, poly)
