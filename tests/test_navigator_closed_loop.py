@@ -20,13 +20,25 @@ def cfg() -> PivotConfig:
     return apply_overrides(PivotConfig(), FAST)
 
 
-def _run(kind: str, method: str, cfg: PivotConfig, **kw):
-    return run_trial(make_test_scenario(kind, 0), method, 0, cfg=cfg, **kw)
+_CACHE: dict[tuple[str, str, str | None], object] = {}
 
 
-def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfig) -> None:
+def _run(
+    kind: str, method: str, cfg: PivotConfig, fault: str | None = None, options: TrialOptions | None = None
+):
+    """One trial per (kind, method, fault) for the whole module (trials are deterministic)."""
+    key = (kind, method, fault)
+    if key not in _CACHE or options is not None:
+        _CACHE[key] = run_trial(make_test_scenario(kind, 0), method, 0, cfg=cfg, fault=fault, options=options)
+    return _CACHE[key]
+
+
+def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfig, tmp_path_factory) -> None:
     geo = _run("tall-grass", "geometry", cfg)
-    piv = _run("tall-grass", "pivot", cfg)
+    bag = tmp_path_factory.mktemp("bags") / "tall-grass-pivot"
+    piv = _run(
+        "tall-grass", "pivot", cfg, options=TrialOptions(bag=bag, bag_scan_every=5, bag_costmap_every=5)
+    )
     g, p = geo.metrics.segments["complete"], piv.metrics.segments["complete"]
     # geometry-only stops at the grass and asks for a human, who was not needed
     assert (g.interventions, g.tp, g.fp) == (1, 0, 1)
