@@ -76,7 +76,7 @@ class TrialOptions:
     max_time_s: float | None = None
     stuck_s: float = 30.0
     bag: Path | None = None
-    bag_scan_every: int = 10
+    bag_scan_every: int = 40
     bag_costmap_every: int = 5
     odom_period_s: float = 1.0
     views_dir: Path | None = None
