@@ -135,7 +135,25 @@ class SimVlmConfig(Section):
     """Simulated VLM: ground-truth materials under the ROI plus noise and confusion."""
 
     noise: float = Field(0.12, ge=0, description="Score noise standard deviation.")
-    confusion_rate: float = Field(0.12, ge=0, le=1, description="Probability of answering another material.")
+    confusion_rate: float = Field(
+        0.12,
+        ge=0,
+        le=1,
+        description="Probability of answering another traversable material (traversable ROIs only).",
+    )
+    stopper_fraction: float = Field(
+        0.02,
+        ge=0,
+        le=1,
+        description="Non-traversable share of the ROI cells above which the answer is no-go.",
+    )
+    stopper_min_cells: int = Field(
+        4, ge=1, description="Non-traversable ROI cells at or above which the answer is no-go."
+    )
+    stopper_noise: float = Field(0.03, ge=0, description="Noise of the scores of a no-go answer.")
+    stopper_miss_rate: float = Field(
+        0.0, ge=0, le=1, description="Probability of overlooking a stopper (answering its surroundings)."
+    )
     latency_s: float = Field(4.0, ge=0, description="Mean simulated latency (s).")
     latency_jitter_s: float = Field(1.0, ge=0, description="Latency standard deviation (s).")
     sleep: bool = Field(False, description="Actually wait for the latency (off: report it only).")

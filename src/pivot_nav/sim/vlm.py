@@ -1,9 +1,11 @@
 """Simulated VLM: answers the three PIVOT scores from the ground-truth materials under the ROI.
 
-The answer is the ROI's area-weighted physical scores (power from rolling resistance and
-vegetation drag, vibration from roughness, slip from slip tendency; non-traversable materials
-score 1) plus Gaussian noise, and with probability ``confusion_rate`` the scores of a different,
-randomly chosen traversable material. Every answer is marked ``simulated=True`` and carries the
+A ROI with a stopper in it (door, branch, person, wall, fence, car, trunk: any non-traversable
+material over more than a small share of its cells, or a few cells of it) is answered no-go,
+like a VLM looking at the views would. Otherwise the answer is the ROI's area-weighted physical
+scores (power from rolling resistance and vegetation drag, vibration from roughness, slip from
+slip tendency) plus Gaussian noise, and with probability ``confusion_rate`` the scores of a
+different, randomly chosen traversable material. Every answer is marked ``simulated=True`` and carries the
 model label "sim-vlm (simulated)". The latency is drawn and reported, not waited for, unless
 ``sleep`` is set.
 """
@@ -59,20 +61,49 @@ def region_scores(
     *,
     mass: float = 280.0,
 ) -> tuple[float, float, float, str]:
-    """Noisy (power, vibration, slip) for a world polygon, and the material it answered for."""
+    """Noisy (power, vibration, slip) for a world polygon, and the material it answered for.
+
+    A VLM looking at the views calls a door, a branch across the path or a person no-go however
+    small a share of the ROI they cover: when non-traversable material covers more than
+    ``cfg.stopper_fraction`` of the ROI cells, or at least ``cfg.stopper_min_cells`` of them,
+    the answer is the stopper's (scores near 1 with ``cfg.stopper_noise``), unless the stopper
+    is overlooked (probability ``cfg.stopper_miss_rate``). Otherwise the answer is the
+    area-weighted scores of the traversable materials with ``cfg.noise``, and with probability
+    ``cfg.confusion_rate`` those of another traversable material.
+    """
     cfg = cfg or SimVlmConfig()
     poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
     table = material_scores(world.materials, mass=mass)
     mats = _roi_materials(world, poly)
     ids, counts = np.unique(mats, return_counts=True)
+    known = ids != NO_MATERIAL
+    ids, counts = ids[known], counts[known]
+    trav = world.materials.traversable[ids]
+    n_stop = int(counts[~trav].sum())
+    n_all = int(counts.sum())
+    stopper = n_stop > 0 and (n_stop >= cfg.stopper_min_cells or n_stop > cfg.stopper_fraction * n_all)
+    # The two draws are made whatever the branch, so one query's answer does not shift the
+    # random stream of the next.
+    u_miss, u_conf = rng.uniform(size=2)
+    noise = rng.standard_normal(3)
+    if stopper and (u_miss >= cfg.stopper_miss_rate or not trav.any()):
+        sid, scount = ids[~trav], counts[~trav]
+        dominant = int(sid[np.argmax(scount)])
+        scores = np.clip(table[dominant] - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
+        return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
+    if not trav.any():
+        # Nothing known under the ROI: answer the ground default.
+        ids, counts = np.array([world.default_material]), np.array([1])
+    else:
+        ids, counts = ids[trav], counts[trav]
     dominant = int(ids[np.argmax(counts)])
     scores = (table[ids] * counts[:, None]).sum(axis=0) / counts.sum()
-    if rng.uniform() < cfg.confusion_rate:
+    if u_conf < cfg.confusion_rate:
         others = [m.id for m in world.materials.materials if m.traversable and m.id != dominant]
         if others:
-            dominant = int(rng.choice(others))
+            dominant = int(others[int(rng.integers(len(others)))])
             scores = table[dominant].copy()
-    scores = np.clip(scores + cfg.noise * rng.standard_normal(3), 0.0, 1.0)
+    scores = np.clip(scores + cfg.noise * noise, 0.0, 1.0)
     return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
 
 

@@ -1,0 +1,75 @@
+"""Simulated VLM: stoppers inside a ROI are no-go, traversable vegetation is clear or caution."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pivot_nav.config import PivotConfig
+from pivot_nav.sim.scenario import make_test_scenario
+from pivot_nav.sim.vlm import region_scores
+
+semantic = pytest.importorskip("pivot_nav.semantic")
+
+# Robot 3 m before the feature (at s = 20 m on a straight path along +x from the origin);
+# ROI 1.5..4.5 m ahead, 3 m wide: 9 m^2, the feature covers a few per cent of it.
+_POSE = (17.0, 0.0, 0.0)
+_ROI = np.array([[1.5, -1.5], [4.5, -1.5], [4.5, 1.5], [1.5, 1.5]])
+
+
+def _classes(kind: str, *, queries: int = 200, seed: int = 0, **vlm: float) -> dict[str, int]:
+    import pivot_nav.sim  # noqa: F401  (registers "sim")
+    from pivot_nav.cloud import PointCloud
+
+    sc = make_test_scenario(kind, seed)
+    cfg = PivotConfig()
+    for k, v in vlm.items():
+        setattr(cfg.sim.vlm, k, v)
+    assessor = semantic.make_assessor("sim", cfg.semantic, world=sc.world, sim_cfg=cfg.sim, seed=seed)
+    query = semantic.Query(cloud=PointCloud(xyz=np.zeros((4, 3), np.float32)), roi_polygon=_ROI, pose=_POSE)
+    out = {"clear": 0, "caution": 0, "no-go": 0}
+    for _ in range(queries):
+        a = assessor.assess(query)
+        assert a.simulated and 0.0 <= min(a.power, a.vibration, a.slip) <= 1.0
+        out[semantic.classify(semantic.fuse(a), cfg.semantic)] += 1
+    return out
+
+
+@pytest.mark.parametrize("kind", ["door", "branch", "manikin"])
+def test_stoppers_in_the_roi_are_no_go(kind: str) -> None:
+    sc = make_test_scenario(kind, 0)
+    # The feature is a small share of the ROI: an area average would call it clear.
+    world_roi = _ROI + np.array(_POSE[:2])
+    mats = sc.world.material_at(sc.world.cell_centers_in(world_roi))
+    share = float((~sc.world.materials.traversable[mats]).mean())
+    assert 0.005 < share < 0.2, share
+    assert not sc.is_traversable_region(world_roi)
+    counts = _classes(kind)
+    assert counts["no-go"] >= 190, counts
+
+
+def test_stopper_miss_rate_lets_some_through() -> None:
+    counts = _classes("door", stopper_miss_rate=0.5)
+    assert 60 <= counts["no-go"] <= 140, counts
+
+
+@pytest.mark.parametrize("kind", ["tall-grass", "brush"])
+def test_traversable_vegetation_is_clear_or_caution(kind: str) -> None:
+    counts = _classes(kind)
+    assert counts["clear"] + counts["caution"] >= 180, counts
+
+
+def test_small_stopper_share_below_thresholds_is_ignored() -> None:
+    sc = make_test_scenario("manikin", 0)
+    cfg = PivotConfig().sim.vlm
+    cfg.noise = 0.0
+    cfg.confusion_rate = 0.0
+    rng = np.random.default_rng(0)
+    roi = np.array([[19.5, -2.0], [22.0, -2.0], [22.0, 2.0], [19.5, 2.0]])
+    p, v, s, material = region_scores(sc.world, roi, rng, cfg)
+    assert material == "manikin" and min(p, v, s) > 0.95
+    cfg.stopper_min_cells = 1000
+    cfg.stopper_fraction = 0.5
+    p, v, s, material = region_scores(sc.world, roi, rng, cfg)
+    # Concrete under the ROI: the stopper is ignored, not averaged in.
+    assert material == "concrete" and p == pytest.approx(0.06, abs=1e-6)
