@@ -8,7 +8,15 @@ with the planner's own exact edge-cost kernel (same cost function, same footprin
 straight-path, binary-obstacle subset (alpha = beta = 0, a point goal) OMPL's BIT* runs on the
 same inflated map for the same times.
 
-Run: ``.venv/bin/python benchmarks/bench_planner.py [--problems 54] [--seed 0] [--no-ompl]``
+Closed-loop sequence: on maps with a few boxes, plan once, then advance the robot 0.5 m along
+its current plan per step for 20 steps, calling ``update`` (50 ms budget, as in the navigator)
+each step; reports median/max update time, how often the kept solution was only polished
+(``update_improve_ms``), and the cost ratio against a fresh ``plan`` from the same pose. A cold
+start (a new process: ``CBitStar.__init__`` then the first ``plan``) shows what the numba
+cache leaves to the first call.
+
+Run: ``.venv/bin/python benchmarks/bench_planner.py [--problems 54] [--seed 0] [--no-ompl]
+[--closed-loop-only]``
 (OMPL comes from the ``bench`` extra: ``pip install 'pivot-nav[bench]'``).
 """
 
@@ -227,12 +235,98 @@ def run_ompl(prob: Problem, budget_ms: float, seed: int) -> float:
     return float(pdef.getSolutionPath().length())
 
 
+_COLD = """
+import time, numpy as np
+t0 = time.perf_counter()
+from pivot_nav.costmap import Costmap
+from pivot_nav.planning import CBitStar, TaughtPath
+t1 = time.perf_counter()
+path = TaughtPath.from_points([[0.0, 0.0], [40.0, 0.0]])
+pl = CBitStar(path)
+t2 = time.perf_counter()
+cm = Costmap.empty(size_x=30, size_y=30, resolution=0.2, center=(10.1, 0.1))
+X, Y = cm.cell_centers()
+cm.lethal[(np.abs(X - 8) < 0.6) & (np.abs(Y) < 0.6)] = True
+t3 = time.perf_counter()
+r = pl.plan((2.0, 0.0, 0.0), cm, budget_ms=50)
+t4 = time.perf_counter()
+print(f"{1e3*(t1-t0):.0f} {1e3*(t2-t1):.0f} {1e3*(t4-t3):.1f} {r.first_solution_ms:.1f}")
+"""
+
+
+def cold_start() -> str:
+    """Import, __init__ (kernel warm-up from the numba cache) and first plan in a new process."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-c", _COLD], capture_output=True, text=True, check=True)
+    imp, init, first, first_sol = out.stdout.split()
+    return (f"cold start (new process): import {imp} ms, CBitStar() {init} ms, first plan {first} ms "
+            f"(first solution {first_sol} ms, budget 50)")  # fmt: skip
+
+
+def closed_loop(seed: int, *, steps: int = 20, advance: float = 0.5, budget_ms: float = 50.0) -> None:
+    """Advance the robot along its plan and update every step (see the module doc)."""
+    rng = np.random.default_rng(seed + 77)
+    upd: list[float] = []
+    ratios: list[float] = []
+    kept = 0
+    calls = 0
+    for kind in ("straight", "curved", "S"):
+        for rep in range(2):
+            path = _path(kind, rng)
+            cm = Costmap.empty(size_x=40, size_y=40, resolution=0.2, center=tuple(path.to_xy(10.0, 0.0)[0]))
+            X, Y = cm.cell_centers()
+            for p_box in rng.uniform(5.0, 20.0, 4):
+                q_box = rng.uniform(-1.5, 1.5)
+                cx, cy = path.to_xy(float(p_box), float(q_box))[0]
+                h = rng.uniform(0.2, 0.6)
+                cm.lethal[(np.abs(X - cx) <= h) & (np.abs(Y - cy) <= h)] = True
+            cm.cost[cm.lethal] = 1.0
+            cfg = PlannerConfig(seed=rep)
+            x, y = path.to_xy(1.0, 0.0)[0]
+            pose = (float(x), float(y), float(path.heading(1.0)[0]))
+            planner = CBitStar(path, cfg)
+            res = planner.plan(pose, cm, budget_ms=budget_ms)
+            for _ in range(steps):
+                if not isinstance(res, Plan):
+                    break
+                s_ = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(res.xy, axis=0).T))])
+                k = int(np.searchsorted(s_, advance))
+                if k >= len(res.xy) - 1:
+                    break
+                pose = (float(res.xy[k, 0]), float(res.xy[k, 1]), float(res.yaw[k]))
+                t0 = time.perf_counter()
+                res = planner.update(pose, cm, budget_ms=budget_ms)
+                upd.append(1000 * (time.perf_counter() - t0))
+                calls += 1
+                if isinstance(res, Plan):
+                    kept += int(res.kept)
+                    fresh = CBitStar(path, cfg).plan(pose, cm, budget_ms=budget_ms)
+                    if isinstance(fresh, Plan) and fresh.cost > 0:
+                        ratios.append(res.cost / fresh.cost)
+    arr = np.asarray(upd)
+    rat = np.asarray(ratios)
+    print(
+        f"closed-loop sequence: {calls} updates "
+        f"(6 maps x {steps} steps of {advance} m, budget {budget_ms:.0f} ms)"
+    )
+    print(f"  update ms: median {np.median(arr):.1f}, p90 {np.percentile(arr, 90):.1f}, max {arr.max():.1f}; "
+          f"kept+polished {kept}/{calls}")  # fmt: skip
+    print(f"  cost / fresh plan at the same pose: median {np.median(rat):.4f}, max {rat.max():.4f}, "
+          f"min {rat.min():.4f}")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problems", type=int, default=54)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-ompl", action="store_true")
+    ap.add_argument("--closed-loop-only", action="store_true")
     args = ap.parse_args(argv)
+    print(cold_start())
+    closed_loop(args.seed)
+    if args.closed_loop_only:
+        return 0
     suite = make_suite(args.problems, args.seed)
     warm = CBitStar(suite[0].path, suite[0].cfg)
     warm.plan(suite[0].start, suite[0].costmap, budget_ms=50)

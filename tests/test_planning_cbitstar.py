@@ -8,8 +8,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from pivot_nav.config import PlannerConfig, RobotConfig
-from pivot_nav.costmap import Costmap
+from pivot_nav.costmap import Costmap, points_in_polygon
 from pivot_nav.planning import CBitStar, NoPath, Plan, PlanningError, TaughtPath
+from pivot_nav.planning.field import regions_from_cells
 
 ROBOT = RobotConfig()
 R_IN = ROBOT.inscribed_radius
@@ -126,15 +127,34 @@ def test_wall_gives_nopath_with_exactly_its_cells_in_the_corridor() -> None:
     assert res.elapsed_ms < 1000
 
 
-def test_two_walls_regions_nearest_first() -> None:
+def test_two_walls_with_a_closed_gap_are_one_region() -> None:
     cm = _map()
     _box(cm, 5.9, 6.3, -1.0, 6.0)
     _box(cm, 5.9, 6.3, -6.0, -1.9)  # a 0.9 m gap: closed by the 0.69 m footprint inflation
     res = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
     assert isinstance(res, NoPath)
-    assert len(res.regions) == 2
     X, Y = cm.cell_centers()
     assert res.blocking_mask.sum() == ((np.abs(X - 6.1) < 0.2) & (np.abs(Y) <= 2.5) & cm.lethal).sum()
+    # The footprint cannot pass between the walls: one region spanning both.
+    assert len(res.regions) == 1
+    poly = res.regions[0]
+    assert poly[:, 1].min() == pytest.approx(-2.5) and poly[:, 1].max() == pytest.approx(2.5)
+    assert poly[:, 0].min() == pytest.approx(5.9) and poly[:, 0].max() == pytest.approx(6.3)
+
+
+def test_regions_nearest_first() -> None:
+    cm = _map()
+    far = _box(cm, 11.9, 12.3, -1.0, 1.0)
+    near = _box(cm, 5.9, 6.3, -1.0, 1.0)
+    regions = regions_from_cells(far | near, cm, (2.0, 0.0))
+    assert len(regions) == 2
+    assert regions[0][:, 0].min() == pytest.approx(5.9) and regions[1][:, 0].min() == pytest.approx(11.9)
+    # Clustered by the inflated grid: blobs 6 m apart stay separate, blobs 1 m apart merge.
+    inflated = cm.inflate(R_IN).lethal
+    assert len(regions_from_cells(far | near, cm, (2.0, 0.0), blocked=inflated)) == 2
+    close = _box(cm, 7.3, 7.5, -1.0, 1.0)
+    infl2 = cm.inflate(R_IN).lethal
+    assert len(regions_from_cells(close | near, cm, (2.0, 0.0), blocked=infl2)) == 1
 
 
 def test_graded_cost_avoided_when_cheap_and_crossed_when_not() -> None:
@@ -272,3 +292,75 @@ def test_small_budget_still_returns_within_reason() -> None:
     res = CBitStar(STRAIGHT, PlannerConfig()).plan((2.0, 0.0, 0.0), cm, budget_ms=1.0)
     assert isinstance(res, Plan)  # the collision-checked raster guide path at worst
     _assert_clear(res, cm)
+
+
+def _vegetation(seed: int, n: int = 200) -> tuple[Costmap, np.ndarray]:
+    """n random lethal single cells / 2x2 blobs in the band 6 m <= x <= 9 m across the corridor."""
+    cm = _map()
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        i, j = cm.world_to_cell(np.array([[rng.uniform(6.0, 8.8), rng.uniform(-3.5, 3.5)]]))
+        s = int(rng.integers(1, 3))
+        cm.lethal[i[0] : i[0] + s, j[0] : j[0] + s] = True
+        cm.cost[i[0] : i[0] + s, j[0] : j[0] + s] = 1.0
+    X, _Y = cm.cell_centers()
+    return cm, (X >= 6.0) & (X <= 9.0)
+
+
+def test_vegetation_band_gives_nopath_with_its_lethal_cells() -> None:
+    cm, band = _vegetation(3)
+    _X, Y = cm.cell_centers()
+    in_corridor = band & cm.lethal & (np.abs(Y) <= 2.5)
+    planner = CBitStar(STRAIGHT, CFG)
+    for res in (planner.plan((2.0, 0.0, 0.0), cm), planner.update((2.5, 0.0, 0.0), cm)):
+        assert isinstance(res, NoPath)
+        assert res.reason == "lethal cells cut the corridor"
+        assert res.iterations == 0 and res.edge_evaluations == 0  # decided before sampling
+        i, j = res.blocking_cells.T
+        assert len(i) == int(in_corridor.sum()) == 224
+        assert cm.lethal[i, j].all() and band[i, j].all() and (np.abs(Y[i, j]) <= 2.5).all()
+        # The blobs the footprint cannot pass between form one region that covers them all.
+        assert len(res.regions) == 1
+        centres = cm.cell_to_world(i, j)
+        assert points_in_polygon(centres, res.regions[0]).all()
+
+
+def test_cells_touching_at_a_corner_cut_a_diagonal_corridor() -> None:
+    # A chain of lethal cells touching only at their corners, across a 45 degree path, with no
+    # inflation: the exact chord check cannot cross it, and neither may the connectivity test.
+    path = TaughtPath.from_points([[0.0, 0.0], [30.0, 30.0]])
+    cm = Costmap.empty(size_x=30, size_y=30, resolution=0.2, center=(7.0, 7.0))
+    i0, j0 = cm.world_to_cell(np.array([[7.0, 7.0]]))
+    ii, jj = np.indices(cm.lethal.shape)
+    chain = ii + jj == i0[0] + j0[0]
+    cm.lethal[chain] = True
+    cfg = CFG.model_copy(update={"inflation_radius": 0.0})
+    res = CBitStar(path, cfg).plan((2.0, 2.0, np.pi / 4), cm)
+    assert isinstance(res, NoPath)
+    assert res.reason == "lethal cells cut the corridor"
+    q = path.to_pq(cm.cell_to_world(*np.nonzero(chain)), p_hint=2.8, window=20.0)[:, 1]
+    assert len(res.blocking_cells) == int((np.abs(q) <= 2.5).sum()) == 17
+    assert chain[tuple(res.blocking_cells.T)].all()
+    assert len(res.regions) == 1
+
+
+def test_update_keeps_a_valid_solution_and_polishes_it_briefly() -> None:
+    cm = _map()
+    _box(cm, 7.4, 8.6, -0.6, 0.6)
+    cfg = CFG.model_copy(update={"stall_batches": 0, "budget_ms": 150.0})
+    planner = CBitStar(STRAIGHT, cfg)
+    first = planner.plan((2.0, 0.0, 0.0), cm)
+    kept = planner.update((2.5, 0.0, 0.0), cm)
+    assert isinstance(first, Plan) and isinstance(kept, Plan) and kept.reused
+    _assert_clear(kept, cm)
+    assert kept.cost <= first.cost - 0.45  # 0.5 m of progress, same detour
+    # The solution survived the re-check: update polishes it for update_improve_ms only.
+    assert kept.kept and not first.kept
+    # A broken solution gets the whole budget: an obstacle on the kept path.
+    cm2 = _map()
+    _box(cm2, 7.4, 8.6, -0.6, 0.6)
+    on_path = kept.xy[np.argmin(np.abs(kept.xy[:, 0] - 8.0))]
+    _box(cm2, on_path[0] - 0.1, on_path[0] + 0.1, on_path[1] - 0.1, on_path[1] + 0.1)
+    fixed = planner.update((3.0, 0.0, 0.0), cm2)
+    assert isinstance(fixed, Plan) and fixed.reused and not fixed.kept
+    _assert_clear(fixed, cm2)

@@ -75,6 +75,18 @@ class PlannerConfig(Section):
         description="update() keeps the tree until the robot has advanced this far since the tree "
         "was rooted; then it re-roots at the new window end and plans afresh.",
     )
+    update_improve_ms: float = Field(
+        5.0,
+        gt=0,
+        description="update(): when the kept solution is still valid on the new costmap (every "
+        "tree edge re-checked, cost at most 1 + update_keep_tolerance times the previous one), "
+        "polish it for at most this long instead of the whole budget (ms).",
+    )
+    update_keep_tolerance: float = Field(
+        0.05,
+        ge=0,
+        description="Relative cost growth of the re-rooted solution still counted as kept.",
+    )
     stall_batches: int = Field(
         3,
         ge=0,

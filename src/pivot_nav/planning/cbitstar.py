@@ -71,6 +71,8 @@ class Plan:
         reused: the call kept the tree from the previous one.
         rechecked_edges: tree edges re-integrated on the new costmap by ``update`` (one
             vectorised pass, not counted in ``edge_evaluations``).
+        kept: ``update`` found the previous solution still valid and only polished it for
+            ``update_improve_ms``.
     """
 
     xy: NDArray[np.float64]
@@ -87,6 +89,7 @@ class Plan:
     vertices: int = 0
     reused: bool = False
     rechecked_edges: int = 0
+    kept: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,6 +194,13 @@ class CBitStar:
         """Replan keeping the tree: re-project the robot, re-check the tree on the new costmap,
         repair what became invalid, continue the search. Falls back to :meth:`plan` when no
         tree exists or the robot has advanced ``reroot_distance`` since the tree was rooted.
+
+        When the kept solution survives (every tree edge re-integrated on the new costmap is
+        still finite, the robot joins the tree, and the re-rooted cost is at most
+        ``1 + update_keep_tolerance`` times the previous one), the search only polishes it for
+        ``update_improve_ms`` (a few ms) instead of the whole budget; a broken or much dearer
+        solution gets the whole budget. The connectivity test (NoPath with its blocking region)
+        runs first in every case.
         """
         tree = self._tree
         if tree is None:
@@ -213,6 +223,8 @@ class CBitStar:
         tree.rebind(prob, p_r, q_r, stats)
         if not tree.roots:
             return self._nopath(prob, x, y, p_r, stats, "every point of the window end is blocked")
+        if stats.extra.get("kept"):
+            budget = min(budget, self.cfg.update_improve_ms / 1000.0)
         return self._finish(tree.search(stats, budget), prob, x, y, p_r, stats, reused=True)
 
     # ------------------------------------------------------------------ helpers
@@ -282,6 +294,7 @@ class CBitStar:
             start_pq=(p_r, q_r),
             alpha=cfg.alpha,
             beta=cfg.beta,
+            robot_xy=(x, y),
         )
         return _Problem(field=f, raster=raster, p_lo=p_lo, p_hi=p_end)
 
@@ -336,7 +349,11 @@ class CBitStar:
         self, mask: NDArray[np.bool_], prob: _Problem, x: float, y: float, stats: _Stats, reason: str
     ) -> NoPath:
         cells = np.argwhere(mask).astype(np.int64)
-        regions = fld.regions_from_cells(mask, prob.field.costmap, (x, y)) if len(cells) else []
+        regions = (
+            fld.regions_from_cells(mask, prob.field.costmap, (x, y), blocked=prob.field.blocked)
+            if len(cells)
+            else []
+        )
         return NoPath(
             blocking_mask=mask,
             blocking_cells=cells,
@@ -367,6 +384,8 @@ class CBitStar:
         if found:
             return tree.make_plan(stats, reused=reused)
         fallback = tree.guide_plan(stats)
+        if fallback is None:
+            fallback = tree.grid_plan(stats)
         if fallback is not None:
             return fallback
         return self._nopath(prob, x, y, p_r, stats, "no collision-free path found within the time budget")
@@ -705,6 +724,7 @@ class _Tree:
         self.prob = prob
         old_target = self.target
         old_path = self._solution_nodes()
+        old_cost = float(self.c_best)
         # Roots blocked on the new map are dropped with their subtrees.
         f = prob.field
         n = self.n
@@ -750,6 +770,12 @@ class _Tree:
         self._connect_target(stats)
         path_broken = any(self.state[v] != _VERTEX for v in old_path if v != old_target)
         stats.extra["path_broken"] = path_broken
+        stats.extra["kept"] = bool(
+            old_path
+            and not path_broken
+            and math.isfinite(self.c_best)
+            and self.c_best <= old_cost * (1.0 + self.cfg.update_keep_tolerance)
+        )
         # A tree that had converged on an unchanged map needs one confirming batch, not a full set.
         if self.stalled and not changed and not path_broken and self.cfg.stall_batches:
             self.stall_credit = self.cfg.stall_batches - 1
@@ -976,7 +1002,72 @@ class _Tree:
             vertices=int((self.state[: self.n] == _VERTEX).sum()),
             reused=reused,
             rechecked_edges=stats.rechecked,
+            kept=bool(stats.extra.get("kept", False)),
         )
+
+    def grid_plan(self, stats: _Stats) -> Plan | None:
+        """A path through the centres of the robot's free grid component (the cells the
+        connectivity test found connected), shortcut greedily, every edge checked exactly."""
+        from pivot_nav.planning._kernels import dijkstra_raster, edge_cost, sample_edge
+
+        r = self.prob.raster
+        g = r.grid
+        if g is None or not g.end_reachable:
+            return None
+        f = self.prob.field
+        comp = g.label == g.robot_label
+        h, w = comp.shape
+        cm = f.costmap
+        H, W = f.cost.shape
+        ci = np.clip(np.arange(h) + g.i0, 0, H - 1)
+        cj = np.clip(np.arange(w) + g.j0, 0, W - 1)
+        inside = ((np.arange(h) + g.i0 >= 0) & (np.arange(h) + g.i0 < H))[:, None] & (
+            (np.arange(w) + g.j0 >= 0) & (np.arange(w) + g.j0 < W)
+        )[None, :]
+        c_loc = np.where(inside, f.cost[np.ix_(ci, cj)], f.prm[4])
+        weight = 1.0 + self.cfg.beta * c_loc.astype(np.float64)
+        res = cm.resolution
+        dist = dijkstra_raster(comp, weight, res, res, g.robot[0], g.robot[1])
+        ends = g.node_cells[-1][g.reach_nodes[-1]]
+        d_end = dist[ends[:, 0], ends[:, 1]]
+        if not np.isfinite(d_end).any():
+            return None
+        k = int(np.argmin(d_end))
+        cells = fld.descend(dist, g.robot, (int(ends[k, 0]), int(ends[k, 1])))[::-1]
+        x0, y0 = cm.origin
+        centres = np.stack(
+            [x0 + (cells[:, 1] + g.j0 + 0.5) * res, y0 + (cells[:, 0] + g.i0 + 0.5) * res], axis=1
+        )
+        p_r = float(self.pq[self.target, 0])
+        pq = self.path.to_pq(centres, p_hint=p_r, window=self.p_end - p_r + 2.0)
+        pq[0] = self.pq[self.target]
+        last = np.nonzero(g.reach_nodes[-1] & (g.node_cells[-1] == ends[k]).all(axis=1))[0]
+        pq = np.concatenate([pq, [[r.pp[-1], r.qq[int(last[0])]]]]) if len(last) else pq
+        arr = self.path.array
+
+        def cost(a: int, b: int) -> float:
+            stats.evals += 1
+            return float(edge_cost(arr, f.blocked, f.cost, f.prm, pq[a, 0], pq[a, 1], pq[b, 0], pq[b, 1]))
+
+        keep, costs = [0], []
+        a = 0
+        while a < len(pq) - 1:
+            for b in range(min(a + 24, len(pq) - 1), a, -1):
+                c = cost(a, b)
+                if math.isfinite(c):
+                    break
+            else:
+                return None
+            keep.append(b)
+            costs.append(c)
+            a = b
+        rows: list[NDArray[np.float64]] = []
+        for a, b in itertools.pairwise(keep):
+            s_ = sample_edge(arr, f.prm, pq[a, 0], pq[a, 1], pq[b, 0], pq[b, 1])
+            rows.append(s_ if not rows else s_[1:])
+        out = np.concatenate(rows)
+        stats.first_ms = 1000.0 * (time.perf_counter() - stats.t0)
+        return self._plan_from(out[:, :2].copy(), out[:, 2:].copy(), float(sum(costs)), stats, False)
 
     def guide_plan(self, stats: _Stats) -> Plan | None:
         """The raster guide path as a plan, if every one of its edges checks out exactly."""

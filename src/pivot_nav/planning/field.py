@@ -5,11 +5,20 @@ of the robot's inscribed radius and the robot is planned as a point on the resul
 the circumscribed radius may get a minimum cost (``circumscribed_cost``) as a soft margin for
 the footprint's corners.
 
+Connectivity is decided on the planning grid itself (:func:`grid_reach`): the corridor's cells
+(every cell holding a raster node; outside the map follows the unknown policy) are split into
+4-connected free components, which is exactly what the planner's cell-by-cell chord check
+can cross (a path may not pass between two blocked cells that touch at a corner). A raster
+node is reachable when its cell lies in the robot's component.
+
 Blocking region: the corridor is rasterised in (p, q); free raster nodes reachable from the
 robot form region R. Inflated-obstacle components (8-connected, in the raster) that touch R
 and also touch another free region (larger than ``_MIN_POCKET_M2``) or the window end are the
 ones that cut the corridor; the blocking cells are the UN-inflated lethal cells inside the
-corridor that belong to those components.
+corridor that belong to those components. Many small blobs (vegetation) whose inflated union
+cuts the corridor form one such component, so all their lethal cells are reported. Regions
+group the blocking cells by the inflated component they belong to (blobs closer than the
+footprint's diameter form one region, as the robot cannot pass between them).
 """
 
 from __future__ import annotations
@@ -25,9 +34,12 @@ from pivot_nav.planning.path import TaughtPath
 
 __all__ = [
     "Field",
+    "GridReach",
     "Raster",
     "blocking_cells",
     "build_field",
+    "descend",
+    "grid_reach",
     "guide_nodes",
     "rasterise",
     "regions_from_cells",
@@ -147,11 +159,85 @@ class Raster:
     weight: NDArray[np.float64]
     dist: NDArray[np.float64]
     start: tuple[int, int]
+    grid: GridReach | None = None
 
     @property
     def reachable(self) -> NDArray[np.bool_]:
-        """Free nodes connected to the robot."""
+        """Free nodes connected to the robot (on the grid when :func:`grid_reach` has run)."""
+        if self.grid is not None:
+            return self.grid.reach_nodes
         return np.asarray(np.isfinite(self.dist))
+
+
+@dataclass
+class GridReach:
+    """Connectivity of the corridor on the planning grid (a local window of it).
+
+    Attributes:
+        i0, j0: costmap cell of local cell (0, 0) (the window may reach outside the map).
+        free: (h, w) corridor cells that are not blocked.
+        corridor: (h, w) cells holding a raster node (and the robot's cell).
+        label: (h, w) 4-connected components of ``free`` (0 = not free).
+        robot: local cell of the robot; ``robot_label`` its component (0 when blocked).
+        node_cells: (n_p, n_q, 2) local cell of each raster node.
+        reach_nodes: (n_p, n_q) raster nodes whose cell is in the robot's component.
+    """
+
+    i0: int
+    j0: int
+    free: NDArray[np.bool_]
+    label: NDArray[np.int32]
+    corridor: NDArray[np.bool_]
+    robot: tuple[int, int]
+    robot_label: int
+    node_cells: NDArray[np.int64]
+    reach_nodes: NDArray[np.bool_]
+
+    @property
+    def end_reachable(self) -> bool:
+        """Whether a cell of the window end is in the robot's component."""
+        return bool(self.reach_nodes[-1].any())
+
+
+def grid_reach(field: Field, raster: Raster, robot_xy: tuple[float, float]) -> GridReach:
+    """Split the corridor's grid cells into 4-connected free components (see the module doc)."""
+    cm = field.costmap
+    n_p, n_q = raster.free.shape
+    ii, jj = cm.world_to_cell(raster.xy.reshape(-1, 2))
+    ri, rj = cm.world_to_cell(np.array([robot_xy], dtype=np.float64))
+    ii = np.asarray(ii, np.int64)
+    jj = np.asarray(jj, np.int64)
+    i0 = int(min(ii.min(), ri[0]))
+    j0 = int(min(jj.min(), rj[0]))
+    h = int(max(ii.max(), ri[0])) - i0 + 1
+    w = int(max(jj.max(), rj[0])) - j0 + 1
+    outside = bool(field.prm[3] > 0.5)
+    blocked = np.full((h, w), outside)
+    H, W = field.blocked.shape
+    a0, a1 = max(i0, 0), min(i0 + h, H)
+    b0, b1 = max(j0, 0), min(j0 + w, W)
+    if a1 > a0 and b1 > b0:
+        blocked[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0] = field.blocked[a0:a1, b0:b1] != 0
+    li, lj = ii - i0, jj - j0
+    corridor = np.zeros((h, w), bool)
+    corridor[li, lj] = True
+    robot = (int(ri[0]) - i0, int(rj[0]) - j0)
+    corridor[robot] = True
+    free = corridor & ~blocked
+    label, _n = ndimage.label(free)
+    robot_label = int(label[robot])
+    reach = (label[li, lj] == robot_label) & (robot_label > 0)
+    return GridReach(
+        i0=i0,
+        j0=j0,
+        free=free,
+        corridor=corridor,
+        label=label.astype(np.int32),
+        robot=robot,
+        robot_label=robot_label,
+        node_cells=np.stack([li, lj], axis=1).reshape(n_p, n_q, 2),
+        reach_nodes=reach.reshape(n_p, n_q),
+    )
 
 
 def rasterise(
@@ -165,8 +251,11 @@ def rasterise(
     start_pq: tuple[float, float],
     alpha: float,
     beta: float,
+    robot_xy: tuple[float, float] | None = None,
 ) -> Raster:
-    """Sample the corridor, then run Dijkstra from the robot's node (8-connected)."""
+    """Sample the corridor, run Dijkstra from the robot's node (8-connected), then decide
+    connectivity on the grid (:func:`grid_reach`; the robot at ``robot_xy``, default the
+    image of ``start_pq``)."""
     from pivot_nav.planning._kernels import dijkstra_raster, map_pq
 
     n_p = max(2, int(np.ceil((p_hi - p_lo) / step - 1e-9)) + 1)
@@ -193,17 +282,28 @@ def rasterise(
         if best is not None:
             a, b = best[1], best[2]
     dist = dijkstra_raster(free, weight, float(pp[1] - pp[0]), float(qq[1] - qq[0]), a, b)
-    return Raster(pp=pp, qq=qq, xy=xy.reshape(n_p, n_q, 2), free=free, weight=weight, dist=dist, start=(a, b))
+    raster = Raster(
+        pp=pp, qq=qq, xy=xy.reshape(n_p, n_q, 2), free=free, weight=weight, dist=dist, start=(a, b)
+    )
+    if robot_xy is None:
+        rxy = map_pq(path.array, np.array([[start_pq[0], start_pq[1]]]))[0, :2]
+        robot_xy = (float(rxy[0]), float(rxy[1]))
+    raster.grid = grid_reach(field, raster, robot_xy)
+    return raster
 
 
 def guide_nodes(raster: Raster, end: tuple[int, int]) -> NDArray[np.int64]:
     """Raster nodes (M, 2) of the steepest-descent path from ``end`` back to the robot's node."""
-    dist = raster.dist
+    return descend(raster.dist, raster.start, end)
+
+
+def descend(dist: NDArray[np.float64], start: tuple[int, int], end: tuple[int, int]) -> NDArray[np.int64]:
+    """Steepest descent (8-neighbours) on a distance field from ``end`` back to ``start``."""
     n_p, n_q = dist.shape
     a, b = end
     out = [(a, b)]
     for _ in range(n_p * n_q):
-        if (a, b) == raster.start:
+        if (a, b) == start:
             break
         best = (dist[a, b], a, b)
         for da in (-1, 0, 1):
@@ -298,17 +398,59 @@ def blocking_cells(
                 if 0 <= aa < lab_b.shape[0] and 0 <= bb < lab_b.shape[1] and lab_b[aa, bb]:
                     lab[k] = lab_b[aa, bb]
     sel = qualifying[lab]
+    if not sel.any() and raster.grid is not None and not raster.grid.end_reachable:
+        sel = _grid_cut(raster.grid, ii, jj, pq[:, 0] >= p_hint - 1e-6)
     mask[ii[sel], jj[sel]] = True
     return mask
 
 
+def _grid_cut(
+    grid: GridReach, ii: NDArray[np.intp], jj: NDArray[np.intp], ahead: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """Lethal cells (given by costmap index) of the blocked corridor components that border the
+    robot's free component on the grid: the boundary that encloses it, ahead of the robot."""
+    blocked = grid.corridor & ~grid.free
+    lab, n = ndimage.label(blocked, structure=_EIGHT)
+    if n == 0 or grid.robot_label == 0:
+        return np.zeros(len(ii), bool)
+    near = ndimage.binary_dilation(grid.label == grid.robot_label, structure=_EIGHT)
+    ids = np.zeros(n + 1, bool)
+    ids[np.unique(lab[blocked & near])] = True
+    ids[0] = False
+    li, lj = ii - grid.i0, jj - grid.j0
+    h, w = lab.shape
+    ok = (li >= 0) & (li < h) & (lj >= 0) & (lj < w)
+    out = np.zeros(len(ii), bool)
+    out[ok] = ids[lab[li[ok], lj[ok]]]
+    return out & ahead
+
+
 def regions_from_cells(
-    mask: NDArray[np.bool_], costmap: Costmap, robot_xy: tuple[float, float]
+    mask: NDArray[np.bool_],
+    costmap: Costmap,
+    robot_xy: tuple[float, float],
+    *,
+    blocked: NDArray[np.bool_] | NDArray[np.uint8] | None = None,
 ) -> list[NDArray[np.float64]]:
-    """Polygons (convex hulls of 8-connected clusters of cells, CCW), nearest to the robot first."""
+    """Polygons (convex hulls of clusters of cells, CCW), nearest to the robot first.
+
+    Cells cluster 8-connected; with ``blocked`` (the inflated grid), cells whose inflated
+    components are the same form one cluster (blobs the footprint cannot pass between).
+    """
     from scipy.spatial import ConvexHull
 
-    lab, n = ndimage.label(mask, structure=_EIGHT)
+    if blocked is not None:
+        both = (np.asarray(blocked) != 0) | mask
+        lab_all, _ = ndimage.label(both, structure=_EIGHT)
+        lab, n = ndimage.label(mask, structure=_EIGHT)
+        # Renumber the mask's clusters by the inflated component that holds them.
+        ids = np.unique(lab_all[mask])
+        remap = np.zeros(int(lab_all.max()) + 1, np.int64)
+        remap[ids] = np.arange(1, len(ids) + 1)
+        lab = np.where(mask, remap[lab_all], 0)
+        n = len(ids)
+    else:
+        lab, n = ndimage.label(mask, structure=_EIGHT)
     out: list[tuple[float, NDArray[np.float64]]] = []
     res = costmap.resolution
     x0, y0 = costmap.origin
