@@ -364,3 +364,24 @@ def test_update_keeps_a_valid_solution_and_polishes_it_briefly() -> None:
     fixed = planner.update((3.0, 0.0, 0.0), cm2)
     assert isinstance(fixed, Plan) and fixed.reused and not fixed.kept
     _assert_clear(fixed, cm2)
+
+
+def test_grid_path_fallback_is_clear_and_reaches_the_window_end() -> None:
+    # The last resort when BIT* and the raster guide both fail: a path through the centres of
+    # the robot's free grid component, shortcut, every edge checked exactly.
+    import time
+
+    from pivot_nav.planning.cbitstar import _Stats
+
+    cm = _map()
+    _box(cm, 7.4, 8.6, -0.6, 0.6)
+    planner = CBitStar(STRAIGHT, CFG)
+    best = planner.plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(best, Plan) and planner._tree is not None
+    fallback = planner._tree.grid_plan(_Stats(t0=time.perf_counter()))
+    assert isinstance(fallback, Plan)
+    _assert_clear(fallback, cm)
+    assert fallback.xy[0].tolist() == pytest.approx([2.0, 0.0])
+    assert fallback.pq[-1, 0] == pytest.approx(14.0)
+    # Its Dijkstra weighs the costmap, not alpha q^2: feasible, within 25% here.
+    assert best.cost <= fallback.cost <= 1.25 * best.cost
