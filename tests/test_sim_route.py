@@ -133,9 +133,10 @@ def test_teach_bag_with_sim_predictions_gives_positive_r(tmp_path: Path) -> None
     out = grounding.ground(
         signals, cfg.grounding, predictions=grounding.FilePredictions.load(tmp_path / "pred.csv")
     )
+    # The paper's order (R^2 0.57-0.74), not a perfect oracle.
     for m in ("power", "vibration", "slip"):
         corr = out.correlations[m]
-        assert corr is not None and corr.r > 0.4, (m, corr)
+        assert corr is not None and corr.r > 0.0 and 0.5 <= corr.r**2 <= 0.85, (m, corr)
     w = out.calibration.weights
     for m in ("power", "vibration", "slip"):
         assert 0.15 < w[m] < 0.55
@@ -150,6 +151,7 @@ def test_sim_assessor_is_registered_and_reads_ground_truth() -> None:
     sc_g, sc_a = make_test_scenario("tall-grass", 0), make_test_scenario("asphalt", 0)
     cfg = PivotConfig()
     cfg.sim.vlm.noise = 0.0
+    cfg.sim.vlm.noise_relative = (0.0, 0.0, 0.0)
     cfg.sim.vlm.confusion_rate = 0.0
     cloud = PointCloud(xyz=np.zeros((10, 3), np.float32))
     roi = np.array([[1.0, -1.0], [3.0, -1.0], [3.0, 1.0], [1.0, 1.0]])

@@ -7,7 +7,7 @@ import pytest
 
 from pivot_nav.config import PivotConfig
 from pivot_nav.sim.scenario import make_test_scenario
-from pivot_nav.sim.vlm import region_scores
+from pivot_nav.sim.vlm import material_scores, region_scores
 
 semantic = pytest.importorskip("pivot_nav.semantic")
 
@@ -63,6 +63,7 @@ def test_small_stopper_share_below_thresholds_is_ignored() -> None:
     sc = make_test_scenario("manikin", 0)
     cfg = PivotConfig().sim.vlm
     cfg.noise = 0.0
+    cfg.noise_relative = (0.0, 0.0, 0.0)
     cfg.confusion_rate = 0.0
     rng = np.random.default_rng(0)
     roi = np.array([[19.5, -2.0], [22.0, -2.0], [22.0, 2.0], [19.5, 2.0]])
@@ -72,4 +73,28 @@ def test_small_stopper_share_below_thresholds_is_ignored() -> None:
     cfg.stopper_fraction = 0.5
     p, v, s, material = region_scores(sc.world, roi, rng, cfg)
     # Concrete under the ROI: the stopper is ignored, not averaged in.
-    assert material == "concrete" and p == pytest.approx(0.06, abs=1e-6)
+    assert material == "concrete"
+    assert (p, v, s) == pytest.approx(
+        tuple(material_scores(sc.world.materials)[sc.world.materials.id("concrete")])
+    )
+    assert p == pytest.approx(0.015 / 0.28)
+
+
+def test_uphill_grade_adds_to_power_and_slip() -> None:
+    from pivot_nav.sim.world import WorldBuilder
+
+    b = WorldBuilder((-10.0, -10.0, 10.0, 10.0), resolution=0.1, ground_material="asphalt")
+    b.set_ground_height(lambda x, y: 0.1 * x)
+    world = b.build()
+    cfg = PivotConfig().sim.vlm
+    cfg.noise, cfg.noise_relative, cfg.confusion_rate = 0.0, (0.0, 0.0, 0.0), 0.0
+    roi = np.array([[1.0, -1.0], [3.0, -1.0], [3.0, 1.0], [1.0, 1.0]])
+    rng = np.random.default_rng(0)
+    flat = region_scores(world, roi, rng, cfg)
+    up = region_scores(world, roi, rng, cfg, heading=0.0, slope_slip_gain=0.5)
+    down = region_scores(world, roi, rng, cfg, heading=np.pi)
+    assert up[0] - flat[0] == pytest.approx(0.1 / 0.28, abs=1e-3)
+    assert up[2] - flat[2] == pytest.approx(0.5 * 0.1 / 0.35, abs=1e-3)
+    assert up[1] == pytest.approx(flat[1])
+    # Downhill: no grade resistance to pay, power clipped at zero, slip unchanged.
+    assert down[0] == 0.0 and down[2] == pytest.approx(flat[2])

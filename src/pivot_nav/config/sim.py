@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from pivot_nav.config.base import Section
 
@@ -134,9 +134,16 @@ class RatesConfig(Section):
 class SimVlmConfig(Section):
     """Simulated VLM: ground-truth materials under the ROI plus noise and confusion."""
 
-    noise: float = Field(0.12, ge=0, description="Score noise standard deviation.")
+    noise: float | tuple[float, float, float] = Field(
+        (0.05, 0.03, 0.035),
+        description="Score noise standard deviation: one for all, or (power, vibration, slip).",
+    )
+    noise_relative: tuple[float, float, float] = Field(
+        (0.25, 0.4, 0.3),
+        description="Extra noise standard deviation per unit score of (power, vibration, slip).",
+    )
     confusion_rate: float = Field(
-        0.12,
+        0.02,
         ge=0,
         le=1,
         description="Probability of answering another traversable material (traversable ROIs only).",
@@ -158,6 +165,21 @@ class SimVlmConfig(Section):
     latency_jitter_s: float = Field(1.0, ge=0, description="Latency standard deviation (s).")
     sleep: bool = Field(False, description="Actually wait for the latency (off: report it only).")
     model: str = Field("sim-vlm (simulated)", description="Model label in every output.")
+
+    @field_validator("noise")
+    @classmethod
+    def _non_negative_noise(cls, v: float | tuple[float, float, float]) -> float | tuple[float, float, float]:
+        vals = (v,) if isinstance(v, (int, float)) else v
+        if any(x < 0 for x in vals):
+            raise ValueError("noise standard deviations must be >= 0")
+        return v
+
+    @property
+    def noise_per_score(self) -> tuple[float, float, float]:
+        """Noise standard deviation of (power, vibration, slip)."""
+        if isinstance(self.noise, (int, float)):
+            return (float(self.noise),) * 3
+        return (float(self.noise[0]), float(self.noise[1]), float(self.noise[2]))
 
 
 class SimConfig(Section):

@@ -132,7 +132,15 @@ def teach_predictions(
             heading = pts[-1] - pts[0]
             n = np.array([-heading[1], heading[0]]) / np.hypot(*heading)
             poly = np.concatenate([pts + half_w * n, (pts - half_w * n)[::-1]], axis=0)
-            p, v, s, _ = region_scores(scenario_world, poly, rng, cfg.sim.vlm, mass=cfg.robot.mass)
+            p, v, s, _ = region_scores(
+                scenario_world,
+                poly,
+                rng,
+                cfg.sim.vlm,
+                mass=cfg.robot.mass,
+                heading=math.atan2(float(heading[1]), float(heading[0])),
+                slope_slip_gain=cfg.sim.response.slope_slip_gain,
+            )
             out.append((round(d, 3), p, v, s))
         d += stride
     return out

@@ -26,9 +26,12 @@ from pivot_nav.sim.world import World
 
 __all__ = ["SimAssessor", "material_scores", "region_scores", "sim_assessor_factory"]
 
-# Normalisers mapping physical parameters to [0, 1] scores.
-_POWER_FULL = 0.25
-_VIB_FULL = 0.03
+# Normalisers mapping physical parameters to [0, 1] scores. Power and slip grow linearly with
+# the effort (rolling resistance + drag) and the slip tendency; the vibration score follows the
+# vibration energy (band power grows with the square of roughness at a given speed).
+_POWER_FULL = 0.28
+_VIB_FULL = 0.035
+_VIB_EXPONENT = 2.0
 _SLIP_FULL = 0.35
 
 
@@ -38,7 +41,7 @@ def material_scores(materials: MaterialTable, *, mass: float = 280.0) -> NDArray
     out = np.stack(
         [
             np.clip(effort / _POWER_FULL, 0.0, 1.0),
-            np.clip(materials.roughness / _VIB_FULL, 0.0, 1.0),
+            np.clip(materials.roughness / _VIB_FULL, 0.0, 1.0) ** _VIB_EXPONENT,
             np.clip(materials.slip / _SLIP_FULL, 0.0, 1.0),
         ],
         axis=1,
@@ -47,10 +50,21 @@ def material_scores(materials: MaterialTable, *, mass: float = 280.0) -> NDArray
     return out
 
 
-def _roi_materials(world: World, polygon: NDArray[np.float64]) -> NDArray[np.intp]:
-    pts = world.cell_centers_in(polygon)
+def _roi_materials(world: World, pts: NDArray[np.float64]) -> NDArray[np.intp]:
     obj = world.object_material_at(pts)
     return np.where(obj != NO_MATERIAL, obj, world.ground_material_at(pts))
+
+
+def _grade(world: World, pts: NDArray[np.float64], heading: float) -> float:
+    """Uphill grade along ``heading`` of the ground plane fitted to the ROI cells (0 if degenerate)."""
+    if pts.shape[0] < 3:
+        return 0.0
+    c = pts - pts.mean(axis=0)
+    a = np.column_stack([c, np.ones(len(c))])
+    if np.linalg.matrix_rank(a) < 3:
+        return 0.0
+    coef = np.linalg.lstsq(a, world.ground_height_at(pts), rcond=None)[0]
+    return float(coef[0] * np.cos(heading) + coef[1] * np.sin(heading))
 
 
 def region_scores(
@@ -60,6 +74,8 @@ def region_scores(
     cfg: SimVlmConfig | None = None,
     *,
     mass: float = 280.0,
+    heading: float | None = None,
+    slope_slip_gain: float = 0.5,
 ) -> tuple[float, float, float, str]:
     """Noisy (power, vibration, slip) for a world polygon, and the material it answered for.
 
@@ -69,12 +85,15 @@ def region_scores(
     the answer is the stopper's (scores near 1 with ``cfg.stopper_noise``), unless the stopper
     is overlooked (probability ``cfg.stopper_miss_rate``). Otherwise the answer is the
     area-weighted scores of the traversable materials with ``cfg.noise``, and with probability
-    ``cfg.confusion_rate`` those of another traversable material.
+    ``cfg.confusion_rate`` those of another traversable material. With the direction of travel
+    ``heading`` (rad, world frame) the uphill grade of the ROI's ground adds to power (grade
+    resistance) and slip (``slope_slip_gain`` per unit grade), as the robot model has it.
     """
     cfg = cfg or SimVlmConfig()
     poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
     table = material_scores(world.materials, mass=mass)
-    mats = _roi_materials(world, poly)
+    pts = world.cell_centers_in(poly)
+    mats = _roi_materials(world, pts)
     ids, counts = np.unique(mats, return_counts=True)
     known = ids != NO_MATERIAL
     ids, counts = ids[known], counts[known]
@@ -103,7 +122,11 @@ def region_scores(
         if others:
             dominant = int(others[int(rng.integers(len(others)))])
             scores = table[dominant].copy()
-    scores = np.clip(scores + cfg.noise * noise, 0.0, 1.0)
+    if heading is not None:
+        grade = _grade(world, pts, heading)
+        scores = scores + np.array([grade / _POWER_FULL, 0.0, slope_slip_gain * max(grade, 0.0) / _SLIP_FULL])
+    sigma = np.asarray(cfg.noise_per_score) + np.asarray(cfg.noise_relative) * np.clip(scores, 0.0, 1.0)
+    scores = np.clip(scores + sigma * noise, 0.0, 1.0)
     return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
 
 
@@ -113,9 +136,16 @@ class SimAssessor:
     simulated = True
 
     def __init__(
-        self, world: World, cfg: SimVlmConfig | None = None, *, seed: int = 0, mass: float = 280.0
+        self,
+        world: World,
+        cfg: SimVlmConfig | None = None,
+        *,
+        seed: int = 0,
+        mass: float = 280.0,
+        slope_slip_gain: float = 0.5,
     ) -> None:
         self.world = world
+        self.slope_slip_gain = slope_slip_gain
         self.cfg = cfg or SimVlmConfig()
         self.name = "sim"
         self.model = self.cfg.model
@@ -128,7 +158,17 @@ class SimAssessor:
         from pivot_nav.semantic import Assessment
 
         roi = np.asarray(query.roi_world(), dtype=np.float64)
-        p, v, s, material = region_scores(self.world, roi, self._rng, self.cfg, mass=self.mass)
+        pose = getattr(query, "pose", None)
+        heading = None if pose is None else float(np.asarray(pose, dtype=np.float64).ravel()[-1])
+        p, v, s, material = region_scores(
+            self.world,
+            roi,
+            self._rng,
+            self.cfg,
+            mass=self.mass,
+            heading=heading,
+            slope_slip_gain=self.slope_slip_gain,
+        )
         latency = max(
             0.0, float(self.cfg.latency_s + self.cfg.latency_jitter_s * self._rng.standard_normal())
         )
@@ -169,6 +209,14 @@ def sim_assessor_factory(cfg: Any = None, **kwargs: Any) -> SimAssessor:
             "the sim assessor needs world=<pivot_nav.sim.world.World> (make_assessor('sim', cfg, world=...))"
         )
     vlm_cfg = kwargs.get("vlm_cfg") or kwargs.get("sim_cfg")
+    gain = 0.5
     if vlm_cfg is not None and hasattr(vlm_cfg, "vlm"):
+        gain = float(vlm_cfg.response.slope_slip_gain)
         vlm_cfg = vlm_cfg.vlm
-    return SimAssessor(world, vlm_cfg, seed=int(kwargs.get("seed", 0)), mass=float(kwargs.get("mass", 280.0)))
+    return SimAssessor(
+        world,
+        vlm_cfg,
+        seed=int(kwargs.get("seed", 0)),
+        mass=float(kwargs.get("mass", 280.0)),
+        slope_slip_gain=gain,
+    )
