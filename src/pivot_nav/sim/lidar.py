@@ -35,6 +35,8 @@ _RINGS = (16, 32, 64, 128)
 _COLUMNS = (256, 512, 1024, 2048)
 # cos(incidence) assigned to returns from inside porous vegetation (random leaf orientation).
 _POROUS_COS = 0.7
+_CHUNK = 256
+"""Rays per chunk handed to a numba thread (dynamic scheduling)."""
 
 
 @dataclass
@@ -101,15 +103,37 @@ class Lidar:
         self, world: World, sensor_pose: Any, rng: np.random.Generator
     ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]:
         """Noise-free range (NaN: none), material id and incidence cosine of every beam."""
+        import numba
+
         from pivot_nav.sim._raymarch import march_rays
 
         m = pose_to_matrix(sensor_pose)
         n = self._dirs.shape[0]
-        tau = rng.standard_exponential(n)
+        tau = np.asarray(rng.standard_exponential(n), dtype=np.float64)
         rng_out = np.empty(n, dtype=np.float64)
         mat_out = np.empty(n, dtype=np.uint8)
         cos_out = np.empty(n, dtype=np.float64)
         mats = world.materials
+        # Rays differ a lot in cost (upward rays leave at once, grazing ones cross many cells):
+        # the threads take them in small chunks so that the work stays balanced.
+        previous_chunk = numba.set_parallel_chunksize(_CHUNK)
+        try:
+            self._march(march_rays, m, tau, world, mats, rng_out, mat_out, cos_out)
+        finally:
+            numba.set_parallel_chunksize(previous_chunk)
+        return rng_out, mat_out, cos_out
+
+    def _march(
+        self,
+        march_rays: Any,
+        m: NDArray[np.float64],
+        tau: NDArray[np.float64],
+        world: World,
+        mats: Any,
+        rng_out: NDArray[np.float64],
+        mat_out: NDArray[np.uint8],
+        cos_out: NDArray[np.float64],
+    ) -> None:
         march_rays(
             np.ascontiguousarray(m[:3, 3]),
             np.ascontiguousarray(m[:3, :3]),
@@ -135,7 +159,6 @@ class Lidar:
             mat_out,
             cos_out,
         )
-        return rng_out, mat_out, cos_out
 
     def scan(
         self, world: World, sensor_pose: Any, rng: np.random.Generator, *, stamp_ns: int | None = None
