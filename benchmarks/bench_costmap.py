@@ -1,10 +1,14 @@
-"""Benchmark: ``assess_geometry`` on one 128 x 1024 organised Ouster scan, single thread.
+"""Benchmark: ``assess_geometry`` on organised Ouster-like scans, single thread.
 
-Scans: the monoforce forest scan (when the sample data is present) and a synthetic scan of
-the same size. Default 40 m x 40 m grid at 0.2 m, after JIT warm-up, >= 20 runs each.
-Printed beside a floor measured in the same run (one ``np.bincount`` over the same points'
-cell keys) and the ratio. Peak extra memory of one call from tracemalloc. Target: median
-<= 10 ms, memory < 100 MB. Nothing is asserted.
+Cases: the monoforce forest scan (128 x 1024, when the sample data is present) and a
+synthetic scan of the same size on the default 40 m x 40 m grid at 0.2 m; and the closed-loop
+simulator's tick, a simulated woods scan of 64 x 1024 and 64 x 512 on its 30 m x 30 m grid
+(``pivot sim`` defaults). After JIT warm-up, >= 20 runs each, timed both as wall time
+(``perf_counter``) and as this process's CPU time (``process_time``: the machine may be
+shared). Printed beside a floor measured in the same runs (one ``np.bincount`` over the same
+points' cell keys) and the ratio, the median time of each stage (``Costmap.meta
+["stages_ms"]``) and the peak extra memory of one call (tracemalloc, numba allocations
+included). Target: median <= 10 ms, memory < 100 MB. Nothing is asserted.
 
 Run: ``python benchmarks/bench_costmap.py [--runs N]``
 """
@@ -70,6 +74,26 @@ def _synthetic_scan() -> tuple[Any, Any]:
     return synthetic_scan(scene, rng=rng), scene.sensor_pose
 
 
+def _sim_scans() -> list[tuple[str, Any, Any, dict[str, float]]]:
+    """Woods-segment scans of the closed-loop simulator (64 x 1024 and 64 x 512), if it imports."""
+    try:
+        from pivot_nav.config import PivotConfig
+        from pivot_nav.sim.env import SimEnvironment
+        from pivot_nav.sim.scenario import make_route
+    except ImportError as exc:  # the simulator is optional for this benchmark
+        print(f"simulator not importable ({exc}); simulated scans skipped")
+        return []
+    out: list[tuple[str, Any, Any, dict[str, float]]] = []
+    grid = {"size_x": 30.0, "size_y": 30.0}
+    for columns in (1024, 512):
+        sim = {"lidar_rings": 64, "lidar_columns": columns}
+        cfg = PivotConfig.model_validate({"sim": sim, "geometry": grid})
+        env = SimEnvironment(make_route(0, "woods", cfg), cfg, seed=0)
+        env.reset()
+        out.append((f"sim 64x{columns}", env.scan(record=False), env.sensor_pose(), grid))
+    return out
+
+
 def _floor_keys(cloud: Any, pose: Any, cfg: Any) -> tuple[np.ndarray, int]:
     from pivot_nav.terrain.geometry import Grid, pose_matrix
 
@@ -82,55 +106,74 @@ def _floor_keys(cloud: Any, pose: Any, cfg: Any) -> tuple[np.ndarray, int]:
     return (i * grid.width + j)[ok], grid.height * grid.width
 
 
-def _bench(name: str, cloud: Any, pose: Any, runs: int) -> dict[str, float]:
+def _bench(name: str, cloud: Any, pose: Any, grid: dict[str, float], runs: int) -> dict[str, float]:
     from pivot_nav.config import GeometryConfig
     from pivot_nav.terrain import assess_geometry
 
-    cfg = GeometryConfig()
+    cfg = GeometryConfig(**grid)
     for _ in range(3):  # JIT warm-up (compile or cache load)
         assess_geometry(cloud, pose, cfg)
     keys, ncell = _floor_keys(cloud, pose, cfg)
-    times, floors = [], []
+    wall, cpu, floor_wall, floor_cpu = [], [], [], []
+    stages: dict[str, list[float]] = {}
     for _ in range(runs):
-        t0 = time.perf_counter()
-        assess_geometry(cloud, pose, cfg)
-        times.append(1e3 * (time.perf_counter() - t0))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
+        m = assess_geometry(cloud, pose, cfg)
+        t1, c1 = time.perf_counter(), time.process_time()
         np.bincount(keys, minlength=ncell)
-        floors.append(1e3 * (time.perf_counter() - t0))
+        t2, c2 = time.perf_counter(), time.process_time()
+        wall.append(1e3 * (t1 - t0))
+        cpu.append(1e3 * (c1 - c0))
+        floor_wall.append(1e3 * (t2 - t1))
+        floor_cpu.append(1e3 * (c2 - c1))
+        for stage, ms in m.meta.get("stages_ms", {}).items():
+            stages.setdefault(stage, []).append(ms)
     tracemalloc.start()
     base = tracemalloc.get_traced_memory()[0]
     m = assess_geometry(cloud, pose, cfg)
     peak_mb = (tracemalloc.get_traced_memory()[1] - base) / 2**20
     tracemalloc.stop()
-    med, floor = statistics.median(times), statistics.median(floors)
-    q1, _, q3 = statistics.quantiles(times, n=4)
+    med = statistics.median
+    w, c = med(wall), med(cpu)
+    fw, fc = med(floor_wall), med(floor_cpu)
+    q1, _, q3 = statistics.quantiles(wall, n=4)
+    cq1, _, cq3 = statistics.quantiles(cpu, n=4)
+    shape = "x".join(str(v) for v in cloud.shape) if cloud.shape else str(len(cloud))
+    size = f"{cfg.size_x:g}x{cfg.size_y:g} m"
+    met = "met" if w <= TARGET_MS and peak_mb < TARGET_MB else "NOT met"
+    cpu_met = "met" if c <= TARGET_MS else "NOT met"
     print(
-        f"{name:10s} points {len(cloud):6d} used {m.meta['points_used']:6d}  "
-        f"median {med:6.2f} ms  IQR {q1:5.2f}-{q3:5.2f}  min {min(times):5.2f}  max {max(times):6.2f}  "
-        f"(n={runs})  floor bincount {floor:5.3f} ms  ratio {med / floor:5.1f}x  "
-        f"peak extra {peak_mb:5.1f} MB  [target <= {TARGET_MS:.0f} ms, < {TARGET_MB:.0f} MB: "
-        f"{'met' if med <= TARGET_MS and peak_mb < TARGET_MB else 'NOT met'}]"
+        f"{name:16s} {shape:>8s} {size:>9s}  used {m.meta['points_used']:6d} "
+        f"cells {m.meta.get('cells_observed', 0):5d}  (n={runs})\n"
+        f"    wall median {w:6.2f} ms  IQR {q1:5.2f}-{q3:5.2f}  min {min(wall):5.2f}  max {max(wall):6.2f}  "
+        f"floor {fw:5.3f} ms  ratio {w / fw:5.1f}x  [target <= {TARGET_MS:.0f} ms: {met}]\n"
+        f"    cpu  median {c:6.2f} ms  IQR {cq1:5.2f}-{cq3:5.2f}  min {min(cpu):5.2f}  max {max(cpu):6.2f}  "
+        f"floor {fc:5.3f} ms  ratio {c / max(fc, 1e-9):5.1f}x  [target: {cpu_met}]\n"
+        f"    peak extra {peak_mb:5.1f} MB [< {TARGET_MB:.0f} MB]"
     )
-    return {"median_ms": med, "floor_ms": floor, "peak_mb": peak_mb}
+    if stages:
+        print("    stages (wall median ms): " + "  ".join(f"{k} {med(v):.2f}" for k, v in stages.items()))
+    return {"median_ms": w, "cpu_ms": c, "floor_ms": fw, "floor_cpu_ms": fc, "peak_mb": peak_mb}
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Time the geometric costmap on the sample and synthetic scans; print the figures."""
+    """Time the geometric costmap on the sample, synthetic and simulated scans; print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=30, help="timed runs per scan (>= 20)")
     args = parser.parse_args(argv)
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # the kernels are serial; keep numba to one core
-    scans: list[tuple[str, Any, Any]] = []
+    default = {"size_x": 40.0, "size_y": 40.0}
+    scans: list[tuple[str, Any, Any, dict[str, float]]] = []
     mono = _monoforce_scan()
     if mono is None:
         print("monoforce sample scan not found (set PIVOT_SAMPLE_DATA); synthetic scan only")
     else:
-        scans.append(("monoforce", *mono))
-    scans.append(("synthetic", *_synthetic_scan()))
-    print(f"assess_geometry, 128x1024 scans, 40 m x 40 m grid at 0.2 m, single thread, {os.cpu_count()} CPUs")
-    for name, cloud, pose in scans:
-        _bench(name, cloud, pose, max(20, args.runs))
+        scans.append(("monoforce", *mono, default))
+    scans.append(("synthetic", *_synthetic_scan(), default))
+    scans.extend(_sim_scans())
+    print(f"assess_geometry at 0.2 m, single thread, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
+    for name, cloud, pose, grid in scans:
+        _bench(name, cloud, pose, grid, max(20, args.runs))
     return 0
 
 

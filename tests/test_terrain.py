@@ -139,6 +139,11 @@ def test_pose_moves_the_grid_and_meta_counts_points() -> None:
         m.meta["points_ground"] + m.meta["points_band"] + m.meta["points_overhang"]
     )
     assert m.meta["elapsed_ms"] > 0
+    stages = m.meta["stages_ms"]
+    assert list(stages) == ["setup", "bin", "ground", "classify", "planes", "fuse", "costmap"]
+    assert all(v >= 0 for v in stages.values()) and sum(stages.values()) <= m.meta["elapsed_ms"]
+    # Observed cells: every known cell, plus cells holding only overhang points.
+    assert m.meta["cells_observed"] >= int((~m.unknown).sum()) > 5000
     ref = assess_geometry(cloud, scene.sensor_pose, CFG)
     # Same flat world seen from another pose: same statistics.
     assert (~m.unknown).sum() == pytest.approx((~ref.unknown).sum(), rel=0.02)
@@ -191,3 +196,21 @@ def test_ground_opening_removes_narrow_objects_and_keeps_slopes() -> None:
 def test_config_rejects_even_windows() -> None:
     with pytest.raises(ValueError, match="odd"):
         GeometryConfig(ground_window=6)
+
+
+@pytest.mark.parametrize("window", [1, 3, 7])
+def test_ground_opening_matches_scipy_grey_opening(window: int) -> None:
+    from scipy import ndimage
+
+    rng = np.random.default_rng(5)
+    zmin = rng.normal(0.0, 1.0, (40, 57))
+    zmin[rng.random(zmin.shape) < 0.4] = np.inf  # empty cells
+    zmin[5:20, 20:40] = np.inf  # an unseen patch wider than the window
+    eroded = ndimage.minimum_filter(zmin, size=window, mode="constant", cval=np.inf)
+    eroded[~np.isfinite(zmin)] = -np.inf
+    want = ndimage.maximum_filter(eroded, size=window, mode="constant", cval=-np.inf)
+    want[np.isinf(want)] = np.nan
+    got = estimate_ground(zmin, window)
+    assert got.dtype == np.float64
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.isnan(got).sum() == np.isnan(want).sum() > 0

@@ -14,12 +14,17 @@ Planes are fitted on ground-band points only, so an obstacle in a cell does not 
 ground slope, and on the cell together with its neighbours (``plane_window``), so that a
 handful of noisy points cannot fake a lethal slope; roughness and the surface height used for
 the step come from the cell's own points about that plane.
+
+Cost: two numba passes over the points (transform + range filter + binning + lowest point;
+then band split + plane moments) and passes over the observed cells only (plane fits, step
+and fusion); ``Costmap.meta["stages_ms"]`` times each stage.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -31,7 +36,7 @@ from pivot_nav.config.robot import RobotConfig
 from pivot_nav.costmap import Costmap
 from pivot_nav.terrain.errors import TerrainError
 
-__all__ = ["CellFeatures", "Grid", "assess_geometry", "estimate_ground", "pose_matrix"]
+__all__ = ["Grid", "assess_geometry", "estimate_ground", "pose_matrix", "voxel_downsample"]
 
 
 @dataclass(frozen=True)
@@ -72,22 +77,6 @@ class Grid:
         return out.reshape(-1, 2)
 
 
-@dataclass(frozen=True)
-class CellFeatures:
-    """Per-cell quantities (H, W) from the point pass and the plane fits; NaN where undefined."""
-
-    n_ground: NDArray[np.float64]
-    band_points: NDArray[np.int32]
-    top: NDArray[np.float64]
-    ground: NDArray[np.float64]
-    surface: NDArray[np.float64]
-    slope: NDArray[np.float64]
-    roughness: NDArray[np.float64]
-    step: NDArray[np.float64]
-    plane_valid: NDArray[np.bool_]
-    counts: dict[str, int]
-
-
 def assess_geometry(
     cloud: PointCloud,
     pose: Any,
@@ -107,42 +96,116 @@ def assess_geometry(
     Returns:
         A :class:`Costmap` in odom, ``cfg.size_x`` x ``cfg.size_y`` centred on the sensor's
         (x, y), with cost, lethal (not inflated), unknown and the feature layers; ``meta`` holds
-        ``points_in``, ``points_used``, ``dropped_nonfinite`` and ``elapsed_ms``.
+        ``points_in``, ``points_used``, ``dropped_nonfinite``, the ground / band / overhang
+        point counts, ``cells_observed``, ``elapsed_ms`` and ``stages_ms`` (wall time of each
+        stage: setup, bin, ground, classify, planes, fuse, costmap).
 
     Raises:
         TerrainError: the pose is malformed or not finite.
     """
     from pivot_nav.terrain import kernels
 
-    t0 = time.perf_counter()
-    robot = robot if robot is not None else RobotConfig()
+    clock = time.perf_counter
+    t0 = clock()
+    robot_height = robot.height if robot is not None else _default_robot_height()
     matrix = pose_matrix(pose)
     grid = Grid.centred(matrix[:2, 3], cfg)
-    pts, n_nonfinite = kernels.transform_finite(np.ascontiguousarray(cloud.xyz, np.float32), matrix)
-    pts = voxel_downsample(pts, cfg.voxel_size)
-    cell, zmin, used = kernels.bin_points(
-        pts, matrix[:3, 3].copy(), cfg.min_range, cfg.max_range,
+    sensor = np.ascontiguousarray(matrix[:3, 3])
+    xyz = np.ascontiguousarray(cloud.xyz, dtype=np.float32)
+    t1 = clock()
+    if cfg.voxel_size > 0.0:
+        odom_pts, n_nonfinite = kernels.transform_finite(xyz, matrix)
+        xyz, matrix_bin = voxel_downsample(odom_pts, cfg.voxel_size), _IDENTITY
+    else:
+        n_nonfinite, matrix_bin = -1, matrix
+    pts, slot, slot_of, cells, zmin, nonfinite = kernels.bin_scan(
+        xyz, matrix_bin, sensor, cfg.min_range, cfg.max_range,
         grid.origin_x, grid.origin_y, grid.resolution, grid.height, grid.width,
     )  # fmt: skip
-    zmin = zmin.reshape(grid.shape)
-    ground = estimate_ground(zmin, cfg.ground_window)
-    features = cell_features(
-        pts, cell, ground, grid, cfg, ref=matrix[:3, 3].copy(), band_top=robot.height + cfg.overhang_margin
+    n_nonfinite = nonfinite if n_nonfinite < 0 else n_nonfinite
+    t2 = clock()
+    ground = kernels.grey_opening(zmin.reshape(grid.shape), max(1, cfg.ground_window)).reshape(-1)
+    t3 = clock()
+    band_top = robot_height + cfg.overhang_margin
+    mom, band, over, top = kernels.classify_points(
+        pts, slot, cells, ground, sensor, cfg.min_obstacle_height, band_top
     )
-    costmap = fuse_costmap(features, grid, cfg)
+    t4 = clock()
+    slope, rough, surf, valid = kernels.fit_planes(
+        mom, cells, slot_of, grid.height, grid.width, cfg.plane_window // 2,
+        grid.origin_x - sensor[0], grid.origin_y - sensor[1], grid.resolution,
+        cfg.min_plane_points, cfg.min_plane_spread,
+    )  # fmt: skip
+    t5 = clock()
+    params = np.array(
+        [
+            cfg.min_obstacle_height, cfg.min_band_points, np.deg2rad(cfg.max_slope_deg), cfg.max_step,
+            cfg.max_roughness, cfg.slope_weight, cfg.roughness_weight, cfg.step_weight,
+            cfg.sparse_penalty, cfg.unknown_cost, grid.resolution**2, sensor[2],
+        ]
+    )  # fmt: skip
+    n_ground = np.ascontiguousarray(mom[:, 0])
+    cost, lethal, unknown, density, height, slope_l, rough_l, step_l = kernels.fuse_cells(
+        n_ground, band, top, cells, ground, surf, slope, rough, valid, grid.height, grid.width, params
+    )
+    t6 = clock()
+    costmap = Costmap(
+        cost=cost,
+        lethal=lethal,
+        unknown=unknown,
+        origin=(grid.origin_x, grid.origin_y),
+        resolution=grid.resolution,
+        slope=slope_l,
+        roughness=rough_l,
+        density=density,
+        height=height,
+        step=step_l,
+        frame_id="odom",
+    )
     dropped = (
         max(cloud.dropped_nonfinite, n_nonfinite)
         if cloud.is_organised
         else cloud.dropped_nonfinite + n_nonfinite
     )
+    t7 = clock()
     costmap.meta.update(
         points_in=len(cloud),
-        points_used=int(used),
+        points_used=int(pts.shape[0]),
         dropped_nonfinite=int(dropped),
-        **features.counts,
-        elapsed_ms=1e3 * (time.perf_counter() - t0),
+        points_ground=int(n_ground.sum()),
+        points_band=int(band.sum()),
+        points_overhang=int(over.sum()),
+        cells_observed=int(cells.shape[0]),
+        stages_ms={
+            "setup": 1e3 * (t1 - t0),
+            "bin": 1e3 * (t2 - t1),
+            "ground": 1e3 * (t3 - t2),
+            "classify": 1e3 * (t4 - t3),
+            "planes": 1e3 * (t5 - t4),
+            "fuse": 1e3 * (t6 - t5),
+            "costmap": 1e3 * (t7 - t6),
+        },
+        elapsed_ms=1e3 * (clock() - t0),
     )
     return costmap
+
+
+_IDENTITY = np.eye(4)
+
+
+@lru_cache(maxsize=1)
+def _default_robot_height() -> float:
+    """Height of the default platform (a Warthog); built once, the config is immutable."""
+    return float(RobotConfig().height)
+
+
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_EYE3 = np.eye(3)
+
+
+def _close(a: NDArray[np.float64], b: NDArray[np.float64], atol: float) -> bool:
+    """``np.allclose(a, b, atol=atol)`` (rtol 1e-5, NaN never close) without its overhead."""
+    return bool(np.all(np.abs(a - b) <= atol + 1e-5 * np.abs(b)))
 
 
 def pose_matrix(pose: Any) -> NDArray[np.float64]:
@@ -154,9 +217,7 @@ def pose_matrix(pose: Any) -> NDArray[np.float64]:
     arr = np.asarray(pose, dtype=np.float64)
     if arr.shape == (4, 4):
         m = arr.copy()
-        if not np.allclose(m[3], (0.0, 0.0, 0.0, 1.0)) or not np.allclose(
-            m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-3
-        ):
+        if not _close(m[3], _LAST_ROW, 1e-8) or not _close(m[:3, :3] @ m[:3, :3].T, _EYE3, 1e-3):
             raise TerrainError(
                 "a 4x4 pose must be a rigid transform (orthonormal rotation, last row 0 0 0 1)"
             )
@@ -192,95 +253,9 @@ def estimate_ground(zmin: NDArray[np.float64], window: int) -> NDArray[np.float6
     everything narrower than the window and keeps planar slopes. Returns (H, W) heights;
     NaN where no observed cell lies within the window.
     """
-    from scipy import ndimage
+    from pivot_nav.terrain import kernels
 
+    z = np.ascontiguousarray(zmin, dtype=np.float64)
     if window <= 1:
-        return np.where(np.isfinite(zmin), zmin, np.nan)
-    eroded = ndimage.minimum_filter(zmin, size=window, mode="constant", cval=np.inf)
-    # Only observed cells' window minima spread: behind an object (its shadow) nothing was
-    # seen, and letting the shadow's minimum through would lift the ground to the object's top.
-    eroded[~np.isfinite(zmin)] = -np.inf
-    ground = ndimage.maximum_filter(eroded, size=window, mode="constant", cval=-np.inf)
-    ground[np.isinf(ground)] = np.nan
-    return np.asarray(ground, dtype=np.float64)
-
-
-def cell_features(
-    pts: NDArray[np.float32],
-    cell: NDArray[np.int32],
-    ground: NDArray[np.float64],
-    grid: Grid,
-    cfg: GeometryConfig,
-    *,
-    ref: NDArray[np.float64],
-    band_top: float,
-) -> CellFeatures:
-    """Split points by height above ground, fit ground planes and derive the feature layers."""
-    from pivot_nav.terrain import kernels
-
-    flat_ground = np.nan_to_num(ground.reshape(-1), nan=np.inf)
-    mom, band, over, top = kernels.accumulate_moments(
-        pts, cell, flat_ground, ref, cfg.min_obstacle_height, band_top
-    )
-    slope, rough, surf, valid = kernels.fit_planes(
-        mom, grid.height, grid.width, cfg.plane_window // 2, grid.centres(ref),
-        cfg.min_plane_points, cfg.min_plane_spread,
-    )  # fmt: skip
-    shape = grid.shape
-    surface = surf.reshape(shape) + ref[2]
-    counts = {
-        "points_ground": int(mom[:, 0].sum()),
-        "points_band": int(band.sum()),
-        "points_overhang": int(over.sum()),
-    }
-    return CellFeatures(
-        n_ground=mom[:, 0].reshape(shape),
-        band_points=band.reshape(shape),
-        top=top.reshape(shape),
-        ground=ground,
-        surface=surface,
-        slope=slope.reshape(shape),
-        roughness=rough.reshape(shape),
-        step=kernels.max_step(surface),
-        plane_valid=valid.reshape(shape),
-        counts=counts,
-    )
-
-
-def fuse_costmap(features: CellFeatures, grid: Grid, cfg: GeometryConfig) -> Costmap:
-    """Occupied band, lethal limits (slope, step, band) and the weighted, normalised cost.
-
-    cost = (w_s min(1, slope / max_slope) + w_r min(1, roughness / max_roughness)
-    + w_t min(1, step / max_step)) / (w_s + w_r + w_t), plus ``sparse_penalty`` without a valid
-    plane; 1 where lethal; ``unknown_cost`` where nothing was seen. Band points count only where
-    the cell's highest point also rises ``min_obstacle_height`` above the fitted ground surface
-    (own, else the highest neighbouring one): at the edge of what was seen on a slope the
-    opening's window holds only downhill cells and puts the ground too low.
-    """
-    from pivot_nav.terrain import kernels
-
-    params = np.array(
-        [
-            cfg.min_obstacle_height, cfg.min_band_points, np.deg2rad(cfg.max_slope_deg), cfg.max_step,
-            cfg.max_roughness, cfg.slope_weight, cfg.roughness_weight, cfg.step_weight,
-            cfg.sparse_penalty, cfg.unknown_cost, grid.resolution**2,
-        ]
-    )  # fmt: skip
-    f = features
-    cost, lethal, unknown, density, height = kernels.fuse_cells(
-        f.n_ground, f.band_points, f.top, f.ground, f.surface, f.slope, f.roughness, f.step,
-        f.plane_valid, params,
-    )  # fmt: skip
-    return Costmap(
-        cost=cost,
-        lethal=lethal,
-        unknown=unknown,
-        origin=(grid.origin_x, grid.origin_y),
-        resolution=grid.resolution,
-        slope=f.slope.astype(np.float32),
-        roughness=f.roughness.astype(np.float32),
-        density=density,
-        height=height,
-        step=f.step.astype(np.float32),
-        frame_id="odom",
-    )
+        return np.where(np.isfinite(z), z, np.nan)
+    return kernels.grey_opening(z, int(window))  # float64 here; float32 inside assess_geometry

@@ -1,24 +1,28 @@
 """Numba kernels of the geometric terrain assessment (compiled on first call, cached on disk).
 
-Every kernel is a single pass over points or cells; the pipeline in
-:mod:`pivot_nav.terrain.geometry` calls them in order. Grids are flattened row-major
-(cell = i * width + j, row i along y, column j along x).
+The pipeline in :mod:`pivot_nav.terrain.geometry` calls them in order: two passes over the
+points (:func:`bin_scan`, :func:`classify_points`) and passes over the observed cells only
+(:func:`fit_planes`, :func:`fuse_cells`), with the ground opening (:func:`grey_opening`) on
+the grid in between. Grids are flattened row-major (cell = i * width + j, row i along y,
+column j along x). Observed cells get a compact *slot* (0..K-1, in order of first hit), so
+the per-cell accumulators hold K rows instead of one per grid cell.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
 __all__ = [
-    "accumulate_moments",
-    "bin_points",
+    "bin_scan",
+    "classify_points",
     "fit_planes",
     "fuse_cells",
-    "max_step",
+    "grey_opening",
     "transform_finite",
 ]
 
@@ -51,8 +55,9 @@ def transform_finite(
 
 
 @njit(cache=True)
-def bin_points(
-    pts: NDArray[np.float32],
+def bin_scan(
+    xyz: NDArray[np.float32],
+    matrix: NDArray[np.float64],
     sensor: NDArray[np.float64],
     min_range: float,
     max_range: float,
@@ -61,94 +66,206 @@ def bin_points(
     resolution: float,
     height: int,
     width: int,
-) -> tuple[NDArray[np.int32], NDArray[np.float64], int]:
-    """Cell of each point (-1: outside the range limits or the grid) and per-cell minimum z.
+) -> tuple[
+    NDArray[np.float32], NDArray[np.int32], NDArray[np.int32], NDArray[np.int32], NDArray[np.float32], int
+]:
+    """One pass: transform to odom, drop non-finite points, range filter, bin, lowest point per cell.
 
-    Returns (cell (M,) int32, zmin (H*W,) float64 with +inf in empty cells, points kept).
+    Points are rounded to float32 after ``R p + t`` (the cloud's precision). A point is kept
+    when it is finite, its distance to ``sensor`` lies within [min_range, max_range] and it
+    falls inside the grid.
+
+    Returns (kept points (M, 3) float32 in odom, their slots (M,) int32, the slot of each
+    grid cell (H*W,) int32 with -1 where empty, the cell of each slot (K,) int32, lowest z per
+    grid cell (H*W,) float32 with +inf where empty, the non-finite count).
     """
-    n = pts.shape[0]
-    cell = np.empty(n, dtype=np.int32)
-    zmin = np.full(height * width, np.inf)
+    n = xyz.shape[0]
+    ncell = height * width
+    pts = np.empty((n, 3), dtype=np.float32)
+    slot = np.empty(n, dtype=np.int32)
+    slot_of = np.full(ncell, -1, dtype=np.int32)
+    cells = np.empty(min(n, ncell), dtype=np.int32)
+    zmin = np.full(ncell, np.inf, dtype=np.float32)
+    r00, r01, r02, tx = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
+    r10, r11, r12, ty = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
+    r20, r21, r22, tz = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
+    sx, sy, sz = sensor[0], sensor[1], sensor[2]
     r2_lo = min_range * min_range
     r2_hi = max_range * max_range
     inv = 1.0 / resolution
-    kept = 0
+    m = 0
+    k_slots = 0
+    nonfinite = 0
     for k in range(n):
-        x = np.float64(pts[k, 0])
-        y = np.float64(pts[k, 1])
-        z = np.float64(pts[k, 2])
-        dx = x - sensor[0]
-        dy = y - sensor[1]
-        dz = z - sensor[2]
+        px = np.float64(xyz[k, 0])
+        py = np.float64(xyz[k, 1])
+        pz = np.float64(xyz[k, 2])
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+            nonfinite += 1
+            continue
+        xf = np.float32(r00 * px + r01 * py + r02 * pz + tx)
+        yf = np.float32(r10 * px + r11 * py + r12 * pz + ty)
+        zf = np.float32(r20 * px + r21 * py + r22 * pz + tz)
+        x = np.float64(xf)
+        y = np.float64(yf)
+        z = np.float64(zf)
+        dx = x - sx
+        dy = y - sy
+        dz = z - sz
         r2 = dx * dx + dy * dy + dz * dz
         if r2 < r2_lo or r2 > r2_hi:
-            cell[k] = -1
             continue
         fj = math.floor((x - origin_x) * inv)
         fi = math.floor((y - origin_y) * inv)
         if fi < 0 or fj < 0 or fi >= height or fj >= width:
-            cell[k] = -1
             continue
         c = np.int32(fi) * width + np.int32(fj)
-        cell[k] = c
-        kept += 1
-        if z < zmin[c]:
-            zmin[c] = z
-    return cell, zmin, kept
+        s = slot_of[c]
+        if s < 0:
+            s = k_slots
+            slot_of[c] = s
+            cells[s] = c
+            k_slots += 1
+        pts[m, 0] = xf
+        pts[m, 1] = yf
+        pts[m, 2] = zf
+        slot[m] = s
+        m += 1
+        zc = zmin[c]
+        zmin[c] = zf if zf < zc else zc  # branch-free: the order of z within a cell is random
+    return pts[:m], slot[:m], slot_of, cells[:k_slots], zmin, nonfinite
 
 
 @njit(cache=True)
-def accumulate_moments(
+def _filter_rows(src: NDArray[Any], radius: int, out: NDArray[Any], use_max: bool) -> None:
+    """``out[i] = min (max) of src[i - radius .. i + radius]`` over rows, window clipped at the edges."""
+    h, w = src.shape
+    for i in range(h):
+        row = out[i]
+        row[:] = src[i]
+        for ii in range(max(0, i - radius), min(h, i + radius + 1)):
+            if ii == i:
+                continue
+            other = src[ii]
+            if use_max:
+                for j in range(w):
+                    a, b = other[j], row[j]
+                    row[j] = a if a > b else b
+            else:
+                for j in range(w):
+                    a, b = other[j], row[j]
+                    row[j] = a if a < b else b
+
+
+@njit(cache=True)
+def _filter_cols(src: NDArray[Any], radius: int, out: NDArray[Any], use_max: bool) -> None:
+    """``out[:, j] = min (max) of src[:, j - radius .. j + radius]``, window clipped at the edges."""
+    h, w = src.shape
+    for i in range(h):
+        row = out[i]
+        s = src[i]
+        row[:] = s
+        for d in range(1, radius + 1):
+            if use_max:
+                for j in range(w - d):
+                    a, b = s[j + d], row[j]
+                    row[j] = a if a > b else b
+                for j in range(d, w):
+                    a, b = s[j - d], row[j]
+                    row[j] = a if a > b else b
+            else:
+                for j in range(w - d):
+                    a, b = s[j + d], row[j]
+                    row[j] = a if a < b else b
+                for j in range(d, w):
+                    a, b = s[j - d], row[j]
+                    row[j] = a if a < b else b
+
+
+@njit(cache=True)
+def grey_opening(zmin: NDArray[np.floating[Any]], window: int) -> NDArray[np.float64]:
+    """Ground opening of the per-cell lowest point (H, W), +inf in empty cells.
+
+    A ``window`` x ``window`` minimum filter (outside the grid counts as +inf), then the
+    empty cells set to -inf (only observed cells' minima spread), then a maximum filter
+    (outside = -inf); both separable and exact, in the input's precision (float32 from
+    :func:`bin_scan`), with branch-free inner loops that vectorise. Returns (H, W) float64,
+    NaN where no observed cell lies within the window.
+    """
+    h, w = zmin.shape
+    r = window // 2
+    a = np.empty_like(zmin)
+    b = np.empty_like(zmin)
+    _filter_rows(zmin, r, a, False)
+    _filter_cols(a, r, b, False)
+    for i in range(h):
+        for j in range(w):
+            if not zmin[i, j] < np.inf:
+                b[i, j] = -np.inf
+    _filter_rows(b, r, a, True)
+    _filter_cols(a, r, b, True)
+    out = np.empty((h, w))
+    for i in range(h):
+        for j in range(w):
+            v = np.float64(b[i, j])
+            out[i, j] = v if (v > -np.inf and v < np.inf) else np.nan
+    return out
+
+
+@njit(cache=True)
+def classify_points(
     pts: NDArray[np.float32],
-    cell: NDArray[np.int32],
+    slot: NDArray[np.int32],
+    cells: NDArray[np.int32],
     ground: NDArray[np.float64],
     ref: NDArray[np.float64],
     ground_band: float,
     band_top: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]]:
-    """One pass: plane moments of ground-band points, clearance-band and overhang counts, top z.
+    """Second pass: plane moments of ground-band points, clearance-band and overhang counts, top z.
 
-    A point at height ``h = z - ground[cell]`` is ground when ``h <= ground_band``, in the
-    clearance band when ``ground_band < h <= band_top`` and an overhang above. Moments use
-    coordinates relative to ``ref`` (the sensor position), in float64, so that neighbouring
-    cells' moments add up directly.
+    A point at height ``h = z - ground[cell]`` (``ground`` flattened (H*W,)) is ground when
+    ``h <= ground_band``, in the clearance band when ``ground_band < h <= band_top`` and an
+    overhang above. Moments use coordinates relative to ``ref`` (the sensor position), in
+    float64, so that neighbouring cells' moments add up directly.
 
-    Returns (moments (H*W, 10), band count (H*W,), overhang count (H*W,), top z of the
-    non-overhang points (H*W,), -inf where none).
+    Returns, per slot: (moments (K, 10), band count (K,), overhang count (K,), top z of the
+    non-overhang points (K,), -inf where none).
     """
-    ncell = ground.shape[0]
-    mom = np.zeros((ncell, N_MOMENTS))
-    band = np.zeros(ncell, dtype=np.int32)
-    over = np.zeros(ncell, dtype=np.int32)
-    top = np.full(ncell, -np.inf)
+    ns = cells.shape[0]
+    gs = np.empty(ns)
+    for s in range(ns):
+        gs[s] = ground[cells[s]]
+    mom = np.zeros((ns, N_MOMENTS))
+    band = np.zeros(ns, dtype=np.int32)
+    over = np.zeros(ns, dtype=np.int32)
+    top = np.full(ns, -np.inf)
     rx, ry, rz = ref[0], ref[1], ref[2]
     for k in range(pts.shape[0]):
-        c = cell[k]
-        if c < 0:
-            continue
+        s = slot[k]
         z = np.float64(pts[k, 2])
-        h = z - ground[c]
+        h = z - gs[s]
         if h > band_top:
-            over[c] += 1
+            over[s] += 1
             continue
-        if z > top[c]:
-            top[c] = z
+        if z > top[s]:
+            top[s] = z
         if h > ground_band:
-            band[c] += 1
+            band[s] += 1
             continue
         x = np.float64(pts[k, 0]) - rx
         y = np.float64(pts[k, 1]) - ry
         z -= rz
-        mom[c, 0] += 1.0
-        mom[c, 1] += x
-        mom[c, 2] += y
-        mom[c, 3] += z
-        mom[c, 4] += x * x
-        mom[c, 5] += x * y
-        mom[c, 6] += x * z
-        mom[c, 7] += y * y
-        mom[c, 8] += y * z
-        mom[c, 9] += z * z
+        mom[s, 0] += 1.0
+        mom[s, 1] += x
+        mom[s, 2] += y
+        mom[s, 3] += z
+        mom[s, 4] += x * x
+        mom[s, 5] += x * y
+        mom[s, 6] += x * z
+        mom[s, 7] += y * y
+        mom[s, 8] += y * z
+        mom[s, 9] += z * z
     return mom, band, over, top
 
 
@@ -218,52 +335,59 @@ def _smallest_eigen(
 
 @njit(cache=True)
 def fit_planes(
-    own: NDArray[np.float64],
+    mom: NDArray[np.float64],
+    cells: NDArray[np.int32],
+    slot_of: NDArray[np.int32],
     height: int,
     width: int,
     radius: int,
-    centres: NDArray[np.float64],
+    centre_x0: float,
+    centre_y0: float,
+    resolution: float,
     min_points: int,
     min_spread: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-    """Per-cell PCA plane of the ground-band points from their moments.
+    """Per observed cell (slot), the PCA plane of the ground-band points from their moments.
 
     The plane is fitted on the summed moments of the cell and its neighbours within
     ``radius`` cells (the block); it needs ``min_points`` points whose horizontal spread
     (std along the narrower horizontal principal axis) is at least ``min_spread``,
     otherwise the points lie on a line (one scan ring) and the normal is undefined. The
-    roughness is the RMS distance of the cell's ``own`` points to that plane, the surface
+    roughness is the RMS distance of the cell's own points to that plane, the surface
     height is the plane through the own points' centroid evaluated at the cell centre
-    (``centres`` (H*W, 2), same reference as the moments).
+    (``centre_x0 + (j + 0.5) * resolution``, ``centre_y0 + (i + 0.5) * resolution``, same
+    reference as the moments).
 
-    Returns (slope rad, roughness m, surface z, plane-valid mask); slope and roughness are
-    NaN without a valid plane, the surface is then the own points' mean z.
+    Returns per slot (slope rad, roughness m, surface z, plane-valid mask); slope and
+    roughness are NaN without a valid plane, the surface is then the own points' mean z
+    (NaN without ground points).
     """
-    ncell = own.shape[0]
-    slope = np.full(ncell, np.nan)
-    rough = np.full(ncell, np.nan)
-    surf = np.full(ncell, np.nan)
-    valid = np.zeros(ncell, dtype=np.bool_)
+    ns = cells.shape[0]
+    slope = np.full(ns, np.nan)
+    rough = np.full(ns, np.nan)
+    surf = np.full(ns, np.nan)
+    valid = np.zeros(ns, dtype=np.bool_)
     spread2 = min_spread * min_spread
     b = np.empty(N_MOMENTS)
-    for c in range(ncell):
-        n = own[c, 0]
+    for s in range(ns):
+        n = mom[s, 0]
         if n <= 0.0:
             continue
         inv = 1.0 / n
-        ox = own[c, 1] * inv
-        oy = own[c, 2] * inv
-        oz = own[c, 3] * inv
-        surf[c] = oz
+        ox = mom[s, 1] * inv
+        oy = mom[s, 2] * inv
+        oz = mom[s, 3] * inv
+        surf[s] = oz
+        c = cells[s]
         i = c // width
         j = c - i * width
         b[:] = 0.0
         for ii in range(max(0, i - radius), min(height, i + radius + 1)):
             for jj in range(max(0, j - radius), min(width, j + radius + 1)):
-                src = ii * width + jj
-                if own[src, 0] > 0.0:
+                src = slot_of[ii * width + jj]
+                if src >= 0:  # cells without ground points add exact zeros
                     for q in range(N_MOMENTS):
-                        b[q] += own[src, q]
+                        b[q] += mom[src, q]
         nb = b[0]
         if nb < min_points:
             continue
@@ -284,15 +408,15 @@ def fit_planes(
         _lmin, _lmid, nx, ny, nz = _smallest_eigen(cxx, cxy, cxz, cyy, cyz, czz)
         if nz <= 1e-6:
             continue
-        valid[c] = True
-        slope[c] = math.acos(min(1.0, nz))
+        valid[s] = True
+        slope[s] = math.acos(min(1.0, nz))
         # Own points about the block plane: n^T C_own n + (n . (m_own - m_block))^2.
-        vxx = own[c, 4] * inv - ox * ox
-        vxy = own[c, 5] * inv - ox * oy
-        vxz = own[c, 6] * inv - ox * oz
-        vyy = own[c, 7] * inv - oy * oy
-        vyz = own[c, 8] * inv - oy * oz
-        vzz = own[c, 9] * inv - oz * oz
+        vxx = mom[s, 4] * inv - ox * ox
+        vxy = mom[s, 5] * inv - ox * oy
+        vxz = mom[s, 6] * inv - ox * oz
+        vyy = mom[s, 7] * inv - oy * oy
+        vyz = mom[s, 8] * inv - oy * oz
+        vzz = mom[s, 9] * inv - oz * oz
         var = (
             nx * nx * vxx
             + ny * ny * vyy
@@ -300,37 +424,11 @@ def fit_planes(
             + 2.0 * (nx * ny * vxy + nx * nz * vxz + ny * nz * vyz)
         )
         off = nx * (ox - mx) + ny * (oy - my) + nz * (oz - mz)
-        rough[c] = math.sqrt(max(var, 0.0) + off * off)
-        surf[c] = oz + (nx * (ox - centres[c, 0]) + ny * (oy - centres[c, 1])) / nz
+        rough[s] = math.sqrt(max(var, 0.0) + off * off)
+        cx = centre_x0 + (j + 0.5) * resolution
+        cy = centre_y0 + (i + 0.5) * resolution
+        surf[s] = oz + (nx * (ox - cx) + ny * (oy - cy)) / nz
     return slope, rough, surf, valid
-
-
-@njit(cache=True)
-def max_step(surface: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Largest absolute height difference of each cell to its 8 neighbours (NaN ignored)."""
-    h, w = surface.shape
-    out = np.full((h, w), np.nan)
-    for i in range(h):
-        for j in range(w):
-            z = surface[i, j]
-            if not math.isfinite(z):
-                continue
-            best = 0.0
-            for di in range(-1, 2):
-                ii = i + di
-                if ii < 0 or ii >= h:
-                    continue
-                for dj in range(-1, 2):
-                    jj = j + dj
-                    if jj < 0 or jj >= w:
-                        continue
-                    zn = surface[ii, jj]
-                    if math.isfinite(zn):
-                        d = abs(zn - z)
-                        if d > best:
-                            best = d
-            out[i, j] = best
-    return out
 
 
 @njit(cache=True)
@@ -338,84 +436,127 @@ def fuse_cells(
     n_ground: NDArray[np.float64],
     band: NDArray[np.int32],
     top: NDArray[np.float64],
+    cells: NDArray[np.int32],
     ground: NDArray[np.float64],
-    surface: NDArray[np.float64],
+    surf: NDArray[np.float64],
     slope: NDArray[np.float64],
     rough: NDArray[np.float64],
-    step: NDArray[np.float64],
     valid: NDArray[np.bool_],
+    height: int,
+    width: int,
     params: NDArray[np.float64],
 ) -> tuple[
-    NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float32], NDArray[np.float32]
+    NDArray[np.float32],
+    NDArray[np.bool_],
+    NDArray[np.bool_],
+    NDArray[np.float32],
+    NDArray[np.float32],
+    NDArray[np.float32],
+    NDArray[np.float32],
+    NDArray[np.float32],
 ]:
-    """Per cell (H, W): occupied band, lethal limits and the weighted cost.
+    """Step, occupied band, lethal limits and the weighted cost; the (H, W) output layers.
 
-    ``params`` = (min_obstacle_height, min_band_points, max_slope rad, max_step, max_roughness,
-    slope_weight, roughness_weight, step_weight, sparse_penalty, unknown_cost, cell area).
-    Band points count only where the cell's highest point also rises ``min_obstacle_height``
-    above the fitted ground surface (own, else the highest neighbouring one, never below the
-    opening). Returns (cost, lethal, unknown, density, height).
+    Inputs are per slot except ``ground`` (H*W,). ``surf`` is relative to ``params[11]``
+    (the reference z). The step is the largest absolute difference of a cell's surface
+    height to its 8 neighbours'. ``params`` = (min_obstacle_height, min_band_points,
+    max_slope rad, max_step, max_roughness, slope_weight, roughness_weight, step_weight,
+    sparse_penalty, unknown_cost, cell area, reference z). Band points count only where the
+    cell's highest point also rises ``min_obstacle_height`` above the fitted ground surface
+    (own, else the highest neighbouring one, never below the opening).
+
+    Returns (cost, lethal, unknown, density, height, slope, roughness, step), float32
+    layers NaN where undefined; cells without ground or band points are unknown.
     """
-    h, w = n_ground.shape
-    min_obst, min_band, max_slope, max_step_, max_rough = (
+    min_obst, min_band, max_slope, max_step, max_rough = (
         params[0],
         params[1],
         params[2],
         params[3],
         params[4],
     )
-    ws, wr, wst, sparse, unknown_cost, area = (
+    ws, wr, wst, sparse, unknown_cost, area, ref_z = (
         params[5],
         params[6],
         params[7],
         params[8],
         params[9],
         params[10],
+        params[11],
     )
     total = ws + wr + wst
     if total <= 0.0:
         total = 1.0
-    cost = np.empty((h, w), dtype=np.float32)
-    lethal = np.zeros((h, w), dtype=np.bool_)
-    unknown = np.zeros((h, w), dtype=np.bool_)
-    density = np.full((h, w), np.nan, dtype=np.float32)
-    height = np.full((h, w), np.nan, dtype=np.float32)
-    for i in range(h):
-        for j in range(w):
-            n = n_ground[i, j] + band[i, j]
-            if n <= 0:
-                unknown[i, j] = True
-                cost[i, j] = unknown_cost
-                continue
-            density[i, j] = n / area
-            height[i, j] = top[i, j] - ground[i, j]
-            occupied = False
-            if band[i, j] >= min_band:
-                ref = surface[i, j]
-                if not math.isfinite(ref):
-                    ref = -np.inf
-                    for ii in range(max(0, i - 1), min(h, i + 2)):
-                        for jj in range(max(0, j - 1), min(w, j + 2)):
-                            s = surface[ii, jj]
-                            if math.isfinite(s) and s > ref:
-                                ref = s
-                ref = max(ref, ground[i, j])
-                occupied = top[i, j] - ref > min_obst
-            c = 0.0
-            s = slope[i, j]
-            if math.isfinite(s):
-                c += ws * min(1.0, s / max_slope)
-            r = rough[i, j]
-            if math.isfinite(r):
-                c += wr * min(1.0, r / max_rough)
-            st = step[i, j]
-            if math.isfinite(st):
-                c += wst * min(1.0, st / max_step_)
-            c /= total
-            if not valid[i, j]:
-                c += sparse
-            if occupied or (math.isfinite(s) and s > max_slope) or (math.isfinite(st) and st > max_step_):
-                lethal[i, j] = True
-                c = 1.0
-            cost[i, j] = min(1.0, max(0.0, c))
-    return cost, lethal, unknown, density, height
+    ncell = height * width
+    ns = cells.shape[0]
+    surface = np.full(ncell, np.nan)
+    for s in range(ns):
+        surface[cells[s]] = surf[s] + ref_z
+    cost = np.full(ncell, unknown_cost, dtype=np.float32)
+    lethal = np.zeros(ncell, dtype=np.bool_)
+    unknown = np.ones(ncell, dtype=np.bool_)
+    density = np.full(ncell, np.nan, dtype=np.float32)
+    rel_height = np.full(ncell, np.nan, dtype=np.float32)
+    slope_out = np.full(ncell, np.nan, dtype=np.float32)
+    rough_out = np.full(ncell, np.nan, dtype=np.float32)
+    step_out = np.full(ncell, np.nan, dtype=np.float32)
+    for s in range(ns):
+        c = cells[s]
+        i = c // width
+        j = c - i * width
+        z = surface[c]
+        st = np.nan
+        if math.isfinite(z):
+            st = 0.0
+            for ii in range(max(0, i - 1), min(height, i + 2)):
+                for jj in range(max(0, j - 1), min(width, j + 2)):
+                    d = abs(surface[ii * width + jj] - z)
+                    st = d if d > st else st  # NaN neighbours (no surface) never win
+        sl = slope[s]
+        r = rough[s]
+        slope_out[c] = sl
+        rough_out[c] = r
+        step_out[c] = st
+        n = n_ground[s] + band[s]
+        if n <= 0:
+            continue
+        unknown[c] = False
+        density[c] = n / area
+        rel_height[c] = top[s] - ground[c]
+        occupied = False
+        if band[s] >= min_band:
+            ref = z
+            if not math.isfinite(ref):
+                ref = -np.inf
+                for ii in range(max(0, i - 1), min(height, i + 2)):
+                    for jj in range(max(0, j - 1), min(width, j + 2)):
+                        sn = surface[ii * width + jj]
+                        if math.isfinite(sn) and sn > ref:
+                            ref = sn
+            ref = max(ref, ground[c])
+            occupied = top[s] - ref > min_obst
+        cc = 0.0
+        if math.isfinite(sl):
+            cc += ws * min(1.0, sl / max_slope)
+        if math.isfinite(r):
+            cc += wr * min(1.0, r / max_rough)
+        if math.isfinite(st):
+            cc += wst * min(1.0, st / max_step)
+        cc /= total
+        if not valid[s]:
+            cc += sparse
+        if occupied or (math.isfinite(sl) and sl > max_slope) or (math.isfinite(st) and st > max_step):
+            lethal[c] = True
+            cc = 1.0
+        cost[c] = min(1.0, max(0.0, cc))
+    shape = (height, width)
+    return (
+        cost.reshape(shape),
+        lethal.reshape(shape),
+        unknown.reshape(shape),
+        density.reshape(shape),
+        rel_height.reshape(shape),
+        slope_out.reshape(shape),
+        rough_out.reshape(shape),
+        step_out.reshape(shape),
+    )
