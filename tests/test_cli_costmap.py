@@ -39,6 +39,7 @@ def test_costmap_json_and_outputs(tmp_path: Path, scan_file: Path, monkeypatch: 
     assert 0.5 < out["unknown_fraction"] < 1.0
     assert 0 < out["mean_cost"] < 0.2
     assert out["elapsed_ms"] > 0
+    assert set(out["stages_ms"]) == {"setup", "bin", "ground", "classify", "planes", "fuse", "costmap"}
     run = Path(out["run_dir"])
     assert run.parent == Path("runs") and (Path("runs") / "latest").exists()
     assert "resolution: 0.25" in (run / "config.yaml").read_text()

@@ -87,6 +87,8 @@ def costmap(
         "points_used": cmap.meta["points_used"],
         "dropped_nonfinite": cmap.meta["dropped_nonfinite"],
         "elapsed_ms": round(float(cmap.meta["elapsed_ms"]), 3),
+        # Per stage; in a fresh process the first call also loads the compiled kernels.
+        "stages_ms": {k: round(float(v), 3) for k, v in cmap.meta.get("stages_ms", {}).items()},
         "cloud": str(cloud_path),
         "npz": str(npz),
         "png": str(png_path),
