@@ -4,10 +4,11 @@ Cases: the monoforce forest scan (128 x 1024, when the sample data is present) a
 synthetic scan of the same size on the default 40 m x 40 m grid at 0.2 m; and the closed-loop
 simulator's tick, a simulated woods scan of 64 x 1024 and 64 x 512 on its 30 m x 30 m grid
 (``pivot sim`` defaults). After JIT warm-up, >= 20 runs each, timed both as wall time
-(``perf_counter``) and as this process's CPU time (``process_time``: the machine may be
-shared). Printed beside a floor measured in the same runs (one ``np.bincount`` over the same
-points' cell keys) and the ratio, the median time of each stage (``Costmap.meta
-["stages_ms"]``) and the peak extra memory of one call (tracemalloc, numba allocations
+(``perf_counter``) and as CPU time (``thread_time`` of the calling thread, where the serial
+kernels run: the machine may be shared, and ``process_time`` would also count the simulator's
+idle ray-marching worker threads). Printed beside a floor measured in the same runs (one
+``np.bincount`` over the same points' cell keys) and the ratio, the median time of each
+stage (``Costmap.meta["stages_ms"]``) and the peak extra memory of one call (tracemalloc, numba allocations
 included). Target: median <= 10 ms, memory < 100 MB. Nothing is asserted.
 
 Run: ``python benchmarks/bench_costmap.py [--runs N]``
@@ -117,11 +118,11 @@ def _bench(name: str, cloud: Any, pose: Any, grid: dict[str, float], runs: int) 
     wall, cpu, floor_wall, floor_cpu = [], [], [], []
     stages: dict[str, list[float]] = {}
     for _ in range(runs):
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0 = time.perf_counter(), time.thread_time()
         m = assess_geometry(cloud, pose, cfg)
-        t1, c1 = time.perf_counter(), time.process_time()
+        t1, c1 = time.perf_counter(), time.thread_time()
         np.bincount(keys, minlength=ncell)
-        t2, c2 = time.perf_counter(), time.process_time()
+        t2, c2 = time.perf_counter(), time.thread_time()
         wall.append(1e3 * (t1 - t0))
         cpu.append(1e3 * (c1 - c0))
         floor_wall.append(1e3 * (t2 - t1))
