@@ -28,7 +28,7 @@ def test_organised_keeps_nan_rows_in_place() -> None:
     assert cloud.dropped_nonfinite == 1
     flat = cloud.finite()
     assert len(flat) == 7 and flat.shape is None
-    assert flat.dropped_nonfinite == 2  # the count accumulates what each step removed
+    assert flat.dropped_nonfinite == 1  # the same no-return is counted once, not per step
 
 
 def test_shape_checks() -> None:

@@ -95,12 +95,21 @@ class PointCloud:
         )
 
     def finite(self) -> PointCloud:
-        """Return the unorganised cloud of finite points (no-returns dropped)."""
+        """Return the unorganised cloud of finite points (no-returns dropped).
+
+        ``dropped_nonfinite`` keeps counting each non-finite source point once: an organised
+        cloud already counts its NaN no-returns, so dropping them adds nothing new.
+        """
         mask = self.valid_mask()
         if mask.all() and self.shape is None:
             return self
         out = self.select(mask)
-        object.__setattr__(out, "dropped_nonfinite", self.dropped_nonfinite + int((~mask).sum()))
+        removed = int((~mask).sum())
+        if self.shape is not None:
+            count = max(self.dropped_nonfinite, removed)
+        else:
+            count = self.dropped_nonfinite + removed
+        object.__setattr__(out, "dropped_nonfinite", count)
         return out
 
     def transformed(
