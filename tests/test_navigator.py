@@ -181,6 +181,51 @@ def test_open_terrain_plans_without_a_query() -> None:
     assert planner.calls == ["plan", "update"]
 
 
+def test_valid_plan_is_reused_until_replan_distance_or_a_new_obstacle() -> None:
+    navi, planner = make(semantic=False)
+    step = navi.tick(SCAN, (12.0, 0.0, 0.0), pose6(12.0), t_s=0.0)  # past the patch: plan to x = 24
+    assert planner.calls == ["plan"] and not step.reused_plan
+    for k, x in enumerate((13.0, 14.0, 14.9)):  # < replan_every_m (3 m) since the plan, ends 9+ m ahead
+        step = navi.tick(SCAN, (x, 0.0, 0.0), pose6(x), t_s=1.0 + k)
+        assert step.reused_plan and step.plan is not None and (step.v, step.omega) == (1.0, 0.0)
+    assert planner.calls == ["plan"] and navi.plan_reuses == 3 and navi.planner_calls == 1
+    step = navi.tick(SCAN, (15.0, 0.0, 0.0), pose6(15.0), t_s=5.0)  # 3 m since the last call
+    assert planner.calls == ["plan", "update"] and not step.reused_plan
+    # Off the plan by more than reuse_offset_m (0.5 m): the planner is asked.
+    navi.tick(SCAN, (15.5, 0.6, 0.0), pose6(15.5, 0.6), t_s=6.0)
+    assert planner.calls[-1] == "update" and len(planner.calls) == 3
+
+
+def test_new_lethal_cell_within_the_footprint_of_the_plan_stops_reuse() -> None:
+    navi, planner = make(semantic=False)
+    navi.tick(SCAN, (12.0, 0.0, 0.0), pose6(12.0), t_s=0.0)
+    lethal_at: list[tuple[float, float]] = []
+
+    def costmapper(scan: PointCloud, sensor_pose: Any) -> Costmap:
+        cm = fake_costmapper(scan, sensor_pose)
+        for x, y in lethal_at:
+            i, j = cm.world_to_cell(np.array([[x, y]]))
+            cm.lethal[i, j] = True
+        return cm
+
+    navi.costmapper = costmapper
+    # A lethal cell 0.8 m beside the plan (inflation 0.69 m = inscribed radius): still valid.
+    lethal_at.append((18.0, 0.9))
+    assert navi.tick(SCAN, (13.0, 0.0, 0.0), pose6(13.0), t_s=1.0).reused_plan
+    # One 0.5 m beside it: the plan is no longer valid; the (fake) planner then finds it blocking.
+    lethal_at.append((20.0, -0.5))
+    step = navi.tick(SCAN, (13.5, 0.0, 0.0), pose6(13.5), t_s=2.0)
+    assert not step.reused_plan and planner.calls == ["plan", "update"]
+    assert step.intervention is not None and step.intervention.reason == "no-path"
+
+
+def test_plan_reuse_can_be_switched_off() -> None:
+    navi, planner = make(semantic=False, reuse_plan=False)
+    for k, x in enumerate((12.0, 13.0, 14.0)):
+        navi.tick(SCAN, (x, 0.0, 0.0), pose6(x), t_s=float(k))
+    assert planner.calls == ["plan", "update", "update"] and navi.plan_reuses == 0
+
+
 def test_geometry_only_asks_for_a_human_on_no_path() -> None:
     navi, _ = make(semantic=False)
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=3.0)
@@ -240,7 +285,8 @@ def test_clear_region_is_queried_once_revised_and_driven_through() -> None:
     # the next scan builds a fresh geometric map: the remembered assessment is applied again
     step2 = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=6.0)
     assert step2.state is NavState.NOMINAL and step2.queries == [] and navi.queries == 1
-    assert planner.calls[-1] == "update"
+    # ... so the plan through the (revised) patch stays valid and is followed without a call
+    assert step2.reused_plan and planner.calls == ["plan", "plan"]
     assert not planner.seen[-1].lookup(np.array([[9.0, 0.0]]))["lethal"].any()
 
 

@@ -7,12 +7,13 @@ import json
 import numpy as np
 import pytest
 
+from pivot_nav.cli.cmd_sim import FAST_OVERRIDES
 from pivot_nav.config import PivotConfig, apply_overrides
 from pivot_nav.io import list_topics, open_bag
 from pivot_nav.sim.scenario import make_test_scenario
 from pivot_nav.sim.trial import TrialError, TrialOptions, run_trial
 
-FAST = ["sim.lidar_columns=512", "planner.budget_ms=50", "geometry.size_x=30", "geometry.size_y=30"]
+FAST = FAST_OVERRIDES
 
 
 @pytest.fixture(scope="module")

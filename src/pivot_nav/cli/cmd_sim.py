@@ -9,7 +9,8 @@ Examples::
 
 The run directory gets ``results.json``, ``table.md``, ``route_map.png``, ``trials.json``, one
 ROS 2 bag per trial under ``bags/`` and the config used. Closed-loop speed settings (LiDAR
-columns, planner budget, costmap size) default to :data:`FAST_OVERRIDES`; ``--set`` wins.
+columns, planner budget, costmap size, footprint margin) default to :data:`FAST_OVERRIDES`;
+``--set`` wins.
 """
 
 from __future__ import annotations
@@ -32,10 +33,22 @@ from pivot_nav.cli.common import (
 
 __all__ = ["FAST_OVERRIDES", "register", "run_sim_command", "sim"]
 
-#: Closed-loop fidelity/speed defaults applied before the user's ``--set`` overrides.
+#: Closed-loop defaults applied before the user's ``--set`` overrides (also used by the
+#: closed-loop benchmark and tests). Speed: 512 LiDAR columns, a 50 ms planner budget, a
+#: 30 m x 30 m costmap (the 12 m planning window fits with margin). Safety: cells within the
+#: footprint's circumscribed radius of a lethal cell cost at least 0.5 (the planner's soft
+#: margin for the corners of the 1.52 m x 1.38 m footprint; with the bare inscribed-radius
+#: inflation, plans graze obstacles and the swerving robot clips them). Recording rates of
+#: 1 Hz: trial bags keep odometry, battery and commands at 1 s and no IMU, so the simulator
+#: need not synthesise them at 50-200 Hz.
 FAST_OVERRIDES = [
     "sim.lidar_columns=512",
+    "sim.rates.imu_hz=1",
+    "sim.rates.odom_hz=1",
+    "sim.rates.cmd_hz=1",
+    "sim.rates.battery_hz=1",
     "planner.budget_ms=50",
+    "planner.circumscribed_cost=0.5",
     "geometry.size_x=30",
     "geometry.size_y=30",
 ]

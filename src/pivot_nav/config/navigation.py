@@ -48,5 +48,20 @@ class NavigationConfig(Section):
     caution_lookahead_m: float = Field(
         3.0, ge=0, description="Slow down when the plan enters a caution region within this distance (m)."
     )
+    reuse_plan: bool = Field(
+        True,
+        description="Keep following the current plan without a planner call while it stays valid "
+        "on the new costmap (no lethal cell within the footprint inflation of its remaining points, "
+        "the robot on it, and it still reaching reuse_ahead_m ahead).",
+    )
+    reuse_ahead_m: float = Field(
+        8.0, gt=0, description="A reused plan must still reach this far ahead of the robot (m)."
+    )
+    replan_every_m: float = Field(
+        3.0, gt=0, description="Call the planner at least after this much progress along the path (m)."
+    )
+    reuse_offset_m: float = Field(
+        0.5, gt=0, description="A plan farther than this from the robot is not reused (m)."
+    )
     goal_tolerance_m: float = Field(1.0, gt=0, description="Route end reached within this distance (m).")
     save_views: bool = Field(False, description="Render and save the five views of every query.")

@@ -262,6 +262,7 @@ class NavStep:
         timings_ms: wall time of each stage: costmap, plan, views, assessor.
         done: the route end is reached.
         speed_limit: speed limit applied (m/s), None when nominal.
+        reused_plan: the previous plan was still valid and followed without a planner call.
     """
 
     state: NavState
@@ -276,6 +277,7 @@ class NavStep:
     timings_ms: dict[str, float] = field(default_factory=dict)
     done: bool = False
     speed_limit: float | None = None
+    reused_plan: bool = False
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -443,7 +445,15 @@ class Navigator:
         self.costmap: Costmap | None = None
         self.p_m = 0.0
         self.queries = 0
+        self.planner_calls = 0
+        self.plan_reuses = 0
         self._fresh = True
+        self._planned_at_p = -np.inf
+        pc = getattr(cfg, "planner", None)
+        infl = getattr(pc, "inflation_radius", None)
+        self._inflation = float(infl) if infl is not None else float(cfg.robot.inscribed_radius)
+        self._unknown_lethal = bool(getattr(pc, "unknown_is_lethal", False))
+        self._offsets: dict[float, tuple[NDArray[np.int64], NDArray[np.int64]]] = {}
         self._ids = itertools.count(1)
         w = cfg.semantic.weights
         self._weights: tuple[float, float, float] = (float(w[0]), float(w[1]), float(w[2]))
@@ -532,9 +542,16 @@ class Navigator:
         timings["costmap"] = (time.perf_counter() - t0) * 1e3
         self._forget_out_of_view(geometric)
         costmap = self._revised(geometric)
+        step = NavStep(self.state, 0.0, 0.0, None, costmap, geometric, timings_ms=timings)
+        t0 = time.perf_counter()
+        if self._reusable(pose, p, costmap):
+            timings["plan"] += (time.perf_counter() - t0) * 1e3
+            self.plan_reuses += 1
+            step.reused_plan = True
+            return self._follow(step, pose, self.plan, t_s)
+        timings["plan"] += (time.perf_counter() - t0) * 1e3
         result = self._run_planner(pose, costmap, fresh=self._fresh, timings=timings)
         self._fresh = False
-        step = NavStep(self.state, 0.0, 0.0, None, costmap, geometric, timings_ms=timings)
         if not isinstance(result, NoPathLike):
             return self._follow(step, pose, result, t_s)
         self.plan = None
@@ -554,6 +571,8 @@ class Navigator:
         budget: float | None = None,
     ) -> Any:
         t0 = time.perf_counter()
+        self.planner_calls += 1
+        self._planned_at_p = self.p_m
         if fresh:
             result = self.planner.plan(pose, costmap, budget_ms=budget)
         else:
@@ -567,6 +586,54 @@ class Navigator:
                 result = self._corridor_blocking(pose, costmap, result)
         timings["plan"] += (time.perf_counter() - t0) * 1e3
         return result
+
+    def _reusable(self, pose: Pose2, p: float, costmap: Costmap) -> bool:
+        """Whether the current plan can be followed on ``costmap`` without asking the planner.
+
+        It can when reuse is on, the robot is on it (within ``reuse_offset_m``), the robot has
+        advanced less than ``replan_every_m`` since the last planner call, the plan still
+        reaches ``reuse_ahead_m`` ahead (or the route end), and no lethal cell of the new
+        costmap lies within the planner's footprint inflation of its remaining points.
+        """
+        plan = self.plan
+        nav = self.nav
+        if not nav.reuse_plan or plan is None or self._fresh or self.state is not NavState.NOMINAL:
+            return False
+        if p - self._planned_at_p >= nav.replan_every_m:
+            return False
+        xy = np.asarray(plan.xy, dtype=np.float64).reshape(-1, 2)
+        pq = np.asarray(getattr(plan, "pq", np.zeros((0, 2))), dtype=np.float64).reshape(-1, 2)
+        if xy.shape[0] < 2 or pq.shape[0] != xy.shape[0]:
+            return False
+        d = np.hypot(xy[:, 0] - pose[0], xy[:, 1] - pose[1])
+        k = int(np.argmin(d))
+        if d[k] > nav.reuse_offset_m:
+            return False
+        end_needed = min(p + nav.reuse_ahead_m, self.path.length - nav.goal_tolerance_m)
+        if float(pq[-1, 0]) < end_needed:
+            return False
+        return not self._plan_blocked(costmap, xy[k:])
+
+    def _plan_blocked(self, costmap: Costmap, xy: NDArray[np.float64]) -> bool:
+        """Any point of ``xy`` within the footprint inflation of a lethal (or lethal-unknown) cell."""
+        res = float(costmap.resolution)
+        if res not in self._offsets:
+            disk = _disk(self._inflation / res)
+            r = disk.shape[0] // 2
+            di, dj = np.nonzero(disk)
+            self._offsets[res] = (di - r, dj - r)
+        di, dj = self._offsets[res]
+        i, j = costmap.world_to_cell(xy)
+        inside = costmap.in_bounds(i, j)
+        if not inside.all() and self._unknown_lethal:
+            return True  # outside the map counts as unknown, as for the planner
+        i, j = i[inside], j[inside]
+        ii = i[:, None] + di[None, :]
+        jj = j[:, None] + dj[None, :]
+        h, w = costmap.shape
+        ok = (ii >= 0) & (ii < h) & (jj >= 0) & (jj < w)
+        blocked = costmap.lethal | costmap.unknown if self._unknown_lethal else costmap.lethal
+        return bool(blocked[ii[ok], jj[ok]].any())
 
     def _rois(self, pose: Pose2, geometric: Costmap, result: Any) -> list[NDArray[np.float64]]:
         """Regions of interest of a NoPath: its fragments with the corridor's lethal cells near them.

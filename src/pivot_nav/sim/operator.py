@@ -51,6 +51,10 @@ class Operator:
         min_advance_m: the operator always drives at least this far (m).
         speed: manual driving speed (m/s).
         reaction_s: time from the request until the operator drives (s).
+        corridor_m: half-width of the drive's corridor: the part of a ground-truth obstacle
+            within it must be behind the robot at the handover (m).
+        lookahead_m: only obstacles starting within this distance ahead count; their extent is
+            searched up to 1.5 times as far (m).
     """
 
     scenario: Any
@@ -59,6 +63,8 @@ class Operator:
     min_advance_m: float = 3.0
     speed: float = 0.8
     reaction_s: float = 15.0
+    corridor_m: float = 2.5
+    lookahead_m: float = 25.0
 
     def necessary(self, regions: list[NDArray[np.float64]], *, p_m: float, block_end_m: float) -> bool:
         """Ground truth: was the blocked terrain really non-traversable (a true positive)?
@@ -79,6 +85,44 @@ class Operator:
         right = self.path.to_xy(ps[::-1], -half_width)
         return np.asarray(np.concatenate([left, right]), dtype=np.float64)
 
+    def obstacle_end(self, regions: list[NDArray[np.float64]], *, p_m: float, block_end_m: float) -> float:
+        """Far end (m along the path) of the blocked stretch as the operator sees it.
+
+        The navigator only reports what its scan showed of the blockage; the operator sees
+        all of it: every ground-truth obstacle of the scenario (not ground patches such as
+        gravel or mud) that overlaps a blocking region (or, without regions, the corridor up
+        to ``block_end_m``) is driven past, as far as it reaches into the corridor
+        (``|q| <= corridor_m``).
+        """
+        polys = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in regions]
+        polys = [r for r in polys if r.shape[0] >= 3]
+        if not polys:
+            polys = [self._corridor(p_m, max(block_end_m, p_m + 1.0), 1.0)]
+        obstacles = getattr(self.scenario, "obstacles_in", None)
+        world = getattr(self.scenario, "world", None)
+        end = float(block_end_m)
+        if obstacles is None or world is None:
+            return end
+        seen: set[str] = set()
+        hint, window = p_m + 0.5 * self.lookahead_m, self.lookahead_m
+        for poly in polys:
+            for ob in obstacles(poly):
+                if ob.name in seen or ob.kind == "ground" or float(ob.s_m) > p_m + self.lookahead_m:
+                    continue
+                seen.add(ob.name)
+                pts = np.asarray(world.cell_centers_in(ob.polygon), dtype=np.float64).reshape(-1, 2)
+                pts = np.concatenate([pts, np.asarray(ob.polygon, dtype=np.float64).reshape(-1, 2)])
+                pq = np.asarray(self.path.to_pq(pts, p_hint=hint, window=window), dtype=np.float64)
+                pq = pq.reshape(-1, 2)
+                near = (
+                    (np.abs(pq[:, 1]) <= self.corridor_m)
+                    & (pq[:, 0] >= p_m - 1.0)
+                    & (pq[:, 0] < hint + window - 0.5)  # beyond the searched stretch: clamped
+                )
+                if near.any():
+                    end = max(end, float(pq[near, 0].max()))
+        return end
+
     def handover_p(self, p_m: float, block_end_m: float) -> float:
         """Route progress where the operator hands back (m along the taught path)."""
         target = max(block_end_m + self.clearance_m, p_m + self.min_advance_m)
@@ -87,15 +131,19 @@ class Operator:
     def take_over(self, env: Any, request: Any, *, p_m: float) -> Takeover:
         """Drive the robot past the blockage and return what happened.
 
-        The drive follows the taught path: after the reaction time (the robot stands), the
+        The operator drives past the whole blockage (:meth:`obstacle_end`), not only the part
+        the robot's scan showed. The drive follows the taught path: after the reaction time
+        (the robot stands), the
         environment places the robot on the path at the handover point
         (``env.teleport_along_path``), counting the distance and advancing the clock at the
         operator's speed.
         """
         t0 = float(env.time_s)
         x0, y0 = float(request.pose[0]), float(request.pose[1])
-        tp = self.necessary(list(request.regions), p_m=p_m, block_end_m=float(request.block_end_m))
-        p1 = self.handover_p(p_m, float(request.block_end_m))
+        regions = list(request.regions)
+        tp = self.necessary(regions, p_m=p_m, block_end_m=float(request.block_end_m))
+        end = self.obstacle_end(regions, p_m=p_m, block_end_m=float(request.block_end_m))
+        p1 = self.handover_p(p_m, end)
         manual = max(0.0, p1 - p_m)
         remaining = self.reaction_s
         while remaining > 1e-9:

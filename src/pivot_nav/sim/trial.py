@@ -62,6 +62,8 @@ class TrialOptions:
         max_time_s: give up after this much simulated time (s); None: 6x the route at cruise
             speed plus 20 min.
         stuck_s: no progress (< 0.3 m) for this long while following a plan -> operator (s).
+        collision_s: the footprint pressed against an object for this long -> operator, with
+            reason "collision" (s).
         bag: write the trial's bag here (a new path); None: no bag.
         bag_scan_every: write every n-th scan.
         bag_costmap_every: write every n-th costmap and plan.
@@ -75,6 +77,7 @@ class TrialOptions:
     tick_period_s: float = 1.0
     max_time_s: float | None = None
     stuck_s: float = 30.0
+    collision_s: float = 3.0
     bag: Path | None = None
     bag_scan_every: int = 40
     bag_costmap_every: int = 5
@@ -103,6 +106,9 @@ class TrialResult:
     route_m: float
     bag: str | None = None
     scenario: str = ""
+    planner_calls: int = 0
+    plan_reuses: int = 0
+    cpu_s: float = 0.0
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (no track arrays)."""
@@ -115,6 +121,9 @@ class TrialResult:
             "sim_time_s": self.sim_time_s,
             "wall_s": self.wall_s,
             "ticks": self.ticks,
+            "planner_calls": self.planner_calls,
+            "plan_reuses": self.plan_reuses,
+            "cpu_s": self.cpu_s,
             "timings": self.timings,
             "metrics": self.metrics.to_dict(),
             "interventions": [iv.to_dict() for iv in self.interventions],
@@ -440,6 +449,7 @@ def run_trial(
     cfg = (cfg or PivotConfig()).model_copy(deep=True)
     opts = options or TrialOptions()
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     pivot = method == "pivot"
     cfg.navigation.semantic = pivot
     if pivot and assessor is None:
@@ -511,6 +521,7 @@ def run_trial(
     v_cmd = omega_cmd = 0.0
     ticks = 0
     in_collision = False
+    collision_t = 0.0
     completed = False
     while env.time_s < max_time:
         due = (env.distance_m - last_tick_d >= opts.tick_distance_m) or (
@@ -554,14 +565,24 @@ def run_trial(
         res = env.step(v_cmd, omega_cmd, opts.control_dt_s)
         sample()
         if res.collided and not in_collision:
-            collisions.append({"t_s": float(env.time_s), "p_m": p_true, "x": xys[-1][0], "y": xys[-1][1]})
+            collision_t = float(env.time_s)
+            collisions.append({"t_s": collision_t, "p_m": p_true, "x": xys[-1][0], "y": xys[-1][1]})
         in_collision = bool(res.collided)
         if p_true - progress_p >= 0.3:
             progress_t, progress_p = float(env.time_s), p_true
+        reason = None
+        if in_collision and env.time_s - collision_t >= opts.collision_s:
+            # The footprint is pressed against an object (a bumper would tell): a human helps.
+            reason = "collision"
         elif env.time_s - progress_t >= opts.stuck_s and nav.state is NavState.NOMINAL:
-            # Following a plan but going nowhere (e.g. pushing against something): a human helps.
-            req = nav.request_intervention(env.pose, float(env.time_s), reason="stuck", ahead_m=2.0)
+            # Following a plan but going nowhere: a human helps.
+            reason = "stuck"
+        if reason is not None:
+            req = nav.request_intervention(env.pose, float(env.time_s), reason=reason, ahead_m=2.0)
             _take_over(op, env, nav, req, manual, interventions, sample, true_progress)
+            if collisions and reason == "collision":
+                collisions[-1]["intervention"] = len(interventions) - 1
+            in_collision = False
             progress_t, progress_p = float(env.time_s), p_true
             last_tick_d, last_tick_t = -np.inf, -np.inf
         if p_true >= path.length - cfg.navigation.goal_tolerance_m:
@@ -610,6 +631,9 @@ def run_trial(
         route_m=float(path.length),
         bag=None if opts.bag is None else str(opts.bag),
         scenario=str(getattr(scenario, "name", "")),
+        planner_calls=int(nav.planner_calls),
+        plan_reuses=int(nav.plan_reuses),
+        cpu_s=time.process_time() - cpu0,
     )
 
 
