@@ -1,7 +1,9 @@
 """Closed-loop wall time: one full-route trial per method, and 5 trials x 2 methods on all cores.
 
-Reports wall time and the per-tick breakdown (scan, costmap, plan, views, assessor) of every
-trial. Targets (issue): one trial of both methods <= 60 s; 5 x 2 <= 5 min.
+Reports wall time, CPU time (on a shared machine wall time also measures the neighbours) and
+the per-tick breakdown (scan, costmap, plan, views, assessor, and the simulator's stepping
+between ticks, "sim") of every trial, with how often the planner was called and how often a
+still-valid plan was reused. Targets (issue): one trial of both methods <= 60 s; 5 x 2 <= 5 min.
 
     python benchmarks/bench_closed_loop.py            # one trial per method, 2 workers
     python benchmarks/bench_closed_loop.py --trials 5 --workers 2
@@ -13,7 +15,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import sys
+import time
 
 from pivot_nav.cli.cmd_sim import FAST_OVERRIDES
 from pivot_nav.config import PivotConfig, apply_overrides
@@ -30,7 +34,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     args = ap.parse_args(argv)
     cfg = apply_overrides(PivotConfig(), [*FAST_OVERRIDES, *args.overrides])
+    cpu0 = time.process_time()
     exp = run_experiment(cfg, trials=args.trials, seed=args.seed, segment=args.segment, workers=args.workers)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_total = time.process_time() - cpu0 + children.ru_utime + children.ru_stime
     rows = []
     for t in exp.trials:
         per_tick = {k: v["total_ms"] / max(t.ticks, 1) for k, v in t.timings.items()}
@@ -39,8 +46,11 @@ def main(argv: list[str] | None = None) -> int:
                 "method": t.method,
                 "seed": t.seed,
                 "wall_s": round(t.wall_s, 2),
+                "cpu_s": round(t.cpu_s, 2),
                 "sim_min": round(t.sim_time_s / 60, 2),
                 "ticks": t.ticks,
+                "planner_calls": t.planner_calls,
+                "plan_reuses": t.plan_reuses,
                 "per_tick_ms": {k: round(v, 2) for k, v in per_tick.items()},
                 "vlm_queries": t.metrics.vlm_queries,
             }
@@ -50,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         "trials_per_method": args.trials,
         "workers": args.workers,
         "total_wall_s": round(exp.wall_s, 2),
+        "total_cpu_s": round(cpu_total, 2),
         "target_s": 60.0 if args.trials == 1 else 300.0,
         "trials": rows,
     }
@@ -58,13 +69,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(
             f"segment {args.segment}, {args.trials} trial(s) x 2 methods, {args.workers} workers: "
-            f"{exp.wall_s:.1f} s (target {out['target_s']:.0f} s)"
+            f"{exp.wall_s:.1f} s wall (target {out['target_s']:.0f} s), {cpu_total:.1f} s CPU"
         )
         for r in rows:
             tick = ", ".join(f"{k} {v:.1f}" for k, v in r["per_tick_ms"].items())
             print(
-                f"  {r['method']:8s} seed {r['seed']}: {r['wall_s']:.1f} s wall, {r['ticks']} ticks, "
-                f"per tick (ms): {tick}"
+                f"  {r['method']:8s} seed {r['seed']}: {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, "
+                f"{r['ticks']} ticks ({r['planner_calls']} planner calls, {r['plan_reuses']} reused), "
+                f"per tick (ms wall): {tick}"
             )
     return 0
 

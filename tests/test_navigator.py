@@ -61,6 +61,7 @@ class FakePlanner:
     def __init__(self, window: float = 12.0, q_max: float = 2.5) -> None:
         self.window, self.q_max = window, q_max
         self.calls: list[str] = []
+        self.budgets: list[float | None] = []
         self.seen: list[Costmap] = []
 
     def _solve(self, pose: Any, costmap: Costmap) -> FakePlan | FakeNoPath:
@@ -81,11 +82,13 @@ class FakePlanner:
 
     def plan(self, robot_pose: Any, costmap: Costmap, *, budget_ms: float | None = None) -> Any:
         self.calls.append("plan")
+        self.budgets.append(budget_ms)
         self.seen.append(costmap)
         return self._solve(robot_pose, costmap)
 
     def update(self, robot_pose: Any, costmap: Costmap, *, budget_ms: float | None = None) -> Any:
         self.calls.append("update")
+        self.budgets.append(budget_ms)
         self.seen.append(costmap)
         return self._solve(robot_pose, costmap)
 
@@ -191,9 +194,11 @@ def test_valid_plan_is_reused_until_replan_distance_or_a_new_obstacle() -> None:
     assert planner.calls == ["plan"] and navi.plan_reuses == 3 and navi.planner_calls == 1
     step = navi.tick(SCAN, (15.0, 0.0, 0.0), pose6(15.0), t_s=5.0)  # 3 m since the last call
     assert planner.calls == ["plan", "update"] and not step.reused_plan
-    # Off the plan by more than reuse_offset_m (0.5 m): the planner is asked.
+    # The plan was still valid, so the planner only extends it, on the short budget.
+    assert planner.budgets == [None, 20.0]
+    # Off the plan by more than reuse_offset_m (0.5 m): the planner is asked, with its own budget.
     navi.tick(SCAN, (15.5, 0.6, 0.0), pose6(15.5, 0.6), t_s=6.0)
-    assert planner.calls[-1] == "update" and len(planner.calls) == 3
+    assert planner.calls[-1] == "update" and len(planner.calls) == 3 and planner.budgets[-1] is None
 
 
 def test_new_lethal_cell_within_the_footprint_of_the_plan_stops_reuse() -> None:
@@ -215,7 +220,7 @@ def test_new_lethal_cell_within_the_footprint_of_the_plan_stops_reuse() -> None:
     # One 0.5 m beside it: the plan is no longer valid; the (fake) planner then finds it blocking.
     lethal_at.append((20.0, -0.5))
     step = navi.tick(SCAN, (13.5, 0.0, 0.0), pose6(13.5), t_s=2.0)
-    assert not step.reused_plan and planner.calls == ["plan", "update"]
+    assert not step.reused_plan and planner.calls == ["plan", "update"] and planner.budgets[-1] is None
     assert step.intervention is not None and step.intervention.reason == "no-path"
 
 

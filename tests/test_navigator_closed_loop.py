@@ -63,11 +63,6 @@ def test_stopper_geometry_true_positive(kind: str, cfg: PivotConfig) -> None:
     assert geo.collisions == [] and geo.completed
 
 
-@pytest.mark.xfail(
-    reason="the simulated VLM area-averages materials under the ROI, so a thin closed door or "
-    "branch across a blocking ROI reads as clear/caution (sim/vlm.py region_scores)",
-    strict=False,
-)
 @pytest.mark.parametrize("kind", ["door", "branch"])
 def test_stopper_pivot_true_positive_without_collision(kind: str, cfg: PivotConfig) -> None:
     piv = _run(kind, "pivot", cfg)
@@ -75,6 +70,38 @@ def test_stopper_pivot_true_positive_without_collision(kind: str, cfg: PivotConf
     assert (m.interventions, m.tp, m.fp) == (1, 1, 0)
     assert piv.collisions == []
     assert all(q["class"] == "no-go" for q in piv.queries)
+
+
+@pytest.mark.parametrize("method", ["geometry", "pivot"])
+def test_manikin_beside_the_path_is_passed_with_clearance(method: str, cfg: PivotConfig) -> None:
+    # The manikin (r = 0.25 m) stands on the path with room to pass: the footprint margin of
+    # the closed-loop settings keeps the plan far enough for the rectangle's corners.
+    r = _run("manikin", method, cfg)
+    assert r.completed and r.collisions == [] and r.interventions == [] and r.queries == []
+    assert r.metrics.segments["complete"].autonomy == pytest.approx(100.0)
+
+
+def test_collision_is_an_operator_takeover_with_its_reason() -> None:
+    # With the bare inscribed-radius inflation the plan grazes the manikin and a corner hits it:
+    # after 3 s of contact the operator takes over (reason "collision", a necessary takeover).
+    # Budgets large enough for the planner to stop by convergence make the run deterministic.
+    bare = apply_overrides(
+        PivotConfig(),
+        [
+            *FAST,
+            "planner.inflation_radius=0.69",
+            "planner.circumscribed_cost=0",
+            "planner.budget_ms=3000",
+            "navigation.extend_budget_ms=3000",
+        ],
+    )
+    r = run_trial(make_test_scenario("manikin", 0), "geometry", 0, cfg=bare)
+    assert r.completed and len(r.interventions) == 1 and 1 <= len(r.collisions) <= 2
+    iv, hit = r.interventions[0], r.collisions[-1]
+    assert iv.reason == "collision" and iv.true_positive and hit["intervention"] == 0
+    assert hit["p_m"] == pytest.approx(18.85, abs=0.3) and iv.start_m == pytest.approx(hit["p_m"], abs=0.1)
+    assert iv.t_s - hit["t_s"] == pytest.approx(3.0, abs=0.3)
+    assert iv.manual_m == pytest.approx(5.0, abs=0.1)  # min_advance 3 m past block end p + 2 m
 
 
 def test_asphalt_no_query_same_time(cfg: PivotConfig) -> None:

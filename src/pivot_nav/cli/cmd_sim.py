@@ -35,12 +35,13 @@ __all__ = ["FAST_OVERRIDES", "register", "run_sim_command", "sim"]
 
 #: Closed-loop defaults applied before the user's ``--set`` overrides (also used by the
 #: closed-loop benchmark and tests). Speed: 512 LiDAR columns, a 50 ms planner budget, a
-#: 30 m x 30 m costmap (the 12 m planning window fits with margin). Safety: cells within the
-#: footprint's circumscribed radius of a lethal cell cost at least 0.5 (the planner's soft
-#: margin for the corners of the 1.52 m x 1.38 m footprint; with the bare inscribed-radius
-#: inflation, plans graze obstacles and the swerving robot clips them). Recording rates of
-#: 1 Hz: trial bags keep odometry, battery and commands at 1 s and no IMU, so the simulator
-#: need not synthesise them at 50-200 Hz.
+#: 30 m x 30 m costmap (the 12 m planning window fits with margin), recording rates of 1 Hz
+#: (trial bags keep odometry, battery and commands at 1 s and no IMU, so the simulator need
+#: not synthesise them at 50-200 Hz). Footprint margin: the planner's inscribed-radius
+#: inflation (0.69 m) lets plans graze obstacles, and the 1.52 m x 1.38 m rectangle swerving
+#: at 0.3 rad reaches 0.69 cos 0.3 + 0.76 sin 0.3 = 0.88 m sideways, so a passing robot
+#: clipped a manikin; lethal cells are inflated by 0.85 m and cells within the circumscribed
+#: radius (1.03 m) cost at least 0.5.
 FAST_OVERRIDES = [
     "sim.lidar_columns=512",
     "sim.rates.imu_hz=1",
@@ -48,6 +49,7 @@ FAST_OVERRIDES = [
     "sim.rates.cmd_hz=1",
     "sim.rates.battery_hz=1",
     "planner.budget_ms=50",
+    "planner.inflation_radius=0.85",
     "planner.circumscribed_cost=0.5",
     "geometry.size_x=30",
     "geometry.size_y=30",

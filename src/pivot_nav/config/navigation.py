@@ -60,6 +60,12 @@ class NavigationConfig(Section):
     replan_every_m: float = Field(
         3.0, gt=0, description="Call the planner at least after this much progress along the path (m)."
     )
+    extend_budget_ms: float = Field(
+        20.0,
+        gt=0,
+        description="Planner budget (ms) when the current plan is still valid and only extended "
+        "(replan_every_m or reuse_ahead_m reached); an invalid plan gets the planner's own budget.",
+    )
     reuse_offset_m: float = Field(
         0.5, gt=0, description="A plan farther than this from the robot is not reused (m)."
     )

@@ -446,6 +446,7 @@ class Navigator:
         self.p_m = 0.0
         self.queries = 0
         self.planner_calls = 0
+        self.t_s = 0.0
         self.plan_reuses = 0
         self._fresh = True
         self._planned_at_p = -np.inf
@@ -453,6 +454,7 @@ class Navigator:
         infl = getattr(pc, "inflation_radius", None)
         self._inflation = float(infl) if infl is not None else float(cfg.robot.inscribed_radius)
         self._unknown_lethal = bool(getattr(pc, "unknown_is_lethal", False))
+        self._budget = float(getattr(pc, "budget_ms", np.inf))
         self._offsets: dict[float, tuple[NDArray[np.int64], NDArray[np.int64]]] = {}
         self._ids = itertools.count(1)
         w = cfg.semantic.weights
@@ -531,6 +533,7 @@ class Navigator:
         pose = _pose2(pose)
         if self.state is NavState.INTERVENTION:
             raise NavigationError("an intervention is pending: call resume() after the takeover")
+        self.t_s = float(t_s)
         timings = {"costmap": 0.0, "plan": 0.0, "views": 0.0, "assessor": 0.0}
         p = self.progress(pose)
         if self.state is NavState.DONE or p >= self.path.length - self.nav.goal_tolerance_m:
@@ -544,13 +547,15 @@ class Navigator:
         costmap = self._revised(geometric)
         step = NavStep(self.state, 0.0, 0.0, None, costmap, geometric, timings_ms=timings)
         t0 = time.perf_counter()
-        if self._reusable(pose, p, costmap):
-            timings["plan"] += (time.perf_counter() - t0) * 1e3
+        reuse = self._reusable(pose, p, costmap)
+        timings["plan"] += (time.perf_counter() - t0) * 1e3
+        if reuse == "reuse":
             self.plan_reuses += 1
             step.reused_plan = True
             return self._follow(step, pose, self.plan, t_s)
-        timings["plan"] += (time.perf_counter() - t0) * 1e3
-        result = self._run_planner(pose, costmap, fresh=self._fresh, timings=timings)
+        # A plan that is still valid is only extended: a short budget does.
+        budget = min(self.nav.extend_budget_ms, self._budget) if reuse == "extend" else None
+        result = self._run_planner(pose, costmap, fresh=self._fresh, timings=timings, budget=budget)
         self._fresh = False
         if not isinstance(result, NoPathLike):
             return self._follow(step, pose, result, t_s)
@@ -579,6 +584,8 @@ class Navigator:
             result = self.planner.update(pose, costmap, budget_ms=budget)
         if isinstance(result, NoPathLike) and not _has_blocking(result):
             # Nothing cuts the corridor: the search ran out of time, so search again, longer.
+            # (The planner reports blocking cells with every corridor cut; this is defensive.)
+            self._log(self.t_s, "planner-retry", reason=str(result.reason))
             result = self.planner.plan(pose, costmap, budget_ms=self.nav.retry_budget_ms)
             if isinstance(result, NoPathLike) and not _has_blocking(result):
                 # Still no path and no cut reported: the lethal cells of the corridor ahead
@@ -587,32 +594,32 @@ class Navigator:
         timings["plan"] += (time.perf_counter() - t0) * 1e3
         return result
 
-    def _reusable(self, pose: Pose2, p: float, costmap: Costmap) -> bool:
+    def _reusable(self, pose: Pose2, p: float, costmap: Costmap) -> str:
         """Whether the current plan can be followed on ``costmap`` without asking the planner.
 
-        It can when reuse is on, the robot is on it (within ``reuse_offset_m``), the robot has
-        advanced less than ``replan_every_m`` since the last planner call, the plan still
-        reaches ``reuse_ahead_m`` ahead (or the route end), and no lethal cell of the new
-        costmap lies within the planner's footprint inflation of its remaining points.
+        "reuse" when reuse is on, the robot is on the plan (within ``reuse_offset_m``), the
+        robot has advanced less than ``replan_every_m`` since the last planner call, the plan
+        still reaches ``reuse_ahead_m`` ahead (or the route end) and no lethal cell of the new
+        costmap lies within the planner's footprint inflation of its remaining points;
+        "extend" when only the distance or the reach fails (the plan is still safe to follow,
+        the planner just extends it); "plan" otherwise.
         """
         plan = self.plan
         nav = self.nav
         if not nav.reuse_plan or plan is None or self._fresh or self.state is not NavState.NOMINAL:
-            return False
-        if p - self._planned_at_p >= nav.replan_every_m:
-            return False
+            return "plan"
         xy = np.asarray(plan.xy, dtype=np.float64).reshape(-1, 2)
         pq = np.asarray(getattr(plan, "pq", np.zeros((0, 2))), dtype=np.float64).reshape(-1, 2)
         if xy.shape[0] < 2 or pq.shape[0] != xy.shape[0]:
-            return False
+            return "plan"
         d = np.hypot(xy[:, 0] - pose[0], xy[:, 1] - pose[1])
         k = int(np.argmin(d))
-        if d[k] > nav.reuse_offset_m:
-            return False
+        if d[k] > nav.reuse_offset_m or self._plan_blocked(costmap, xy[k:]):
+            return "plan"
         end_needed = min(p + nav.reuse_ahead_m, self.path.length - nav.goal_tolerance_m)
-        if float(pq[-1, 0]) < end_needed:
-            return False
-        return not self._plan_blocked(costmap, xy[k:])
+        if p - self._planned_at_p >= nav.replan_every_m or float(pq[-1, 0]) < end_needed:
+            return "extend"
+        return "reuse"
 
     def _plan_blocked(self, costmap: Costmap, xy: NDArray[np.float64]) -> bool:
         """Any point of ``xy`` within the footprint inflation of a lethal (or lethal-unknown) cell."""

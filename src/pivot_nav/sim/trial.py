@@ -43,7 +43,8 @@ __all__ = [
 
 METHODS = ("geometry", "pivot")
 FAULTS = ("vlm-timeout", "vlm-garbage")
-STAGES = ("scan", "costmap", "plan", "views", "assessor")
+STAGES = ("scan", "costmap", "plan", "views", "assessor", "sim")
+"""Timed stages of a trial: the navigator's per-tick stages and the simulator's stepping ("sim")."""
 
 
 class TrialError(PivotError, ValueError):
@@ -562,7 +563,9 @@ def run_trial(
             v_cmd, omega_cmd = step.v, step.omega
         else:
             v_cmd, omega_cmd = nav.control(env.pose)
+        t0 = time.perf_counter()
         res = env.step(v_cmd, omega_cmd, opts.control_dt_s)
+        timer.add("sim", (time.perf_counter() - t0) * 1e3)
         sample()
         if res.collided and not in_collision:
             collision_t = float(env.time_s)
