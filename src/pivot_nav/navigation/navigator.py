@@ -664,7 +664,7 @@ class Navigator:
         p0 = self.progress(pose)
         pq = np.asarray(self.path.to_pq(xy, p_hint=p0, window=self.cfg.planner.window_length + 5.0))
         pq = pq.reshape(-1, 2)
-        margin = self.cfg.robot.inscribed_radius
+        margin = self._inflation  # cells this close to the corridor close it with the footprint
         keep = (
             (pq[:, 0] >= p0)
             & (pq[:, 0] <= p0 + self.cfg.planner.window_length)
