@@ -20,6 +20,9 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
+    ConfigOption,
+    JsonOption,
+    SetOption,
     console,
     err_console,
     exit_on_error,
@@ -79,12 +82,10 @@ def assess(
     pose: Annotated[
         str | None, typer.Option(help="Robot pose x,y,yaw in odom (recorded with the answer).")
     ] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
-    overrides: Annotated[
-        list[str] | None, typer.Option("--set", help="Override: section.field=value (repeatable).")
-    ] = None,
+    config: ConfigOption = None,
+    overrides: SetOption = None,
     out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>-assess).")] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    json_out: JsonOption = False,
 ) -> None:
     """Render the five LiDAR views of a region, ask the assessor, fuse the scores into tau.
 

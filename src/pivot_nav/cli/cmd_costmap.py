@@ -10,6 +10,9 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
+    ConfigOption,
+    JsonOption,
+    SetOption,
     console,
     exit_on_error,
     load_cli_config,
@@ -34,10 +37,8 @@ def costmap(
     ] = None,
     topic: Annotated[str | None, typer.Option(help="PointCloud2 topic (bag files).")] = None,
     index: Annotated[int | None, typer.Option(help="Message index (bag files).")] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
-    overrides: Annotated[
-        list[str] | None, typer.Option("--set", help="Override: section.field=value (repeatable).")
-    ] = None,
+    config: ConfigOption = None,
+    overrides: SetOption = None,
     out: Annotated[
         Path | None, typer.Option(help="Costmap .npz (default: costmap.npz in the run directory).")
     ] = None,
@@ -47,7 +48,7 @@ def costmap(
     run_dir: Annotated[
         Path | None, typer.Option("--run-dir", help="Run directory (default runs/<timestamp>-costmap).")
     ] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    json_out: JsonOption = False,
 ) -> None:
     """Build the geometric costmap (slope, roughness, step, clearance band) of one scan.
 

@@ -17,6 +17,9 @@ from typing import Annotated, Any
 import typer
 
 from pivot_nav.cli.common import (
+    ConfigOption,
+    JsonOption,
+    SetOption,
     console,
     err_console,
     exit_on_error,
@@ -69,9 +72,9 @@ def ground_cmd(
     out: Annotated[
         Path | None, typer.Option("--out", help="Output directory (default runs/<time>-ground).")
     ] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="Override section.field=value.")] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+    json_out: JsonOption = False,
 ) -> None:
     """Power, vibration and slip per distance window; correlations and weights with predictions."""
     from pivot_nav.grounding import Calibration, FilePredictions, ground

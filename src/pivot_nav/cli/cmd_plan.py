@@ -10,6 +10,9 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
+    ConfigOption,
+    JsonOption,
+    SetOption,
     console,
     exit_on_error,
     load_cli_config,
@@ -30,17 +33,15 @@ def plan(
     budget_ms: Annotated[
         float | None, typer.Option("--budget-ms", help="Time budget (default planner.budget_ms).")
     ] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
-    overrides: Annotated[
-        list[str] | None, typer.Option("--set", help="Override: section.field=value (repeatable).")
-    ] = None,
+    config: ConfigOption = None,
+    overrides: SetOption = None,
     png: Annotated[
         Path | None, typer.Option(help="PNG of the costmap with the plan or blocking region.")
     ] = None,
     run_dir: Annotated[
         Path | None, typer.Option("--run-dir", help="Run directory (default runs/<timestamp>-plan).")
     ] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    json_out: JsonOption = False,
 ) -> None:
     """Plan with C-BIT* from the robot to the end of the window along the taught path.
 

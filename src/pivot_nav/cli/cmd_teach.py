@@ -11,6 +11,9 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
+    ConfigOption,
+    JsonOption,
+    SetOption,
     console,
     exit_on_error,
     load_cli_config,
@@ -33,11 +36,9 @@ def teach(
         float | None,
         typer.Option("--scan-spacing", help="Metres between LiDAR scans (default sim.scan_spacing_m)."),
     ] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
-    overrides: Annotated[
-        list[str] | None, typer.Option("--set", help="Override: section.field=value (repeatable).")
-    ] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    config: ConfigOption = None,
+    overrides: SetOption = None,
+    json_out: JsonOption = False,
 ) -> None:
     """Drive the taught path through everything traversable and record the calibration bag.
 

@@ -8,7 +8,7 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
@@ -20,6 +20,9 @@ from pivot_nav.io.rundir import RunDir
 __all__ = [
     "EXIT_BAD_INPUT",
     "EXIT_FAILED",
+    "ConfigOption",
+    "JsonOption",
+    "SetOption",
     "console",
     "err_console",
     "exit_on_error",
@@ -31,6 +34,19 @@ __all__ = [
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 3
+
+# Options every command shares.
+ConfigOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--config",
+        help="YAML config (sections robot, geometry, planner, semantic, grounding, navigation, sim).",
+    ),
+]
+SetOption = Annotated[
+    list[str] | None, typer.Option("--set", help="Override section.field=value (repeatable).")
+]
+JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
 
 console = Console()
 err_console = Console(stderr=True)
