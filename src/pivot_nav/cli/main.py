@@ -28,7 +28,6 @@ app = typer.Typer(
 )
 
 
-
 @app.callback()
 def _root() -> None:
     """PIVOT: LiDAR-only off-road navigation with a physically grounded VLM fallback."""
@@ -47,13 +46,7 @@ def build_app() -> typer.Typer:
     if _registered:
         return app
     for name in _COMMANDS:
-        try:
-            module = importlib.import_module(f"pivot_nav.cli.cmd_{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"pivot_nav.cli.cmd_{name}":
-                continue
-            raise
-        module.register(app)
+        importlib.import_module(f"pivot_nav.cli.cmd_{name}").register(app)
     _registered = True
     return app
 
