@@ -656,6 +656,7 @@ class Navigator:
         return [poly for poly, idx in groups if any(k < len(own) for k in idx)]
 
     def _corridor_blocking(self, pose: Pose2, costmap: Costmap, result: Any) -> Any:
+        """The corridor's lethal cells as a NoPath-shaped result (``result`` when there are none)."""
         lethal = costmap.lethal & ~costmap.inscribed
         i, j = np.nonzero(lethal)
         if i.size == 0:
@@ -664,10 +665,12 @@ class Navigator:
         p0 = self.progress(pose)
         pq = np.asarray(self.path.to_pq(xy, p_hint=p0, window=self.cfg.planner.window_length + 5.0))
         pq = pq.reshape(-1, 2)
-        margin = self._inflation  # cells this close to the corridor close it with the footprint
+        # Cells within the footprint inflation of the corridor close it too: beside it and just
+        # beyond the window end (they can block the whole end segment).
+        margin = self._inflation
         keep = (
             (pq[:, 0] >= p0)
-            & (pq[:, 0] <= p0 + self.cfg.planner.window_length)
+            & (pq[:, 0] <= p0 + self.cfg.planner.window_length + margin)
             & (np.abs(pq[:, 1]) <= self.cfg.planner.q_max + margin)
         )
         if not keep.any():
