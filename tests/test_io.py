@@ -103,3 +103,25 @@ def test_transforms() -> None:
         to_frame2d([[3.0 + np.cos(0.7), -1.0 + np.sin(0.7)]], pose), [[1.0, 0.0]], atol=1e-12
     )
     assert wrap_angle(3 * np.pi) == pytest.approx(-np.pi)
+
+
+def test_mcap_chunks_are_compressed_and_read_back(tmp_path: Path) -> None:
+    cloud = PointCloud.from_columns(np.zeros((4096, 3), np.float32) + 1.0, intensity=np.ones(4096))
+    sizes = {}
+    for compress in (True, False):
+        path = tmp_path / f"bag-{compress}"
+        with BagWriter(path, compress=compress) as w:
+            for k in range(20):
+                msg = encode_pointcloud2(cloud, w.typestore, stamp_ns=k + 1)
+                w.write("/points", "sensor_msgs/msg/PointCloud2", k + 1, msg)
+        sizes[compress] = sum(f.stat().st_size for f in path.iterdir())
+        with open_bag(path) as reader:
+            (conn,) = find_topic(reader, ["sensor_msgs/msg/PointCloud2"])
+            got = [
+                decode_pointcloud2(reader.deserialize(raw, conn.msgtype))
+                for _, _, raw in reader.messages([conn])
+            ]
+        assert len(got) == 20
+        np.testing.assert_array_equal(got[-1].xyz, cloud.xyz)
+    assert sizes[False] > 20 * 4096 * 16
+    assert sizes[True] < sizes[False] / 10

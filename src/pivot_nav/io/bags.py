@@ -140,6 +140,9 @@ def find_topic(
 class BagWriter:
     """Write messages to a new bag: ROS 2 (mcap or sqlite3) or ROS 1.
 
+    MCAP bags are written with zstd chunk compression unless ``compress=False``; it is part of
+    the MCAP format, so ros2 bag, Foxglove and rosbags read them without extra steps.
+
     Example::
 
         with BagWriter(tmp / "drive", storage="mcap") as w:
@@ -152,9 +155,11 @@ class BagWriter:
         *,
         storage: Literal["mcap", "sqlite3", "ros1"] = "mcap",
         distro: str = "humble",
+        compress: bool = True,
     ) -> None:
         self.path = Path(path)
         self.storage = storage
+        self.compress = compress
         self.typestore = default_typestore("noetic" if storage == "ros1" else distro)
         self._conns: dict[str, Any] = {}
         self._writer: Any = None
@@ -179,6 +184,11 @@ class BagWriter:
 
             plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
             self._writer = Writer(self.path, version=9, storage_plugin=plugin)
+            if self.compress and self.storage == "mcap":
+                from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+                # Native MCAP chunk compression (zstd): Foxglove and rosbags read it as is.
+                self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._writer.open()
 
     def connection(self, topic: str, msgtype: str) -> Any:
