@@ -309,6 +309,9 @@ def test_caution_slows_down_and_no_go_intervenes() -> None:
     assert step.intervention is not None and step.intervention.reason == "no-go"
     assert step.intervention.region_ids == ("r1",)
     assert step.queries[0].cls == "no-go" and planner.calls == ["plan"]  # nothing to replan
+    # the request carries the planner's fragment and the whole no-go ROI that was queried
+    assert len(step.intervention.regions) == 2
+    np.testing.assert_allclose(step.intervention.regions[1], step.queries[0].polygon)
     navi.resume((2.0, 0.0, 0.0), t_s=1.0)
     # still in view: the same region is not asked again, a human is asked straight away
     step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=2.0)

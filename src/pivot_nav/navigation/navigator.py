@@ -917,6 +917,13 @@ class Navigator:
         t_s: float,
     ) -> NavStep:
         regions = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in result.regions]
+        # The regions assessed no-go (or whose assessment failed) are what stops the robot: the
+        # whole ROI, not only the planner's fragments of it (which may be a corner of it).
+        regions += [
+            np.asarray(rec.polygon, dtype=np.float64).reshape(-1, 2)
+            for rec in self.memory
+            if rec.region_id in region_ids and (rec.cls == "no-go" or rec.failed)
+        ]
         block_end = p
         pts = [r for r in regions if r.shape[0]]
         if pts:
