@@ -67,7 +67,8 @@ class TrialOptions:
             reason "collision" (s).
         bag: write the trial's bag here (a new path); None: no bag.
         bag_scan_every: write every n-th scan.
-        bag_costmap_every: write every n-th costmap and plan.
+        bag_costmap_every: write every n-th costmap and every n-th newly computed plan (a plan
+            followed again without a planner call is not written again).
         odom_period_s: odometry (and /tf) period in the bag (s).
         views_dir: save the five views of each query here (None: not saved).
         progress: called with (route progress m, route length m) after each tick.
@@ -543,8 +544,8 @@ def run_trial(
                 recorder.costmap(
                     t_ns, step.costmap, force=bool(step.queries) or step.intervention is not None
                 )
-                if step.plan is not None:
-                    recorder.plan(t_ns, step.plan, force=bool(step.queries))
+                if step.plan is not None and not getattr(step, "reused_plan", False):
+                    recorder.plan(t_ns, step.plan, force=bool(step.queries))  # new plans only
             if opts.progress is not None:
                 opts.progress(p_true, path.length)
             if step.done:
