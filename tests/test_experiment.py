@@ -49,7 +49,7 @@ def test_experiment_rejects_bad_arguments(cfg: PivotConfig) -> None:
         run_experiment(cfg, trials=0)
 
 
-def test_openai_assessor_against_fake_server(cfg: PivotConfig) -> None:
+def test_openai_assessor_against_fake_server(cfg: PivotConfig, tmp_path) -> None:
     from fakevlm import GOOD_ANSWER, FakeVLM, Reply
     from pivot_nav.sim.scenario import make_test_scenario
     from pivot_nav.sim.trial import make_trial_assessor, run_trial
@@ -59,6 +59,7 @@ def test_openai_assessor_against_fake_server(cfg: PivotConfig) -> None:
         c = cfg.model_copy(deep=True)
         c.semantic.base_url = vlm.url
         c.semantic.api_key_env = "PIVOT_TEST_FAKE_KEY"
+        c.semantic.cache_dir = str(tmp_path / "cache")  # a fresh answer cache: the server is asked
         import os
 
         os.environ["PIVOT_TEST_FAKE_KEY"] = "sk-test"
