@@ -214,3 +214,19 @@ def test_ground_opening_matches_scipy_grey_opening(window: int) -> None:
     assert got.dtype == np.float64
     assert np.array_equal(got, want, equal_nan=True)
     assert np.isnan(got).sum() == np.isnan(want).sum() > 0
+
+
+def test_climbable_curb_is_not_lethal_but_a_steep_ramp_is() -> None:
+    # A 0.14 m curb across the way: the plane fitted over its edge is steep, but the surface
+    # rises less than max_step around it, so it is a step the robot can climb.
+    curb = SceneBox(center=(6.0, 0.0), size=(0.2, 8.0, 0.14))
+    m = _assess(SyntheticScene(boxes=(curb,)), range_noise=0.01)
+    near = _rect(m, 5.4, 6.6, -3.0, 3.0) & ~m.unknown
+    assert near.sum() > 20
+    assert not m.lethal[near].any()
+    assert np.nanmax(np.degrees(m.slope[near])) > CFG.max_slope_deg  # the fit alone says steep
+    # A sustained 35 degree ramp rises far more than max_step within the support: lethal.
+    ramp = _assess(SyntheticScene(slope_deg=35.0), range_noise=0.01)
+    sel = _annulus(ramp, 3.0, 8.0) & np.isfinite(ramp.slope)
+    assert sel.sum() > 200
+    assert ramp.lethal[sel].mean() > 0.9

@@ -47,6 +47,14 @@ class GeometryConfig(Section):
     min_band_points: int = Field(
         2, ge=1, description="Clearance-band points that make a cell occupied (lethal)."
     )
+    slope_support: int = Field(
+        2,
+        ge=0,
+        description=(
+            "Half-width (cells) over which a slope above max_slope_deg must also rise more than "
+            "max_step to be lethal; a steep fit across a low climbable edge (a curb) is a step."
+        ),
+    )
     plane_window: int = Field(
         3, ge=1, description="Odd window (cells) whose ground points support each cell's plane fit."
     )

@@ -142,6 +142,7 @@ def assess_geometry(
             cfg.min_obstacle_height, cfg.min_band_points, np.deg2rad(cfg.max_slope_deg), cfg.max_step,
             cfg.max_roughness, cfg.slope_weight, cfg.roughness_weight, cfg.step_weight,
             cfg.sparse_penalty, cfg.unknown_cost, grid.resolution**2, sensor[2],
+            cfg.slope_support,
         ]
     )  # fmt: skip
     n_ground = np.ascontiguousarray(mom[:, 0])

@@ -461,7 +461,10 @@ def fuse_cells(
     (the reference z). The step is the largest absolute difference of a cell's surface
     height to its 8 neighbours'. ``params`` = (min_obstacle_height, min_band_points,
     max_slope rad, max_step, max_roughness, slope_weight, roughness_weight, step_weight,
-    sparse_penalty, unknown_cost, cell area, reference z). Band points count only where the
+    sparse_penalty, unknown_cost, cell area, reference z, slope_support cells). A slope over
+    the limit is lethal only where the surface also rises more than max_step within
+    +-slope_support cells: a steep plane fitted across a low, climbable edge such as a curb
+    is a step (judged by max_step), not a slope. Band points count only where the
     cell's highest point also rises ``min_obstacle_height`` above the fitted ground surface
     (own, else the highest neighbouring one, never below the opening).
 
@@ -484,6 +487,7 @@ def fuse_cells(
         params[10],
         params[11],
     )
+    support = int(params[12])
     total = ws + wr + wst
     if total <= 0.0:
         total = 1.0
@@ -545,7 +549,18 @@ def fuse_cells(
         cc /= total
         if not valid[s]:
             cc += sparse
-        if occupied or (math.isfinite(sl) and sl > max_slope) or (math.isfinite(st) and st > max_step):
+        steep = False
+        if math.isfinite(sl) and sl > max_slope and math.isfinite(z):
+            lo = z
+            hi = z
+            for ii in range(max(0, i - support), min(height, i + support + 1)):
+                for jj in range(max(0, j - support), min(width, j + support + 1)):
+                    sn = surface[ii * width + jj]
+                    if math.isfinite(sn):
+                        lo = sn if sn < lo else lo
+                        hi = sn if sn > hi else hi
+            steep = hi - lo > max_step
+        if occupied or steep or (math.isfinite(st) and st > max_step):
             lethal[c] = True
             cc = 1.0
         cost[c] = min(1.0, max(0.0, cc))
