@@ -385,16 +385,72 @@ def _building(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTa
                 ),
                 mats=mats,
             )
-    # The manikin standing on the path.
-    sm = float(rng.uniform(s0 + 150, s1 - 30))
-    xy = f.at(sm, rng.uniform(-0.3, 0.3))[0]
-    c.obj(
-        WorldObject.circle("manikin", "manikin", tuple(xy), 0.25, top=1.75, kind="stopper"),
-        on_path=True,
-        s_m=sm - 0.25,
-        seg=seg,
-        mats=mats,
-    )
+
+    # Service passages between two walls, placed on straights away from the first passage: two
+    # are overgrown by a hedge (traversable brush that geometry reads as a wall) and one holds
+    # the manikin, too narrow to pass it (a real stopper).
+    def passage(s: float, length: float, half: float, tag: str) -> None:
+        # Two building walls along the way, each with a return at the entrance reaching past the
+        # planning corridor, so the passage is the only way through.
+        for side in (-1.0, 1.0):
+            a, b = f.at(s, side * (half + 0.15))[0], f.at(s + length, side * (half + 0.15))[0]
+            out = f.at(s, side * (half + 4.0))[0]
+            for k, (p0, p1) in enumerate(((a, b), (a, out))):
+                c.obj(
+                    WorldObject.segment(
+                        f"{tag}-wall-{int(side)}-{k}",
+                        "building-wall",
+                        tuple(p0),
+                        tuple(p1),
+                        0.3,
+                        top=3.0,
+                        kind="wall",
+                    ),
+                    mats=mats,
+                )
+
+    spots: list[float] = []
+    for _ in range(400):
+        if len(spots) == 3:
+            break
+        s = float(rng.uniform(s0 + 60, s1 - 25))
+        straight = abs(f.heading(s + 8.0) - f.heading(s)) < 0.02
+        if straight and abs(s - sg) > 25 and all(abs(s - o) > 25 for o in spots):
+            spots.append(s)
+    spots.sort()
+    manikin_at = int(rng.integers(len(spots))) if spots else -1
+    for n, sp in enumerate(spots):
+        if n == manikin_at:
+            passage(sp, 8.0, float(rng.uniform(1.2, 1.3)), "manikin-passage")
+            sm = sp + float(rng.uniform(3.0, 5.0))
+            xy = f.at(sm, rng.uniform(-0.2, 0.2))[0]
+            c.obj(
+                WorldObject.circle("manikin", "manikin", tuple(xy), 0.25, top=1.75, kind="stopper"),
+                on_path=True,
+                s_m=sm - 0.25,
+                seg=seg,
+                mats=mats,
+            )
+        else:
+            passage(sp, 8.0, float(rng.uniform(1.5, 1.7)), f"hedge-passage-{n}")
+            sh = sp + float(rng.uniform(3.0, 5.0))
+            r = float(rng.uniform(0.9, 1.1))
+            xy = f.at(sh, rng.uniform(-0.3, 0.3))[0]
+            c.obj(
+                WorldObject.circle(
+                    f"hedge-{n}",
+                    "brush",
+                    tuple(xy),
+                    r,
+                    top=float(rng.uniform(1.0, 1.4)),
+                    density=float(rng.uniform(0.8, 1.0)),
+                    kind="vegetation",
+                ),
+                on_path=True,
+                s_m=sh - r,
+                seg=seg,
+                mats=mats,
+            )
 
 
 def _grass(f: _Frame, rng: np.random.Generator, c: _Content, mats: MaterialTable) -> None:
