@@ -10,7 +10,7 @@ from pivot_nav.navigation import InterventionRequest
 from pivot_nav.planning import TaughtPath
 from pivot_nav.sim.env import SimEnvironment
 from pivot_nav.sim.operator import Operator
-from pivot_nav.sim.scenario import make_test_scenario
+from pivot_nav.sim.scenario import make_route, make_test_scenario
 
 
 def _box(x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
@@ -69,3 +69,17 @@ def test_take_over_moves_the_robot_and_counts_time_and_distance() -> None:
     assert env.true_pose[0] == pytest.approx(27.8, abs=0.06) and abs(env.true_pose[1]) < 1e-9
     assert env.distance_m - d0 == pytest.approx(15.8, abs=0.06)
     assert env.time_s - t0 == pytest.approx(10.0 + 15.8 / 0.8, abs=0.1)
+
+
+def test_blockage_in_a_narrow_passage_is_judged_on_the_swept_strip() -> None:
+    sc = make_route(0, segment="building")
+    path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
+    op = Operator(sc, path)
+    by_name = {o.name: o for o in sc.obstacles}
+    for name, necessary in (("hedge-0", False), ("manikin", True)):
+        ob = by_name[name]
+        p = float(ob.s_m)
+        # The blocking region spans the passage wall to wall, as the planner reports it.
+        region = path.to_xy(np.array([p - 0.5, p + 2.5, p + 2.5, p - 0.5]), np.array([-2.0, -2.0, 2.0, 2.0]))
+        assert not sc.is_traversable_region(region)  # the walls are inside the region
+        assert op.necessary([region], p_m=p - 6.0, block_end_m=p + 2.5) is necessary

@@ -55,6 +55,9 @@ class Operator:
             within it must be behind the robot at the handover (m).
         lookahead_m: only obstacles starting within this distance ahead count; their extent is
             searched up to 1.5 times as far (m).
+        swept_half_width_m: half-width of the strip along the taught path the robot sweeps
+            (half the Warthog's 1.38 m plus a margin); the ground truth of a blockage is asked
+            there, so walls beside a narrow passage do not make a hedge in it a true positive.
     """
 
     scenario: Any
@@ -65,19 +68,30 @@ class Operator:
     reaction_s: float = 15.0
     corridor_m: float = 2.5
     lookahead_m: float = 25.0
+    swept_half_width_m: float = 0.8
 
     def necessary(self, regions: list[NDArray[np.float64]], *, p_m: float, block_end_m: float) -> bool:
         """Ground truth: was the blocked terrain really non-traversable (a true positive)?
 
-        Each blocking polygon is asked; without polygons the corridor ahead of the robot up to
-        the blocking end is asked.
+        The question is whether the robot could have driven on along the taught path: for each
+        blocking polygon, the strip the robot sweeps along the path (``swept_half_width_m``)
+        over the polygon's extent in p is asked. Without polygons the strip ahead of the robot
+        up to the blocking end is asked.
         """
         polys = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in regions]
         polys = [r for r in polys if r.shape[0] >= 3]
+        half = self.swept_half_width_m
         if not polys:
-            p0, p1 = p_m, max(block_end_m, p_m + 1.0)
-            polys = [self._corridor(p0, p1, 1.0)]
-        return any(not bool(self.scenario.is_traversable_region(poly)) for poly in polys)
+            strips = [self._corridor(p_m, max(block_end_m, p_m + 1.0), half)]
+        else:
+            hint, window = p_m + 0.5 * self.lookahead_m, self.lookahead_m
+            strips = []
+            for poly in polys:
+                pq = np.asarray(self.path.to_pq(poly, p_hint=hint, window=window), dtype=np.float64)
+                p0 = max(float(pq[:, 0].min()), p_m - 1.0)
+                p1 = max(float(pq[:, 0].max()), p0 + 0.2)  # at least one world cell long
+                strips.append(self._corridor(p0, p1, half))
+        return any(not bool(self.scenario.is_traversable_region(strip)) for strip in strips)
 
     def _corridor(self, p0: float, p1: float, half_width: float) -> NDArray[np.float64]:
         ps = np.linspace(p0, p1, 8)
