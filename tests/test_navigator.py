@@ -152,11 +152,16 @@ class FakeAssessor:
 SCAN = PointCloud.from_columns(np.array([[9.0, 0.0, -0.5], [20.0, 0.0, -0.9], [5.0, 1.0, -0.9]], np.float32))
 
 
-def make(semantic: bool = True, assessor: Any = None, **nav: Any) -> tuple[Navigator, FakePlanner]:
+def make(
+    semantic: bool = True, assessor: Any = None, lane: float = 2.5, **nav: Any
+) -> tuple[Navigator, FakePlanner]:
+    """A navigator over the fakes; the fake planner needs |y| <= ``lane`` free of lethal cells."""
     cfg = PivotConfig()
+    # The ROI strip covers the fake planner's lane unless a test narrows both.
+    nav.setdefault("roi_strip_m", lane + 0.5)
     for k, v in nav.items():
         setattr(cfg.navigation, k, v)
-    planner = FakePlanner()
+    planner = FakePlanner(q_max=lane)
     navi = Navigator(
         FakePath(60.0),
         cfg,
@@ -295,6 +300,21 @@ def test_clear_region_is_queried_once_revised_and_driven_through() -> None:
     assert not planner.seen[-1].lookup(np.array([[9.0, 0.0]]))["lethal"].any()
 
 
+def test_roi_is_cut_to_the_strip_the_robot_traverses() -> None:
+    # The patch spans |y| <= 4; the robot only needs the lane |y| <= 1 along its path.
+    fake = FakeAssessor(scores=(0.3, 0.2, 0.1))
+    navi, planner = make(assessor=fake, lane=1.0, roi_strip_m=1.0)
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=5.0)
+    assert step.state is NavState.NOMINAL and navi.queries == 1
+    roi = fake.queries[0].roi_world()
+    assert roi[:, 0].min() == pytest.approx(8.0) and roi[:, 0].max() == pytest.approx(10.0)
+    assert roi[:, 1].min() == pytest.approx(-1.0) and roi[:, 1].max() == pytest.approx(1.0)
+    revised = planner.seen[-1]
+    assert not revised.lookup(np.array([[9.0, 0.0], [9.0, 1.0]]))["lethal"].any()
+    # beyond the strip and its 0.4 m margin the patch stays lethal
+    assert revised.lookup(np.array([[9.0, 2.4], [9.0, -2.4]]))["lethal"].all()
+
+
 def test_caution_slows_down_and_no_go_intervenes() -> None:
     navi, planner = make(assessor=FakeAssessor(scores=(0.6, 0.5, 0.55)))
     step = navi.tick(SCAN, (6.0, 0.0, 0.0), pose6(6.0), t_s=0.0)
@@ -405,6 +425,7 @@ def test_registered_fake_assessor_drives_the_navigator() -> None:
     register_assessor("test-fake-nav", lambda cfg, **kw: FakeAssessor(scores=(0.1, 0.1, 0.1)))
     assert "test-fake-nav" in available_assessors()
     cfg = PivotConfig()
+    cfg.navigation.roi_strip_m = 3.0  # the fake planner's whole corridor, as in make()
     navi = Navigator(
         FakePath(60.0),
         cfg,

@@ -23,6 +23,15 @@ class NavigationConfig(Section):
     roi_margin_m: float = Field(
         0.4, ge=0, description="Margin added around a blocking region when it is revised and matched (m)."
     )
+    roi_strip_m: float = Field(
+        1.2,
+        ge=0,
+        description=(
+            "A region of interest is cut to the cells within this distance of the taught path, "
+            "where the robot is expected to traverse next (half its width plus a margin); a "
+            "blocker wholly beside the path keeps its full region (m)."
+        ),
+    )
     roi_cluster_m: float = Field(
         2.0,
         ge=0,

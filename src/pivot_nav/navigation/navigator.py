@@ -653,7 +653,31 @@ class Navigator:
         extra = self._corridor_blocking(pose, geometric, None)
         more = list(extra.regions) if extra is not None else []
         groups = group_regions([*own, *more], gap_m=self.nav.roi_cluster_m, pad=0.0, members=True)
-        return [poly for poly, idx in groups if any(k < len(own) for k in idx)]
+        rois = [poly for poly, idx in groups if any(k < len(own) for k in idx)]
+        return [self._on_path(pose, geometric, poly, result) for poly in rois]
+
+    def _on_path(self, pose: Pose2, costmap: Costmap, poly: NDArray[np.float64], result: Any) -> Any:
+        """The part of a region where the robot is expected to traverse next (paper III-B).
+
+        The ROI shown to the VLM is cut to the lethal cells within ``roi_strip_m`` of the taught
+        path, so the walls of a narrow passage do not stand in for the hedge growing in it.
+        A region with no cell on the path is kept whole.
+        """
+        mask = self._region_cells(costmap, poly, np.asarray(result.blocking_mask, dtype=bool))
+        mask &= costmap.lethal & ~costmap.inscribed
+        i, j = np.nonzero(mask)
+        if i.size == 0:
+            return poly
+        xy = costmap.cell_to_world(i, j)
+        p0 = self.progress(pose)
+        pq = np.asarray(self.path.to_pq(xy, p_hint=p0, window=self.cfg.planner.window_length + 5.0))
+        on = np.abs(pq.reshape(-1, 2)[:, 1]) <= self.nav.roi_strip_m
+        if not on.any():
+            return poly
+        h = 0.5 * costmap.resolution
+        corners = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
+        pts = (xy[on][:, None, :] + corners[None, :, :]).reshape(-1, 2)
+        return _hull(pts)
 
     def _corridor_blocking(self, pose: Pose2, costmap: Costmap, result: Any) -> Any:
         """The corridor's lethal cells as a NoPath-shaped result (``result`` when there are none)."""
