@@ -93,7 +93,9 @@ class SemanticConfig(Section):
         (0.37, 0.34, 0.29), description="Fusion weights (power, vibration, slip); the paper's."
     )
     clear_max_tau: float = Field(0.45, ge=0, le=1, description="tau at or below: clear.")
-    caution_max_tau: float = Field(0.65, ge=0, le=1, description="tau at or below: caution; above: no-go.")
+    caution_max_tau: float = Field(
+        0.75, ge=0, le=1, description="tau at or below: caution; above: no-go (clear stoppers score ~0.95)."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> SemanticConfig:
