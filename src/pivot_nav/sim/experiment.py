@@ -244,6 +244,7 @@ def write_outputs(
         list(first.values()),
         paths["map"],
         taught_path=scenario.taught_path,
+        segments=getattr(scenario, "segments", ()),
     )
     return paths
 

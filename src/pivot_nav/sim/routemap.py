@@ -67,43 +67,39 @@ def material_image(
     return np.ascontiguousarray(img), (x0, x1, y0, y1)
 
 
-def render_route_map(
-    world: Any,
+def _segment_boxes(
+    taught_path: NDArray[np.float64] | None, segments: Sequence[Any], margin: float
+) -> list[tuple[str, tuple[float, float, float, float]]]:
+    """(name, (x0, x1, y0, y1)) of each segment's stretch of the taught path, padded."""
+    if taught_path is None or not segments:
+        return []
+    tp = np.asarray(taught_path, dtype=np.float64).reshape(-1, 2)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(tp, axis=0).T))])
+    out = []
+    for seg in segments:
+        sel = (s >= float(seg.start_m)) & (s <= float(seg.end_m))
+        if sel.sum() < 2:
+            continue
+        lo, hi = tp[sel].min(axis=0) - margin, tp[sel].max(axis=0) + margin
+        out.append((str(seg.name), (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))))
+    return out
+
+
+def _draw(
+    ax: Any,
+    img: NDArray[np.uint8],
+    extent: tuple[float, float, float, float],
     trials: Sequence[Any],
-    png: str | Path,
+    taught_path: NDArray[np.float64] | None,
     *,
-    taught_path: NDArray[np.float64] | None = None,
-    title: str | None = None,
-    annotate: bool = True,
-) -> Path:
-    """Write the route map PNG.
-
-    Args:
-        world: the simulator world (material rasters, ``bounds``, ``materials``).
-        trials: trial results (``method``, ``track`` with ``xy`` and ``manual``, ``interventions``,
-            ``queries``); one trajectory per trial, coloured by method.
-        png: output path.
-        taught_path: (N, 2) taught route, drawn thin and dashed.
-        title: figure title.
-        annotate: write tau beside each query star and TP/FP beside each intervention.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-
-    img, extent = material_image(world)
-    w_m, h_m = extent[1] - extent[0], extent[3] - extent[2]
-    aspect = h_m / max(w_m, 1e-6)
-    fig_w = 12.0
-    fig, ax = plt.subplots(figsize=(fig_w, max(4.0, min(16.0, fig_w * aspect + 1.0))), dpi=110)
+    annotate: bool,
+    marker_scale: float,
+) -> None:
+    """Material map, taught path, trajectories, interventions and query stars on one axes."""
     ax.imshow(img, origin="lower", extent=extent, interpolation="nearest", alpha=0.85)
     if taught_path is not None:
         tp = np.asarray(taught_path, dtype=np.float64).reshape(-1, 2)
         ax.plot(tp[:, 0], tp[:, 1], ls="--", lw=0.8, color="white", alpha=0.9, zorder=2)
-    handles: list[Any] = []
-    seen_methods: set[str] = set()
     for trial in trials:
         method = str(trial.method)
         colour = METHOD_COLOURS.get(method, "#9467bd")
@@ -111,48 +107,106 @@ def render_route_map(
         if xy is None or len(xy) == 0:
             continue
         ax.plot(xy[:, 0], xy[:, 1], lw=1.6, color=colour, alpha=0.9, zorder=3)
-        if method not in seen_methods:
-            seen_methods.add(method)
-            label = {"geometry": "Geometry-only", "pivot": "PIVOT"}.get(method, method)
-            handles.append(Line2D([], [], color=colour, lw=2, label=f"{label} trajectory"))
         for iv in trial.interventions:
             ax.plot(
-                [iv.x],
-                [iv.y],
-                marker="X",
-                ms=9,
-                mec="black",
-                mfc="#d62728" if iv.true_positive else "#ff9896",
-                ls="none",
-                zorder=5,
-            )
+                [iv.x], [iv.y], marker="X", ms=9 * marker_scale, mec="black",
+                mfc="#d62728" if iv.true_positive else "#ff9896", ls="none", zorder=5,
+            )  # fmt: skip
             if annotate:
+                label = {"geometry": "geo", "pivot": "PIVOT"}.get(method, method)
                 ax.annotate(
-                    f"{method[:3]} {'TP' if iv.true_positive else 'FP'}",
-                    (iv.x, iv.y),
-                    xytext=(4, -10),
-                    textcoords="offset points",
-                    fontsize=6,
-                    color="black",
-                )
+                    f"{label} {'TP' if iv.true_positive else 'FP'}", (iv.x, iv.y), xytext=(4, -11),
+                    textcoords="offset points", fontsize=7, color="black",
+                )  # fmt: skip
         for q in trial.queries:
             c = q.get("centroid")
             if c is None:
                 continue
             cls = str(q.get("class", "no-go"))
             ax.plot(
-                [c[0]],
-                [c[1]],
-                marker="*",
-                ms=14,
-                mec="black",
-                mfc=CLASS_COLOURS.get(cls, "#7f7f7f"),
-                ls="none",
-                zorder=6,
-            )
+                [c[0]], [c[1]], marker="*", ms=15 * marker_scale, mec="black",
+                mfc=CLASS_COLOURS.get(cls, "#7f7f7f"), ls="none", zorder=6,
+            )  # fmt: skip
             if annotate:
-                text = "failed" if q.get("failed") else f"τ={float(q.get('tau', 1.0)):.2f}"
-                ax.annotate(text, (c[0], c[1]), xytext=(6, 4), textcoords="offset points", fontsize=7)
+                sc = q.get("scores") or {}
+                if q.get("failed"):
+                    text = "failed"
+                else:
+                    text = f"τ={float(q.get('tau', 1.0)):.2f}"
+                    if sc:
+                        text += (
+                            f"\nP {float(sc.get('power', 0)):.2f} V {float(sc.get('vibration', 0)):.2f} "
+                            f"S {float(sc.get('slip', 0)):.2f}"
+                        )
+                ax.annotate(
+                    text, (c[0], c[1]), xytext=(7, 5), textcoords="offset points", fontsize=7,
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "alpha": 0.75, "lw": 0},
+                )  # fmt: skip
+    ax.set_aspect("equal")
+
+
+def render_route_map(
+    world: Any,
+    trials: Sequence[Any],
+    png: str | Path,
+    *,
+    taught_path: NDArray[np.float64] | None = None,
+    segments: Sequence[Any] = (),
+    title: str | None = None,
+    annotate: bool = True,
+) -> Path:
+    """Write the route map PNG: the whole route on top, one zoomed panel per segment below.
+
+    Args:
+        world: the simulator world (material rasters, ``bounds``, ``materials``).
+        trials: trial results (``method``, ``track`` with ``xy`` and ``manual``, ``interventions``,
+            ``queries``); one trajectory per trial, coloured by method.
+        png: output path.
+        taught_path: (N, 2) taught route, drawn thin and dashed.
+        segments: route segments (``name``, ``start_m``, ``end_m`` along the taught path); each
+            gets a zoomed panel where the annotations are legible.
+        title: figure title.
+        annotate: write tau and the three scores beside each query star and TP/FP beside each
+            intervention (in the segment panels).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Rectangle
+
+    img, extent = material_image(world)
+    boxes = _segment_boxes(taught_path, segments, margin=12.0)
+    # One full-width row per segment, each as tall as its aspect needs (at least 2.4 in).
+    fig_w = 14.0
+    over_h = max(2.0, min(6.0, fig_w * (extent[3] - extent[2]) / max(extent[1] - extent[0], 1e-6)))
+    rows = [over_h] + [max(2.4, min(7.0, fig_w * (b[3] - b[2]) / max(b[1] - b[0], 1e-6))) for _, b in boxes]
+    fig = plt.figure(figsize=(fig_w, sum(rows) + 0.8 * len(rows) + 0.6), dpi=110)
+    grid = fig.add_gridspec(len(rows), 1, height_ratios=rows)
+    overview = fig.add_subplot(grid[0, 0])
+    _draw(overview, img, extent, trials, taught_path, annotate=not boxes, marker_scale=0.7)
+    overview.set_title(title or "Closed-loop route: trajectories, interventions and VLM queries (simulated)")
+    overview.set_xlabel("x (m, odom)")
+    overview.set_ylabel("y (m, odom)")
+    for k, (name, (x0, x1, y0, y1)) in enumerate(boxes):
+        ax = fig.add_subplot(grid[1 + k, 0])
+        _draw(ax, img, extent, trials, taught_path, annotate=annotate, marker_scale=1.0)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_title(name.replace("-", " "), fontsize=10)
+        ax.tick_params(labelsize=7)
+        overview.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=0.8, ls=":", color="black"))
+        overview.annotate(name, (x0, y1), xytext=(2, 2), textcoords="offset points", fontsize=7)
+    methods = []
+    for trial in trials:
+        if str(trial.method) not in methods:
+            methods.append(str(trial.method))
+    handles: list[Any] = [
+        Line2D([], [], color=METHOD_COLOURS.get(m, "#9467bd"), lw=2,
+               label={"geometry": "Geometry-only", "pivot": "PIVOT"}.get(m, m) + " trajectory")
+        for m in methods
+    ]  # fmt: skip
     handles += [
         Line2D(
             [], [], marker="*", ms=12, ls="none", mec="black", mfc=CLASS_COLOURS[k], label=f"VLM query: {k}"
@@ -162,15 +216,12 @@ def render_route_map(
     handles += [
         Line2D([], [], marker="X", ms=9, ls="none", mec="black", mfc="#d62728", label="Intervention (TP)"),
         Line2D([], [], marker="X", ms=9, ls="none", mec="black", mfc="#ff9896", label="Intervention (FP)"),
+        Line2D([], [], ls="--", color="white", lw=1, label="taught path"),
     ]
-    ax.legend(handles=handles, loc="best", fontsize=7, framealpha=0.85)
-    ax.set_xlabel("x (m, odom)")
-    ax.set_ylabel("y (m, odom)")
-    ax.set_aspect("equal")
-    ax.set_title(title or "Closed-loop route: trajectories, interventions and VLM queries (simulated)")
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, framealpha=0.9)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     out = Path(png)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
     fig.savefig(out)
     plt.close(fig)
     return out
