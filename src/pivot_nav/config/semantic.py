@@ -55,6 +55,9 @@ class SemanticConfig(Section):
     # Views: encoding.
     image_format: Literal["png", "jpeg"] = Field("png", description="Encoding of the five images.")
     png_compress_level: int = Field(3, ge=0, le=9, description="zlib level of PNG encoding.")
+    png_zlib_strategy: Literal["default", "filtered", "rle"] = Field(
+        "rle", description="zlib strategy of PNG encoding (rle: faster, a little larger, lossless)."
+    )
     jpeg_quality: int = Field(90, ge=1, le=95, description="JPEG quality.")
 
     # Views 1-2: intensity image.

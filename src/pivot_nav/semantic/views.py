@@ -168,8 +168,12 @@ def render_views(query: Query, cfg: SemanticConfig | None = None) -> Views:
     kept_masks: list[NDArray[np.bool_]] = []
     colours = _point_colours(query, valid, cfg)
     radius = _scene_radius(query, roi, cfg)
+    # Shared by the three renderings: float64 points and which lie within the scene radius.
+    xyz = query.cloud.xyz.astype(np.float64)
+    near = valid.copy()
+    near[valid] = np.hypot(xyz[valid, 0], xyz[valid, 1]) <= radius
     for elev, azim in cfg.view_angles_deg:
-        img, cam, kept = _render(query, valid, roi, colours, radius, float(elev), float(azim), cfg)
+        img, cam, kept = _render(xyz, near, roi, colours, float(elev), float(azim), cfg)
         images.append(img)
         cameras.append(cam)
         kept_masks.append(kept)
@@ -188,6 +192,11 @@ def render_views(query: Query, cfg: SemanticConfig | None = None) -> Views:
     )
 
 
+# zlib strategies for PNG: run-length matching suits the renderings' flat backgrounds and
+# encodes ~20 % faster than the default for ~20 % more bytes (still lossless).
+_ZLIB_STRATEGY = {"default": -1, "filtered": 1, "rle": 3}
+
+
 def encode_image(image: UInt8Image, cfg: SemanticConfig | None = None) -> bytes:
     """PNG or JPEG bytes of an (H, W, 3) uint8 image (Pillow)."""
     from PIL import Image
@@ -199,7 +208,12 @@ def encode_image(image: UInt8Image, cfg: SemanticConfig | None = None) -> bytes:
     # A grey image is encoded as one channel: same picture, a third of the work.
     pil = Image.fromarray(arr[:, :, 0], mode="L") if grey else Image.fromarray(arr, mode="RGB")
     if cfg.image_format == "png":
-        pil.save(buf, format="PNG", compress_level=cfg.png_compress_level)
+        pil.save(
+            buf,
+            format="PNG",
+            compress_level=cfg.png_compress_level,
+            compress_type=_ZLIB_STRATEGY[cfg.png_zlib_strategy],
+        )
     else:
         pil.save(buf, format="JPEG", quality=cfg.jpeg_quality)
     return buf.getvalue()
@@ -367,18 +381,15 @@ def _point_colours(query: Query, valid: NDArray[np.bool_], cfg: SemanticConfig) 
 
 
 def _render(
-    query: Query,
-    valid: NDArray[np.bool_],
+    xyz: NDArray[np.float64],
+    near: NDArray[np.bool_],
     roi: NDArray[np.bool_],
     colours: UInt8Image,
-    radius: float,
     elev: float,
     azim: float,
     cfg: SemanticConfig,
 ) -> tuple[UInt8Image, Camera, NDArray[np.bool_]]:
-    xyz = query.cloud.xyz.astype(np.float64)
-    keep = valid.copy()
-    keep[valid] = np.hypot(xyz[valid, 0], xyz[valid, 1]) <= radius
+    keep = near.copy()
     right, up, toward = _basis(elev, azim)
     if cfg.render_clip_behind_m is not None and abs(elev) < 80.0:
         horiz = np.array([toward[0], toward[1], 0.0])
