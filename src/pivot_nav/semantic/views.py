@@ -177,7 +177,8 @@ def render_views(query: Query, cfg: SemanticConfig | None = None) -> Views:
         images.append(img)
         cameras.append(cam)
         kept_masks.append(kept)
-    encoded = [encode_image(im, cfg) for im in images]
+    # Image 1 is grey by construction; the others carry cyan or coloured points.
+    encoded = [encode_image(im, cfg, grey=k == 0) for k, im in enumerate(images)]
     return Views(
         images=images,
         encoded=encoded,
@@ -197,14 +198,15 @@ def render_views(query: Query, cfg: SemanticConfig | None = None) -> Views:
 _ZLIB_STRATEGY = {"default": -1, "filtered": 1, "rle": 3}
 
 
-def encode_image(image: UInt8Image, cfg: SemanticConfig | None = None) -> bytes:
+def encode_image(image: UInt8Image, cfg: SemanticConfig | None = None, *, grey: bool | None = None) -> bytes:
     """PNG or JPEG bytes of an (H, W, 3) uint8 image (Pillow)."""
     from PIL import Image
 
     cfg = cfg or SemanticConfig()
     buf = io.BytesIO()
     arr = np.ascontiguousarray(image)
-    grey = bool((arr[:, :, 0] == arr[:, :, 1]).all() and (arr[:, :, 1] == arr[:, :, 2]).all())
+    if grey is None:  # callers that know skip this full-image comparison
+        grey = bool((arr[:, :, 0] == arr[:, :, 1]).all() and (arr[:, :, 1] == arr[:, :, 2]).all())
     # A grey image is encoded as one channel: same picture, a third of the work.
     pil = Image.fromarray(arr[:, :, 0], mode="L") if grey else Image.fromarray(arr, mode="RGB")
     if cfg.image_format == "png":
@@ -311,16 +313,21 @@ def _orient_organised(
     rows_orig = rows
     p = xyz[good]
     r, c = rows[good], cols[good]
-    el = np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]))
-    row_el = np.bincount(r, weights=el, minlength=h) / np.maximum(np.bincount(r, minlength=h), 1)
     present = np.bincount(r, minlength=h) > 0
-    ri = np.flatnonzero(present)
+    # The two orientation decisions are single signs: every 7th point (co-prime with any
+    # power-of-two width, so all columns are sampled) decides them as well as all points.
+    sub = slice(None, None, 7)
+    ps, rs, cs = p[sub], r[sub], c[sub]
+    el = np.arctan2(ps[:, 2], np.hypot(ps[:, 0], ps[:, 1]))
+    row_el = np.bincount(rs, weights=el, minlength=h) / np.maximum(np.bincount(rs, minlength=h), 1)
+    ri = np.flatnonzero(np.bincount(rs, minlength=h) > 0)
     if ri.size >= 2 and np.polyfit(ri.astype(np.float64), row_el[ri], 1)[0] > 0:
         rows = h - 1 - rows
+    az_s = np.arctan2(ps[:, 1], ps[:, 0])
+    cnt = np.bincount(cs, minlength=w)
+    sx = np.bincount(cs, weights=np.cos(az_s), minlength=w)
+    sy = np.bincount(cs, weights=np.sin(az_s), minlength=w)
     az = np.arctan2(p[:, 1], p[:, 0])
-    cnt = np.bincount(c, minlength=w)
-    sx = np.bincount(c, weights=np.cos(az), minlength=w)
-    sy = np.bincount(c, weights=np.sin(az), minlength=w)
     ci = np.flatnonzero(cnt > 0)
     if ci.size >= 2:
         step = np.angle(np.exp(1j * np.diff(np.arctan2(sy[ci], sx[ci]))))
