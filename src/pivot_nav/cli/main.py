@@ -3,7 +3,7 @@
 Examples::
 
     pivot demo
-    pivot costmap ../shared/data/rellis3d/000104.bin --png map.png --json
+    pivot costmap scan.pcd --png map.png --json
     pivot plan map.npz --path taught.csv --start 0,0,0 --json
     pivot assess scan.bin --roi "4,-1;7,-1;7,1;4,1" --dry-run --views-dir views/
     pivot ground drive/ --window 2.0 --predictions preds.csv --out grounding/
