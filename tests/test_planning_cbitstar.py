@@ -385,3 +385,17 @@ def test_grid_path_fallback_is_clear_and_reaches_the_window_end() -> None:
     assert fallback.pq[-1, 0] == pytest.approx(14.0)
     # Its Dijkstra weighs the costmap, not alpha q^2: feasible, within 25% here.
     assert best.cost <= fallback.cost <= 1.25 * best.cost
+
+
+def test_wall_just_beyond_the_window_end_is_reported_as_the_blocking_region() -> None:
+    # The window ends at p = 14; a wall at x in [14.1, 14.5] closes the end segment through its
+    # footprint inflation only, so the blocking region is taken from beyond the window.
+    cm = _map()
+    wall = _box(cm, 14.1, 14.5, -6.0, 6.0)
+    res = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(res, NoPath)
+    assert res.blocking_mask.any() and len(res.regions) >= 1
+    assert not (res.blocking_mask & ~wall).any()  # only the wall's own (un-inflated) cells
+    _X, Y = cm.cell_centers()
+    assert np.abs(Y[res.blocking_mask]).max() <= 2.5 + R_IN + 1e-6
+    assert np.abs(Y[res.blocking_mask]).min() < 0.2  # across the taught path

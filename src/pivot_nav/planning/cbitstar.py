@@ -342,6 +342,7 @@ class CBitStar:
             p_hi=prob.p_hi,
             q_max=self.cfg.q_max,
             p_hint=p_r,
+            margin=self.inflation,
         )
         return self._make_nopath(mask, prob, x, y, stats, reason)
 

@@ -327,8 +327,33 @@ def blocking_cells(
     p_hi: float,
     q_max: float,
     p_hint: float,
+    margin: float = 0.0,
 ) -> NDArray[np.bool_]:
-    """(H, W) mask of the un-inflated lethal cells in the corridor that separate robot and window end."""
+    """(H, W) mask of the un-inflated lethal cells in the corridor that separate robot and window end.
+
+    Cells inside the corridor come first. Only when none of them qualifies are cells up to
+    ``margin`` (the footprint inflation) beyond the window end or the corridor's sides taken:
+    their inflation alone can close the corridor's edge, and the caller still needs a region.
+    """
+    mask = _blocking_cells(path, field, raster, p_lo=p_lo, p_hi=p_hi, q_max=q_max, p_hint=p_hint, margin=0.0)
+    if margin > 0.0 and not mask.any():
+        mask = _blocking_cells(
+            path, field, raster, p_lo=p_lo, p_hi=p_hi, q_max=q_max, p_hint=p_hint, margin=margin
+        )
+    return mask
+
+
+def _blocking_cells(
+    path: TaughtPath,
+    field: Field,
+    raster: Raster,
+    *,
+    p_lo: float,
+    p_hi: float,
+    q_max: float,
+    p_hint: float,
+    margin: float,
+) -> NDArray[np.bool_]:
     reach = raster.reachable
     blocked = ~raster.free
     lab_b, n_b = ndimage.label(blocked, structure=_EIGHT)
@@ -359,7 +384,7 @@ def blocking_cells(
     # Un-inflated lethal cells whose centre lies inside the corridor window.
     _x0, _x1, _y0, _y1 = field.costmap.extent
     xy_all = raster.xy.reshape(-1, 2)
-    pad = 2 * field.costmap.resolution
+    pad = 2 * field.costmap.resolution + margin
     lo = xy_all.min(axis=0) - pad
     hi = xy_all.max(axis=0) + pad
     ii, jj = np.nonzero(field.raw)
@@ -375,10 +400,14 @@ def blocking_cells(
     ii, jj, centres = ii[box], jj[box], centres[box]
     if len(ii) == 0:
         return mask
-    window = max(p_hi - p_lo, 1.0) + 2.0
+    window = max(p_hi - p_lo, 1.0) + 2.0 + margin
     pq = path.to_pq(centres, p_hint=p_hint, window=window)
     tol = 1e-6
-    inside = (pq[:, 0] >= p_lo - tol) & (pq[:, 0] <= p_hi + tol) & (np.abs(pq[:, 1]) <= q_max + tol)
+    inside = (
+        (pq[:, 0] >= p_lo - tol)
+        & (pq[:, 0] <= p_hi + margin + tol)
+        & (np.abs(pq[:, 1]) <= q_max + margin + tol)
+    )
     # Consistency: the cell must round-trip (not in a folded/clamped part of the corridor).
     back = path.to_xy(pq[:, 0], pq[:, 1])
     inside &= np.hypot(*(back - centres).T) < 1e-3
