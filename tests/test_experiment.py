@@ -23,6 +23,15 @@ def test_experiment_outputs_on_a_short_scenario(cfg: PivotConfig, tmp_path) -> N
     )
     doc = exp.results
     assert doc["trials"] == 1 and doc["vlm_queries"] == 1
+    # The results.json shape the issue fixes.
+    assert {"route_m", "trials", "vlm_queries", "wall_s", "segments"} <= set(doc)
+    method_keys = {
+        "autonomy_mean", "autonomy_std", "interventions", "tp", "fp", "mdbi_m",
+        "time_min_mean", "time_min_std", "collisions",
+    }  # fmt: skip
+    for name, block in doc["segments"].items():
+        assert {"distance_m", "geometry", "pivot"} <= set(block), name
+        assert method_keys <= set(block["geometry"]) and method_keys <= set(block["pivot"]), name
     seg = doc["segments"]["tall-grass"]
     assert seg["geometry"]["fp"] == 1 and seg["geometry"]["tp"] == 0
     assert seg["pivot"]["interventions"] == 0 and seg["pivot"]["mdbi_m"] is None
