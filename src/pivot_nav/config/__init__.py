@@ -36,6 +36,7 @@ __all__ = [
     "SimConfig",
     "apply_overrides",
     "load_config",
+    "read_yaml",
     "save_config",
 ]
 
@@ -60,6 +61,17 @@ def _validate(data: dict[str, Any], source: str) -> PivotConfig:
         raise ConfigError(f"invalid configuration in {source}: {problems}") from None
 
 
+def read_yaml(path: str | Path, *, what: str, error: type[Exception] = ConfigError) -> Any:
+    """Parse a YAML file; a missing file or invalid YAML raises ``error`` naming ``what`` and the path."""
+    p = Path(path)
+    if not p.is_file():
+        raise error(f"{what} {p} does not exist")
+    try:
+        return yaml.safe_load(p.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise error(f"{what} {p} is not valid YAML: {exc}") from None
+
+
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> PivotConfig:
     """Load a config from YAML (defaults when ``path`` is None) and apply overrides.
 
@@ -75,12 +87,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
     if path is not None:
         p = Path(path)
         source = str(p)
-        if not p.is_file():
-            raise ConfigError(f"config file {p} does not exist")
-        try:
-            loaded = yaml.safe_load(p.read_text(encoding="utf-8"))
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"config file {p} is not valid YAML: {exc}") from None
+        loaded = read_yaml(p, what="config file")
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):

@@ -28,6 +28,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from pivot_nav.config import read_yaml
 from pivot_nav.grounding.correlation import MODALITIES, PAPER_R2, PAPER_WEIGHTS, Correlation
 from pivot_nav.grounding.errors import CalibrationError
 from pivot_nav.grounding.scaling import Scaler
@@ -219,12 +220,7 @@ class Calibration:
             CalibrationError: missing file, not YAML, or malformed fields.
         """
         p = Path(path)
-        if not p.is_file():
-            raise CalibrationError(f"calibration file {p} does not exist")
-        try:
-            data = yaml.safe_load(p.read_text(encoding="utf-8"))
-        except yaml.YAMLError as exc:
-            raise CalibrationError(f"calibration file {p} is not valid YAML: {exc}") from None
+        data = read_yaml(p, what="calibration file", error=CalibrationError)
         return cls.from_dict(data, where=f"calibration file {p}")
 
 

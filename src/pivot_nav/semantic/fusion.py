@@ -6,9 +6,7 @@ import math
 from pathlib import Path
 from typing import Literal, Protocol
 
-import yaml
-
-from pivot_nav.config import SemanticConfig
+from pivot_nav.config import SemanticConfig, read_yaml
 from pivot_nav.semantic.errors import CalibrationError
 
 __all__ = ["PAPER_WEIGHTS", "Scored", "classify", "fuse", "load_weights"]
@@ -73,12 +71,7 @@ def load_weights(path: str | Path) -> tuple[float, float, float]:
         CalibrationError: missing file, not YAML, no ``weights`` mapping, or invalid values.
     """
     p = Path(path)
-    if not p.is_file():
-        raise CalibrationError(f"calibration file {p} does not exist")
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"calibration file {p} is not valid YAML: {exc}") from None
+    data = read_yaml(p, what="calibration file", error=CalibrationError)
     weights = data.get("weights") if isinstance(data, dict) else None
     if not isinstance(weights, dict) or not {"power", "vibration", "slip"} <= set(weights):
         raise CalibrationError(
