@@ -776,40 +776,26 @@ def make_test_scenario(
     }.get(kind, kind)
     c = _Content()
     s = feature_at
+
+    def vegetation(
+        name: str, material: str, depth: tuple[float, float], half: float, top: tuple[float, float]
+    ) -> None:
+        # A porous band across the path: depth, then top, then density drawn in that order.
+        poly = f.band(s, s + rng.uniform(*depth), -half, half)
+        height = float(rng.uniform(*top))
+        density = float(rng.uniform(0.85, 1.0))
+        c.obj(
+            WorldObject(name, material, poly, 0.0, height, density, "vegetation"),
+            on_path=True,
+            s_m=s,
+            seg=kind,
+            mats=mats,
+        )
+
     if kind == "tall-grass":
-        poly = f.band(s, s + rng.uniform(4.0, 6.0), -5.0, 5.0)
-        c.obj(
-            WorldObject(
-                "tall-grass-0",
-                "tall-grass",
-                poly,
-                0.0,
-                float(rng.uniform(0.9, 1.1)),
-                float(rng.uniform(0.85, 1.0)),
-                "vegetation",
-            ),
-            on_path=True,
-            s_m=s,
-            seg=kind,
-            mats=mats,
-        )
+        vegetation("tall-grass-0", "tall-grass", (4.0, 6.0), 5.0, (0.9, 1.1))
     elif kind == "brush":
-        poly = f.band(s, s + rng.uniform(3.0, 5.0), -4.0, 4.0)
-        c.obj(
-            WorldObject(
-                "undergrowth-0",
-                "brush",
-                poly,
-                0.0,
-                float(rng.uniform(0.7, 0.9)),
-                float(rng.uniform(0.85, 1.0)),
-                "vegetation",
-            ),
-            on_path=True,
-            s_m=s,
-            seg=kind,
-            mats=mats,
-        )
+        vegetation("undergrowth-0", "brush", (3.0, 5.0), 4.0, (0.7, 0.9))
     elif kind == "door":
         half = 1.15
         for side in (-1.0, 1.0):
