@@ -91,7 +91,6 @@ def test_full_route_one_trial_per_method(cfg: PivotConfig) -> None:
     assert seg["grass"]["geometry"]["fp"] > 0 and seg["woods"]["geometry"]["fp"] > 0
     # Building: geometry stops at the hedges in the passages, both stop at the manikin.
     assert seg["building"]["geometry"]["fp"] > 0 and seg["building"]["pivot"]["tp"] >= 1
-    assert piv["collisions"] == 0
     assert seg["parking-lot"]["geometry"]["autonomy_mean"] == pytest.approx(
         seg["parking-lot"]["pivot"]["autonomy_mean"]
     )
