@@ -20,6 +20,7 @@ from pivot_nav.config.grounding import GroundingConfig
 from pivot_nav.config.navigation import NavigationConfig
 from pivot_nav.config.planner import PlannerConfig
 from pivot_nav.config.robot import RobotConfig
+from pivot_nav.config.ros import RosConfig
 from pivot_nav.config.semantic import SemanticConfig
 from pivot_nav.config.sim import SimConfig
 from pivot_nav.errors import ConfigError
@@ -31,6 +32,7 @@ __all__ = [
     "PivotConfig",
     "PlannerConfig",
     "RobotConfig",
+    "RosConfig",
     "Section",
     "SemanticConfig",
     "SimConfig",
@@ -51,6 +53,7 @@ class PivotConfig(Section):
     grounding: GroundingConfig = Field(default_factory=GroundingConfig)
     navigation: NavigationConfig = Field(default_factory=NavigationConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
+    ros: RosConfig = Field(default_factory=RosConfig)
 
 
 def _validate(data: dict[str, Any], source: str) -> PivotConfig:

@@ -1,0 +1,441 @@
+"""``pivot ros run``: the PIVOT navigator as the ROS 2 node ``pivot_navigator``.
+
+Callbacks and their groups (one :class:`~rclpy.executors.MultiThreadedExecutor`)::
+
+    io group (mutually exclusive)    points -> keep the newest scan, stamp its arrival, wake the tick
+                                     odom   -> latest pose
+                                     cmd_vel timer (cmd_rate_hz, steady clock): watchdog, then the
+                                            tracker on the last plan, zero unless NOMINAL and fresh
+                                     ~/pause (std_srvs/SetBool)
+    nav group (mutually exclusive)   tick (a guard condition): decode -> Navigator.tick -> cmd_vel,
+                                            ~/costmap, ~/plan, ~/regions, ~/state
+                                     ~/resume (std_srvs/Trigger), taught_path (latched Path)
+
+A slow tick therefore never delays the cmd_vel timer or the watchdog. The watchdog runs on the
+steady clock, so it also fires when ``/clock`` stops; it zeroes cmd_vel with an event when the
+last scan or odometry arrived more than ``stale_after_s`` ago or ROS time jumped back, and lets
+the robot go again when fresh data arrives. A malformed PointCloud2 is an event and a skipped
+tick. Every event (the navigator's and the node's) is one JSON object on ``~/events``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import OccupancyGrid, Odometry
+from nav_msgs.msg import Path as PathMsg
+from numpy.typing import NDArray
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
+
+from pivot_nav.config import PivotConfig
+from pivot_nav.errors import PivotError
+from pivot_nav.navigation import Navigator, NavEvent, NavState
+from pivot_nav.ros import RosError
+from pivot_nav.ros.convert import (
+    cloud_from_msg,
+    costmap_to_msg,
+    event_json,
+    odom_pose,
+    path_from_msg,
+    path_to_msg,
+    regions_to_markers,
+    sensor_pose,
+    twist_msg,
+)
+from pivot_nav.transforms import pose_to_matrix
+
+__all__ = ["PivotNode", "RosClock", "make_navigator", "run_node", "spin_until_stopped"]
+
+_NS = 1_000_000_000
+
+
+class RosClock:
+    """The navigator's clock on a robot: the node's ROS clock (``/clock`` when use_sim_time)."""
+
+    def __init__(self, node: Node) -> None:
+        self._clock = node.get_clock()
+
+    def now(self) -> float:
+        """Current ROS time (s)."""
+        return float(self._clock.now().nanoseconds) / _NS
+
+
+def make_navigator(
+    path: Any,
+    cfg: PivotConfig,
+    *,
+    assessor: Any | None,
+    on_event: Callable[[NavEvent], None],
+    clock: RosClock,
+) -> Navigator:
+    """The one place the node builds its navigator (geometry-only when ``assessor`` is None)."""
+    del clock  # the synchronous navigator reads time from tick(t_s=...); see issue 10
+    return Navigator(path, cfg, assessor=assessor, semantic=assessor is not None, on_event=on_event)
+
+
+@dataclass
+class _Shared:
+    """State shared by the two groups; guarded by ``PivotNode._lock`` for short reads/writes only."""
+
+    pose6: NDArray[np.float64] | None = None
+    odom_at: float | None = None  # steady-clock arrival (s)
+    scan_at: float | None = None
+    scan: Any = None  # newest decoded scan not ticked yet
+    plan: Any = None
+    speed_limit: float | None = None
+    state: str = "waiting"
+    paused: bool = False
+    held: bool = True  # watchdog holding
+    last_ros_ns: int | None = None
+
+
+class PivotNode(Node):
+    """The navigator node. See the module docstring for topics, services and groups.
+
+    Args:
+        cfg: configuration (``ros`` section for topics and the watchdog; the rest for the navigator).
+        path: the taught path (``TaughtPath``); None: wait for the latched ``taught_path`` topic.
+        assessor: semantic assessor; None runs geometry-only.
+        events_file: a text file that receives every event as one JSON line (the run dir's log).
+        context: rclpy context (tests use one per ROS domain).
+    """
+
+    def __init__(
+        self,
+        cfg: PivotConfig,
+        *,
+        path: Any | None = None,
+        assessor: Any | None = None,
+        events_file: TextIO | None = None,
+        context: Any = None,
+    ) -> None:
+        super().__init__(cfg.ros.node_name, context=context)
+        from pivot_nav.navigation.tracker import Tracker
+
+        self.cfg = cfg
+        rc = cfg.ros
+        self.stamped = bool(self.declare_parameter("cmd_vel_stamped", rc.cmd_vel_stamped).value)
+        self.stale_after_s = float(self.declare_parameter("stale_after_s", rc.stale_after_s).value)
+        self.cmd_rate_hz = float(self.declare_parameter("cmd_rate_hz", rc.cmd_rate_hz).value)
+        if not (self.stale_after_s > 0 and self.cmd_rate_hz > 0):
+            raise RosError(
+                f"parameters stale_after_s={self.stale_after_s} and cmd_rate_hz={self.cmd_rate_hz} must be > 0"
+            )
+        self.assessor = assessor
+        self._events_file = events_file
+        self._lock = threading.Lock()
+        self._log_lock = threading.Lock()
+        self._sh = _Shared()
+        self._tracker = Tracker(cfg.robot, cfg.navigation)
+        self._mount = pose_to_matrix(np.array([*rc.sensor_xyz, *rc.sensor_rpy], dtype=np.float64))
+        self._nav_clock = RosClock(self)
+        self._ticks = 0
+        self._memory_key: tuple[Any, ...] = ()
+        self._last_plan: Any = None
+        self._said: set[str] = set()
+        self.nav: Navigator | None = None
+
+        self._io = MutuallyExclusiveCallbackGroup()
+        self._nav_group = MutuallyExclusiveCallbackGroup()
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        from geometry_msgs.msg import Twist, TwistStamped
+
+        self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist, rc.cmd_vel_topic, 10)
+        self.costmap_pub = self.create_publisher(OccupancyGrid, "~/costmap", latched)
+        self.plan_pub = self.create_publisher(PathMsg, "~/plan", 10)
+        self.regions_pub = self.create_publisher(MarkerArray, "~/regions", latched)
+        self.state_pub = self.create_publisher(String, "~/state", latched)
+        self.events_pub = self.create_publisher(String, "~/events", QoSProfile(depth=100))
+
+        self.create_subscription(
+            PointCloud2, rc.points_topic, self._on_points, qos_profile_sensor_data, callback_group=self._io
+        )
+        self.create_subscription(
+            Odometry, rc.odom_topic, self._on_odom, qos_profile_sensor_data, callback_group=self._io
+        )
+        self._tick_gc = self.create_guard_condition(self._tick, callback_group=self._nav_group)
+        self.create_service(Trigger, "~/resume", self._on_resume, callback_group=self._nav_group)
+        self.create_service(SetBool, "~/pause", self._on_pause, callback_group=self._io)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / self.cmd_rate_hz, self._on_timer, callback_group=self._io, clock=steady)
+        if path is not None:
+            self._set_path(path, source="file")
+        else:
+            self.create_subscription(
+                PathMsg, rc.taught_path_topic, self._on_taught_path, latched, callback_group=self._nav_group
+            )
+        self._publish_state("waiting" if self.nav is None else NavState.NOMINAL.value)
+
+    # ------------------------------------------------------------------ events
+    def now_s(self) -> float:
+        """ROS time (s)."""
+        return self._nav_clock.now()
+
+    def _now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def emit(self, kind: str, /, **data: Any) -> None:
+        """Publish one node event (same record shape as the navigator's) on ``~/events``."""
+        self._publish_event(NavEvent(t_s=self.now_s(), kind=kind, data=data))
+
+    def _publish_event(self, ev: NavEvent) -> None:
+        text = event_json(ev.to_dict())
+        self.events_pub.publish(String(data=text))
+        if self._events_file is not None:
+            with self._log_lock:
+                self._events_file.write(text + "\n")
+                self._events_file.flush()
+
+    def _on_nav_event(self, ev: NavEvent) -> None:
+        self._publish_event(ev)
+        if ev.kind == "transition":
+            dst = str(ev.data.get("dst", ""))
+            with self._lock:
+                self._sh.state = dst
+                if dst != NavState.NOMINAL.value:
+                    self._sh.plan = None  # hold at once, even while the tick still runs
+            self._publish_state(dst)
+
+    def _say_once(self, key: str, kind: str, **data: Any) -> None:
+        if key not in self._said:
+            self._said.add(key)
+            self.emit(kind, **data)
+
+    def _publish_state(self, state: str) -> None:
+        self.state_pub.publish(String(data=state))
+
+    # ------------------------------------------------------------------ inputs (io group)
+    def _on_points(self, msg: PointCloud2) -> None:
+        # Decoded here (a few ms) so that a scan counts as fresh on arrival even while a tick runs.
+        try:
+            cloud = cloud_from_msg(msg, source=self.cfg.ros.points_topic)
+        except PivotError as exc:
+            self.emit("bad-scan", error=f"{type(exc).__name__}: {exc}")
+            return
+        with self._lock:
+            self._sh.scan = cloud
+            self._sh.scan_at = time.monotonic()
+        self._tick_gc.trigger()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        pose6 = odom_pose(msg)
+        if not np.isfinite(pose6).all():
+            self._say_once("bad-odom", "bad-odom", error="odometry pose is not finite or its quaternion is zero")
+            return
+        with self._lock:
+            self._sh.pose6 = pose6
+            self._sh.odom_at = time.monotonic()
+
+    def _on_pause(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
+        with self._lock:
+            self._sh.paused = bool(req.data)
+        self.emit("pause" if req.data else "unpause", by="~/pause")
+        if req.data:
+            self.publish_cmd(0.0, 0.0)
+        resp.success = True
+        resp.message = "paused" if req.data else "running"
+        return resp
+
+    def _on_timer(self) -> None:
+        ros_ns = self._now_ns()
+        now = time.monotonic()
+        with self._lock:
+            sh = self._sh
+            jumped = sh.last_ros_ns is not None and ros_ns < sh.last_ros_ns
+            if jumped:
+                # Data stamped before the jump is not fresh any more: wait for new scans and odometry.
+                sh.scan_at = sh.odom_at = None
+                sh.plan = None
+            prev_ros = sh.last_ros_ns
+            sh.last_ros_ns = ros_ns
+            stale = [
+                name
+                for name, at in (("scan", sh.scan_at), ("odom", sh.odom_at))
+                if at is None or now - at > self.stale_after_s
+            ]
+            was_held = sh.held
+            sh.held = bool(stale)
+            plan, limit, state, paused, pose6 = sh.plan, sh.speed_limit, sh.state, sh.paused, sh.pose6
+            ages = {
+                "scan_age_s": None if sh.scan_at is None else round(now - sh.scan_at, 3),
+                "odom_age_s": None if sh.odom_at is None else round(now - sh.odom_at, 3),
+            }
+        if jumped:
+            self.emit("clock-jump", src_s=(prev_ros or 0) / _NS, dst_s=ros_ns / _NS)
+        if stale and not was_held:
+            self.emit("watchdog", hold=True, stale=stale, stale_after_s=self.stale_after_s, **ages)
+        elif was_held and not stale and self.nav is not None:
+            self.emit("watchdog", hold=False, stale=[], stale_after_s=self.stale_after_s, **ages)
+        v = omega = 0.0
+        if not stale and not paused and state == NavState.NOMINAL.value and plan is not None and pose6 is not None:
+            try:
+                cmd = self._tracker.command((pose6[0], pose6[1], pose6[5]), plan, speed_limit=limit)
+                v, omega = float(cmd.v), float(cmd.omega)
+            except PivotError as exc:
+                self._say_once("tracker", "tracker-failed", error=f"{type(exc).__name__}: {exc}")
+        self.publish_cmd(v, omega)
+
+    def publish_cmd(self, v: float, omega: float) -> None:
+        """Publish one velocity command (Twist or TwistStamped in the base frame)."""
+        self.cmd_pub.publish(
+            twist_msg(v, omega, stamped=self.stamped, t_ns=self._now_ns(), frame_id=self.cfg.ros.base_frame)
+        )
+
+    # ------------------------------------------------------------------ navigation (nav group)
+    def _set_path(self, path: Any, *, source: str) -> None:
+        self.nav = make_navigator(
+            path, self.cfg, assessor=self.assessor, on_event=self._on_nav_event, clock=self._clock
+        )
+        with self._lock:
+            self._sh.state = NavState.NOMINAL.value
+            self._sh.plan = None
+        self._memory_key = ()
+        self.emit("taught-path", source=source, length_m=float(path.length))
+
+    def _on_taught_path(self, msg: PathMsg) -> None:
+        from pivot_nav.planning import TaughtPath
+
+        xy = path_from_msg(msg)
+        try:
+            if xy.shape[0] < 2 or not np.isfinite(xy).all():
+                raise RosError(f"taught_path has {xy.shape[0]} poses; at least 2 finite ones are needed")
+            path = TaughtPath.from_points(xy)
+        except PivotError as exc:
+            self.emit("bad-taught-path", error=f"{type(exc).__name__}: {exc}")
+            return
+        self._set_path(path, source="topic")
+
+    def _on_resume(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        nav = self.nav
+        with self._lock:
+            pose6 = self._sh.pose6
+        if nav is None or nav.state is not NavState.INTERVENTION or pose6 is None:
+            resp.success = False
+            state = "waiting for a taught path" if nav is None else nav.state.value
+            resp.message = f"nothing to resume: state is {state}" + ("" if pose6 is not None else ", no odometry")
+            return resp
+        nav.resume((float(pose6[0]), float(pose6[1]), float(pose6[5])), self.now_s(), why="operator resumed")
+        resp.success = True
+        resp.message = "resumed"
+        return resp
+
+    def _tick(self) -> None:
+        with self._lock:
+            cloud, self._sh.scan = self._sh.scan, None
+            pose6, paused = self._sh.pose6, self._sh.paused
+        if cloud is None:
+            return
+        nav = self.nav
+        if nav is None:
+            self._say_once("no-path", "waiting", reason="no taught path yet (topic or --taught-path)")
+            return
+        if pose6 is None:
+            self._say_once("no-odom", "waiting", reason="no odometry yet")
+            return
+        if paused or nav.state in (NavState.INTERVENTION, NavState.DONE):
+            return
+        pose = (float(pose6[0]), float(pose6[1]), float(pose6[5]))
+        try:
+            step = nav.tick(cloud, pose, sensor_pose(pose6, self._mount), self.now_s())
+        except Exception as exc:  # a bad scan or a bug must hold the robot, never kill the node
+            with self._lock:
+                self._sh.plan = None
+            self.publish_cmd(0.0, 0.0)
+            self.emit("tick-failed", error=f"{type(exc).__name__}: {exc}")
+            return
+        self._ticks += 1
+        moving = step.state is NavState.NOMINAL and step.plan is not None
+        with self._lock:
+            self._sh.state = step.state.value
+            self._sh.plan = step.plan if moving else None
+            self._sh.speed_limit = step.speed_limit
+            paused, fresh = self._sh.paused, not self._sh.held
+        self.publish_cmd(*((step.v, step.omega) if moving and fresh and not paused else (0.0, 0.0)))
+        self._publish_outputs(step)
+
+    def _publish_outputs(self, step: Any) -> None:
+        t_ns = self._now_ns()
+        frame = self.cfg.ros.odom_frame
+        if step.costmap is not None and (self._ticks % self.cfg.ros.costmap_every == 0 or step.queries):
+            self.costmap_pub.publish(costmap_to_msg(step.costmap, t_ns=t_ns, frame_id=frame))
+        if step.plan is not None and step.plan is not self._last_plan:
+            self.plan_pub.publish(path_to_msg(step.plan.xy, getattr(step.plan, "yaw", None), t_ns=t_ns, frame_id=frame))
+        self._last_plan = step.plan
+        memory = self.nav.memory if self.nav is not None else []
+        key = tuple((r.region_id, r.cls, len(r.cells_xy)) for r in memory)
+        if key != self._memory_key:
+            self._memory_key = key
+            self.regions_pub.publish(regions_to_markers(memory, t_ns=t_ns, frame_id=frame))
+        self._publish_state(step.state.value)
+
+
+def spin_until_stopped(node: Node, *, threads: int, stop: threading.Event, context: Any = None) -> None:
+    """Spin ``node`` on a multi-threaded executor until ``stop`` is set or the context shuts down."""
+    executor = MultiThreadedExecutor(num_threads=threads, context=context)
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and rclpy.ok(context=context):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+
+
+def run_node(
+    cfg: PivotConfig,
+    *,
+    path: Any | None,
+    assessor: Any | None,
+    ros_args: list[str],
+    events_path: Path | None = None,
+    stop: threading.Event | None = None,
+) -> None:
+    """Start ``pivot_navigator`` and spin until SIGINT/SIGTERM (or ``stop``); zero cmd_vel on exit.
+
+    Args:
+        cfg: configuration tree.
+        path: the taught path; None waits for the latched ``taught_path`` topic.
+        assessor: semantic assessor (None: geometry-only).
+        ros_args: command-line arguments for rclpy (``--ros-args -r ... -p ...``).
+        events_path: append every event as a JSON line here.
+        stop: set to stop spinning (signals set it too).
+    """
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = stop or threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=["pivot", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    fh = events_path.open("a", encoding="utf-8") if events_path is not None else None
+    node: PivotNode | None = None
+    try:
+        node = PivotNode(cfg, path=path, assessor=assessor, events_file=fh)
+        spin_until_stopped(node, threads=cfg.ros.executor_threads, stop=stop)
+        node.publish_cmd(0.0, 0.0)
+        node.emit("shutdown")
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        if fh is not None:
+            fh.close()

@@ -1,0 +1,100 @@
+"""Simulated scenes for ``pivot ros sim`` and the sim assessor of ``pivot ros run``.
+
+A scene is a route segment of the paper's route (``make_route``), a one-feature test stretch
+(``make_test_scenario``), or ``hedge-manikin``: a short straight stretch with a hedge across
+the path (traversable undergrowth that geometry reads as a wall) and, further on, a manikin on
+the path (a real stopper). Both processes build the same scene from the same name and seed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pivot_nav.config import PivotConfig
+from pivot_nav.ros import RosError
+
+__all__ = ["SCENES", "make_scene"]
+
+#: Scene names besides the route segments and ``make_test_scenario`` kinds.
+SCENES = ("hedge-manikin",)
+_SEGMENTS = ("building", "grass", "woods", "parking-lot", "all")
+
+
+def make_scene(name: str, seed: int, cfg: PivotConfig | None = None) -> Any:
+    """The ``Scenario`` called ``name`` (segment, test kind or ``hedge-manikin``) for ``seed``.
+
+    Raises:
+        RosError: unknown scene name (the message lists the accepted ones).
+    """
+    from pivot_nav.sim.scenario import TEST_KINDS, make_route, make_test_scenario
+
+    cfg = cfg or PivotConfig()
+    if name in _SEGMENTS:
+        return make_route(int(seed), name, cfg)
+    if name in TEST_KINDS:
+        return make_test_scenario(name, int(seed), cfg=cfg)
+    if name == "hedge-manikin":
+        return hedge_manikin(int(seed), cfg)
+    accepted = ", ".join([*_SEGMENTS, *SCENES, *TEST_KINDS])
+    raise RosError(f"unknown scene {name!r}; accepted: {accepted}")
+
+
+def hedge_manikin(
+    seed: int,
+    cfg: PivotConfig,
+    *,
+    length: float = 40.0,
+    hedge_at: float = 6.0,
+    manikin_at: float = 30.0,
+) -> Any:
+    """Straight ``length`` m path along +x: a brush hedge across it at ``hedge_at``, a manikin at ``manikin_at``.
+
+    The manikin stands in a 2.4 m wide passage between building walls (as in the paper's
+    building segment), so the only way on is through it.
+
+    The hedge's depth, height and density are drawn from ``seed`` (2.5-3.5 m deep, 0.7-0.9 m
+    tall, density 0.85-1.0), the manikin is the test scenarios' (radius 0.25 m, 1.75 m tall).
+    """
+    from pivot_nav.sim.materials import MaterialTable
+    from pivot_nav.sim.scenario import Obstacle, Scenario, Segment
+    from pivot_nav.sim.world import WorldBuilder, WorldObject
+
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 1212]))
+    mats = MaterialTable.from_config(cfg.sim.materials)
+    depth = float(rng.uniform(2.5, 3.5))
+    top = float(rng.uniform(0.7, 0.9))
+    density = float(rng.uniform(0.85, 1.0))
+    hedge = WorldObject.box(
+        "hedge", "brush", (hedge_at + 0.5 * depth, 0.0), (depth, 8.0), top=top, density=density, kind="vegetation"
+    )
+    manikin = WorldObject.circle("manikin", "manikin", (manikin_at, 0.0), 0.25, top=1.75, kind="stopper")
+    margin = 15.0
+    b = WorldBuilder(
+        (-margin, -margin, length + margin, margin),
+        resolution=cfg.sim.cell_size,
+        ground_material="short-grass",
+        materials=mats,
+    )
+    b.add(hedge)
+    # The manikin stands in a passage between two walls (each with a return at the entrance
+    # reaching past the planning corridor), so there is no way round it.
+    half, p0, p1 = 1.2, manikin_at - 4.0, manikin_at + 3.0
+    for side in (-1.0, 1.0):
+        y = side * (half + 0.15)
+        b.add(WorldObject.segment(f"wall-{int(side)}", "building-wall", (p0, y), (p1, y), 0.3, top=3.0, kind="wall"))
+        b.add(
+            WorldObject.segment(
+                f"wall-{int(side)}-return", "building-wall", (p0, y), (p0, side * (half + 4.0)), 0.3, top=3.0, kind="wall"
+            )
+        )
+    b.add(manikin)
+    world = b.build()
+    taught = np.stack([np.arange(0.0, length + 1e-9, 0.25), np.zeros(int(round(length / 0.25)) + 1)], axis=1)
+    obstacles = [
+        Obstacle(hedge.polygon, "brush", True, "hedge", "vegetation", hedge_at, "hedge-manikin"),
+        Obstacle(manikin.polygon, "manikin", False, "manikin", "stopper", manikin_at - 0.25, "hedge-manikin"),
+    ]
+    segments = [Segment("hedge-manikin", 0.0, float(length))]
+    return Scenario(world, taught, segments, obstacles, seed, "hedge-manikin", ["manikin"])
