@@ -41,6 +41,11 @@ class RosConfig(Section):
     sensor_rpy: tuple[float, float, float] = Field(
         (0.0, 0.0, 0.0), description="LiDAR orientation in base_link, roll, pitch, yaw (rad)."
     )
+    fastdds_large_data: bool = Field(
+        True,
+        description="Set FASTDDS_BUILTIN_TRANSPORTS=LARGE_DATA (shared memory + TCP) unless the environment "
+        "sets it: best-effort scans of 1-2 MB are mostly lost over plain UDP.",
+    )
     costmap_every: int = Field(1, ge=1, description="Publish ~/costmap after every n-th scan.")
     executor_threads: int = Field(
         3, ge=2, description="Threads of the node's executor (the scan tick never shares one with cmd_vel)."

@@ -11,11 +11,12 @@ without them raises :class:`RosUnavailableError` naming the extra.
 from __future__ import annotations
 
 import importlib
+import os
 from typing import Any
 
 from pivot_nav.errors import PivotError
 
-__all__ = ["ROS_EXTRA_HINT", "RosError", "RosUnavailableError"]
+__all__ = ["ROS_EXTRA_HINT", "RosError", "RosUnavailableError", "prepare_transport"]
 
 ROS_EXTRA_HINT = "pip install 'pivot-nav[ros]'"
 _ROS_MODULES = ("rclpy", "sensor_msgs", "nav_msgs", "geometry_msgs", "std_msgs", "std_srvs", "visualization_msgs")
@@ -39,8 +40,15 @@ def _require() -> None:
             ) from None
 
 
+def prepare_transport(cfg: Any) -> None:
+    """Select Fast DDS's large-data transports (shared memory + TCP) unless the environment chose.
+
+    Best-effort 1-2 MB PointCloud2 messages over the default UDP transport lost most scans on a
+    busy host; ``FASTDDS_BUILTIN_TRANSPORTS=LARGE_DATA`` delivered nearly all. Must run before
+    ``rclpy.init``; the LiDAR driver should run with the same setting.
+    """
+    if bool(cfg.ros.fastdds_large_data):
+        os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "LARGE_DATA")
+
+
 _require()
-
-
-def __getattr__(name: str) -> Any:
-    raise AttributeError(f"module 'pivot_nav.ros' has no attribute {name!r}")

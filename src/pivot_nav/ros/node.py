@@ -45,7 +45,7 @@ from visualization_msgs.msg import MarkerArray
 from pivot_nav.config import PivotConfig
 from pivot_nav.errors import PivotError
 from pivot_nav.navigation import Navigator, NavEvent, NavState
-from pivot_nav.ros import RosError
+from pivot_nav.ros import RosError, prepare_transport
 from pivot_nav.ros.convert import (
     cloud_from_msg,
     costmap_to_msg,
@@ -425,6 +425,7 @@ def run_node(
     stop = stop or threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    prepare_transport(cfg)
     rclpy.init(args=["pivot", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     fh = events_path.open("a", encoding="utf-8") if events_path is not None else None
     node: PivotNode | None = None

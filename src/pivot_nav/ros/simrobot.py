@@ -33,7 +33,7 @@ from std_srvs.srv import Trigger
 
 from pivot_nav.cloud import PointCloud
 from pivot_nav.config import PivotConfig
-from pivot_nav.ros import RosError
+from pivot_nav.ros import RosError, prepare_transport
 from pivot_nav.ros.convert import cloud_to_msg, header, path_to_msg
 
 __all__ = ["SimOutcome", "SimRobot", "run_sim_robot"]
@@ -355,6 +355,7 @@ def run_sim_robot(
     stop, spin_stop = threading.Event(), threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    prepare_transport(cfg)
     rclpy.init(args=["pivot", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     robot = SimRobot(scenario, cfg, seed=seed)
     spinner = threading.Thread(target=spin_until_stopped, args=(robot,), kwargs={"threads": 2, "stop": spin_stop})

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
 from pivot_nav.config import PivotConfig
-from pivot_nav.ros import RosError
+from pivot_nav.ros import RosError, prepare_transport
 
 __all__ = ["TeachRecorder", "run_teach_node"]
 
@@ -76,6 +76,7 @@ def run_teach_node(cfg: PivotConfig, *, out: Path, step: float, ros_args: list[s
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    prepare_transport(cfg)
     rclpy.init(args=["pivot", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w", newline="", encoding="utf-8") as fh:

@@ -1,0 +1,258 @@
+"""``pivot ros run`` over real DDS: the node in a subprocess, the test publishing scans and odometry."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rosbus import Bus, next_domain, start_pivot, stop, wait_until  # noqa: E402
+
+from pivot_nav.ros.convert import cloud_to_msg, header  # noqa: E402
+from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan  # noqa: E402
+
+# The node's LiDAR mount in base_link is ros.sensor_xyz = (0.25, 0, 0.95): with the robot at the
+# odom origin the sensor stands at x = 0.25, 0.95 m above the ground.
+MOUNT_X, MOUNT_Z = 0.25, 0.95
+BOX_XY, BOX_SIZE = (7.0, 3.0), (1.0, 1.0, 1.5)  # odom; beside the taught path (y = 0), not on it
+NODE_SET = [
+    "--set", "planner.budget_ms=50",
+    "--set", "geometry.size_x=30",
+    "--set", "geometry.size_y=30",
+    "--set", "planner.inflation_radius=0.85",
+]  # fmt: skip
+
+
+@dataclass
+class Feeder:
+    """Publishes odometry at 20 Hz and (while ``scans_on``) the same scan, re-stamped, at 10 Hz."""
+
+    bus: Bus
+    scan: object
+    scans_on: threading.Event
+    stop_ev: threading.Event
+    last_scan_at: float = 0.0
+
+    def run(self) -> None:
+        from nav_msgs.msg import Odometry
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import PointCloud2
+
+        points = self.bus.publisher(PointCloud2, "points", qos_profile_sensor_data)
+        odom = self.bus.publisher(Odometry, "odom", 10)
+        k = 0
+        while not self.stop_ev.is_set():
+            t_ns = time.time_ns()
+            o = Odometry()
+            o.header = header(t_ns, "odom")
+            o.child_frame_id = "base_link"
+            o.pose.pose.orientation.w = 1.0
+            odom.publish(o)
+            if k % 2 == 0 and self.scans_on.is_set():
+                self.scan.header = header(t_ns, "os_sensor")  # type: ignore[attr-defined]
+                points.publish(self.scan)
+                self.last_scan_at = time.monotonic()
+            k += 1
+            time.sleep(0.05)
+
+
+@dataclass
+class NodeUnderTest:
+    proc: object
+    bus: Bus
+    feeder: Feeder
+    cmd: object
+    costmap: object
+    events: object
+    run_dir: Path
+
+    def event_list(self) -> list[dict]:
+        return [json.loads(m.data) for m in self.events.msgs]  # type: ignore[attr-defined]
+
+    def moving(self, timeout_s: float = 20.0) -> bool:
+        t0 = time.monotonic()
+        return bool(
+            wait_until(lambda: any(m.linear.x > 0.1 for _, m in self.cmd.since(t0)), timeout_s)  # type: ignore[attr-defined]
+        )
+
+
+def _scene_scan() -> object:
+    scene = SyntheticScene(
+        boxes=(SceneBox(center=(BOX_XY[0] - MOUNT_X, BOX_XY[1]), size=BOX_SIZE),), sensor_height=MOUNT_Z
+    )
+    cloud = synthetic_scan(scene, rng=np.random.default_rng(3), rings=64, columns=1024, range_noise=0.01)
+    return cloud_to_msg(cloud, t_ns=0, frame_id="os_sensor")
+
+
+@pytest.fixture(scope="module")
+def node(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeUnderTest]:
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import OccupancyGrid
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    tmp = tmp_path_factory.mktemp("rosnode")
+    csv = tmp / "taught.csv"
+    csv.write_text("x,y\n" + "".join(f"{x:.2f},0.0\n" for x in np.arange(0.0, 40.01, 0.5)), encoding="utf-8")
+    domain = next_domain()
+    bus = Bus(domain)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    cmd = bus.record(Twist, "cmd_vel")
+    costmap = bus.record(OccupancyGrid, "pivot_navigator/costmap", latched)
+    events = bus.record(String, "pivot_navigator/events", QoSProfile(depth=100))
+    proc = start_pivot(
+        ["ros", "run", "--geometry-only", "--taught-path", str(csv), "--out", str(tmp / "run"), *NODE_SET],
+        domain,
+        tmp / "node.log",
+    )
+    feeder = Feeder(bus, _scene_scan(), threading.Event(), threading.Event())
+    feeder.scans_on.set()
+    thread = threading.Thread(target=feeder.run, daemon=True)
+    thread.start()
+    nut = NodeUnderTest(proc, bus, feeder, cmd, costmap, events, tmp / "run")
+    try:
+        assert wait_until(lambda: bus.node.count_publishers("cmd_vel") > 0, 30.0), (
+            f"node did not come up: {(tmp / 'node.log').read_text(errors='replace')}"
+        )
+        yield nut
+    finally:
+        feeder.stop_ev.set()
+        thread.join(timeout=2.0)
+        rc = stop(proc)  # type: ignore[arg-type]
+        bus.close()
+        assert rc == 0, (tmp / "node.log").read_text(errors="replace")
+
+
+def test_costmap_lethal_cells_are_the_obstacle(node: NodeUnderTest) -> None:
+    assert wait_until(lambda: node.costmap.last() is not None, 20.0)  # type: ignore[attr-defined]
+    grid = node.costmap.last()  # type: ignore[attr-defined]
+    info = grid.info
+    data = np.asarray(grid.data, dtype=np.int8).reshape(info.height, info.width)
+    i, j = np.nonzero(data == 100)
+    assert i.size >= 3
+    x = info.origin.position.x + (j + 0.5) * info.resolution
+    y = info.origin.position.y + (i + 0.5) * info.resolution
+    lo = np.array(BOX_XY) - np.array(BOX_SIZE[:2]) / 2 - info.resolution
+    hi = np.array(BOX_XY) + np.array(BOX_SIZE[:2]) / 2 + info.resolution
+    inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+    assert inside.all(), list(zip(x[~inside], y[~inside], strict=True))[:5]
+    # The face the sensor sees spans the box's width.
+    assert y.max() - y.min() >= 0.6 * BOX_SIZE[1]
+    # Free ground on the taught path in front of the robot is free (0) in the grid.
+    jj = int((3.0 - info.origin.position.x) / info.resolution)
+    ii = int((0.0 - info.origin.position.y) / info.resolution)
+    assert 0 <= data[ii, jj] < 50
+    assert grid.header.frame_id == "odom"
+
+
+def test_forward_cmd_vel_on_a_clear_path(node: NodeUnderTest) -> None:
+    assert node.moving(), "no forward cmd_vel on a clear path"
+    recent = [m for _, m in node.cmd.since(time.monotonic() - 1.0)]  # type: ignore[attr-defined]
+    assert recent and all(abs(m.angular.z) < 0.5 for m in recent if m.linear.x > 0)
+    states = [e["dst"] for e in node.event_list() if e["kind"] == "transition"]
+    assert "intervention" not in states
+
+
+def test_zero_cmd_vel_within_1s_of_scans_stopping(node: NodeUnderTest) -> None:
+    assert node.moving()
+    node.feeder.scans_on.clear()
+    time.sleep(0.15)  # let a scan in flight land; last_scan_at is the last one published
+    t_last = node.feeder.last_scan_at
+
+    def zero_after() -> float | None:
+        late = [(t, m) for t, m in node.cmd.since(t_last) if m.linear.x == 0.0 and m.angular.z == 0.0]  # type: ignore[attr-defined]
+        return late[0][0] if late else None
+
+    t_zero = wait_until(zero_after, 3.0)
+    assert t_zero is not None, "cmd_vel never went to zero after scans stopped"
+    assert t_zero - t_last <= 1.0
+    time.sleep(0.5)
+    after = [m for t, m in node.cmd.since(t_zero + 0.05)]  # type: ignore[attr-defined]
+    assert after and all(m.linear.x == 0.0 for m in after)
+    holds = [e for e in node.event_list() if e["kind"] == "watchdog" and e["hold"]]
+    assert holds and "scan" in holds[-1]["stale"]
+    node.feeder.scans_on.set()
+    assert node.moving(10.0), "the robot did not go again when scans came back"
+    assert wait_until(
+        lambda: any(e["kind"] == "watchdog" and not e["hold"] for e in node.event_list()[len(holds) :]), 5.0
+    )
+
+
+def _malformed(good: object) -> list[object]:
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    def copy() -> PointCloud2:
+        m = PointCloud2()
+        m.header, m.height, m.width = good.header, good.height, good.width  # type: ignore[attr-defined]
+        m.fields = list(good.fields)  # type: ignore[attr-defined]
+        m.is_bigendian, m.point_step, m.row_step = False, good.point_step, good.row_step  # type: ignore[attr-defined]
+        m.data = good.data  # type: ignore[attr-defined]
+        return m
+
+    no_z = copy()
+    no_z.fields = [f for f in no_z.fields if f.name != "z"]
+    small_step = copy()
+    small_step.point_step = 8  # x, y, z and intensity need 16 bytes
+    truncated = copy()
+    truncated.data = good.data[: len(good.data) // 2]  # type: ignore[attr-defined]
+    bad_type = copy()
+    bad_type.fields = [PointField(name="x", offset=0, datatype=42, count=1), *no_z.fields[1:]]
+    return [no_z, small_step, truncated, bad_type]
+
+
+def test_malformed_pointcloud2_is_an_event_and_a_skipped_tick(node: NodeUnderTest) -> None:
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import PointCloud2
+
+    assert node.moving()
+    pub = node.bus.publisher(PointCloud2, "points", qos_profile_sensor_data)
+    assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    n0 = sum(1 for e in node.event_list() if e["kind"] == "bad-scan")
+    for m in _malformed(node.feeder.scan):
+        pub.publish(m)
+        time.sleep(0.15)  # one at a time: the node keeps only the newest scan
+    assert wait_until(lambda: sum(1 for e in node.event_list() if e["kind"] == "bad-scan") - n0 >= 4, 5.0)
+    errors = [e["error"] for e in node.event_list() if e["kind"] == "bad-scan"][n0:]
+    assert any("lacks fields ['z']" in e for e in errors)
+    assert any("truncated" in e for e in errors)
+    assert any("point_step" in e for e in errors)
+    assert any("unknown datatype" in e for e in errors)
+    assert node.proc.poll() is None  # type: ignore[attr-defined]
+    assert node.moving(10.0)
+    assert not any(e["kind"] == "tick-failed" for e in node.event_list())
+
+
+def test_pause_and_resume_services(node: NodeUnderTest) -> None:
+    from std_srvs.srv import SetBool, Trigger
+
+    assert node.moving()
+    resp = node.bus.call(SetBool, "pivot_navigator/pause", SetBool.Request(data=True))
+    assert resp.success
+    t0 = time.monotonic()
+    time.sleep(0.4)
+    after = [m for t, m in node.cmd.since(t0 + 0.1)]  # type: ignore[attr-defined]
+    assert after and all(m.linear.x == 0.0 for m in after)
+    nothing = node.bus.call(Trigger, "pivot_navigator/resume", Trigger.Request())
+    assert not nothing.success and "nothing to resume" in nothing.message
+    resp = node.bus.call(SetBool, "pivot_navigator/pause", SetBool.Request(data=False))
+    assert resp.success
+    assert node.moving(10.0)
+    kinds = [e["kind"] for e in node.event_list()]
+    assert "pause" in kinds and "unpause" in kinds
+
+
+def test_events_are_also_written_to_the_run_dir(node: NodeUnderTest) -> None:
+    assert node.moving()
+    log = node.run_dir / "events.jsonl"
+    assert wait_until(lambda: log.is_file() and log.read_text(), 5.0)
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    assert rows[0]["kind"] == "taught-path" and rows[0]["length_m"] == pytest.approx(40.0, abs=0.01)
+    assert all({"t_s", "kind"} <= set(r) for r in rows)
