@@ -33,13 +33,17 @@ NODE_SET = [
 
 @dataclass
 class Feeder:
-    """Publishes odometry at 20 Hz and (while ``scans_on``) the same scan, re-stamped, at 10 Hz."""
+    """Publishes odometry at 20 Hz and (while ``scans_on``) the same scan, re-stamped, at 10 Hz.
+
+    With ``sim_time`` it also publishes ``/clock`` (simulated time advancing 0.05 s per step).
+    """
 
     bus: Bus
     scan: object
     scans_on: threading.Event
     stop_ev: threading.Event
     last_scan_at: float = 0.0
+    sim_time: list[float] | None = None  # publish /clock from sim_time[0], advancing 0.05 s a step
 
     def run(self) -> None:
         from nav_msgs.msg import Odometry
@@ -48,9 +52,18 @@ class Feeder:
 
         points = self.bus.publisher(PointCloud2, "points", qos_profile_sensor_data)
         odom = self.bus.publisher(Odometry, "odom", 10)
+        clock = None
+        if self.sim_time is not None:
+            from rosgraph_msgs.msg import Clock
+
+            clock = self.bus.publisher(Clock, "/clock", 10)
         k = 0
         while not self.stop_ev.is_set():
             t_ns = time.time_ns()
+            if clock is not None and self.sim_time is not None:
+                t_ns = int(self.sim_time[0] * 1e9)
+                clock.publish(Clock(clock=header(t_ns, "").stamp))
+                self.sim_time[0] += 0.05
             o = Odometry()
             o.header = header(t_ns, "odom")
             o.child_frame_id = "base_link"

@@ -43,7 +43,9 @@ def _require_ros() -> None:
     except ImportError as exc:
         hint = "pip install 'pivot-nav[ros]'"
         msg = str(exc) if hint in str(exc) else f"the ROS 2 node needs rclpy ({exc}); install the extra: {hint}"
-        err_console.print(f"[red]error (RosUnavailableError):[/] {msg}")
+        from rich.markup import escape
+
+        err_console.print(f"[red]error (RosUnavailableError):[/] {escape(msg)}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
 
 

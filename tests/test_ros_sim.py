@@ -1,0 +1,80 @@
+"""Sim-in-the-loop over real DDS: ``pivot ros run`` and ``pivot ros sim`` as two processes.
+
+The scene (``hedge-manikin``): a brush hedge across the path (geometry reads it as a wall, the
+simulated VLM's answer clears it, the robot drives through) and a manikin in a walled passage
+(no-go, intervention; the simulated operator drives past it and calls ``~/resume``; the robot
+completes the route). Simulated time (``/clock``, ``use_sim_time``) runs at 4x wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rosbus import next_domain, start_pivot, stop  # noqa: E402
+
+FAST = [
+    "--set", "sim.lidar_columns=512",
+    "--set", "planner.budget_ms=50",
+    "--set", "planner.inflation_radius=0.85",
+    "--set", "planner.circumscribed_cost=0.5",
+    "--set", "geometry.size_x=30",
+    "--set", "geometry.size_y=30",
+    "--set", "sim.rates.imu_hz=10",
+    "--set", "sim.rates.battery_hz=1",
+]  # fmt: skip
+SIM = ["--set", "ros.sim_rate=4", "--set", "ros.sim_scan_hz=5", "--set", "ros.operator_reaction_s=2"]
+
+
+def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) -> None:
+    domain = next_domain()
+    node = start_pivot(
+        ["ros", "run", "--assessor", "sim", "--scene", "hedge-manikin", "--seed", "0", *FAST,
+         "--out", str(tmp_path / "node"), "--ros-args", "-p", "use_sim_time:=true"],
+        domain,
+        tmp_path / "node.log",
+    )  # fmt: skip
+    try:
+        sim = start_pivot(
+            ["ros", "sim", "--scene", "hedge-manikin", "--seed", "0", *FAST, *SIM, "--json",
+             "--out", str(tmp_path / "sim"), "--max-time", "150"],
+            domain,
+            tmp_path / "sim.log",
+        )  # fmt: skip
+        try:
+            rc = sim.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            stop(sim)
+            pytest.fail("pivot ros sim did not finish: " + (tmp_path / "sim.log").read_text(errors="replace"))
+    finally:
+        node_rc = stop(node)
+    sim_log = (tmp_path / "sim.log").read_text(errors="replace")
+    assert rc == 0, sim_log
+    assert node_rc == 0, (tmp_path / "node.log").read_text(errors="replace")
+    out = json.loads((tmp_path / "sim" / "summary.json").read_text())
+    events = [json.loads(line) for line in (tmp_path / "node" / "events.jsonl").read_text().splitlines()]
+
+    assert out["completed"] and out["collisions"] == 0
+    assert out["progress_m"] >= out["route_m"] - 1.0
+    # The hedge (6-9.5 m): one query, clear, and the robot drove through it on its own.
+    hedge, manikin = out["queries"]
+    assert hedge["class"] == "clear" and not hedge["failed"]
+    assert 6.0 <= hedge["centroid"][0] <= 10.0
+    # The manikin (30 m, in a passage): no-go, one intervention, necessary, after the hedge.
+    assert manikin["class"] == "no-go" and 26.0 <= manikin["centroid"][0] <= 34.0
+    (iv,) = out["interventions"]
+    assert iv["reason"] == "no-go" and iv["true_positive"]
+    assert iv["start_m"] > 10.0 and iv["end_m"] > 30.0
+    assert out["resumes"] == [{"success": True, "message": "resumed", "t_s": out["resumes"][0]["t_s"]}]
+    # The node's own log tells the same story, in order, on simulated time.
+    kinds = [e["kind"] for e in events if e["kind"] in ("query", "intervention", "resume")]
+    assert kinds == ["query", "query", "intervention", "resume"]
+    resume = next(e for e in events if e["kind"] == "resume")
+    assert resume["t_s"] == pytest.approx(out["resumes"][0]["t_s"], abs=0.5)
+    assert resume["p_m"] >= iv["end_m"] - 1.0
+    assert events[0]["kind"] == "taught-path" and events[0]["source"] == "topic"

@@ -1,0 +1,68 @@
+"""``use_sim_time``: the node runs on ``/clock``; a clock jumping back holds the robot until fresh data."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rosbus import Bus, next_domain, start_pivot, stop, wait_until  # noqa: E402
+from test_ros_node import NODE_SET, Feeder, _scene_scan  # noqa: E402
+
+
+def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Path) -> None:
+    from geometry_msgs.msg import Twist
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import String
+
+    csv = tmp_path / "taught.csv"
+    csv.write_text("x,y\n" + "".join(f"{x:.2f},0.0\n" for x in np.arange(0.0, 40.01, 0.5)), encoding="utf-8")
+    domain = next_domain()
+    bus = Bus(domain)
+    cmd = bus.record(Twist, "cmd_vel")
+    events = bus.record(String, "pivot_navigator/events", QoSProfile(depth=100))
+    proc = start_pivot(
+        ["ros", "run", "--geometry-only", "--taught-path", str(csv), "--out", str(tmp_path / "run"), *NODE_SET,
+         "--ros-args", "-p", "use_sim_time:=true"],
+        domain,
+        tmp_path / "node.log",
+    )  # fmt: skip
+    sim_time = [1000.0]
+    feeder = Feeder(bus, _scene_scan(), threading.Event(), threading.Event(), sim_time=sim_time)
+    feeder.scans_on.set()
+    thread = threading.Thread(target=feeder.run, daemon=True)
+    thread.start()
+
+    def log() -> list[dict]:
+        return [json.loads(m.data) for m in events.msgs]
+
+    def moving_since(t0: float, timeout_s: float) -> bool:
+        return bool(wait_until(lambda: any(m.linear.x > 0.1 for _, m in cmd.since(t0)), timeout_s))
+
+    try:
+        assert moving_since(0.0, 30.0), (tmp_path / "node.log").read_text(errors="replace")
+        # Event times are simulated time, not wall-clock time.
+        stamps = [e["t_s"] for e in log() if e["kind"] != "taught-path"]
+        assert stamps and all(1000.0 <= t <= sim_time[0] + 1.0 for t in stamps)
+        sim_time[0] = 500.0  # the bag restarted / the simulator reset
+        t_jump = time.monotonic()
+        assert wait_until(lambda: any(e["kind"] == "clock-jump" for e in log()), 2.0)
+        jump = next(e for e in log() if e["kind"] == "clock-jump")
+        assert jump["src_s"] > 1000.0 and 500.0 <= jump["dst_s"] < 501.0
+        zeros = [t for t, m in cmd.since(t_jump) if m.linear.x == 0.0]
+        assert zeros and zeros[0] - t_jump <= 1.0
+        # Scans and odometry keep coming on the new timeline: the robot goes again.
+        assert moving_since(zeros[0], 10.0)
+        assert any(e["kind"] == "watchdog" and not e["hold"] and e["t_s"] >= 500.0 for e in log())
+    finally:
+        feeder.stop_ev.set()
+        thread.join(timeout=2.0)
+        rc = stop(proc)
+        bus.close()
+    assert rc == 0, (tmp_path / "node.log").read_text(errors="replace")

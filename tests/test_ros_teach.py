@@ -1,0 +1,56 @@
+"""``pivot ros teach`` over real DDS: odometry of a drive in, the taught-path CSV out."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rosbus import Bus, next_domain, start_pivot, stop, wait_until  # noqa: E402
+
+from pivot_nav.planning import TaughtPath  # noqa: E402
+from pivot_nav.ros.convert import header, quaternion_from_yaw  # noqa: E402
+
+
+def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
+    from nav_msgs.msg import Odometry
+
+    domain = next_domain()
+    bus = Bus(domain)
+    out = tmp_path / "taught.csv"
+    proc = start_pivot(["ros", "teach", "--out", str(out), "--step", "0.5", "--json"], domain, tmp_path / "teach.log")
+    pub = bus.publisher(Odometry, "odom", 10)
+    try:
+        assert wait_until(lambda: pub.get_subscription_count() > 0, 30.0), (tmp_path / "teach.log").read_text()
+        # A quarter circle of radius 4 m driven at ~1 m/s, odometry at 50 Hz (0.02 m apart).
+        s = np.arange(0.0, 0.5 * math.pi * 4.0, 0.02)
+        for k, sk in enumerate(s):
+            a = sk / 4.0
+            o = Odometry()
+            o.header = header(time.time_ns(), "odom")
+            o.pose.pose.position.x, o.pose.pose.position.y = 4.0 * math.sin(a), 4.0 * (1 - math.cos(a))
+            o.pose.pose.orientation = quaternion_from_yaw(a)
+            pub.publish(o)
+            time.sleep(0.02 if k % 5 else 0.03)
+        expected = int(s[-1] / 0.5)
+        assert wait_until(lambda: out.is_file() and len(out.read_text().splitlines()) >= expected, 5.0)
+    finally:
+        rc = stop(proc)
+        bus.close()
+    assert rc == 0, (tmp_path / "teach.log").read_text()
+    summary = json.loads((tmp_path / "teach.log").read_text().strip().splitlines()[-1])
+    xy = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert summary["points"] == len(xy) and summary["step_m"] == 0.5
+    gaps = np.hypot(*np.diff(xy, axis=0).T)
+    assert gaps.min() >= 0.5 - 1e-3 and gaps.max() <= 0.5 + 0.1  # every step, none skipped
+    assert np.hypot(*xy[0]) < 0.05
+    r = np.hypot(xy[:, 0], xy[:, 1] - 4.0)
+    np.testing.assert_allclose(r, 4.0, atol=0.01)  # on the driven circle
+    path = TaughtPath.from_csv(out)  # what pivot ros run --taught-path reads
+    assert path.length == pytest.approx(summary["length_m"], rel=0.02)
