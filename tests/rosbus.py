@@ -115,7 +115,9 @@ def pivot_command(*args: str) -> list[str]:
     return [sys.executable, "-c", "from pivot_nav.cli.main import main; main()", *args]
 
 
-def start_pivot(args: list[str], domain: int, log: Path, env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
+def start_pivot(
+    args: list[str], domain: int, log: Path, env: dict[str, str] | None = None
+) -> subprocess.Popen[bytes]:
     """Start ``pivot <args>`` on ``domain``, stdout+stderr to ``log``."""
     e = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONPATH": str(REPO / "src"), **(env or {})}
     fh = log.open("wb")

@@ -20,7 +20,11 @@ REPO_SRC = str(__import__("pathlib").Path(__file__).resolve().parents[1] / "src"
 def _no_rclpy(code: str) -> subprocess.CompletedProcess[str]:
     prog = "import sys; sys.modules['rclpy'] = None\n" + code
     return subprocess.run(
-        [sys.executable, "-c", prog], capture_output=True, text=True, env={"PYTHONPATH": REPO_SRC, "PATH": ""}, timeout=60
+        [sys.executable, "-c", prog],
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": REPO_SRC, "PATH": ""},
+        timeout=60,
     )
 
 
@@ -37,7 +41,9 @@ def test_without_rclpy_import_is_a_typed_error_naming_the_extra() -> None:
 
 @pytest.mark.parametrize("cmd", ["run", "teach --out t.csv", "sim"])
 def test_without_rclpy_pivot_ros_exits_2_with_the_install_hint(cmd: str) -> None:
-    r = _no_rclpy(f"sys.argv = ['pivot', 'ros', *{cmd.split()!r}]\nfrom pivot_nav.cli.main import main\nmain()")
+    r = _no_rclpy(
+        f"sys.argv = ['pivot', 'ros', *{cmd.split()!r}]\nfrom pivot_nav.cli.main import main\nmain()"
+    )
     assert r.returncode == 2, r.stdout + r.stderr
     assert "pivot-nav[ros]" in r.stdout + r.stderr
 
@@ -51,7 +57,9 @@ def test_nothing_outside_pivot_nav_ros_imports_rclpy() -> None:
         for p in src.rglob("*.py")
         if "ros" not in p.relative_to(src).parts[:1]
         and any(
-            line.strip().startswith(("import rclpy", "from rclpy", "from sensor_msgs", "from nav_msgs", "from std_srvs"))
+            line.strip().startswith(
+                ("import rclpy", "from rclpy", "from sensor_msgs", "from nav_msgs", "from std_srvs")
+            )
             for line in p.read_text(encoding="utf-8").splitlines()
         )
     ]
@@ -109,7 +117,9 @@ def test_pointcloud2_other_layout_big_endian_padding(rng: np.random.Generator) -
     rows = pts.view(np.uint8).reshape(n_h, n_w * 28)
     data = np.concatenate([rows, np.zeros((n_h, 4), np.uint8)], axis=1).tobytes()  # row_step padding
     m = PointCloud2(height=n_h, width=n_w, point_step=28, row_step=n_w * 28 + 4, is_bigendian=True)
-    m.fields = [PointField(name=k, offset=8 * i, datatype=PointField.FLOAT64, count=1) for i, k in enumerate("xyz")]
+    m.fields = [
+        PointField(name=k, offset=8 * i, datatype=PointField.FLOAT64, count=1) for i, k in enumerate("xyz")
+    ]
     m.data = data
     c = cloud_from_msg(m)
     np.testing.assert_allclose(c.xyz, xyz.astype(np.float32))

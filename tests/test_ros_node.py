@@ -14,10 +14,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosbus import Bus, next_domain, start_pivot, stop, wait_until  # noqa: E402
-
-from pivot_nav.ros.convert import cloud_to_msg, header  # noqa: E402
-from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan  # noqa: E402
+from pivot_nav.ros.convert import cloud_to_msg, header
+from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
+from rosbus import Bus, next_domain, start_pivot, stop, wait_until
 
 # The node's LiDAR mount in base_link is ros.sensor_xyz = (0.25, 0, 0.95): with the robot at the
 # odom origin the sensor stands at x = 0.25, 0.95 m above the ground.
@@ -117,7 +116,9 @@ def node(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeUnderTest]:
     csv.write_text("x,y\n" + "".join(f"{x:.2f},0.0\n" for x in np.arange(0.0, 40.01, 0.5)), encoding="utf-8")
     domain = next_domain()
     bus = Bus(domain)
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
     cmd = bus.record(Twist, "cmd_vel")
     costmap = bus.record(OccupancyGrid, "pivot_navigator/costmap", latched)
     events = bus.record(String, "pivot_navigator/events", QoSProfile(depth=100))

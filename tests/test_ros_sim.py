@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosbus import next_domain, start_pivot, stop  # noqa: E402
+from rosbus import next_domain, start_pivot, stop
 
 FAST = [
     "--set", "sim.lidar_columns=512",

@@ -12,8 +12,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosbus import Bus, next_domain, start_pivot, stop, wait_until  # noqa: E402
-from test_ros_node import NODE_SET, Feeder, _scene_scan  # noqa: E402
+from rosbus import Bus, next_domain, start_pivot, stop, wait_until
+from test_ros_node import NODE_SET, Feeder, _scene_scan
 
 
 def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Path) -> None:
@@ -28,7 +28,8 @@ def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Pa
     cmd = bus.record(Twist, "cmd_vel")
     events = bus.record(String, "pivot_navigator/events", QoSProfile(depth=100))
     proc = start_pivot(
-        ["ros", "run", "--geometry-only", "--taught-path", str(csv), "--out", str(tmp_path / "run"), *NODE_SET,
+        ["ros", "run", "--geometry-only", "--taught-path", str(csv), "--out", str(tmp_path / "run"),
+         *NODE_SET,
          "--ros-args", "-p", "use_sim_time:=true"],
         domain,
         tmp_path / "node.log",

@@ -12,10 +12,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosbus import Bus, next_domain, start_pivot, stop, wait_until  # noqa: E402
-
-from pivot_nav.planning import TaughtPath  # noqa: E402
-from pivot_nav.ros.convert import header, quaternion_from_yaw  # noqa: E402
+from pivot_nav.planning import TaughtPath
+from pivot_nav.ros.convert import header, quaternion_from_yaw
+from rosbus import Bus, next_domain, start_pivot, stop, wait_until
 
 
 def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
@@ -24,10 +23,14 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
     domain = next_domain()
     bus = Bus(domain)
     out = tmp_path / "taught.csv"
-    proc = start_pivot(["ros", "teach", "--out", str(out), "--step", "0.5", "--json"], domain, tmp_path / "teach.log")
+    proc = start_pivot(
+        ["ros", "teach", "--out", str(out), "--step", "0.5", "--json"], domain, tmp_path / "teach.log"
+    )
     pub = bus.publisher(Odometry, "odom", 10)
     try:
-        assert wait_until(lambda: pub.get_subscription_count() > 0, 30.0), (tmp_path / "teach.log").read_text()
+        assert wait_until(lambda: pub.get_subscription_count() > 0, 30.0), (
+            tmp_path / "teach.log"
+        ).read_text()
         # A quarter circle of radius 4 m driven at ~1 m/s, odometry at 50 Hz (0.02 m apart).
         s = np.arange(0.0, 0.5 * math.pi * 4.0, 0.02)
         for k, sk in enumerate(s):

@@ -15,12 +15,11 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from fakevlm import FakeVLM, Reply  # noqa: E402
-from rosbus import Bus, next_domain, start_pivot, stop, wait_until  # noqa: E402
-from test_ros_node import MOUNT_X, MOUNT_Z, NODE_SET, Feeder  # noqa: E402
-
-from pivot_nav.ros.convert import cloud_to_msg  # noqa: E402
-from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan  # noqa: E402
+from fakevlm import FakeVLM, Reply
+from pivot_nav.ros.convert import cloud_to_msg
+from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
+from rosbus import Bus, next_domain, start_pivot, stop, wait_until
+from test_ros_node import MOUNT_X, MOUNT_Z, NODE_SET, Feeder
 
 KEY = "sk-test-ros-node-key-never-logged"
 LATENCY_S = 5.0
@@ -33,7 +32,10 @@ def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear
 
     wall = SceneBox(center=(8.0 - MOUNT_X, 0.0), size=(0.4, 14.0, 2.0))  # across the path: no way round
     cloud = synthetic_scan(
-        SyntheticScene(boxes=(wall,), sensor_height=MOUNT_Z), rng=np.random.default_rng(5), rings=64, columns=1024
+        SyntheticScene(boxes=(wall,), sensor_height=MOUNT_Z),
+        rng=np.random.default_rng(5),
+        rings=64,
+        columns=1024,
     )
     csv = tmp_path / "taught.csv"
     csv.write_text("x,y\n" + "".join(f"{x:.2f},0.0\n" for x in np.arange(0.0, 30.01, 0.5)), encoding="utf-8")
@@ -56,7 +58,9 @@ def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear
             tmp_path / "node.log",
             env={"OPENAI_API_KEY": KEY},
         )  # fmt: skip
-        feeder = Feeder(bus, cloud_to_msg(cloud, t_ns=0, frame_id="os_sensor"), threading.Event(), threading.Event())
+        feeder = Feeder(
+            bus, cloud_to_msg(cloud, t_ns=0, frame_id="os_sensor"), threading.Event(), threading.Event()
+        )
         feeder.scans_on.set()
         thread = threading.Thread(target=feeder.run, daemon=True)
         thread.start()

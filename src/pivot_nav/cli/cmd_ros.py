@@ -34,7 +34,9 @@ ros_app = typer.Typer(
 )
 
 _ROS_CONTEXT = {"allow_extra_args": True, "ignore_unknown_options": True}
-RosArgs = Annotated[list[str] | None, typer.Argument(help="--ros-args ... passed to rclpy.", show_default=False)]
+RosArgs = Annotated[
+    list[str] | None, typer.Argument(help="--ros-args ... passed to rclpy.", show_default=False)
+]
 
 
 def _require_ros() -> None:
@@ -42,7 +44,9 @@ def _require_ros() -> None:
         import pivot_nav.ros  # noqa: F401
     except ImportError as exc:
         hint = "pip install 'pivot-nav[ros]'"
-        msg = str(exc) if hint in str(exc) else f"the ROS 2 node needs rclpy ({exc}); install the extra: {hint}"
+        msg = (
+            str(exc) if hint in str(exc) else f"the ROS 2 node needs rclpy ({exc}); install the extra: {hint}"
+        )
         from rich.markup import escape
 
         err_console.print(f"[red]error (RosUnavailableError):[/] {escape(msg)}")
@@ -61,7 +65,9 @@ def run(
     ctx: typer.Context,
     taught_path: Annotated[
         Path | None,
-        typer.Option("--taught-path", help="Taught path CSV (x,y); without it the latched taught_path topic."),
+        typer.Option(
+            "--taught-path", help="Taught path CSV (x,y); without it the latched taught_path topic."
+        ),
     ] = None,
     assessor: Annotated[
         str | None, typer.Option(help="Assessor backend (default semantic.assessor): openai, replay, sim.")
@@ -69,10 +75,16 @@ def run(
     geometry_only: Annotated[bool, typer.Option("--geometry-only", help="No semantic level.")] = False,
     scene: Annotated[
         str | None,
-        typer.Option(help="With --assessor sim: the simulated scene whose ground truth it reads (see ros sim)."),
+        typer.Option(
+            help="With --assessor sim: the simulated scene whose ground truth it reads (see ros sim)."
+        ),
     ] = None,
-    seed: Annotated[int | None, typer.Option(help="With --assessor sim: scene seed (default sim.seed).")] = None,
-    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>-ros-run).")] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="With --assessor sim: scene seed (default sim.seed).")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Run directory (default runs/<timestamp>-ros-run).")
+    ] = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
     json_out: JsonOption = False,
@@ -103,16 +115,26 @@ def run(
     if json_out:
         print_json({"run_dir": str(run_dir.path), "node": cfg.ros.node_name, "assessor": _name(engine)})
     else:
-        console.print(f"[bold]{cfg.ros.node_name}[/] assessor {_name(engine)}; events -> {run_dir.path}/events.jsonl")
+        console.print(
+            f"[bold]{cfg.ros.node_name}[/] assessor {_name(engine)}; events -> {run_dir.path}/events.jsonl"
+        )
     with exit_on_error(json_out, EXIT_FAILED):
-        run_node(cfg, path=path, assessor=engine, ros_args=_ros_args(ctx, ros_args), events_path=run_dir.file("events.jsonl"))
+        run_node(
+            cfg,
+            path=path,
+            assessor=engine,
+            ros_args=_ros_args(ctx, ros_args),
+            events_path=run_dir.file("events.jsonl"),
+        )
 
 
 def _name(engine: Any) -> str:
     return "none (geometry-only)" if engine is None else str(getattr(engine, "name", type(engine).__name__))
 
 
-def _make_assessor(cfg: Any, name: str | None, *, geometry_only: bool, scene: str | None, seed: int | None) -> Any:
+def _make_assessor(
+    cfg: Any, name: str | None, *, geometry_only: bool, scene: str | None, seed: int | None
+) -> Any:
     if geometry_only or not cfg.navigation.semantic:
         return None
     from pivot_nav.semantic import make_assessor
@@ -123,7 +145,9 @@ def _make_assessor(cfg: Any, name: str | None, *, geometry_only: bool, scene: st
         from pivot_nav.ros.scene import make_scene
 
         if scene is None:
-            raise RosError("--assessor sim reads the ground truth of a simulated scene: give --scene (and --seed)")
+            raise RosError(
+                "--assessor sim reads the ground truth of a simulated scene: give --scene (and --seed)"
+            )
         sc = make_scene(scene, cfg.sim.seed if seed is None else seed, cfg)
         return make_assessor("sim", cfg.semantic, world=sc.world, sim_cfg=cfg.sim, seed=cfg.sim.seed)
     return make_assessor(name, cfg.semantic)
@@ -133,7 +157,9 @@ def _make_assessor(cfg: Any, name: str | None, *, geometry_only: bool, scene: st
 def teach(
     ctx: typer.Context,
     out: Annotated[Path, typer.Option("--out", help="Taught path CSV to write (x,y).")],
-    step: Annotated[float | None, typer.Option(help="Metres between recorded points (default ros.teach_step_m).")] = None,
+    step: Annotated[
+        float | None, typer.Option(help="Metres between recorded points (default ros.teach_step_m).")
+    ] = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
     json_out: JsonOption = False,
@@ -161,7 +187,12 @@ def teach(
         console.print(f"recording odometry every {spacing} m to {out}; Ctrl-C to finish")
     with exit_on_error(json_out, EXIT_FAILED):
         rec = run_teach_node(cfg, out=out, step=spacing, ros_args=_ros_args(ctx, ros_args))
-    summary = {"out": str(out), "points": len(rec.points), "length_m": round(rec.length_m, 3), "step_m": spacing}
+    summary = {
+        "out": str(out),
+        "points": len(rec.points),
+        "length_m": round(rec.length_m, 3),
+        "step_m": spacing,
+    }
     if json_out:
         print_json(summary)
     else:
@@ -185,7 +216,9 @@ def sim(
     max_time: Annotated[
         float | None, typer.Option("--max-time", help="Stop after this much simulated time (s).")
     ] = None,
-    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>-ros-sim).")] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Run directory (default runs/<timestamp>-ros-sim).")
+    ] = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
     json_out: JsonOption = False,

@@ -25,7 +25,8 @@ class RosConfig(Section):
     )
     cmd_vel_topic: str = Field("cmd_vel", description="geometry_msgs/Twist (or TwistStamped) output.")
     cmd_vel_stamped: bool = Field(
-        False, description="Publish geometry_msgs/TwistStamped on cmd_vel (Nav2 from Jazzy on) instead of Twist."
+        False,
+        description="Publish geometry_msgs/TwistStamped on cmd_vel (Nav2 from Jazzy on) instead of Twist.",
     )
     cmd_rate_hz: float = Field(
         20.0, gt=0, le=200, description="Rate of the cmd_vel timer (Hz); a command also follows each scan."
@@ -50,7 +51,9 @@ class RosConfig(Section):
     executor_threads: int = Field(
         3, ge=2, description="Threads of the node's executor (the scan tick never shares one with cmd_vel)."
     )
-    teach_step_m: float = Field(0.25, gt=0, description="pivot ros teach: record a point every this many metres.")
+    teach_step_m: float = Field(
+        0.25, gt=0, description="pivot ros teach: record a point every this many metres."
+    )
     sim_rate: float = Field(
         1.0, gt=0, description="pivot ros sim: simulated seconds per wall-clock second (1 = real time)."
     )

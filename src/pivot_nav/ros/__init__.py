@@ -19,7 +19,15 @@ from pivot_nav.errors import PivotError
 __all__ = ["ROS_EXTRA_HINT", "RosError", "RosUnavailableError", "prepare_transport"]
 
 ROS_EXTRA_HINT = "pip install 'pivot-nav[ros]'"
-_ROS_MODULES = ("rclpy", "sensor_msgs", "nav_msgs", "geometry_msgs", "std_msgs", "std_srvs", "visualization_msgs")
+_ROS_MODULES = (
+    "rclpy",
+    "sensor_msgs",
+    "nav_msgs",
+    "geometry_msgs",
+    "std_msgs",
+    "std_srvs",
+    "visualization_msgs",
+)
 
 
 class RosError(PivotError, RuntimeError):

@@ -64,7 +64,9 @@ def stamp_ns(stamp: Any) -> int:
 
 def header(t_ns: int, frame_id: str) -> Header:
     """A ``std_msgs/Header`` at ``t_ns``."""
-    return Header(stamp=Time(sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000)), frame_id=frame_id)
+    return Header(
+        stamp=Time(sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000)), frame_id=frame_id
+    )
 
 
 def quaternion_from_yaw(yaw: float) -> Quaternion:
@@ -93,7 +95,11 @@ def cloud_to_msg(
     ``extra_fields`` are taken from ``cloud.fields`` (all of them when None) with their own
     dtype (float32 when PointField cannot carry it). Organised clouds keep (H, W) with NaN.
     """
-    cols: list[tuple[str, NDArray[Any]]] = [("x", cloud.xyz[:, 0]), ("y", cloud.xyz[:, 1]), ("z", cloud.xyz[:, 2])]
+    cols: list[tuple[str, NDArray[Any]]] = [
+        ("x", cloud.xyz[:, 0]),
+        ("y", cloud.xyz[:, 1]),
+        ("z", cloud.xyz[:, 2]),
+    ]
     if cloud.intensity is not None:
         cols.append(("intensity", cloud.intensity.astype(np.float32)))
     if cloud.ring is not None:
@@ -113,7 +119,9 @@ def cloud_to_msg(
     msg.header = header(t_ns, frame_id)
     msg.height, msg.width = int(h), int(w)
     msg.fields = [
-        PointField(name=n, offset=int(layout[n][1]), datatype=_NUMPY_TO_POINTFIELD[layout[n][0].str[1:]], count=1)
+        PointField(
+            name=n, offset=int(layout[n][1]), datatype=_NUMPY_TO_POINTFIELD[layout[n][0].str[1:]], count=1
+        )
         for n, _ in cols
     ]
     msg.is_bigendian = False
@@ -183,17 +191,23 @@ def path_to_msg(xy: Any, yaw: Any, *, t_ns: int, frame_id: str) -> PathMsg:
     for (x, y), a in zip(pts, yaws, strict=False):
         ps = PoseStamped()
         ps.header = msg.header
-        ps.pose = Pose(position=Point(x=float(x), y=float(y), z=0.0), orientation=quaternion_from_yaw(float(a)))
+        ps.pose = Pose(
+            position=Point(x=float(x), y=float(y), z=0.0), orientation=quaternion_from_yaw(float(a))
+        )
         msg.poses.append(ps)
     return msg
 
 
 def path_from_msg(msg: PathMsg) -> NDArray[np.float64]:
     """(N, 2) positions of a ``nav_msgs/Path``."""
-    return np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=np.float64).reshape(-1, 2)
+    return np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=np.float64).reshape(
+        -1, 2
+    )
 
 
-def regions_to_markers(records: Sequence[Any], *, t_ns: int, frame_id: str, ns: str = "pivot_regions") -> MarkerArray:
+def regions_to_markers(
+    records: Sequence[Any], *, t_ns: int, frame_id: str, ns: str = "pivot_regions"
+) -> MarkerArray:
     """One closed line strip per assessed region (coloured clear/caution/no-go) and one text label.
 
     The label holds the class, tau and the three scores (power, vibration, slip). A DELETEALL

@@ -33,7 +33,8 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 from nav_msgs.msg import Path as PathMsg
 from numpy.typing import NDArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -44,7 +45,7 @@ from visualization_msgs.msg import MarkerArray
 
 from pivot_nav.config import PivotConfig
 from pivot_nav.errors import PivotError
-from pivot_nav.navigation import Navigator, NavEvent, NavState
+from pivot_nav.navigation import NavEvent, Navigator, NavState
 from pivot_nav.ros import RosError, prepare_transport
 from pivot_nav.ros.convert import (
     cloud_from_msg,
@@ -134,7 +135,8 @@ class PivotNode(Node):
         self.cmd_rate_hz = float(self.declare_parameter("cmd_rate_hz", rc.cmd_rate_hz).value)
         if not (self.stale_after_s > 0 and self.cmd_rate_hz > 0):
             raise RosError(
-                f"parameters stale_after_s={self.stale_after_s} and cmd_rate_hz={self.cmd_rate_hz} must be > 0"
+                f"parameters stale_after_s={self.stale_after_s} and cmd_rate_hz={self.cmd_rate_hz} "
+                "must be > 0"
             )
         self.assessor = assessor
         self._events_file = events_file
@@ -237,7 +239,9 @@ class PivotNode(Node):
     def _on_odom(self, msg: Odometry) -> None:
         pose6 = odom_pose(msg)
         if not np.isfinite(pose6).all():
-            self._say_once("bad-odom", "bad-odom", error="odometry pose is not finite or its quaternion is zero")
+            self._say_once(
+                "bad-odom", "bad-odom", error="odometry pose is not finite or its quaternion is zero"
+            )
             return
         with self._lock:
             self._sh.pose6 = pose6
@@ -284,7 +288,13 @@ class PivotNode(Node):
         elif was_held and not stale and self.nav is not None:
             self.emit("watchdog", hold=False, stale=[], stale_after_s=self.stale_after_s, **ages)
         v = omega = 0.0
-        if not stale and not paused and state == NavState.NOMINAL.value and plan is not None and pose6 is not None:
+        if (
+            not stale
+            and not paused
+            and state == NavState.NOMINAL.value
+            and plan is not None
+            and pose6 is not None
+        ):
             try:
                 cmd = self._tracker.command((pose6[0], pose6[1], pose6[5]), plan, speed_limit=limit)
                 v, omega = float(cmd.v), float(cmd.omega)
@@ -300,14 +310,15 @@ class PivotNode(Node):
 
     # ------------------------------------------------------------------ navigation (nav group)
     def _set_path(self, path: Any, *, source: str) -> None:
-        self.nav = make_navigator(
-            path, self.cfg, assessor=self.assessor, on_event=self._on_nav_event, clock=self._clock
+        nav = make_navigator(
+            path, self.cfg, assessor=self.assessor, on_event=self._on_nav_event, clock=self._nav_clock
         )
+        self.emit("taught-path", source=source, length_m=float(path.length))  # before any watchdog release
         with self._lock:
             self._sh.state = NavState.NOMINAL.value
             self._sh.plan = None
         self._memory_key = ()
-        self.emit("taught-path", source=source, length_m=float(path.length))
+        self.nav = nav
 
     def _on_taught_path(self, msg: PathMsg) -> None:
         from pivot_nav.planning import TaughtPath
@@ -329,7 +340,9 @@ class PivotNode(Node):
         if nav is None or nav.state is not NavState.INTERVENTION or pose6 is None:
             resp.success = False
             state = "waiting for a taught path" if nav is None else nav.state.value
-            resp.message = f"nothing to resume: state is {state}" + ("" if pose6 is not None else ", no odometry")
+            resp.message = f"nothing to resume: state is {state}" + (
+                "" if pose6 is not None else ", no odometry"
+            )
             return resp
         nav.resume((float(pose6[0]), float(pose6[1]), float(pose6[5])), self.now_s(), why="operator resumed")
         resp.success = True
@@ -376,7 +389,9 @@ class PivotNode(Node):
         if step.costmap is not None and (self._ticks % self.cfg.ros.costmap_every == 0 or step.queries):
             self.costmap_pub.publish(costmap_to_msg(step.costmap, t_ns=t_ns, frame_id=frame))
         if step.plan is not None and step.plan is not self._last_plan:
-            self.plan_pub.publish(path_to_msg(step.plan.xy, getattr(step.plan, "yaw", None), t_ns=t_ns, frame_id=frame))
+            self.plan_pub.publish(
+                path_to_msg(step.plan.xy, getattr(step.plan, "yaw", None), t_ns=t_ns, frame_id=frame)
+            )
         self._last_plan = step.plan
         memory = self.nav.memory if self.nav is not None else []
         key = tuple((r.region_id, r.cls, len(r.cells_xy)) for r in memory)

@@ -49,10 +49,11 @@ def hedge_manikin(
     hedge_at: float = 6.0,
     manikin_at: float = 30.0,
 ) -> Any:
-    """Straight ``length`` m path along +x: a brush hedge across it at ``hedge_at``, a manikin at ``manikin_at``.
+    """A straight ``length`` m path along +x: a brush hedge across it, a manikin on it further on.
 
-    The manikin stands in a 2.4 m wide passage between building walls (as in the paper's
-    building segment), so the only way on is through it.
+    The hedge starts at ``hedge_at``; the manikin stands at ``manikin_at`` in a 2.4 m wide
+    passage between building walls (as in the paper's building segment), so the only way on
+    is through it.
 
     The hedge's depth, height and density are drawn from ``seed`` (2.5-3.5 m deep, 0.7-0.9 m
     tall, density 0.85-1.0), the manikin is the test scenarios' (radius 0.25 m, 1.75 m tall).
@@ -67,7 +68,13 @@ def hedge_manikin(
     top = float(rng.uniform(0.7, 0.9))
     density = float(rng.uniform(0.85, 1.0))
     hedge = WorldObject.box(
-        "hedge", "brush", (hedge_at + 0.5 * depth, 0.0), (depth, 8.0), top=top, density=density, kind="vegetation"
+        "hedge",
+        "brush",
+        (hedge_at + 0.5 * depth, 0.0),
+        (depth, 8.0),
+        top=top,
+        density=density,
+        kind="vegetation",
     )
     manikin = WorldObject.circle("manikin", "manikin", (manikin_at, 0.0), 0.25, top=1.75, kind="stopper")
     margin = 15.0
@@ -83,15 +90,25 @@ def hedge_manikin(
     half, p0, p1 = 1.2, manikin_at - 4.0, manikin_at + 3.0
     for side in (-1.0, 1.0):
         y = side * (half + 0.15)
-        b.add(WorldObject.segment(f"wall-{int(side)}", "building-wall", (p0, y), (p1, y), 0.3, top=3.0, kind="wall"))
         b.add(
             WorldObject.segment(
-                f"wall-{int(side)}-return", "building-wall", (p0, y), (p0, side * (half + 4.0)), 0.3, top=3.0, kind="wall"
+                f"wall-{int(side)}", "building-wall", (p0, y), (p1, y), 0.3, top=3.0, kind="wall"
+            )
+        )
+        b.add(
+            WorldObject.segment(
+                f"wall-{int(side)}-return",
+                "building-wall",
+                (p0, y),
+                (p0, side * (half + 4.0)),
+                0.3,
+                top=3.0,
+                kind="wall",
             )
         )
     b.add(manikin)
     world = b.build()
-    taught = np.stack([np.arange(0.0, length + 1e-9, 0.25), np.zeros(int(round(length / 0.25)) + 1)], axis=1)
+    taught = np.stack([np.arange(0.0, length + 1e-9, 0.25), np.zeros(round(length / 0.25) + 1)], axis=1)
     obstacles = [
         Obstacle(hedge.polygon, "brush", True, "hedge", "vegetation", hedge_at, "hedge-manikin"),
         Obstacle(manikin.polygon, "manikin", False, "manikin", "stopper", manikin_at - 0.25, "hedge-manikin"),

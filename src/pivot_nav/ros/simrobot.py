@@ -90,7 +90,9 @@ class _BusRecorder:
             msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = (float(v) for v in q)
             g, a = gyro[k], accel[k]
             msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (float(v) for v in g)
-            msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(v) for v in a)
+            msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (
+                float(v) for v in a
+            )
             self.robot.imu_pub.publish(msg)
 
     def cmd(self, t_ns: int, v: float, omega: float) -> None:
@@ -118,7 +120,13 @@ class SimRobot(Node):
     """
 
     def __init__(
-        self, scenario: Any, cfg: PivotConfig, *, seed: int, navigator: str = "pivot_navigator", context: Any = None
+        self,
+        scenario: Any,
+        cfg: PivotConfig,
+        *,
+        seed: int,
+        navigator: str = "pivot_navigator",
+        context: Any = None,
     ) -> None:
         super().__init__("pivot_sim", context=context)
         from pivot_nav.planning import TaughtPath
@@ -141,7 +149,7 @@ class SimRobot(Node):
         cmd_type = TwistStamped if rc.cmd_vel_stamped else Twist
         self.create_subscription(cmd_type, rc.cmd_vel_topic, self._on_cmd, 10)
         self.create_subscription(String, f"{navigator}/events", self._on_event, QoSProfile(depth=100))
-        self.resume_client = self.create_client(Trigger, f"{navigator}/resume")
+        self.resume_client: Any = self.create_client(Trigger, f"{navigator}/resume")
         self.env = SimEnvironment(scenario, cfg, seed=seed, recorder=_BusRecorder(self))
         self.path = TaughtPath.from_points(np.asarray(scenario.taught_path, dtype=np.float64))
         self.operator = Operator(scenario, self.path, reaction_s=rc.operator_reaction_s)
@@ -223,7 +231,10 @@ class SimRobot(Node):
         """Wait until the navigator's cmd_vel publisher and ~/resume service are on the bus."""
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end:
-            if self.count_publishers(self.cfg.ros.cmd_vel_topic) > 0 and self.resume_client.service_is_ready():
+            if (
+                self.count_publishers(self.cfg.ros.cmd_vel_topic) > 0
+                and self.resume_client.service_is_ready()
+            ):
                 return True
             time.sleep(0.05)
         return False
@@ -232,7 +243,11 @@ class SimRobot(Node):
         """Run the robot until the route end, ``max_time_s`` of simulated time or ``stop``."""
         rc, env = self.cfg.ros, self.env
         stop = stop or threading.Event()
-        limit = max_time_s if max_time_s is not None else 4.0 * self.path.length / self.cfg.navigation.cruise_speed + 120
+        limit = (
+            max_time_s
+            if max_time_s is not None
+            else 4.0 * self.path.length / self.cfg.navigation.cruise_speed + 120
+        )
         goal = self.path.length - self.cfg.navigation.goal_tolerance_m
         scan_period, dt = 1.0 / rc.sim_scan_hz, rc.sim_step_s
         out = SimOutcome(
@@ -328,6 +343,8 @@ class SimRobot(Node):
         if not future.done():
             raise RosError(f"~/resume did not answer within {timeout_s} s")
         resp = future.result()
+        if resp is None:
+            raise RosError("~/resume answered nothing")
         return {"success": bool(resp.success), "message": str(resp.message), "t_s": float(self.env.time_s)}
 
 
@@ -358,7 +375,9 @@ def run_sim_robot(
     prepare_transport(cfg)
     rclpy.init(args=["pivot", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     robot = SimRobot(scenario, cfg, seed=seed)
-    spinner = threading.Thread(target=spin_until_stopped, args=(robot,), kwargs={"threads": 2, "stop": spin_stop})
+    spinner = threading.Thread(
+        target=spin_until_stopped, args=(robot,), kwargs={"threads": 2, "stop": spin_stop}
+    )
     spinner.start()
     try:
         robot.publish_state()
