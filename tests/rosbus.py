@@ -60,7 +60,10 @@ class Bus:
         from rclpy.executors import MultiThreadedExecutor
 
         self.domain = domain
-        os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "LARGE_DATA")  # as the node does
+        from pivot_nav.config import PivotConfig
+        from pivot_nav.ros import prepare_transport
+
+        prepare_transport(PivotConfig())  # the node's transports; subprocesses started later inherit them
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)

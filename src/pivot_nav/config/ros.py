@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from pivot_nav.config.base import Section
@@ -42,10 +44,12 @@ class RosConfig(Section):
     sensor_rpy: tuple[float, float, float] = Field(
         (0.0, 0.0, 0.0), description="LiDAR orientation in base_link, roll, pitch, yaw (rad)."
     )
-    fastdds_large_data: bool = Field(
-        True,
-        description="Set FASTDDS_BUILTIN_TRANSPORTS=LARGE_DATA (shared memory + TCP) unless the environment "
-        "sets it: best-effort scans of 1-2 MB are mostly lost over plain UDP.",
+    fastdds_transport: Literal["shm", "large-data", "default"] = Field(
+        "shm",
+        description="Fast DDS transports, unless FASTDDS_DEFAULT_PROFILES_FILE or FASTDDS_BUILTIN_TRANSPORTS "
+        "is set: 'shm' writes a profile with a 16 MB shared-memory segment (plus UDP to other hosts), "
+        "'large-data' selects the builtin LARGE_DATA transports, 'default' leaves Fast DDS alone "
+        "(best-effort scans of 1-2 MB were mostly lost over its UDP).",
     )
     costmap_every: int = Field(1, ge=1, description="Publish ~/costmap after every n-th scan.")
     executor_threads: int = Field(

@@ -16,7 +16,7 @@ from typing import Any
 
 from pivot_nav.errors import PivotError
 
-__all__ = ["ROS_EXTRA_HINT", "RosError", "RosUnavailableError", "prepare_transport"]
+__all__ = ["FASTDDS_SHM_PROFILE", "ROS_EXTRA_HINT", "RosError", "RosUnavailableError", "prepare_transport"]
 
 ROS_EXTRA_HINT = "pip install 'pivot-nav[ros]'"
 _ROS_MODULES = (
@@ -48,15 +48,64 @@ def _require() -> None:
             ) from None
 
 
-def prepare_transport(cfg: Any) -> None:
-    """Select Fast DDS's large-data transports (shared memory + TCP) unless the environment chose.
+FASTDDS_SHM_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>pivot_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>16777216</segment_size>
+      <maxMessageSize>4194304</maxMessageSize>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>pivot_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="pivot_large_scans" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>pivot_shm</transport_id>
+        <transport_id>pivot_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+"""Fast DDS profile of ``ros.fastdds_transport = "shm"``: 16 MB shared-memory segment, UDP beside it."""
 
-    Best-effort 1-2 MB PointCloud2 messages over the default UDP transport lost most scans on a
-    busy host; ``FASTDDS_BUILTIN_TRANSPORTS=LARGE_DATA`` delivered nearly all. Must run before
-    ``rclpy.init``; the LiDAR driver should run with the same setting.
+
+def prepare_transport(cfg: Any, *, profile_dir: str | os.PathLike[str] | None = None) -> str | None:
+    """Choose Fast DDS's transports for 1-2 MB scans before ``rclpy.init`` (see ``ros.fastdds_transport``).
+
+    Over Fast DDS's default transports best-effort 64x1024 scans were mostly lost on this kind of
+    host; a 16 MB shared-memory segment delivered them with p95 ~15 ms, LARGE_DATA with ~20-45 ms.
+    Nothing changes when the environment already names a profile or builtin transports. The LiDAR
+    driver must run with the same profile (the sender's segment carries the message).
+
+    Returns:
+        the profile file written (``"shm"``), or None.
     """
-    if bool(cfg.ros.fastdds_large_data):
-        os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "LARGE_DATA")
+    mode = str(cfg.ros.fastdds_transport)
+    if (
+        mode == "default"
+        or "FASTDDS_DEFAULT_PROFILES_FILE" in os.environ
+        or "FASTDDS_BUILTIN_TRANSPORTS" in os.environ
+    ):
+        return None
+    if mode == "large-data":
+        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "LARGE_DATA"
+        return None
+    import tempfile
+    from pathlib import Path
+
+    folder = Path(profile_dir) if profile_dir is not None else Path(tempfile.gettempdir())
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "pivot_fastdds_shm.xml"
+    path.write_text(FASTDDS_SHM_PROFILE, encoding="utf-8")
+    os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(path)
+    return str(path)
 
 
 _require()

@@ -1,8 +1,9 @@
 """rclpy messages <-> pivot-nav types: PointCloud2, Odometry, OccupancyGrid, Path, markers, Twist.
 
-PointCloud2 decoding shares the field-layout logic of :mod:`pivot_nav.cloud.ros` (a numpy
-structured dtype built from ``fields``, ``point_step`` and endianness), which reads any object
-with the message's attributes, rosbags' or rclpy's. Encoding builds the byte buffer with numpy.
+PointCloud2 decoding follows the field-layout rules of :mod:`pivot_nav.cloud.ros` (a numpy
+structured dtype built from ``fields``, ``point_step`` and endianness, viewed over ``data``
+without a copy per point) with column-wise checks fast enough for every scan of a running
+robot. Encoding builds the byte buffer with numpy.
 """
 
 from __future__ import annotations
@@ -24,13 +25,14 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from pivot_nav.cloud import PointCloud
-from pivot_nav.cloud.ros import POINTFIELD_DTYPES, decode_pointcloud2
+from pivot_nav.cloud.ros import POINTFIELD_DTYPES
 from pivot_nav.costmap import Costmap
 from pivot_nav.errors import CloudError
 from pivot_nav.transforms import pose_to_matrix
 
 __all__ = [
     "REGION_COLOURS",
+    "check_cloud_layout",
     "cloud_from_msg",
     "cloud_to_msg",
     "costmap_to_msg",
@@ -48,6 +50,8 @@ __all__ = [
 ]
 
 _NUMPY_TO_POINTFIELD = {np.dtype(v).str[1:]: k for k, v in POINTFIELD_DTYPES.items()}
+_INTENSITY_NAMES = ("intensity", "i", "reflectivity", "signal")
+_RING_NAMES = ("ring", "channel", "laser_id")
 
 #: Marker colours (r, g, b) of the three assessment classes.
 REGION_COLOURS: dict[str, tuple[float, float, float]] = {
@@ -75,16 +79,117 @@ def quaternion_from_yaw(yaw: float) -> Quaternion:
 
 
 # ----------------------------------------------------------------------------- PointCloud2
-def cloud_from_msg(msg: Any, *, source: str = "points") -> PointCloud:
-    """Decode a ``sensor_msgs/PointCloud2`` (any layout with x, y, z; organised or not).
+def _point_dtype(msg: Any, source: str) -> np.dtype[Any]:
+    """The structured dtype of one point from ``fields``, ``point_step`` and endianness."""
+    order = ">" if bool(msg.is_bigendian) else "<"
+    names: list[str] = []
+    formats: list[Any] = []
+    offsets: list[int] = []
+    for f in msg.fields:
+        if int(f.datatype) not in POINTFIELD_DTYPES:
+            raise CloudError(
+                f"{source}: PointCloud2 field {f.name!r} has unknown datatype {f.datatype}; "
+                f"accepted: {sorted(POINTFIELD_DTYPES)}"
+            )
+        if f.name in names:
+            continue
+        base = order + POINTFIELD_DTYPES[int(f.datatype)]
+        count = max(1, int(f.count))
+        names.append(str(f.name))
+        formats.append(base if count == 1 else (base, (count,)))
+        offsets.append(int(f.offset))
+    if int(msg.point_step) <= 0:
+        raise CloudError(f"{source}: PointCloud2 point_step must be positive, got {msg.point_step}")
+    try:
+        return np.dtype(
+            {"names": names, "formats": formats, "offsets": offsets, "itemsize": int(msg.point_step)}
+        )
+    except ValueError as exc:
+        raise CloudError(
+            f"{source}: PointCloud2 fields do not fit point_step={msg.point_step}: {exc}"
+        ) from None
+
+
+def check_cloud_layout(msg: Any, *, source: str = "points") -> tuple[np.dtype[Any], int]:
+    """Validate a PointCloud2's layout without touching its points: (point dtype, row_step).
 
     Raises:
         CloudError: x, y or z missing, unknown datatype, ``point_step`` that does not hold the
             fields, or ``data`` shorter than ``height * row_step``.
     """
-    if int(msg.height) < 0 or int(msg.width) < 0:
-        raise CloudError(f"{source}: PointCloud2 has negative size {msg.height} x {msg.width}")
-    return decode_pointcloud2(msg, source=source)
+    h, w = int(msg.height), int(msg.width)
+    dtype = _point_dtype(msg, source)
+    names = dtype.names or ()
+    missing = [k for k in ("x", "y", "z") if k not in names]
+    if missing:
+        raise CloudError(f"{source}: PointCloud2 lacks fields {missing}; it has {list(names)}")
+    step = int(msg.point_step)
+    row_step = max(int(msg.row_step), w * step)
+    size, need = len(msg.data), h * row_step
+    if h < 0 or w < 0 or size < need or (h * w == 0 and size):
+        raise CloudError(
+            f"{source}: PointCloud2 data is truncated ({size} bytes, expected {need} for {h} x {w} points)"
+        )
+    return dtype, row_step
+
+
+def cloud_from_msg(msg: Any, *, source: str = "points") -> PointCloud:
+    """Decode a ``sensor_msgs/PointCloud2`` (any layout with x, y, z; organised or not).
+
+    The same rules as :func:`pivot_nav.cloud.ros.decode_pointcloud2` (intensity from
+    intensity/i/reflectivity/signal, ring from ring/channel/laser_id, other scalar fields kept;
+    organised clouds keep NaN for no return, all-zero points count as no return; unorganised
+    clouds drop non-finite points), with column-wise checks that keep a 128x1024 scan in a
+    few milliseconds.
+
+    Raises:
+        CloudError: x, y or z missing, unknown datatype, ``point_step`` that does not hold the
+            fields, or ``data`` shorter than ``height * row_step``.
+    """
+    dtype, row_step = check_cloud_layout(msg, source=source)
+    h, w, step = int(msg.height), int(msg.width), int(msg.point_step)
+    names = dtype.names or ()
+    data = np.frombuffer(msg.data, dtype=np.uint8) if len(msg.data) else np.zeros(0, np.uint8)
+    if row_step == w * step:
+        pts = data[: h * w * step].view(dtype)
+    else:
+        pts = (
+            np.ascontiguousarray(data[: h * row_step].reshape(h, row_step)[:, : w * step])
+            .reshape(-1)
+            .view(dtype)
+        )
+    n = h * w
+    xyz = np.empty((n, 3), dtype=np.float32)
+    xyz[:, 0], xyz[:, 1], xyz[:, 2] = pts["x"], pts["y"], pts["z"]
+    x, y, z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    bad = ~(np.isfinite(x) & np.isfinite(y) & np.isfinite(z))
+    organised = h > 1
+    if organised:
+        bad |= (x == 0) & (y == 0) & (z == 0)  # drivers write no-return as zeros
+    inten = next((pts[k].astype(np.float32) for k in _INTENSITY_NAMES if k in names), None)
+    if inten is not None:
+        inten[~np.isfinite(inten)] = 0.0
+    ring = next((pts[k].astype(np.int32) for k in _RING_NAMES if k in names), None)
+    extra = {k: np.array(pts[k]) for k in names if k not in ("x", "y", "z") and pts[k].ndim == 1}
+    n_bad = int(np.count_nonzero(bad))
+    if n_bad and organised:
+        xyz[bad] = np.nan
+    elif n_bad:
+        keep = ~bad
+        xyz = xyz[keep]
+        inten = None if inten is None else inten[keep]
+        ring = None if ring is None else ring[keep]
+        extra = {k: v[keep] for k, v in extra.items()}
+    return PointCloud(
+        xyz=xyz,
+        intensity=inten,
+        ring=ring,
+        shape=(h, w) if organised else None,
+        fields=extra,
+        frame_id=str(msg.header.frame_id) or "lidar",
+        stamp_ns=stamp_ns(msg.header.stamp),
+        dropped_nonfinite=n_bad,
+    )
 
 
 def cloud_to_msg(

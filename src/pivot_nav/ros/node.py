@@ -2,12 +2,12 @@
 
 Callbacks and their groups (one :class:`~rclpy.executors.MultiThreadedExecutor`)::
 
-    io group (mutually exclusive)    points -> keep the newest scan, stamp its arrival, wake the tick
+    io group (mutually exclusive)    points -> check the layout, stamp the arrival (freshness)
                                      odom   -> latest pose
                                      cmd_vel timer (cmd_rate_hz, steady clock): watchdog, then the
                                             tracker on the last plan, zero unless NOMINAL and fresh
                                      ~/pause (std_srvs/SetBool)
-    nav group (mutually exclusive)   tick (a guard condition): decode -> Navigator.tick -> cmd_vel,
+    nav group (mutually exclusive)   points (newest only) -> decode -> Navigator.tick -> cmd_vel,
                                             ~/costmap, ~/plan, ~/regions, ~/state
                                      ~/resume (std_srvs/Trigger), taught_path (latched Path)
 
@@ -48,6 +48,7 @@ from pivot_nav.errors import PivotError
 from pivot_nav.navigation import NavEvent, Navigator, NavState
 from pivot_nav.ros import RosError, prepare_transport
 from pivot_nav.ros.convert import (
+    check_cloud_layout,
     cloud_from_msg,
     costmap_to_msg,
     event_json,
@@ -96,7 +97,6 @@ class _Shared:
     pose6: NDArray[np.float64] | None = None
     odom_at: float | None = None  # steady-clock arrival (s)
     scan_at: float | None = None
-    scan: Any = None  # newest decoded scan not ticked yet
     plan: Any = None
     speed_limit: float | None = None
     state: str = "waiting"
@@ -166,13 +166,18 @@ class PivotNode(Node):
         self.state_pub = self.create_publisher(String, "~/state", latched)
         self.events_pub = self.create_publisher(String, "~/events", QoSProfile(depth=100))
 
+        # Two subscriptions to the scans: the io one stamps arrivals (the watchdog's freshness) and
+        # reports malformed messages even while a tick runs; the nav one ticks on the newest scan.
         self.create_subscription(
             PointCloud2, rc.points_topic, self._on_points, qos_profile_sensor_data, callback_group=self._io
+        )
+        newest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.create_subscription(
+            PointCloud2, rc.points_topic, self._tick, newest, callback_group=self._nav_group
         )
         self.create_subscription(
             Odometry, rc.odom_topic, self._on_odom, qos_profile_sensor_data, callback_group=self._io
         )
-        self._tick_gc = self.create_guard_condition(self._tick, callback_group=self._nav_group)
         self.create_service(Trigger, "~/resume", self._on_resume, callback_group=self._nav_group)
         self.create_service(SetBool, "~/pause", self._on_pause, callback_group=self._io)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -225,16 +230,13 @@ class PivotNode(Node):
 
     # ------------------------------------------------------------------ inputs (io group)
     def _on_points(self, msg: PointCloud2) -> None:
-        # Decoded here (a few ms) so that a scan counts as fresh on arrival even while a tick runs.
         try:
-            cloud = cloud_from_msg(msg, source=self.cfg.ros.points_topic)
+            check_cloud_layout(msg, source=self.cfg.ros.points_topic)
         except PivotError as exc:
             self.emit("bad-scan", error=f"{type(exc).__name__}: {exc}")
             return
         with self._lock:
-            self._sh.scan = cloud
             self._sh.scan_at = time.monotonic()
-        self._tick_gc.trigger()
 
     def _on_odom(self, msg: Odometry) -> None:
         pose6 = odom_pose(msg)
@@ -302,10 +304,15 @@ class PivotNode(Node):
                 self._say_once("tracker", "tracker-failed", error=f"{type(exc).__name__}: {exc}")
         self.publish_cmd(v, omega)
 
-    def publish_cmd(self, v: float, omega: float) -> None:
-        """Publish one velocity command (Twist or TwistStamped in the base frame)."""
+    def publish_cmd(self, v: float, omega: float, *, stamp_ns: int | None = None) -> None:
+        """Publish one velocity command (Twist or TwistStamped in the base frame).
+
+        A TwistStamped computed from a scan carries that scan's stamp (scan-to-command latency
+        can be traced end to end); the timer's commands carry the current time.
+        """
+        t_ns = self._now_ns() if stamp_ns is None else int(stamp_ns)
         self.cmd_pub.publish(
-            twist_msg(v, omega, stamped=self.stamped, t_ns=self._now_ns(), frame_id=self.cfg.ros.base_frame)
+            twist_msg(v, omega, stamped=self.stamped, t_ns=t_ns, frame_id=self.cfg.ros.base_frame)
         )
 
     # ------------------------------------------------------------------ navigation (nav group)
@@ -349,12 +356,13 @@ class PivotNode(Node):
         resp.message = "resumed"
         return resp
 
-    def _tick(self) -> None:
+    def _tick(self, msg: PointCloud2) -> None:
+        try:
+            cloud = cloud_from_msg(msg, source=self.cfg.ros.points_topic)
+        except PivotError:
+            return  # reported by _on_points
         with self._lock:
-            cloud, self._sh.scan = self._sh.scan, None
             pose6, paused = self._sh.pose6, self._sh.paused
-        if cloud is None:
-            return
         nav = self.nav
         if nav is None:
             self._say_once("no-path", "waiting", reason="no taught path yet (topic or --taught-path)")
@@ -380,7 +388,8 @@ class PivotNode(Node):
             self._sh.plan = step.plan if moving else None
             self._sh.speed_limit = step.speed_limit
             paused, fresh = self._sh.paused, not self._sh.held
-        self.publish_cmd(*((step.v, step.omega) if moving and fresh and not paused else (0.0, 0.0)))
+        v, omega = (step.v, step.omega) if moving and fresh and not paused else (0.0, 0.0)
+        self.publish_cmd(v, omega, stamp_ns=cloud.stamp_ns)
         self._publish_outputs(step)
 
     def _publish_outputs(self, step: Any) -> None:
@@ -440,7 +449,7 @@ def run_node(
     stop = stop or threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    prepare_transport(cfg)
+    prepare_transport(cfg, profile_dir=None if events_path is None else events_path.parent)
     rclpy.init(args=["pivot", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     fh = events_path.open("a", encoding="utf-8") if events_path is not None else None
     node: PivotNode | None = None
