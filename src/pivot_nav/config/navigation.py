@@ -12,8 +12,14 @@ class NavigationConfig(Section):
 
     semantic: bool = Field(True, description="Enable the semantic level (False: geometry-only).")
     lookahead_m: float = Field(1.5, gt=0, description="Pure-pursuit lookahead (m).")
-    cruise_speed: float = Field(1.0, gt=0, description="Nominal speed (m/s).")
-    caution_speed: float = Field(0.5, gt=0, description="Speed inside caution regions (m/s).")
+    cruise_speed: float = Field(
+        0.46,
+        gt=0,
+        description="Nominal speed (m/s); the paper's Warthog covered its 381 m parking lot in 13.9 min.",
+    )
+    caution_speed: float = Field(
+        0.25, gt=0, description="Speed inside caution regions (m/s), about half the cruise speed."
+    )
     clear_cost_scale: float = Field(
         1.0, ge=0, le=1, description="Clear cells get cost clear_cost_scale * tau (lethal removed)."
     )
