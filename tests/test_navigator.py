@@ -16,32 +16,19 @@ import pytest
 from pivot_nav.cloud import PointCloud
 from pivot_nav.config import PivotConfig
 from pivot_nav.costmap import Costmap
-from pivot_nav.navigation import AssessmentRecord, NavigationError, Navigator, NavState, revise_costmap
-from pivot_nav.navigation.navigator import robot_frame_cloud
-from pivot_nav.semantic import Assessment, AssessmentError, AssessorTimeout, fuse
+from pivot_nav.navigation import (
+    AssessmentRecord,
+    ManualClock,
+    NavigationError,
+    Navigator,
+    NavState,
+    revise_costmap,
+    robot_frame_cloud,
+)
+from pivot_nav.planning import NoPath, Plan
+from pivot_nav.semantic import AnswerAt, Assessment, AssessmentError, AssessorTimeout, fuse
 
 PATCH = (8.0, 10.0, -4.0, 4.0)  # x0, x1, y0, y1 of the lethal patch (odom)
-
-
-@dataclass
-class FakePlan:
-    xy: np.ndarray
-    yaw: np.ndarray
-    pq: np.ndarray
-    cost: float
-    length: float
-    first_solution_ms: float = 1.0
-    elapsed_ms: float = 1.0
-    iterations: int = 1
-
-
-@dataclass
-class FakeNoPath:
-    blocking_mask: np.ndarray
-    blocking_cells: np.ndarray
-    regions: list[np.ndarray]
-    elapsed_ms: float = 1.0
-    reason: str = "corridor blocked"
 
 
 class FakePath:
@@ -63,22 +50,34 @@ class FakePlanner:
         self.calls: list[str] = []
         self.budgets: list[float | None] = []
         self.seen: list[Costmap] = []
+        self.cuts: list[float] = []
 
-    def _solve(self, pose: Any, costmap: Costmap) -> FakePlan | FakeNoPath:
+    def _cut(self, pose: Any, costmap: Costmap, window: float) -> NoPath | None:
         X, Y = costmap.cell_centers()
         x0 = pose[0]
-        corridor = (x0 <= X) & (x0 + self.window >= X) & (np.abs(Y) <= self.q_max)
+        corridor = (x0 <= X) & (x0 + window >= X) & (np.abs(Y) <= self.q_max)
         blocking = corridor & costmap.lethal
-        if blocking.any():
-            i, j = np.nonzero(blocking)
-            xy = costmap.cell_to_world(i, j)
-            lo, hi = xy.min(axis=0), xy.max(axis=0)
-            poly = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-            return FakeNoPath(blocking, np.stack([i, j], axis=1), [poly])
-        xs = np.linspace(x0, x0 + self.window, 25)
+        if not blocking.any():
+            return None
+        i, j = np.nonzero(blocking)
+        xy = costmap.cell_to_world(i, j)
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        poly = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+        return NoPath(blocking, np.stack([i, j], axis=1), [poly], elapsed_ms=1.0, reason="corridor blocked")
+
+    def _solve(self, pose: Any, costmap: Costmap) -> Plan | NoPath:
+        cut = self._cut(pose, costmap, self.window)
+        if cut is not None:
+            return cut
+        xs = np.linspace(pose[0], pose[0] + self.window, 25)
         xy = np.stack([xs, np.zeros_like(xs)], axis=1)
         c = float(costmap.lookup(xy)["cost"].mean())
-        return FakePlan(xy, np.zeros(25), xy.copy(), cost=c, length=self.window)
+        return Plan(xy, np.zeros(25), xy.copy(), cost=c, length=self.window, first_solution_ms=1.0,
+                    elapsed_ms=1.0, iterations=1)  # fmt: skip
+
+    def corridor_cut(self, robot_pose: Any, costmap: Costmap, *, ahead_m: float) -> NoPath | None:
+        self.cuts.append(float(robot_pose[0]))
+        return self._cut(robot_pose, costmap, ahead_m)
 
     def plan(self, robot_pose: Any, costmap: Costmap, *, budget_ms: float | None = None) -> Any:
         self.calls.append("plan")
@@ -132,10 +131,16 @@ class FakeAssessor:
     latency_s: float = 7.5
     queries: list[Any] = field(default_factory=list)
 
-    def assess(self, query: Any) -> Assessment:
+    def submit(self, query: Any, *, now_s: float) -> AnswerAt:
+        """Answered ``latency_s`` later on the navigator's clock; a timeout never answers."""
         self.queries.append(query)
+        if isinstance(self.raises, AssessorTimeout):
+            return AnswerAt(ready_s=np.inf, error=self.raises)
         if self.raises is not None:
-            raise self.raises
+            return AnswerAt(ready_s=now_s + self.latency_s, error=self.raises)
+        return AnswerAt(ready_s=now_s + self.latency_s, answer=self.assess(query))
+
+    def assess(self, query: Any) -> Assessment:
         p, v, s = self.scores
         return Assessment(
             power=p,
@@ -153,7 +158,7 @@ SCAN = PointCloud.from_columns(np.array([[9.0, 0.0, -0.5], [20.0, 0.0, -0.9], [5
 
 
 def make(
-    semantic: bool = True, assessor: Any = None, lane: float = 2.5, **nav: Any
+    semantic: bool = True, assessor: Any = None, lane: float = 2.5, window: float = 12.0, **nav: Any
 ) -> tuple[Navigator, FakePlanner]:
     """A navigator over the fakes; the fake planner needs |y| <= ``lane`` free of lethal cells."""
     cfg = PivotConfig()
@@ -161,7 +166,7 @@ def make(
     nav.setdefault("roi_strip_m", lane + 0.5)
     for k, v in nav.items():
         setattr(cfg.navigation, k, v)
-    planner = FakePlanner(q_max=lane)
+    planner = FakePlanner(window=window, q_max=lane)
     navi = Navigator(
         FakePath(60.0),
         cfg,
@@ -170,6 +175,7 @@ def make(
         tracker=FakeTracker(),
         costmapper=fake_costmapper,
         semantic=semantic,
+        clock=ManualClock(),
     )
     return navi, planner
 
@@ -196,7 +202,7 @@ def test_valid_plan_is_reused_until_replan_distance_or_a_new_obstacle() -> None:
     for k, x in enumerate((13.0, 14.0, 14.9)):  # < replan_every_m (3 m) since the plan, ends 9+ m ahead
         step = navi.tick(SCAN, (x, 0.0, 0.0), pose6(x), t_s=1.0 + k)
         assert step.reused_plan and step.plan is not None and (step.v, step.omega) == (1.0, 0.0)
-    assert planner.calls == ["plan"] and navi.plan_reuses == 3 and navi.planner_calls == 1
+    assert planner.calls == ["plan"] and navi.nominal.reuses == 3 and navi.nominal.calls == 1
     step = navi.tick(SCAN, (15.0, 0.0, 0.0), pose6(15.0), t_s=5.0)  # 3 m since the last call
     assert planner.calls == ["plan", "update"] and not step.reused_plan
     # The plan was still valid, so the planner only extends it, on the short budget.
@@ -233,7 +239,7 @@ def test_plan_reuse_can_be_switched_off() -> None:
     navi, planner = make(semantic=False, reuse_plan=False)
     for k, x in enumerate((12.0, 13.0, 14.0)):
         navi.tick(SCAN, (x, 0.0, 0.0), pose6(x), t_s=float(k))
-    assert planner.calls == ["plan", "update", "update"] and navi.plan_reuses == 0
+    assert planner.calls == ["plan", "update", "update"] and navi.nominal.reuses == 0
 
 
 def test_geometry_only_asks_for_a_human_on_no_path() -> None:
@@ -248,7 +254,7 @@ def test_geometry_only_asks_for_a_human_on_no_path() -> None:
     assert (step.v, step.omega) == (0.0, 0.0) and navi.queries == 0
     kinds = [e.kind for e in navi.events]
     assert kinds == ["transition", "intervention"]
-    assert navi.events[0].data == {"src": "nominal", "dst": "intervention", "why": "no path (geometry-only)"}
+    assert navi.events[0].data == {"src": "nominal", "dst": "intervention", "why": "no-path"}
     with pytest.raises(NavigationError, match="resume"):
         navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=4.0)
     navi.resume((11.0, 0.0, 0.0), t_s=20.0)
@@ -257,17 +263,14 @@ def test_geometry_only_asks_for_a_human_on_no_path() -> None:
     assert step.state is NavState.NOMINAL and step.plan is not None
 
 
-def test_clear_region_is_queried_once_revised_and_driven_through() -> None:
+def test_clear_region_is_asked_held_for_revised_and_driven_through() -> None:
     fake = FakeAssessor(scores=(0.3, 0.2, 0.1))
     navi, planner = make(assessor=fake)
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=5.0)
-    tau = 0.37 * 0.3 + 0.34 * 0.2 + 0.29 * 0.1
-    assert step.state is NavState.NOMINAL and step.plan is not None
-    assert len(step.queries) == 1 and navi.queries == 1
-    rec = step.queries[0]
-    assert rec.cls == "clear" and rec.tau == pytest.approx(tau) and not rec.failed
-    assert rec.scores == (0.3, 0.2, 0.1) and rec.latency_s == 7.5
-    assert step.wait_s == pytest.approx(7.5)
+    # The answer is in flight: the robot holds, naming what it waits for.
+    assert step.state is NavState.WAITING and step.plan is None and (step.v, step.omega) == (0.0, 0.0)
+    assert step.submitted == ["r1"] and step.waiting_for == ("r1",) and step.queries == []
+    assert navi.queries == 1 and navi.memory.get("r1") is not None and navi.memory.get("r1").pending
     # the query: robot-frame ROI (odom x - 2), pose and the scan moved down to the ground
     q = fake.queries[0]
     assert q.pose == (2.0, 0.0, 0.0)
@@ -275,9 +278,20 @@ def test_clear_region_is_queried_once_revised_and_driven_through() -> None:
     assert q.roi_world()[:, 0].min() == pytest.approx(8.0)
     assert q.roi_polygon[:, 0].min() == pytest.approx(6.0)
     assert q.cloud.xyz[0].tolist() == pytest.approx([9.0, 0.0, 0.45], abs=1e-6)  # sensor 0.95 m up
-    # the replan saw the revised map: patch not lethal inside the corridor, cost tau there
+    # Still in flight 5 s later: hold again, no second query.
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=10.0)
+    assert step.state is NavState.WAITING and navi.queries == 1 and step.submitted == []
+    assert not navi.answers_ready(12.4) and navi.answers_ready(12.5)
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=12.5)
+    tau = 0.37 * 0.3 + 0.34 * 0.2 + 0.29 * 0.1
+    assert step.state is NavState.NOMINAL and step.plan is not None and step.v == 1.0
+    assert len(step.queries) == 1
+    rec = step.queries[0]
+    assert rec.cls == "clear" and rec.tau == pytest.approx(tau) and not rec.failed
+    assert rec.scores == (0.3, 0.2, 0.1) and rec.latency_s == pytest.approx(7.5)
+    assert navi.held_s == pytest.approx(7.5)
+    # the plan was made on the revised map: patch not lethal inside the corridor, cost tau there
     revised = planner.seen[-1]
-    assert planner.calls == ["plan", "plan"]
     inside = revised.lookup(np.array([[9.0, 0.0], [9.0, 2.4]]))
     assert not inside["lethal"].any()
     assert inside["cost"] == pytest.approx([tau, tau], abs=1e-6)
@@ -286,25 +300,82 @@ def test_clear_region_is_queried_once_revised_and_driven_through() -> None:
     kinds = [(e.kind, e.data.get("dst")) for e in navi.events]
     assert kinds == [
         ("transition", "semantic"),
+        ("submit", None),
+        ("transition", "waiting"),
+        ("reuse", None),
         ("query", None),
         ("replan", None),
         ("transition", "nominal"),
     ]
-    q_event = navi.events[1].data
+    q_event = navi.events[4].data
     assert q_event["class"] == "clear" and q_event["scores"] == {"power": 0.3, "vibration": 0.2, "slip": 0.1}
     # the next scan builds a fresh geometric map: the remembered assessment is applied again
-    step2 = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=6.0)
+    calls = len(planner.calls)
+    step2 = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=13.5)
     assert step2.state is NavState.NOMINAL and step2.queries == [] and navi.queries == 1
     # ... so the plan through the (revised) patch stays valid and is followed without a call
-    assert step2.reused_plan and planner.calls == ["plan", "plan"]
+    assert step2.reused_plan and len(planner.calls) == calls
     assert not planner.seen[-1].lookup(np.array([[9.0, 0.0]]))["lethal"].any()
+
+
+def test_tick_never_blocks_while_a_5_s_answer_is_in_flight() -> None:
+    """A slow VLM (5 s) on the injected clock: every tick returns at once and holds only while needed."""
+    import time
+
+    fake = FakeAssessor(scores=(0.3, 0.2, 0.1), latency_s=5.0)
+    navi, _ = make(assessor=fake)
+    states, walls = [], []
+    for k in range(7):  # 0.0 .. 6.0 s of robot time
+        t0 = time.perf_counter()
+        step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=float(k))
+        walls.append(time.perf_counter() - t0)
+        states.append(step.state)
+    assert states[:5] == [NavState.WAITING] * 5 and states[5:] == [NavState.NOMINAL] * 2
+    assert max(walls) < 1.0  # compute only; nothing waited for the 5 s answer
+    assert navi.held_s == pytest.approx(5.0) and navi.queries == 1
+
+
+def test_look_ahead_asks_while_driving_and_the_robot_never_holds() -> None:
+    fake = FakeAssessor(scores=(0.3, 0.2, 0.1), latency_s=2.0)
+    navi, planner = make(assessor=fake, window=6.0, query_ahead_m=15.0)
+    # At x = -1 the patch (x 8..10) is 9 m ahead: beyond the planner's 6 m window, inside 15 m.
+    step = navi.tick(SCAN, (-1.0, 0.0, 0.0), pose6(-1.0), t_s=0.0)
+    assert step.state is NavState.NOMINAL and step.v == 1.0 and step.submitted == ["r1"]
+    assert planner.cuts == [-1.0] and navi.memory.get("r1").purpose == "ahead"
+    # Driving on at 1 m/s: the answer is in at t = 2 s, before the window reaches the patch.
+    for k, x in enumerate((0.0, 1.0, 2.0, 3.0)):
+        step = navi.tick(SCAN, (x, 0.0, 0.0), pose6(x), t_s=1.0 + k)
+        assert step.state is NavState.NOMINAL and step.v == 1.0
+    # The patch was first seen at the map's edge (1 m of it); seen whole it doubled and was
+    # asked about once more, still while driving.
+    assert navi.queries == 2 and navi.memory.get("r2").reasked and navi.memory.get("r2").cls == "clear"
+    assert [e.kind for e in navi.events].count("transition") == 0 and navi.held_s == 0.0
+
+
+def test_look_ahead_off_is_stop_and_ask() -> None:
+    navi, planner = make(assessor=FakeAssessor(latency_s=4.0), window=6.0, query_ahead_m=0.0)
+    step = navi.tick(SCAN, (-1.0, 0.0, 0.0), pose6(-1.0), t_s=0.0)
+    assert step.submitted == [] and planner.cuts == [] and navi.queries == 0
+    step = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=4.0)  # the patch enters the window
+    assert step.state is NavState.WAITING and step.submitted == ["r1"]
+
+
+def test_look_ahead_respects_max_inflight() -> None:
+    fake = FakeAssessor(latency_s=100.0)
+    navi, planner = make(
+        assessor=fake, window=6.0, query_ahead_m=15.0, max_inflight=1, query_deadline_s=200.0
+    )
+    navi.tick(SCAN, (-1.0, 0.0, 0.0), pose6(-1.0), t_s=0.0)
+    navi.tick(SCAN, (0.0, 0.0, 0.0), pose6(0.0), t_s=1.0)
+    assert navi.queries == 1 and len(navi.desk.inflight) == 1 and planner.cuts == [-1.0]
 
 
 def test_roi_is_cut_to_the_strip_the_robot_traverses() -> None:
     # The patch spans |y| <= 4; the robot only needs the lane |y| <= 1 along its path.
     fake = FakeAssessor(scores=(0.3, 0.2, 0.1))
     navi, planner = make(assessor=fake, lane=1.0, roi_strip_m=1.0)
-    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=5.0)
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=5.0)
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=13.0)
     assert step.state is NavState.NOMINAL and navi.queries == 1
     roi = fake.queries[0].roi_world()
     assert roi[:, 0].min() == pytest.approx(8.0) and roi[:, 0].max() == pytest.approx(10.0)
@@ -317,56 +388,107 @@ def test_roi_is_cut_to_the_strip_the_robot_traverses() -> None:
 
 def test_caution_slows_down_and_no_go_intervenes() -> None:
     navi, planner = make(assessor=FakeAssessor(scores=(0.6, 0.5, 0.55)))
-    step = navi.tick(SCAN, (6.0, 0.0, 0.0), pose6(6.0), t_s=0.0)
+    navi.tick(SCAN, (6.0, 0.0, 0.0), pose6(6.0), t_s=0.0)
+    step = navi.tick(SCAN, (6.0, 0.0, 0.0), pose6(6.0), t_s=8.0)
     tau = 0.37 * 0.6 + 0.34 * 0.5 + 0.29 * 0.55
     assert step.queries[0].cls == "caution"
-    assert step.speed_limit == 0.5 and step.v == 0.5
+    assert step.speed_limit == 0.25 and step.v == 0.25
     assert planner.seen[-1].lookup(np.array([[9.0, 0.0]]))["cost"][0] == pytest.approx(max(tau, 0.85))
 
     navi, planner = make(assessor=FakeAssessor(scores=(0.9, 0.8, 0.7)))
-    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=8.0)
     assert step.state is NavState.INTERVENTION
     assert step.intervention is not None and step.intervention.reason == "no-go"
     assert step.intervention.region_ids == ("r1",)
-    assert step.queries[0].cls == "no-go" and planner.calls == ["plan"]  # nothing to replan
+    assert step.queries[0].cls == "no-go"
     # the request carries the planner's fragment and the whole no-go ROI that was queried
     assert len(step.intervention.regions) == 2
     np.testing.assert_allclose(step.intervention.regions[1], step.queries[0].polygon)
-    navi.resume((2.0, 0.0, 0.0), t_s=1.0)
+    navi.resume((2.0, 0.0, 0.0), t_s=9.0)
     # still in view: the same region is not asked again, a human is asked straight away
-    step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=2.0)
+    step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=10.0)
     assert step.intervention is not None and step.intervention.reason == "no-go"
     assert step.queries == [] and navi.queries == 1
-    assert [e.kind for e in navi.events].count("reuse") == 1
 
 
 @pytest.mark.parametrize(
-    ("exc", "wait"),
+    ("exc", "held"),
     [
-        (AssessorTimeout("request timed out after 60 s"), 60.0),
-        (AssessmentError("the answer is not strict JSON", raw="garbage"), 0.0),
-        (RuntimeError("connection reset"), 0.0),
+        (AssessorTimeout("request timed out after 60 s"), 60.0),  # never answers: the deadline decides
+        (AssessmentError("the answer is not strict JSON", raw="garbage"), 7.5),
+        (RuntimeError("connection reset"), 7.5),
     ],
 )
-def test_assessor_failure_is_no_go_never_clear(exc: BaseException, wait: float) -> None:
-    navi, planner = make(assessor=FakeAssessor(raises=exc))
-    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+def test_assessor_failure_or_deadline_is_no_go_never_clear(exc: BaseException, held: float) -> None:
+    navi, planner = make(assessor=FakeAssessor(raises=exc), query_deadline_s=60.0)
+    t = 0.0
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=t)
+    while step.state is NavState.WAITING and t < 100.0:
+        t += 0.5
+        step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=t)
     assert step.state is NavState.INTERVENTION
     assert step.intervention is not None and step.intervention.reason == "assessor-failed"
     rec = step.queries[0]
     assert rec.failed and rec.cls == "no-go" and rec.tau == 1.0 and rec.scores is None
-    assert type(exc).__name__ in (rec.error or "")
-    assert step.wait_s == pytest.approx(wait, abs=0.05)
-    assert planner.calls == ["plan"]
+    if isinstance(exc, AssessorTimeout):
+        assert "deadline" in (rec.error or "")
+    else:
+        assert type(exc).__name__ in (rec.error or "")
+    assert navi.held_s == pytest.approx(held)
     assert step.costmap is not None and step.costmap.lookup(np.array([[9.0, 0.0]]))["lethal"].all()
+
+
+def test_late_answer_after_a_takeover_is_ignored_and_logged() -> None:
+    fake = FakeAssessor(scores=(0.1, 0.1, 0.1), latency_s=30.0)
+    navi, _ = make(assessor=fake, query_deadline_s=60.0)
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    # The operator takes over while the answer is in flight (e.g. a person walked up).
+    req = navi.request_intervention((2.0, 0.0, 0.0), 5.0, reason="stuck")
+    assert req.reason == "stuck" and navi.state is NavState.INTERVENTION
+    assert navi.memory.get("r1") is None  # abandoned: it no longer holds or clears anything
+    navi.resume((12.0, 0.0, 0.0), t_s=40.0)  # the answer came at t = 30 s, after the handover
+    late = [e for e in navi.events if e.kind == "late-answer"]
+    assert len(late) == 1 and late[0].data["region_id"] == "r1"
+    assert not any(e.kind == "query" for e in navi.events) and navi.memory.answered() == []
+    with pytest.raises(NavigationError, match="accepted"):
+        navi.request_intervention((2.0, 0.0, 0.0), 41.0, reason="bored")
+
+
+def test_region_that_doubles_is_reasked_once() -> None:
+    fake = FakeAssessor(scores=(0.1, 0.1, 0.1), latency_s=1.0)
+    navi, _ = make(assessor=fake)
+    extra: list[float] = []
+
+    def costmapper(scan: PointCloud, sensor_pose: Any) -> Costmap:
+        cm = fake_costmapper(scan, sensor_pose)
+        X, Y = cm.cell_centers()
+        for x1 in extra:  # the patch seen deeper: lethal from x 10 to x1
+            grow = (X >= 10.0) & (X <= x1) & (np.abs(Y) <= 4.0)
+            cm.lethal[grow], cm.cost[grow] = True, 1.0
+        return cm
+
+    navi.costmapper = costmapper
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=1.0)
+    assert navi.memory.get("r1").cls == "clear" and navi.queries == 1
+    extra.append(13.0)  # 8..13 m: more than twice the 8..10 m that was asked about
+    step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=2.0)
+    assert navi.queries == 2 and step.submitted == ["r2"] and navi.memory.get("r2").reasked
+    assert step.state is NavState.WAITING  # the new part keeps its geometry until the answer
+    navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=3.0)
+    extra.append(16.0)  # grows again: no third query, the growth takes the class
+    step = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=4.0)
+    assert navi.queries == 2 and step.state is NavState.NOMINAL
 
 
 def test_region_is_forgotten_when_out_of_view() -> None:
     navi, _ = make(assessor=FakeAssessor())
     navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=8.0)
     assert len(navi.memory) == 1
     navi.tick(SCAN, (25.0, 0.0, 0.0), pose6(25.0), t_s=30.0)  # 20 m map centred at 25: patch gone
-    assert navi.memory == []
+    assert len(navi.memory) == 0
 
 
 def test_route_end_is_done() -> None:
@@ -434,7 +556,9 @@ def test_registered_fake_assessor_drives_the_navigator() -> None:
         tracker=FakeTracker(),
         costmapper=fake_costmapper,
     )
-    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    navi.clock = ManualClock()
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=8.0)
     assert step.queries[0].tau == pytest.approx(fuse(FakeAssessor(scores=(0.1, 0.1, 0.1)).assess(None)))
     assert step.state is NavState.NOMINAL
-    assert navi.events_jsonl().count("\n") == 4
+    assert navi.events_jsonl().count("\n") == 6

@@ -86,3 +86,26 @@ class NavigationConfig(Section):
     )
     goal_tolerance_m: float = Field(1.0, gt=0, description="Route end reached within this distance (m).")
     save_views: bool = Field(False, description="Render and save the five views of every query.")
+    query_ahead_m: float = Field(
+        15.0,
+        ge=0,
+        description="While driving, a region that would cut the taught-path corridor within this "
+        "distance ahead (the planner's own blocking rule) is asked about before the robot gets "
+        "there, so the answer is in when it arrives (m); 0: ask only when the planner fails and "
+        "hold for the answer (the paper's stop-and-ask).",
+    )
+    max_inflight: int = Field(
+        2, ge=1, description="Queries in flight at once (look-ahead queries wait for a free slot)."
+    )
+    query_deadline_s: float = Field(
+        60.0,
+        gt=0,
+        description="A query not answered this long after it was sent is no-go (never clear); the "
+        "robot asks a human when it reaches the region (s).",
+    )
+    reask_growth: float = Field(
+        1.0,
+        gt=0,
+        description="A remembered region whose newly seen cells reach this multiple of its own "
+        "(it grew as the robot came closer) is asked again, once; smaller growth takes its class.",
+    )

@@ -17,9 +17,11 @@ A malformed answer is not retried: it raises :class:`AssessmentError` with the r
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import email.utils
 import math
 import os
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -31,6 +33,7 @@ from pivot_nav.errors import ConfigError
 from pivot_nav.semantic.assessment import Assessment, parse_answer
 from pivot_nav.semantic.cache import AnswerCache, append_record
 from pivot_nav.semantic.errors import AssessmentError, AssessorTimeout
+from pivot_nav.semantic.pending import FutureAnswer
 from pivot_nav.semantic.query import Query
 from pivot_nav.semantic.request import PreparedRequest, prepare_request
 
@@ -112,6 +115,9 @@ class OpenAIAssessor:
         self._policy = RetryPolicy(self.cfg, rng)
         self._secret = self._read_key()
         self._client: Any = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._loop_thread: threading.Thread | None = None
+        self._aclient: Any = None
 
     def __repr__(self) -> str:
         return (
@@ -199,6 +205,47 @@ class OpenAIAssessor:
                 await asyncio.sleep(wait)
                 continue
             return self._finish(req, resp, self._clock() - t0, attempts)
+
+    # --- background queries (the navigator never waits) -------------------------------
+
+    def submit(self, query: Query, *, now_s: float) -> FutureAnswer:
+        """Render and send ``query`` in the background; returns a handle at once.
+
+        The views are rendered on a worker thread and the request runs on this assessor's own
+        event loop (one daemon thread, one :meth:`async_client`), so many queries can be in
+        flight while the caller's control loop keeps its rate.
+        """
+        loop = self._background_loop()
+        return FutureAnswer(asyncio.run_coroutine_threadsafe(self._aassess(query), loop))
+
+    async def _aassess(self, query: Query) -> Assessment:
+        loop = asyncio.get_running_loop()
+        req = await loop.run_in_executor(None, self.prepare, query)
+        if self._aclient is None:
+            self._aclient = self.async_client()
+        return await self.aassess_prepared(req, self._aclient)
+
+    def _background_loop(self) -> asyncio.AbstractEventLoop:
+        if self._loop is None:
+            loop = asyncio.new_event_loop()
+            thread = threading.Thread(target=loop.run_forever, name="openai-assessor", daemon=True)
+            thread.start()
+            self._loop, self._loop_thread = loop, thread
+        return self._loop
+
+    def close(self) -> None:
+        """Stop the background loop (requests in flight are abandoned)."""
+        loop = self._loop
+        if loop is None:
+            return
+        if self._aclient is not None:
+            client, self._aclient = self._aclient, None
+            with contextlib.suppress(Exception):
+                asyncio.run_coroutine_threadsafe(client.close(), loop).result(timeout=2.0)
+        loop.call_soon_threadsafe(loop.stop)
+        if self._loop_thread is not None:
+            self._loop_thread.join(timeout=2.0)
+        self._loop = self._loop_thread = None
 
     # --- pieces shared by the two loops ----------------------------------------------
 

@@ -116,12 +116,16 @@ class Track:
         manual: (N,) True when the step from sample k to k+1 was driven by the operator
             (the last entry is ignored).
         xy: optional (N, 2) odom positions, for maps.
+        held: optional (N,) True when the step from sample k was spent holding for a VLM answer.
+        caution: optional (N,) True when that step was driven at caution speed.
     """
 
     t_s: NDArray[np.float64]
     p_m: NDArray[np.float64]
     manual: NDArray[np.bool_]
     xy: NDArray[np.float64] | None = None
+    held: NDArray[np.bool_] | None = None
+    caution: NDArray[np.bool_] | None = None
 
     def __post_init__(self) -> None:
         self.t_s = np.asarray(self.t_s, dtype=np.float64).reshape(-1)
@@ -135,6 +139,12 @@ class Track:
             )
         if n and np.any(np.diff(self.t_s) < 0):
             raise EvaluationError("track times t_s must be non-decreasing")
+        for name in ("held", "caution"):
+            flags = getattr(self, name)
+            flags = np.zeros(n, dtype=bool) if flags is None else np.asarray(flags, dtype=bool).reshape(-1)
+            if flags.shape[0] != n:
+                raise EvaluationError(f"track {name} has {flags.shape[0]} entries for {n} samples")
+            setattr(self, name, flags)
         if self.xy is not None:
             self.xy = np.asarray(self.xy, dtype=np.float64).reshape(-1, 2)
             if self.xy.shape[0] != n:
@@ -153,6 +163,9 @@ class SegmentMetrics:
     fp: int
     time_s: float
     collisions: int = 0
+    vlm_wait_s: float = 0.0
+    caution_s: float = 0.0
+    vlm_queries: int = 0
 
     @property
     def autonomy(self) -> float:
@@ -183,6 +196,9 @@ class SegmentMetrics:
             "mdbi_m": self.mdbi_m,
             "time_min": self.time_min,
             "collisions": self.collisions,
+            "vlm_wait_s": self.vlm_wait_s,
+            "caution_s": self.caution_s,
+            "vlm_queries": self.vlm_queries,
         }
 
 
@@ -218,6 +234,7 @@ def trial_metrics(
     seed: int,
     collisions: Sequence[float] = (),
     vlm_queries: int = 0,
+    query_p_m: Sequence[float] = (),
 ) -> TrialMetrics:
     """Per-segment and complete-route metrics of one trial.
 
@@ -235,6 +252,7 @@ def trial_metrics(
         seed: the trial's seed.
         collisions: route positions (m) of collisions.
         vlm_queries: number of assessor queries in the trial.
+        query_p_m: route position (m) of the robot at each query, to count them per segment.
 
     Raises:
         EvaluationError: no segment, or a segment with end before start.
@@ -248,6 +266,8 @@ def trial_metrics(
     a0, a1 = progress[:-1], progress[1:]
     step_manual = track.manual[:-1]
     dt = np.diff(track.t_s)
+    assert track.held is not None and track.caution is not None
+    held, caution = track.held[:-1], track.caution[:-1]
     out = TrialMetrics(method=method, seed=seed, vlm_queries=int(vlm_queries))
     route0 = float(segments[0][1])
     route1 = float(segments[-1][2])
@@ -262,6 +282,7 @@ def trial_metrics(
             iv for iv in interventions if s0 <= iv.start_m and (iv.start_m <= s1 if last else iv.start_m < s1)
         ]
         n_col = sum(1 for c in collisions if s0 <= c and (c <= s1 if last else c < s1))
+        n_q = sum(1 for q in query_p_m if s0 <= q and (q <= s1 if last else q < s1))
         tp = sum(1 for iv in ivs if iv.true_positive)
         out.segments[name] = SegmentMetrics(
             name=name,
@@ -272,6 +293,9 @@ def trial_metrics(
             fp=len(ivs) - tp,
             time_s=float(dt[in_seg].sum()),
             collisions=n_col,
+            vlm_wait_s=float(dt[in_seg & held].sum()),
+            caution_s=float(dt[in_seg & caution].sum()),
+            vlm_queries=n_q,
         )
     return out
 
@@ -294,6 +318,9 @@ class MethodSummary:
     time_min_std: float
     collisions: float
     trials: int
+    vlm_wait_s: float = 0.0
+    caution_s: float = 0.0
+    vlm_queries: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The method object of ``results.json``."""
@@ -307,6 +334,9 @@ class MethodSummary:
             "time_min_mean": self.time_min_mean,
             "time_min_std": self.time_min_std,
             "collisions": _intish(self.collisions),
+            "vlm_wait_s": self.vlm_wait_s,
+            "caution_s": self.caution_s,
+            "vlm_queries": _intish(self.vlm_queries),
         }
 
 
@@ -345,6 +375,9 @@ def summarize(rows: Sequence[SegmentMetrics]) -> MethodSummary:
         time_min_std=_std(minutes),
         collisions=float(np.mean([r.collisions for r in rows])),
         trials=len(rows),
+        vlm_wait_s=float(np.mean([r.vlm_wait_s for r in rows])),
+        caution_s=float(np.mean([r.caution_s for r in rows])),
+        vlm_queries=float(np.mean([r.vlm_queries for r in rows])),
     )
 
 
@@ -358,8 +391,8 @@ def results_document(
 
     Shape: ``{"route_m", "trials", "vlm_queries", "wall_s", "segments": {NAME: {"distance_m",
     METHOD: {autonomy_mean, autonomy_std, interventions, tp, fp, mdbi_m, time_min_mean,
-    time_min_std, collisions}}}}`` with NAME the segments driven plus ``"complete"`` and METHOD
-    each method that ran. ``trials`` is the number of trials per method; ``vlm_queries`` the
+    time_min_std, collisions, vlm_wait_s, caution_s, vlm_queries}}}}`` (per trial) with NAME the
+    segments driven plus ``"complete"`` and METHOD each method that ran. ``trials`` is the number of trials per method; ``vlm_queries`` the
     assessor queries over all trials.
 
     Raises:
@@ -410,6 +443,9 @@ TABLE_HEADER = (
     "MDBI (m)",
     "Time Mean (min)",
     "Time Std",
+    "VLM wait (s)",
+    "Caution (s)",
+    "Queries",
 )
 
 
@@ -438,6 +474,9 @@ def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
                     "-" if s["mdbi_m"] is None else f"{s['mdbi_m']:.1f}",
                     f"{s['time_min_mean']:.1f}",
                     f"±{s['time_min_std']:.1f}",
+                    f"{s.get('vlm_wait_s', 0.0):.0f}",
+                    f"{s.get('caution_s', 0.0):.0f}",
+                    _fmt_count(s.get("vlm_queries", 0)),
                 ]
             )
     return rows

@@ -43,8 +43,6 @@ __all__ = [
 
 METHODS = ("geometry", "pivot")
 FAULTS = ("vlm-timeout", "vlm-garbage")
-STAGES = ("scan", "costmap", "plan", "views", "assessor", "sim")
-"""Timed stages of a trial: the navigator's per-tick stages and the simulator's stepping ("sim")."""
 
 
 class TrialError(PivotError, ValueError):
@@ -111,6 +109,8 @@ class TrialResult:
     planner_calls: int = 0
     plan_reuses: int = 0
     cpu_s: float = 0.0
+    plan_sources: dict[str, int] = field(default_factory=dict)
+    vlm_wait_s: float = 0.0
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (no track arrays)."""
@@ -125,6 +125,8 @@ class TrialResult:
             "ticks": self.ticks,
             "planner_calls": self.planner_calls,
             "plan_reuses": self.plan_reuses,
+            "plan_sources": self.plan_sources,
+            "vlm_wait_s": self.vlm_wait_s,
             "cpu_s": self.cpu_s,
             "timings": self.timings,
             "metrics": self.metrics.to_dict(),
@@ -155,6 +157,19 @@ class FaultyAssessor:
             raise TrialError(f"unknown fault {self.fault!r}; accepted: {', '.join(FAULTS)}")
         self.name = f"{self.inner.name}+{self.fault}"
         self.simulated = bool(self.inner.simulated)
+
+    def submit(self, query: Any, *, now_s: float) -> Any:
+        """Fail in the background: a timeout never answers; garbage arrives after the model's latency."""
+        from pivot_nav.semantic import AnswerAt, AssessmentError
+
+        if self.fault == "vlm-timeout":
+            return AnswerAt(ready_s=float("inf"))
+        latency = float(getattr(self.inner.assess(query), "latency_s", 0.0)) if self.simulated else 0.0
+        try:
+            self.assess(query)
+        except AssessmentError as exc:
+            return AnswerAt(ready_s=float(now_s) + latency, error=exc)
+        raise AssertionError("unreachable: the garbage answer parsed")  # pragma: no cover
 
     def assess(self, query: Any) -> Any:
         """Fail the way the fault says."""
@@ -389,7 +404,9 @@ def _json_default(o: Any) -> Any:
 
 
 EVENT_TOPICS = {
+    "submit": "/navigation/assessment",
     "query": "/navigation/assessment",
+    "late-answer": "/navigation/assessment",
     "reuse": "/navigation/assessment",
     "intervention": "/navigation/intervention",
     "resume": "/navigation/intervention",
@@ -399,19 +416,6 @@ EVENT_TOPICS = {
 
 
 # ----------------------------------------------------------------------------- the trial
-class _Timer:
-    def __init__(self) -> None:
-        self.total = {k: 0.0 for k in STAGES}
-        self.count = {k: 0 for k in STAGES}
-
-    def add(self, stage: str, ms: float) -> None:
-        self.total[stage] += ms
-        self.count[stage] += 1
-
-    def as_dict(self) -> dict[str, dict[str, float]]:
-        return {k: {"total_ms": self.total[k], "count": float(self.count[k])} for k in STAGES}
-
-
 def run_trial(
     scenario: Any,
     method: str,
@@ -424,7 +428,7 @@ def run_trial(
     fault: str | None = None,
     operator: Operator | None = None,
 ) -> TrialResult:
-    """Drive the taught route of ``scenario`` with the navigator in the loop.
+    """Drive the taught route of ``scenario`` with the navigator in the loop (:class:`ClosedLoop`).
 
     Args:
         scenario: a ``pivot_nav.sim.scenario.Scenario`` (world, taught path, segments, ground truth).
@@ -433,15 +437,18 @@ def run_trial(
         cfg: ``PivotConfig`` (defaults when None).
         options: closed-loop options (:class:`TrialOptions`).
         assessor: the assessor to use for "pivot"; default :func:`make_trial_assessor` with
-            ``assessor_name`` and ``fault``.
+            ``assessor_name`` and ``fault``. A simulated assessor's latency is honoured on the
+            simulator's clock.
         operator: the operator model; default :class:`Operator` on the scenario.
 
     Raises:
         TrialError: unknown method or fault.
     """
     from pivot_nav.config import PivotConfig
-    from pivot_nav.navigation import Navigator, NavState
+    from pivot_nav.navigation import ManualClock, Navigator
     from pivot_nav.planning import TaughtPath
+    from pivot_nav.semantic import AsyncAssessor
+    from pivot_nav.sim.closed_loop import ClockedAssessor, ClosedLoop
     from pivot_nav.sim.env import SimEnvironment
 
     if method not in METHODS:
@@ -450,210 +457,78 @@ def run_trial(
         raise TrialError(f"unknown fault {fault!r}; accepted: {', '.join(FAULTS)}")
     cfg = (cfg or PivotConfig()).model_copy(deep=True)
     opts = options or TrialOptions()
-    wall0 = time.perf_counter()
-    cpu0 = time.process_time()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     pivot = method == "pivot"
     cfg.navigation.semantic = pivot
     if pivot and assessor is None:
         assessor = make_trial_assessor(scenario, cfg, name=assessor_name, fault=fault)
+    if pivot and assessor.simulated and not isinstance(assessor, AsyncAssessor):
+        assessor = ClockedAssessor(assessor)
     recorder = (
         NavBagRecorder(
-            opts.bag,
-            scan_every=opts.bag_scan_every,
-            costmap_every=opts.bag_costmap_every,
+            opts.bag, scan_every=opts.bag_scan_every, costmap_every=opts.bag_costmap_every,
             odom_period_s=opts.odom_period_s,
         )
         if opts.bag is not None
         else None
-    )
-    env = SimEnvironment(scenario, cfg, seed=seed, recorder=recorder)
-    env.reset()
-    path = TaughtPath.from_points(np.asarray(scenario.taught_path, dtype=np.float64))
-    op = operator or Operator(scenario, path)
+    )  # fmt: skip
 
     def on_event(ev: Any) -> None:
-        if recorder is not None and ev.kind in EVENT_TOPICS:
-            recorder.event(int(ev.t_s * 1e9), EVENT_TOPICS[ev.kind], ev.to_dict())
+        if recorder is not None and str(ev.kind) in EVENT_TOPICS:
+            recorder.event(int(ev.t_s * 1e9), EVENT_TOPICS[str(ev.kind)], ev.to_dict())
 
+    env = SimEnvironment(scenario, cfg, seed=seed, recorder=recorder)
+    path = TaughtPath.from_points(np.asarray(scenario.taught_path, dtype=np.float64))
+    clock = ManualClock()
     nav = Navigator(
-        path,
-        cfg,
-        assessor=assessor if pivot else None,
-        semantic=pivot,
-        views_dir=opts.views_dir,
-        on_event=on_event,
+        path, cfg, assessor=assessor if pivot else None, semantic=pivot, clock=clock,
+        views_dir=opts.views_dir, on_event=on_event,
+    )  # fmt: skip
+    loop = ClosedLoop(
+        env, nav, operator or Operator(scenario, path), path, cfg, opts, clock=clock, recorder=recorder
     )
     max_time = (
         opts.max_time_s
         if opts.max_time_s is not None
         else 6.0 * path.length / cfg.navigation.cruise_speed + 1200
     )
-    timer = _Timer()
-    ts: list[float] = []
-    ps: list[float] = []
-    manual: list[bool] = []
-    xys: list[tuple[float, float]] = []
-    interventions: list[InterventionRecord] = []
-    collisions: list[dict[str, Any]] = []
-    p_true = 0.0
-
-    def true_progress() -> float:
-        nonlocal p_true
-        x, y = env.true_pose[0], env.true_pose[1]
-        p_true = float(path.project(float(x), float(y), last_p=p_true)[0])
-        return p_true
-
-    def sample() -> None:
-        ts.append(float(env.time_s))
-        ps.append(true_progress())
-        manual.append(False)
-        tp = env.true_pose
-        xys.append((float(tp[0]), float(tp[1])))
-
-    def wait(seconds: float) -> None:
-        remaining = float(seconds)
-        while remaining > 1e-9:
-            dt = min(1.0, remaining)
-            env.step(0.0, 0.0, dt)
-            remaining -= dt
-
-    sample()
-    last_tick_d, last_tick_t = -np.inf, -np.inf
-    progress_t, progress_p = float(env.time_s), p_true
-    v_cmd = omega_cmd = 0.0
-    ticks = 0
-    in_collision = False
-    collision_t = 0.0
-    completed = False
-    while env.time_s < max_time:
-        due = (env.distance_m - last_tick_d >= opts.tick_distance_m) or (
-            env.time_s - last_tick_t >= opts.tick_period_s
-        )
-        if due:
-            t0 = time.perf_counter()
-            scan = env.scan()
-            timer.add("scan", (time.perf_counter() - t0) * 1e3)
-            step = nav.tick(scan, env.pose, env.sensor_pose(), float(env.time_s))
-            ticks += 1
-            for k in ("costmap", "plan", "views", "assessor"):
-                if step.timings_ms.get(k, 0.0) > 0.0 or k in ("costmap", "plan"):
-                    timer.add(k, step.timings_ms.get(k, 0.0))
-            last_tick_d, last_tick_t = env.distance_m, env.time_s
-            t_ns = int(env.time_s * 1e9)
-            if recorder is not None and step.costmap is not None:
-                recorder.costmap(
-                    t_ns, step.costmap, force=bool(step.queries) or step.intervention is not None
-                )
-                if step.plan is not None and not getattr(step, "reused_plan", False):
-                    recorder.plan(t_ns, step.plan, force=bool(step.queries))  # new plans only
-            if opts.progress is not None:
-                opts.progress(p_true, path.length)
-            if step.done:
-                completed = True
-                break
-            stood = step.wait_s
-            if step.queries or (nav.events and nav.events[-1].kind in ("replan", "reuse")):
-                stood += step.timings_ms.get("plan", 0.0) / 1e3
-            if step.queries:
-                wait(stood)
-            if step.intervention is not None:
-                _take_over(op, env, nav, step.intervention, manual, interventions, sample, true_progress)
-                progress_t, progress_p = float(env.time_s), p_true
-                last_tick_d, last_tick_t = -np.inf, -np.inf
-                continue
-            v_cmd, omega_cmd = step.v, step.omega
-        else:
-            v_cmd, omega_cmd = nav.control(env.pose)
-        t0 = time.perf_counter()
-        res = env.step(v_cmd, omega_cmd, opts.control_dt_s)
-        timer.add("sim", (time.perf_counter() - t0) * 1e3)
-        sample()
-        if res.collided and not in_collision:
-            collision_t = float(env.time_s)
-            collisions.append({"t_s": collision_t, "p_m": p_true, "x": xys[-1][0], "y": xys[-1][1]})
-        in_collision = bool(res.collided)
-        if p_true - progress_p >= 0.3:
-            progress_t, progress_p = float(env.time_s), p_true
-        reason = None
-        if in_collision and env.time_s - collision_t >= opts.collision_s:
-            # The footprint is pressed against an object (a bumper would tell): a human helps.
-            reason = "collision"
-        elif env.time_s - progress_t >= opts.stuck_s and nav.state is NavState.NOMINAL:
-            # Following a plan but going nowhere: a human helps.
-            reason = "stuck"
-        if reason is not None:
-            req = nav.request_intervention(env.pose, float(env.time_s), reason=reason, ahead_m=2.0)
-            _take_over(op, env, nav, req, manual, interventions, sample, true_progress)
-            if collisions and reason == "collision":
-                collisions[-1]["intervention"] = len(interventions) - 1
-            in_collision = False
-            progress_t, progress_p = float(env.time_s), p_true
-            last_tick_d, last_tick_t = -np.inf, -np.inf
-        if p_true >= path.length - cfg.navigation.goal_tolerance_m:
-            completed = True
-            break
-    if recorder is not None:
-        recorder.close()
+    loop.reset()
+    try:
+        while env.time_s < max_time and loop.step():
+            pass
+    finally:
+        nav.close()
+        if recorder is not None:
+            recorder.close()
     route_end = max(float(scenario.segments[-1].end_m), path.length)
-    if completed and ps[-1] < route_end:
-        # Within the goal tolerance the route counts as driven (autonomously) to its end.
-        ts.append(ts[-1])
-        ps.append(route_end)
-        manual.append(False)
-        xys.append(xys[-1])
-    track = Track(
-        t_s=np.asarray(ts),
-        p_m=np.asarray(ps),
-        manual=np.asarray(manual, bool),
-        xy=np.asarray(xys).reshape(-1, 2),
-    )
+    track = loop.track(route_end)
     segments = [(s.name, float(s.start_m), float(s.end_m)) for s in scenario.segments]
-    queries = [e.data for e in nav.events if e.kind == "query"]
+    queries = [e.data for e in nav.events if str(e.kind) == "query"]
+    query_p = [float(path.project(float(q["robot_pose"][0]), float(q["robot_pose"][1]))[0]) for q in queries]
     metrics = trial_metrics(
-        track,
-        segments,
-        interventions,
-        method=method,
-        seed=seed,
-        collisions=[c["p_m"] for c in collisions],
-        vlm_queries=len(queries),
-    )
+        track, segments, loop.interventions, method=method, seed=seed,
+        collisions=[c["p_m"] for c in loop.collisions], vlm_queries=len(queries), query_p_m=query_p,
+    )  # fmt: skip
     return TrialResult(
         method=method,
         seed=seed,
         metrics=metrics,
         track=track,
-        interventions=interventions,
+        interventions=loop.interventions,
         queries=queries,
-        collisions=collisions,
+        collisions=loop.collisions,
         events=[e.to_dict() for e in nav.events],
-        timings=timer.as_dict(),
-        ticks=ticks,
+        timings=loop.timer.as_dict(),
+        ticks=loop.ticks,
         wall_s=time.perf_counter() - wall0,
         sim_time_s=float(env.time_s),
-        completed=completed,
+        completed=loop.completed,
         route_m=float(path.length),
         bag=None if opts.bag is None else str(opts.bag),
         scenario=str(getattr(scenario, "name", "")),
-        planner_calls=int(nav.planner_calls),
-        plan_reuses=int(nav.plan_reuses),
+        planner_calls=int(nav.nominal.calls),
+        plan_reuses=int(nav.nominal.reuses),
+        plan_sources=dict(nav.nominal.sources),
+        vlm_wait_s=float(nav.held_s),
         cpu_s=time.process_time() - cpu0,
     )
-
-
-def _take_over(
-    op: Operator,
-    env: Any,
-    nav: Any,
-    request: Any,
-    manual: list[bool],
-    interventions: list[InterventionRecord],
-    sample: Callable[[], None],
-    true_progress: Callable[[], float],
-) -> None:
-    manual[-1] = True  # the step from here to the handover is the operator's
-    p0 = true_progress()
-    takeover = op.take_over(env, request, p_m=p0)
-    interventions.append(takeover.record)
-    sample()
-    nav.resume(env.pose, float(env.time_s))

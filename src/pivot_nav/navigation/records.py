@@ -1,0 +1,267 @@
+"""What the navigator remembers and reports: assessments, intervention requests, events, steps.
+
+Everything here is plain data with a JSON form, shared by the simulator's logs and bags and the
+ROS node's ``~/events`` topic, so a record means the same wherever it is read.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.costmap import Costmap
+from pivot_nav.errors import PivotError
+
+if TYPE_CHECKING:
+    from pivot_nav.planning import Plan
+
+__all__ = [
+    "SEVERITY",
+    "AssessClass",
+    "AssessmentRecord",
+    "EventKind",
+    "InterventionReason",
+    "InterventionRequest",
+    "NavEvent",
+    "NavState",
+    "NavStep",
+    "NavigationError",
+    "Pose2",
+    "json_default",
+]
+
+Pose2 = tuple[float, float, float]
+
+
+class NavigationError(PivotError, ValueError):
+    """The navigator was given inconsistent inputs (pose shape, missing assessor, bad state)."""
+
+
+class NavState(enum.StrEnum):
+    """States of the two-level navigator (paper figure 2, plus holding for an answer)."""
+
+    NOMINAL = "nominal"
+    SEMANTIC = "semantic"
+    WAITING = "waiting"
+    INTERVENTION = "intervention"
+    DONE = "done"
+
+
+class EventKind(enum.StrEnum):
+    """Kinds of :class:`NavEvent`."""
+
+    TRANSITION = "transition"
+    SUBMIT = "submit"
+    QUERY = "query"
+    LATE_ANSWER = "late-answer"
+    REUSE = "reuse"
+    REPLAN = "replan"
+    PLANNER_RETRY = "planner-retry"
+    INTERVENTION = "intervention"
+    RESUME = "resume"
+
+
+class InterventionReason(enum.StrEnum):
+    """Why a human is asked to take over."""
+
+    NO_PATH = "no-path"
+    NO_GO = "no-go"
+    ASSESSOR_FAILED = "assessor-failed"
+    SEMANTIC_REPLAN_FAILED = "semantic-replan-failed"
+    STUCK = "stuck"
+    COLLISION = "collision"
+
+
+class AssessClass(enum.StrEnum):
+    """Semantic classes of a region (``pending`` while its answer is in flight)."""
+
+    CLEAR = "clear"
+    CAUTION = "caution"
+    NO_GO = "no-go"
+    PENDING = "pending"
+
+
+#: Revision order: milder classes first so no-go wins where regions overlap; a pending region
+#: changes nothing (its geometry stays as it is until the answer is in).
+SEVERITY = {"clear": 0, "caution": 1, "no-go": 2, "pending": 3}
+
+
+@dataclass
+class AssessmentRecord:
+    """One remembered semantic assessment of a region, in the odometry frame.
+
+    Attributes:
+        region_id: stable name ("r1", "r2", ...).
+        cls: "clear", "caution", "no-go", or "pending" while the answer is in flight.
+        tau: fused traversability score in [0, 1] (1.0 when the assessor failed or pending).
+        cells_xy: (K, 2) odom centres of the region's cells (dilated by the ROI margin).
+        resolution: cell size of ``cells_xy`` (m).
+        polygon: (M, 2) odom polygon of the ROI as queried.
+        scores: (power, vibration, slip) or None when the assessor failed (or pending).
+        failed: the assessor failed (error, invalid answer, deadline); treated as no-go.
+        error: the failure's type and message.
+        latency_s: time from submitting the query to its answer on the navigator's clock (s).
+        t_s: time the query was submitted (s).
+        answered_s: time the answer was taken in (s); None while pending.
+        model: model name of the answer; simulated: answer from a simulated assessor.
+        reasoning: the assessor's reasoning text.
+        purpose: "stop" (asked because the planner failed) or "ahead" (look-ahead, while driving).
+        reasked: the region grew and was asked a second time (at most once).
+    """
+
+    region_id: str
+    cls: str
+    tau: float
+    cells_xy: NDArray[np.float64]
+    resolution: float
+    polygon: NDArray[np.float64]
+    scores: tuple[float, float, float] | None = None
+    failed: bool = False
+    error: str | None = None
+    latency_s: float = 0.0
+    t_s: float = 0.0
+    answered_s: float | None = None
+    model: str = ""
+    simulated: bool = False
+    reasoning: str = ""
+    views_dir: str | None = None
+    robot_pose: Pose2 = (0.0, 0.0, 0.0)
+    reused: int = 0
+    purpose: str = "stop"
+    reasked: bool = False
+
+    @property
+    def pending(self) -> bool:
+        """The answer is still in flight."""
+        return self.cls == AssessClass.PENDING
+
+    @property
+    def centroid(self) -> tuple[float, float]:
+        """Mean of the ROI polygon's vertices (odom, m)."""
+        c = self.polygon.mean(axis=0)
+        return (float(c[0]), float(c[1]))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no cell list)."""
+        return {
+            "region_id": self.region_id,
+            "class": self.cls,
+            "tau": self.tau,
+            "scores": None
+            if self.scores is None
+            else {"power": self.scores[0], "vibration": self.scores[1], "slip": self.scores[2]},
+            "failed": self.failed,
+            "error": self.error,
+            "latency_s": self.latency_s,
+            "t_s": self.t_s,
+            "answered_s": self.answered_s,
+            "model": self.model,
+            "simulated": self.simulated,
+            "reasoning": self.reasoning,
+            "purpose": self.purpose,
+            "reasked": self.reasked,
+            "centroid": list(self.centroid),
+            "polygon": self.polygon.tolist(),
+            "robot_pose": list(self.robot_pose),
+            "views_dir": self.views_dir,
+            "reused": self.reused,
+        }
+
+
+@dataclass(frozen=True)
+class InterventionRequest:
+    """The navigator asks a human to take over.
+
+    Attributes:
+        t_s: time of the request (s).
+        pose: robot pose (x, y, yaw) in odom.
+        p_m: robot progress along the taught path (m).
+        reason: why (see :class:`InterventionReason`).
+        regions: blocking polygons (odom), nearest first.
+        block_end_m: largest progress along the taught path covered by the blocking regions (m).
+        region_ids: remembered assessments involved (empty for geometry-only).
+    """
+
+    t_s: float
+    pose: Pose2
+    p_m: float
+    reason: InterventionReason
+    regions: list[NDArray[np.float64]]
+    block_end_m: float
+    region_ids: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "t_s": self.t_s,
+            "pose": list(self.pose),
+            "p_m": self.p_m,
+            "reason": str(self.reason),
+            "regions": [np.asarray(r).tolist() for r in self.regions],
+            "block_end_m": self.block_end_m,
+            "region_ids": list(self.region_ids),
+        }
+
+
+@dataclass(frozen=True)
+class NavEvent:
+    """One entry of the navigator's log: a transition, a query, an intervention or a resume."""
+
+    t_s: float
+    kind: EventKind
+    data: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {"t_s": self.t_s, "kind": str(self.kind), **self.data}
+
+
+@dataclass
+class NavStep:
+    """What one navigator tick decided.
+
+    Attributes:
+        state: state after the tick.
+        v, omega: velocity command (m/s, rad/s); zero unless a plan is followed.
+        plan: the plan followed (None when there is none).
+        costmap: the (revised) costmap the planner saw last.
+        geometric: the geometric costmap of the scan, before revisions.
+        intervention: set when a human is asked.
+        queries: assessments whose answers were taken in during this tick.
+        submitted: region ids of the queries submitted during this tick.
+        waiting_for: region ids of the answers the robot holds for (state WAITING).
+        timings_ms: wall time of each stage: costmap, plan, views, assessor.
+        done: the route end is reached.
+        speed_limit: speed limit applied (m/s), None when nominal.
+        reused_plan: the previous plan was still valid and followed without a planner call.
+    """
+
+    state: NavState
+    v: float
+    omega: float
+    plan: Plan | None
+    costmap: Costmap | None
+    geometric: Costmap | None
+    intervention: InterventionRequest | None = None
+    queries: list[AssessmentRecord] = field(default_factory=list)
+    submitted: list[str] = field(default_factory=list)
+    waiting_for: tuple[str, ...] = ()
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    done: bool = False
+    speed_limit: float | None = None
+    reused_plan: bool = False
+
+
+def json_default(o: Any) -> Any:
+    """``json.dumps`` fallback for numpy values and enums."""
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, enum.Enum):
+        return o.value
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

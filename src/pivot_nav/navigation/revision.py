@@ -1,0 +1,114 @@
+"""The semantic costmap (paper III-D): remembered assessments applied to each geometric costmap,
+and the footprint test that says whether a plan is still safe on a new one."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.costmap import Costmap
+from pivot_nav.navigation.records import SEVERITY, AssessmentRecord
+from pivot_nav.navigation.roi import cells_of, disk, mask_of
+
+__all__ = ["FootprintCheck", "caution_ahead", "revise_costmap"]
+
+
+def revise_costmap(
+    geometric: Costmap,
+    records: Sequence[AssessmentRecord],
+    *,
+    clear_cost_scale: float = 1.0,
+    caution_cost: float = 0.85,
+) -> tuple[Costmap, NDArray[np.bool_]]:
+    """Apply remembered assessments to a geometric costmap (semantic costmap of III-D).
+
+    Inside each region: clear -> lethal off, cost ``clear_cost_scale * tau`` (never above the
+    geometric cost of a non-lethal cell); caution -> lethal off, cost ``max(tau, caution_cost)``
+    (never below the geometric cost); no-go -> the geometric lethal cells stay lethal even where
+    a milder overlapping assessment would lift them; pending (answer in flight) -> unchanged.
+    Unknown cells stay unknown.
+
+    Returns:
+        (revised costmap, caution mask of the grid).
+    """
+    out = geometric.copy()
+    caution = np.zeros(geometric.shape, dtype=bool)
+    nogo = np.zeros(geometric.shape, dtype=bool)
+    touched = False
+    for rec in sorted(records, key=lambda r: SEVERITY.get(r.cls, 2)):
+        if rec.pending:
+            continue
+        mask = mask_of(geometric, rec.cells_xy)
+        if not mask.any():
+            continue
+        touched = True
+        if rec.cls in ("clear", "caution"):
+            clear = rec.cls == "clear"
+            c = np.float32(
+                np.clip(clear_cost_scale * rec.tau if clear else max(rec.tau, caution_cost), 0.0, 1.0)
+            )
+            lethal_cells = mask & geometric.lethal
+            soft = mask & ~geometric.lethal
+            out.cost[lethal_cells] = c
+            out.cost[soft] = np.minimum(out.cost[soft], c) if clear else np.maximum(out.cost[soft], c)
+            out.lethal[mask] = False
+            out.inscribed[mask] = False
+            caution[mask] = not clear
+        else:
+            nogo |= mask
+    if nogo.any():
+        back = nogo & geometric.lethal
+        out.lethal[back] = True
+        out.cost[back] = np.float32(1.0)
+        caution[nogo] = False
+    if touched:
+        out.meta["semantic_regions"] = len(records)
+    return out, caution
+
+
+class FootprintCheck:
+    """Whether points come within the planner's footprint inflation of a lethal cell.
+
+    Args:
+        inflation_m: the planner's inflation radius (m).
+        unknown_is_lethal: unknown cells (and points off the map) count as lethal, as for the planner.
+    """
+
+    def __init__(self, inflation_m: float, *, unknown_is_lethal: bool = False) -> None:
+        self.inflation_m = float(inflation_m)
+        self.unknown_is_lethal = bool(unknown_is_lethal)
+        self._offsets: dict[float, tuple[NDArray[np.int64], NDArray[np.int64]]] = {}
+
+    def blocked(self, costmap: Costmap, xy: NDArray[np.float64]) -> bool:
+        """Any point of ``xy`` within the inflation of a lethal (or lethal-unknown) cell."""
+        res = float(costmap.resolution)
+        if res not in self._offsets:
+            d = disk(self.inflation_m / res)
+            r = d.shape[0] // 2
+            di, dj = np.nonzero(d)
+            self._offsets[res] = (di - r, dj - r)
+        di, dj = self._offsets[res]
+        i, j = costmap.world_to_cell(xy)
+        inside = costmap.in_bounds(i, j)
+        if not inside.all() and self.unknown_is_lethal:
+            return True  # outside the map counts as unknown, as for the planner
+        ii = i[inside][:, None] + di[None, :]
+        jj = j[inside][:, None] + dj[None, :]
+        h, w = costmap.shape
+        ok = (ii >= 0) & (ii < h) & (jj >= 0) & (jj < w)
+        lethal = costmap.lethal | costmap.unknown if self.unknown_is_lethal else costmap.lethal
+        return bool(lethal[ii[ok], jj[ok]].any())
+
+
+def caution_ahead(
+    costmap: Costmap, caution: NDArray[np.bool_], plan_xy: NDArray[np.float64], *, within_m: float
+) -> bool:
+    """Whether the plan enters a caution cell within ``within_m`` of its start."""
+    xy = np.asarray(plan_xy, dtype=np.float64).reshape(-1, 2)
+    if xy.shape[0] == 0:
+        return False
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    i, j = cells_of(costmap, xy[s <= within_m])
+    return bool(i.size and caution[i, j].any())

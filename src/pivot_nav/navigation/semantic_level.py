@@ -1,0 +1,171 @@
+"""The semantic level: which regions to ask about, when, and what a known region seen again means.
+
+On NoPath each blocking region becomes a query's ROI unless a remembered region matches it;
+while driving, a region that would cut the corridor within ``query_ahead_m`` is asked about
+early (at most ``max_inflight`` in flight). A remembered region that grew a lot as the robot
+came closer is asked again, once; a smaller growth takes the region's class.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.cloud import PointCloud
+from pivot_nav.costmap import Costmap
+from pivot_nav.navigation.memory import SemanticMemory
+from pivot_nav.navigation.queries import QueryDesk
+from pivot_nav.navigation.records import AssessClass, AssessmentRecord, EventKind, NavStep, Pose2
+from pivot_nav.navigation.roi import Blocked, RoiGeometry, has_blocking, mask_of, robot_frame_cloud
+
+if TYPE_CHECKING:
+    from pivot_nav.config import PivotConfig
+    from pivot_nav.navigation.nominal import PlannerLike
+
+__all__ = ["Scene", "SemanticLevel"]
+
+LogFn = Callable[..., None]
+
+
+class Scene:
+    """The inputs of one tick that a query needs: the scan, the poses, the geometric map, the time."""
+
+    def __init__(
+        self, scan: PointCloud, pose: Pose2, sensor_pose: Any, p: float, geometric: Costmap, t: float
+    ) -> None:
+        self.scan, self.pose, self.sensor_pose, self.p, self.geometric, self.t = (
+            scan, pose, sensor_pose, p, geometric, t,
+        )  # fmt: skip
+        self._cloud: PointCloud | None = None
+
+    def cloud(self, lidar_height: float) -> PointCloud:
+        """The scan in the robot frame (computed once per tick)."""
+        if self._cloud is None:
+            self._cloud = robot_frame_cloud(self.scan, self.sensor_pose, self.pose, lidar_height=lidar_height)
+        return self._cloud
+
+
+class SemanticLevel:
+    """Regions, queries and the memory of one navigator.
+
+    Args:
+        desk: the queries in flight.
+        memory: the remembered regions.
+        geometry: the ROI rules.
+        cfg: the configuration.
+        log: the navigator's event logger ``log(t, kind, **data)``.
+    """
+
+    def __init__(
+        self, desk: QueryDesk, memory: SemanticMemory, geometry: RoiGeometry, cfg: PivotConfig, log: LogFn
+    ) -> None:
+        self.desk, self.memory, self.geometry, self.cfg, self.nav = (
+            desk,
+            memory,
+            geometry,
+            cfg,
+            cfg.navigation,
+        )
+        self._log = log
+        self._ids = itertools.count(1)
+        self.event_queries = 0
+
+    def blocking(self, scene: Scene, result: Blocked, step: NavStep) -> tuple[list[AssessmentRecord], bool]:
+        """The regions of a NoPath, asked about when new; returns (records involved, map changed)."""
+        involved: list[AssessmentRecord] = []
+        changed = False
+        for poly, mask in self._regions(scene, result):
+            rec = self.memory.match(scene.geometric, mask)
+            if rec is None:
+                if self.event_queries >= self.nav.max_queries_per_event:
+                    continue
+                rec = self.ask(scene, poly, mask, step, purpose="stop")
+            else:
+                grew, again = self.grow(rec, scene, poly, mask, step, purpose="stop")
+                changed |= grew
+                rec = again or rec  # a re-asked region is waited for
+            involved.append(rec)
+        return involved, changed
+
+    def look_ahead(self, planner: PlannerLike, scene: Scene, costmap: Costmap, step: NavStep) -> None:
+        """Ask now about a region that would cut the corridor within ``query_ahead_m``."""
+        if len(self.desk.inflight) >= self.nav.max_inflight:
+            return
+        cut = planner.corridor_cut(scene.pose, costmap, ahead_m=self.nav.query_ahead_m)
+        if cut is None or not has_blocking(cut):
+            return
+        for poly, mask in self._regions(scene, cut):
+            if len(self.desk.inflight) >= self.nav.max_inflight:
+                break
+            rec = self.memory.match(scene.geometric, mask)
+            if rec is None:
+                self.ask(scene, poly, mask, step, purpose="ahead")
+            else:
+                self.grow(rec, scene, poly, mask, step, purpose="ahead")
+
+    def ask(
+        self,
+        scene: Scene,
+        poly: NDArray[np.float64],
+        mask: NDArray[np.bool_],
+        step: NavStep,
+        *,
+        purpose: str,
+        reasked: bool = False,
+    ) -> AssessmentRecord:
+        """Submit a query about one region; it is remembered as pending until the answer is in."""
+        g = scene.geometric
+        rec = AssessmentRecord(
+            region_id=f"r{next(self._ids)}", cls=AssessClass.PENDING.value, tau=1.0,
+            cells_xy=self.geometry.dilated_xy(g, mask), resolution=g.resolution,
+            polygon=np.asarray(poly, dtype=np.float64), t_s=scene.t, robot_pose=scene.pose,
+            purpose=purpose, reasked=reasked,
+        )  # fmt: skip
+        step.timings_ms["views"] += self.desk.submit(rec, scene.cloud(self.cfg.robot.lidar_height), scene.t)
+        self.memory.add(rec)
+        self.event_queries += purpose == "stop"
+        step.submitted.append(rec.region_id)
+        self._log(scene.t, EventKind.SUBMIT, region_id=rec.region_id, purpose=purpose, reasked=reasked,
+                  polygon=rec.polygon.tolist(), robot_pose=list(scene.pose))  # fmt: skip
+        return rec
+
+    def grow(
+        self,
+        rec: AssessmentRecord,
+        scene: Scene,
+        poly: NDArray[np.float64],
+        mask: NDArray[np.bool_],
+        step: NavStep,
+        *,
+        purpose: str,
+    ) -> tuple[bool, AssessmentRecord | None]:
+        """A known region seen again: re-ask once when it grew a lot, else extend it with its class.
+
+        Returns (whether the revised map changed: newly seen cells that are not no-go, the
+        pending record of the second query when one was sent).
+        """
+        g = scene.geometric
+        known = mask_of(g, rec.cells_xy)
+        new = mask & ~known
+        rec.reused += 1
+        self._log(scene.t, EventKind.REUSE, region_id=rec.region_id, cls=rec.cls, tau=rec.tau)
+        if not new.any() or rec.pending:
+            return False, None
+        if not rec.reasked and new.sum() >= self.nav.reask_growth * max(int((known & mask).sum()), 1):
+            # Much more of it is seen now than was asked about: ask once more about all of it;
+            # the new cells keep their geometry until the answer is in.
+            rec.reasked = True
+            return False, self.ask(scene, poly, mask | known, step, purpose=purpose, reasked=True)
+        self.memory.extend(rec, self.geometry.dilated_xy(g, new))
+        return rec.cls != AssessClass.NO_GO, None
+
+    def _regions(self, scene: Scene, result: Blocked) -> list[tuple[NDArray[np.float64], NDArray[np.bool_]]]:
+        blocking = np.asarray(result.blocking_mask, dtype=bool)
+        out = []
+        for poly in self.geometry.rois(scene.p, scene.geometric, result):
+            out.append((poly, self.geometry.region_cells(scene.geometric, poly, blocking)))
+        return out
