@@ -421,7 +421,7 @@ def test_caution_slows_down_and_no_go_intervenes() -> None:
     ],
 )
 def test_assessor_failure_or_deadline_is_no_go_never_clear(exc: BaseException, held: float) -> None:
-    navi, planner = make(assessor=FakeAssessor(raises=exc), query_deadline_s=60.0)
+    navi, _ = make(assessor=FakeAssessor(raises=exc), query_deadline_s=60.0)
     t = 0.0
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=t)
     while step.state is NavState.WAITING and t < 100.0:
@@ -464,7 +464,7 @@ def test_region_that_doubles_is_reasked_once() -> None:
         cm = fake_costmapper(scan, sensor_pose)
         X, Y = cm.cell_centers()
         for x1 in extra:  # the patch seen deeper: lethal from x 10 to x1
-            grow = (X >= 10.0) & (X <= x1) & (np.abs(Y) <= 4.0)
+            grow = (X >= 10.0) & (x1 >= X) & (np.abs(Y) <= 4.0)
             cm.lethal[grow], cm.cost[grow] = True, 1.0
         return cm
 

@@ -34,25 +34,43 @@ def _run(
     return _CACHE[key]
 
 
-def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfig, tmp_path_factory) -> None:
+def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfig) -> None:
     geo = _run("tall-grass", "geometry", cfg)
-    bag = tmp_path_factory.mktemp("bags") / "tall-grass-pivot"
-    piv = _run(
-        "tall-grass", "pivot", cfg, options=TrialOptions(bag=bag, bag_scan_every=5, bag_costmap_every=5)
-    )
+    piv = _run("tall-grass", "pivot", cfg)
     g, p = geo.metrics.segments["complete"], piv.metrics.segments["complete"]
     # geometry-only stops at the grass and asks for a human, who was not needed
     assert (g.interventions, g.tp, g.fp) == (1, 0, 1)
     assert geo.interventions[0].reason == "no-path"
     assert geo.queries == [] and geo.completed
-    # PIVOT asks once, hears "clear", drives through on its own
-    assert len(piv.queries) == 1 and piv.queries[0]["class"] == "clear"
-    assert piv.queries[0]["simulated"] and piv.queries[0]["tau"] <= cfg.semantic.clear_max_tau
+    # PIVOT asks about the grass ahead while driving, hears "clear", drives through on its own
+    assert piv.queries and all(q["class"] == "clear" and q["simulated"] for q in piv.queries)
+    assert piv.queries[0]["purpose"] == "ahead" and piv.queries[0]["tau"] <= cfg.semantic.clear_max_tau
+    assert len(piv.queries) <= 2  # a grown region is asked again at most once
     assert p.interventions == 0 and p.autonomy == pytest.approx(100.0)
     assert piv.completed and piv.collisions == []
     assert p.autonomy > g.autonomy
-    # the robot waited for the VLM: the query latency is in the traversal time
-    assert piv.queries[0]["latency_s"] > 0
+    # the answer was in before the robot got there: it never held for it
+    assert piv.vlm_wait_s == 0.0 and p.vlm_wait_s == 0.0
+
+
+def test_tall_grass_stop_and_ask_holds_for_the_answer(cfg: PivotConfig) -> None:
+    piv = run_trial(
+        make_test_scenario("tall-grass", 0),
+        "pivot",
+        0,
+        cfg=apply_overrides(cfg, ["navigation.query_ahead_m=0"]),
+    )
+    p = piv.metrics.segments["complete"]
+    assert (
+        len(piv.queries) == 1 and piv.queries[0]["class"] == "clear" and piv.queries[0]["purpose"] == "stop"
+    )
+    assert p.interventions == 0 and piv.completed and piv.collisions == []
+    # the robot held (zero command, state waiting) for the latency of the answer, on the sim clock
+    latency = piv.queries[0]["latency_s"]
+    assert latency > 0 and p.vlm_wait_s == pytest.approx(latency, abs=0.3)
+    assert piv.vlm_wait_s == pytest.approx(latency, abs=0.3)
+    held = [e for e in piv.events if e["kind"] == "transition" and e["dst"] == "waiting"]
+    assert len(held) == 1
 
 
 @pytest.mark.parametrize("kind", ["door", "branch"])
@@ -119,14 +137,14 @@ def test_faults_intervene_instead_of_clear(fault: str, cfg: PivotConfig) -> None
     piv = _run("tall-grass", "pivot", cfg, fault=fault)
     m = piv.metrics.segments["complete"]
     assert piv.completed and piv.collisions == []
-    assert len(piv.queries) == 1
-    q = piv.queries[0]
-    assert q["failed"] and q["class"] == "no-go" and q["tau"] == 1.0
-    assert ("AssessorTimeout" if fault == "vlm-timeout" else "AssessmentError") in q["error"]
+    assert 1 <= len(piv.queries) <= 2
+    for q in piv.queries:
+        assert q["failed"] and q["class"] == "no-go" and q["tau"] == 1.0
+        assert ("deadline" if fault == "vlm-timeout" else "AssessmentError") in q["error"]
     assert m.interventions == 1 and piv.interventions[0].reason == "assessor-failed"
     if fault == "vlm-timeout":
-        # the robot stood for the whole timeout before asking a human
-        assert piv.queries[0]["latency_s"] == cfg.semantic.timeout_s
+        # no answer: the navigator's deadline made it no-go, never clear
+        assert piv.queries[0]["latency_s"] == pytest.approx(cfg.navigation.query_deadline_s, abs=1.0)
 
 
 def test_trial_bag_has_navigation_topics(cfg: PivotConfig, tmp_path) -> None:
@@ -139,14 +157,15 @@ def test_trial_bag_has_navigation_topics(cfg: PivotConfig, tmp_path) -> None:
         assert topics["/navigation/costmap"][0] == "nav_msgs/msg/OccupancyGrid"
         assert topics["/navigation/plan"][0] == "nav_msgs/msg/Path"
         assert topics["/ouster/points"][0] == "sensor_msgs/msg/PointCloud2"
-        n_assess = sum(e["kind"] in ("query", "reuse") for e in piv.events)
+        n_assess = sum(e["kind"] in ("submit", "query", "reuse", "late-answer") for e in piv.events)
         assert topics["/navigation/assessment"] == ("std_msgs/msg/String", n_assess)
         assert topics["/odom"][0] == "nav_msgs/msg/Odometry"
         assert topics["/ouster/points"][1] == -(-piv.ticks // 5)
         conns = [c for c in reader.connections if c.topic == "/navigation/assessment"]
-        _, _, raw = next(iter(reader.messages(connections=conns)))
-        msg = reader.deserialize(raw, conns[0].msgtype)
-        assert json.loads(msg.data)["class"] == "clear"
+        records = [json.loads(reader.deserialize(raw, conns[0].msgtype).data)
+                   for _, _, raw in reader.messages(connections=conns)]  # fmt: skip
+        assert records[0]["kind"] == "submit"
+        assert [r["class"] for r in records if r["kind"] == "query"][0] == "clear"
         conns = [c for c in reader.connections if c.topic == "/navigation/costmap"]
         _, _, raw = next(iter(reader.messages(connections=conns)))
         grid = reader.deserialize(raw, conns[0].msgtype)

@@ -392,8 +392,8 @@ def results_document(
     Shape: ``{"route_m", "trials", "vlm_queries", "wall_s", "segments": {NAME: {"distance_m",
     METHOD: {autonomy_mean, autonomy_std, interventions, tp, fp, mdbi_m, time_min_mean,
     time_min_std, collisions, vlm_wait_s, caution_s, vlm_queries}}}}`` (per trial) with NAME the
-    segments driven plus ``"complete"`` and METHOD each method that ran. ``trials`` is the number of trials per method; ``vlm_queries`` the
-    assessor queries over all trials.
+    segments driven plus ``"complete"`` and METHOD each method that ran. ``trials`` is the number
+    of trials per method; ``vlm_queries`` the assessor queries over all trials.
 
     Raises:
         EvaluationError: no trials, or a requested segment missing from a trial.
