@@ -187,6 +187,9 @@ def test_results_document_shape_and_paper_table() -> None:
         "time_min_mean",
         "time_min_std",
         "collisions",
+        "vlm_wait_s",
+        "caution_s",
+        "vlm_queries",
     }
     assert round(piv["mdbi_m"], 1) == 412.9 and piv["interventions"] == 3 and piv["fp"] == 0
     assert doc["segments"]["grass"]["pivot"]["mdbi_m"] is None

@@ -22,12 +22,12 @@ def test_experiment_outputs_on_a_short_scenario(cfg: PivotConfig, tmp_path) -> N
         cfg, trials=1, seed=0, workers=1, test_kind="tall-grass", progress=lambda j, p, n: seen.append((j, p))
     )
     doc = exp.results
-    assert doc["trials"] == 1 and doc["vlm_queries"] == 1
+    assert doc["trials"] == 1 and doc["vlm_queries"] >= 1
     # The results.json shape the issue fixes.
     assert {"route_m", "trials", "vlm_queries", "wall_s", "segments"} <= set(doc)
     method_keys = {
         "autonomy_mean", "autonomy_std", "interventions", "tp", "fp", "mdbi_m",
-        "time_min_mean", "time_min_std", "collisions",
+        "time_min_mean", "time_min_std", "collisions", "vlm_wait_s", "caution_s", "vlm_queries",
     }  # fmt: skip
     for name, block in doc["segments"].items():
         assert {"distance_m", "geometry", "pivot"} <= set(block), name
@@ -74,7 +74,8 @@ def test_openai_assessor_against_fake_server(cfg: PivotConfig, tmp_path) -> None
         os.environ["PIVOT_TEST_FAKE_KEY"] = "sk-test"
         sc = make_test_scenario("tall-grass", 0)
         r = run_trial(sc, "pivot", 0, cfg=c, assessor=make_trial_assessor(sc, c, name="openai"))
-    assert len(vlm.requests) == 1 and len(vlm.requests[0].images) == 5
+    # one request per query (a region seen much deeper is asked again once), five images each
+    assert len(vlm.requests) == len(r.queries) >= 1 and all(len(q.images) == 5 for q in vlm.requests)
     q = r.queries[0]
     assert q["class"] == "clear" and not q["simulated"]
     assert q["tau"] == pytest.approx(0.37 * 0.4 + 0.34 * 0.3 + 0.29 * 0.2)

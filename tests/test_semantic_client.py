@@ -314,3 +314,37 @@ def test_rate_limiter_window() -> None:
     asyncio.run(run())
     assert clock.sleeps == [pytest.approx(57.0)]
     assert math.isclose(clock.t, 1060.0)
+
+
+def test_submit_returns_at_once_and_the_answer_arrives_in_the_background(
+    vlm: FakeVLM, tmp_path: Path
+) -> None:
+    vlm.script(Reply.answer(GOOD_ANSWER, delay_s=1.0))
+    a = OpenAIAssessor(cfg_for(vlm, tmp_path))
+    try:
+        t0 = time.perf_counter()
+        handle = a.submit(query(), now_s=0.0)
+        assert time.perf_counter() - t0 < 0.5  # views and request run in the background
+        assert not handle.ready(0.0)
+        deadline = time.monotonic() + 10.0
+        while not handle.ready(0.0) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert time.perf_counter() - t0 >= 1.0
+        ans = handle.result()
+        assert not ans.simulated and 0.0 <= ans.power <= 1.0 and len(vlm.requests) == 1
+    finally:
+        a.close()
+
+
+def test_submitted_garbage_is_an_error_from_the_handle(vlm: FakeVLM, tmp_path: Path) -> None:
+    vlm.script(Reply.answer("Sure! The terrain looks fine."))
+    a = OpenAIAssessor(cfg_for(vlm, tmp_path))
+    try:
+        handle = a.submit(query(), now_s=0.0)
+        deadline = time.monotonic() + 10.0
+        while not handle.ready(0.0) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        with pytest.raises(AssessmentError):
+            handle.result()
+    finally:
+        a.close()

@@ -117,6 +117,7 @@ class ClosedLoop:
         self.interventions: list[InterventionRecord] = []
         self.collisions: list[dict[str, Any]] = []
         self.ticks = 0
+        self.tick_ms: list[float] = []
         self.completed = False
         self._p_true = 0.0
 
@@ -207,7 +208,9 @@ class ClosedLoop:
         scan = env.scan()
         self.timer.add("scan", (time.perf_counter() - t0) * 1e3)
         self.clock.set(float(env.time_s))
+        t0 = time.perf_counter()
         step = nav.tick(scan, env.pose, env.sensor_pose())
+        self.tick_ms.append((time.perf_counter() - t0) * 1e3)
         self.ticks += 1
         for k in ("costmap", "plan", "views", "assessor"):
             if step.timings_ms.get(k, 0.0) > 0.0 or k in ("costmap", "plan"):

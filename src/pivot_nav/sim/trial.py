@@ -111,6 +111,7 @@ class TrialResult:
     cpu_s: float = 0.0
     plan_sources: dict[str, int] = field(default_factory=dict)
     vlm_wait_s: float = 0.0
+    tick_ms: tuple[float, float] = (0.0, 0.0)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (no track arrays)."""
@@ -127,6 +128,8 @@ class TrialResult:
             "plan_reuses": self.plan_reuses,
             "plan_sources": self.plan_sources,
             "vlm_wait_s": self.vlm_wait_s,
+            "tick_ms_p50": self.tick_ms[0],
+            "tick_ms_p95": self.tick_ms[1],
             "cpu_s": self.cpu_s,
             "timings": self.timings,
             "metrics": self.metrics.to_dict(),
@@ -530,5 +533,10 @@ def run_trial(
         plan_reuses=int(nav.nominal.reuses),
         plan_sources=dict(nav.nominal.sources),
         vlm_wait_s=float(nav.held_s),
+        tick_ms=(
+            (float(np.percentile(loop.tick_ms, 50)), float(np.percentile(loop.tick_ms, 95)))
+            if loop.tick_ms
+            else (0.0, 0.0)
+        ),
         cpu_s=time.process_time() - cpu0,
     )

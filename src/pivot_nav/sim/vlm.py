@@ -76,8 +76,13 @@ def region_scores(
     mass: float = 280.0,
     heading: float | None = None,
     slope_slip_gain: float = 0.5,
+    seen: NDArray[np.intp] | None = None,
 ) -> tuple[float, float, float, str]:
     """Noisy (power, vibration, slip) for a world polygon, and the material it answered for.
+
+    ``seen``: material ids of the LiDAR returns inside the ROI (the cyan points of the views),
+    counted with the cells under the polygon: a door whose face is all the scan shows of it is
+    still what the VLM looks at.
 
     A VLM looking at the views calls a door, a branch across the path or a person no-go however
     small a share of the ROI they cover: when non-traversable material covers more than
@@ -94,6 +99,8 @@ def region_scores(
     table = material_scores(world.materials, mass=mass)
     pts = world.cell_centers_in(poly)
     mats = _roi_materials(world, pts)
+    if seen is not None and seen.size:
+        mats = np.concatenate([mats, np.asarray(seen, dtype=mats.dtype)])
     ids, counts = np.unique(mats, return_counts=True)
     known = ids != NO_MATERIAL
     ids, counts = ids[known], counts[known]
@@ -128,6 +135,27 @@ def region_scores(
     sigma = np.asarray(cfg.noise_per_score) + np.asarray(cfg.noise_relative) * np.clip(scores, 0.0, 1.0)
     scores = np.clip(scores + sigma * noise, 0.0, 1.0)
     return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
+
+
+#: Returns higher than this above the ground under the robot are not what it drives into
+#: (canopy, the top of a wall seen from afar); a Warthog is 0.83 m tall.
+_SEEN_MAX_Z = 1.2
+
+
+def _seen_materials(query: Any) -> NDArray[np.intp] | None:
+    """Material ids of the query's LiDAR returns inside its ROI, up to ``_SEEN_MAX_Z`` (robot frame)."""
+    cloud = getattr(query, "cloud", None)
+    poly = getattr(query, "roi_polygon", None)
+    if cloud is None or poly is None or "material" not in cloud.fields:
+        return None
+    from pivot_nav.costmap.polygon import points_in_polygon
+
+    xyz = np.asarray(cloud.xyz, dtype=np.float64).reshape(-1, 3)
+    mat = np.asarray(cloud.fields["material"]).reshape(-1)
+    ok = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] <= _SEEN_MAX_Z)
+    inside = np.zeros(ok.shape, dtype=bool)
+    inside[ok] = points_in_polygon(xyz[ok, :2], np.asarray(poly, dtype=np.float64))
+    return mat[inside].astype(np.intp)
 
 
 class SimAssessor:
@@ -168,6 +196,7 @@ class SimAssessor:
             mass=self.mass,
             heading=heading,
             slope_slip_gain=self.slope_slip_gain,
+            seen=_seen_materials(query),
         )
         latency = max(
             0.0, float(self.cfg.latency_s + self.cfg.latency_jitter_s * self._rng.standard_normal())
