@@ -27,6 +27,7 @@ FAST = [
     "--set", "geometry.size_y=30",
     "--set", "sim.rates.imu_hz=10",
     "--set", "sim.rates.battery_hz=1",
+    "--set", "navigation.cruise_speed=1.0",  # test speed: 40 m in well under a minute of wall time
 ]  # fmt: skip
 SIM = ["--set", "ros.sim_rate=4", "--set", "ros.sim_scan_hz=5", "--set", "ros.operator_reaction_s=2"]
 

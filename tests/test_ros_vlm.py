@@ -1,5 +1,8 @@
 """The node while a VLM query is in flight: cmd_vel keeps its rate, a bad answer is an intervention.
 
+With the asynchronous navigator the robot holds in WAITING while the answer is in flight and
+the node keeps ticking on every scan; cmd_vel (zero) keeps the timer's rate.
+
 The node runs the real OpenAI assessor against the fake HTTP VLM (``tests/fakevlm.py``), which
 answers the first query after 5 s with text that is not JSON.
 """
@@ -27,7 +30,8 @@ LATENCY_S = 5.0
 
 def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear(tmp_path: Path) -> None:
     from geometry_msgs.msg import Twist
-    from rclpy.qos import QoSProfile
+    from nav_msgs.msg import OccupancyGrid
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
     wall = SceneBox(center=(8.0 - MOUNT_X, 0.0), size=(0.4, 14.0, 2.0))  # across the path: no way round
@@ -50,6 +54,10 @@ def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear
         domain = next_domain()
         bus = Bus(domain)
         cmd = bus.record(Twist, "cmd_vel")
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        costmaps = bus.record(OccupancyGrid, "pivot_navigator/costmap", latched)
         events = bus.record(String, "pivot_navigator/events", QoSProfile(depth=100))
         proc = start_pivot(
             ["ros", "run", "--assessor", "openai", "--taught-path", str(csv), "--out", str(tmp_path / "run"),
@@ -89,7 +97,11 @@ def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear
     span = (t_int - 0.3) - (t_sem + 0.3)
     assert len(window) / span >= 10.0, f"{len(window)} cmd_vel in {span:.2f} s"
     assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in window)
+    # The robot holds in WAITING while the scans keep being ticked (nothing waits on the VLM).
+    ticks = [t for t, _ in costmaps.since(t_sem + 0.3) if t <= t_int - 0.3]
+    assert len(ticks) / span >= 5.0, f"{len(ticks)} costmaps in {span:.2f} s"
     log = [json.loads(m.data) for m in events.msgs]
+    assert [e["dst"] for e in log if e["kind"] == "transition"][:2] == ["semantic", "waiting"]
     (query,) = [e for e in log if e["kind"] == "query"]
     assert query["failed"] and query["class"] == "no-go" and query["scores"] is None
     (iv,) = [e for e in log if e["kind"] == "intervention"]

@@ -85,9 +85,14 @@ def make_navigator(
     on_event: Callable[[NavEvent], None],
     clock: RosClock,
 ) -> Navigator:
-    """The one place the node builds its navigator (geometry-only when ``assessor`` is None)."""
-    del clock  # the synchronous navigator reads time from tick(t_s=...); see issue 10
-    return Navigator(path, cfg, assessor=assessor, semantic=assessor is not None, on_event=on_event)
+    """The one place the node builds its navigator (geometry-only when ``assessor`` is None).
+
+    The navigator reads ``clock`` (ROS time, ``/clock`` under use_sim_time) for its log, for
+    query deadlines and to take in answers; VLM queries run in the background.
+    """
+    return Navigator(
+        path, cfg, assessor=assessor, semantic=assessor is not None, on_event=on_event, clock=clock
+    )
 
 
 @dataclass
@@ -199,11 +204,11 @@ class PivotNode(Node):
         return int(self.get_clock().now().nanoseconds)
 
     def emit(self, kind: str, /, **data: Any) -> None:
-        """Publish one node event (same record shape as the navigator's) on ``~/events``."""
-        self._publish_event(NavEvent(t_s=self.now_s(), kind=kind, data=data))
+        """Publish one node event (the navigator's record shape: t_s, kind, data) on ``~/events``."""
+        self._publish_record({"t_s": self.now_s(), "kind": kind, **data})
 
-    def _publish_event(self, ev: NavEvent) -> None:
-        text = event_json(ev.to_dict())
+    def _publish_record(self, record: dict[str, Any]) -> None:
+        text = event_json(record)
         self.events_pub.publish(String(data=text))
         if self._events_file is not None:
             with self._log_lock:
@@ -211,7 +216,7 @@ class PivotNode(Node):
                 self._events_file.flush()
 
     def _on_nav_event(self, ev: NavEvent) -> None:
-        self._publish_event(ev)
+        self._publish_record(ev.to_dict())
         if ev.kind == "transition":
             dst = str(ev.data.get("dst", ""))
             with self._lock:
@@ -325,7 +330,9 @@ class PivotNode(Node):
             self._sh.state = NavState.NOMINAL.value
             self._sh.plan = None
         self._memory_key = ()
-        self.nav = nav
+        old, self.nav = self.nav, nav
+        if old is not None:
+            old.close()  # a new route: the old one's queries in flight are cancelled
 
     def _on_taught_path(self, msg: PathMsg) -> None:
         from pivot_nav.planning import TaughtPath
@@ -374,7 +381,7 @@ class PivotNode(Node):
             return
         pose = (float(pose6[0]), float(pose6[1]), float(pose6[5]))
         try:
-            step = nav.tick(cloud, pose, sensor_pose(pose6, self._mount), self.now_s())
+            step = nav.tick(cloud, pose, sensor_pose(pose6, self._mount))  # t: the navigator's clock
         except Exception as exc:  # a bad scan or a bug must hold the robot, never kill the node
             with self._lock:
                 self._sh.plan = None
@@ -402,7 +409,7 @@ class PivotNode(Node):
                 path_to_msg(step.plan.xy, getattr(step.plan, "yaw", None), t_ns=t_ns, frame_id=frame)
             )
         self._last_plan = step.plan
-        memory = self.nav.memory if self.nav is not None else []
+        memory = list(self.nav.memory) if self.nav is not None else []
         key = tuple((r.region_id, r.cls, len(r.cells_xy)) for r in memory)
         if key != self._memory_key:
             self._memory_key = key
@@ -460,6 +467,8 @@ def run_node(
         node.emit("shutdown")
     finally:
         if node is not None:
+            if node.nav is not None:
+                node.nav.close()
             node.destroy_node()
         rclpy.try_shutdown()
         if fh is not None:

@@ -1,7 +1,8 @@
 """``pivot ros sim``: the simulator as a ROS 2 robot on the bus, with the operator in the loop.
 
 Node ``pivot_sim`` publishes what a Warthog with an Ouster would: ``points`` (PointCloud2 with
-x, y, z, intensity, ring, t), ``odom`` (Odometry, every physics step), ``/clock``, ``imu/data``
+x, y, z, intensity, ring, t, plus the simulation's ground-truth ``material`` id), ``odom``
+(Odometry, every physics step), ``/clock``, ``imu/data``
 (Imu) and ``battery`` (BatteryState) at the simulator's rates, and the latched ``taught_path``;
 it drives the robot model from ``cmd_vel`` (Twist or TwistStamped, zero when older than
 0.5 s). The operator listens to the navigator's ``~/events``: on an intervention it takes over
@@ -209,7 +210,9 @@ class SimRobot(Node):
             intensity=cloud.intensity,
             ring=cloud.ring,
             shape=cloud.shape,
-            fields={"t": self._t_offsets},
+            # "material": the ground-truth material id of each return, simulation only; the simulated
+            # VLM of ``pivot ros run --assessor sim`` reads it for the points in the ROI, as offline.
+            fields={"t": self._t_offsets, "material": np.asarray(cloud.fields["material"], dtype=np.uint8)},
             frame_id="os_sensor",
         )
         self.points_pub.publish(cloud_to_msg(cloud, t_ns=self.env.time_ns, frame_id="os_sensor"))
@@ -308,7 +311,7 @@ class SimRobot(Node):
         return out
 
     def _take_over(self, ev: dict[str, Any], out: SimOutcome) -> None:
-        from pivot_nav.navigation import InterventionRequest
+        from pivot_nav.navigation import InterventionReason, InterventionRequest
 
         regions = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in ev.get("regions", [])]
         pose = tuple(float(v) for v in ev.get("pose", self.env.pose))
@@ -316,7 +319,7 @@ class SimRobot(Node):
             t_s=float(ev.get("t_s", self.env.time_s)),
             pose=(pose[0], pose[1], pose[2]),
             p_m=float(ev.get("p_m", 0.0)),
-            reason=str(ev.get("reason", "")),
+            reason=InterventionReason(str(ev.get("reason", "no-go"))),
             regions=regions,
             block_end_m=float(ev.get("block_end_m", 0.0)),
             region_ids=tuple(ev.get("region_ids", ())),
