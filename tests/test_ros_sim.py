@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosbus import next_domain, start_pivot, stop
+from rosbus import Bus, next_domain, start_pivot, stop
 
 FAST = [
     "--set", "sim.lidar_columns=512",
@@ -33,7 +33,16 @@ SIM = ["--set", "ros.sim_rate=4", "--set", "ros.sim_scan_hz=5", "--set", "ros.op
 
 
 def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) -> None:
+    from rclpy.qos import qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import BatteryState, Imu, PointCloud2
+
     domain = next_domain()
+    bus = Bus(domain)  # a third process listening to what the simulated robot publishes
+    clock = bus.record(Clock, "/clock")
+    imu = bus.record(Imu, "imu/data", qos_profile_sensor_data)
+    battery = bus.record(BatteryState, "battery")
+    points = bus.record(PointCloud2, "points", qos_profile_sensor_data)
     node = start_pivot(
         ["ros", "run", "--assessor", "sim", "--scene", "hedge-manikin", "--seed", "0", *FAST,
          "--out", str(tmp_path / "node"), "--ros-args", "-p", "use_sim_time:=true"],
@@ -54,6 +63,7 @@ def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) 
             pytest.fail("pivot ros sim did not finish: " + (tmp_path / "sim.log").read_text(errors="replace"))
     finally:
         node_rc = stop(node)
+        bus.close()
     sim_log = (tmp_path / "sim.log").read_text(errors="replace")
     assert rc == 0, sim_log
     assert node_rc == 0, (tmp_path / "node.log").read_text(errors="replace")
@@ -79,3 +89,11 @@ def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) 
     assert resume["t_s"] == pytest.approx(out["resumes"][0]["t_s"], abs=0.5)
     assert resume["p_m"] >= iv["end_m"] - 1.0
     assert events[0]["kind"] == "taught-path" and events[0]["source"] == "topic"
+    # The robot's other streams were on the bus: simulated time, IMU, battery, Ouster-like scans.
+    stamps = [m.clock.sec + 1e-9 * m.clock.nanosec for m in clock.msgs]
+    assert stamps and max(stamps) >= out["sim_time_s"] - 1.0
+    assert imu.msgs and abs(imu.msgs[-1].linear_acceleration.z - 9.81) < 2.0
+    assert battery.msgs and battery.msgs[-1].voltage > 40.0
+    scan = points.last()
+    assert [f.name for f in scan.fields][:6] == ["x", "y", "z", "intensity", "ring", "t"]
+    assert scan.height == 64 and scan.width == 512

@@ -20,6 +20,7 @@ tick. Every event (the navigator's and the node's) is one JSON object on ``~/eve
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -456,6 +457,9 @@ def run_node(
     stop = stop or threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    # The executor's threads share the GIL: a 1 ms switch interval (default 5 ms) lets a scan's
+    # tick start while the timer or odometry thread runs Python.
+    sys.setswitchinterval(0.001)
     prepare_transport(cfg, profile_dir=None if events_path is None else events_path.parent)
     rclpy.init(args=["pivot", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     fh = events_path.open("a", encoding="utf-8") if events_path is not None else None
