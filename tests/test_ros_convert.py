@@ -176,3 +176,16 @@ def test_costmap_grid_markers_and_twist() -> None:
     assert text.text == "r1 caution tau=0.61 P=0.50 V=0.70 S=0.40"
     tw = twist_msg(0.8, -0.2, stamped=True, t_ns=2_000_000_000, frame_id="base_link")
     assert (tw.twist.linear.x, tw.twist.angular.z, tw.header.stamp.sec) == (0.8, -0.2, 2)
+
+
+@needs_ros
+def test_arguments_before_ros_args_are_bad_input(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from typer.testing import CliRunner
+
+    from pivot_nav.cli.main import build_app
+
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(build_app(), ["ros", "run", "--geometry-only", "--taught-pth", "x.csv"])
+    assert r.exit_code == 2
+    assert "--ros-args" in r.output
+    assert not (tmp_path / "runs").exists()  # refused before any run dir is made

@@ -54,9 +54,16 @@ def _require_ros() -> None:
 
 
 def _ros_args(ctx: typer.Context, extra: list[str] | None) -> list[str]:
+    """The arguments for rclpy: everything from ``--ros-args`` on; anything before it is a mistake."""
     args = [*(extra or []), *ctx.args]
     if args and args[0] != "--ros-args":
-        args = ["--ros-args", *args] if args[0].startswith("-") else args
+        from rich.markup import escape
+
+        err_console.print(
+            f"[red]error:[/] unexpected arguments {escape(' '.join(args))!s}; "
+            "ROS arguments go after --ros-args (e.g. --ros-args -r points:=/ouster/points)"
+        )
+        raise typer.Exit(EXIT_BAD_INPUT)
     return args
 
 
@@ -101,6 +108,7 @@ def run(
         pivot ros run --assessor sim --scene grass --seed 1 --ros-args -p use_sim_time:=true
     """
     _require_ros()
+    args = _ros_args(ctx, ros_args)
     from pivot_nav.ros.node import run_node
 
     with exit_on_error(json_out, EXIT_BAD_INPUT):
@@ -123,7 +131,7 @@ def run(
             cfg,
             path=path,
             assessor=engine,
-            ros_args=_ros_args(ctx, ros_args),
+            ros_args=args,
             events_path=run_dir.file("events.jsonl"),
         )
 
@@ -174,6 +182,7 @@ def teach(
         pivot ros teach --out taught.csv --step 0.5 --ros-args -r odom:=/warthog/odom
     """
     _require_ros()
+    args = _ros_args(ctx, ros_args)
     from pivot_nav.ros.teach import run_teach_node
 
     with exit_on_error(json_out, EXIT_BAD_INPUT):
@@ -186,7 +195,7 @@ def teach(
     if not json_out:
         console.print(f"recording odometry every {spacing} m to {out}; Ctrl-C to finish")
     with exit_on_error(json_out, EXIT_FAILED):
-        rec = run_teach_node(cfg, out=out, step=spacing, ros_args=_ros_args(ctx, ros_args))
+        rec = run_teach_node(cfg, out=out, step=spacing, ros_args=args)
     summary = {
         "out": str(out),
         "points": len(rec.points),
@@ -235,6 +244,7 @@ def sim(
         pivot ros sim --scene hedge-manikin --set ros.sim_rate=2 --json
     """
     _require_ros()
+    args = _ros_args(ctx, ros_args)
     from pivot_nav.ros.scene import make_scene
     from pivot_nav.ros.simrobot import run_sim_robot
 
@@ -244,9 +254,7 @@ def sim(
         scenario = make_scene(segment, s, cfg)
         run_dir = make_run(cfg, "ros-sim", out)
     with exit_on_error(json_out, EXIT_FAILED):
-        outcome = run_sim_robot(
-            scenario, cfg, seed=s, ros_args=_ros_args(ctx, ros_args), wait_s=wait, max_time_s=max_time
-        )
+        outcome = run_sim_robot(scenario, cfg, seed=s, ros_args=args, wait_s=wait, max_time_s=max_time)
     summary = {"run_dir": str(run_dir.path), **outcome.to_dict()}
     run_dir.write_json("summary.json", summary)
     if json_out:

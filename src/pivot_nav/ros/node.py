@@ -105,7 +105,7 @@ class _Shared:
     scan_at: float | None = None
     plan: Any = None
     speed_limit: float | None = None
-    state: str = "waiting"
+    state: str = "no-taught-path"
     paused: bool = False
     held: bool = True  # watchdog holding
     last_ros_ns: int | None = None
@@ -194,7 +194,7 @@ class PivotNode(Node):
             self.create_subscription(
                 PathMsg, rc.taught_path_topic, self._on_taught_path, latched, callback_group=self._nav_group
             )
-        self._publish_state("waiting" if self.nav is None else NavState.NOMINAL.value)
+        self._publish_state("no-taught-path" if self.nav is None else NavState.NOMINAL.value)
 
     # ------------------------------------------------------------------ events
     def now_s(self) -> float:
@@ -373,10 +373,10 @@ class PivotNode(Node):
             pose6, paused = self._sh.pose6, self._sh.paused
         nav = self.nav
         if nav is None:
-            self._say_once("no-path", "waiting", reason="no taught path yet (topic or --taught-path)")
+            self._say_once("no-path", "not-ready", reason="no taught path yet (topic or --taught-path)")
             return
         if pose6 is None:
-            self._say_once("no-odom", "waiting", reason="no odometry yet")
+            self._say_once("no-odom", "not-ready", reason="no odometry yet")
             return
         if paused or nav.state in (NavState.INTERVENTION, NavState.DONE):
             return
