@@ -31,8 +31,9 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
         assert wait_until(lambda: pub.get_subscription_count() > 0, 30.0), (
             tmp_path / "teach.log"
         ).read_text()
-        # A quarter circle of radius 4 m driven at ~1 m/s, odometry at 50 Hz (0.02 m apart).
-        s = np.arange(0.0, 0.5 * math.pi * 4.0, 0.02)
+        # A quarter circle of radius 4 m driven at ~2 m/s, odometry at 100 Hz (0.02 m apart).
+        # The robot stands at the start for 0.5 s (as when the recorder is started), then drives.
+        s = np.concatenate([np.zeros(50), np.arange(0.0, 0.5 * math.pi * 4.0, 0.02)])
         for k, sk in enumerate(s):
             a = sk / 4.0
             o = Odometry()
@@ -40,7 +41,7 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
             o.pose.pose.position.x, o.pose.pose.position.y = 4.0 * math.sin(a), 4.0 * (1 - math.cos(a))
             o.pose.pose.orientation = quaternion_from_yaw(a)
             pub.publish(o)
-            time.sleep(0.02 if k % 5 else 0.03)
+            time.sleep(0.01)
         expected = int(s[-1] / 0.5)
         assert wait_until(lambda: out.is_file() and len(out.read_text().splitlines()) >= expected, 5.0)
     finally:
