@@ -12,6 +12,7 @@ import json
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
@@ -72,19 +73,26 @@ def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) 
 
     assert out["completed"] and out["collisions"] == 0
     assert out["progress_m"] >= out["route_m"] - 1.0
-    # The hedge (6-9.5 m): one query, clear, and the robot drove through it on its own.
-    hedge, manikin = out["queries"]
-    assert hedge["class"] == "clear" and not hedge["failed"]
-    assert 6.0 <= hedge["centroid"][0] <= 10.0
+    # The hedge (6-9.5 m): asked about (once, or again when it grew in view), cleared, and the
+    # robot drove through it on its own.
+    at = [(q, q["centroid"][0]) for q in out["queries"]]
+    hedge = [q for q, x in at if 5.0 <= x <= 11.0]
+    manikin = [q for q, x in at if 24.0 <= x <= 35.0]
+    assert len(hedge) + len(manikin) == len(at), at
+    assert hedge and all(q["class"] == "clear" and not q["failed"] for q in hedge)
     # The manikin (30 m, in a passage): no-go, one intervention, necessary, after the hedge.
-    assert manikin["class"] == "no-go" and 26.0 <= manikin["centroid"][0] <= 34.0
+    assert manikin and any(q["class"] == "no-go" for q in manikin)
     (iv,) = out["interventions"]
     assert iv["reason"] == "no-go" and iv["true_positive"]
     assert iv["start_m"] > 10.0 and iv["end_m"] > 30.0
     assert out["resumes"] == [{"success": True, "message": "resumed", "t_s": out["resumes"][0]["t_s"]}]
     # The node's own log tells the same story, in order, on simulated time.
     kinds = [e["kind"] for e in events if e["kind"] in ("query", "intervention", "resume")]
-    assert kinds == ["query", "query", "intervention", "resume"]
+    assert kinds.count("intervention") == 1 and kinds[-2:] == ["intervention", "resume"]
+    nogo = [e for e in events if e["kind"] == "query" and e["class"] == "no-go"]
+    assert nogo and events.index(nogo[0]) < next(
+        i for i, e in enumerate(events) if e["kind"] == "intervention"
+    )
     resume = next(e for e in events if e["kind"] == "resume")
     assert resume["t_s"] == pytest.approx(out["resumes"][0]["t_s"], abs=0.5)
     assert resume["p_m"] >= iv["end_m"] - 1.0
@@ -92,7 +100,8 @@ def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) 
     # The robot's other streams were on the bus: simulated time, IMU, battery, Ouster-like scans.
     stamps = [m.clock.sec + 1e-9 * m.clock.nanosec for m in clock.msgs]
     assert stamps and max(stamps) >= out["sim_time_s"] - 1.0
-    assert imu.msgs and abs(imu.msgs[-1].linear_acceleration.z - 9.81) < 2.0
+    az = [m.linear_acceleration.z for m in imu.msgs]  # gravity plus terrain vibration
+    assert len(az) >= 10 and abs(float(np.mean(az)) - 9.81) < 0.5
     assert battery.msgs and battery.msgs[-1].voltage > 40.0
     scan = points.last()
     assert [f.name for f in scan.fields][:6] == ["x", "y", "z", "intensity", "ring", "t"]

@@ -34,7 +34,7 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
         # A quarter circle of radius 4 m driven at ~2 m/s, odometry at 100 Hz (0.02 m apart).
         # The robot stands at the start for 0.5 s (as when the recorder is started), then drives.
         s = np.concatenate([np.zeros(50), np.arange(0.0, 0.5 * math.pi * 4.0, 0.02)])
-        for k, sk in enumerate(s):
+        for sk in s:
             a = sk / 4.0
             o = Odometry()
             o.header = header(time.time_ns(), "odom")
