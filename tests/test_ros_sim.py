@@ -79,7 +79,7 @@ def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) 
     hedge = [q for q, x in at if 5.0 <= x <= 11.0]
     manikin = [q for q, x in at if 24.0 <= x <= 35.0]
     assert len(hedge) + len(manikin) == len(at), at
-    assert hedge and all(q["class"] == "clear" and not q["failed"] for q in hedge)
+    assert hedge and all(q["class"] == "clear" and not q["failed"] for q in hedge), out["queries"]
     # The manikin (30 m, in a passage): no-go, one intervention, necessary, after the hedge.
     assert manikin and any(q["class"] == "no-go" for q in manikin)
     (iv,) = out["interventions"]

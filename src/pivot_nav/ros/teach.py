@@ -15,7 +15,7 @@ from typing import Any, TextIO
 
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from pivot_nav.config import PivotConfig
 from pivot_nav.ros import RosError, prepare_transport
@@ -46,7 +46,9 @@ class TeachRecorder(Node):
         self.length_m = 0.0
         self._last: tuple[float, float] | None = None
         self._lock = threading.Lock()
-        self.create_subscription(Odometry, cfg.ros.odom_topic, self._on_odom, qos_profile_sensor_data)
+        # Best effort matches any publisher; a deep queue keeps 100 Hz odometry while the host is busy.
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.create_subscription(Odometry, cfg.ros.odom_topic, self._on_odom, qos)
 
     def _on_odom(self, msg: Odometry) -> None:
         x, y = float(msg.pose.pose.position.x), float(msg.pose.pose.position.y)
