@@ -22,6 +22,8 @@ from rosbus import Bus, next_domain, start_pivot, stop, wait_until
 # odom origin the sensor stands at x = 0.25, 0.95 m above the ground.
 MOUNT_X, MOUNT_Z = 0.25, 0.95
 BOX_XY, BOX_SIZE = (7.0, 3.0), (1.0, 1.0, 1.5)  # odom; beside the taught path (y = 0), not on it
+# The node of this module runs in a namespace with its scan topic remapped (usual --ros-args).
+NS, POINTS = "/warthog", "/ouster/points"
 NODE_SET = [
     "--set", "planner.budget_ms=50",
     "--set", "geometry.size_x=30",
@@ -43,14 +45,16 @@ class Feeder:
     stop_ev: threading.Event
     last_scan_at: float = 0.0
     sim_time: list[float] | None = None  # publish /clock from sim_time[0], advancing 0.05 s a step
+    points_topic: str = "points"
+    odom_topic: str = "odom"
 
     def run(self) -> None:
         from nav_msgs.msg import Odometry
         from rclpy.qos import qos_profile_sensor_data
         from sensor_msgs.msg import PointCloud2
 
-        points = self.bus.publisher(PointCloud2, "points", qos_profile_sensor_data)
-        odom = self.bus.publisher(Odometry, "odom", 10)
+        points = self.bus.publisher(PointCloud2, self.points_topic, qos_profile_sensor_data)
+        odom = self.bus.publisher(Odometry, self.odom_topic, 10)
         clock = None
         if self.sim_time is not None:
             from rosgraph_msgs.msg import Clock
@@ -119,21 +123,37 @@ def node(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeUnderTest]:
     latched = QoSProfile(
         depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
     )
-    cmd = bus.record(Twist, "cmd_vel")
-    costmap = bus.record(OccupancyGrid, "pivot_navigator/costmap", latched)
-    events = bus.record(String, "pivot_navigator/events", QoSProfile(depth=100))
+    cmd = bus.record(Twist, f"{NS}/cmd_vel")
+    costmap = bus.record(OccupancyGrid, f"{NS}/pivot_navigator/costmap", latched)
+    events = bus.record(String, f"{NS}/pivot_navigator/events", QoSProfile(depth=100))
     proc = start_pivot(
-        ["ros", "run", "--geometry-only", "--taught-path", str(csv), "--out", str(tmp / "run"), *NODE_SET],
+        [
+            "ros",
+            "run",
+            "--geometry-only",
+            "--taught-path",
+            str(csv),
+            "--out",
+            str(tmp / "run"),
+            *NODE_SET,
+            "--ros-args",
+            "-r",
+            f"__ns:={NS}",
+            "-r",
+            f"points:={POINTS}",
+        ],
         domain,
         tmp / "node.log",
     )
-    feeder = Feeder(bus, _scene_scan(), threading.Event(), threading.Event())
+    feeder = Feeder(
+        bus, _scene_scan(), threading.Event(), threading.Event(), points_topic=POINTS, odom_topic=f"{NS}/odom"
+    )
     feeder.scans_on.set()
     thread = threading.Thread(target=feeder.run, daemon=True)
     thread.start()
     nut = NodeUnderTest(proc, bus, feeder, cmd, costmap, events, tmp / "run")
     try:
-        assert wait_until(lambda: bus.node.count_publishers("cmd_vel") > 0, 30.0), (
+        assert wait_until(lambda: bus.node.count_publishers(f"{NS}/cmd_vel") > 0, 30.0), (
             f"node did not come up: {(tmp / 'node.log').read_text(errors='replace')}"
         )
         yield nut
@@ -227,7 +247,7 @@ def test_malformed_pointcloud2_is_an_event_and_a_skipped_tick(node: NodeUnderTes
     from sensor_msgs.msg import PointCloud2
 
     assert node.moving()
-    pub = node.bus.publisher(PointCloud2, "points", qos_profile_sensor_data)
+    pub = node.bus.publisher(PointCloud2, POINTS, qos_profile_sensor_data)
     assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
     n0 = sum(1 for e in node.event_list() if e["kind"] == "bad-scan")
     for m in _malformed(node.feeder.scan):
@@ -248,15 +268,15 @@ def test_pause_and_resume_services(node: NodeUnderTest) -> None:
     from std_srvs.srv import SetBool, Trigger
 
     assert node.moving()
-    resp = node.bus.call(SetBool, "pivot_navigator/pause", SetBool.Request(data=True))
+    resp = node.bus.call(SetBool, f"{NS}/pivot_navigator/pause", SetBool.Request(data=True))
     assert resp.success
     t0 = time.monotonic()
     time.sleep(0.4)
     after = [m for t, m in node.cmd.since(t0 + 0.1)]  # type: ignore[attr-defined]
     assert after and all(m.linear.x == 0.0 for m in after)
-    nothing = node.bus.call(Trigger, "pivot_navigator/resume", Trigger.Request())
+    nothing = node.bus.call(Trigger, f"{NS}/pivot_navigator/resume", Trigger.Request())
     assert not nothing.success and "nothing to resume" in nothing.message
-    resp = node.bus.call(SetBool, "pivot_navigator/pause", SetBool.Request(data=False))
+    resp = node.bus.call(SetBool, f"{NS}/pivot_navigator/pause", SetBool.Request(data=False))
     assert resp.success
     assert node.moving(10.0)
     kinds = [e["kind"] for e in node.event_list()]

@@ -428,6 +428,7 @@ def spin_until_stopped(node: Node, *, threads: int, stop: threading.Event, conte
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.remove_node(node)  # no callback is dispatched to a node being destroyed
         executor.shutdown(timeout_sec=1.0)
 
 
