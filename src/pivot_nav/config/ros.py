@@ -47,7 +47,7 @@ class RosConfig(Section):
     fastdds_transport: Literal["shm", "large-data", "default"] = Field(
         "shm",
         description="Fast DDS transports, unless FASTDDS_DEFAULT_PROFILES_FILE or FASTDDS_BUILTIN_TRANSPORTS "
-        "is set: 'shm' writes a profile with a 16 MB shared-memory segment (plus UDP to other hosts), "
+        "is set: 'shm' writes a profile with a 64 MB shared-memory segment (plus UDP to other hosts), "
         "'large-data' selects the builtin LARGE_DATA transports, 'default' leaves Fast DDS alone "
         "(best-effort scans of 1-2 MB were mostly lost over its UDP).",
     )

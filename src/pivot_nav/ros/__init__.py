@@ -54,7 +54,9 @@ FASTDDS_SHM_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
     <transport_descriptor>
       <transport_id>pivot_shm</transport_id>
       <type>SHM</type>
-      <segment_size>16777216</segment_size>
+      <segment_size>67108864</segment_size>
+      <port_queue_capacity>1024</port_queue_capacity>
+      <healthy_check_timeout_ms>5000</healthy_check_timeout_ms>
       <maxMessageSize>4194304</maxMessageSize>
     </transport_descriptor>
     <transport_descriptor>
@@ -73,14 +75,16 @@ FASTDDS_SHM_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
   </participant>
 </profiles>
 """
-"""Fast DDS profile of ``ros.fastdds_transport = "shm"``: 16 MB shared-memory segment, UDP beside it."""
+"""Fast DDS profile of ``ros.fastdds_transport = "shm"``: a 64 MB shared-memory segment (room for
+dozens of 2 MB scans held by slow readers), a 5 s port health check (a busy host is not a dead
+reader), UDP beside it for other hosts."""
 
 
 def prepare_transport(cfg: Any, *, profile_dir: str | os.PathLike[str] | None = None) -> str | None:
     """Choose Fast DDS's transports for 1-2 MB scans before ``rclpy.init`` (see ``ros.fastdds_transport``).
 
     Over Fast DDS's default transports best-effort 64x1024 scans were mostly lost on this kind of
-    host; a 16 MB shared-memory segment delivered them with p95 ~15 ms, LARGE_DATA with ~20-45 ms.
+    host; a large shared-memory segment delivered them with p95 ~15 ms, LARGE_DATA with ~20-45 ms.
     Nothing changes when the environment already names a profile or builtin transports. The LiDAR
     driver must run with the same profile (the sender's segment carries the message).
 
