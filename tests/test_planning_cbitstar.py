@@ -10,7 +10,7 @@ from scipy.sparse.csgraph import dijkstra
 from pivot_nav.config import PlannerConfig, RobotConfig
 from pivot_nav.costmap import Costmap, points_in_polygon
 from pivot_nav.planning import CBitStar, NoPath, Plan, PlanningError, TaughtPath
-from pivot_nav.planning.field import regions_from_cells
+from pivot_nav.planning.blocking import regions_from_cells
 
 ROBOT = RobotConfig()
 R_IN = ROBOT.inscribed_radius
@@ -371,15 +371,20 @@ def test_grid_path_fallback_is_clear_and_reaches_the_window_end() -> None:
     # the robot's free grid component, shortcut, every edge checked exactly.
     import time
 
-    from pivot_nav.planning.cbitstar import _Stats
+    from pivot_nav.planning.fallbacks import grid_plan
+    from pivot_nav.planning.results import CallStats
 
     cm = _map()
     _box(cm, 7.4, 8.6, -0.6, 0.6)
     planner = CBitStar(STRAIGHT, CFG)
     best = planner.plan((2.0, 0.0, 0.0), cm)
-    assert isinstance(best, Plan) and planner._tree is not None
-    fallback = planner._tree.grid_plan(_Stats(t0=time.perf_counter()))
+    assert isinstance(best, Plan) and planner._search is not None
+    search = planner._search
+    fallback = grid_plan(
+        STRAIGHT, search.prob, search.robot_pq, beta=CFG.beta, stats=CallStats(t0=time.perf_counter())
+    )
     assert isinstance(fallback, Plan)
+    assert fallback.source == "grid" and best.source == "bitstar"
     _assert_clear(fallback, cm)
     assert fallback.xy[0].tolist() == pytest.approx([2.0, 0.0])
     assert fallback.pq[-1, 0] == pytest.approx(14.0)

@@ -103,3 +103,21 @@ class PlannerConfig(Section):
     projection_window: float = Field(
         5.0, gt=0, description="How far ahead of the last p the robot's projection searches (m)."
     )
+    back_margin: float = Field(
+        0.5,
+        ge=0,
+        description="The window starts this far behind the robot's p (m): room to leave the "
+        "inflation backwards or around a robot that stands beside the path; samples and vertices "
+        "farther behind are pruned.",
+    )
+    max_nodes: int = Field(
+        4000,
+        ge=10,
+        description="Cap on live tree nodes (samples + vertices); new batches only fill up to it, "
+        "bounding the neighbour queries and the memory of a long search.",
+    )
+    guide_seed_spacing: float = Field(
+        0.3,
+        gt=0,
+        description="Spacing along p of the seed samples taken from the raster guide path (m).",
+    )

@@ -22,10 +22,12 @@ __all__ = [
     "dijkstra_raster",
     "edge_cost",
     "edge_costs",
+    "expand_vertex",
     "map_pq",
     "map_pq_one",
     "pq_from_xy",
     "sample_edge",
+    "warm_up",
 ]
 
 
@@ -349,10 +351,10 @@ def expand_vertex(
     state: np.ndarray,
     xy: np.ndarray,
     pq: np.ndarray,
-    g: np.ndarray,
-    gh: np.ndarray,
-    hh: np.ndarray,
-    ho: np.ndarray,
+    cost_from_root: np.ndarray,
+    lb_from_root: np.ndarray,
+    lb_to_robot: np.ndarray,
+    order_to_robot: np.ndarray,
     parent: np.ndarray,
     rewire: bool,
     c_best: float,
@@ -368,8 +370,8 @@ def expand_vertex(
     keys = np.empty(m)
     out = np.empty(m, np.int64)
     k = 0
-    gv = g[v]
-    ghv = gh[v]
+    gv = cost_from_root[v]
+    ghv = lb_from_root[v]
     qa = pq[v, 1]
     pv = parent[v]
     for a in range(m):
@@ -378,12 +380,29 @@ def expand_vertex(
         if st == 0 or x == v:
             continue
         d = math.hypot(xy[x, 0] - xy[v, 0], xy[x, 1] - xy[v, 1])
-        if ghv + d + hh[x] >= c_best:
+        if ghv + d + lb_to_robot[x] >= c_best:
             continue
-        if st == 2 and (not rewire or parent[x] == v or x == pv or gv + d >= g[x]):
+        if st == 2 and (not rewire or parent[x] == v or x == pv or gv + d >= cost_from_root[x]):
             continue
         qb = pq[x, 1]
-        keys[k] = gv + d * (1.0 + alpha * (qa * qa + qa * qb + qb * qb) / 3.0) + ho[x]
+        keys[k] = gv + d * (1.0 + alpha * (qa * qa + qa * qb + qb * qb) / 3.0) + order_to_robot[x]
         out[k] = x
         k += 1
     return keys[:k], out[:k]
+
+
+def warm_up(path: np.ndarray) -> None:
+    """Load (or compile) the kernels now, so the first plan's budget is not spent on it."""
+    blocked = np.zeros((2, 2), np.uint8)
+    cost = np.zeros((2, 2), np.float32)
+    prm = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.5])
+    edge_cost(path, blocked, cost, prm, 0.0, 0.0, 0.1, 0.0)
+    edge_costs(path, blocked, cost, prm, np.zeros((1, 4)))
+    sample_edge(path, prm, 0.0, 0.0, 0.1, 0.0)
+    map_pq(path, np.zeros((1, 2)))
+    dijkstra_raster(np.ones((2, 2), np.bool_), np.ones((2, 2)), 0.1, 0.1, 0, 0)
+    z = np.zeros(2)
+    expand_vertex(
+        0, np.array([1]), np.array([2, 1], np.int8), np.zeros((2, 2)), np.zeros((2, 2)),
+        z, z, z, z, np.array([-1, -1]), True, 1.0, 0.0,
+    )  # fmt: skip

@@ -1,0 +1,435 @@
+"""BIT* search in (p, q) over a :class:`~pivot_nav.planning.tree.NodeTree`.
+
+The tree grows from the window end (roots, cost 0) toward the robot's node. One search:
+batches of informed samples; a vertex queue and an edge queue ordered by estimated total
+cost; lazy exact edge checks (:func:`~pivot_nav.planning._kernels.edge_cost`); rewiring;
+pruning by the best cost. Replanning (:meth:`BitStar.rebind`) re-checks every tree edge on
+the new costmap in one vectorised pass and moves the robot's node.
+
+Heuristics are Euclidean distances between x,y images plus a lateral bound: admissible because
+the integrand ``1 + alpha q^2 + beta c`` is >= 1 and an edge's image is never shorter than its
+chord; the raster Dijkstra cost (``order_to_robot``) only orders the queues.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from pivot_nav.config.planner import PlannerConfig
+from pivot_nav.planning import field as fld
+from pivot_nav.planning import sampling
+from pivot_nav.planning.path import TaughtPath
+from pivot_nav.planning.results import CallStats
+from pivot_nav.planning.tree import DEAD, SAMPLE, VERTEX, NodeTree
+
+__all__ = ["BitStar"]
+
+_INF = math.inf
+#: Vertices tried, best estimate first, when joining the moved robot to the kept tree.
+_REJOIN_CANDIDATES = 32
+
+
+class BitStar:
+    """One BIT* search state: the problem, the tree, the queues and the best cost.
+
+    Args:
+        cfg: planner settings.
+        path: the taught path.
+        problem: grid, corridor raster and window of this call.
+        p_r, q_r: the robot in (p, q).
+        p_end: the window end (p).
+        rng: random generator of the samples.
+    """
+
+    def __init__(
+        self,
+        cfg: PlannerConfig,
+        path: TaughtPath,
+        problem: fld.Problem,
+        p_r: float,
+        q_r: float,
+        p_end: float,
+        rng: np.random.Generator,
+    ) -> None:
+        self.cfg = cfg
+        self.path = path
+        self.rng = rng
+        self.prob = problem
+        self.p_end = p_end
+        self.p_rooted = p_r
+        self.tree = NodeTree()
+        self.best_cost = _INF
+        self.first_batch = True
+        self.stalled = False
+        self.stall_credit = 0
+        self.vertex_queue: list[tuple[float, int]] = []
+        self.edge_queue: list[tuple[float, int, int]] = []
+        self.batch_started = False
+        self.radius = cfg.connection_radius
+        self.neighbours = np.zeros(0, np.int64)
+        self.neighbour_start = np.zeros(1, np.int64)
+        self.root_xy = np.zeros((0, 2))
+        self.root_q = np.zeros(0)
+        self._make_roots()
+        self.tree.robot = int(self._add(np.array([[p_r, q_r]]), SAMPLE)[0])
+        self._refresh_heuristics()
+
+    @property
+    def roots(self) -> list[int]:
+        """Ids of the window-end vertices."""
+        return self.tree.roots
+
+    @property
+    def robot_pq(self) -> NDArray[np.float64]:
+        """The robot's node in (p, q)."""
+        return np.asarray(self.tree.pq[self.tree.robot])
+
+    # ------------------------------------------------------------------ nodes and heuristics
+    def _add(self, pq: NDArray[np.float64], state: int) -> NDArray[np.int64]:
+        from pivot_nav.planning._kernels import map_pq
+
+        t = self.tree
+        idx = t.add(pq, map_pq(self.path.array, np.ascontiguousarray(pq))[:, :2], state)
+        if t.roots:
+            xy, q = t.xy[idx], t.pq[idx, 1]
+            t.lb_from_root[idx] = self._lb_from_root(xy, q)
+            if t.robot >= 0:
+                t.lb_to_robot[idx] = self._lb_to_robot(xy, q)
+                t.order_to_robot[idx] = self._order_to_robot(t.pq[idx], t.lb_to_robot[idx])
+        return idx
+
+    def _order_to_robot(self, pq: NDArray[np.float64], lb: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Raster Dijkstra cost to the robot (best of the 4 surrounding nodes), never below ``lb``."""
+        r = self.prob.raster
+        dp = r.pp[1] - r.pp[0]
+        dq = r.qq[1] - r.qq[0]
+        a = (pq[:, 0] - r.pp[0]) / dp
+        b = (pq[:, 1] - r.qq[0]) / dq
+        best = np.full(len(pq), _INF)
+        for fa in (np.floor, np.ceil):
+            for fb in (np.floor, np.ceil):
+                ia = np.clip(fa(a).astype(np.int64), 0, len(r.pp) - 1)
+                ib = np.clip(fb(b).astype(np.int64), 0, len(r.qq) - 1)
+                best = np.minimum(best, r.dist[ia, ib])
+        return np.asarray(np.where(np.isfinite(best), np.maximum(best, lb), lb))
+
+    def _lateral_bound(self, qa: NDArray[np.float64], qb: NDArray[np.float64] | float) -> NDArray[np.float64]:
+        # int alpha q^2 ds >= alpha |int q^2 dq| = alpha |qb^3 - qa^3| / 3, since ds >= |dq|.
+        return np.asarray(self.cfg.alpha * np.abs(np.asarray(qb) ** 3 - qa**3) / 3.0)
+
+    def _lb_from_root(self, xy: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+        d = np.hypot(xy[:, None, 0] - self.root_xy[None, :, 0], xy[:, None, 1] - self.root_xy[None, :, 1])
+        d = d + self._lateral_bound(q[:, None], self.root_q[None, :])
+        return np.asarray(d.min(axis=1))
+
+    def _lb_to_robot(self, xy: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+        t = self.tree
+        r = t.robot
+        d = np.hypot(xy[:, 0] - t.xy[r, 0], xy[:, 1] - t.xy[r, 1])
+        return np.asarray(d + self._lateral_bound(q, float(t.pq[r, 1])))
+
+    def _refresh_heuristics(self) -> None:
+        t = self.tree
+        n = t.n
+        t.lb_to_robot[:n] = self._lb_to_robot(t.xy[:n], t.pq[:n, 1])
+        t.order_to_robot[:n] = self._order_to_robot(t.pq[:n], t.lb_to_robot[:n])
+        t.order_to_robot[t.robot] = 0.0
+        if t.roots:
+            t.lb_from_root[:n] = self._lb_from_root(t.xy[:n], t.pq[:n, 1])
+            t.lb_from_root[t.roots] = 0.0
+
+    def _make_roots(self) -> None:
+        pq = sampling.root_points(self.cfg, self.path, self.prob, self.p_end)
+        if len(pq) == 0:
+            return
+        t = self.tree
+        idx = self._add(pq, VERTEX)
+        t.roots = [int(i) for i in idx]
+        self.root_xy = t.xy[idx].copy()
+        self.root_q = t.pq[idx, 1].copy()
+        t.cost_from_root[idx] = 0.0
+        t.lb_from_root[idx] = 0.0
+        t.parent_edge_cost[idx] = 0.0
+        t.rewired[idx] = True
+
+    def add_seeds(self) -> None:
+        """Seed samples along the taught path and the raster guide path (:func:`sampling.seed_points`)."""
+        pq = sampling.seed_points(
+            self.cfg, self.path, self.prob, p_robot=float(self.robot_pq[0]), p_end=self.p_end,
+            q_root=float(self.tree.pq[self.roots[0], 1]),
+        )  # fmt: skip
+        if len(pq):
+            self._add(pq, SAMPLE)
+
+    def _sample(self, m: int) -> None:
+        """m free samples, uniform in the window, restricted to the informed set once solved."""
+        p_lo = max(self.prob.p_lo, float(self.robot_pq[0]) - self.cfg.back_margin)
+
+        def bound(xy: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+            return self._lb_from_root(xy, q) + self._lb_to_robot(xy, q)
+
+        pq = sampling.draw_samples(
+            self.cfg, self.path, self.prob, self.rng, m, p_lo=p_lo, p_hi=self.p_end,
+            lower_bound=bound, best_cost=self.best_cost,
+        )  # fmt: skip
+        if len(pq):
+            self._add(pq, SAMPLE)
+
+    # ------------------------------------------------------------------ pruning
+    def prune(self) -> None:
+        """Drop samples that cannot improve the solution and vertices behind the robot."""
+        t = self.tree
+        n = t.n
+        st = t.state[:n]
+        behind = t.pq[:n, 0] < float(self.robot_pq[0]) - self.cfg.back_margin - 1e-9
+        behind[t.robot] = False
+        solved = math.isfinite(self.best_cost)
+        if solved:
+            f_hat = t.lb_from_root[:n] + t.lb_to_robot[:n]
+            st[(st == SAMPLE) & ((f_hat >= self.best_cost) | behind)] = DEAD
+            g = t.cost_from_root[:n]
+            bad = (st == VERTEX) & ((g + t.lb_to_robot[:n] > self.best_cost * (1 + 1e-9)) | behind)
+        else:
+            st[(st == SAMPLE) & behind] = DEAD
+            bad = (st == VERTEX) & behind
+        bad[t.roots] = False
+        if bad.any():
+            t.detach(bad)
+            if solved:
+                st[(st == SAMPLE) & (f_hat >= self.best_cost)] = DEAD
+            st[(st == SAMPLE) & behind] = DEAD
+        t.state[t.robot] = max(int(t.state[t.robot]), SAMPLE)
+        t.compact()
+
+    # ------------------------------------------------------------------ BIT*
+    def _radius(self) -> float:
+        cfg = self.cfg
+        n = max(int(self.tree.alive().sum()), 2)
+        n0 = max(cfg.initial_samples, 2)
+        r = cfg.connection_radius * math.sqrt((math.log(n) / n) / (math.log(n0) / n0))
+        return float(min(cfg.connection_radius, max(cfg.min_connection_radius, r)))
+
+    def start_batch(self, stats: CallStats, *, sample: bool) -> None:
+        """New samples (with ``sample``), fresh neighbour lists, the vertex queue refilled."""
+        stats.batches += 1
+        self.batch_started = True
+        t = self.tree
+        if sample:
+            self.prune()
+            n_alive = int(t.alive().sum())
+            m = self.cfg.initial_samples if self.first_batch else self.cfg.batch_size
+            m = min(m, max(0, self.cfg.max_nodes - n_alive))
+            if m:
+                self._sample(m)
+            self.first_batch = False
+        n = t.n
+        alive = np.nonzero(t.alive())[0]
+        self.radius = self._radius()
+        # Neighbour lists of every node for this batch, as CSR (one vectorised query).
+        pairs = cKDTree(t.pq[alive]).query_pairs(self.radius, output_type="ndarray")
+        src = alive[np.concatenate([pairs[:, 0], pairs[:, 1]])]
+        dst = alive[np.concatenate([pairs[:, 1], pairs[:, 0]])]
+        order = np.argsort(src, kind="stable")
+        self.neighbours = np.ascontiguousarray(dst[order])
+        counts = np.bincount(src, minlength=n)
+        self.neighbour_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        verts = t.vertices()
+        ok = t.cost_from_root[verts] + t.lb_to_robot[verts] < self.best_cost
+        keys = t.cost_from_root[verts] + t.order_to_robot[verts]
+        self.vertex_queue = [(float(k), int(v)) for k, v in zip(keys[ok], verts[ok], strict=True)]
+        heapq.heapify(self.vertex_queue)
+        self.edge_queue = []
+
+    def _expand(self, v: int) -> None:
+        from pivot_nav.planning._kernels import expand_vertex
+
+        t = self.tree
+        nb = self.neighbours[self.neighbour_start[v] : self.neighbour_start[v + 1]]
+        if len(nb) == 0:
+            return
+        keys, xs = expand_vertex(
+            v, nb, t.state, t.xy, t.pq, t.cost_from_root, t.lb_from_root, t.lb_to_robot,
+            t.order_to_robot, t.parent, not t.rewired[v], self.best_cost, self.cfg.alpha,
+        )  # fmt: skip
+        t.rewired[v] = True
+        push = heapq.heappush
+        queue = self.edge_queue
+        for k, x in zip(keys.tolist(), xs.tolist(), strict=True):
+            push(queue, (k, v, x))
+
+    def search(self, stats: CallStats, budget_s: float) -> bool:
+        """Run BIT* until the budget ends or the cost stalls; True when a solution exists."""
+        from pivot_nav.planning._kernels import edge_cost
+
+        cfg = self.cfg
+        t = self.tree
+        deadline = stats.t0 + budget_s
+        if not self.batch_started:
+            self.start_batch(stats, sample=True)
+        path_arr = self.path.array
+        f = self.prob.field
+        blocked, cost, prm = f.blocked, f.cost, f.prm
+        stall = self.stall_credit
+        self.stall_credit = 0
+        self.stalled = False
+        batch_start_cost = self.best_cost
+        clock = time.perf_counter
+        while True:
+            if clock() > deadline:
+                break
+            if not self.edge_queue and not self.vertex_queue:
+                if math.isfinite(self.best_cost) and math.isfinite(batch_start_cost):
+                    gain = (batch_start_cost - self.best_cost) / batch_start_cost
+                    stall = stall + 1 if gain < cfg.stall_tolerance else 0
+                    if cfg.stall_batches and stall >= cfg.stall_batches:
+                        self.stalled = True
+                        break
+                batch_start_cost = self.best_cost
+                self.start_batch(stats, sample=True)
+                if not self.vertex_queue:
+                    if math.isfinite(self.best_cost):
+                        continue
+                    break
+            # The queues are rebuilt by start_batch: read them after it.
+            vq, eq = self.vertex_queue, self.edge_queue
+            g, lb_to, xy, pq, state = t.cost_from_root, t.lb_to_robot, t.xy, t.pq, t.state
+            while vq and (not eq or vq[0][0] <= eq[0][0]):
+                _key, v = heapq.heappop(vq)
+                if state[v] == VERTEX and g[v] + lb_to[v] < self.best_cost:
+                    self._expand(v)
+            if not eq:
+                continue
+            _key, v, x = heapq.heappop(eq)
+            stats.iterations += 1
+            if state[x] == DEAD or state[v] != VERTEX:
+                continue
+            d = math.hypot(xy[x, 0] - xy[v, 0], xy[x, 1] - xy[v, 1])
+            gv = g[v]
+            if gv + d >= g[x] or gv + d + lb_to[x] >= self.best_cost:
+                continue
+            c = edge_cost(path_arr, blocked, cost, prm, pq[v, 0], pq[v, 1], pq[x, 0], pq[x, 1])
+            stats.evals += 1
+            if c == _INF or t.lb_from_root[v] + c + lb_to[x] >= self.best_cost or gv + c >= g[x]:
+                continue
+            self._connect(v, x, c)
+            if t.state[t.robot] == VERTEX:
+                best = float(g[t.robot])
+                if best < self.best_cost:
+                    stats.mark_first()
+                    self.best_cost = best
+        return bool(math.isfinite(self.best_cost))
+
+    def _connect(self, v: int, x: int, c: float) -> None:
+        t = self.tree
+        if t.connect(v, x, c):
+            heapq.heappush(self.vertex_queue, (float(t.cost_from_root[x] + t.order_to_robot[x]), x))
+
+    def solution_pq(self) -> NDArray[np.float64]:
+        """(M, 2) nodes of the best solution, robot first (empty when there is none)."""
+        nodes = self.tree.solution_nodes()
+        return np.asarray(self.tree.pq[nodes], dtype=np.float64).reshape(-1, 2)
+
+    # ------------------------------------------------------------------ replanning
+    def rebind(self, problem: fld.Problem, p_r: float, q_r: float, stats: CallStats) -> None:
+        """Move to a new costmap and robot position, keeping what is still valid."""
+        from pivot_nav.planning._kernels import edge_costs
+
+        t = self.tree
+        self.prob = problem
+        old_robot = t.robot
+        old_path = t.solution_nodes()
+        old_cost = float(self.best_cost)
+        f = problem.field
+        n = t.n
+        verts = np.nonzero((t.state[:n] == VERTEX) & (t.parent[:n] >= 0))[0]
+        bad = np.zeros(n, bool)
+        # Roots blocked on the new map are dropped with their subtrees.
+        root_arr = np.asarray(t.roots, dtype=np.int64)
+        blocked_roots = f.blocked_at(t.xy[root_arr])
+        bad[root_arr[blocked_roots]] = True
+        changed = False
+        if len(verts):
+            pa = t.parent[verts]
+            edges = np.ascontiguousarray(np.concatenate([t.pq[pa], t.pq[verts]], axis=1))
+            new = edge_costs(self.path.array, f.blocked, f.cost, f.prm, edges)
+            stats.rechecked += len(verts)
+            inval = ~np.isfinite(new)
+            bad[verts[inval]] = True
+            old_ec = t.parent_edge_cost[verts]
+            moved = np.isfinite(new) & (np.abs(new - old_ec) > 1e-9 * np.maximum(1.0, old_ec))
+            changed = bool(moved.any() or inval.any())
+            t.parent_edge_cost[verts[~inval]] = new[~inval]
+        # The old robot node (and anything hanging from it) leaves the tree.
+        bad[old_robot] = t.state[old_robot] == VERTEX
+        t.detach(bad)
+        t.state[old_robot] = DEAD
+        if blocked_roots.any():
+            t.state[root_arr[blocked_roots]] = DEAD
+            t.roots = [int(r) for r, b in zip(root_arr, blocked_roots, strict=True) if not b]
+            if t.roots:
+                self.root_xy = t.xy[t.roots].copy()
+                self.root_q = t.pq[t.roots, 1].copy()
+        t.recompute_costs()
+        if changed:
+            # Costs moved: every vertex may now have a better parent nearby.
+            t.rewired[: t.n] = False
+        # Samples that fell into blocked cells are dropped.
+        samp = np.nonzero(t.state[: t.n] == SAMPLE)[0]
+        if len(samp):
+            t.state[samp[f.blocked_at(t.xy[samp])]] = DEAD
+        t.robot = int(self._add(np.array([[p_r, q_r]]), SAMPLE)[0])
+        self._refresh_heuristics()
+        self.best_cost = _INF
+        self._rejoin_robot(stats)
+        path_broken = any(t.state[v] != VERTEX for v in old_path if v != old_robot)
+        stats.path_broken = path_broken
+        stats.kept = bool(
+            old_path
+            and not path_broken
+            and math.isfinite(self.best_cost)
+            and self.best_cost <= old_cost * (1.0 + self.cfg.update_keep_tolerance)
+        )
+        # A tree that had converged on an unchanged map needs one confirming batch, not a full set.
+        if self.stalled and not changed and not path_broken and self.cfg.stall_batches:
+            self.stall_credit = self.cfg.stall_batches - 1
+        if path_broken or not old_path:
+            self.add_seeds()
+        self.first_batch = False
+        self.prune()
+        self.start_batch(stats, sample=False)
+
+    def _rejoin_robot(self, stats: CallStats) -> None:
+        """Join the moved robot to the best nearby vertex (exact checks, best-first, bounded)."""
+        from pivot_nav.planning._kernels import edge_cost
+
+        t = self.tree
+        r = t.robot
+        verts = t.vertices()
+        if len(verts) == 0:
+            return
+        d = np.hypot(t.xy[verts, 0] - t.xy[r, 0], t.xy[verts, 1] - t.xy[r, 1])
+        near = d <= self._radius()
+        verts, d = verts[near], d[near]
+        g = t.cost_from_root
+        order = np.argsort(g[verts] + d, kind="stable")
+        f = self.prob.field
+        best, best_v, best_c = _INF, -1, _INF
+        for k in order[:_REJOIN_CANDIDATES]:
+            v = int(verts[k])
+            if g[v] + d[k] >= best:
+                break
+            c = edge_cost(self.path.array, f.blocked, f.cost, f.prm, *t.pq[v], *t.pq[r])
+            stats.evals += 1
+            if g[v] + c < best:
+                best, best_v, best_c = g[v] + c, v, c
+        if best_v >= 0:
+            self._connect(best_v, r, best_c)
+            self.best_cost = float(g[r])
+            stats.first_ms = stats.elapsed_ms()
+            stats.first_evals = stats.evals
