@@ -1,4 +1,4 @@
-"""numba kernels of the planner: curvilinear mapping, exact edge-cost integration, raster search.
+"""numba kernels of the planner: curvilinear mapping, exact edge-cost integration, vertex expansion.
 
 Array layouts shared by every kernel:
 
@@ -12,14 +12,12 @@ Array layouts shared by every kernel:
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
 from numba import njit
 
 __all__ = [
-    "dijkstra_raster",
     "edge_cost",
     "edge_costs",
     "expand_vertex",
@@ -300,51 +298,6 @@ def sample_edge(path: np.ndarray, prm: np.ndarray, p0: float, q0: float, p1: flo
 
 
 @njit(cache=True)
-def dijkstra_raster(
-    free: np.ndarray, weight: np.ndarray, step_p: float, step_q: float, si: int, sj: int
-) -> np.ndarray:
-    """8-connected Dijkstra (no corner cutting) on a (p, q) raster from (si, sj); returns distances.
-
-    ``weight`` is the per-node cost density; an edge costs its length times the mean weight
-    of its two nodes. Unreachable or blocked nodes keep ``inf``.
-    """
-    n_p, n_q = free.shape
-    dist = np.full((n_p, n_q), np.inf)
-    if not free[si, sj]:
-        return dist
-    dist[si, sj] = 0.0
-    heap = [(0.0, si, sj)]
-    diag = math.hypot(step_p, step_q)
-    while len(heap) > 0:
-        d, i, j = heapq.heappop(heap)
-        if d > dist[i, j]:
-            continue
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                if di == 0 and dj == 0:
-                    continue
-                ni = i + di
-                nj = j + dj
-                if ni < 0 or nj < 0 or ni >= n_p or nj >= n_q or not free[ni, nj]:
-                    continue
-                if di != 0 and dj != 0:
-                    # No corner cutting: a diagonal step needs both orthogonal neighbours free,
-                    # as the exact chord check refuses a path through a blocked cell's corner.
-                    if not (free[i + di, j] and free[i, j + dj]):
-                        continue
-                    length = diag
-                elif di != 0:
-                    length = step_p
-                else:
-                    length = step_q
-                nd = d + length * 0.5 * (weight[i, j] + weight[ni, nj])
-                if nd < dist[ni, nj]:
-                    dist[ni, nj] = nd
-                    heapq.heappush(heap, (nd, ni, nj))
-    return dist
-
-
-@njit(cache=True)
 def expand_vertex(
     v: int,
     nb: np.ndarray,
@@ -400,7 +353,12 @@ def warm_up(path: np.ndarray) -> None:
     edge_costs(path, blocked, cost, prm, np.zeros((1, 4)))
     sample_edge(path, prm, 0.0, 0.0, 0.1, 0.0)
     map_pq(path, np.zeros((1, 2)))
-    dijkstra_raster(np.ones((2, 2), np.bool_), np.ones((2, 2)), 0.1, 0.1, 0, 0)
+    from pivot_nav.planning import _grid_kernels as g
+
+    g.dijkstra_raster(np.ones((2, 2), np.bool_), np.ones((2, 2)), 0.1, 0.1, 0, 0)
+    g.dilate_rows(np.ones((2, 2), np.bool_), np.array([0, 1, 0]))
+    g.descend(np.zeros((2, 2)), 0, 0, 1, 1)
+    g.neighbour_csr(np.zeros((2, 2)), np.array([0, 1]), 2, 1.0)
     z = np.zeros(2)
     expand_vertex(
         0, np.array([1]), np.array([2, 1], np.int8), np.zeros((2, 2)), np.zeros((2, 2)),

@@ -19,7 +19,6 @@ import time
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from pivot_nav.config.planner import PlannerConfig
 from pivot_nav.planning import field as fld
@@ -217,6 +216,8 @@ class BitStar:
 
     def start_batch(self, stats: CallStats, *, sample: bool) -> None:
         """New samples (with ``sample``), fresh neighbour lists, the vertex queue refilled."""
+        from pivot_nav.planning._grid_kernels import neighbour_csr
+
         stats.batches += 1
         self.batch_started = True
         t = self.tree
@@ -231,14 +232,8 @@ class BitStar:
         n = t.n
         alive = np.nonzero(t.alive())[0]
         self.radius = self._radius()
-        # Neighbour lists of every node for this batch, as CSR (one vectorised query).
-        pairs = cKDTree(t.pq[alive]).query_pairs(self.radius, output_type="ndarray")
-        src = alive[np.concatenate([pairs[:, 0], pairs[:, 1]])]
-        dst = alive[np.concatenate([pairs[:, 1], pairs[:, 0]])]
-        order = np.argsort(src, kind="stable")
-        self.neighbours = np.ascontiguousarray(dst[order])
-        counts = np.bincount(src, minlength=n)
-        self.neighbour_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        # Neighbour lists of every node for this batch, as CSR (one bucket-grid pass).
+        self.neighbour_start, self.neighbours = neighbour_csr(t.pq, alive, n, self.radius)
         verts = t.vertices()
         ok = t.cost_from_root[verts] + t.lb_to_robot[verts] < self.best_cost
         keys = t.cost_from_root[verts] + t.order_to_robot[verts]

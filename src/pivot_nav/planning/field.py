@@ -31,6 +31,7 @@ __all__ = [
     "Raster",
     "build_field",
     "descend",
+    "dilate_disk",
     "grid_reach",
     "guide_nodes",
     "rasterise",
@@ -81,6 +82,20 @@ def _disk(radius: float, res: float) -> NDArray[np.bool_] | None:
     return np.asarray((xx**2 + yy**2) <= (radius / res) ** 2 + 1e-9)
 
 
+def dilate_disk(mask: NDArray[np.bool_], radius: float, res: float) -> NDArray[np.bool_]:
+    """``mask`` dilated by the disk of ``radius`` (m) on cells of ``res`` (a cell joins when its
+    centre offset to a True cell's centre is within the radius); a copy when the disk is a
+    single cell."""
+    from pivot_nav.planning._grid_kernels import dilate_rows
+
+    disk = _disk(radius, res)
+    if disk is None or not mask.any():
+        return mask.copy()
+    cols = np.abs(np.arange(disk.shape[1]) - disk.shape[1] // 2)
+    half_widths = np.where(disk.any(axis=1), np.where(disk, cols[None, :], -1).max(axis=1), -1)
+    return np.asarray(dilate_rows(np.ascontiguousarray(mask), half_widths.astype(np.int64)))
+
+
 def build_field(
     costmap: Costmap,
     *,
@@ -102,13 +117,10 @@ def build_field(
     cost = np.nan_to_num(costmap.cost.astype(np.float32), nan=unknown_cost)
     cost = np.where(costmap.unknown & ~raw, np.float32(unknown_cost), cost)
     cost = np.clip(cost, 0.0, 1.0).astype(np.float32)
-    disk = _disk(inflation, res)
-    blocked = ndimage.binary_dilation(raw, structure=disk) if disk is not None and raw.any() else raw.copy()
+    blocked = dilate_disk(raw, inflation, res)
     if circumscribed_cost > 0 and raw.any() and circumscribed > inflation:
-        ring = _disk(circumscribed, res)
-        if ring is not None:
-            near = ndimage.binary_dilation(raw, structure=ring)
-            cost = np.where(near, np.maximum(cost, np.float32(circumscribed_cost)), cost).astype(np.float32)
+        near = dilate_disk(raw, circumscribed, res)
+        cost = np.where(near, np.maximum(cost, np.float32(circumscribed_cost)), cost).astype(np.float32)
     escaped = 0
     i0, j0 = costmap.world_to_cell(np.array([start_xy]))
     if costmap.in_bounds(i0, j0)[0] and blocked[i0[0], j0[0]] and not raw[i0[0], j0[0]]:
@@ -244,7 +256,8 @@ def rasterise(
     """Sample the corridor, run Dijkstra from the robot's node (8-connected), then decide
     connectivity on the grid (:func:`grid_reach`; the robot at ``robot_xy``, default the
     image of ``start_pq``)."""
-    from pivot_nav.planning._kernels import dijkstra_raster, map_pq
+    from pivot_nav.planning._grid_kernels import dijkstra_raster
+    from pivot_nav.planning._kernels import map_pq
 
     n_p = max(2, int(np.ceil((p_hi - p_lo) / step - 1e-9)) + 1)
     n_q = max(3, 2 * int(np.ceil(q_max / step - 1e-9)) + 1)
@@ -287,23 +300,9 @@ def guide_nodes(raster: Raster, end: tuple[int, int]) -> NDArray[np.int64]:
 
 def descend(dist: NDArray[np.float64], start: tuple[int, int], end: tuple[int, int]) -> NDArray[np.int64]:
     """Steepest descent (8-neighbours) on a distance field from ``end`` back to ``start``."""
-    n_p, n_q = dist.shape
-    a, b = end
-    out = [(a, b)]
-    for _ in range(n_p * n_q):
-        if (a, b) == start:
-            break
-        best = (dist[a, b], a, b)
-        for da in (-1, 0, 1):
-            for db in (-1, 0, 1):
-                aa, bb = a + da, b + db
-                if 0 <= aa < n_p and 0 <= bb < n_q and dist[aa, bb] < best[0]:
-                    best = (dist[aa, bb], aa, bb)
-        if (best[1], best[2]) == (a, b):
-            break
-        a, b = best[1], best[2]
-        out.append((a, b))
-    return np.asarray(out, dtype=np.int64)
+    from pivot_nav.planning._grid_kernels import descend as descend_kernel
+
+    return np.asarray(descend_kernel(dist, start[0], start[1], end[0], end[1]))
 
 
 @dataclass
