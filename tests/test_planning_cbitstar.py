@@ -17,6 +17,10 @@ R_IN = ROBOT.inscribed_radius
 STRAIGHT = TaughtPath.from_points([[0.0, 0.0], [40.0, 0.0]])
 # Deterministic runs: a generous clock, stopping by convergence.
 CFG = PlannerConfig(budget_ms=20000, stall_tolerance=2e-3)
+INFLATION = float(CFG.inflation_radius or R_IN)  # the default footprint margin
+# The bare footprint (inscribed-radius inflation, no soft ring): the tests whose reference or
+# expected geometry is worked out for that footprint pin it.
+CFG_BARE = CFG.model_copy(update={"inflation_radius": R_IN, "circumscribed_cost": 0.0})
 
 
 def _map(center: tuple[float, float] = (10.1, 0.1)) -> Costmap:
@@ -98,10 +102,10 @@ def test_empty_corridor_is_the_taught_path() -> None:
 def test_single_box_detour_within_three_percent_of_grid_optimum() -> None:
     cm = _map()
     _box(cm, 7.4, 8.6, -0.6, 0.6)
-    plan = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    plan = CBitStar(STRAIGHT, CFG_BARE).plan((2.0, 0.0, 0.0), cm)
     assert isinstance(plan, Plan)
     _assert_clear(plan, cm)
-    ref = _grid_optimum(cm, (2.0, 0.0), 14.0, CFG)
+    ref = _grid_optimum(cm, (2.0, 0.0), 14.0, CFG_BARE)
     assert plan.cost / ref == pytest.approx(1.0, abs=0.03)
     assert np.abs(plan.pq[:, 1]).max() > 0.6 + R_IN - 0.2
 
@@ -250,10 +254,10 @@ def test_start_inside_a_lethal_cell_is_nopath() -> None:
 def test_blocked_window_end_slides_along_it() -> None:
     cm = _map()
     _box(cm, 13.5, 14.9, -0.5, 0.5)
-    plan = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    plan = CBitStar(STRAIGHT, CFG_BARE).plan((2.0, 0.0, 0.0), cm)
     assert isinstance(plan, Plan) and plan.pq[-1, 0] == pytest.approx(14.0)
     assert abs(plan.pq[-1, 1]) >= 0.5 + R_IN - 0.2
-    point = CBitStar(STRAIGHT, CFG.model_copy(update={"end_segment": False})).plan((2.0, 0.0, 0.0), cm)
+    point = CBitStar(STRAIGHT, CFG_BARE.model_copy(update={"end_segment": False})).plan((2.0, 0.0, 0.0), cm)
     assert isinstance(point, Plan)
     _assert_clear(point, cm)
     assert abs(point.pq[-1, 1]) == pytest.approx(1.1, abs=0.06)  # first free cell centre past the inflation
@@ -376,7 +380,7 @@ def test_grid_path_fallback_is_clear_and_reaches_the_window_end() -> None:
 
     cm = _map()
     _box(cm, 7.4, 8.6, -0.6, 0.6)
-    planner = CBitStar(STRAIGHT, CFG)
+    planner = CBitStar(STRAIGHT, CFG_BARE)
     best = planner.plan((2.0, 0.0, 0.0), cm)
     assert isinstance(best, Plan) and planner._search is not None
     search = planner._search
@@ -402,5 +406,5 @@ def test_wall_just_beyond_the_window_end_is_reported_as_the_blocking_region() ->
     assert res.blocking_mask.any() and len(res.regions) >= 1
     assert not (res.blocking_mask & ~wall).any()  # only the wall's own (un-inflated) cells
     _X, Y = cm.cell_centers()
-    assert np.abs(Y[res.blocking_mask]).max() <= 2.5 + R_IN + 1e-6
+    assert np.abs(Y[res.blocking_mask]).max() <= 2.5 + INFLATION + 1e-6
     assert np.abs(Y[res.blocking_mask]).min() < 0.2  # across the taught path

@@ -40,17 +40,22 @@ class PlannerConfig(Section):
     unknown_cost: float = Field(0.5, ge=0, le=1, description="Cost of unknown cells when not lethal.")
     seed: int = Field(0, description="Seed of the planner's random generator.")
     inflation_radius: float | None = Field(
-        None,
+        0.85,
         ge=0,
-        description="Footprint inflation of lethal cells (m); None = robot.inscribed_radius. "
-        "The robot is then planned as a point on the inflated map.",
+        description="Footprint inflation of lethal cells (m); the robot is planned as a point on "
+        "the inflated map. The default is the Warthog's inscribed radius (0.69 m) plus a margin: "
+        "its 1.52 m x 1.38 m footprint swerving 0.3 rad off the plan reaches 0.69 cos 0.3 + "
+        "0.76 sin 0.3 = 0.88 m sideways, and plans on the bare inscribed inflation let a passing "
+        "robot clip obstacles in the closed loop. Size it for another platform; None = "
+        "robot.inscribed_radius (no margin).",
     )
     circumscribed_cost: float = Field(
-        0.0,
+        0.5,
         ge=0,
         le=1,
         description="Minimum cost of cells within robot.circumscribed_radius of a lethal cell "
-        "(a soft margin for the corners of the footprint); 0 disables it.",
+        "(a soft margin for the corners of the footprint, so plans keep off obstacles where the "
+        "corridor allows); 0 disables it.",
     )
     seed_spacing: float = Field(
         0.5, gt=0, description="Spacing of the q = 0 seed samples on the taught path (m)."
