@@ -6,7 +6,18 @@ For each problem it reports success, time to the first solution, the cost at 50/
 the reference: a 16-connected Dijkstra on a 5 cm (p, q) lattice whose edges are integrated
 with the planner's own exact edge-cost kernel (same cost function, same footprint). On the
 straight-path, binary-obstacle subset (alpha = beta = 0, a point goal) OMPL's BIT* runs on the
-same inflated map for the same times.
+same inflated map: once until its first solution (its time is set beside C-BIT*'s first
+solution on the same problems) and once for 200 ms (its cost). Timings are taken warm: each
+process first plans one problem untimed, as a running navigator is warm.
+
+Footprint: ``--footprint bare`` (the default, the suite's problems as first published) plans
+on the inscribed-radius inflation without the soft ring; ``--footprint default`` uses the
+shipped ``PlannerConfig`` footprint (inflation 0.85 m, circumscribed cost 0.5), which closes
+more gaps, so the problem set differs.
+
+``pivot plan`` runs: every ``--cli-every``-th problem is written as a costmap and a taught
+path and planned by ``pivot plan --json`` in a new process; its ``first_solution_ms`` (taken
+after the command's own warm-up) is summarised.
 
 Closed-loop sequence: on maps with a few boxes, plan once, then advance the robot 0.5 m along
 its current plan per step for 20 steps, calling ``update`` (50 ms budget, as in the navigator)
@@ -16,7 +27,7 @@ start (a new process: ``CBitStar.__init__`` then the first ``plan``) shows what 
 cache leaves to the first call.
 
 Run: ``.venv/bin/python benchmarks/bench_planner.py [--problems 54] [--seed 0] [--no-ompl]
-[--closed-loop-only]``
+[--closed-loop-only] [--footprint bare|default] [--cli-every 4]``
 (OMPL comes from the ``bench`` extra: ``pip install 'pivot-nav[bench]'``).
 """
 
@@ -75,8 +86,18 @@ def _stamp(cm: Costmap, mask: np.ndarray, cost: float | None) -> None:
         cm.cost[mask] = np.maximum(cm.cost[mask], cost)
 
 
-def make_suite(n: int, seed: int) -> list[Problem]:
+def footprint_settings(footprint: str) -> dict[str, Any]:
+    """PlannerConfig fields of a footprint: ``bare`` (inscribed radius, no ring) or ``default``."""
+    if footprint == "bare":
+        return {"inflation_radius": RobotConfig().inscribed_radius, "circumscribed_cost": 0.0}
+    if footprint == "default":
+        return {}
+    raise SystemExit(f"unknown footprint {footprint!r}: use bare or default")
+
+
+def make_suite(n: int, seed: int, footprint: str = "bare") -> list[Problem]:
     """The seeded problems: every 9th is unsolvable, a third use graded costs, the rest binary."""
+    fp = footprint_settings(footprint)
     rng = np.random.default_rng(seed)
     out: list[Problem] = []
     kinds = ("straight", "curved", "s")
@@ -118,14 +139,18 @@ def make_suite(n: int, seed: int) -> list[Problem]:
             for x, y in pts:
                 _stamp(cm, np.hypot(X - x, Y - y) <= 0.25, None)
         if binary_straight:
-            cfg = PlannerConfig(alpha=0.0, beta=0.0, end_segment=False, stall_batches=0)
+            cfg = PlannerConfig(alpha=0.0, beta=0.0, end_segment=False, stall_batches=0, **fp)
         else:
-            cfg = PlannerConfig(stall_batches=0)
+            cfg = PlannerConfig(stall_batches=0, **fp)
         out.append(
             Problem(f"{k:02d}-{kind}{'-graded' if graded else ''}{'-wall' if unsolvable else ''}",
                     kind, path, cm, (float(sx), float(sy), 0.0), cfg, not unsolvable, binary_straight)
         )  # fmt: skip
     return out
+
+
+def _inflation(cfg: PlannerConfig) -> float:
+    return float(cfg.inflation_radius) if cfg.inflation_radius is not None else RobotConfig().inscribed_radius
 
 
 def reference_cost(prob: Problem, h: float = 0.05) -> float:
@@ -135,7 +160,7 @@ def reference_cost(prob: Problem, h: float = 0.05) -> float:
     p_r, q_r = prob.path.project(prob.start[0], prob.start[1])
     p_end = p_r + cfg.window_length
     f = build_field(
-        prob.costmap, inflation=robot.inscribed_radius, circumscribed=robot.circumscribed_radius,
+        prob.costmap, inflation=_inflation(cfg), circumscribed=robot.circumscribed_radius,
         circumscribed_cost=cfg.circumscribed_cost, unknown_is_lethal=cfg.unknown_is_lethal,
         unknown_cost=cfg.unknown_cost, alpha=cfg.alpha, beta=cfg.beta, edge_step=cfg.edge_step,
         start_xy=(prob.start[0], prob.start[1]),
@@ -173,8 +198,16 @@ def reference_cost(prob: Problem, h: float = 0.05) -> float:
     return float(d[idx[-1, first]]) if first is not None else float("inf")
 
 
-def run_ompl(prob: Problem, budget_ms: float, seed: int) -> float:
-    """OMPL BIT* (Euclidean length) in (p, q) = (x, y) on the same inflated map; inf if unsolved."""
+_OMPL_SEEDED = False
+
+
+def run_ompl(prob: Problem, budget_ms: float, seed: int, *, first: bool = False) -> tuple[float, float]:
+    """OMPL BIT* (Euclidean length) in (p, q) = (x, y) on the same inflated map.
+
+    Returns (cost, ms): with ``first`` it stops at its first solution and ``ms`` is the
+    ``solve`` call's wall time; otherwise it runs ``budget_ms``. (inf, nan) when unsolved.
+    """
+    global _OMPL_SEEDED
     try:
         from ompl import base as ob
         from ompl import geometric as og
@@ -184,7 +217,7 @@ def run_ompl(prob: Problem, budget_ms: float, seed: int) -> float:
     cfg = prob.cfg
     robot = RobotConfig()
     f = build_field(
-        prob.costmap, inflation=robot.inscribed_radius, circumscribed=robot.circumscribed_radius,
+        prob.costmap, inflation=_inflation(cfg), circumscribed=robot.circumscribed_radius,
         circumscribed_cost=0.0, unknown_is_lethal=False, unknown_cost=0.5, alpha=0.0, beta=0.0,
         edge_step=cfg.edge_step, start_xy=(prob.start[0], prob.start[1]),
     )  # fmt: skip
@@ -195,9 +228,11 @@ def run_ompl(prob: Problem, budget_ms: float, seed: int) -> float:
     qs = qs[np.argsort(np.abs(qs), kind="stable")]
     free_q = [q for q in qs if not f.blocked_at(np.array([[p_end, q]]))[0]]
     if not free_q:
-        return float("inf")
+        return float("inf"), float("nan")
     ou.setLogLevel(ou.LOG_WARN)
-    ou.RNG.setSeed(seed + 1)
+    if not _OMPL_SEEDED:  # once per process: OMPL refuses a new seed once its RNG is in use
+        ou.RNG.setSeed(seed + 1)
+        _OMPL_SEEDED = True
     space = ob.RealVectorStateSpace(2)
     bounds = ob.RealVectorBounds(2)
     bounds.setLow(0, p_r - 0.5)
@@ -226,13 +261,17 @@ def run_ompl(prob: Problem, budget_ms: float, seed: int) -> float:
     pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
     planner = og.BITstar(si)
     planner.setProblemDefinition(pdef)
+    if first:
+        planner.setStopOnSolnImprovement(True)
     planner.setup()
+    t0 = time.perf_counter()
     solved = planner.solve(budget_ms / 1000.0)
+    ms = 1000.0 * (time.perf_counter() - t0)
     keep = (checker, start, goal)  # the bindings need these alive until here
     del keep
     if not solved or not pdef.hasExactSolution():
-        return float("inf")
-    return float(pdef.getSolutionPath().length())
+        return float("inf"), float("nan")
+    return float(pdef.getSolutionPath().length()), ms
 
 
 _COLD = """
@@ -264,7 +303,9 @@ def cold_start() -> str:
             f"(first solution {first_sol} ms, budget 50)")  # fmt: skip
 
 
-def closed_loop(seed: int, *, steps: int = 20, advance: float = 0.5, budget_ms: float = 50.0) -> None:
+def closed_loop(
+    seed: int, *, footprint: str = "bare", steps: int = 20, advance: float = 0.5, budget_ms: float = 50.0
+) -> None:
     """Advance the robot along its plan and update every step (see the module doc)."""
     rng = np.random.default_rng(seed + 77)
     upd: list[float] = []
@@ -282,7 +323,7 @@ def closed_loop(seed: int, *, steps: int = 20, advance: float = 0.5, budget_ms: 
                 h = rng.uniform(0.2, 0.6)
                 cm.lethal[(np.abs(X - cx) <= h) & (np.abs(Y - cy) <= h)] = True
             cm.cost[cm.lethal] = 1.0
-            cfg = PlannerConfig(seed=rep)
+            cfg = PlannerConfig(seed=rep, **footprint_settings(footprint))
             x, y = path.to_xy(1.0, 0.0)[0]
             pose = (float(x), float(y), float(path.heading(1.0)[0]))
             planner = CBitStar(path, cfg)
@@ -316,23 +357,65 @@ def closed_loop(seed: int, *, steps: int = 20, advance: float = 0.5, budget_ms: 
           f"min {rat.min():.4f}")  # fmt: skip
 
 
+def cli_runs(suite: list[Problem], every: int) -> list[float]:
+    """``pivot plan --json`` in a new process on every ``every``-th problem; first_solution_ms each."""
+    import json
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    defaults = PlannerConfig().model_dump()
+    out: list[float] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, prob in enumerate(suite[::every]):
+            d = Path(tmp) / f"p{k}"
+            d.mkdir()
+            npz = prob.costmap.save(d / "map.npz")
+            np.savetxt(d / "taught.csv", prob.path.points, delimiter=",", header="x,y", comments="")
+            sets = [
+                f"planner.{key}={value}"
+                for key, value in prob.cfg.model_dump().items()
+                if value != defaults[key]
+            ]
+            cmd = [sys.executable, "-c", "from pivot_nav.cli.main import main; main()", "plan", str(npz),
+                   "--path", str(d / "taught.csv"), "--start", ",".join(map(str, prob.start)),
+                   "--budget-ms", "200", "--run-dir", str(d / "run"), "--json"]  # fmt: skip
+            for item in sets:
+                cmd += ["--set", item]
+            res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            summary = json.loads(res.stdout.strip().splitlines()[-1])
+            if summary["status"] == "ok":
+                out.append(float(summary["first_solution_ms"]))
+    return out
+
+
+def _stat(v: list[float]) -> tuple[float, float]:
+    v = [x for x in v if np.isfinite(x)]
+    return (statistics.median(v), float(np.percentile(v, 90))) if v else (float("nan"), float("nan"))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problems", type=int, default=54)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-ompl", action="store_true")
     ap.add_argument("--closed-loop-only", action="store_true")
+    ap.add_argument("--footprint", choices=("bare", "default"), default="bare")
+    ap.add_argument("--cli-every", type=int, default=4, help="pivot plan on every N-th problem (0 = none)")
     args = ap.parse_args(argv)
+    print(f"footprint: {args.footprint}")
     print(cold_start())
-    closed_loop(args.seed)
+    closed_loop(args.seed, footprint=args.footprint)
     if args.closed_loop_only:
         return 0
-    suite = make_suite(args.problems, args.seed)
+    suite = make_suite(args.problems, args.seed, args.footprint)
     warm = CBitStar(suite[0].path, suite[0].cfg)
     warm.plan(suite[0].start, suite[0].costmap, budget_ms=50)
+    if not args.no_ompl:
+        run_ompl(suite[0], 50.0, args.seed, first=True)
     rows = []
     print(f"{'problem':<22}{'ok':>4}{'first ms':>10}{'c@50':>9}{'c@100':>9}{'c@200':>9}{'ref':>9}"
-          f"{'ratio':>7}{'ompl@200':>10}{'nopath ms':>10}{'upd ms':>8}")  # fmt: skip
+          f"{'ratio':>7}{'ompl@200':>10}{'ompl 1st':>10}{'nopath ms':>10}{'upd ms':>8}")  # fmt: skip
     for prob in suite:
         costs: dict[float, float] = {}
         first = float("nan")
@@ -358,29 +441,30 @@ def main(argv: list[str] | None = None) -> int:
         else:
             upd_first = float("nan")
         ref = reference_cost(prob)
-        ompl = (
-            run_ompl(prob, 200.0, args.seed) if (prob.binary_straight and not args.no_ompl) else float("nan")
-        )
+        ompl, ompl_first = float("nan"), float("nan")
+        if prob.binary_straight and not args.no_ompl:
+            ompl, _ = run_ompl(prob, 200.0, args.seed)
+            _, ompl_first = run_ompl(prob, 200.0, args.seed, first=True)
         ok = np.isfinite(costs[200.0])
         ratio = costs[200.0] / ref if ok and np.isfinite(ref) else float("nan")
         rows.append(dict(name=prob.name, ok=ok, solvable=np.isfinite(ref), first=first, c=costs, ref=ref,
-                         ratio=ratio, ompl=ompl, nopath=nopath_ms, upd=upd_ms, upd_first=upd_first,
-                         binary=prob.binary_straight))  # fmt: skip
+                         ratio=ratio, ompl=ompl, ompl_first=ompl_first, nopath=nopath_ms, upd=upd_ms,
+                         upd_first=upd_first, binary=prob.binary_straight))  # fmt: skip
         print(f"{prob.name:<22}{'y' if ok else 'n':>4}{first:>10.1f}{costs[50.0]:>9.3f}{costs[100.0]:>9.3f}"
-              f"{costs[200.0]:>9.3f}{ref:>9.3f}{ratio:>7.3f}{ompl:>10.3f}"
+              f"{costs[200.0]:>9.3f}{ref:>9.3f}{ratio:>7.3f}{ompl:>10.3f}{ompl_first:>10.2f}"
               f"{nopath_ms:>10.1f}{upd_ms:>8.1f}")  # fmt: skip
     solv = [r for r in rows if r["solvable"]]
     uns = [r for r in rows if not r["solvable"]]
 
     def med(v: list[float]) -> float:
-        v = [x for x in v if np.isfinite(x)]
-        return statistics.median(v) if v else float("nan")
+        return _stat(v)[0]
 
     print()
     print(f"problems {len(rows)}: solvable {len(solv)}, unsolvable {len(uns)}")
     print(f"success on solvable: {sum(r['ok'] for r in solv)}/{len(solv)}")
     print(f"false success on unsolvable: {sum(r['ok'] for r in uns)}/{len(uns)}")
-    print(f"median first solution: {med([r['first'] for r in solv]):.1f} ms (target <= 20)")
+    f_med, f_p90 = _stat([r["first"] for r in solv])
+    print(f"first solution on solvable: median {f_med:.2f} ms, p90 {f_p90:.2f} ms (target: median <= 5)")
     for t in TIMES_MS:
         print(f"median cost ratio at {t:.0f} ms: {med([r['c'][t] / r['ref'] for r in solv]):.4f}")
     print(f"median cost at 200 ms / reference: {med([r['ratio'] for r in solv]):.4f} (target <= 1.03)")
@@ -389,8 +473,15 @@ def main(argv: list[str] | None = None) -> int:
         ratio_o = med([r["c"][200.0] / r["ompl"] for r in binr])
         wins = sum(r["c"][200.0] <= r["ompl"] * 1.0001 for r in binr)
         print(
-            f"OMPL subset ({len(binr)}): median C-BIT*/OMPL at 200 ms = {ratio_o:.4f}, "
+            f"OMPL subset ({len(binr)}): median C-BIT*/OMPL cost at 200 ms = {ratio_o:.4f}, "
             f"C-BIT* <= OMPL on {wins}/{len(binr)}"
+        )
+        c_med, c_p90 = _stat([r["first"] for r in binr])
+        o_med, o_p90 = _stat([r["ompl_first"] for r in binr])
+        print(
+            f"OMPL subset first solution: C-BIT* median {c_med:.2f} / p90 {c_p90:.2f} ms, "
+            f"OMPL BIT* median {o_med:.2f} / p90 {o_p90:.2f} ms (its Python validity checker included); "
+            f"C-BIT*/OMPL median {c_med / o_med:.2f}"
         )
     worst = max([r["nopath"] for r in uns] or [float("nan")])
     print(
@@ -398,6 +489,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"update after 1 m: median first solution {med([r['upd_first'] for r in solv]):.1f} ms, "
           f"median whole update {med([r['upd'] for r in solv]):.1f} ms")  # fmt: skip
+    if args.cli_every > 0:
+        cli = cli_runs(suite, args.cli_every)
+        c_med, c_p90 = _stat(cli)
+        print(f"pivot plan (new process each, {len(cli)} plans, every {args.cli_every}-th problem): "
+              f"first_solution_ms median {c_med:.2f}, p90 {c_p90:.2f} (target: median <= 5)")  # fmt: skip
     return 0
 
 

@@ -29,8 +29,10 @@ def test_plan_ok_json_and_png(tmp_path, monkeypatch) -> None:
     res = CliRunner().invoke(build_app(), args)
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    assert out["status"] == "ok"
+    assert out["status"] == "ok" and out["source"] == "bitstar"
     assert out["cost"] == 12.0 and out["length"] == 12.0
+    # Timed after an untimed warm-up on the same problem.
+    assert out["warm_up_ms"] > 0 and 0 < out["first_solution_ms"] <= out["elapsed_ms"]
     assert out["path"][0] == [2.0, 0.0] and out["path"][-1] == [14.0, 0.0]
     assert (tmp_path / "p.png").stat().st_size > 1000
     assert (tmp_path / "runs" / "latest" / "plan.json").is_file()

@@ -45,7 +45,10 @@ def plan(
 ) -> None:
     """Plan with C-BIT* from the robot to the end of the window along the taught path.
 
-    Exit code 0 whether a path exists or not (``status`` says which); 2 for bad input.
+    The planner first plans the same problem once untimed (``warm_up_ms``), as a running
+    navigator is warm, so ``first_solution_ms`` and ``elapsed_ms`` leave out process start-up
+    and the loading of compiled kernels. ``source`` says whether BIT* or a fallback found the
+    path. Exit code 0 whether a path exists or not (``status`` says which); 2 for bad input.
 
     Examples:
 
@@ -64,10 +67,17 @@ def plan(
         cmap = Costmap.load(costmap_path)
         taught = TaughtPath.from_csv(path)
         planner = CBitStar(taught, cfg.planner, robot=cfg.robot)
+        warm = planner.plan(pose, cmap, budget_ms=budget_ms)
+        planner.reset()
         result = planner.plan(pose, cmap, budget_ms=budget_ms)
     with exit_on_error(json_out, EXIT_FAILED):
         run = make_run(cfg, "plan", run_dir)
-        summary: dict[str, Any] = {"costmap": str(costmap_path), "path_file": str(path), "start": pose}
+        summary: dict[str, Any] = {
+            "costmap": str(costmap_path),
+            "path_file": str(path),
+            "start": pose,
+            "warm_up_ms": round(warm.elapsed_ms, 3),
+        }
         if isinstance(result, NoPath):
             summary.update(
                 status="no_path",
@@ -83,6 +93,7 @@ def plan(
         else:
             summary.update(
                 status="ok",
+                source=str(result.source),
                 cost=round(result.cost, 6),
                 length=round(result.length, 6),
                 first_solution_ms=round(result.first_solution_ms, 3),
@@ -112,8 +123,9 @@ def plan(
         return
     if summary["status"] == "ok":
         console.print(
-            f"[bold green]path[/] cost {summary['cost']:.3f}, length {summary['length']:.2f} m, "
-            f"first solution {summary['first_solution_ms']:.1f} ms, total {summary['elapsed_ms']:.1f} ms"
+            f"[bold green]path[/] ({summary['source']}) cost {summary['cost']:.3f}, "
+            f"length {summary['length']:.2f} m, first solution {summary['first_solution_ms']:.1f} ms, "
+            f"total {summary['elapsed_ms']:.1f} ms (after a {summary['warm_up_ms']:.1f} ms warm-up)"
         )
     else:
         console.print(
