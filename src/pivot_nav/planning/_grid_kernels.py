@@ -12,7 +12,53 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["descend", "dijkstra_raster", "dilate_rows", "neighbour_csr"]
+from pivot_nav.planning._kernels import map_pq_one
+
+__all__ = ["descend", "dijkstra_raster", "dilate_rows", "neighbour_csr", "sample_corridor"]
+
+
+@njit(cache=True)
+def sample_corridor(
+    path: np.ndarray, pp: np.ndarray, qq: np.ndarray, blocked: np.ndarray, cost: np.ndarray, prm: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The (p, q) lattice ``pp x qq`` looked up on the planning grid in one pass.
+
+    Returns ``xy`` (n_p, n_q, 2) images, ``free`` (n_p, n_q) not blocked, ``weight`` (n_p, n_q)
+    cost density ``1 + alpha q^2 + beta c`` and ``cells`` (n_p, n_q, 2) grid cell (i, j) of
+    each node (outside the grid: the unknown policy of ``prm``).
+    """
+    n_p = pp.shape[0]
+    n_q = qq.shape[0]
+    h, w = blocked.shape
+    ox = prm[0]
+    oy = prm[1]
+    res = prm[2]
+    alpha = prm[5]
+    beta = prm[6]
+    xy = np.empty((n_p, n_q, 2))
+    free = np.empty((n_p, n_q), np.bool_)
+    weight = np.empty((n_p, n_q))
+    cells = np.empty((n_p, n_q, 2), np.int64)
+    k = 0
+    for a in range(n_p):
+        for b in range(n_q):
+            q = qq[b]
+            x, y, _th, k = map_pq_one(path, pp[a], q, k)
+            j = math.floor((x - ox) / res)
+            i = math.floor((y - oy) / res)
+            if 0 <= i < h and 0 <= j < w:
+                bad = blocked[i, j] != 0
+                c = float(cost[i, j])
+            else:
+                bad = prm[3] > 0.5
+                c = prm[4]
+            xy[a, b, 0] = x
+            xy[a, b, 1] = y
+            free[a, b] = not bad
+            weight[a, b] = 1.0 + alpha * (q * q) + beta * c
+            cells[a, b, 0] = i
+            cells[a, b, 1] = j
+    return xy, free, weight, cells
 
 
 @njit(cache=True)

@@ -359,6 +359,7 @@ def warm_up(path: np.ndarray) -> None:
     g.dilate_rows(np.ones((2, 2), np.bool_), np.array([0, 1, 0]))
     g.descend(np.zeros((2, 2)), 0, 0, 1, 1)
     g.neighbour_csr(np.zeros((2, 2)), np.array([0, 1]), 2, 1.0)
+    g.sample_corridor(path, np.zeros(2), np.zeros(2), blocked, cost, prm)
     z = np.zeros(2)
     expand_vertex(
         0, np.array([1]), np.array([2, 1], np.int8), np.zeros((2, 2)), np.zeros((2, 2)),

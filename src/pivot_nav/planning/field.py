@@ -199,11 +199,21 @@ class GridReach:
         return bool(self.reach_nodes[-1].any())
 
 
-def grid_reach(field: Field, raster: Raster, robot_xy: tuple[float, float]) -> GridReach:
-    """Split the corridor's grid cells into 4-connected free components (see the module doc)."""
+def grid_reach(
+    field: Field,
+    raster: Raster,
+    robot_xy: tuple[float, float],
+    *,
+    node_cells: NDArray[np.int64] | None = None,
+) -> GridReach:
+    """Split the corridor's grid cells into 4-connected free components (see the module doc);
+    ``node_cells`` (N, 2) are the raster nodes' cells when already known."""
     cm = field.costmap
     n_p, n_q = raster.free.shape
-    ii, jj = cm.world_to_cell(raster.xy.reshape(-1, 2))
+    if node_cells is None:
+        ii, jj = cm.world_to_cell(raster.xy.reshape(-1, 2))
+    else:
+        ii, jj = node_cells[:, 0], node_cells[:, 1]
     ri, rj = cm.world_to_cell(np.array([robot_xy], dtype=np.float64))
     ii = np.asarray(ii, np.int64)
     jj = np.asarray(jj, np.int64)
@@ -256,18 +266,16 @@ def rasterise(
     """Sample the corridor, run Dijkstra from the robot's node (8-connected), then decide
     connectivity on the grid (:func:`grid_reach`; the robot at ``robot_xy``, default the
     image of ``start_pq``)."""
-    from pivot_nav.planning._grid_kernels import dijkstra_raster
+    from pivot_nav.planning._grid_kernels import dijkstra_raster, sample_corridor
     from pivot_nav.planning._kernels import map_pq
 
     n_p = max(2, int(np.ceil((p_hi - p_lo) / step - 1e-9)) + 1)
     n_q = max(3, 2 * int(np.ceil(q_max / step - 1e-9)) + 1)
     pp = np.linspace(p_lo, p_hi, n_p)
     qq = np.linspace(-q_max, q_max, n_q)
-    P, Q = np.meshgrid(pp, qq, indexing="ij")
-    pq = np.ascontiguousarray(np.stack([P.ravel(), Q.ravel()], axis=1))
-    xy = map_pq(path.array, pq)[:, :2]
-    free = ~field.blocked_at(xy).reshape(n_p, n_q)
-    weight = (1.0 + alpha * Q**2 + beta * field.cost_at(xy).reshape(n_p, n_q)).astype(np.float64)
+    prm = field.prm.copy()
+    prm[5], prm[6] = alpha, beta
+    xy, free, weight, cells = sample_corridor(path.array, pp, qq, field.blocked, field.cost, prm)
     a = int(np.clip(round((start_pq[0] - p_lo) / (pp[1] - pp[0])), 0, n_p - 1))
     b = int(np.clip(round((start_pq[1] + q_max) / (qq[1] - qq[0])), 0, n_q - 1))
     if not free[a, b]:
@@ -283,13 +291,11 @@ def rasterise(
         if best is not None:
             a, b = best[1], best[2]
     dist = dijkstra_raster(free, weight, float(pp[1] - pp[0]), float(qq[1] - qq[0]), a, b)
-    raster = Raster(
-        pp=pp, qq=qq, xy=xy.reshape(n_p, n_q, 2), free=free, weight=weight, dist=dist, start=(a, b)
-    )
+    raster = Raster(pp=pp, qq=qq, xy=xy, free=free, weight=weight, dist=dist, start=(a, b))
     if robot_xy is None:
         rxy = map_pq(path.array, np.array([[start_pq[0], start_pq[1]]]))[0, :2]
         robot_xy = (float(rxy[0]), float(rxy[1]))
-    raster.grid = grid_reach(field, raster, robot_xy)
+    raster.grid = grid_reach(field, raster, robot_xy, node_cells=cells.reshape(-1, 2))
     return raster
 
 
