@@ -1,4 +1,4 @@
-"""numba kernels of the planner: curvilinear mapping, exact edge-cost integration, vertex expansion.
+"""numba kernels of the planner: curvilinear mapping and exact edge-cost integration.
 
 Array layouts shared by every kernel:
 
@@ -20,7 +20,6 @@ from numba import njit
 __all__ = [
     "edge_cost",
     "edge_costs",
-    "expand_vertex",
     "map_pq",
     "map_pq_one",
     "pq_from_xy",
@@ -297,71 +296,28 @@ def sample_edge(path: np.ndarray, prm: np.ndarray, p0: float, q0: float, p1: flo
     return out
 
 
-@njit(cache=True)
-def expand_vertex(
-    v: int,
-    nb: np.ndarray,
-    state: np.ndarray,
-    xy: np.ndarray,
-    pq: np.ndarray,
-    cost_from_root: np.ndarray,
-    lb_from_root: np.ndarray,
-    lb_to_robot: np.ndarray,
-    order_to_robot: np.ndarray,
-    parent: np.ndarray,
-    rewire: bool,
-    c_best: float,
-    alpha: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """BIT* vertex expansion: the (key, neighbour) pairs worth queueing from vertex ``v``.
-
-    Samples qualify when the admissible estimate through them beats ``c_best``; with
-    ``rewire`` also tree vertices that ``v`` could reach more cheaply. Keys order by
-    g(v) + length * mean(1 + alpha q^2) + ordering heuristic.
-    """
-    m = nb.shape[0]
-    keys = np.empty(m)
-    out = np.empty(m, np.int64)
-    k = 0
-    gv = cost_from_root[v]
-    ghv = lb_from_root[v]
-    qa = pq[v, 1]
-    pv = parent[v]
-    for a in range(m):
-        x = nb[a]
-        st = state[x]
-        if st == 0 or x == v:
-            continue
-        d = math.hypot(xy[x, 0] - xy[v, 0], xy[x, 1] - xy[v, 1])
-        if ghv + d + lb_to_robot[x] >= c_best:
-            continue
-        if st == 2 and (not rewire or parent[x] == v or x == pv or gv + d >= cost_from_root[x]):
-            continue
-        qb = pq[x, 1]
-        keys[k] = gv + d * (1.0 + alpha * (qa * qa + qa * qb + qb * qb) / 3.0) + order_to_robot[x]
-        out[k] = x
-        k += 1
-    return keys[:k], out[:k]
-
-
 def warm_up(path: np.ndarray) -> None:
-    """Load (or compile) the kernels now, so the first plan's budget is not spent on it."""
+    """Load (or compile) every kernel of the planner now, so the first plan's budget is not
+    spent on it (each call matches the argument types the planner uses)."""
+    from pivot_nav.planning import _grid_kernels as g
+    from pivot_nav.planning import _search_kernels as sk
+
     blocked = np.zeros((2, 2), np.uint8)
     cost = np.zeros((2, 2), np.float32)
     prm = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.5])
+    z = np.zeros(2)
     edge_cost(path, blocked, cost, prm, 0.0, 0.0, 0.1, 0.0)
     edge_costs(path, blocked, cost, prm, np.zeros((1, 4)))
     sample_edge(path, prm, 0.0, 0.0, 0.1, 0.0)
     map_pq(path, np.zeros((1, 2)))
-    from pivot_nav.planning import _grid_kernels as g
-
     g.dijkstra_raster(np.ones((2, 2), np.bool_), np.ones((2, 2)), 0.1, 0.1, 0, 0)
     g.dilate_rows(np.ones((2, 2), np.bool_), np.array([0, 1, 0]))
     g.descend(np.zeros((2, 2)), 0, 0, 1, 1)
     g.neighbour_csr(np.zeros((2, 2)), np.array([0, 1]), 2, 1.0)
-    g.sample_corridor(path, np.zeros(2), np.zeros(2), blocked, cost, prm)
-    z = np.zeros(2)
-    expand_vertex(
+    g.sample_corridor(path, z, z, blocked, cost, prm)
+    sk.node_bounds(np.zeros((1, 2)), np.zeros(1), np.zeros((1, 2)), np.zeros(1), 0.0, 0.0, 0.0, 0.0, True)
+    sk.order_estimate(np.zeros((1, 2)), np.zeros(1), 0.0, 1.0, 0.0, 1.0, np.zeros((2, 2)))
+    sk.expand_vertex(
         0, np.array([1]), np.array([2, 1], np.int8), np.zeros((2, 2)), np.zeros((2, 2)),
         z, z, z, z, np.array([-1, -1]), True, 1.0, 0.0,
     )  # fmt: skip

@@ -94,53 +94,52 @@ class BitStar:
         from pivot_nav.planning._kernels import map_pq
 
         t = self.tree
-        idx = t.add(pq, map_pq(self.path.array, np.ascontiguousarray(pq))[:, :2], state)
+        pq = np.ascontiguousarray(pq)
+        xy = np.ascontiguousarray(map_pq(self.path.array, pq)[:, :2])
+        idx = t.add(pq, xy, state)
         if t.roots:
-            xy, q = t.xy[idx], t.pq[idx, 1]
-            t.lb_from_root[idx] = self._lb_from_root(xy, q)
+            from_root, to_robot = self._bounds(xy, pq[:, 1])
+            t.lb_from_root[idx] = from_root
             if t.robot >= 0:
-                t.lb_to_robot[idx] = self._lb_to_robot(xy, q)
-                t.order_to_robot[idx] = self._order_to_robot(t.pq[idx], t.lb_to_robot[idx])
+                t.lb_to_robot[idx] = to_robot
+                t.order_to_robot[idx] = self._order_to_robot(pq, to_robot)
         return idx
+
+    def _bounds(
+        self, xy: NDArray[np.float64], q: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Admissible (cost from the nearest root, cost to the robot) of points (see the module doc)."""
+        from pivot_nav.planning._search_kernels import node_bounds
+
+        t = self.tree
+        r = t.robot
+        rx, ry, rq = (float(t.xy[r, 0]), float(t.xy[r, 1]), float(t.pq[r, 1])) if r >= 0 else (0.0, 0.0, 0.0)
+        return node_bounds(
+            np.ascontiguousarray(xy), np.ascontiguousarray(q), self.root_xy, self.root_q,
+            rx, ry, rq, self.cfg.alpha, len(self.root_q) > 0,
+        )  # fmt: skip
 
     def _order_to_robot(self, pq: NDArray[np.float64], lb: NDArray[np.float64]) -> NDArray[np.float64]:
         """Raster Dijkstra cost to the robot (best of the 4 surrounding nodes), never below ``lb``."""
+        from pivot_nav.planning._search_kernels import order_estimate
+
         r = self.prob.raster
-        dp = r.pp[1] - r.pp[0]
-        dq = r.qq[1] - r.qq[0]
-        a = (pq[:, 0] - r.pp[0]) / dp
-        b = (pq[:, 1] - r.qq[0]) / dq
-        best = np.full(len(pq), _INF)
-        for fa in (np.floor, np.ceil):
-            for fb in (np.floor, np.ceil):
-                ia = np.clip(fa(a).astype(np.int64), 0, len(r.pp) - 1)
-                ib = np.clip(fb(b).astype(np.int64), 0, len(r.qq) - 1)
-                best = np.minimum(best, r.dist[ia, ib])
-        return np.asarray(np.where(np.isfinite(best), np.maximum(best, lb), lb))
-
-    def _lateral_bound(self, qa: NDArray[np.float64], qb: NDArray[np.float64] | float) -> NDArray[np.float64]:
-        # int alpha q^2 ds >= alpha |int q^2 dq| = alpha |qb^3 - qa^3| / 3, since ds >= |dq|.
-        return np.asarray(self.cfg.alpha * np.abs(np.asarray(qb) ** 3 - qa**3) / 3.0)
-
-    def _lb_from_root(self, xy: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
-        d = np.hypot(xy[:, None, 0] - self.root_xy[None, :, 0], xy[:, None, 1] - self.root_xy[None, :, 1])
-        d = d + self._lateral_bound(q[:, None], self.root_q[None, :])
-        return np.asarray(d.min(axis=1))
-
-    def _lb_to_robot(self, xy: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
-        t = self.tree
-        r = t.robot
-        d = np.hypot(xy[:, 0] - t.xy[r, 0], xy[:, 1] - t.xy[r, 1])
-        return np.asarray(d + self._lateral_bound(q, float(t.pq[r, 1])))
+        return np.asarray(
+            order_estimate(
+                np.ascontiguousarray(pq), np.ascontiguousarray(lb), float(r.pp[0]), float(r.pp[1] - r.pp[0]),
+                float(r.qq[0]), float(r.qq[1] - r.qq[0]), r.dist,
+            )
+        )  # fmt: skip
 
     def _refresh_heuristics(self) -> None:
         t = self.tree
         n = t.n
-        t.lb_to_robot[:n] = self._lb_to_robot(t.xy[:n], t.pq[:n, 1])
-        t.order_to_robot[:n] = self._order_to_robot(t.pq[:n], t.lb_to_robot[:n])
+        from_root, to_robot = self._bounds(t.xy[:n], t.pq[:n, 1])
+        t.lb_to_robot[:n] = to_robot
+        t.order_to_robot[:n] = self._order_to_robot(t.pq[:n], to_robot)
         t.order_to_robot[t.robot] = 0.0
         if t.roots:
-            t.lb_from_root[:n] = self._lb_from_root(t.xy[:n], t.pq[:n, 1])
+            t.lb_from_root[:n] = from_root
             t.lb_from_root[t.roots] = 0.0
 
     def _make_roots(self) -> None:
@@ -171,7 +170,8 @@ class BitStar:
         p_lo = max(self.prob.p_lo, float(self.robot_pq[0]) - self.cfg.back_margin)
 
         def bound(xy: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
-            return self._lb_from_root(xy, q) + self._lb_to_robot(xy, q)
+            from_root, to_robot = self._bounds(xy, q)
+            return np.asarray(from_root + to_robot)
 
         pq = sampling.draw_samples(
             self.cfg, self.path, self.prob, self.rng, m, p_lo=p_lo, p_hi=self.p_end,
@@ -180,31 +180,9 @@ class BitStar:
         if len(pq):
             self._add(pq, SAMPLE)
 
-    # ------------------------------------------------------------------ pruning
     def prune(self) -> None:
         """Drop samples that cannot improve the solution and vertices behind the robot."""
-        t = self.tree
-        n = t.n
-        st = t.state[:n]
-        behind = t.pq[:n, 0] < float(self.robot_pq[0]) - self.cfg.back_margin - 1e-9
-        behind[t.robot] = False
-        solved = math.isfinite(self.best_cost)
-        if solved:
-            f_hat = t.lb_from_root[:n] + t.lb_to_robot[:n]
-            st[(st == SAMPLE) & ((f_hat >= self.best_cost) | behind)] = DEAD
-            g = t.cost_from_root[:n]
-            bad = (st == VERTEX) & ((g + t.lb_to_robot[:n] > self.best_cost * (1 + 1e-9)) | behind)
-        else:
-            st[(st == SAMPLE) & behind] = DEAD
-            bad = (st == VERTEX) & behind
-        bad[t.roots] = False
-        if bad.any():
-            t.detach(bad)
-            if solved:
-                st[(st == SAMPLE) & (f_hat >= self.best_cost)] = DEAD
-            st[(st == SAMPLE) & behind] = DEAD
-        t.state[t.robot] = max(int(t.state[t.robot]), SAMPLE)
-        t.compact()
+        self.tree.prune(self.best_cost, float(self.robot_pq[0]) - self.cfg.back_margin)
 
     # ------------------------------------------------------------------ BIT*
     def _radius(self) -> float:
@@ -242,7 +220,7 @@ class BitStar:
         self.edge_queue = []
 
     def _expand(self, v: int) -> None:
-        from pivot_nav.planning._kernels import expand_vertex
+        from pivot_nav.planning._search_kernels import expand_vertex
 
         t = self.tree
         nb = self.neighbours[self.neighbour_start[v] : self.neighbour_start[v + 1]]

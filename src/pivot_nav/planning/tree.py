@@ -197,6 +197,31 @@ class NodeTree:
         self.rewired[x] = False
         return True
 
+    def prune(self, best_cost: float, p_min: float) -> None:
+        """Kill samples whose bound through them is not below ``best_cost`` and detach vertices
+        whose cost plus bound exceeds it; also everything behind ``p_min`` (but the robot)."""
+        n = self.n
+        st = self.state[:n]
+        behind = self.pq[:n, 0] < p_min - 1e-9
+        behind[self.robot] = False
+        solved = math.isfinite(best_cost)
+        f_hat = self.lb_from_root[:n] + self.lb_to_robot[:n]
+        if solved:
+            st[(st == SAMPLE) & ((f_hat >= best_cost) | behind)] = DEAD
+            g = self.cost_from_root[:n]
+            bad = (st == VERTEX) & ((g + self.lb_to_robot[:n] > best_cost * (1 + 1e-9)) | behind)
+        else:
+            st[(st == SAMPLE) & behind] = DEAD
+            bad = (st == VERTEX) & behind
+        bad[self.roots] = False
+        if bad.any():
+            self.detach(bad)
+            if solved:
+                st[(st == SAMPLE) & (f_hat >= best_cost)] = DEAD
+            st[(st == SAMPLE) & behind] = DEAD
+        self.state[self.robot] = max(int(self.state[self.robot]), SAMPLE)
+        self.compact()
+
     def solution_nodes(self) -> list[int]:
         """The robot's node and its ancestors up to a root (empty when the robot is off the tree)."""
         if self.robot < 0 or self.state[self.robot] != VERTEX:
