@@ -99,93 +99,101 @@ def dilate_rows(mask: np.ndarray, half_widths: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, inline="always")
-def _push(keys: np.ndarray, vals: np.ndarray, size: int, key: float, val: int) -> int:
-    i = size
-    while i > 0:
-        parent = (i - 1) >> 1
-        if keys[parent] <= key:
-            break
-        keys[i] = keys[parent]
-        vals[i] = vals[parent]
-        i = parent
-    keys[i] = key
-    vals[i] = val
-    return size + 1
-
-
-@njit(cache=True, inline="always")
-def _pop(keys: np.ndarray, vals: np.ndarray, size: int) -> int:
-    """Remove the root (read it before calling); returns the new size."""
-    size -= 1
-    key = keys[size]
-    val = vals[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and keys[c + 1] < keys[c]:
-            c += 1
-        if keys[c] >= key:
-            break
-        keys[i] = keys[c]
-        vals[i] = vals[c]
-        i = c
-    keys[i] = key
-    vals[i] = val
-    return size
-
-
 @njit(cache=True)
 def dijkstra_raster(
     free: np.ndarray, weight: np.ndarray, step_p: float, step_q: float, si: int, sj: int
 ) -> np.ndarray:
     """8-connected Dijkstra (no corner cutting) on a (p, q) raster from (si, sj); returns distances.
 
-    ``weight`` is the per-node cost density; an edge costs its length times the mean weight
-    of its two nodes. Unreachable or blocked nodes keep ``inf``.
+    ``weight`` is the per-node cost density (> 0); an edge costs its length times the mean
+    weight of its two nodes. Unreachable or blocked nodes keep ``inf``.
+
+    A bucket queue (Dial) of bucket width ``delta`` = the cheapest possible edge: a node
+    relaxed from bucket k lands in bucket k + 1 or later, so no order is needed inside a
+    bucket; a node improved after its expansion is queued again. Each node sits in at most
+    one bucket (doubly linked lists), so memory is O(nodes). The distances are the fixpoint
+    ``dist[v] = min_u dist[u] + c(u, v)``, the same as a binary-heap Dijkstra's.
     """
     n_p, n_q = free.shape
     dist = np.full((n_p, n_q), np.inf)
     if not free[si, sj]:
         return dist
-    dist[si, sj] = 0.0
-    cap = 8 * n_p * n_q + 1
-    keys = np.empty(cap)
-    vals = np.empty(cap, np.int64)
-    size = _push(keys, vals, 0, 0.0, si * n_q + sj)
+    w_min = np.inf
+    w_max = 0.0
+    for i in range(n_p):
+        for j in range(n_q):
+            if free[i, j]:
+                w_min = min(w_min, weight[i, j])
+                w_max = max(w_max, weight[i, j])
     diag = math.hypot(step_p, step_q)
-    while size > 0:
-        d = keys[0]
-        node = vals[0]
-        size = _pop(keys, vals, size)
-        i = node // n_q
-        j = node - i * n_q
-        if d > dist[i, j]:
+    delta = max(min(step_p, step_q) * w_min, 1e-12)
+    n_buckets = int(diag * w_max / delta) + 2  # a relaxation never wraps past the current bucket
+    head = np.full(n_buckets, -1, np.int64)
+    n = n_p * n_q
+    nxt = np.full(n, -1, np.int64)
+    prv = np.full(n, -1, np.int64)
+    slot_of = np.full(n, -1, np.int64)
+    src = si * n_q + sj
+    head[0] = src
+    slot_of[src] = 0
+    dist[si, sj] = 0.0
+    queued = 1
+    cur = 0
+    while queued > 0:
+        slot = cur % n_buckets
+        u = head[slot]
+        if u < 0:
+            cur += 1
             continue
+        head[slot] = nxt[u]
+        if nxt[u] >= 0:
+            prv[nxt[u]] = -1
+        slot_of[u] = -1
+        queued -= 1
+        i = u // n_q
+        j = u - i * n_q
+        d = dist[i, j]
+        wu = weight[i, j]
         for di in range(-1, 2):
+            ni = i + di
+            if ni < 0 or ni >= n_p:
+                continue
             for dj in range(-1, 2):
                 if di == 0 and dj == 0:
                     continue
-                ni = i + di
                 nj = j + dj
-                if ni < 0 or nj < 0 or ni >= n_p or nj >= n_q or not free[ni, nj]:
+                if nj < 0 or nj >= n_q or not free[ni, nj]:
                     continue
                 if di != 0 and dj != 0:
                     # No corner cutting: a diagonal step needs both orthogonal neighbours free,
                     # as the exact chord check refuses a path through a blocked cell's corner.
-                    if not (free[i + di, j] and free[i, j + dj]):
+                    if not (free[ni, j] and free[i, nj]):
                         continue
                     length = diag
                 elif di != 0:
                     length = step_p
                 else:
                     length = step_q
-                nd = d + length * 0.5 * (weight[i, j] + weight[ni, nj])
+                nd = d + length * 0.5 * (wu + weight[ni, nj])
                 if nd < dist[ni, nj]:
                     dist[ni, nj] = nd
-                    size = _push(keys, vals, size, nd, ni * n_q + nj)
+                    v = ni * n_q + nj
+                    if slot_of[v] >= 0:  # unlink from its old bucket
+                        if prv[v] >= 0:
+                            nxt[prv[v]] = nxt[v]
+                        else:
+                            head[slot_of[v]] = nxt[v]
+                        if nxt[v] >= 0:
+                            prv[nxt[v]] = prv[v]
+                    else:
+                        queued += 1
+                    b = max(int(nd / delta), cur) % n_buckets
+                    prv[v] = -1
+                    nxt[v] = head[b]
+                    if head[b] >= 0:
+                        prv[head[b]] = v
+                    head[b] = v
+                    slot_of[v] = b
     return dist
 
 
@@ -229,15 +237,15 @@ def neighbour_csr(pts: np.ndarray, idx: np.ndarray, n: int, radius: float) -> tu
     """Neighbours within ``radius`` (Euclidean, inclusive) among the points ``pts[idx]``.
 
     Returns CSR arrays over all ``n`` ids: the neighbours of id ``v`` are
-    ``nbr[start[v]:start[v + 1]]`` (ids not in ``idx`` have none). A bucket grid of cell
-    ``radius`` means each point looks at its 3 x 3 buckets only.
+    ``nbr[start[v]:start[v + 1]]`` (ids not in ``idx`` have none). Points are sorted into a
+    bucket grid of cell ``radius``; each pair of buckets that touch is scanned once.
     """
     m = idx.shape[0]
     start = np.zeros(n + 1, np.int64)
     if m == 0:
         return start, np.zeros(0, np.int64)
-    x0 = pts[idx[0], 0]
-    y0 = pts[idx[0], 1]
+    x0 = np.inf
+    y0 = np.inf
     for a in range(m):
         x0 = min(x0, pts[idx[a], 0])
         y0 = min(y0, pts[idx[a], 1])
@@ -250,66 +258,74 @@ def neighbour_csr(pts: np.ndarray, idx: np.ndarray, n: int, radius: float) -> tu
         by[a] = int((pts[idx[a], 1] - y0) / radius)
         nx = max(nx, bx[a] + 1)
         ny = max(ny, by[a] + 1)
-    # Counting sort of the points by bucket.
-    bstart = np.zeros(nx * ny + 1, np.int64)
+    # Counting sort by bucket: coordinates and ids contiguous per bucket.
+    nb = nx * ny
+    bstart = np.zeros(nb + 1, np.int64)
     for a in range(m):
         bstart[bx[a] * ny + by[a] + 1] += 1
-    for b in range(nx * ny):
+    for b in range(nb):
         bstart[b + 1] += bstart[b]
     fill = bstart[:-1].copy()
-    members = np.empty(m, np.int64)
+    sx = np.empty(m)
+    sy = np.empty(m)
+    sid = np.empty(m, np.int64)
     for a in range(m):
         b = bx[a] * ny + by[a]
-        members[fill[b]] = a
-        fill[b] += 1
+        k = fill[b]
+        sx[k] = pts[idx[a], 0]
+        sy[k] = pts[idx[a], 1]
+        sid[k] = idx[a]
+        fill[b] = k + 1
+    # Each unordered pair once: a bucket with itself and with 4 of its 8 neighbours.
+    cap = 0
+    for cx in range(nx):
+        for cy in range(ny):
+            b = cx * ny + cy
+            cnt = bstart[b + 1] - bstart[b]
+            other = 0
+            for dx, dy in ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1)):
+                ex = cx + dx
+                ey = cy + dy
+                if 0 <= ex < nx and 0 <= ey < ny:
+                    e = ex * ny + ey
+                    other += bstart[e + 1] - bstart[e]
+            cap += cnt * other
+    src = np.empty(cap, np.int64)
+    dst = np.empty(cap, np.int64)
     r2 = radius * radius
-    none = np.zeros(0, np.int64)
-    counts = _pairs(pts, idx, bx, by, nx, ny, bstart, members, r2, none, none, False)
-    for a in range(m):
-        start[idx[a] + 1] = counts[a]
+    k = 0
+    for cx in range(nx):
+        for cy in range(ny):
+            b = cx * ny + cy
+            for dx, dy in ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1)):
+                ex = cx + dx
+                ey = cy + dy
+                if ex < 0 or ex >= nx or ey < 0 or ey >= ny:
+                    continue
+                e = ex * ny + ey
+                for i in range(bstart[b], bstart[b + 1]):
+                    xi = sx[i]
+                    yi = sy[i]
+                    j0 = i + 1 if e == b else bstart[e]
+                    for j in range(j0, bstart[e + 1]):
+                        ddx = sx[j] - xi
+                        ddy = sy[j] - yi
+                        if ddx * ddx + ddy * ddy <= r2:
+                            src[k] = sid[i]
+                            dst[k] = sid[j]
+                            k += 1
+    for t in range(k):
+        start[src[t] + 1] += 1
+        start[dst[t] + 1] += 1
     for v in range(n):
         start[v + 1] += start[v]
-    nbr = np.empty(start[n], np.int64)
-    _pairs(pts, idx, bx, by, nx, ny, bstart, members, r2, nbr, start[:-1].copy(), True)
+    pos = start[:-1].copy()
+    nbr = np.empty(2 * k, np.int64)
+    for t in range(k):
+        a = src[t]
+        c = dst[t]
+        nbr[pos[a]] = c
+        pos[a] += 1
+        nbr[pos[c]] = a
+        pos[c] += 1
     return start, nbr
-
-
-@njit(cache=True)
-def _pairs(
-    pts: np.ndarray,
-    idx: np.ndarray,
-    bx: np.ndarray,
-    by: np.ndarray,
-    nx: int,
-    ny: int,
-    bstart: np.ndarray,
-    members: np.ndarray,
-    r2: float,
-    nbr: np.ndarray,
-    pos: np.ndarray,
-    write: bool,
-) -> np.ndarray:
-    """Visit every ordered pair within the radius: count them per point, or (``write``) store
-    each neighbour id at ``nbr[pos[id]]``."""
-    m = idx.shape[0]
-    counts = np.zeros(m, np.int64)
-    for a in range(m):
-        pa = idx[a]
-        xa = pts[pa, 0]
-        ya = pts[pa, 1]
-        for cx in range(max(bx[a] - 1, 0), min(bx[a] + 2, nx)):
-            for cy in range(max(by[a] - 1, 0), min(by[a] + 2, ny)):
-                b = cx * ny + cy
-                for s in range(bstart[b], bstart[b + 1]):
-                    c = members[s]
-                    if c == a:
-                        continue
-                    pc = idx[c]
-                    dx = pts[pc, 0] - xa
-                    dy = pts[pc, 1] - ya
-                    if dx * dx + dy * dy <= r2:
-                        counts[a] += 1
-                        if write:
-                            nbr[pos[pa]] = pc
-                            pos[pa] += 1
-    return counts
