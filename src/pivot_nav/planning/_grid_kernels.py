@@ -14,7 +14,7 @@ from numba import njit
 
 from pivot_nav.planning._kernels import map_pq_one
 
-__all__ = ["descend", "dijkstra_raster", "dilate_rows", "neighbour_csr", "sample_corridor"]
+__all__ = ["descend", "dijkstra_raster", "dilate_rows", "neighbour_csr", "robot_component", "sample_corridor"]
 
 
 @njit(cache=True)
@@ -71,14 +71,18 @@ def dilate_rows(mask: np.ndarray, half_widths: np.ndarray) -> np.ndarray:
     """
     h, w = mask.shape
     big = 1 << 40
-    # Column distance to the nearest True cell in the same row (big when the row has none).
+    # Column distance to the nearest True cell in the same row (rows without one are skipped).
     near = np.full((h, w), big, np.int64)
+    has = np.zeros(h, np.bool_)
     for i in range(h):
         last = -big
         for j in range(w):
             if mask[i, j]:
                 last = j
+                has[i] = True
             near[i, j] = j - last
+        if not has[i]:
+            continue
         last = 2 * big
         for j in range(w - 1, -1, -1):
             if mask[i, j]:
@@ -91,10 +95,10 @@ def dilate_rows(mask: np.ndarray, half_widths: np.ndarray) -> np.ndarray:
         for k in range(half_widths.shape[0]):
             hw = half_widths[k]
             ii = i + k - r
-            if hw < 0 or ii < 0 or ii >= h:
+            if hw < 0 or ii < 0 or ii >= h or not has[ii]:
                 continue
             for j in range(w):
-                if not out[i, j] and near[ii, j] <= hw:
+                if near[ii, j] <= hw:
                     out[i, j] = True
     return out
 
@@ -329,3 +333,64 @@ def neighbour_csr(pts: np.ndarray, idx: np.ndarray, n: int, radius: float) -> tu
         nbr[pos[c]] = a
         pos[c] += 1
     return start, nbr
+
+
+@njit(cache=True)
+def robot_component(
+    blocked: np.ndarray, outside_blocked: bool, cells: np.ndarray, ri: int, rj: int
+) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The corridor's cells (``cells`` (N, 2) grid cells of the raster nodes, plus the robot's
+    (ri, rj)) on a local window of the grid, and the 4-connected free component of the robot.
+
+    Returns ``(i0, j0, free, corridor, component, reach)``: the window's grid offset, (h, w)
+    masks of free corridor cells, corridor cells and the robot's component (uint8), and (N,)
+    whether each node's cell is in that component.
+    """
+    n = cells.shape[0]
+    i0 = ri
+    j0 = rj
+    i1 = ri
+    j1 = rj
+    for k in range(n):
+        i0 = min(i0, cells[k, 0])
+        j0 = min(j0, cells[k, 1])
+        i1 = max(i1, cells[k, 0])
+        j1 = max(j1, cells[k, 1])
+    h = i1 - i0 + 1
+    w = j1 - j0 + 1
+    H, W = blocked.shape
+    corridor = np.zeros((h, w), np.bool_)
+    for k in range(n):
+        corridor[cells[k, 0] - i0, cells[k, 1] - j0] = True
+    corridor[ri - i0, rj - j0] = True
+    free = np.zeros((h, w), np.bool_)
+    for a in range(h):
+        gi = a + i0
+        for b in range(w):
+            if corridor[a, b]:
+                gj = b + j0
+                inside = 0 <= gi < H and 0 <= gj < W
+                free[a, b] = (blocked[gi, gj] == 0) if inside else not outside_blocked
+    comp = np.zeros((h, w), np.uint8)
+    reach = np.zeros(n, np.bool_)
+    ra = ri - i0
+    rb = rj - j0
+    if free[ra, rb]:
+        stack = np.empty(h * w, np.int64)
+        stack[0] = ra * w + rb
+        comp[ra, rb] = 1
+        top = 1
+        while top > 0:
+            top -= 1
+            a = stack[top] // w
+            b = stack[top] - a * w
+            for da, db in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                aa = a + da
+                bb = b + db
+                if 0 <= aa < h and 0 <= bb < w and free[aa, bb] and comp[aa, bb] == 0:
+                    comp[aa, bb] = 1
+                    stack[top] = aa * w + bb
+                    top += 1
+        for k in range(n):
+            reach[k] = comp[cells[k, 0] - i0, cells[k, 1] - j0] == 1
+    return i0, j0, free, corridor, comp, reach

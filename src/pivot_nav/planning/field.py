@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from pivot_nav.costmap import Costmap
 from pivot_nav.planning.path import TaughtPath
@@ -177,8 +176,8 @@ class GridReach:
         i0, j0: costmap cell of local cell (0, 0) (the window may reach outside the map).
         free: (h, w) corridor cells that are not blocked.
         corridor: (h, w) cells holding a raster node (and the robot's cell).
-        label: (h, w) 4-connected components of ``free`` (0 = not free).
-        robot: local cell of the robot; ``robot_label`` its component (0 when blocked).
+        label: (h, w) 1 on the robot's 4-connected component of ``free``, 0 elsewhere.
+        robot: local cell of the robot; ``robot_label`` its label (1, or 0 when blocked).
         node_cells: (n_p, n_q, 2) local cell of each raster node.
         reach_nodes: (n_p, n_q) raster nodes whose cell is in the robot's component.
     """
@@ -206,46 +205,32 @@ def grid_reach(
     *,
     node_cells: NDArray[np.int64] | None = None,
 ) -> GridReach:
-    """Split the corridor's grid cells into 4-connected free components (see the module doc);
+    """The robot's 4-connected component of the corridor's free grid cells (see the module doc);
     ``node_cells`` (N, 2) are the raster nodes' cells when already known."""
+    from pivot_nav.planning._grid_kernels import robot_component
+
     cm = field.costmap
     n_p, n_q = raster.free.shape
     if node_cells is None:
         ii, jj = cm.world_to_cell(raster.xy.reshape(-1, 2))
-    else:
-        ii, jj = node_cells[:, 0], node_cells[:, 1]
+        node_cells = np.stack([ii, jj], axis=1)
     ri, rj = cm.world_to_cell(np.array([robot_xy], dtype=np.float64))
-    ii = np.asarray(ii, np.int64)
-    jj = np.asarray(jj, np.int64)
-    i0 = int(min(ii.min(), ri[0]))
-    j0 = int(min(jj.min(), rj[0]))
-    h = int(max(ii.max(), ri[0])) - i0 + 1
-    w = int(max(jj.max(), rj[0])) - j0 + 1
-    outside = bool(field.prm[3] > 0.5)
-    blocked = np.full((h, w), outside)
-    H, W = field.blocked.shape
-    a0, a1 = max(i0, 0), min(i0 + h, H)
-    b0, b1 = max(j0, 0), min(j0 + w, W)
-    if a1 > a0 and b1 > b0:
-        blocked[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0] = field.blocked[a0:a1, b0:b1] != 0
-    li, lj = ii - i0, jj - j0
-    corridor = np.zeros((h, w), bool)
-    corridor[li, lj] = True
+    cells = np.ascontiguousarray(node_cells, dtype=np.int64)
+    i0, j0, free, corridor, comp, reach = robot_component(
+        field.blocked, bool(field.prm[3] > 0.5), cells, int(ri[0]), int(rj[0])
+    )
     robot = (int(ri[0]) - i0, int(rj[0]) - j0)
-    corridor[robot] = True
-    free = corridor & ~blocked
-    label, _n = ndimage.label(free)
-    robot_label = int(label[robot])
-    reach = (label[li, lj] == robot_label) & (robot_label > 0)
+    robot_label = int(comp[robot])
+    local = cells - np.array([i0, j0], dtype=np.int64)
     return GridReach(
-        i0=i0,
-        j0=j0,
+        i0=int(i0),
+        j0=int(j0),
         free=free,
         corridor=corridor,
-        label=label.astype(np.int32),
+        label=comp.astype(np.int32),
         robot=robot,
         robot_label=robot_label,
-        node_cells=np.stack([li, lj], axis=1).reshape(n_p, n_q, 2),
+        node_cells=local.reshape(n_p, n_q, 2),
         reach_nodes=reach.reshape(n_p, n_q),
     )
 
