@@ -45,25 +45,23 @@ def blocking_cells(
     ``margin`` (the footprint inflation) beyond the window end or the corridor's sides taken:
     their inflation alone can close the corridor's edge, and the caller still needs a region.
     """
-    mask = _blocking_cells(path, field, raster, p_lo=p_lo, p_hi=p_hi, q_max=q_max, p_hint=p_hint, margin=0.0)
+    window = (p_lo, p_hi, q_max)
+    mask = _cut_cells(path, field, raster, window, p_hint, 0.0)
     if margin > 0.0 and not mask.any():
-        mask = _blocking_cells(
-            path, field, raster, p_lo=p_lo, p_hi=p_hi, q_max=q_max, p_hint=p_hint, margin=margin
-        )
+        mask = _cut_cells(path, field, raster, window, p_hint, margin)
     return mask
 
 
-def _blocking_cells(
+def _cut_cells(
     path: TaughtPath,
     field: Field,
     raster: Raster,
-    *,
-    p_lo: float,
-    p_hi: float,
-    q_max: float,
+    window: tuple[float, float, float],
     p_hint: float,
     margin: float,
 ) -> NDArray[np.bool_]:
+    """:func:`blocking_cells` for one margin; ``window`` is (p_lo, p_hi, q_max)."""
+    p_lo, p_hi, q_max = window
     reach = raster.reachable
     blocked = ~raster.free
     lab_b, n_b = ndimage.label(blocked, structure=_EIGHT)
