@@ -45,10 +45,10 @@ def blocking_cells(
     ``margin`` (the footprint inflation) beyond the window end or the corridor's sides taken:
     their inflation alone can close the corridor's edge, and the caller still needs a region.
     """
-    window = (p_lo, p_hi, q_max)
-    mask = _cut_cells(path, field, raster, window, p_hint, 0.0)
+    bounds = (p_lo, p_hi, q_max)
+    mask = _cut_cells(path, field, raster, bounds, p_hint, 0.0)
     if margin > 0.0 and not mask.any():
-        mask = _cut_cells(path, field, raster, window, p_hint, margin)
+        mask = _cut_cells(path, field, raster, bounds, p_hint, margin)
     return mask
 
 
@@ -56,12 +56,12 @@ def _cut_cells(
     path: TaughtPath,
     field: Field,
     raster: Raster,
-    window: tuple[float, float, float],
+    bounds: tuple[float, float, float],
     p_hint: float,
     margin: float,
 ) -> NDArray[np.bool_]:
-    """:func:`blocking_cells` for one margin; ``window`` is (p_lo, p_hi, q_max)."""
-    p_lo, p_hi, q_max = window
+    """:func:`blocking_cells` for one margin; ``bounds`` is (p_lo, p_hi, q_max)."""
+    p_lo, p_hi, q_max = bounds
     reach = raster.reachable
     blocked = ~raster.free
     lab_b, n_b = ndimage.label(blocked, structure=_EIGHT)
