@@ -30,7 +30,8 @@ def expand_vertex(
     c_best: float,
     alpha: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """BIT* vertex expansion: the (key, neighbour) pairs worth queueing from vertex ``v``.
+    """BIT* vertex expansion: the (key, neighbour) pairs worth queueing from vertex ``v``,
+    sorted by key then neighbour.
 
     Samples qualify when the admissible estimate through them beats ``c_best``; with
     ``rewire`` also tree vertices that ``v`` could reach more cheaply. Keys order by
@@ -58,7 +59,12 @@ def expand_vertex(
         keys[k] = gv + d * (1.0 + alpha * (qa * qa + qa * qb + qb * qb) / 3.0) + order_to_robot[x]
         out[k] = x
         k += 1
-    return keys[:k], out[:k]
+    keys = keys[:k]
+    out = out[:k]
+    # Sorted by (key, neighbour), the order a heap of (key, v, x) tuples pops them in.
+    order = np.argsort(out, kind="mergesort")
+    order = order[np.argsort(keys[order], kind="mergesort")]
+    return keys[order], out[order]
 
 
 @njit(cache=True)

@@ -68,7 +68,11 @@ class BitStar:
         self.stalled = False
         self.stall_credit = 0
         self.vertex_queue: list[tuple[float, int]] = []
-        self.edge_queue: list[tuple[float, int, int]] = []
+        # The edge queue holds one entry per expansion, its best edge not yet taken:
+        # (key, v, x, expansion, position) over the sorted lists ``edge_lists``; merged so, the
+        # edges pop in the order of one heap of every (key, v, x), with far fewer pushes.
+        self.edge_queue: list[tuple[float, int, int, int, int]] = []
+        self.edge_lists: list[tuple[list[float], list[int]]] = []
         self.batch_started = False
         self.radius = cfg.connection_radius
         self.neighbours = np.zeros(0, np.int64)
@@ -218,6 +222,7 @@ class BitStar:
         self.vertex_queue = [(float(k), int(v)) for k, v in zip(keys[ok], verts[ok], strict=True)]
         heapq.heapify(self.vertex_queue)
         self.edge_queue = []
+        self.edge_lists = []
 
     def _expand(self, v: int) -> None:
         from pivot_nav.planning._search_kernels import expand_vertex
@@ -231,10 +236,21 @@ class BitStar:
             t.order_to_robot, t.parent, not t.rewired[v], self.best_cost, self.cfg.alpha,
         )  # fmt: skip
         t.rewired[v] = True
-        push = heapq.heappush
-        queue = self.edge_queue
-        for k, x in zip(keys.tolist(), xs.tolist(), strict=True):
-            push(queue, (k, v, x))
+        if len(keys):
+            k, x = keys.tolist(), xs.tolist()
+            heapq.heappush(self.edge_queue, (k[0], v, x[0], len(self.edge_lists), 0))
+            self.edge_lists.append((k, x))
+
+    def _pop_edge(self) -> tuple[int, int]:
+        """The best queued edge (v, x); the next edge of the same expansion takes its place."""
+        eq = self.edge_queue
+        _key, v, x, e, pos = eq[0]
+        k, xs = self.edge_lists[e]
+        if pos + 1 < len(k):
+            heapq.heapreplace(eq, (k[pos + 1], v, xs[pos + 1], e, pos + 1))
+        else:
+            heapq.heappop(eq)
+        return v, x
 
     def search(self, stats: CallStats, budget_s: float) -> bool:
         """Run BIT* until the budget ends or the cost stalls; True when a solution exists."""
@@ -278,7 +294,7 @@ class BitStar:
                     self._expand(v)
             if not eq:
                 continue
-            _key, v, x = heapq.heappop(eq)
+            v, x = self._pop_edge()
             stats.iterations += 1
             if state[x] == DEAD or state[v] != VERTEX:
                 continue
