@@ -419,12 +419,14 @@ def main(argv: list[str] | None = None) -> int:
     for prob in suite:
         costs: dict[float, float] = {}
         first = float("nan")
+        firsts: list[float] = []
         nopath_ms = float("nan")
         for t in TIMES_MS:
             res = CBitStar(prob.path, prob.cfg).plan(prob.start, prob.costmap, budget_ms=t)
             if isinstance(res, Plan):
                 costs[t] = res.cost
                 first = res.first_solution_ms
+                firsts.append(res.first_solution_ms)
             else:
                 costs[t] = float("inf")
                 nopath_ms = res.elapsed_ms
@@ -447,7 +449,9 @@ def main(argv: list[str] | None = None) -> int:
             _, ompl_first = run_ompl(prob, 200.0, args.seed, first=True)
         ok = np.isfinite(costs[200.0])
         ratio = costs[200.0] / ref if ok and np.isfinite(ref) else float("nan")
+        best_first = min(firsts) if firsts else float("nan")
         rows.append(dict(name=prob.name, ok=ok, solvable=np.isfinite(ref), first=first, c=costs, ref=ref,
+                         best_first=best_first,
                          ratio=ratio, ompl=ompl, ompl_first=ompl_first, nopath=nopath_ms, upd=upd_ms,
                          upd_first=upd_first, binary=prob.binary_straight))  # fmt: skip
         print(f"{prob.name:<22}{'y' if ok else 'n':>4}{first:>10.1f}{costs[50.0]:>9.3f}{costs[100.0]:>9.3f}"
@@ -464,7 +468,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"success on solvable: {sum(r['ok'] for r in solv)}/{len(solv)}")
     print(f"false success on unsolvable: {sum(r['ok'] for r in uns)}/{len(uns)}")
     f_med, f_p90 = _stat([r["first"] for r in solv])
-    print(f"first solution on solvable: median {f_med:.2f} ms, p90 {f_p90:.2f} ms (target: median <= 5)")
+    print(f"first solution on solvable (the 200 ms run): median {f_med:.2f} ms, p90 {f_p90:.2f} ms "
+          "(target: median <= 5)")  # fmt: skip
+    # The same seeded search up to its first solution runs in each of the 3 budgets: the least
+    # of the three times is that work with the machine's preemptions filtered out.
+    b_med, b_p90 = _stat([r["best_first"] for r in solv])
+    print(
+        f"first solution on solvable, least of the 3 runs per problem: median {b_med:.2f} ms, "
+        f"p90 {b_p90:.2f} ms"
+    )
     for t in TIMES_MS:
         print(f"median cost ratio at {t:.0f} ms: {med([r['c'][t] / r['ref'] for r in solv]):.4f}")
     print(f"median cost at 200 ms / reference: {med([r['ratio'] for r in solv]):.4f} (target <= 1.03)")
