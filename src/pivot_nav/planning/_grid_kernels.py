@@ -14,7 +14,15 @@ from numba import njit
 
 from pivot_nav.planning._kernels import map_pq_one
 
-__all__ = ["descend", "dijkstra_raster", "dilate_rows", "neighbour_csr", "robot_component", "sample_corridor"]
+__all__ = [
+    "descend",
+    "dijkstra_raster",
+    "dilate_rows",
+    "neighbour_csr",
+    "planning_grid",
+    "robot_component",
+    "sample_corridor",
+]
 
 
 @njit(cache=True)
@@ -101,6 +109,52 @@ def dilate_rows(mask: np.ndarray, half_widths: np.ndarray) -> np.ndarray:
                 if near[ii, j] <= hw:
                     out[i, j] = True
     return out
+
+
+@njit(cache=True)
+def planning_grid(
+    lethal: np.ndarray,
+    unknown: np.ndarray,
+    cost: np.ndarray,
+    unknown_is_lethal: bool,
+    unknown_cost: float,
+    inflate_widths: np.ndarray,
+    ring_widths: np.ndarray,
+    ring_cost: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The planning grid of a costmap in one pass: ``(raw, blocked, cost)``.
+
+    ``raw`` (H, W) bool: lethal cells (and unknown ones when ``unknown_is_lethal``);
+    ``blocked`` (H, W) uint8: ``raw`` dilated by the ``inflate_widths`` disk (see
+    :func:`dilate_rows`; empty = no dilation); ``cost`` (H, W) float32: the costmap cost, NaN
+    and unknown (not raw) cells at ``unknown_cost``, clipped to [0, 1], and at least
+    ``ring_cost`` within the ``ring_widths`` disk of a raw cell (empty = no ring).
+    """
+    h, w = lethal.shape
+    uc = np.float32(unknown_cost)
+    raw = np.empty((h, w), np.bool_)
+    out = np.empty((h, w), np.float32)
+    for i in range(h):
+        for j in range(w):
+            r = lethal[i, j] or (unknown_is_lethal and unknown[i, j])
+            raw[i, j] = r
+            c = cost[i, j]
+            if math.isnan(c) or (unknown[i, j] and not r):
+                c = uc
+            out[i, j] = min(max(c, np.float32(0.0)), np.float32(1.0))
+    grown = dilate_rows(raw, inflate_widths) if inflate_widths.shape[0] else raw.copy()
+    blocked = np.empty((h, w), np.uint8)
+    for i in range(h):
+        for j in range(w):
+            blocked[i, j] = 1 if grown[i, j] else 0
+    if ring_widths.shape[0]:
+        near = dilate_rows(raw, ring_widths)
+        rc = np.float32(ring_cost)
+        for i in range(h):
+            for j in range(w):
+                if near[i, j] and out[i, j] < rc:
+                    out[i, j] = rc
+    return raw, blocked, out
 
 
 @njit(cache=True)

@@ -316,6 +316,8 @@ def warm_up(path: np.ndarray) -> None:
     g.neighbour_csr(np.zeros((2, 2)), np.array([0, 1]), 2, 1.0)
     g.sample_corridor(path, z, z, blocked, cost, prm)
     g.robot_component(blocked, False, np.zeros((1, 2), np.int64), 0, 0)
+    flags = np.zeros((2, 2), np.bool_)
+    g.planning_grid(flags, flags, cost, False, 0.5, np.array([0, 1, 0]), np.zeros(0, np.int64), 0.5)
     sk.node_bounds(np.zeros((1, 2)), np.zeros(1), np.zeros((1, 2)), np.zeros(1), 0.0, 0.0, 0.0, 0.0, True)
     sk.order_estimate(np.zeros((1, 2)), np.zeros(1), 0.0, 1.0, 0.0, 1.0, np.zeros((2, 2)))
     sk.expand_vertex(

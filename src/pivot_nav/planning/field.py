@@ -31,6 +31,7 @@ __all__ = [
     "build_field",
     "descend",
     "dilate_disk",
+    "disk_widths",
     "grid_reach",
     "guide_nodes",
     "rasterise",
@@ -81,18 +82,27 @@ def _disk(radius: float, res: float) -> NDArray[np.bool_] | None:
     return np.asarray((xx**2 + yy**2) <= (radius / res) ** 2 + 1e-9)
 
 
+def disk_widths(radius: float, res: float) -> NDArray[np.int64]:
+    """Half-widths per row of the disk of ``radius`` (m) on cells of ``res`` (a cell is in it when
+    its centre offset is within the radius), for ``_grid_kernels.dilate_rows``; empty when the
+    disk is a single cell."""
+    disk = _disk(radius, res)
+    if disk is None:
+        return np.zeros(0, np.int64)
+    cols = np.abs(np.arange(disk.shape[1]) - disk.shape[1] // 2)
+    widths = np.where(disk.any(axis=1), np.where(disk, cols[None, :], -1).max(axis=1), -1)
+    return np.asarray(widths, dtype=np.int64)
+
+
 def dilate_disk(mask: NDArray[np.bool_], radius: float, res: float) -> NDArray[np.bool_]:
-    """``mask`` dilated by the disk of ``radius`` (m) on cells of ``res`` (a cell joins when its
-    centre offset to a True cell's centre is within the radius); a copy when the disk is a
-    single cell."""
+    """``mask`` dilated by the disk of ``radius`` (m) on cells of ``res`` (as
+    ``scipy.ndimage.binary_dilation`` with that disk)."""
     from pivot_nav.planning._grid_kernels import dilate_rows
 
-    disk = _disk(radius, res)
-    if disk is None or not mask.any():
+    widths = disk_widths(radius, res)
+    if len(widths) == 0 or not mask.any():
         return mask.copy()
-    cols = np.abs(np.arange(disk.shape[1]) - disk.shape[1] // 2)
-    half_widths = np.where(disk.any(axis=1), np.where(disk, cols[None, :], -1).max(axis=1), -1)
-    return np.asarray(dilate_rows(np.ascontiguousarray(mask), half_widths.astype(np.int64)))
+    return np.asarray(dilate_rows(np.ascontiguousarray(mask), widths))
 
 
 def build_field(
@@ -109,28 +119,28 @@ def build_field(
     start_xy: tuple[float, float],
 ) -> Field:
     """Inflate the costmap for a point robot; free an escape disk if the start is only inflated."""
+    from pivot_nav.planning._grid_kernels import planning_grid
+
     res = costmap.resolution
-    raw = costmap.lethal.copy()
-    if unknown_is_lethal:
-        raw |= costmap.unknown
-    cost = np.nan_to_num(costmap.cost.astype(np.float32), nan=unknown_cost)
-    cost = np.where(costmap.unknown & ~raw, np.float32(unknown_cost), cost)
-    cost = np.clip(cost, 0.0, 1.0).astype(np.float32)
-    blocked = dilate_disk(raw, inflation, res)
-    if circumscribed_cost > 0 and raw.any() and circumscribed > inflation:
-        near = dilate_disk(raw, circumscribed, res)
-        cost = np.where(near, np.maximum(cost, np.float32(circumscribed_cost)), cost).astype(np.float32)
+    ring = np.zeros(0, np.int64)
+    if circumscribed_cost > 0 and circumscribed > inflation:
+        ring = disk_widths(circumscribed, res)
+    raw, blocked_u8, cost = planning_grid(
+        np.ascontiguousarray(costmap.lethal), np.ascontiguousarray(costmap.unknown),
+        np.ascontiguousarray(costmap.cost, dtype=np.float32), unknown_is_lethal, unknown_cost,
+        disk_widths(inflation, res), ring, circumscribed_cost,
+    )  # fmt: skip
     escaped = 0
     i0, j0 = costmap.world_to_cell(np.array([start_xy]))
-    if costmap.in_bounds(i0, j0)[0] and blocked[i0[0], j0[0]] and not raw[i0[0], j0[0]]:
+    if costmap.in_bounds(i0, j0)[0] and blocked_u8[i0[0], j0[0]] and not raw[i0[0], j0[0]]:
         # The robot sits in the inflation of an obstacle (noise, a new return close by): let it
         # leave. Inflated-only cells within the inflation radius of the robot become free at
         # the highest cost, so the plan leaves them by the shortest way.
         X, Y = costmap.cell_centers()
         near = (X - start_xy[0]) ** 2 + (Y - start_xy[1]) ** 2 <= (inflation + res) ** 2
-        free_now = near & blocked & ~raw
+        free_now = near & (blocked_u8 != 0) & ~raw
         escaped = int(free_now.sum())
-        blocked = blocked & ~free_now
+        blocked_u8 = np.where(free_now, np.uint8(0), blocked_u8).astype(np.uint8)
         cost = np.where(free_now, np.float32(1.0), cost).astype(np.float32)
     x0, y0 = costmap.origin
     prm = np.array(
@@ -138,7 +148,7 @@ def build_field(
         dtype=np.float64,
     )
     return Field(
-        blocked=np.ascontiguousarray(blocked.astype(np.uint8)),
+        blocked=np.ascontiguousarray(blocked_u8),
         raw=raw,
         cost=np.ascontiguousarray(cost),
         prm=prm,
