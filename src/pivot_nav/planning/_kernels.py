@@ -310,6 +310,7 @@ def warm_up(path: np.ndarray) -> None:
     edge_costs(path, blocked, cost, prm, np.zeros((1, 4)))
     sample_edge(path, prm, 0.0, 0.0, 0.1, 0.0)
     map_pq(path, np.zeros((1, 2)))
+    pq_from_xy(path, np.zeros((1, 2)), 0, 1)
     g.dijkstra_raster(np.ones((2, 2), np.bool_), np.ones((2, 2)), 0.1, 0.1, 0, 0)
     g.dilate_rows(np.ones((2, 2), np.bool_), np.array([0, 1, 0]))
     g.descend(np.zeros((2, 2)), 0, 0, 1, 1)
