@@ -300,6 +300,7 @@ def warm_up(path: np.ndarray) -> None:
     """Load (or compile) every kernel of the planner now, so the first plan's budget is not
     spent on it (each call matches the argument types the planner uses)."""
     from pivot_nav.planning import _grid_kernels as g
+    from pivot_nav.planning import _raster_kernels as rk
     from pivot_nav.planning import _search_kernels as sk
 
     blocked = np.zeros((2, 2), np.uint8)
@@ -311,9 +312,9 @@ def warm_up(path: np.ndarray) -> None:
     sample_edge(path, prm, 0.0, 0.0, 0.1, 0.0)
     map_pq(path, np.zeros((1, 2)))
     pq_from_xy(path, np.zeros((1, 2)), 0, 1)
-    g.dijkstra_raster(np.ones((2, 2), np.bool_), np.ones((2, 2)), 0.1, 0.1, 0, 0)
+    rk.dijkstra_raster(np.ones((2, 2), np.bool_), np.ones((2, 2)), 0.1, 0.1, 0, 0)
     g.dilate_rows(np.ones((2, 2), np.bool_), np.array([0, 1, 0]))
-    g.descend(np.zeros((2, 2)), 0, 0, 1, 1)
+    rk.descend(np.zeros((2, 2)), 0, 0, 1, 1)
     g.neighbour_csr(np.zeros((2, 2)), np.array([0, 1]), 2, 1.0)
     g.sample_corridor(path, z, z, blocked, cost, prm)
     g.robot_component(blocked, False, np.zeros((1, 2), np.int64), 0, 0)

@@ -42,7 +42,7 @@ def guide_plan(
     path: TaughtPath, problem: fld.Problem, robot_pq: NDArray[np.float64], stats: CallStats
 ) -> Plan | None:
     """The raster guide path from ``robot_pq`` to the window end, if every edge checks out exactly."""
-    from pivot_nav.planning._grid_kernels import dijkstra_raster
+    from pivot_nav.planning._raster_kernels import dijkstra_raster
 
     r0 = problem.raster
     f = problem.field
@@ -78,7 +78,7 @@ def grid_plan(
     """A path through the centres of the robot's free grid component (the cells the
     connectivity test found connected), weighted by ``1 + beta c``, shortcut greedily, every
     edge checked exactly."""
-    from pivot_nav.planning._grid_kernels import dijkstra_raster
+    from pivot_nav.planning._raster_kernels import dijkstra_raster
 
     r = problem.raster
     g = r.grid

@@ -261,8 +261,9 @@ def rasterise(
     """Sample the corridor, run Dijkstra from the robot's node (8-connected), then decide
     connectivity on the grid (:func:`grid_reach`; the robot at ``robot_xy``, default the
     image of ``start_pq``)."""
-    from pivot_nav.planning._grid_kernels import dijkstra_raster, sample_corridor
+    from pivot_nav.planning._grid_kernels import sample_corridor
     from pivot_nav.planning._kernels import map_pq
+    from pivot_nav.planning._raster_kernels import dijkstra_raster
 
     n_p = max(2, int(np.ceil((p_hi - p_lo) / step - 1e-9)) + 1)
     n_q = max(3, 2 * int(np.ceil(q_max / step - 1e-9)) + 1)
@@ -301,7 +302,7 @@ def guide_nodes(raster: Raster, end: tuple[int, int]) -> NDArray[np.int64]:
 
 def descend(dist: NDArray[np.float64], start: tuple[int, int], end: tuple[int, int]) -> NDArray[np.int64]:
     """Steepest descent (8-neighbours) on a distance field from ``end`` back to ``start``."""
-    from pivot_nav.planning._grid_kernels import descend as descend_kernel
+    from pivot_nav.planning._raster_kernels import descend as descend_kernel
 
     return np.asarray(descend_kernel(dist, start[0], start[1], end[0], end[1]))
 
