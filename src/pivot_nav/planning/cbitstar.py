@@ -51,6 +51,9 @@ __all__ = ["CBitStar", "NoPath", "Plan", "PlanSource"]
 #: update() plans afresh when the robot projects this far behind where the tree was rooted
 #: (m): a reversing robot or a re-projection onto an earlier pass of the path.
 _MAX_BACKTRACK = 1.0
+#: A robot may project this far beyond either end of the taught path (m) before it is an
+#: error: the path continues straight there, and a stop a little past the end is normal.
+_PATH_END_SLACK = 1.0
 #: Extra p searched around the window when projecting cells onto the path (m): the window's
 #: cells may project a little beyond it at bends.
 _PROJECTION_SLACK = 2.0
@@ -188,7 +191,7 @@ class CBitStar:
                 f"robot at ({x:.2f}, {y:.2f}) is {abs(q):.2f} m from the taught path (p = {p:.2f} m); "
                 f"the corridor allows at most {limit:.2f} m (planner.q_max / planner.max_start_offset)"
             )
-        if p > self.path.length + 1.0 or p < -1.0:
+        if p > self.path.length + _PATH_END_SLACK or p < -_PATH_END_SLACK:
             raise PlanningError(
                 f"robot at ({x:.2f}, {y:.2f}) projects to p = {p:.2f} m, "
                 f"outside the taught path [0, {self.path.length:.2f}]"

@@ -37,6 +37,11 @@ __all__ = [
     "rasterise",
 ]
 
+#: Raster nodes searched each way for a free start node when the robot's nearest one is
+#: blocked (its own point is free): with a step of at most half a cell, 2 nodes reach the
+#: neighbouring cell.
+_START_SEARCH = 2
+
 
 @dataclass
 class Field:
@@ -277,8 +282,8 @@ def rasterise(
     if not free[a, b]:
         # The robot's own point is free (checked by the caller); its nearest node may not be.
         best = None
-        for da in range(-2, 3):
-            for db in range(-2, 3):
+        for da in range(-_START_SEARCH, _START_SEARCH + 1):
+            for db in range(-_START_SEARCH, _START_SEARCH + 1):
                 aa, bb = a + da, b + db
                 if 0 <= aa < n_p and 0 <= bb < n_q and free[aa, bb]:
                     d = da * da + db * db
