@@ -47,7 +47,10 @@ _TAIL: dict[str, tuple[int, list[tuple[tuple[str, ...], int]]]] = {
         296,
         [(("qx", "qy", "qz", "qw"), 296), (("qcov0",), 264), (("ax", "ay", "az"), 96)],
     ),
-    "nav_msgs/msg/Odometry": (680, [(("x", "y", "z"), 680), (("u_odo",), 336)]),
+    "nav_msgs/msg/Odometry": (
+        680,
+        [(("x", "y", "z"), 680), (("oqx", "oqy", "oqz", "oqw"), 656), (("u_odo",), 336)],
+    ),
     "geometry_msgs/msg/TwistStamped": (48, [(("u_cmd",), 48)]),
     "geometry_msgs/msg/Twist": (48, [(("u_cmd",), 48)]),
 }
@@ -69,8 +72,11 @@ def _fields_of(msg: Any, msgtype: str) -> dict[str, float]:
             "ax": a.x, "ay": a.y, "az": a.z,
         }  # fmt: skip
     if msgtype == "nav_msgs/msg/Odometry":
-        p = msg.pose.pose.position
-        return {"x": p.x, "y": p.y, "z": p.z, "u_odo": msg.twist.twist.linear.x}
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        return {
+            "x": p.x, "y": p.y, "z": p.z, "oqx": o.x, "oqy": o.y, "oqz": o.z, "oqw": o.w,
+            "u_odo": msg.twist.twist.linear.x,
+        }  # fmt: skip
     if msgtype == "geometry_msgs/msg/TwistStamped":
         return {"u_cmd": msg.twist.linear.x}
     if msgtype == "geometry_msgs/msg/Twist":
@@ -160,12 +166,10 @@ def _decode_signal(
     conns: Mapping[int, Any],
     conn_ids: NDArray[np.int64],
     raws: list[bytes],
-    bag_t: NDArray[np.float64],
     *,
     bulk: bool,
-    time_source: str,
 ) -> tuple[dict[str, NDArray[np.float64]], NDArray[np.float64], str]:
-    """Decode all messages of one signal; returns (columns, times, decode path)."""
+    """Decode messages of one signal; returns (columns, header stamps (NaN: none), decode path)."""
     n = len(raws)
     columns: dict[str, NDArray[np.float64]] = {}
     stamps = np.full(n, np.nan)
@@ -234,9 +238,7 @@ def _decode_signal(
             st_i = _stamp(msg)
             if st_i is not None:
                 stamps[i] = st_i
-    use_header = time_source == "header"
-    t = np.where(np.isfinite(stamps) & (stamps > 0), stamps, bag_t) if use_header else bag_t
-    return columns, t, "+".join(sorted(paths)) if paths else "none"
+    return columns, stamps, "+".join(sorted(paths)) if paths else "none"
 
 
 def iterate_raw(paths: str | Path | Sequence[str | Path], topics: Sequence[str] | None = None) -> int:
@@ -257,6 +259,66 @@ def _select(reader: Any, name: str, topic: str | None) -> list[Any]:
     return conns
 
 
+class _Chunks:
+    """Decoded columns and times of one signal, gathered chunk by chunk."""
+
+    def __init__(self) -> None:
+        self.columns: list[dict[str, NDArray[np.float64]]] = []
+        self.stamps: list[NDArray[np.float64]] = []
+        self.log: list[NDArray[np.float64]] = []
+        self.paths: set[str] = set()
+        self.count = 0
+
+    def add(self, cols: dict[str, NDArray[np.float64]], stamps: NDArray[np.float64], log: NDArray[np.float64],
+            path: str) -> None:  # fmt: skip
+        self.columns.append(cols)
+        self.stamps.append(stamps)
+        self.log.append(log)
+        self.paths.update(path.split("+"))
+        self.count += len(log)
+
+    def joined(self) -> tuple[dict[str, NDArray[np.float64]], NDArray[np.float64], NDArray[np.float64]]:
+        names = sorted(set().union(*(c.keys() for c in self.columns))) if self.columns else []
+        cols = {
+            n: np.concatenate([c.get(n, np.full(len(lg), np.nan)) for c, lg in zip(self.columns, self.log,
+                                                                                      strict=True)])
+            for n in names
+        }  # fmt: skip
+        stamps = np.concatenate(self.stamps) if self.stamps else np.zeros(0)
+        log = np.concatenate(self.log) if self.log else np.zeros(0)
+        return cols, stamps, log
+
+    @property
+    def path(self) -> str:
+        known = sorted(self.paths - {"none"})
+        return "+".join(known) if known else "none"
+
+
+def _open_reader(paths: str | Path | Sequence[str | Path], warnings_out: list[str]) -> tuple[Any, Any]:
+    """``open_bag``'s reader, or for a single MCAP bag whose end is cut off, the recovery reader."""
+    import contextlib
+
+    from pivot_nav.errors import BagError
+    from pivot_nav.grounding.mcapscan import TruncatedMcapReader, mcap_file_of
+
+    stack = contextlib.ExitStack()
+    try:
+        return stack, stack.enter_context(open_bag(paths))
+    except BagError as exc:
+        seq = [paths] if isinstance(paths, str | Path) else list(paths)
+        mcap = mcap_file_of(seq[0]) if len(seq) == 1 else None
+        if mcap is None:
+            raise
+        try:
+            rec = TruncatedMcapReader(mcap)
+        except (BagError, OSError, ValueError, IndexError) as exc2:
+            raise BagError(f"{exc}; recovery of the readable part failed too: {exc2}") from None
+        if not rec.connections:
+            raise BagError(f"{exc}; its readable part holds no complete chunk") from None
+        warnings_out.append(f"bag {seq[0]}: cannot be opened normally ({exc}); reading its readable part")
+        return stack, rec
+
+
 def read_bag_signals(
     paths: str | Path | Sequence[str | Path],
     *,
@@ -264,23 +326,41 @@ def read_bag_signals(
     bulk: bool = True,
     time_source: str = "header",
     progress: ProgressFn | None = None,
+    chunk_messages: int = 50_000,
+    clock_tolerance_s: float = 1.0,
 ) -> Signals:
     """Read battery, IMU, command and odometry signals from one or more bags.
+
+    Messages are decoded chunk by chunk (at most ``chunk_messages`` raw messages per signal are
+    held at a time), so memory grows with the decoded numbers only. Times are put on one clock
+    per bag (:mod:`pivot_nav.grounding.clock`); the choice is a note and ``sources["_clock"]``.
+    A single MCAP bag cut off mid-chunk is read up to the last complete chunk, with a
+    :class:`~pivot_nav.grounding.errors.GroundingWarning` and a note saying where it stopped.
 
     Args:
         paths: ROS 1 ``.bag`` files or ROS 2 bag directories (sqlite3 or mcap).
         topics: topic per signal (keys ``battery``, ``imu``, ``cmd``, ``odom``); a signal without
             a name uses the only topic of its message type, and is missing when there is none.
         bulk: decode fixed-layout messages in bulk (numpy) instead of one by one.
-        time_source: ``header`` (header stamps, bag time where zero or absent) or ``bag``.
+        time_source: ``header`` (header stamps, log time on topics without them, one clock per
+            bag) or ``bag`` (log time everywhere).
         progress: called as ``progress(done, total)`` every few thousand messages.
+        chunk_messages: raw messages of one signal decoded together.
+        clock_tolerance_s: header and log clocks further apart than this are different clocks.
 
     Raises:
         BagError: a named topic is missing or has another type, or several topics could hold a
             signal; the message lists the available topics.
     """
+    import warnings
+
+    from pivot_nav.grounding.clock import TopicTimes, resolve_clock
+    from pivot_nav.grounding.errors import GroundingWarning
+
     topics = dict(topics or {})
-    with open_bag(paths) as reader:
+    opened: list[str] = []
+    stack, reader = _open_reader(paths, opened)
+    with stack:
         selected: dict[str, list[Any]] = {}
         for name in SIGNAL_MSGTYPES:
             conns = _select(reader, name, topics.get(name))
@@ -296,44 +376,65 @@ def read_bag_signals(
         raws: dict[str, list[bytes]] = {n: [] for n in selected}
         cids: dict[str, list[int]] = {n: [] for n in selected}
         times: dict[str, list[int]] = {n: [] for n in selected}
+        chunks: dict[str, _Chunks] = {n: _Chunks() for n in selected}
+
+        def flush(name: str) -> None:
+            if not raws[name]:
+                return
+            cols, stamps, path = _decode_signal(
+                reader, conn_map, np.asarray(cids[name], dtype=np.int64), raws[name], bulk=bulk
+            )
+            log = np.asarray(times[name], dtype=np.int64).astype(np.float64) * 1e-9
+            chunks[name].add(cols, stamps, log, path)
+            raws[name], cids[name], times[name] = [], [], []
+
         done = 0
         every = 20000
         if progress is not None:
             progress(0, total)
         for conn, t_ns, raw in reader.messages(connections=list(conn_map.values())):
             name = by_id[conn.id]
-            raws[name].append(raw)
+            raws[name].append(bytes(raw))
             cids[name].append(conn.id)
             times[name].append(t_ns)
+            if len(raws[name]) >= chunk_messages:
+                flush(name)
             done += 1
             if progress is not None and done % every == 0:
                 progress(done, total)
+        for name in selected:
+            flush(name)
         if progress is not None:
             progress(done, total)
         sig = Signals()
+        sig.notes.extend(opened)
+        stopped = getattr(reader, "where_stopped", None)
+        if stopped is not None:
+            msg = stopped()
+            sig.notes.append(msg)
+            sig.sources["_truncated"] = {"where": msg, "byte": reader.stopped_at, "size": reader.size}
+            warnings.warn(msg, GroundingWarning, stacklevel=2)
         available = [f"{t.topic} [{t.msgtype}]" for t in list_topics(reader)]
+        joined = {n: chunks[n].joined() for n in selected}
+        raw_times = {
+            n: TopicTimes(joined[n][1], joined[n][2], selected[n][0].msgtype in _HAS_HEADER) for n in selected
+        }
+        t_of, clock = resolve_clock(raw_times, time_source=time_source, tolerance_s=clock_tolerance_s)
+        sig.notes.append(clock.note())
+        sig.sources["_clock"] = clock.to_dict()
         for name in selected:
-            bag_t = np.asarray(times[name], dtype=np.int64).astype(np.float64) * 1e-9
-            cols, t, path = _decode_signal(
-                reader,
-                conn_map,
-                np.asarray(cids[name], dtype=np.int64),
-                raws[name],
-                bag_t,
-                bulk=bulk,
-                time_source=time_source,
-            )
+            cols = joined[name][0]
             topic = selected[name][0].topic
             sig.sources[name] = {
                 "topic": topic,
                 "msgtype": selected[name][0].msgtype,
-                "count": len(raws[name]),
-                "decode": path,
+                "count": chunks[name].count,
+                "decode": chunks[name].path,
                 "found": "named" if name in topics else "auto",
             }
             if name not in topics:
                 sig.notes.append(f"{name}: using {topic} (the only {selected[name][0].msgtype} topic)")
-            series = _to_series(name, t, cols, sig.notes)
+            series = _to_series(name, t_of[name], cols, sig.notes)
             setattr(sig, name, series)
         seq = [paths] if isinstance(paths, str | Path) else list(paths)
         sig.sources["_bag"] = {"paths": [str(p) for p in seq], "topics": available}
@@ -358,7 +459,9 @@ def _to_series(
             )
         return Series.from_columns(t, **acc)
     if name == "odom":
-        return Series.from_columns(t, x=cols["x"], y=cols["y"], z=cols["z"], u_odo=cols["u_odo"])
+        qx, qy, qz, qw = (cols[k] for k in ("oqx", "oqy", "oqz", "oqw"))
+        yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        return Series.from_columns(t, x=cols["x"], y=cols["y"], z=cols["z"], u_odo=cols["u_odo"], yaw=yaw)
     if name == "cmd":
         return Series.from_columns(t, u_cmd=cols["u_cmd"])
     return Series.from_columns(t, voltage=cols["voltage"], current=cols["current"])

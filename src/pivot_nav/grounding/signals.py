@@ -28,7 +28,7 @@ SIGNAL_COLUMNS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "battery": (("voltage", "current"), ()),
     "imu": (("ax", "ay", "az"), ("qx", "qy", "qz", "qw")),
     "cmd": (("u_cmd",), ()),
-    "odom": (("x", "y"), ("z", "u_odo")),
+    "odom": (("x", "y"), ("z", "u_odo", "yaw")),
 }
 """(required, optional) columns of each signal; the same names as the CSV/Parquet logs."""
 
