@@ -16,7 +16,7 @@ from pydantic import Field, ValidationError
 
 from pivot_nav.config.base import Section
 from pivot_nav.config.geometry import GeometryConfig
-from pivot_nav.config.grounding import GroundingConfig
+from pivot_nav.config.grounding import CalibrationConfig, GroundingConfig
 from pivot_nav.config.navigation import NavigationConfig
 from pivot_nav.config.planner import PlannerConfig
 from pivot_nav.config.robot import RobotConfig
@@ -25,6 +25,7 @@ from pivot_nav.config.sim import SimConfig
 from pivot_nav.errors import ConfigError
 
 __all__ = [
+    "CalibrationConfig",
     "GeometryConfig",
     "GroundingConfig",
     "NavigationConfig",
@@ -51,6 +52,7 @@ class PivotConfig(Section):
     grounding: GroundingConfig = Field(default_factory=GroundingConfig)
     navigation: NavigationConfig = Field(default_factory=NavigationConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
+    calibration: CalibrationConfig = Field(default_factory=CalibrationConfig)
 
 
 def _validate(data: dict[str, Any], source: str) -> PivotConfig:

@@ -68,7 +68,14 @@ class GroundingConfig(Section):
     time_source: str = Field(
         "header",
         pattern="^(header|bag)$",
-        description="Message time: header stamp (bag time where the stamp is zero) or bag receive time.",
+        description="Message time: header stamps on topics that have them, one clock per bag (topics "
+        "without headers moved onto the header clock when the two disagree), or bag (log) time everywhere.",
+    )
+    clock_tolerance_s: float = Field(
+        1.0,
+        gt=0,
+        description="Header and log clocks further apart than this (median) are different clocks, as in "
+        "simulated-time bags (s).",
     )
     bulk_decode: bool = Field(True, description="Decode fixed-layout messages in bulk with numpy.")
     topics: dict[str, str] = Field(
@@ -96,3 +103,36 @@ class GroundingConfig(Section):
         if bad:
             raise ValueError(f"unknown signal(s) {sorted(bad)} in topics; accepted: battery, imu, cmd, odom")
         return v
+
+
+class CalibrationConfig(Section):
+    """Calibration from a recorded drive: which scan each window is assessed from, and its ROI."""
+
+    lookahead_m: float = Field(
+        6.0,
+        ge=0,
+        description="Each window is assessed from the scan taken when the robot was this far (travelled "
+        "distance) before the window's start (m).",
+    )
+    scan_tolerance_m: float = Field(
+        1.0,
+        gt=0,
+        description="The chosen scan must lie within this travelled distance of the target point; "
+        "windows without such a scan get no prediction (m).",
+    )
+    scan_topic: str | None = Field(
+        None, description="PointCloud2 topic of the scans (None: the only PointCloud2 topic of the bag)."
+    )
+    strip_width_m: float | None = Field(
+        None, gt=0, description="Width of the swept strip used as ROI (None: robot.width) (m)."
+    )
+    lidar_xyz: tuple[float, float, float] | None = Field(
+        None,
+        description="Position of the LiDAR in the robot frame, added to each scan (m); None: "
+        "(0, 0, robot.lidar_height).",
+    )
+    batch_size: int = Field(
+        16,
+        ge=1,
+        description="Queries rendered and sent together; bounds the scans and views held at once.",
+    )

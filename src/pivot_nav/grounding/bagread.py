@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from pivot_nav.grounding.signals import Series, Signals
 from pivot_nav.io.bags import find_topic, list_topics, open_bag
 
-__all__ = ["SIGNAL_MSGTYPES", "ProgressFn", "iterate_raw", "read_bag_signals"]
+__all__ = ["SIGNAL_MSGTYPES", "ProgressFn", "iterate_raw", "open_readable", "read_bag_signals"]
 
 ProgressFn = Callable[[int, int], None]
 """Called as ``progress(done, total)`` while messages are read."""
@@ -294,8 +294,11 @@ class _Chunks:
         return "+".join(known) if known else "none"
 
 
-def _open_reader(paths: str | Path | Sequence[str | Path], warnings_out: list[str]) -> tuple[Any, Any]:
-    """``open_bag``'s reader, or for a single MCAP bag whose end is cut off, the recovery reader."""
+def open_readable(paths: str | Path | Sequence[str | Path], warnings_out: list[str]) -> tuple[Any, Any]:
+    """(exit stack, reader): ``open_bag``'s reader, or the recovery reader of a single MCAP bag cut off mid-chunk.
+
+    Notes on the fallback are appended to ``warnings_out``.
+    """
     import contextlib
 
     from pivot_nav.errors import BagError
@@ -359,7 +362,7 @@ def read_bag_signals(
 
     topics = dict(topics or {})
     opened: list[str] = []
-    stack, reader = _open_reader(paths, opened)
+    stack, reader = open_readable(paths, opened)
     with stack:
         selected: dict[str, list[Any]] = {}
         for name in SIGNAL_MSGTYPES:

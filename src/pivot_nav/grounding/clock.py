@@ -75,7 +75,9 @@ class BagClock:
 
     def note(self) -> str:
         """The choice in words."""
-        off = "no stamped topic" if not np.isfinite(self.offset_s) else f"log - header = {self.offset_s:.3f} s"
+        off = (
+            "no stamped topic" if not np.isfinite(self.offset_s) else f"log - header = {self.offset_s:.3f} s"
+        )
         if self.time_source == "bag":
             return f"clock: log time on every topic (--time-source bag); {off}"
         parts = [f"clock: header stamps on {', '.join(self.header_topics) or 'no topic'}"]
@@ -91,6 +93,20 @@ class BagClock:
         for name, n in self.dropped_zero.items():
             parts.append(f"{name}: {n} message(s) with a zero stamp off this topic's clock dropped")
         return "; ".join(parts)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> BagClock:
+        """Inverse of :meth:`to_dict`."""
+        off = d.get("offset_s")
+        return cls(
+            time_source=str(d.get("time_source", "header")),
+            offset_s=float("nan") if off is None else float(off),
+            shifted=list(d.get("shifted", [])),
+            header_topics=list(d.get("header_topics", [])),
+            log_topics=list(d.get("log_topics", [])),
+            dropped_zero=dict(d.get("dropped_zero", {})),
+            tolerance_s=float(d.get("tolerance_s", 1.0)),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (NaN offset as None)."""

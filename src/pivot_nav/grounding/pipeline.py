@@ -7,6 +7,7 @@ body is the outline. ``read_signals`` reads bags and logs alike.
 from __future__ import annotations
 
 import csv
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +28,16 @@ from pivot_nav.grounding.signals import Series, Signals, signals_from_logs
 from pivot_nav.grounding.windows import Windows, make_windows, travelled_distance
 from pivot_nav.io.logs import is_log
 
-__all__ = ["GroundingResult", "compute_metrics", "ground", "read_signals"]
+__all__ = [
+    "GroundingResult",
+    "Measured",
+    "attach",
+    "compute_metrics",
+    "fit",
+    "ground",
+    "measure",
+    "read_signals",
+]
 
 _SIGNAL_OF = {"power": ("battery",), "vibration": ("imu",), "slip": ("cmd", "odom")}
 
@@ -57,6 +67,7 @@ def read_signals(
         topics={**cfg.topics, **dict(topics or {})},
         bulk=cfg.bulk_decode,
         time_source=cfg.time_source,
+        clock_tolerance_s=cfg.clock_tolerance_s,
         progress=progress,
     )
 
@@ -81,6 +92,8 @@ class GroundingResult:
     track: Series | None = None
     notes: list[str] = field(default_factory=list)
     sources: dict[str, Any] = field(default_factory=dict)
+    bags: NDArray[np.object_] | None = None
+    failures: dict[str, str] = field(default_factory=dict)
 
     @property
     def missing_metrics(self) -> list[str]:
@@ -113,6 +126,9 @@ class GroundingResult:
             cols["geometry"] = self.geometry
         return cols
 
+    def _bag_of(self, k: int) -> str:
+        return "" if self.bags is None else str(self.bags[k])
+
     def write_csv(self, path: str | Path) -> Path:
         """Write ``windows.csv`` (empty cells for NaN)."""
         p = Path(path)
@@ -120,9 +136,11 @@ class GroundingResult:
         names = list(cols)
         with p.open("w", newline="", encoding="utf-8") as fh:
             wr = csv.writer(fh)
-            wr.writerow(names)
+            lead = ["bag"] if self.bags is not None else []
+            wr.writerow(lead + names)
             for k in range(len(self.windows)):
-                wr.writerow(["" if not np.isfinite(v := cols[n][k]) else f"{float(v):.9g}" for n in names])
+                row = ["" if not np.isfinite(v := cols[n][k]) else f"{float(v):.9g}" for n in names]
+                wr.writerow(([self._bag_of(k)] if lead else []) + row)
         return p
 
     def summary(self) -> dict[str, Any]:
@@ -160,8 +178,19 @@ class GroundingResult:
                 "slip_mps": _nanmean(self.metrics.slip_mps),
             },
             "sources": self.sources,
+            "clock": _clocks(self.sources),
+            "bags": None if self.bags is None else sorted({str(b) for b in self.bags}),
+            "failures": dict(self.failures),
             "notes": self.notes,
         }
+
+
+def _clocks(sources: dict[str, Any]) -> Any:
+    """The clock of the data set, or of each bag when several were merged."""
+    if "_clock" in sources:
+        return sources["_clock"]
+    per = {k: v["_clock"] for k, v in sources.items() if isinstance(v, dict) and "_clock" in v}
+    return per or None
 
 
 def _nanmean(a: NDArray[np.float64]) -> float | None:
@@ -254,6 +283,43 @@ def _with_speed_from_positions(odom: Series, min_step_m: float) -> Series:
     return Series(base.t, np.column_stack([base.values, u]), (*base.columns, "u_odo"))
 
 
+@dataclass
+class Measured:
+    """One data set's (one bag's) windows and raw metrics, before normalisation and correlation.
+
+    This is what a worker returns for its bag; :func:`fit` merges several into one grounding.
+    ``predictions`` (K, 3) and ``geometry`` (K,) are aligned with ``windows`` when known.
+    """
+
+    name: str
+    windows: Windows
+    metrics: Metrics
+    available: list[str]
+    missing_signals: list[str]
+    vibration_info: VibrationInfo | None
+    track: Series | None
+    notes: list[str] = field(default_factory=list)
+    sources: dict[str, Any] = field(default_factory=dict)
+    predictions: NDArray[np.float64] | None = None
+    geometry: NDArray[np.float64] | None = None
+
+
+def measure(signals: Signals, cfg: GroundingConfig | None = None, *, name: str = "") -> Measured:
+    """Clean ``signals`` and compute their windows and raw metrics (the per-bag half of :func:`ground`).
+
+    Raises:
+        SignalError, InsufficientDataError: see :func:`compute_metrics`.
+    """
+    cfg = cfg or GroundingConfig()
+    clean = signals.cleaned(cfg.max_gap_s)
+    windows, metrics, available, vinfo = compute_metrics(clean, cfg)
+    notes = list(clean.notes) + (list(vinfo.notes) if vinfo is not None else [])
+    return Measured(
+        name=name, windows=windows, metrics=metrics, available=available, missing_signals=clean.missing,
+        vibration_info=vinfo, track=clean.odom, notes=notes, sources=_sources_summary(clean),
+    )  # fmt: skip
+
+
 def ground(
     signals: Signals,
     cfg: GroundingConfig | None = None,
@@ -262,7 +328,7 @@ def ground(
     geometry: NDArray[Any] | Callable[[Windows, Series], NDArray[Any] | None] | None = None,
     calibration: Calibration | None = None,
 ) -> GroundingResult:
-    """Physical grounding of one data set (paper section III-C).
+    """Physical grounding of one data set (paper section III-C): :func:`measure`, then :func:`fit`.
 
     Args:
         signals: raw signals (cleaned here: NaN dropped, reorderings sorted, clock jumps raise).
@@ -282,47 +348,124 @@ def ground(
             no prediction at all.
     """
     cfg = cfg or GroundingConfig()
-    clean = signals.cleaned(cfg.max_gap_s)
-    notes = list(clean.notes)
-    windows, metrics, available, vinfo = compute_metrics(clean, cfg)
-    if vinfo is not None:
-        notes.extend(vinfo.notes)
+    m = measure(signals, cfg)
+    attach(m, predictions=predictions, geometry=geometry)
+    return fit([m], cfg, calibration=calibration)
+
+
+def attach(
+    m: Measured,
+    *,
+    predictions: PredictionSource | NDArray[Any] | None = None,
+    geometry: NDArray[Any] | Callable[[Windows, Series], NDArray[Any] | None] | None = None,
+) -> Measured:
+    """Align predictions and geometry scores with ``m``'s windows (validated) and store them in ``m``.
+
+    Raises:
+        PredictionError: wrong shape, or a score outside [0, 1].
+        CalibrationError: geometry scores of the wrong length.
+    """
+    if predictions is not None:
+        if isinstance(predictions, PredictionSource):
+            m.predictions = check_predictions(
+                predictions.predict(m.windows), len(m.windows), where=predictions.name
+            )
+            m.notes.extend(getattr(predictions, "notes", []) or [])
+        else:
+            m.predictions = check_predictions(predictions, len(m.windows))
+    if callable(geometry):
+        assert m.track is not None
+        geometry = geometry(m.windows, m.track)
+    if geometry is not None:
+        geom = np.asarray(geometry, dtype=np.float64).reshape(-1)
+        if geom.shape != (len(m.windows),):
+            raise CalibrationError(f"geometry scores: expected {len(m.windows)} values, got {geom.shape}")
+        m.geometry = geom
+    return m
+
+
+def _concat_windows(parts: Sequence[Windows]) -> Windows:
+    def cat(name: str) -> NDArray[np.float64]:
+        return np.concatenate([getattr(w, name) for w in parts]) if parts else np.zeros(0)
+
+    skipped = [s for w in parts for s in w.skipped]
+    return Windows(
+        cat("d"), cat("d_start"), cat("d_end"), cat("t_start"), cat("t_end"), skipped,
+        float(sum(w.total_distance_m for w in parts)),
+    )  # fmt: skip
+
+
+def fit(
+    measured: Sequence[Measured],
+    cfg: GroundingConfig | None = None,
+    *,
+    calibration: Calibration | None = None,
+) -> GroundingResult:
+    """Normalise, correlate and weigh the windows of one or more measured data sets as one table.
+
+    Scalers are fitted on all windows together; correlations pair every window that has both a
+    prediction and a measurement. A modality measured in some data sets only is NaN elsewhere.
+
+    Raises:
+        InsufficientDataError: ``measured`` is empty.
+        CalibrationError: predictions given but fewer than 3 paired windows, zero variance, or
+            no prediction for any measured metric.
+    """
+    cfg = cfg or GroundingConfig()
+    if not measured:
+        raise InsufficientDataError("no data set to ground")
+    windows = _concat_windows([m.windows for m in measured])
+    metrics = Metrics(
+        *(np.concatenate([getattr(m.metrics, f) for m in measured])
+          for f in ("power_w", "vibration", "slip_mps", "u_cmd", "u_odo")),
+        info=dict(measured[0].metrics.info),
+    )  # fmt: skip
+    available = [mod for mod in MODALITIES if any(mod in m.available for m in measured)]
+    missing_signals = sorted(set().union(*(set(m.missing_signals) for m in measured)))
+    vinfo = next((m.vibration_info for m in measured if m.vibration_info is not None), None)
+    notes: list[str] = []
+    for m in measured:
+        notes.extend(f"{m.name}: {n}" if m.name and len(measured) > 1 else n for n in m.notes)
     # Normalisation: fitted here, or reused from a calibration.
     raw = metrics.as_array()
     scalers: dict[str, Scaler | None] = {}
-    for j, m in enumerate(MODALITIES):
-        if m not in available:
-            scalers[m] = None
-        elif calibration is not None and calibration.scalers.get(m) is not None:
-            scalers[m] = calibration.scalers[m]
+    for j, mod in enumerate(MODALITIES):
+        if mod not in available:
+            scalers[mod] = None
+        elif calibration is not None and calibration.scalers.get(mod) is not None:
+            scalers[mod] = calibration.scalers[mod]
         else:
-            scalers[m] = Scaler.fit(raw[:, j], kind=cfg.normalisation, percentiles=cfg.percentiles)
+            scalers[mod] = Scaler.fit(raw[:, j], kind=cfg.normalisation, percentiles=cfg.percentiles)
     normalised = np.full_like(raw, np.nan)
-    for j, m in enumerate(MODALITIES):
-        if (s := scalers[m]) is not None:
-            normalised[:, j] = s.transform(raw[:, j])
-    tau_ref = np.nanmean(normalised[:, [MODALITIES.index(m) for m in available]], axis=1)
+    for j, mod in enumerate(MODALITIES):
+        if (sc := scalers[mod]) is not None:
+            normalised[:, j] = sc.transform(raw[:, j])
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        tau_ref = np.nanmean(normalised[:, [MODALITIES.index(mod) for mod in available]], axis=1)
     if len(available) < 3:
         notes.append(f"tau_ref averages the available metrics only: {', '.join(available)}")
     # Correlations and weights.
     pred = None
+    if any(m.predictions is not None for m in measured):
+        pred = np.concatenate(
+            [
+                m.predictions if m.predictions is not None else np.full((len(m.windows), 3), np.nan)
+                for m in measured
+            ]
+        )
     correlations: dict[str, Correlation | None] = dict.fromkeys(MODALITIES)
     weights_notes: list[str] = []
-    if predictions is not None:
-        if isinstance(predictions, PredictionSource):
-            pred = check_predictions(predictions.predict(windows), len(windows), where=predictions.name)
-            notes.extend(getattr(predictions, "notes", []) or [])
-        else:
-            pred = check_predictions(predictions, len(windows))
-        usable = [m for m in available if np.isfinite(pred[:, MODALITIES.index(m)]).any()]
+    if pred is not None:
+        usable = [mod for mod in available if np.isfinite(pred[:, MODALITIES.index(mod)]).any()]
         if not usable:
             raise CalibrationError(
                 f"no window has a prediction for a measured metric ({', '.join(available)}); "
                 "check that the predictions' d values match the windows' centres"
             )
-        for m in usable:
-            j = MODALITIES.index(m)
-            correlations[m] = pearson(pred[:, j], normalised[:, j], what=m)
+        for mod in usable:
+            j = MODALITIES.index(mod)
+            correlations[mod] = pearson(pred[:, j], normalised[:, j], what=mod)
     if calibration is not None:
         weights = dict(calibration.weights)
         weights_source = (
@@ -335,6 +478,11 @@ def ground(
         default = Calibration.default()
         weights, weights_source = dict(default.weights), "paper"
     notes.extend(weights_notes)
+    sources: dict[str, Any] = (
+        dict(measured[0].sources)
+        if len(measured) == 1
+        else {m.name or str(k): m.sources for k, m in enumerate(measured)}
+    )
     cal = Calibration(
         weights=weights,
         r={m: (c.r if c else None) for m, c in correlations.items()},
@@ -345,7 +493,7 @@ def ground(
         window_m=cfg.window_m,
         stride_m=cfg.stride_m,
         band_hz=vinfo.band_hz if vinfo is not None else cfg.band_hz,
-        sources=_sources_summary(clean),
+        sources=sources,
         weights_source=weights_source,
         notes=weights_notes,
     )
@@ -359,18 +507,17 @@ def ground(
             notes.append(str(exc))
         cal.tau_ref_corr = tau_ref_corr
     geom = None
-    if callable(geometry):
-        assert clean.odom is not None
-        geometry = geometry(windows, clean.odom)
-    if geometry is not None:
-        geom = np.asarray(geometry, dtype=np.float64).reshape(-1)
-        if geom.shape != (len(windows),):
-            raise CalibrationError(f"geometry scores: expected {len(windows)} values, got {geom.shape}")
+    if any(m.geometry is not None for m in measured):
+        geom = np.concatenate(
+            [m.geometry if m.geometry is not None else np.full(len(m.windows), np.nan) for m in measured]
+        )
+    bags = np.concatenate([np.full(len(m.windows), m.name, dtype=object) for m in measured])
     return GroundingResult(
         windows=windows, metrics=metrics, normalised=normalised, tau_ref=tau_ref, calibration=cal,
-        available=available, missing_signals=clean.missing, predictions=pred, tau=tau, geometry=geom,
-        correlations=correlations, tau_ref_corr=tau_ref_corr, vibration_info=vinfo, track=clean.odom,
-        notes=notes, sources=_sources_summary(clean),
+        available=available, missing_signals=missing_signals, predictions=pred, tau=tau, geometry=geom,
+        correlations=correlations, tau_ref_corr=tau_ref_corr, vibration_info=vinfo,
+        track=measured[0].track if len(measured) == 1 else None, notes=notes, sources=sources,
+        bags=bags if len(measured) > 1 else None,
     )  # fmt: skip
 
 

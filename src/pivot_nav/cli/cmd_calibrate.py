@@ -1,0 +1,241 @@
+"""``pivot calibrate``: VLM predictions along recorded drives, then correlations and weights.
+
+For every distance window, the scan taken ``--lookahead`` metres before it is shown to the
+assessor with the strip the robot later swept over the window as ROI (five views); the answers
+go to ``predictions.csv`` and the grounding writes ``calibration.yaml``, ``windows.csv`` and the
+figures. Examples::
+
+    pivot calibrate drive/ --assessor openai --out calib/
+    pivot calibrate drive/ --assessor openai --base-url http://localhost:8000/v1 --api chat --model qwen2.5-vl
+    pivot calibrate drive/ --dry-run                       # render and count, ask nothing
+    pivot calibrate teach/bag --assessor sim               # a `pivot teach` drive, simulated VLM
+    pivot calibrate day1/*.mcap --workers 2                # one Dask task per bag, merged
+    pivot calibrate day1/ day2/ --scheduler tcp://10.0.0.5:8786
+
+An interrupted run continues where it stopped: answers already in the cache are not asked again.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from pivot_nav.cli.common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    ConfigOption,
+    JsonOption,
+    SetOption,
+    console,
+    err_console,
+    exit_on_error,
+    load_cli_config,
+    make_run,
+    print_json,
+)
+from pivot_nav.config import PivotConfig
+from pivot_nav.errors import ConfigError
+
+__all__ = ["RegistryAssessor", "TeachSimAssessor", "calibrate_cmd", "register"]
+
+
+class RegistryAssessor:
+    """``factory(bag) -> assessor`` building a registry assessor from a semantic config (picklable)."""
+
+    def __init__(self, name: str, cfg: PivotConfig) -> None:
+        self.name = name
+        self.cfg = cfg
+
+    def __call__(self, bag: Path) -> Any:
+        from pivot_nav.semantic import make_assessor
+
+        return make_assessor(self.name, self.cfg.semantic)
+
+
+class TeachSimAssessor:
+    """The simulated VLM of a drive written by ``pivot teach`` (picklable factory).
+
+    ``pivot teach`` writes ``summary.json`` (segment, seed) and ``config.yaml`` beside its bag;
+    they rebuild the drive's world, which the simulated VLM reads under each ROI.
+    """
+
+    def __call__(self, bag: Path) -> Any:
+        import pivot_nav.sim  # noqa: F401  (registers the "sim" assessor)
+        from pivot_nav.config import load_config
+        from pivot_nav.semantic import make_assessor
+        from pivot_nav.sim.scenario import make_route
+
+        run_dir = Path(bag).resolve().parent
+        summary = run_dir / "summary.json"
+        if not summary.is_file() or not (run_dir / "config.yaml").is_file():
+            raise ConfigError(
+                f"--assessor sim needs the world of the drive: {summary} and config.yaml beside the bag, "
+                "as `pivot teach` writes them; for a real robot's bag use --assessor openai or replay"
+            )
+        info = json.loads(summary.read_text(encoding="utf-8"))
+        if "segment" not in info or "seed" not in info:
+            raise ConfigError(f"{summary} lacks 'segment' and 'seed' (not written by `pivot teach`?)")
+        cfg = load_config(run_dir / "config.yaml")
+        seed = int(info["seed"])
+        world = make_route(seed, str(info["segment"]), cfg).teach_world()
+        return make_assessor(
+            "sim", cfg.semantic, world=world, sim_cfg=cfg.sim, seed=seed, mass=cfg.robot.mass
+        )
+
+
+def _sim_defaults(cfg: PivotConfig, bags: list[Path]) -> PivotConfig:
+    """For a `pivot teach` drive: the LiDAR mount of the simulator it was recorded with."""
+    if cfg.calibration.lidar_xyz is not None or not bags:
+        return cfg
+    teach_cfg = Path(bags[0]).resolve().parent / "config.yaml"
+    if not teach_cfg.is_file():
+        return cfg
+    from pivot_nav.config import load_config
+
+    t = load_config(teach_cfg)
+    mx, my, mz = t.sim.lidar.mount_xyz
+    cfg.calibration.lidar_xyz = (mx, my, mz + t.robot.lidar_height)
+    return cfg
+
+
+def calibrate_cmd(
+    bags: Annotated[list[Path], typer.Argument(help="Bags with scans, odometry and signals.")],
+    assessor: Annotated[str, typer.Option(help="openai, replay or sim (a `pivot teach` drive).")] = "openai",
+    lookahead: Annotated[
+        float | None, typer.Option(help="Scan taken this far before each window (m, default 6).")
+    ] = None,
+    window: Annotated[float | None, typer.Option("--window", help="Window length (m).")] = None,
+    scan_topic: Annotated[str | None, typer.Option("--scan-topic", help="PointCloud2 topic.")] = None,
+    time_source: Annotated[
+        str | None, typer.Option("--time-source", help="header (one clock per bag) or bag (log time).")
+    ] = None,
+    model: Annotated[str | None, typer.Option(help="Model name.")] = None,
+    base_url: Annotated[str | None, typer.Option("--base-url", help="OpenAI-compatible endpoint.")] = None,
+    api: Annotated[str | None, typer.Option(help="responses or chat.")] = None,
+    concurrency: Annotated[int | None, typer.Option(help="Requests in flight at once.")] = None,
+    retries: Annotated[int | None, typer.Option(help="Retries on 429, 5xx and timeouts.")] = None,
+    cache_dir: Annotated[Path | None, typer.Option("--cache-dir", help="Answer cache directory.")] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Render and count; send nothing.")] = False,
+    workers: Annotated[int, typer.Option(help="Local Dask cluster of N worker processes.")] = 0,
+    scheduler: Annotated[str | None, typer.Option(help="Existing Dask scheduler, tcp://HOST:PORT.")] = None,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the PNG figures.")] = True,
+    out: Annotated[
+        Path | None, typer.Option(help="Output directory (default runs/<time>-calibrate).")
+    ] = None,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+    json_out: JsonOption = False,
+) -> None:
+    """Ask the assessor about the terrain ahead of every window of the drives, then ground it."""
+    from pivot_nav.calibration import calibrate
+    from pivot_nav.cli.cmd_assess import _with_options
+
+    with exit_on_error(json_out, EXIT_BAD_INPUT):
+        if assessor not in ("openai", "replay", "sim"):
+            raise ConfigError(f"--assessor must be openai, replay or sim, got {assessor!r}")
+        cfg = load_cli_config(config, set_)
+        if lookahead is not None:
+            cfg.calibration.lookahead_m = lookahead
+        if scan_topic is not None:
+            cfg.calibration.scan_topic = scan_topic
+        if window is not None:
+            cfg.grounding.window_m = cfg.grounding.stride_m = window
+        if time_source is not None:
+            if time_source not in ("header", "bag"):
+                raise ConfigError(f"--time-source must be header or bag, got {time_source!r}")
+            cfg.grounding.time_source = time_source
+        changes = {
+            "model": model, "base_url": base_url, "api": api, "concurrency": concurrency,
+            "retries": retries, "cache_dir": str(cache_dir) if cache_dir is not None else None,
+        }  # fmt: skip
+        cfg.semantic = _with_options(cfg.semantic, {k: v for k, v in changes.items() if v is not None})
+        if assessor == "sim":
+            cfg = _sim_defaults(cfg, bags)
+        source: Any = None
+        if not dry_run:
+            source = TeachSimAssessor() if assessor == "sim" else RegistryAssessor(assessor, cfg)
+            if not workers and not scheduler and assessor != "sim":
+                source = source(bags[0])  # one assessor (and one HTTP client) for every bag
+        run_dir = make_run(cfg, "calibrate", out)
+    with exit_on_error(json_out, EXIT_FAILED):
+        run = _run(calibrate, bags, source, cfg, workers, scheduler, dry_run, json_out)
+        run.write_predictions(run_dir.file("predictions.csv"))
+        summary: dict[str, Any] = {
+            "dry_run": dry_run,
+            "assessor": assessor,
+            "simulated": assessor == "sim",
+            **run.counts(),
+            "failures": {f.bag: f"{f.error}: {f.message}" for f in run.failures},
+            "out": str(run_dir.path),
+        }
+        if run.result is not None:
+            res = run.result
+            res.write_csv(run_dir.file("windows.csv"))
+            res.calibration.sources["inputs"] = [str(b) for b in bags]
+            res.calibration.sources["predictions"] = f"pivot calibrate --assessor {assessor}"
+            res.calibration.save(run_dir.file("calibration.yaml"))
+            figures: dict[str, Path] = {}
+            if plots:
+                from pivot_nav.grounding.plots import plot_all
+
+                figures = plot_all(res, run_dir.path)
+            grounding = res.summary()
+            summary.update(
+                {k: grounding[k] for k in ("r", "r2", "p_value", "n", "weights", "weights_source",
+                                            "tau_ref_corr", "missing", "clock", "distance_m", "skipped")}
+            )  # fmt: skip
+            summary["notes"] = grounding["notes"]
+            summary["figures"] = {k: str(v) for k, v in figures.items()}
+        run_dir.write_json("summary.json", summary)
+    if json_out:
+        print_json(summary)
+        return
+    _report(summary)
+
+
+def _run(
+    calibrate: Any, bags: list[Path], source: Any, cfg: PivotConfig, workers: int, scheduler: str | None,
+    dry_run: bool, quiet: bool,
+) -> Any:  # fmt: skip
+    if quiet:
+        return calibrate(bags, source, cfg, workers=workers, scheduler=scheduler, dry_run=dry_run)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    what = "bags" if workers or scheduler else ("rendering" if dry_run else "queries")
+    with Progress(
+        TextColumn(what), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+        console=err_console, transient=True,
+    ) as bar:  # fmt: skip
+        task = bar.add_task(what, total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        return calibrate(bags, source, cfg, workers=workers, scheduler=scheduler, dry_run=dry_run,
+                         progress=progress)  # fmt: skip
+
+
+def _report(s: dict[str, Any]) -> None:
+    verb = "would ask" if s["dry_run"] else "asked"
+    console.print(
+        f"[bold]{s['queries']}[/] queries over {s['windows']} windows of {s['bags']} bag(s): "
+        f"{verb} {s['asked']}, cached {s['cached']}, failed {s['failed']}"
+        + (f"; {s['request_bytes'] / 1e6:.1f} MB of requests" if s["dry_run"] else "")
+    )
+    for bag, why in s["failures"].items():
+        console.print(f"[red]bag failed:[/] {bag}: {why}")
+    if "r2" in s:
+        for m in ("power", "vibration", "slip"):
+            r2 = s["r2"][m]
+            console.print(f"  {m:<10} R^2 {'-' if r2 is None else f'{r2:.3f}'}  weight {s['weights'][m]:.3f}")
+        for note in s["notes"]:
+            console.print(f"[dim]note: {note}[/]")
+    console.print(f"outputs: {s['out']}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``pivot calibrate`` to the app."""
+    app.command("calibrate")(calibrate_cmd)

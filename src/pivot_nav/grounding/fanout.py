@@ -1,0 +1,123 @@
+"""One task per bag, in this process or on a Dask cluster; failures are named, the rest still count.
+
+``map_bags(fn, bags)`` calls ``fn(bag)`` for every bag and returns, in input order, its result
+or a :class:`BagFailure` (the exception's type and message). With ``workers=N`` a local
+``dask.distributed`` cluster of N single-threaded worker processes on 127.0.0.1 runs the tasks;
+with ``scheduler="tcp://HOST:PORT"`` an existing cluster does. ``fn`` must be picklable
+(a module-level function or an instance of a module-level class).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Generic, TypeVar
+
+from pivot_nav.errors import ConfigError
+
+__all__ = ["BagFailure", "BagOutcome", "map_bags"]
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class BagFailure:
+    """A bag whose task failed: the bag, the error type and its message."""
+
+    bag: str
+    error: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.bag}: {self.error}: {self.message}"
+
+
+@dataclass(frozen=True)
+class BagOutcome(Generic[T]):
+    """The result of one bag's task, or its failure."""
+
+    bag: str
+    result: T | None
+    failure: BagFailure | None
+
+
+class _Guarded(Generic[T]):
+    """Runs ``fn(bag)`` and turns an exception into a :class:`BagFailure` (picklable)."""
+
+    def __init__(self, fn: Callable[[Path], T]) -> None:
+        self.fn = fn
+
+    def __call__(self, bag: str) -> BagOutcome[T]:
+        try:
+            return BagOutcome(bag, self.fn(Path(bag)), None)
+        except Exception as exc:  # one bad bag must not stop the others: its reason is reported
+            return BagOutcome(bag, None, BagFailure(bag, type(exc).__name__, str(exc)))
+
+
+def _client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError(
+            "--workers/--scheduler need dask.distributed: pip install 'dask[distributed]'"
+        ) from None
+    if scheduler is not None:
+        return Client(scheduler, timeout="20s"), None
+    cluster = LocalCluster(
+        n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+        dashboard_address=None, silence_logs=logging.ERROR,
+    )  # fmt: skip
+    return Client(cluster), cluster
+
+
+def map_bags(
+    fn: Callable[[Path], T],
+    bags: Sequence[str | Path],
+    *,
+    workers: int = 0,
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[BagOutcome[T]]:
+    """``fn(bag)`` for every bag, one task each; results and failures in input order.
+
+    Args:
+        fn: the per-bag task (picklable for Dask).
+        bags: bag paths.
+        workers: size of a local Dask cluster (0 and no ``scheduler``: run here, one by one).
+        scheduler: address of an existing Dask scheduler (``tcp://HOST:PORT``).
+        progress: called as ``progress(done, total)`` as tasks finish.
+
+    Raises:
+        ConfigError: Dask is asked for but not installed, or both ``workers`` and ``scheduler``.
+    """
+    names = [str(b) for b in bags]
+    guarded = _Guarded(fn)
+    if workers < 0:
+        raise ConfigError(f"workers must be >= 0, got {workers}")
+    if workers and scheduler:
+        raise ConfigError("give --workers (a local cluster) or --scheduler (an existing one), not both")
+    if not workers and scheduler is None:
+        out = []
+        for k, b in enumerate(names):
+            out.append(guarded(b))
+            if progress is not None:
+                progress(k + 1, len(names))
+        return out
+    client, cluster = _client(workers, scheduler)
+    try:
+        from dask.distributed import as_completed
+
+        futures = client.map(guarded, names, pure=False)
+        done = 0
+        for _ in as_completed(futures):
+            done += 1
+            if progress is not None:
+                progress(done, len(names))
+        results: list[BagOutcome[T]] = client.gather(futures)
+        return results
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
