@@ -7,6 +7,8 @@ Examples::
     pivot ground drive/ --topics battery=/bms,cmd=/cmd_vel --predictions preds.csv --out grounding/
     pivot ground new_drive/ --calibration grounding/calibration.yaml   # reuse scalers and weights
     pivot ground imu.csv battery.csv odom.csv cmd.csv     # CSV/Parquet logs
+    pivot ground day1/*.mcap --workers 2                  # one Dask task per bag, merged
+    pivot ground sim_drive/ --time-source bag             # log time on every topic
 """
 
 from __future__ import annotations
@@ -68,6 +70,13 @@ def ground_cmd(
     costmap: Annotated[
         list[Path] | None, typer.Option("--costmap", help="Costmap .npz for geometry scores (repeatable).")
     ] = None,
+    time_source: Annotated[
+        str | None, typer.Option("--time-source", help="header (one clock per bag) or bag (log time).")
+    ] = None,
+    workers: Annotated[
+        int, typer.Option(help="Local Dask cluster of N worker processes (one task per bag).")
+    ] = 0,
+    scheduler: Annotated[str | None, typer.Option(help="Existing Dask scheduler, tcp://HOST:PORT.")] = None,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the PNG figures.")] = True,
     out: Annotated[
         Path | None, typer.Option("--out", help="Output directory (default runs/<time>-ground).")
@@ -77,7 +86,7 @@ def ground_cmd(
     json_out: JsonOption = False,
 ) -> None:
     """Power, vibration and slip per distance window; correlations and weights with predictions."""
-    from pivot_nav.grounding import Calibration, FilePredictions, ground
+    from pivot_nav.grounding import Calibration, FilePredictions
     from pivot_nav.grounding.geometry import geometry_from_costmaps
 
     with exit_on_error(json_out):
@@ -92,6 +101,12 @@ def ground_cmd(
         if band is not None:
             lo, hi = parse_floats(band, 2, "--band")
             g.band_hz = (lo, hi)
+        if time_source is not None:
+            if time_source not in ("header", "bag"):
+                from pivot_nav.errors import ConfigError
+
+                raise ConfigError(f"--time-source must be header or bag, got {time_source!r}")
+            g.time_source = time_source
         topic_map = _parse_topics(topics)
         if topic_map:
             g.topics = {**g.topics, **topic_map}
@@ -104,14 +119,7 @@ def ground_cmd(
             geometry = geometry_from_costmaps(
                 [Costmap.load(p) for p in costmap], half_width=cfg.robot.width / 2
             )
-        signals = _read(inputs, cfg, json_out)
-
-        def geom_fn(windows: Any, odom: Any) -> Any:
-            if geometry is not None:
-                return geometry(windows, odom)
-            return preds.geometry(windows) if preds is not None else None
-
-        result = ground(signals, g, predictions=preds, geometry=geom_fn, calibration=cal)
+        result = _ground(inputs, cfg, preds, geometry, cal, workers, scheduler, json_out)
         run = make_run(cfg, "ground", out)
         result.write_csv(run.file("windows.csv"))
         result.calibration.sources["inputs"] = [str(p) for p in inputs]
@@ -129,6 +137,89 @@ def ground_cmd(
         print_json(summary)
         return
     _print_report(summary)
+
+
+def _ground(
+    inputs: list[Path], cfg: Any, preds: Any, geometry: Any, cal: Any, workers: int, scheduler: str | None,
+    json_out: bool,
+) -> Any:  # fmt: skip
+    """Logs: one data set. Bags: one task per bag (here or on Dask), merged into one grounding."""
+    from pivot_nav.grounding import InsufficientDataError, ground
+    from pivot_nav.grounding.fanout import map_bags
+    from pivot_nav.grounding.pipeline import MeasureBag, attach, fit
+    from pivot_nav.io.logs import is_log
+
+    g = cfg.grounding
+    if all(is_log(p) for p in inputs):
+        signals = _read(inputs, cfg, json_out)
+
+        def geom_fn(windows: Any, odom: Any) -> Any:
+            if geometry is not None:
+                return geometry(windows, odom)
+            return preds.geometry(windows) if preds is not None else None
+
+        return ground(signals, g, predictions=preds, geometry=geom_fn, calibration=cal)
+    if len(inputs) > 1 and preds is not None and preds.bags is None:
+        from pivot_nav.grounding import PredictionError
+
+        raise PredictionError(
+            f"{len(inputs)} bags but the predictions file {preds.path} has no 'bag' column saying which "
+            "drive each row belongs to (pivot calibrate writes one)"
+        )
+    if workers or scheduler or len(inputs) > 1:
+        outcomes = map_bags(MeasureBag(g), inputs, workers=workers, scheduler=scheduler)
+    elif json_out:
+        from pivot_nav.grounding.fanout import BagOutcome
+
+        outcomes = [BagOutcome(str(inputs[0]), MeasureBag(g)(inputs[0]), None)]
+    else:
+        outcomes = [_read_one(inputs[0], g)]
+    measured = [o.result for o in outcomes if o.result is not None]
+    failures = {o.bag: f"{o.failure.error}: {o.failure.message}" for o in outcomes if o.failure is not None}
+    if not measured:
+        if len(outcomes) == 1 and outcomes[0].failure is not None:
+            raise _reraise(outcomes[0].failure)
+        raise InsufficientDataError(
+            "no bag could be grounded: " + "; ".join(f"{b}: {w}" for b, w in failures.items())
+        )
+    for m in measured:
+        p = preds.for_bag(m.name) if preds is not None else None
+
+        def geom_fn(windows: Any, odom: Any, p: Any = p) -> Any:
+            if geometry is not None:
+                return geometry(windows, odom)
+            return p.geometry(windows) if p is not None else None
+
+        attach(m, predictions=p, geometry=geom_fn)
+    result = fit(measured, g, calibration=cal)
+    result.failures = failures
+    return result
+
+
+def _reraise(failure: Any) -> Exception:
+    """A single bag's failure as a typed error (the CLI's exit code follows it)."""
+    from pivot_nav.grounding import GroundingError
+
+    return GroundingError(f"{failure.bag}: {failure.error}: {failure.message}")
+
+
+def _read_one(bag: Path, g: Any) -> Any:
+    """Measure one bag here with a progress bar on stderr; errors propagate with their type."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from pivot_nav.grounding.fanout import BagOutcome
+    from pivot_nav.grounding.pipeline import MeasureBag
+
+    with Progress(
+        TextColumn("reading"), BarColumn(), MofNCompleteColumn(), TextColumn("messages"),
+        TimeRemainingColumn(), console=err_console, transient=True,
+    ) as bar:  # fmt: skip
+        task = bar.add_task("read", total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        return BagOutcome(str(bag), MeasureBag(g, progress)(bag), None)
 
 
 def _read(inputs: list[Path], cfg: Any, json_out: bool) -> Any:
@@ -189,6 +280,8 @@ def _print_report(s: dict[str, Any]) -> None:
     if s["tau_ref_corr"]:
         c = s["tau_ref_corr"]
         console.print(f"tau vs tau_ref: R = {c['r']:.3f}, R^2 = {c['r2']:.3f}, n = {c['n']}")
+    for bag, why in s.get("failures", {}).items():
+        console.print(f"[red]bag failed:[/] {bag}: {why}")
     for note in s["notes"]:
         console.print(f"[dim]note: {note}[/]")
     console.print(f"outputs: {s['out']}")

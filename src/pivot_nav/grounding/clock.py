@@ -82,8 +82,9 @@ class BagClock:
             return f"clock: log time on every topic (--time-source bag); {off}"
         parts = [f"clock: header stamps on {', '.join(self.header_topics) or 'no topic'}"]
         if self.shifted:
+            shift = f"{-self.offset_s:+.3f} s"
             parts.append(
-                f"{', '.join(self.shifted)} (no header) moved onto the header clock by {-self.offset_s:+.3f} s "
+                f"{', '.join(self.shifted)} (no header) moved onto the header clock by {shift} "
                 f"(simulated-time bag: {off})"
             )
         elif self.log_topics:

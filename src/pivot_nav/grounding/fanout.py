@@ -110,9 +110,7 @@ def map_bags(
         from dask.distributed import as_completed
 
         futures = client.map(guarded, names, pure=False)
-        done = 0
-        for _ in as_completed(futures):
-            done += 1
+        for done, _ in enumerate(as_completed(futures), start=1):
             if progress is not None:
                 progress(done, len(names))
         results: list[BagOutcome[T]] = client.gather(futures)

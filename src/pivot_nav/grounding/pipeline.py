@@ -320,6 +320,17 @@ def measure(signals: Signals, cfg: GroundingConfig | None = None, *, name: str =
     )  # fmt: skip
 
 
+class MeasureBag:
+    """The per-bag task of a grounding over many bags: read, clean, window, measure (picklable)."""
+
+    def __init__(self, cfg: GroundingConfig, progress: ProgressFn | None = None) -> None:
+        self.cfg = cfg
+        self.progress = progress
+
+    def __call__(self, bag: Path) -> Measured:
+        return measure(read_signals(bag, self.cfg, progress=self.progress), self.cfg, name=Path(bag).name)
+
+
 def ground(
     signals: Signals,
     cfg: GroundingConfig | None = None,

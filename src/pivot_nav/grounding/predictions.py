@@ -130,11 +130,17 @@ def _num(v: Any, path: Path, row: int, col: str) -> float:
     if v is None or (isinstance(v, str) and not v.strip()):
         return float("nan")
     try:
-        return float(v)
+        f = float(v)
     except (TypeError, ValueError):
         raise PredictionError(
             f"predictions {path}, row {row}, column {col!r}: {v!r} is not a number"
         ) from None
+    if not np.isfinite(f):
+        raise PredictionError(
+            f"predictions {path}, row {row}, column {col!r}: {v!r} is not a finite number "
+            "(leave the cell empty for a window without a prediction)"
+        )
+    return f
 
 
 @dataclass
@@ -147,6 +153,23 @@ class FilePredictions:
     geometry_scores: NDArray[np.float64] | None = None
     name: str = "file"
     notes: list[str] = field(default_factory=list)
+    bags: NDArray[np.object_] | None = None
+
+    def for_bag(self, bag: str) -> FilePredictions:
+        """The rows of one bag (the optional ``bag`` column names it; a file without it is one drive).
+
+        Raises:
+            PredictionError: the file has a ``bag`` column and no row for ``bag``.
+        """
+        if self.bags is None:
+            return self
+        keep = self.bags == bag
+        if not keep.any():
+            raise PredictionError(
+                f"predictions file {self.path} has no row for bag {bag!r}; bags in it: {sorted(set(self.bags))}"
+            )
+        geom = None if self.geometry_scores is None else self.geometry_scores[keep]
+        return FilePredictions(self.path, self.d[keep], self.scores[keep], geom, name=self.name)
 
     @classmethod
     def load(cls, path: str | Path) -> FilePredictions:
@@ -174,11 +197,21 @@ class FilePredictions:
         scores = np.array(
             [[_num(r.get(c), p, k + 1, c) for c in PREDICTION_COLUMNS[1:]] for k, r in enumerate(rows)]
         )
+        out = np.isfinite(scores) & ((scores < 0) | (scores > 1))
+        if out.any():
+            i, j = np.argwhere(out)[0]
+            raise PredictionError(
+                f"predictions file {p}, row {i + 1}, column {PREDICTION_COLUMNS[1 + j]!r}: "
+                f"{scores[i, j]:g} is outside [0, 1] (scores lie in [0, 1], 1 = hardest)"
+            )
         scores = check_predictions(scores, len(rows), where=f"predictions file {p}")
         geom = None
         if "geometry" in cols:
             geom = np.array([_num(r.get("geometry"), p, k + 1, "geometry") for k, r in enumerate(rows)])
-        return cls(p, d, scores, geom, name=f"file:{p.name}")
+        bags = None
+        if "bag" in cols:
+            bags = np.array([str(r.get("bag") or "") for r in rows], dtype=object)
+        return cls(p, d, scores, geom, name=f"file:{p.name}", bags=bags)
 
     def _assign(self, windows: Windows) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         if len(windows) == 0:

@@ -120,12 +120,20 @@ def write_signals_bag(
     storage: Literal["mcap", "sqlite3", "ros1"] = "mcap",
     topics: Mapping[str, str] | None = None,
     cmd_stamped: bool = True,
+    header_offset_s: float = 0.0,
+    log_latency_s: float = 0.0,
+    scans: Sequence[tuple[float, Any]] | None = None,
+    scan_topic: str = "/ouster/points",
 ) -> Path:
-    """Write the signals as standard ROS messages; bag time = sample time.
+    """Write the signals as standard ROS messages; bag (log) time = sample time + ``log_latency_s``.
 
+    Header stamps are the sample times minus ``header_offset_s`` (a simulated-time bag: header
+    clock from about 0 s while the log clock runs elsewhere). ``scans`` are (time, PointCloud)
+    pairs written as ``sensor_msgs/PointCloud2`` on ``scan_topic``.
     Topics default to the simulator's: ``/battery``, ``/imu/data``, ``/cmd_vel``, ``/odom``.
     """
     names = {**DEFAULT_TOPICS, **dict(topics or {})}
+    ho = float(header_offset_s)
     with BagWriter(path, storage=storage) as w:
         ts = w.typestore
         T = ts.types
@@ -137,7 +145,7 @@ def write_signals_bag(
         if (b := signals.battery) is not None:
             for t, (v, i) in zip(b.t, b.cols("voltage", "current"), strict=True):
                 msg = T["sensor_msgs/msg/BatteryState"](
-                    header=_header(ts, t, "base_link"), voltage=float(v), temperature=25.0, current=float(i),
+                    header=_header(ts, t - ho, "base_link"), voltage=float(v), temperature=25.0, current=float(i),
                     charge=float("nan"), capacity=float("nan"), design_capacity=float("nan"), percentage=0.8,
                     power_supply_status=2, power_supply_health=1, power_supply_technology=3, present=True,
                     cell_voltage=np.zeros(0, np.float32), cell_temperature=np.zeros(0, np.float32),
@@ -151,7 +159,7 @@ def write_signals_bag(
             cov = zeros9.copy() if has_q else np.array([-1.0, *([0.0] * 8)])
             for k, t in enumerate(m.t):
                 msg = T["sensor_msgs/msg/Imu"](
-                    header=_header(ts, t, "imu_link"),
+                    header=_header(ts, t - ho, "imu_link"),
                     orientation=quat(x=q[k, 0], y=q[k, 1], z=q[k, 2], w=q[k, 3]),
                     orientation_covariance=cov,
                     angular_velocity=vec(x=0.0, y=0.0, z=0.0), angular_velocity_covariance=zeros9,
@@ -165,7 +173,9 @@ def write_signals_bag(
                     linear=vec(x=float(u), y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.0)
                 )
                 if cmd_stamped:
-                    msg = T["geometry_msgs/msg/TwistStamped"](header=_header(ts, t, "base_link"), twist=twist)
+                    msg = T["geometry_msgs/msg/TwistStamped"](
+                        header=_header(ts, t - ho, "base_link"), twist=twist
+                    )
                     events.append((t, names["cmd"], msg, "geometry_msgs/msg/TwistStamped"))
                 else:
                     events.append((t, names["cmd"], twist, "geometry_msgs/msg/Twist"))
@@ -182,12 +192,20 @@ def write_signals_bag(
                 twist = T["geometry_msgs/msg/Twist"](linear=vec(x=float(u_odo[k]), y=0.0, z=0.0),
                                                       angular=vec(x=0.0, y=0.0, z=0.0))  # fmt: skip
                 msg = T["nav_msgs/msg/Odometry"](
-                    header=_header(ts, t, "odom"), child_frame_id="base_link",
+                    header=_header(ts, t - ho, "odom"), child_frame_id="base_link",
                     pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=zeros36),
                     twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=zeros36),
                 )  # fmt: skip
                 events.append((t, names["odom"], msg, "nav_msgs/msg/Odometry"))
+        if scans:
+            from pivot_nav.cloud.ros import encode_pointcloud2
+
+            for t, cloud in scans:
+                msg = encode_pointcloud2(
+                    cloud, ts, stamp_ns=round((float(t) - ho) * 1e9), frame_id="os_sensor"
+                )
+                events.append((float(t), scan_topic, msg, "sensor_msgs/msg/PointCloud2"))
         events.sort(key=lambda e: e[0])
         for t, topic, msg, msgtype in events:
-            w.write(topic, msgtype, round(float(t) * 1e9), msg)
+            w.write(topic, msgtype, round((float(t) + log_latency_s) * 1e9), msg)
     return Path(path)

@@ -181,7 +181,7 @@ def make_windows(
     streams: dict[str, Series] = {"odom": odom, **dict(signals or {})}
     for name, s in streams.items():
         lo, hi = s.span
-        out = keep & ((t0 < lo) | (t1 > hi))
+        out = keep & ((t0 < lo - 1e-6) | (t1 > hi + 1e-6))  # sub-microsecond: clock arithmetic
         for k in np.flatnonzero(out):
             keep[k] = False
             reasons[k] = f"outside the {name} signal's time span [{lo:.3f}, {hi:.3f}] s"
