@@ -1,0 +1,161 @@
+"""pivot calibrate: scans before each window, swept-strip ROI, the fake OpenAI server, resume, dry run, Dask."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fakevlm import FakeVLM, Reply
+from typer.testing import CliRunner
+
+from pivot_nav.cloud import PointCloud
+from pivot_nav.grounding.synthetic import Patch, synthetic_drive, write_signals_bag
+
+PATCHES = [
+    Patch(6, 250, 0.3, 0.05),
+    Patch(6, 750, 1.2, 0.25),
+    Patch(6, 450, 0.7, 0.12),
+    Patch(6, 300, 0.4, 0.2),
+]
+SMALL_VIEWS = [
+    "--set", "semantic.render_width=96", "--set", "semantic.intensity_min_height=16",
+    "--set", "semantic.render_point_px=1",
+]  # fmt: skip
+
+
+def _scan(rng: np.random.Generator) -> PointCloud:
+    """A 16 x 64 organised ground scan ahead of the sensor (each one a little different)."""
+    az = np.linspace(-np.pi, np.pi, 64, endpoint=False)
+    rng_m = np.linspace(2.0, 14.0, 16)[:, None] * np.ones((1, 64))
+    x = (rng_m * np.cos(az)).ravel()
+    y = (rng_m * np.sin(az)).ravel()
+    z = -0.9 + 0.02 * rng.standard_normal(x.size)
+    xyz = np.stack([x, y, z], axis=1).astype(np.float32)
+    return PointCloud(xyz=xyz, intensity=rng.uniform(0, 100, x.size).astype(np.float32), shape=(16, 64))
+
+
+def write_drive(path: Path, seed: int = 0, *, patches=PATCHES) -> Path:
+    sig = synthetic_drive(patches, rates_hz={"imu": 100.0}, seed=seed, noise=0.02)
+    assert sig.odom is not None
+    rng = np.random.default_rng(seed)
+    t = sig.odom.t
+    scans = [(float(ts), _scan(rng)) for ts in np.arange(t[0], t[-1], 0.5)]
+    return write_signals_bag(sig, path, scans=scans)
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    return write_drive(tmp_path_factory.mktemp("calib") / "drive")
+
+
+def _answers(n: int, seed: int = 0) -> list[Reply]:
+    rng = np.random.default_rng(seed)
+    return [
+        Reply.answer({"vibration score": float(v), "power consumption score": float(p),
+                      "wheel slip score": float(s), "reasoning": "varied"})
+        for p, v, s in rng.uniform(0.05, 0.95, (n, 3))
+    ]  # fmt: skip
+
+
+def _cli(args: list[str]) -> dict:
+    from pivot_nav.cli.main import build_app
+
+    res = CliRunner().invoke(build_app(), args)
+    assert res.stdout.strip(), res.output
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_plan_picks_the_scan_lookahead_before_each_window_and_the_swept_strip(bag) -> None:
+    from pivot_nav.calibration import plan_windows, scan_times
+    from pivot_nav.config import PivotConfig
+    from pivot_nav.grounding import read_signals
+    from pivot_nav.grounding.clock import BagClock
+    from pivot_nav.grounding.pipeline import measure
+
+    cfg = PivotConfig()
+    m = measure(read_signals(bag), cfg.grounding, name="drive")
+    st = scan_times(bag, BagClock.from_dict(m.sources["_clock"]))
+    plans, notes = plan_windows(m, st, cfg.calibration, cfg.grounding, width=1.38)
+    assert len(m.windows) == 12
+    # Windows [0,2] .. [4,6] m start less than lookahead - tolerance = 5 m in: no scan before them.
+    assert [p.k for p in plans] == list(range(3, 12)) and "3 window(s) have no scan 6 m before" in notes[0]
+    for p in plans:
+        assert p.scan_d == pytest.approx(m.windows.d_start[p.k] - 6.0, abs=0.3)  # scans every ~0.5 m
+        assert p.scan_time <= m.windows.t_start[p.k]
+        roi = p.roi_robot()  # straight drive along +x: the strip is 6 to 8 m ahead, 1.38 m wide
+        assert roi[:, 0].min() == pytest.approx(m.windows.d_start[p.k] - p.scan_d, abs=0.05)
+        assert np.ptp(roi[:, 0]) == pytest.approx(2.0, abs=0.05)
+        assert roi[:, 1].min() == pytest.approx(-0.69, abs=1e-6) and roi[:, 1].max() == pytest.approx(
+            0.69, abs=1e-6
+        )
+
+
+def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(bag, tmp_path) -> None:
+    cache = tmp_path / "cache"
+    common = [str(bag), "--assessor", "openai", "--cache-dir", str(cache), "--retries", "0", "--json",
+              "--no-plots", "--concurrency", "3", *SMALL_VIEWS]  # fmt: skip
+    with FakeVLM() as vlm:
+        dry = _cli(["calibrate", *common, "--base-url", vlm.url, "--dry-run", "--out", str(tmp_path / "dry")])
+        assert len(vlm.requests) == 0
+        assert dry["queries"] == 9 and dry["asked"] == 9 and dry["cached"] == 0 and dry["request_bytes"] > 0
+        # First run: the server answers 5 requests, then fails every other one (HTTP 400, not retried).
+        vlm.script(*_answers(5))
+        vlm.set_default(Reply.status(400))
+        first = _cli(["calibrate", *common, "--base-url", vlm.url, "--out", str(tmp_path / "a")])
+        assert len(vlm.requests) == 9 and vlm.max_in_flight <= 3
+        assert first["asked"] == 5 and first["failed"] == 4 and first["n"]["power"] == 5
+        rows = (tmp_path / "a" / "predictions.csv").read_text().splitlines()
+        assert rows[0] == "bag,d,power,vibration,slip,query_id,latency_s,cached,error" and len(rows) == 10
+        assert sum("AssessmentError: HTTP 400" in r for r in rows) == 4
+        again = _cli(
+            ["calibrate", *common, "--base-url", vlm.url, "--dry-run", "--out", str(tmp_path / "dry2")]
+        )
+        assert again["cached"] == 5 and again["asked"] == 4 and len(vlm.requests) == 9
+        # Rerun: only the 4 unanswered windows are asked.
+        vlm.script(*_answers(4, seed=1))
+        second = _cli(["calibrate", *common, "--base-url", vlm.url, "--out", str(tmp_path / "b")])
+        assert len(vlm.requests) == 13
+        assert second["asked"] == 4 and second["cached"] == 5 and second["failed"] == 0
+        assert second["n"] == {"power": 9, "vibration": 9, "slip": 9}
+        assert abs(sum(second["weights"].values()) - 1.0) < 1e-9
+        for name in ("calibration.yaml", "windows.csv", "predictions.csv", "summary.json"):
+            assert (tmp_path / "b" / name).is_file()
+        # Each request carried five images (the five views).
+        assert all(len(r.images) == 5 for r in vlm.requests)
+
+
+def test_figures_are_written(bag, tmp_path) -> None:
+    with FakeVLM() as vlm:
+        vlm.script(*_answers(9))
+        s = _cli(["calibrate", str(bag), "--base-url", vlm.url, "--cache-dir", str(tmp_path / "c"), "--json",
+                  "--out", str(tmp_path / "f"), *SMALL_VIEWS])  # fmt: skip
+    assert set(s["figures"]) >= {"scatter_power", "scatter_vibration", "scatter_slip", "tau_compare"}
+    assert all(Path(p).stat().st_size > 1000 for p in s["figures"].values())
+
+
+def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -> None:
+    small = ["--set", "sim.lidar_rings=16", "--set", "sim.lidar_columns=256"]
+    teach = _cli(["teach", "--segment", "grass", "--seed", "1", "--scan-spacing", "1.0", "--out",
+                  str(tmp_path / "teach"), "--json", *small])  # fmt: skip
+    bag = teach["bag"]
+    calib = _cli(
+        ["calibrate", bag, "--assessor", "sim", "--json", "--no-plots", "--out", str(tmp_path / "c")]
+    )
+    ref = _cli(["ground", bag, "--predictions", str(tmp_path / "teach" / "predictions.csv"), "--json",
+                "--no-plots", "--out", str(tmp_path / "g")])  # fmt: skip
+    assert calib["simulated"] is True and calib["queries"] >= 100 and calib["failed"] == 0
+    for m in ("power", "vibration", "slip"):
+        assert abs(calib["r2"][m] - ref["r2"][m]) <= 0.1, (m, calib["r2"], ref["r2"])
+    assert calib["r2"]["power"] > 0.3  # the simulated VLM does see the power of the terrain ahead
+
+
+def test_sim_assessor_needs_the_teach_sidecar(bag, tmp_path) -> None:
+    from pivot_nav.cli.main import build_app
+
+    res = CliRunner().invoke(build_app(), ["calibrate", str(bag), "--assessor", "sim", "--json",
+                                           "--out", str(tmp_path / "x")])  # fmt: skip
+    assert res.exit_code == 3
+    err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
+    assert "summary.json and config.yaml beside the bag" in err["message"]
