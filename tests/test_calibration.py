@@ -159,3 +159,69 @@ def test_sim_assessor_needs_the_teach_sidecar(bag, tmp_path) -> None:
     assert res.exit_code == 3
     err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
     assert "summary.json and config.yaml beside the bag" in err["message"]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    import logging
+
+    import distributed
+
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+        silence_logs=logging.ERROR,
+    ) as c:  # fmt: skip
+        yield c
+
+
+def _eight_bags(root: Path) -> tuple[list[Path], Path]:
+    """7 drives, one corrupt bag, and a predictions file with a bag column for the 7."""
+    from pivot_nav.grounding import ground
+
+    bags, lines = [], ["bag,d,power,vibration,slip"]
+    rng = np.random.default_rng(5)
+    for k in range(7):
+        patches = [Patch(4, float(rng.uniform(200, 900)), float(rng.uniform(0.2, 1.5)), float(rng.uniform(0, 0.3)))
+                   for _ in range(3)]  # fmt: skip
+        sig = synthetic_drive(patches, rates_hz={"imu": 100.0}, seed=k)
+        bags.append(write_signals_bag(sig, root / f"drive{k}"))
+        res = ground(sig)
+        pred = np.clip(res.normalised + rng.normal(0, 0.1, res.normalised.shape), 0, 1)
+        lines += [f"drive{k},{d},{p[0]},{p[1]},{p[2]}" for d, p in zip(res.windows.d, pred, strict=True)]
+    bad = root / "corrupt.mcap"
+    bad.write_bytes(b"not an mcap file at all" * 100)
+    bags.insert(3, bad)
+    (root / "preds.csv").write_text("\n".join(lines) + "\n")
+    return bags, root / "preds.csv"
+
+
+def test_dask_eight_bags_on_two_workers_same_calibration_and_the_bad_bag_is_named(tmp_path, cluster) -> None:
+    bags, preds = _eight_bags(tmp_path)
+    args = ["ground", *map(str, bags), "--predictions", str(preds), "--json", "--no-plots"]
+    local = _cli([*args, "--out", str(tmp_path / "local")])
+    dist = _cli([*args, "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "dask")])
+    assert set(local["failures"]) == set(dist["failures"]) == {str(bags[3])}
+    assert "BagError" in dist["failures"][str(bags[3])] and "corrupt.mcap" in dist["failures"][str(bags[3])]
+    assert dist["bags"] == [f"drive{k}" for k in range(7)]
+    assert dist["windows"] == local["windows"] == 7 * 6
+    for m in ("power", "vibration", "slip"):
+        assert dist["r2"][m] == pytest.approx(local["r2"][m], abs=1e-12)
+        assert dist["weights"][m] == pytest.approx(local["weights"][m], abs=1e-12)
+    a = (tmp_path / "local" / "calibration.yaml").read_text().split("created:")[0]
+    b = (tmp_path / "dask" / "calibration.yaml").read_text().split("created:")[0]
+    assert a.replace(str(tmp_path / "local"), "") == b.replace(str(tmp_path / "dask"), "")
+    windows = (tmp_path / "dask" / "windows.csv").read_text().splitlines()
+    assert windows[0].startswith("bag,d,") and sum(r.startswith("drive6,") for r in windows) == 6
+
+
+def test_dask_calibrate_two_bags_against_the_fake_server(tmp_path, cluster) -> None:
+    bags = [write_drive(tmp_path / f"d{k}", seed=k) for k in range(2)]
+    with FakeVLM() as vlm:
+        vlm.script(*_answers(18, seed=4))
+        s = _cli(["calibrate", *map(str, bags), "--base-url", vlm.url, "--cache-dir", str(tmp_path / "c"),
+                  "--json", "--no-plots", "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "o"),
+                  *SMALL_VIEWS])  # fmt: skip
+        assert len(vlm.requests) == 18
+    assert s["bags"] == 2 and s["queries"] == 18 and s["asked"] == 18 and s["n"]["power"] == 18
+    rows = (tmp_path / "o" / "predictions.csv").read_text().splitlines()[1:]
+    assert sorted({r.split(",")[0] for r in rows}) == ["d0", "d1"]
