@@ -1,4 +1,4 @@
-"""pivot calibrate: scans before each window, swept-strip ROI, the fake OpenAI server, resume, dry run, Dask."""
+"""pivot calibrate: scan before each window, swept-strip ROI, fake OpenAI server, resume, dry run, Dask."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakevlm import FakeVLM, Reply
 from typer.testing import CliRunner
 
+from fakevlm import FakeVLM, Reply
 from pivot_nav.cloud import PointCloud
 from pivot_nav.grounding.synthetic import Patch, synthetic_drive, write_signals_bag
 
@@ -20,9 +20,13 @@ PATCHES = [
     Patch(6, 300, 0.4, 0.2),
 ]
 SMALL_VIEWS = [
-    "--set", "semantic.render_width=96", "--set", "semantic.intensity_min_height=16",
-    "--set", "semantic.render_point_px=1",
-]  # fmt: skip
+    "--set",
+    "semantic.render_width=96",
+    "--set",
+    "semantic.intensity_min_height=16",
+    "--set",
+    "semantic.render_point_px=1",
+]
 
 
 def _scan(rng: np.random.Generator) -> PointCloud:
@@ -53,10 +57,16 @@ def bag(tmp_path_factory) -> Path:
 def _answers(n: int, seed: int = 0) -> list[Reply]:
     rng = np.random.default_rng(seed)
     return [
-        Reply.answer({"vibration score": float(v), "power consumption score": float(p),
-                      "wheel slip score": float(s), "reasoning": "varied"})
+        Reply.answer(
+            {
+                "vibration score": float(v),
+                "power consumption score": float(p),
+                "wheel slip score": float(s),
+                "reasoning": "varied",
+            }
+        )
         for p, v, s in rng.uniform(0.05, 0.95, (n, 3))
-    ]  # fmt: skip
+    ]
 
 
 def _cli(args: list[str]) -> dict:
@@ -94,8 +104,20 @@ def test_plan_picks_the_scan_lookahead_before_each_window_and_the_swept_strip(ba
 
 def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(bag, tmp_path) -> None:
     cache = tmp_path / "cache"
-    common = [str(bag), "--assessor", "openai", "--cache-dir", str(cache), "--retries", "0", "--json",
-              "--no-plots", "--concurrency", "3", *SMALL_VIEWS]  # fmt: skip
+    common = [
+        str(bag),
+        "--assessor",
+        "openai",
+        "--cache-dir",
+        str(cache),
+        "--retries",
+        "0",
+        "--json",
+        "--no-plots",
+        "--concurrency",
+        "3",
+        *SMALL_VIEWS,
+    ]
     with FakeVLM() as vlm:
         dry = _cli(["calibrate", *common, "--base-url", vlm.url, "--dry-run", "--out", str(tmp_path / "dry")])
         assert len(vlm.requests) == 0
@@ -129,22 +151,57 @@ def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(b
 def test_figures_are_written(bag, tmp_path) -> None:
     with FakeVLM() as vlm:
         vlm.script(*_answers(9))
-        s = _cli(["calibrate", str(bag), "--base-url", vlm.url, "--cache-dir", str(tmp_path / "c"), "--json",
-                  "--out", str(tmp_path / "f"), *SMALL_VIEWS])  # fmt: skip
+        s = _cli(
+            [
+                "calibrate",
+                str(bag),
+                "--base-url",
+                vlm.url,
+                "--cache-dir",
+                str(tmp_path / "c"),
+                "--json",
+                "--out",
+                str(tmp_path / "f"),
+                *SMALL_VIEWS,
+            ]
+        )
     assert set(s["figures"]) >= {"scatter_power", "scatter_vibration", "scatter_slip", "tau_compare"}
     assert all(Path(p).stat().st_size > 1000 for p in s["figures"].values())
 
 
 def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -> None:
     small = ["--set", "sim.lidar_rings=16", "--set", "sim.lidar_columns=256"]
-    teach = _cli(["teach", "--segment", "grass", "--seed", "1", "--scan-spacing", "1.0", "--out",
-                  str(tmp_path / "teach"), "--json", *small])  # fmt: skip
+    teach = _cli(
+        [
+            "teach",
+            "--segment",
+            "grass",
+            "--seed",
+            "1",
+            "--scan-spacing",
+            "1.0",
+            "--out",
+            str(tmp_path / "teach"),
+            "--json",
+            *small,
+        ]
+    )
     bag = teach["bag"]
     calib = _cli(
         ["calibrate", bag, "--assessor", "sim", "--json", "--no-plots", "--out", str(tmp_path / "c")]
     )
-    ref = _cli(["ground", bag, "--predictions", str(tmp_path / "teach" / "predictions.csv"), "--json",
-                "--no-plots", "--out", str(tmp_path / "g")])  # fmt: skip
+    ref = _cli(
+        [
+            "ground",
+            bag,
+            "--predictions",
+            str(tmp_path / "teach" / "predictions.csv"),
+            "--json",
+            "--no-plots",
+            "--out",
+            str(tmp_path / "g"),
+        ]
+    )
     assert calib["simulated"] is True and calib["queries"] >= 100 and calib["failed"] == 0
     for m in ("power", "vibration", "slip"):
         assert abs(calib["r2"][m] - ref["r2"][m]) <= 0.1, (m, calib["r2"], ref["r2"])
@@ -154,8 +211,9 @@ def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -
 def test_sim_assessor_needs_the_teach_sidecar(bag, tmp_path) -> None:
     from pivot_nav.cli.main import build_app
 
-    res = CliRunner().invoke(build_app(), ["calibrate", str(bag), "--assessor", "sim", "--json",
-                                           "--out", str(tmp_path / "x")])  # fmt: skip
+    res = CliRunner().invoke(
+        build_app(), ["calibrate", str(bag), "--assessor", "sim", "--json", "--out", str(tmp_path / "x")]
+    )
     assert res.exit_code == 3
     err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
     assert "summary.json and config.yaml beside the bag" in err["message"]
@@ -168,9 +226,13 @@ def cluster():
     import distributed
 
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
         silence_logs=logging.ERROR,
-    ) as c:  # fmt: skip
+    ) as c:
         yield c
 
 
@@ -181,8 +243,10 @@ def _eight_bags(root: Path) -> tuple[list[Path], Path]:
     bags, lines = [], ["bag,d,power,vibration,slip"]
     rng = np.random.default_rng(5)
     for k in range(7):
-        patches = [Patch(4, float(rng.uniform(200, 900)), float(rng.uniform(0.2, 1.5)), float(rng.uniform(0, 0.3)))
-                   for _ in range(3)]  # fmt: skip
+        patches = [
+            Patch(4, float(rng.uniform(200, 900)), float(rng.uniform(0.2, 1.5)), float(rng.uniform(0, 0.3)))
+            for _ in range(3)
+        ]
         sig = synthetic_drive(patches, rates_hz={"imu": 100.0}, seed=k)
         bags.append(write_signals_bag(sig, root / f"drive{k}"))
         res = ground(sig)
@@ -218,9 +282,23 @@ def test_dask_calibrate_two_bags_against_the_fake_server(tmp_path, cluster) -> N
     bags = [write_drive(tmp_path / f"d{k}", seed=k) for k in range(2)]
     with FakeVLM() as vlm:
         vlm.script(*_answers(18, seed=4))
-        s = _cli(["calibrate", *map(str, bags), "--base-url", vlm.url, "--cache-dir", str(tmp_path / "c"),
-                  "--json", "--no-plots", "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "o"),
-                  *SMALL_VIEWS])  # fmt: skip
+        s = _cli(
+            [
+                "calibrate",
+                *map(str, bags),
+                "--base-url",
+                vlm.url,
+                "--cache-dir",
+                str(tmp_path / "c"),
+                "--json",
+                "--no-plots",
+                "--scheduler",
+                cluster.scheduler_address,
+                "--out",
+                str(tmp_path / "o"),
+                *SMALL_VIEWS,
+            ]
+        )
         assert len(vlm.requests) == 18
     assert s["bags"] == 2 and s["queries"] == 18 and s["asked"] == 18 and s["n"]["power"] == 18
     rows = (tmp_path / "o" / "predictions.csv").read_text().splitlines()[1:]

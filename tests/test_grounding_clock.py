@@ -9,8 +9,14 @@ import numpy as np
 import pytest
 
 from pivot_nav.config import GroundingConfig
-from pivot_nav.grounding import FilePredictions, GroundingWarning, PredictionError, SignalError, ground
-from pivot_nav.grounding import read_signals
+from pivot_nav.grounding import (
+    FilePredictions,
+    GroundingWarning,
+    PredictionError,
+    SignalError,
+    ground,
+    read_signals,
+)
 from pivot_nav.grounding.clock import TopicTimes, resolve_clock
 from pivot_nav.grounding.synthetic import Patch, synthetic_drive, write_signals_bag
 
@@ -109,9 +115,12 @@ def test_bag_without_odometry_is_a_clear_error(tmp_path, drive) -> None:
 
 @pytest.mark.parametrize(
     ("cell", "match"),
-    [("1.5", r"row 3, column 'vibration': 1\.5 is outside \[0, 1\]"), ("nan", r"row 3, column 'vibration': 'nan'"),
-     ("-0.2", r"row 3, column 'vibration': -0\.2 is outside")],
-)  # fmt: skip
+    [
+        ("1.5", r"row 3, column 'vibration': 1\.5 is outside \[0, 1\]"),
+        ("nan", r"row 3, column 'vibration': 'nan'"),
+        ("-0.2", r"row 3, column 'vibration': -0\.2 is outside"),
+    ],
+)
 def test_prediction_file_out_of_range_or_nan_names_the_row(tmp_path, cell: str, match: str) -> None:
     rows = ["d,power,vibration,slip", "1,0.1,0.2,0.3", "3,0.2,0.3,0.4", f"5,0.3,{cell},0.5", "7,0.4,,0.6"]
     p = tmp_path / "preds.csv"

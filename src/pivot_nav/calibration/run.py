@@ -136,6 +136,7 @@ def calibrate_bag(
             except PivotError as exc:
                 items.append(exc)
         todo = [i for i, it in enumerate(items) if not isinstance(it, PivotError)]
+        assert live is not None
         answers = assess_batch(live, [items[i] for i in todo], cfg=sem, concurrency=sem.concurrency)
         results: list[Any] = list(items)
         for i, a in zip(todo, answers, strict=True):
@@ -143,8 +144,11 @@ def calibrate_bag(
         for (p, _q), a in zip(batch, results, strict=True):
             if isinstance(a, PivotError):
                 counts["failed"] += 1
-                rows.append(PredictionRow(name, p.d, np.nan, np.nan, np.nan, "", 0.0, False,
-                                          f"{type(a).__name__}: {a}"))  # fmt: skip
+                rows.append(
+                    PredictionRow(
+                        name, p.d, np.nan, np.nan, np.nan, "", 0.0, False, f"{type(a).__name__}: {a}"
+                    )
+                )
                 continue
             pred[p.k] = (a.power, a.vibration, a.slip)
             counts["cached" if a.cached else "asked"] += 1
@@ -167,9 +171,16 @@ def calibrate_bag(
     if not dry_run:
         m.predictions = pred
     return BagCalibration(
-        bag=str(path), measured=m, rows=rows, queries=total, asked=counts["asked"], cached=counts["cached"],
-        failed=counts["failed"], request_bytes=counts["bytes"], notes=notes,
-    )  # fmt: skip
+        bag=str(path),
+        measured=m,
+        rows=rows,
+        queries=total,
+        asked=counts["asked"],
+        cached=counts["cached"],
+        failed=counts["failed"],
+        request_bytes=counts["bytes"],
+        notes=notes,
+    )
 
 
 class _BagTask:
@@ -207,11 +218,17 @@ class CalibrationRun:
                 ["bag", "d", "power", "vibration", "slip", "query_id", "latency_s", "cached", "error"]
             )
             for r in self.rows:
-                wr.writerow([
-                    r.bag, f"{r.d:.3f}",
-                    *("" if not np.isfinite(v) else f"{v:.4f}" for v in (r.power, r.vibration, r.slip)),
-                    r.query_id, f"{r.latency_s:.3f}", int(r.cached), r.error,
-                ])  # fmt: skip
+                wr.writerow(
+                    [
+                        r.bag,
+                        f"{r.d:.3f}",
+                        *("" if not np.isfinite(v) else f"{v:.4f}" for v in (r.power, r.vibration, r.slip)),
+                        r.query_id,
+                        f"{r.latency_s:.3f}",
+                        int(r.cached),
+                        r.error,
+                    ]
+                )
         return p
 
     def counts(self) -> dict[str, int]:
@@ -258,8 +275,9 @@ def calibrate(
     if not bags:
         raise CalibrateError("no bag given")
     if workers or scheduler:
-        outcomes = map_bags(_BagTask(assessor, cfg, dry_run), bags, workers=workers, scheduler=scheduler,
-                            progress=progress)  # fmt: skip
+        outcomes = map_bags(
+            _BagTask(assessor, cfg, dry_run), bags, workers=workers, scheduler=scheduler, progress=progress
+        )
     else:
         task = _BagTask(assessor, cfg, dry_run)
         outcomes = map_bags(

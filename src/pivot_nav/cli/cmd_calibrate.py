@@ -148,9 +148,13 @@ def calibrate_cmd(
                 raise ConfigError(f"--time-source must be header or bag, got {time_source!r}")
             cfg.grounding.time_source = time_source
         changes = {
-            "model": model, "base_url": base_url, "api": api, "concurrency": concurrency,
-            "retries": retries, "cache_dir": str(cache_dir) if cache_dir is not None else None,
-        }  # fmt: skip
+            "model": model,
+            "base_url": base_url,
+            "api": api,
+            "concurrency": concurrency,
+            "retries": retries,
+            "cache_dir": str(cache_dir) if cache_dir is not None else None,
+        }
         cfg.semantic = _with_options(cfg.semantic, {k: v for k, v in changes.items() if v is not None})
         if assessor == "sim":
             cfg = _sim_defaults(cfg, bags)
@@ -184,9 +188,23 @@ def calibrate_cmd(
                 figures = plot_all(res, run_dir.path)
             grounding = res.summary()
             summary.update(
-                {k: grounding[k] for k in ("r", "r2", "p_value", "n", "weights", "weights_source",
-                                            "tau_ref_corr", "missing", "clock", "distance_m", "skipped")}
-            )  # fmt: skip
+                {
+                    k: grounding[k]
+                    for k in (
+                        "r",
+                        "r2",
+                        "p_value",
+                        "n",
+                        "weights",
+                        "weights_source",
+                        "tau_ref_corr",
+                        "missing",
+                        "clock",
+                        "distance_m",
+                        "skipped",
+                    )
+                }
+            )
             summary["notes"] = grounding["notes"]
             summary["figures"] = {k: str(v) for k, v in figures.items()}
         run_dir.write_json("summary.json", summary)
@@ -197,25 +215,36 @@ def calibrate_cmd(
 
 
 def _run(
-    calibrate: Any, bags: list[Path], source: Any, cfg: PivotConfig, workers: int, scheduler: str | None,
-    dry_run: bool, quiet: bool,
-) -> Any:  # fmt: skip
+    calibrate: Any,
+    bags: list[Path],
+    source: Any,
+    cfg: PivotConfig,
+    workers: int,
+    scheduler: str | None,
+    dry_run: bool,
+    quiet: bool,
+) -> Any:
     if quiet:
         return calibrate(bags, source, cfg, workers=workers, scheduler=scheduler, dry_run=dry_run)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     what = "bags" if workers or scheduler else ("rendering" if dry_run else "queries")
     with Progress(
-        TextColumn(what), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-        console=err_console, transient=True,
-    ) as bar:  # fmt: skip
+        TextColumn(what),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=True,
+    ) as bar:
         task = bar.add_task(what, total=None)
 
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        return calibrate(bags, source, cfg, workers=workers, scheduler=scheduler, dry_run=dry_run,
-                         progress=progress)  # fmt: skip
+        return calibrate(
+            bags, source, cfg, workers=workers, scheduler=scheduler, dry_run=dry_run, progress=progress
+        )
 
 
 def _report(s: dict[str, Any]) -> None:

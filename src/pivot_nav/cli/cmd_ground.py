@@ -185,15 +185,21 @@ def _ground(
     for m in measured:
         p = preds.for_bag(m.name) if preds is not None else None
 
-        def geom_fn(windows: Any, odom: Any, p: Any = p) -> Any:
-            if geometry is not None:
-                return geometry(windows, odom)
-            return p.geometry(windows) if p is not None else None
-
-        attach(m, predictions=p, geometry=geom_fn)
+        attach(m, predictions=p, geometry=_geometry_of(geometry, p))
     result = fit(measured, g, calibration=cal)
     result.failures = failures
     return result
+
+
+def _geometry_of(geometry: Any, preds: Any) -> Any:
+    """Geometry scores from costmaps when given, else the predictions file's geometry column."""
+
+    def fn(windows: Any, odom: Any) -> Any:
+        if geometry is not None:
+            return geometry(windows, odom)
+        return preds.geometry(windows) if preds is not None else None
+
+    return fn
 
 
 def _reraise(failure: Any) -> Exception:

@@ -295,7 +295,7 @@ class _Chunks:
 
 
 def open_readable(paths: str | Path | Sequence[str | Path], warnings_out: list[str]) -> tuple[Any, Any]:
-    """(exit stack, reader): ``open_bag``'s reader, or the recovery reader of a single MCAP bag cut off mid-chunk.
+    """(exit stack, reader): ``open_bag``'s reader, or the recovery reader of an MCAP bag cut off mid-chunk.
 
     Notes on the fallback are appended to ``warnings_out``.
     """

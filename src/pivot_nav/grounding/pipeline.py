@@ -426,10 +426,13 @@ def fit(
     if not measured:
         raise InsufficientDataError("no data set to ground")
     windows = _concat_windows([m.windows for m in measured])
+
+    def cat(name: str) -> NDArray[np.float64]:
+        return np.concatenate([getattr(m.metrics, name) for m in measured])
+
     metrics = Metrics(
-        *(np.concatenate([getattr(m.metrics, f) for m in measured])
-          for f in ("power_w", "vibration", "slip_mps", "u_cmd", "u_odo")),
-        info=dict(measured[0].metrics.info),
+        cat("power_w"), cat("vibration"), cat("slip_mps"), cat("u_cmd"), cat("u_odo"),
+        dict(measured[0].metrics.info),
     )  # fmt: skip
     available = [mod for mod in MODALITIES if any(mod in m.available for m in measured)]
     missing_signals = sorted(set().union(*(set(m.missing_signals) for m in measured)))

@@ -166,7 +166,8 @@ class FilePredictions:
         keep = self.bags == bag
         if not keep.any():
             raise PredictionError(
-                f"predictions file {self.path} has no row for bag {bag!r}; bags in it: {sorted(set(self.bags))}"
+                f"predictions file {self.path} has no row for bag {bag!r}; "
+                f"bags in it: {sorted(set(self.bags))}"
             )
         geom = None if self.geometry_scores is None else self.geometry_scores[keep]
         return FilePredictions(self.path, self.d[keep], self.scores[keep], geom, name=self.name)

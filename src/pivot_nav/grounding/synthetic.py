@@ -144,8 +144,9 @@ def write_signals_bag(
         events: list[tuple[float, str, Any, str]] = []
         if (b := signals.battery) is not None:
             for t, (v, i) in zip(b.t, b.cols("voltage", "current"), strict=True):
+                hd = _header(ts, t - ho, "base_link")
                 msg = T["sensor_msgs/msg/BatteryState"](
-                    header=_header(ts, t - ho, "base_link"), voltage=float(v), temperature=25.0, current=float(i),
+                    header=hd, voltage=float(v), temperature=25.0, current=float(i),
                     charge=float("nan"), capacity=float("nan"), design_capacity=float("nan"), percentage=0.8,
                     power_supply_status=2, power_supply_health=1, power_supply_technology=3, present=True,
                     cell_voltage=np.zeros(0, np.float32), cell_temperature=np.zeros(0, np.float32),
