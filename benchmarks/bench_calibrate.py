@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
+import os
 import shutil
 import subprocess
 import sys
@@ -203,24 +203,25 @@ def write_bag(path: Path, *, seconds: float, scan_seconds: float, seed: int = 1)
 
 def _child(code: str) -> tuple[float, float, dict]:
     """Run ``code`` in a fresh Python; (wall s, peak RSS MB of that process, its JSON output)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     if proc.returncode != 0:
         raise SystemExit(proc.stderr[-3000:])
-    if peak <= before:
-        raise SystemExit("peak RSS of the child is not above an earlier child's; run each measure alone")
-    return wall, peak / 1024.0, json.loads(proc.stdout.strip().splitlines()[-1])
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    return wall, out.pop("peak_kb") / 1024.0, out
 
+
+_PEAK = "import resource; _peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss"
 
 GROUND = """
 import json, warnings
 warnings.simplefilter("ignore")
 from pivot_nav.grounding import read_signals, ground
 res = ground(read_signals({bag!r}))
-print(json.dumps({{"windows": len(res.windows), "distance_m": res.windows.total_distance_m}}))
+{peak}
+dist = res.windows.total_distance_m
+print(json.dumps({{"windows": len(res.windows), "distance_m": dist, "peak_kb": _peak}}))
 """
 
 CALIBRATE = """
@@ -231,8 +232,17 @@ from pivot_nav.config import PivotConfig
 cfg = PivotConfig()
 cfg.semantic.cache = False
 run = calibrate([{bag!r}], None, cfg, dry_run=True)
-print(json.dumps(run.counts()))
+{peak}
+print(json.dumps({{**run.counts(), "peak_kb": _peak}}))
 """
+
+
+def _warm() -> None:
+    """What this process already did before timing: imports and one small grounding."""
+    from pivot_nav.grounding import ground
+    from pivot_nav.grounding.synthetic import Patch
+
+    ground(synthetic_drive([Patch(6, 300, 0.5, 0.1)]))
 
 
 def bench_dask(root: Path, minutes: float) -> None:
@@ -248,6 +258,8 @@ def bench_dask(root: Path, minutes: float) -> None:
         bags.append(root / f"dask{k}")
     cfg = GroundingConfig()
     task = MeasureBag(cfg)
+    _warm()
+    load = os.getloadavg()[0]
     t = time.perf_counter()
     one = fit([o.result for o in map_bags(task, bags)], cfg)
     one_s = time.perf_counter() - t
@@ -258,9 +270,11 @@ def bench_dask(root: Path, minutes: float) -> None:
         LocalCluster(
             n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
         ) as cluster,
-        Client(cluster),
+        Client(cluster) as client,
     ):
         started = time.perf_counter() - t
+        client.run(_warm)  # imports and numba's cached kernels in each worker, as in this process
+        warmed = time.perf_counter() - t
         t1 = time.perf_counter()
         outcomes = map_bags(task, bags, scheduler=cluster.scheduler_address)
         two = fit([o.result for o in outcomes], cfg)
@@ -273,7 +287,8 @@ def bench_dask(root: Path, minutes: float) -> None:
     print(
         f"dask, 8 bags x {minutes:g} min ({n_msgs / 1e6:.2f} M messages): one process {one_s:.1f} s; "
         f"2 workers {run_s:.1f} s ({one_s / run_s:.2f}x), {total:.1f} s with the cluster start-up "
-        f"({started:.1f} s); same calibration: {same}"
+        f"({started:.1f} s) and worker warm-up ({warmed - started:.1f} s); same calibration: {same}; "
+        f"load average before: {load:.1f} on {os.cpu_count()} cores"
     )
 
 
@@ -298,12 +313,12 @@ def main() -> None:
                 f"wrote {bag.name}: {sum(counts.values()) / 1e6:.2f} M messages ({counts['/ouster/points']} "
                 f"scans), {size:.2f} GB on disk, in {time.perf_counter() - t:.0f} s"
             )
-        wall, rss, out = _child(GROUND.format(bag=str(bag)))
+        wall, rss, out = _child(GROUND.format(bag=str(bag), peak=_PEAK))
         print(
             f"ground     : {out['windows']} windows over {out['distance_m']:.0f} m in {wall:.1f} s, "
             f"peak RSS {rss:.0f} MB (target <= 1500 MB)"
         )
-        wall, rss, out = _child(CALIBRATE.format(bag=str(bag)))
+        wall, rss, out = _child(CALIBRATE.format(bag=str(bag), peak=_PEAK))
         print(
             f"calibrate  : --dry-run, {out['queries']} queries rendered (five views each) of "
             f"{out['windows']} windows in {wall:.1f} s, peak RSS {rss:.0f} MB"

@@ -40,13 +40,13 @@ def _scan(rng: np.random.Generator) -> PointCloud:
     return PointCloud(xyz=xyz, intensity=rng.uniform(0, 100, x.size).astype(np.float32), shape=(16, 64))
 
 
-def write_drive(path: Path, seed: int = 0, *, patches=PATCHES) -> Path:
+def write_drive(path: Path, seed: int = 0, *, patches=PATCHES, **kw) -> Path:
     sig = synthetic_drive(patches, rates_hz={"imu": 100.0}, seed=seed, noise=0.02)
     assert sig.odom is not None
     rng = np.random.default_rng(seed)
     t = sig.odom.t
     scans = [(float(ts), _scan(rng)) for ts in np.arange(t[0], t[-1], 0.5)]
-    return write_signals_bag(sig, path, scans=scans)
+    return write_signals_bag(sig, path, scans=scans, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +77,7 @@ def _cli(args: list[str]) -> dict:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def test_plan_picks_the_scan_lookahead_before_each_window_and_the_swept_strip(bag) -> None:
+def _plans(bag: Path):
     from pivot_nav.calibration import plan_windows, scan_times
     from pivot_nav.config import PivotConfig
     from pivot_nav.grounding import read_signals
@@ -87,7 +87,11 @@ def test_plan_picks_the_scan_lookahead_before_each_window_and_the_swept_strip(ba
     cfg = PivotConfig()
     m = measure(read_signals(bag), cfg.grounding, name="drive")
     st = scan_times(bag, BagClock.from_dict(m.sources["_clock"]))
-    plans, notes = plan_windows(m, st, cfg.calibration, cfg.grounding, width=1.38)
+    return (m, *plan_windows(m, st, cfg.calibration, cfg.grounding, width=1.38))
+
+
+def test_plan_picks_the_scan_lookahead_before_each_window_and_the_swept_strip(bag, tmp_path) -> None:
+    m, plans, notes = _plans(bag)
     assert len(m.windows) == 12
     # Windows [0,2] .. [4,6] m start less than lookahead - tolerance = 5 m in: no scan before them.
     assert [p.k for p in plans] == list(range(3, 12)) and "3 window(s) have no scan 6 m before" in notes[0]
@@ -97,9 +101,18 @@ def test_plan_picks_the_scan_lookahead_before_each_window_and_the_swept_strip(ba
         roi = p.roi_robot()  # straight drive along +x: the strip is 6 to 8 m ahead, 1.38 m wide
         assert roi[:, 0].min() == pytest.approx(m.windows.d_start[p.k] - p.scan_d, abs=0.05)
         assert np.ptp(roi[:, 0]) == pytest.approx(2.0, abs=0.05)
-        assert roi[:, 1].min() == pytest.approx(-0.69, abs=1e-6) and roi[:, 1].max() == pytest.approx(
-            0.69, abs=1e-6
-        )
+        np.testing.assert_allclose([roi[:, 1].min(), roi[:, 1].max()], [-0.69, 0.69], atol=1e-6)
+    # The same drive recorded on a simulated clock (headers from 0 s, log clock elsewhere):
+    # the same scans for the same windows.
+    sim = write_drive(tmp_path / "simtime", header_offset_s=1_700_000_000.0, log_latency_s=0.004)
+    m2, plans2, _ = _plans(sim)
+    assert m2.sources["_clock"]["simulated_time"] is True
+    assert [(p.k, p.scan_index) for p in plans2] == [(p.k, p.scan_index) for p in plans]
+
+    def box(ps):
+        return [[*q.roi_world.min(axis=0), *q.roi_world.max(axis=0), *q.pose] for q in ps]
+
+    np.testing.assert_allclose(box(plans2), box(plans), atol=1e-6)
 
 
 def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(bag, tmp_path) -> None:

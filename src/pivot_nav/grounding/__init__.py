@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from pivot_nav.grounding.bagread import SIGNAL_MSGTYPES, iterate_raw, read_bag_signals
 from pivot_nav.grounding.calibration import Calibration
+from pivot_nav.grounding.clock import BagClock
 from pivot_nav.grounding.correlation import (
     MODALITIES,
     PAPER_R2,
@@ -30,6 +31,7 @@ from pivot_nav.grounding.errors import (
     PredictionError,
     SignalError,
 )
+from pivot_nav.grounding.fanout import BagFailure, BagOutcome, map_bags
 from pivot_nav.grounding.geometry import geometry_from_costmaps, window_regions
 from pivot_nav.grounding.metrics import (
     Metrics,
@@ -39,7 +41,17 @@ from pivot_nav.grounding.metrics import (
     slip_metric,
     vibration_metric,
 )
-from pivot_nav.grounding.pipeline import GroundingResult, compute_metrics, ground, read_signals
+from pivot_nav.grounding.pipeline import (
+    GroundingResult,
+    MeasureBag,
+    Measured,
+    attach,
+    compute_metrics,
+    fit,
+    ground,
+    measure,
+    read_signals,
+)
 from pivot_nav.grounding.predictions import (
     ArrayPredictions,
     AssessorPredictions,
@@ -57,6 +69,9 @@ __all__ = [
     "SIGNAL_MSGTYPES",
     "ArrayPredictions",
     "AssessorPredictions",
+    "BagClock",
+    "BagFailure",
+    "BagOutcome",
     "Calibration",
     "CalibrationError",
     "ClockJumpError",
@@ -66,6 +81,8 @@ __all__ = [
     "GroundingResult",
     "GroundingWarning",
     "InsufficientDataError",
+    "MeasureBag",
+    "Measured",
     "Metrics",
     "PredictionError",
     "PredictionSource",
@@ -75,13 +92,17 @@ __all__ = [
     "Signals",
     "SkippedWindow",
     "Windows",
+    "attach",
     "compensate_gravity",
     "compute_metrics",
+    "fit",
     "geometry_from_costmaps",
     "ground",
     "iterate_raw",
     "make_windows",
+    "map_bags",
     "mean_over",
+    "measure",
     "pearson",
     "power_metric",
     "read_bag_signals",
