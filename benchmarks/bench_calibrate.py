@@ -318,11 +318,12 @@ def main() -> None:
             f"ground     : {out['windows']} windows over {out['distance_m']:.0f} m in {wall:.1f} s, "
             f"peak RSS {rss:.0f} MB (target <= 1500 MB)"
         )
-        wall, rss, out = _child(CALIBRATE.format(bag=str(bag), peak=_PEAK))
-        print(
-            f"calibrate  : --dry-run, {out['queries']} queries rendered (five views each) of "
-            f"{out['windows']} windows in {wall:.1f} s, peak RSS {rss:.0f} MB"
-        )
+        if args.scan_minutes > 0:
+            wall, rss, out = _child(CALIBRATE.format(bag=str(bag), peak=_PEAK))
+            print(
+                f"calibrate  : --dry-run, {out['queries']} queries rendered (five views each) of "
+                f"{out['windows']} windows in {wall:.1f} s, peak RSS {rss:.0f} MB"
+            )
         if not args.no_dask:
             bench_dask(root, args.dask_minutes)
     finally:

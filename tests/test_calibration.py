@@ -150,36 +150,19 @@ def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(b
         assert again["cached"] == 5 and again["asked"] == 4 and len(vlm.requests) == 9
         # Rerun: only the 4 unanswered windows are asked.
         vlm.script(*_answers(4, seed=1))
-        second = _cli(["calibrate", *common, "--base-url", vlm.url, "--out", str(tmp_path / "b")])
+        with_plots = [a for a in common if a != "--no-plots"]
+        second = _cli(["calibrate", *with_plots, "--base-url", vlm.url, "--out", str(tmp_path / "b")])
         assert len(vlm.requests) == 13
         assert second["asked"] == 4 and second["cached"] == 5 and second["failed"] == 0
         assert second["n"] == {"power": 9, "vibration": 9, "slip": 9}
         assert abs(sum(second["weights"].values()) - 1.0) < 1e-9
         for name in ("calibration.yaml", "windows.csv", "predictions.csv", "summary.json"):
             assert (tmp_path / "b" / name).is_file()
+        # The paper's figures: prediction vs measurement with R^2 per metric, tau vs tau_ref.
+        assert set(second["figures"]) >= {"scatter_power", "scatter_vibration", "scatter_slip", "tau_compare"}
+        assert all(Path(p).stat().st_size > 1000 for p in second["figures"].values())
         # Each request carried five images (the five views).
         assert all(len(r.images) == 5 for r in vlm.requests)
-
-
-def test_figures_are_written(bag, tmp_path) -> None:
-    with FakeVLM() as vlm:
-        vlm.script(*_answers(9))
-        s = _cli(
-            [
-                "calibrate",
-                str(bag),
-                "--base-url",
-                vlm.url,
-                "--cache-dir",
-                str(tmp_path / "c"),
-                "--json",
-                "--out",
-                str(tmp_path / "f"),
-                *SMALL_VIEWS,
-            ]
-        )
-    assert set(s["figures"]) >= {"scatter_power", "scatter_vibration", "scatter_slip", "tau_compare"}
-    assert all(Path(p).stat().st_size > 1000 for p in s["figures"].values())
 
 
 def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -> None:
