@@ -142,7 +142,10 @@ def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(b
         assert len(vlm.requests) == 9 and vlm.max_in_flight <= 3
         assert first["asked"] == 5 and first["failed"] == 4 and first["n"]["power"] == 5
         rows = (tmp_path / "a" / "predictions.csv").read_text().splitlines()
-        assert rows[0] == "bag,d,power,vibration,slip,query_id,latency_s,cached,error" and len(rows) == 10
+        assert (
+            rows[0] == "bag,d,power,vibration,slip,query_id,latency_s,cached,simulated,error"
+            and len(rows) == 10
+        )
         assert sum("AssessmentError: HTTP 400" in r for r in rows) == 4
         again = _cli(
             ["calibrate", *common, "--base-url", vlm.url, "--dry-run", "--out", str(tmp_path / "dry2")]
@@ -199,6 +202,8 @@ def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -
         ]
     )
     assert calib["simulated"] is True and calib["queries"] >= 100 and calib["failed"] == 0
+    rows = (tmp_path / "c" / "predictions.csv").read_text().splitlines()
+    assert len(rows) == calib["queries"] + 1 and all(r.split(",")[8] == "1" for r in rows[1:])
     for m in ("power", "vibration", "slip"):
         assert abs(calib["r2"][m] - ref["r2"][m]) <= 0.1, (m, calib["r2"], ref["r2"])
     assert calib["r2"]["power"] > 0.3  # the simulated VLM does see the power of the terrain ahead

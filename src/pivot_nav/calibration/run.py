@@ -52,6 +52,7 @@ class PredictionRow:
     latency_s: float
     cached: bool
     error: str = ""
+    simulated: bool = False
 
 
 @dataclass
@@ -153,7 +154,12 @@ def calibrate_bag(
             pred[p.k] = (a.power, a.vibration, a.slip)
             counts["cached" if a.cached else "asked"] += 1
             qid = a.request_hash or a.request_id or ""
-            rows.append(PredictionRow(name, p.d, a.power, a.vibration, a.slip, qid, a.latency_s, a.cached))
+            sim = bool(getattr(a, "simulated", False))
+            rows.append(
+                PredictionRow(
+                    name, p.d, a.power, a.vibration, a.slip, qid, a.latency_s, a.cached, simulated=sim
+                )
+            )
         done += len(batch)
         if progress is not None:
             progress(done, total)
@@ -210,12 +216,23 @@ class CalibrationRun:
         return [r for b in self.bags for r in b.rows]
 
     def write_predictions(self, path: str | Path) -> Path:
-        """``predictions.csv``: bag, d, power, vibration, slip, query_id, latency_s, cached, error."""
+        """Write ``predictions.csv``: bag, d, scores, query_id, latency_s, cached, simulated, error."""
         p = Path(path)
         with p.open("w", newline="", encoding="utf-8") as fh:
             wr = csv.writer(fh)
             wr.writerow(
-                ["bag", "d", "power", "vibration", "slip", "query_id", "latency_s", "cached", "error"]
+                [
+                    "bag",
+                    "d",
+                    "power",
+                    "vibration",
+                    "slip",
+                    "query_id",
+                    "latency_s",
+                    "cached",
+                    "simulated",
+                    "error",
+                ]
             )
             for r in self.rows:
                 wr.writerow(
@@ -226,6 +243,7 @@ class CalibrationRun:
                         r.query_id,
                         f"{r.latency_s:.3f}",
                         int(r.cached),
+                        int(r.simulated),
                         r.error,
                     ]
                 )

@@ -173,6 +173,7 @@ def calibrate_cmd(
             "simulated": assessor == "sim",
             **run.counts(),
             "failures": {f.bag: f"{f.error}: {f.message}" for f in run.failures},
+            "notes": [n for b in run.bags for n in b.notes],
             "out": str(run_dir.path),
         }
         if run.result is not None:
@@ -260,8 +261,8 @@ def _report(s: dict[str, Any]) -> None:
         for m in ("power", "vibration", "slip"):
             r2 = s["r2"][m]
             console.print(f"  {m:<10} R^2 {'-' if r2 is None else f'{r2:.3f}'}  weight {s['weights'][m]:.3f}")
-        for note in s["notes"]:
-            console.print(f"[dim]note: {note}[/]")
+    for note in s.get("notes", []):
+        console.print(f"[dim]note: {note}[/]")
     console.print(f"outputs: {s['out']}")
 
 
