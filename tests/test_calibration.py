@@ -215,9 +215,23 @@ def test_sim_assessor_needs_the_teach_sidecar(bag, tmp_path) -> None:
     res = CliRunner().invoke(
         build_app(), ["calibrate", str(bag), "--assessor", "sim", "--json", "--out", str(tmp_path / "x")]
     )
-    assert res.exit_code == 3
+    assert res.exit_code == 2
     err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
-    assert "summary.json and config.yaml beside the bag" in err["message"]
+    assert err["type"] == "ConfigError" and "summary.json and config.yaml beside the bag" in err["message"]
+
+
+def test_bag_without_scans_is_bad_input_naming_the_topics(tmp_path) -> None:
+    from pivot_nav.cli.main import build_app
+
+    path = write_signals_bag(synthetic_drive(PATCHES, rates_hz={"imu": 100.0}), tmp_path / "noscan")
+    res = CliRunner().invoke(
+        build_app(), ["calibrate", str(path), "--dry-run", "--json", "--out", str(tmp_path / "o")]
+    )
+    assert res.exit_code == 2
+    err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
+    assert (
+        err["type"] == "ScanError" and "no topic of type" in err["message"] and "/imu/data" in err["message"]
+    )
 
 
 @pytest.fixture(scope="module")

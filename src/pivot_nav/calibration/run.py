@@ -29,7 +29,7 @@ from pivot_nav.calibration.errors import CalibrateError
 from pivot_nav.config import PivotConfig
 from pivot_nav.errors import PivotError
 from pivot_nav.grounding.clock import BagClock
-from pivot_nav.grounding.fanout import BagFailure, map_bags
+from pivot_nav.grounding.fanout import BagFailure, BagOutcome, map_bags
 from pivot_nav.grounding.pipeline import GroundingResult, Measured, fit, measure, read_signals
 
 __all__ = ["BagCalibration", "CalibrationRun", "PredictionRow", "calibrate", "calibrate_bag"]
@@ -288,6 +288,7 @@ def calibrate(
     Raises:
         CalibrateError: no bag could be used (every failure is named).
         CalibrationError: too few paired windows for correlations.
+        SignalError, ScanError, BagError, ...: the only bag (in this process) cannot be used.
     """
     cfg = cfg or PivotConfig()
     if not bags:
@@ -296,10 +297,12 @@ def calibrate(
         outcomes = map_bags(
             _BagTask(assessor, cfg, dry_run), bags, workers=workers, scheduler=scheduler, progress=progress
         )
+    elif len(bags) == 1:  # one bag here: its error keeps its type (bad input vs failure)
+        one = calibrate_bag(bags[0], assessor, cfg, dry_run=dry_run, progress=progress)
+        outcomes = [BagOutcome(str(bags[0]), one, None)]
     else:
-        task = _BagTask(assessor, cfg, dry_run)
         outcomes = map_bags(
-            lambda b: calibrate_bag(b, task.assessor, cfg, dry_run=dry_run, progress=progress), bags
+            lambda b: calibrate_bag(b, assessor, cfg, dry_run=dry_run, progress=progress), bags
         )
     done = [o.result for o in outcomes if o.result is not None]
     failures = [o.failure for o in outcomes if o.failure is not None]

@@ -25,7 +25,6 @@ import typer
 
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
-    EXIT_FAILED,
     ConfigOption,
     JsonOption,
     SetOption,
@@ -164,7 +163,7 @@ def calibrate_cmd(
             if not workers and not scheduler and assessor != "sim":
                 source = source(bags[0])  # one assessor (and one HTTP client) for every bag
         run_dir = make_run(cfg, "calibrate", out)
-    with exit_on_error(json_out, EXIT_FAILED):
+    with exit_on_error(json_out, EXIT_BAD_INPUT):  # unreadable bags, no scans, too few windows
         run = _run(calibrate, bags, source, cfg, workers, scheduler, dry_run, json_out)
         run.write_predictions(run_dir.file("predictions.csv"))
         summary: dict[str, Any] = {
