@@ -138,7 +138,10 @@ def calibrate_bag(
                 items.append(exc)
         todo = [i for i, it in enumerate(items) if not isinstance(it, PivotError)]
         assert live is not None
-        answers = assess_batch(live, [items[i] for i in todo], cfg=sem, concurrency=sem.concurrency)
+        # A simulated assessor draws its noise from one generator: asked in window order, one at a
+        # time, its answers are reproducible (it answers at once; concurrency would only shuffle them).
+        conc = 1 if getattr(live, "simulated", False) else sem.concurrency
+        answers = assess_batch(live, [items[i] for i in todo], cfg=sem, concurrency=conc)
         results: list[Any] = list(items)
         for i, a in zip(todo, answers, strict=True):
             results[i] = a
