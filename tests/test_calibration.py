@@ -169,44 +169,53 @@ def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(b
 
 
 def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -> None:
+    """The same drive, assessed from its own scans: the answers and R^2 of pivot teach's predictions.
+
+    The simulated VLM's noise is off here (in the teach run, whose config the calibration
+    rebuilds the world and the VLM from): with it on, the two commands draw independent noise
+    and their R^2 differ by sampling alone (about 0.08 standard deviation on ~107 windows).
+    """
+    import csv
+
     small = ["--set", "sim.lidar_rings=16", "--set", "sim.lidar_columns=256"]
-    teach = _cli(
-        [
-            "teach",
-            "--segment",
-            "grass",
-            "--seed",
-            "1",
-            "--scan-spacing",
-            "1.0",
-            "--out",
-            str(tmp_path / "teach"),
-            "--json",
-            *small,
-        ]
-    )
+    exact = [
+        "--set",
+        "sim.vlm.noise=0",
+        "--set",
+        "sim.vlm.noise_relative=[0,0,0]",
+        "--set",
+        "sim.vlm.confusion_rate=0",
+    ]
+    teach_dir = tmp_path / "teach"
+    args = ["--segment", "grass", "--seed", "1", "--scan-spacing", "1.0", "--out", str(teach_dir), "--json"]
+    teach = _cli(["teach", *args, *small, *exact])
     bag = teach["bag"]
     calib = _cli(
         ["calibrate", bag, "--assessor", "sim", "--json", "--no-plots", "--out", str(tmp_path / "c")]
     )
-    ref = _cli(
-        [
-            "ground",
-            bag,
-            "--predictions",
-            str(tmp_path / "teach" / "predictions.csv"),
-            "--json",
-            "--no-plots",
-            "--out",
-            str(tmp_path / "g"),
-        ]
-    )
     assert calib["simulated"] is True and calib["queries"] >= 100 and calib["failed"] == 0
-    rows = (tmp_path / "c" / "predictions.csv").read_text().splitlines()
-    assert len(rows) == calib["queries"] + 1 and all(r.split(",")[8] == "1" for r in rows[1:])
+    rows = list(csv.DictReader((tmp_path / "c" / "predictions.csv").open()))
+    assert len(rows) == calib["queries"] and all(r["simulated"] == "1" for r in rows)
+    taught = {round(float(r["d"]), 3): r for r in csv.DictReader((teach_dir / "predictions.csv").open())}
+    # Window by window, the same terrain under the same swept strip (odometry vs true track aside).
+    mods = ("power", "vibration", "slip")
+    diff = np.array(
+        [[abs(float(r[m]) - float(taught[round(float(r["d"]), 3)][m])) for m in mods] for r in rows]
+    )
+    assert np.median(diff, axis=0).max() <= 0.02 and diff.max() <= 0.1
+    # R^2 over the same windows (the first windows have no scan 6 m before them).
+    same = tmp_path / "teach_same.csv"
+    keep = {round(float(r["d"]), 3) for r in rows}
+    with same.open("w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=["d", "power", "vibration", "slip", "simulated"])
+        wr.writeheader()
+        wr.writerows(r for d, r in taught.items() if d in keep)
+    ref = _cli(
+        ["ground", bag, "--predictions", str(same), "--json", "--no-plots", "--out", str(tmp_path / "g")]
+    )
+    assert ref["n"] == calib["n"]
     for m in ("power", "vibration", "slip"):
-        assert abs(calib["r2"][m] - ref["r2"][m]) <= 0.1, (m, calib["r2"], ref["r2"])
-    assert calib["r2"]["power"] > 0.3  # the simulated VLM does see the power of the terrain ahead
+        assert abs(calib["r2"][m] - ref["r2"][m]) <= 0.05, (m, calib["r2"], ref["r2"])
 
 
 def test_sim_assessor_needs_the_teach_sidecar(bag, tmp_path) -> None:
