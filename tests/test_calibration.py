@@ -327,3 +327,36 @@ def test_dask_calibrate_two_bags_against_the_fake_server(tmp_path, cluster) -> N
     assert s["bags"] == 2 and s["queries"] == 18 and s["asked"] == 18 and s["n"]["power"] == 18
     rows = (tmp_path / "o" / "predictions.csv").read_text().splitlines()[1:]
     assert sorted({r.split(",")[0] for r in rows}) == ["d0", "d1"]
+
+
+def test_killed_run_resumes_asking_only_the_rest(bag, tmp_path) -> None:
+    """Kill ``pivot calibrate`` halfway (SIGKILL, a real process), rerun: only the unanswered are asked."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    cache = tmp_path / "cache"
+    args = ["calibrate", str(bag), "--cache-dir", str(cache), "--concurrency", "1", "--json", "--no-plots",
+            "--set", "calibration.batch_size=1", *SMALL_VIEWS]  # fmt: skip
+    code = "import sys; from pivot_nav.cli.main import main; sys.argv[0] = 'pivot'; main()"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    with FakeVLM(default=_answers(1)[0]) as vlm:
+        vlm.script(*(Reply(text=r.text, delay_s=0.2) for r in _answers(9)))
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code, *args, "--base-url", vlm.url, "--out", str(tmp_path / "a")],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + 60
+            while len(vlm.requests) < 4 and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.05)
+        finally:
+            proc.kill()
+            proc.wait()
+        asked_before = len(vlm.requests)
+        answered = len([p for p in cache.glob("*/*.json") if not p.name.startswith(".")])
+        assert asked_before >= 4 and 3 <= answered < 9
+        second = _cli([*args, "--base-url", vlm.url, "--out", str(tmp_path / "b")])
+        assert len(vlm.requests) - asked_before == 9 - answered
+    assert second["asked"] == 9 - answered and second["cached"] == answered and second["n"]["power"] == 9
