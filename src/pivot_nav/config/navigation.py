@@ -7,6 +7,19 @@ from pydantic import Field
 from pivot_nav.config.base import Section
 
 
+class TrackerConfig(Section):
+    """Tracker details beyond NavigationConfig (lookahead and speeds come from there)."""
+
+    goal_tolerance_m: float = Field(
+        0.3, gt=0, description="Distance to the plan end that counts as done (m)."
+    )
+    slowdown_m: float = Field(1.0, ge=0, description="Ramp the speed down over this last stretch (m).")
+    min_speed: float = Field(0.1, ge=0, description="Least forward speed while not done (m/s).")
+    turn_in_place_deg: float = Field(
+        75.0, gt=0, le=180, description="Rotate in place when the target is farther off the heading."
+    )
+
+
 class NavigationConfig(Section):
     """Navigator state machine, semantic costmap revision and tracker settings."""
 
@@ -86,6 +99,7 @@ class NavigationConfig(Section):
     )
     goal_tolerance_m: float = Field(1.0, gt=0, description="Route end reached within this distance (m).")
     save_views: bool = Field(False, description="Render and save the five views of every query.")
+    tracker: TrackerConfig = Field(default_factory=TrackerConfig, description="Pure-pursuit details.")
     query_ahead_m: float = Field(
         15.0,
         ge=0,

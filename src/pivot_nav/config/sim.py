@@ -5,6 +5,7 @@ from __future__ import annotations
 from pydantic import Field, field_validator
 
 from pivot_nav.config.base import Section
+from pivot_nav.config.trial import TrialConfig
 
 __all__ = [
     "DEFAULT_MATERIALS",
@@ -198,4 +199,5 @@ class SimConfig(Section):
     response: ResponseConfig = Field(default_factory=ResponseConfig)
     rates: RatesConfig = Field(default_factory=RatesConfig)
     vlm: SimVlmConfig = Field(default_factory=SimVlmConfig)
+    trial: TrialConfig = Field(default_factory=TrialConfig, description="Closed-loop trial settings.")
     materials: dict[str, MaterialSpec] = Field(default_factory=_default_materials)

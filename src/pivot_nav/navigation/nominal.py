@@ -155,7 +155,7 @@ def default_tracker(cfg: PivotConfig) -> TrackerLike:
     """Pure pursuit with the robot's limits."""
     from pivot_nav.navigation.tracker import Tracker
 
-    return Tracker(cfg.robot, cfg.navigation)
+    return Tracker(cfg.robot, cfg.navigation, cfg.navigation.tracker)
 
 
 def default_costmapper(cfg: PivotConfig) -> CostmapFn:

@@ -13,27 +13,12 @@ import math
 from typing import Any, NamedTuple
 
 import numpy as np
-from pydantic import Field
 
-from pivot_nav.config.base import Section
-from pivot_nav.config.navigation import NavigationConfig
+from pivot_nav.config.navigation import NavigationConfig, TrackerConfig
 from pivot_nav.config.robot import RobotConfig
 from pivot_nav.planning import Plan, PlanningError
 
 __all__ = ["Tracker", "TrackerCommand", "TrackerConfig"]
-
-
-class TrackerConfig(Section):
-    """Tracker details beyond NavigationConfig (lookahead and speeds come from there)."""
-
-    goal_tolerance_m: float = Field(
-        0.3, gt=0, description="Distance to the plan end that counts as done (m)."
-    )
-    slowdown_m: float = Field(1.0, ge=0, description="Ramp the speed down over this last stretch (m).")
-    min_speed: float = Field(0.1, ge=0, description="Least forward speed while not done (m/s).")
-    turn_in_place_deg: float = Field(
-        75.0, gt=0, le=180, description="Rotate in place when the target is farther off the heading."
-    )
 
 
 class TrackerCommand(NamedTuple):

@@ -72,7 +72,7 @@ def run_job(job: dict[str, Any], queue: Any = None) -> TrialResult:
     scenario = build_scenario(
         seed=job["scenario_seed"], segment=job["segment"], cfg_json=job["cfg"], test_kind=job.get("test_kind")
     )
-    opts = TrialOptions(**job.get("options", {}))
+    opts = TrialOptions.from_config(cfg.sim.trial, **job.get("options", {}))
     if job.get("bag"):
         opts.bag = Path(job["bag"])
     if job.get("views_dir"):

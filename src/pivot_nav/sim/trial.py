@@ -52,22 +52,13 @@ class TrialError(PivotError, ValueError):
 # ----------------------------------------------------------------------------- options/results
 @dataclass
 class TrialOptions:
-    """How the closed loop is run (speed/fidelity trade-offs; none of this changes the navigator).
+    """How one closed-loop trial is run: the saved settings (``cfg.sim.trial``) plus run-time objects.
 
     Attributes:
-        control_dt_s: simulator step and tracker period (s).
-        tick_distance_m: a new scan (and navigator cycle) after this much driving (m).
-        tick_period_s: ... or after this much time (s), e.g. while standing.
-        max_time_s: give up after this much simulated time (s); None: 6x the route at cruise
-            speed plus 20 min.
-        stuck_s: no progress (< 0.3 m) for this long while following a plan -> operator (s).
-        collision_s: the footprint pressed against an object for this long -> operator, with
-            reason "collision" (s).
+        control_dt_s, tick_distance_m, tick_period_s, max_time_s, stuck_s, collision_s,
+        bag_scan_every, bag_costmap_every, odom_period_s: see
+            :class:`~pivot_nav.config.trial.TrialConfig` (the defaults are its defaults).
         bag: write the trial's bag here (a new path); None: no bag.
-        bag_scan_every: write every n-th scan.
-        bag_costmap_every: write every n-th costmap and every n-th newly computed plan (a plan
-            followed again without a planner call is not written again).
-        odom_period_s: odometry (and /tf) period in the bag (s).
         views_dir: save the five views of each query here (None: not saved).
         progress: called with (route progress m, route length m) after each tick.
     """
@@ -84,6 +75,11 @@ class TrialOptions:
     odom_period_s: float = 1.0
     views_dir: Path | None = None
     progress: Callable[[float, float], None] | None = None
+
+    @classmethod
+    def from_config(cls, trial: Any, **runtime: Any) -> TrialOptions:
+        """Options from a :class:`~pivot_nav.config.trial.TrialConfig` and run-time fields."""
+        return cls(**{**trial.model_dump(), **runtime})
 
 
 @dataclass
@@ -459,7 +455,7 @@ def run_trial(
     if fault is not None and fault not in FAULTS:
         raise TrialError(f"unknown fault {fault!r}; accepted: {', '.join(FAULTS)}")
     cfg = (cfg or PivotConfig()).model_copy(deep=True)
-    opts = options or TrialOptions()
+    opts = options or TrialOptions.from_config(cfg.sim.trial)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     pivot = method == "pivot"
     cfg.navigation.semantic = pivot

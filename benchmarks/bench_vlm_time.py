@@ -1,0 +1,117 @@
+"""What the VLM costs in time: geometry-only, PIVOT stop-and-ask and PIVOT with look-ahead queries.
+
+Runs the closed loop over the route (or one segment) three ways on the same world and seeds:
+geometry-only, PIVOT with ``navigation.query_ahead_m=0`` (the paper's stop-and-ask: the robot
+holds for every answer) and PIVOT with the default look-ahead (regions ahead are asked about
+while driving). Prints traversal time, time held waiting for answers (``vlm_wait_s``), time at
+caution speed, queries (and per 100 m), autonomy, interventions (TP/FP), collisions and the
+navigator's tick time p50/p95. Issue target: look-ahead ``vlm_wait_s`` <= 20 % of stop-and-ask,
+autonomy within 2 points, PIVOT false positives unchanged.
+
+    python benchmarks/bench_vlm_time.py                    # full route, seed 0, 2 workers
+    python benchmarks/bench_vlm_time.py --segment grass --trials 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from pivot_nav.config import PivotConfig, apply_overrides
+from pivot_nav.config.profiles import profile_overrides
+from pivot_nav.sim.experiment import run_experiment
+
+
+def _row(label: str, exp: Any, method: str) -> dict[str, Any]:
+    trials = [t for t in exp.trials if t.method == method]
+    comp = [t.metrics.segments["complete"] for t in trials]
+    route = comp[0].distance_m
+    queries = float(np.mean([c.vlm_queries for c in comp]))
+    return {
+        "run": label,
+        "trials": len(trials),
+        "time_min": float(np.mean([c.time_min for c in comp])),
+        "vlm_wait_s": float(np.mean([c.vlm_wait_s for c in comp])),
+        "caution_s": float(np.mean([c.caution_s for c in comp])),
+        "queries": queries,
+        "queries_per_100m": 100.0 * queries / route if route > 0 else 0.0,
+        "autonomy": float(np.mean([c.autonomy for c in comp])),
+        "interventions": float(np.mean([c.interventions for c in comp])),
+        "tp": float(np.mean([c.tp for c in comp])),
+        "fp": float(np.mean([c.fp for c in comp])),
+        "collisions": float(np.mean([c.collisions for c in comp])),
+        "tick_ms_p50": float(np.median([t.tick_ms[0] for t in trials])),
+        "tick_ms_p95": float(np.median([t.tick_ms[1] for t in trials])),
+        "wall_s": float(sum(t.wall_s for t in trials)),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--segment", default="all")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--set", action="append", default=[], dest="overrides")
+    args = ap.parse_args(argv)
+    base = [*profile_overrides("fast"), *args.overrides]
+    t0 = time.perf_counter()
+    rows = []
+    runs = [
+        ("geometry", "geometry", []),
+        ("pivot stop-and-ask", "pivot", ["navigation.query_ahead_m=0"]),
+        ("pivot look-ahead", "pivot", []),
+    ]
+    for label, method, extra in runs:
+        cfg = apply_overrides(PivotConfig(), [*base, *extra])
+        exp = run_experiment(
+            cfg,
+            methods=[method],
+            trials=args.trials,
+            seed=args.seed,
+            segment=args.segment,
+            workers=args.workers,
+        )
+        rows.append(_row(label, exp, method))
+    stop, ahead = rows[1], rows[2]
+    ratio = ahead["vlm_wait_s"] / stop["vlm_wait_s"] if stop["vlm_wait_s"] > 0 else float("nan")
+    out = {
+        "segment": args.segment,
+        "seed": args.seed,
+        "rows": rows,
+        "wait_ratio": ratio,
+        "autonomy_delta": ahead["autonomy"] - stop["autonomy"],
+        "wall_s": time.perf_counter() - t0,
+    }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(
+        f"segment {args.segment}, seed {args.seed}, {args.trials} trial(s) per run, "
+        f"{out['wall_s']:.0f} s wall"
+    )
+    head = "run                  time min   wait s caution s  queries  q/100 m  auton %"
+    head += "    int     TP     FP   coll  tick p50 p95 ms"
+    print(head)
+    cols = ("time_min", "vlm_wait_s", "caution_s", "queries", "queries_per_100m", "autonomy")
+    cols2 = ("interventions", "tp", "fp", "collisions", "tick_ms_p50", "tick_ms_p95")
+    for r in rows:
+        first = " ".join(f"{r[k]:8.1f}" for k in cols)
+        second = " ".join(f"{r[k]:6.1f}" for k in cols2)
+        print(f"{r['run']:20s} {first} {second}")
+    print(
+        f"look-ahead wait / stop-and-ask wait = {ratio:.2f} (target <= 0.20); "
+        f"autonomy delta {out['autonomy_delta']:+.1f} points (target within 2)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
