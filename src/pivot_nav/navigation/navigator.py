@@ -285,7 +285,11 @@ class Navigator:
         elif any(r.cls == AssessClass.NO_GO for r in involved):
             why = InterventionReason.NO_GO
         else:
-            why = InterventionReason.SEMANTIC_REPLAN_FAILED
+            # Every region is traversable by its answer and still no path: search once more, longer.
+            retry = self.nominal.run(scene.pose, scene.p, step, fresh=True, budget=self.nav.retry_budget_ms)
+            if isinstance(retry, Plan):
+                return self._follow(step, scene.pose, retry, t)
+            why, result = InterventionReason.SEMANTIC_REPLAN_FAILED, retry
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
 
     def _revised(self, geometric: Costmap) -> Costmap:

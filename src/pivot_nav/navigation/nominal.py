@@ -103,7 +103,8 @@ class NominalLevel:
             step.reused_plan = True
             return self.plan
         budget = min(self.nav.extend_budget_ms, self.cfg.planner.budget_ms) if reuse == "extend" else None
-        result = self.run(pose, p, step, fresh=self.fresh, budget=budget)
+        # Out of NOMINAL (an answer came in, a takeover ended) the map changed under the tree: plan anew.
+        result = self.run(pose, p, step, fresh=self.fresh or not keep, budget=budget)
         self.fresh = False
         return result
 
