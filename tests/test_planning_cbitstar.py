@@ -408,3 +408,19 @@ def test_wall_just_beyond_the_window_end_is_reported_as_the_blocking_region() ->
     _X, Y = cm.cell_centers()
     assert np.abs(Y[res.blocking_mask]).max() <= 2.5 + INFLATION + 1e-6
     assert np.abs(Y[res.blocking_mask]).min() < 0.2  # across the taught path
+
+
+def test_corridor_cut_is_the_blocking_rule_over_a_shorter_window_without_a_search() -> None:
+    cm = _map()
+    wall = _box(cm, 7.9, 8.3, -6.0, 6.0)
+    planner = CBitStar(STRAIGHT, CFG)
+    cut = planner.corridor_cut((2.0, 0.0, 0.0), cm, ahead_m=8.0)
+    assert isinstance(cut, NoPath)
+    assert cut.iterations == 0 and cut.edge_evaluations == 0
+    _X, Y = cm.cell_centers()
+    assert (cut.blocking_mask == (wall & (np.abs(Y) <= 2.5))).all() and len(cut.regions) == 1
+    # The same cells as the NoPath of a full plan over the whole window.
+    full = CBitStar(STRAIGHT, CFG).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(full, NoPath) and (full.blocking_mask == cut.blocking_mask).all()
+    # A window that ends before the wall (and its footprint inflation) is not cut.
+    assert planner.corridor_cut((2.0, 0.0, 0.0), cm, ahead_m=4.0) is None

@@ -160,20 +160,20 @@ class CBitStar:
             budget = min(budget, self.cfg.update_improve_ms / 1000.0)
         return self._finish(search, search.search(stats, budget), prob, x, y, p_r, stats, reused=True)
 
-    def corridor_cut(self, robot_pose: Any, costmap: Costmap, *, ahead_m: float) -> NoPath | None:
+    def corridor_cut(self, robot_pose: ArrayLike, costmap: Costmap, *, ahead_m: float) -> NoPath | None:
         """The planner's own blocking rule over ``[robot, robot + ahead_m]`` without a search.
 
         Returns the ``NoPath`` (with its blocking cells and regions) that :meth:`plan` would
         return if the window ended ``ahead_m`` ahead and lethal cells cut the corridor there,
         else None. The navigator asks about such regions before the robot reaches them.
         """
-        stats = _Stats(t0=time.perf_counter())
+        stats = CallStats(t0=time.perf_counter())
         x, y, p_r, q_r = self._locate(robot_pose, costmap)
         p_end = min(p_r + float(ahead_m), self.path.length)
         if p_end - p_r < 2 * self.cfg.edge_step:
             return None
         prob = self._problem(costmap, x, y, p_r, q_r, p_end)
-        return self._early_nopath(prob, x, y, p_r, q_r, stats)
+        return self._early_nopath(prob, x, y, p_r, stats)
 
     # ------------------------------------------------------------------ helpers
     def _budget(self, budget_ms: float | None) -> float:
