@@ -225,8 +225,8 @@ def test_new_lethal_cell_within_the_footprint_of_the_plan_stops_reuse() -> None:
         return cm
 
     navi.costmapper = costmapper
-    # A lethal cell 0.8 m beside the plan (inflation 0.69 m = inscribed radius): still valid.
-    lethal_at.append((18.0, 0.9))
+    # A lethal cell 1.1 m beside the plan (footprint inflation 0.85 m): still valid.
+    lethal_at.append((18.0, 1.1))
     assert navi.tick(SCAN, (13.0, 0.0, 0.0), pose6(13.0), t_s=1.0).reused_plan
     # One 0.5 m beside it: the plan is no longer valid; the (fake) planner then finds it blocking.
     lethal_at.append((20.0, -0.5))
