@@ -12,7 +12,6 @@ assessments, interventions and transitions (``std_msgs/msg/String`` JSON).
 
 from __future__ import annotations
 
-import enum
 import json
 import time
 from collections.abc import Callable
@@ -26,6 +25,7 @@ from numpy.typing import NDArray
 from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
 from pivot_nav.errors import PivotError
+from pivot_nav.navigation.records import json_default
 from pivot_nav.sim.evaluation import InterventionRecord, Track, TrialMetrics, trial_metrics
 from pivot_nav.sim.operator import Operator
 
@@ -382,7 +382,7 @@ class NavBagRecorder:
 
     def event(self, t_ns: int, topic: str, obj: dict[str, Any]) -> None:
         """A JSON event as std_msgs/String on ``topic``."""
-        msg = self._T["std_msgs/msg/String"](data=json.dumps(obj, default=_json_default))
+        msg = self._T["std_msgs/msg/String"](data=json.dumps(obj, default=json_default))
         self._write(topic, "std_msgs/msg/String", t_ns, msg)
 
     def close(self) -> None:
@@ -390,16 +390,6 @@ class NavBagRecorder:
         if not self._closed:
             self._w.close()
             self._closed = True
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, enum.Enum):
-        return o.value
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 EVENT_TOPICS = {
