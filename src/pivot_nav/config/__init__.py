@@ -16,7 +16,7 @@ from pydantic import Field, ValidationError
 
 from pivot_nav.config.base import Section
 from pivot_nav.config.geometry import GeometryConfig
-from pivot_nav.config.grounding import GroundingConfig
+from pivot_nav.config.grounding import CalibrationConfig, GroundingConfig
 from pivot_nav.config.navigation import NavigationConfig
 from pivot_nav.config.planner import PlannerConfig
 from pivot_nav.config.robot import RobotConfig
@@ -26,6 +26,7 @@ from pivot_nav.config.sim import SimConfig
 from pivot_nav.errors import ConfigError
 
 __all__ = [
+    "CalibrationConfig",
     "GeometryConfig",
     "GroundingConfig",
     "NavigationConfig",
@@ -53,6 +54,7 @@ class PivotConfig(Section):
     grounding: GroundingConfig = Field(default_factory=GroundingConfig)
     navigation: NavigationConfig = Field(default_factory=NavigationConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
+    calibration: CalibrationConfig = Field(default_factory=CalibrationConfig)
     ros: RosConfig = Field(default_factory=RosConfig)
 
 

@@ -1,4 +1,4 @@
-"""numba kernels of the planner: curvilinear mapping, exact edge-cost integration, raster search.
+"""numba kernels of the planner: curvilinear mapping and exact edge-cost integration.
 
 Array layouts shared by every kernel:
 
@@ -12,20 +12,19 @@ Array layouts shared by every kernel:
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
 from numba import njit
 
 __all__ = [
-    "dijkstra_raster",
     "edge_cost",
     "edge_costs",
     "map_pq",
     "map_pq_one",
     "pq_from_xy",
     "sample_edge",
+    "warm_up",
 ]
 
 
@@ -297,93 +296,33 @@ def sample_edge(path: np.ndarray, prm: np.ndarray, p0: float, q0: float, p1: flo
     return out
 
 
-@njit(cache=True)
-def dijkstra_raster(
-    free: np.ndarray, weight: np.ndarray, step_p: float, step_q: float, si: int, sj: int
-) -> np.ndarray:
-    """8-connected Dijkstra (no corner cutting) on a (p, q) raster from (si, sj); returns distances.
+def warm_up(path: np.ndarray) -> None:
+    """Load (or compile) every kernel of the planner now, so the first plan's budget is not
+    spent on it (each call matches the argument types the planner uses)."""
+    from pivot_nav.planning import _grid_kernels as g
+    from pivot_nav.planning import _raster_kernels as rk
+    from pivot_nav.planning import _search_kernels as sk
 
-    ``weight`` is the per-node cost density; an edge costs its length times the mean weight
-    of its two nodes. Unreachable or blocked nodes keep ``inf``.
-    """
-    n_p, n_q = free.shape
-    dist = np.full((n_p, n_q), np.inf)
-    if not free[si, sj]:
-        return dist
-    dist[si, sj] = 0.0
-    heap = [(0.0, si, sj)]
-    diag = math.hypot(step_p, step_q)
-    while len(heap) > 0:
-        d, i, j = heapq.heappop(heap)
-        if d > dist[i, j]:
-            continue
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                if di == 0 and dj == 0:
-                    continue
-                ni = i + di
-                nj = j + dj
-                if ni < 0 or nj < 0 or ni >= n_p or nj >= n_q or not free[ni, nj]:
-                    continue
-                if di != 0 and dj != 0:
-                    # No corner cutting: a diagonal step needs both orthogonal neighbours free,
-                    # as the exact chord check refuses a path through a blocked cell's corner.
-                    if not (free[i + di, j] and free[i, j + dj]):
-                        continue
-                    length = diag
-                elif di != 0:
-                    length = step_p
-                else:
-                    length = step_q
-                nd = d + length * 0.5 * (weight[i, j] + weight[ni, nj])
-                if nd < dist[ni, nj]:
-                    dist[ni, nj] = nd
-                    heapq.heappush(heap, (nd, ni, nj))
-    return dist
-
-
-@njit(cache=True)
-def expand_vertex(
-    v: int,
-    nb: np.ndarray,
-    state: np.ndarray,
-    xy: np.ndarray,
-    pq: np.ndarray,
-    g: np.ndarray,
-    gh: np.ndarray,
-    hh: np.ndarray,
-    ho: np.ndarray,
-    parent: np.ndarray,
-    rewire: bool,
-    c_best: float,
-    alpha: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """BIT* vertex expansion: the (key, neighbour) pairs worth queueing from vertex ``v``.
-
-    Samples qualify when the admissible estimate through them beats ``c_best``; with
-    ``rewire`` also tree vertices that ``v`` could reach more cheaply. Keys order by
-    g(v) + length * mean(1 + alpha q^2) + ordering heuristic.
-    """
-    m = nb.shape[0]
-    keys = np.empty(m)
-    out = np.empty(m, np.int64)
-    k = 0
-    gv = g[v]
-    ghv = gh[v]
-    qa = pq[v, 1]
-    pv = parent[v]
-    for a in range(m):
-        x = nb[a]
-        st = state[x]
-        if st == 0 or x == v:
-            continue
-        d = math.hypot(xy[x, 0] - xy[v, 0], xy[x, 1] - xy[v, 1])
-        if ghv + d + hh[x] >= c_best:
-            continue
-        if st == 2 and (not rewire or parent[x] == v or x == pv or gv + d >= g[x]):
-            continue
-        qb = pq[x, 1]
-        keys[k] = gv + d * (1.0 + alpha * (qa * qa + qa * qb + qb * qb) / 3.0) + ho[x]
-        out[k] = x
-        k += 1
-    return keys[:k], out[:k]
+    blocked = np.zeros((2, 2), np.uint8)
+    cost = np.zeros((2, 2), np.float32)
+    prm = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.5])
+    z = np.zeros(2)
+    edge_cost(path, blocked, cost, prm, 0.0, 0.0, 0.1, 0.0)
+    edge_costs(path, blocked, cost, prm, np.zeros((1, 4)))
+    sample_edge(path, prm, 0.0, 0.0, 0.1, 0.0)
+    map_pq(path, np.zeros((1, 2)))
+    pq_from_xy(path, np.zeros((1, 2)), 0, 1)
+    rk.dijkstra_raster(np.ones((2, 2), np.bool_), np.ones((2, 2)), 0.1, 0.1, 0, 0)
+    g.dilate_rows(np.ones((2, 2), np.bool_), np.array([0, 1, 0]))
+    rk.descend(np.zeros((2, 2)), 0, 0, 1, 1)
+    g.neighbour_csr(np.zeros((2, 2)), np.array([0, 1]), 2, 1.0)
+    g.sample_corridor(path, z, z, blocked, cost, prm)
+    g.robot_component(blocked, False, np.zeros((1, 2), np.int64), 0, 0)
+    flags = np.zeros((2, 2), np.bool_)
+    g.planning_grid(flags, flags, cost, False, 0.5, np.array([0, 1, 0]), np.zeros(0, np.int64), 0.5)
+    sk.node_bounds(np.zeros((1, 2)), np.zeros(1), np.zeros((1, 2)), np.zeros(1), 0.0, 0.0, 0.0, 0.0, True)
+    sk.order_estimate(np.zeros((1, 2)), np.zeros(1), 0.0, 1.0, 0.0, 1.0, np.zeros((2, 2)))
+    sk.expand_vertex(
+        0, np.array([1]), np.array([2, 1], np.int8), np.zeros((2, 2)), np.zeros((2, 2)),
+        z, z, z, z, np.array([-1, -1]), True, 1.0, 0.0,
+    )  # fmt: skip

@@ -1,24 +1,16 @@
 """The planning grid (footprint-inflated costmap) and the corridor raster used for connectivity.
 
 Footprint: lethal cells (plus unknown cells when ``unknown_is_lethal``) are dilated by a disk
-of the robot's inscribed radius and the robot is planned as a point on the result; cells within
-the circumscribed radius may get a minimum cost (``circumscribed_cost``) as a soft margin for
-the footprint's corners.
+of the footprint inflation radius and the robot is planned as a point on the result; cells
+within the circumscribed radius may get a minimum cost (``circumscribed_cost``) as a soft
+margin for the footprint's corners.
 
 Connectivity is decided on the planning grid itself (:func:`grid_reach`): the corridor's cells
 (every cell holding a raster node; outside the map follows the unknown policy) are split into
 4-connected free components, which is exactly what the planner's cell-by-cell chord check
 can cross (a path may not pass between two blocked cells that touch at a corner). A raster
-node is reachable when its cell lies in the robot's component.
-
-Blocking region: the corridor is rasterised in (p, q); free raster nodes reachable from the
-robot form region R. Inflated-obstacle components (8-connected, in the raster) that touch R
-and also touch another free region (larger than ``_MIN_POCKET_M2``) or the window end are the
-ones that cut the corridor; the blocking cells are the UN-inflated lethal cells inside the
-corridor that belong to those components. Many small blobs (vegetation) whose inflated union
-cuts the corridor form one such component, so all their lethal cells are reported. Regions
-group the blocking cells by the inflated component they belong to (blobs closer than the
-footprint's diameter form one region, as the robot cannot pass between them).
+node is reachable when its cell lies in the robot's component. The cells that cut the
+corridor when it is not connected come from :mod:`pivot_nav.planning.blocking`.
 """
 
 from __future__ import annotations
@@ -27,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from pivot_nav.costmap import Costmap
 from pivot_nav.planning.path import TaughtPath
@@ -35,18 +26,21 @@ from pivot_nav.planning.path import TaughtPath
 __all__ = [
     "Field",
     "GridReach",
+    "Problem",
     "Raster",
-    "blocking_cells",
     "build_field",
     "descend",
+    "dilate_disk",
+    "disk_widths",
     "grid_reach",
     "guide_nodes",
     "rasterise",
-    "regions_from_cells",
 ]
 
-_MIN_POCKET_M2 = 0.5
-_EIGHT = np.ones((3, 3), bool)
+#: Raster nodes searched each way for a free start node when the robot's nearest one is
+#: blocked (its own point is free): with a step of at most half a cell, 2 nodes reach the
+#: neighbouring cell.
+_START_SEARCH = 2
 
 
 @dataclass
@@ -93,6 +87,29 @@ def _disk(radius: float, res: float) -> NDArray[np.bool_] | None:
     return np.asarray((xx**2 + yy**2) <= (radius / res) ** 2 + 1e-9)
 
 
+def disk_widths(radius: float, res: float) -> NDArray[np.int64]:
+    """Half-widths per row of the disk of ``radius`` (m) on cells of ``res`` (a cell is in it when
+    its centre offset is within the radius), for ``_grid_kernels.dilate_rows``; empty when the
+    disk is a single cell."""
+    disk = _disk(radius, res)
+    if disk is None:
+        return np.zeros(0, np.int64)
+    cols = np.abs(np.arange(disk.shape[1]) - disk.shape[1] // 2)
+    widths = np.where(disk.any(axis=1), np.where(disk, cols[None, :], -1).max(axis=1), -1)
+    return np.asarray(widths, dtype=np.int64)
+
+
+def dilate_disk(mask: NDArray[np.bool_], radius: float, res: float) -> NDArray[np.bool_]:
+    """``mask`` dilated by the disk of ``radius`` (m) on cells of ``res`` (as
+    ``scipy.ndimage.binary_dilation`` with that disk)."""
+    from pivot_nav.planning._grid_kernels import dilate_rows
+
+    widths = disk_widths(radius, res)
+    if len(widths) == 0 or not mask.any():
+        return mask.copy()
+    return np.asarray(dilate_rows(np.ascontiguousarray(mask), widths))
+
+
 def build_field(
     costmap: Costmap,
     *,
@@ -107,31 +124,28 @@ def build_field(
     start_xy: tuple[float, float],
 ) -> Field:
     """Inflate the costmap for a point robot; free an escape disk if the start is only inflated."""
+    from pivot_nav.planning._grid_kernels import planning_grid
+
     res = costmap.resolution
-    raw = costmap.lethal.copy()
-    if unknown_is_lethal:
-        raw |= costmap.unknown
-    cost = np.nan_to_num(costmap.cost.astype(np.float32), nan=unknown_cost)
-    cost = np.where(costmap.unknown & ~raw, np.float32(unknown_cost), cost)
-    cost = np.clip(cost, 0.0, 1.0).astype(np.float32)
-    disk = _disk(inflation, res)
-    blocked = ndimage.binary_dilation(raw, structure=disk) if disk is not None and raw.any() else raw.copy()
-    if circumscribed_cost > 0 and raw.any() and circumscribed > inflation:
-        ring = _disk(circumscribed, res)
-        if ring is not None:
-            near = ndimage.binary_dilation(raw, structure=ring)
-            cost = np.where(near, np.maximum(cost, np.float32(circumscribed_cost)), cost).astype(np.float32)
+    ring = np.zeros(0, np.int64)
+    if circumscribed_cost > 0 and circumscribed > inflation:
+        ring = disk_widths(circumscribed, res)
+    raw, blocked_u8, cost = planning_grid(
+        np.ascontiguousarray(costmap.lethal), np.ascontiguousarray(costmap.unknown),
+        np.ascontiguousarray(costmap.cost, dtype=np.float32), unknown_is_lethal, unknown_cost,
+        disk_widths(inflation, res), ring, circumscribed_cost,
+    )  # fmt: skip
     escaped = 0
     i0, j0 = costmap.world_to_cell(np.array([start_xy]))
-    if costmap.in_bounds(i0, j0)[0] and blocked[i0[0], j0[0]] and not raw[i0[0], j0[0]]:
+    if costmap.in_bounds(i0, j0)[0] and blocked_u8[i0[0], j0[0]] and not raw[i0[0], j0[0]]:
         # The robot sits in the inflation of an obstacle (noise, a new return close by): let it
         # leave. Inflated-only cells within the inflation radius of the robot become free at
         # the highest cost, so the plan leaves them by the shortest way.
         X, Y = costmap.cell_centers()
         near = (X - start_xy[0]) ** 2 + (Y - start_xy[1]) ** 2 <= (inflation + res) ** 2
-        free_now = near & blocked & ~raw
+        free_now = near & (blocked_u8 != 0) & ~raw
         escaped = int(free_now.sum())
-        blocked = blocked & ~free_now
+        blocked_u8 = np.where(free_now, np.uint8(0), blocked_u8).astype(np.uint8)
         cost = np.where(free_now, np.float32(1.0), cost).astype(np.float32)
     x0, y0 = costmap.origin
     prm = np.array(
@@ -139,7 +153,7 @@ def build_field(
         dtype=np.float64,
     )
     return Field(
-        blocked=np.ascontiguousarray(blocked.astype(np.uint8)),
+        blocked=np.ascontiguousarray(blocked_u8),
         raw=raw,
         cost=np.ascontiguousarray(cost),
         prm=prm,
@@ -177,8 +191,8 @@ class GridReach:
         i0, j0: costmap cell of local cell (0, 0) (the window may reach outside the map).
         free: (h, w) corridor cells that are not blocked.
         corridor: (h, w) cells holding a raster node (and the robot's cell).
-        label: (h, w) 4-connected components of ``free`` (0 = not free).
-        robot: local cell of the robot; ``robot_label`` its component (0 when blocked).
+        label: (h, w) 1 on the robot's 4-connected component of ``free``, 0 elsewhere.
+        robot: local cell of the robot; ``robot_label`` its label (1, or 0 when blocked).
         node_cells: (n_p, n_q, 2) local cell of each raster node.
         reach_nodes: (n_p, n_q) raster nodes whose cell is in the robot's component.
     """
@@ -199,43 +213,39 @@ class GridReach:
         return bool(self.reach_nodes[-1].any())
 
 
-def grid_reach(field: Field, raster: Raster, robot_xy: tuple[float, float]) -> GridReach:
-    """Split the corridor's grid cells into 4-connected free components (see the module doc)."""
+def grid_reach(
+    field: Field,
+    raster: Raster,
+    robot_xy: tuple[float, float],
+    *,
+    node_cells: NDArray[np.int64] | None = None,
+) -> GridReach:
+    """The robot's 4-connected component of the corridor's free grid cells (see the module doc);
+    ``node_cells`` (N, 2) are the raster nodes' cells when already known."""
+    from pivot_nav.planning._grid_kernels import robot_component
+
     cm = field.costmap
     n_p, n_q = raster.free.shape
-    ii, jj = cm.world_to_cell(raster.xy.reshape(-1, 2))
+    if node_cells is None:
+        ii, jj = cm.world_to_cell(raster.xy.reshape(-1, 2))
+        node_cells = np.stack([ii, jj], axis=1)
     ri, rj = cm.world_to_cell(np.array([robot_xy], dtype=np.float64))
-    ii = np.asarray(ii, np.int64)
-    jj = np.asarray(jj, np.int64)
-    i0 = int(min(ii.min(), ri[0]))
-    j0 = int(min(jj.min(), rj[0]))
-    h = int(max(ii.max(), ri[0])) - i0 + 1
-    w = int(max(jj.max(), rj[0])) - j0 + 1
-    outside = bool(field.prm[3] > 0.5)
-    blocked = np.full((h, w), outside)
-    H, W = field.blocked.shape
-    a0, a1 = max(i0, 0), min(i0 + h, H)
-    b0, b1 = max(j0, 0), min(j0 + w, W)
-    if a1 > a0 and b1 > b0:
-        blocked[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0] = field.blocked[a0:a1, b0:b1] != 0
-    li, lj = ii - i0, jj - j0
-    corridor = np.zeros((h, w), bool)
-    corridor[li, lj] = True
+    cells = np.ascontiguousarray(node_cells, dtype=np.int64)
+    i0, j0, free, corridor, comp, reach = robot_component(
+        field.blocked, bool(field.prm[3] > 0.5), cells, int(ri[0]), int(rj[0])
+    )
     robot = (int(ri[0]) - i0, int(rj[0]) - j0)
-    corridor[robot] = True
-    free = corridor & ~blocked
-    label, _n = ndimage.label(free)
-    robot_label = int(label[robot])
-    reach = (label[li, lj] == robot_label) & (robot_label > 0)
+    robot_label = int(comp[robot])
+    local = cells - np.array([i0, j0], dtype=np.int64)
     return GridReach(
-        i0=i0,
-        j0=j0,
+        i0=int(i0),
+        j0=int(j0),
         free=free,
         corridor=corridor,
-        label=label.astype(np.int32),
+        label=comp.astype(np.int32),
         robot=robot,
         robot_label=robot_label,
-        node_cells=np.stack([li, lj], axis=1).reshape(n_p, n_q, 2),
+        node_cells=local.reshape(n_p, n_q, 2),
         reach_nodes=reach.reshape(n_p, n_q),
     )
 
@@ -256,24 +266,24 @@ def rasterise(
     """Sample the corridor, run Dijkstra from the robot's node (8-connected), then decide
     connectivity on the grid (:func:`grid_reach`; the robot at ``robot_xy``, default the
     image of ``start_pq``)."""
-    from pivot_nav.planning._kernels import dijkstra_raster, map_pq
+    from pivot_nav.planning._grid_kernels import sample_corridor
+    from pivot_nav.planning._kernels import map_pq
+    from pivot_nav.planning._raster_kernels import dijkstra_raster
 
     n_p = max(2, int(np.ceil((p_hi - p_lo) / step - 1e-9)) + 1)
     n_q = max(3, 2 * int(np.ceil(q_max / step - 1e-9)) + 1)
     pp = np.linspace(p_lo, p_hi, n_p)
     qq = np.linspace(-q_max, q_max, n_q)
-    P, Q = np.meshgrid(pp, qq, indexing="ij")
-    pq = np.ascontiguousarray(np.stack([P.ravel(), Q.ravel()], axis=1))
-    xy = map_pq(path.array, pq)[:, :2]
-    free = ~field.blocked_at(xy).reshape(n_p, n_q)
-    weight = (1.0 + alpha * Q**2 + beta * field.cost_at(xy).reshape(n_p, n_q)).astype(np.float64)
+    prm = field.prm.copy()
+    prm[5], prm[6] = alpha, beta
+    xy, free, weight, cells = sample_corridor(path.array, pp, qq, field.blocked, field.cost, prm)
     a = int(np.clip(round((start_pq[0] - p_lo) / (pp[1] - pp[0])), 0, n_p - 1))
     b = int(np.clip(round((start_pq[1] + q_max) / (qq[1] - qq[0])), 0, n_q - 1))
     if not free[a, b]:
         # The robot's own point is free (checked by the caller); its nearest node may not be.
         best = None
-        for da in range(-2, 3):
-            for db in range(-2, 3):
+        for da in range(-_START_SEARCH, _START_SEARCH + 1):
+            for db in range(-_START_SEARCH, _START_SEARCH + 1):
                 aa, bb = a + da, b + db
                 if 0 <= aa < n_p and 0 <= bb < n_q and free[aa, bb]:
                     d = da * da + db * db
@@ -282,13 +292,11 @@ def rasterise(
         if best is not None:
             a, b = best[1], best[2]
     dist = dijkstra_raster(free, weight, float(pp[1] - pp[0]), float(qq[1] - qq[0]), a, b)
-    raster = Raster(
-        pp=pp, qq=qq, xy=xy.reshape(n_p, n_q, 2), free=free, weight=weight, dist=dist, start=(a, b)
-    )
+    raster = Raster(pp=pp, qq=qq, xy=xy, free=free, weight=weight, dist=dist, start=(a, b))
     if robot_xy is None:
         rxy = map_pq(path.array, np.array([[start_pq[0], start_pq[1]]]))[0, :2]
         robot_xy = (float(rxy[0]), float(rxy[1]))
-    raster.grid = grid_reach(field, raster, robot_xy)
+    raster.grid = grid_reach(field, raster, robot_xy, node_cells=cells.reshape(-1, 2))
     return raster
 
 
@@ -299,199 +307,16 @@ def guide_nodes(raster: Raster, end: tuple[int, int]) -> NDArray[np.int64]:
 
 def descend(dist: NDArray[np.float64], start: tuple[int, int], end: tuple[int, int]) -> NDArray[np.int64]:
     """Steepest descent (8-neighbours) on a distance field from ``end`` back to ``start``."""
-    n_p, n_q = dist.shape
-    a, b = end
-    out = [(a, b)]
-    for _ in range(n_p * n_q):
-        if (a, b) == start:
-            break
-        best = (dist[a, b], a, b)
-        for da in (-1, 0, 1):
-            for db in (-1, 0, 1):
-                aa, bb = a + da, b + db
-                if 0 <= aa < n_p and 0 <= bb < n_q and dist[aa, bb] < best[0]:
-                    best = (dist[aa, bb], aa, bb)
-        if (best[1], best[2]) == (a, b):
-            break
-        a, b = best[1], best[2]
-        out.append((a, b))
-    return np.asarray(out, dtype=np.int64)
+    from pivot_nav.planning._raster_kernels import descend as descend_kernel
+
+    return np.asarray(descend_kernel(dist, start[0], start[1], end[0], end[1]))
 
 
-def blocking_cells(
-    path: TaughtPath,
-    field: Field,
-    raster: Raster,
-    *,
-    p_lo: float,
-    p_hi: float,
-    q_max: float,
-    p_hint: float,
-    margin: float = 0.0,
-) -> NDArray[np.bool_]:
-    """(H, W) mask of the un-inflated lethal cells in the corridor that separate robot and window end.
+@dataclass
+class Problem:
+    """The planning problem of one call: the grid, the corridor raster and the window in p."""
 
-    Cells inside the corridor come first. Only when none of them qualifies are cells up to
-    ``margin`` (the footprint inflation) beyond the window end or the corridor's sides taken:
-    their inflation alone can close the corridor's edge, and the caller still needs a region.
-    """
-    mask = _blocking_cells(path, field, raster, p_lo=p_lo, p_hi=p_hi, q_max=q_max, p_hint=p_hint, margin=0.0)
-    if margin > 0.0 and not mask.any():
-        mask = _blocking_cells(
-            path, field, raster, p_lo=p_lo, p_hi=p_hi, q_max=q_max, p_hint=p_hint, margin=margin
-        )
-    return mask
-
-
-def _blocking_cells(
-    path: TaughtPath,
-    field: Field,
-    raster: Raster,
-    *,
-    p_lo: float,
-    p_hi: float,
-    q_max: float,
-    p_hint: float,
-    margin: float,
-) -> NDArray[np.bool_]:
-    reach = raster.reachable
-    blocked = ~raster.free
-    lab_b, n_b = ndimage.label(blocked, structure=_EIGHT)
-    mask = np.zeros(field.raw.shape, bool)
-    if n_b == 0:
-        return mask
-    other = raster.free & ~reach
-    lab_f, n_f = ndimage.label(other)  # 4-connected, like the corner-free raster search
-    cell_area = (raster.pp[1] - raster.pp[0]) * (raster.qq[1] - raster.qq[0])
-    sizes = np.bincount(lab_f.ravel(), minlength=n_f + 1)
-    big = sizes * cell_area >= _MIN_POCKET_M2
-    big[0] = False
-    touches_far = np.zeros(n_f + 1, bool)
-    if n_f:
-        touches_far[np.unique(lab_f[-1][lab_f[-1] > 0])] = True
-    significant = big | touches_far
-    sig_other = significant[lab_f] & other
-    near_r = ndimage.binary_dilation(reach, structure=_EIGHT)
-    near_o = ndimage.binary_dilation(sig_other, structure=_EIGHT)
-    ids = np.arange(n_b + 1)
-    touch_r = np.isin(ids, np.unique(lab_b[blocked & near_r]))
-    touch_o = np.isin(ids, np.unique(lab_b[blocked & near_o]))
-    touch_end = np.isin(ids, np.unique(lab_b[-1][lab_b[-1] > 0]))
-    qualifying = touch_r & (touch_o | touch_end)
-    qualifying[0] = False
-    if not qualifying.any():
-        return mask
-    # Un-inflated lethal cells whose centre lies inside the corridor window.
-    _x0, _x1, _y0, _y1 = field.costmap.extent
-    xy_all = raster.xy.reshape(-1, 2)
-    pad = 2 * field.costmap.resolution + margin
-    lo = xy_all.min(axis=0) - pad
-    hi = xy_all.max(axis=0) + pad
-    ii, jj = np.nonzero(field.raw)
-    if len(ii) == 0:
-        return mask
-    centres = field.costmap.cell_to_world(ii, jj)
-    box = (
-        (centres[:, 0] >= lo[0])
-        & (centres[:, 0] <= hi[0])
-        & (centres[:, 1] >= lo[1])
-        & (centres[:, 1] <= hi[1])
-    )
-    ii, jj, centres = ii[box], jj[box], centres[box]
-    if len(ii) == 0:
-        return mask
-    window = max(p_hi - p_lo, 1.0) + 2.0 + margin
-    pq = path.to_pq(centres, p_hint=p_hint, window=window)
-    tol = 1e-6
-    inside = (
-        (pq[:, 0] >= p_lo - tol)
-        & (pq[:, 0] <= p_hi + margin + tol)
-        & (np.abs(pq[:, 1]) <= q_max + margin + tol)
-    )
-    # Consistency: the cell must round-trip (not in a folded/clamped part of the corridor).
-    back = path.to_xy(pq[:, 0], pq[:, 1])
-    inside &= np.hypot(*(back - centres).T) < 1e-3
-    ii, jj, pq = ii[inside], jj[inside], pq[inside]
-    if len(ii) == 0:
-        return mask
-    dp = raster.pp[1] - raster.pp[0]
-    dq = raster.qq[1] - raster.qq[0]
-    a = np.clip(np.rint((pq[:, 0] - raster.pp[0]) / dp).astype(int), 0, len(raster.pp) - 1)
-    b = np.clip(np.rint((pq[:, 1] - raster.qq[0]) / dq).astype(int), 0, len(raster.qq) - 1)
-    lab = lab_b[a, b]
-    # A raw cell whose nearest node is free (tiny inflation): take any blocked neighbour's label.
-    for k in np.nonzero(lab == 0)[0]:
-        for da in (-1, 0, 1):
-            for db in (-1, 0, 1):
-                aa, bb = a[k] + da, b[k] + db
-                if 0 <= aa < lab_b.shape[0] and 0 <= bb < lab_b.shape[1] and lab_b[aa, bb]:
-                    lab[k] = lab_b[aa, bb]
-    sel = qualifying[lab]
-    if not sel.any() and raster.grid is not None and not raster.grid.end_reachable:
-        sel = _grid_cut(raster.grid, ii, jj, pq[:, 0] >= p_hint - 1e-6)
-    mask[ii[sel], jj[sel]] = True
-    return mask
-
-
-def _grid_cut(
-    grid: GridReach, ii: NDArray[np.intp], jj: NDArray[np.intp], ahead: NDArray[np.bool_]
-) -> NDArray[np.bool_]:
-    """Lethal cells (given by costmap index) of the blocked corridor components that border the
-    robot's free component on the grid: the boundary that encloses it, ahead of the robot."""
-    blocked = grid.corridor & ~grid.free
-    lab, n = ndimage.label(blocked, structure=_EIGHT)
-    if n == 0 or grid.robot_label == 0:
-        return np.zeros(len(ii), bool)
-    near = ndimage.binary_dilation(grid.label == grid.robot_label, structure=_EIGHT)
-    ids = np.zeros(n + 1, bool)
-    ids[np.unique(lab[blocked & near])] = True
-    ids[0] = False
-    li, lj = ii - grid.i0, jj - grid.j0
-    h, w = lab.shape
-    ok = (li >= 0) & (li < h) & (lj >= 0) & (lj < w)
-    out = np.zeros(len(ii), bool)
-    out[ok] = ids[lab[li[ok], lj[ok]]]
-    return out & ahead
-
-
-def regions_from_cells(
-    mask: NDArray[np.bool_],
-    costmap: Costmap,
-    robot_xy: tuple[float, float],
-    *,
-    blocked: NDArray[np.bool_] | NDArray[np.uint8] | None = None,
-) -> list[NDArray[np.float64]]:
-    """Polygons (convex hulls of clusters of cells, CCW), nearest to the robot first.
-
-    Cells cluster 8-connected; with ``blocked`` (the inflated grid), cells whose inflated
-    components are the same form one cluster (blobs the footprint cannot pass between).
-    """
-    from scipy.spatial import ConvexHull
-
-    if blocked is not None:
-        both = (np.asarray(blocked) != 0) | mask
-        lab_all, _ = ndimage.label(both, structure=_EIGHT)
-        lab, n = ndimage.label(mask, structure=_EIGHT)
-        # Renumber the mask's clusters by the inflated component that holds them.
-        ids = np.unique(lab_all[mask])
-        remap = np.zeros(int(lab_all.max()) + 1, np.int64)
-        remap[ids] = np.arange(1, len(ids) + 1)
-        lab = np.where(mask, remap[lab_all], 0)
-        n = len(ids)
-    else:
-        lab, n = ndimage.label(mask, structure=_EIGHT)
-    out: list[tuple[float, NDArray[np.float64]]] = []
-    res = costmap.resolution
-    x0, y0 = costmap.origin
-    for k in range(1, n + 1):
-        ii, jj = np.nonzero(lab == k)
-        corners = np.concatenate(
-            [np.stack([x0 + (jj + dx) * res, y0 + (ii + dy) * res], axis=1) for dx in (0, 1) for dy in (0, 1)]
-        )
-        hull = ConvexHull(corners)
-        poly = corners[hull.vertices]
-        centres = costmap.cell_to_world(ii, jj)
-        d = float(np.min(np.hypot(centres[:, 0] - robot_xy[0], centres[:, 1] - robot_xy[1])))
-        out.append((d, poly))
-    out.sort(key=lambda t: t[0])
-    return [p for _, p in out]
+    field: Field
+    raster: Raster
+    p_lo: float
+    p_hi: float

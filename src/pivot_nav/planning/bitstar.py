@@ -1,0 +1,424 @@
+"""BIT* search in (p, q) over a :class:`~pivot_nav.planning.tree.NodeTree`.
+
+The tree grows from the window end (roots, cost 0) toward the robot's node. One search:
+batches of informed samples; a vertex queue and an edge queue ordered by estimated total
+cost; lazy exact edge checks (:func:`~pivot_nav.planning._kernels.edge_cost`); rewiring;
+pruning by the best cost. Replanning (:meth:`BitStar.rebind`) re-checks every tree edge on
+the new costmap in one vectorised pass and moves the robot's node.
+
+Heuristics are Euclidean distances between x,y images plus a lateral bound: admissible because
+the integrand ``1 + alpha q^2 + beta c`` is >= 1 and an edge's image is never shorter than its
+chord; the raster Dijkstra cost (``order_to_robot``) only orders the queues.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.config.planner import PlannerConfig
+from pivot_nav.planning import field as fld
+from pivot_nav.planning import sampling
+from pivot_nav.planning.path import TaughtPath
+from pivot_nav.planning.results import CallStats
+from pivot_nav.planning.tree import DEAD, SAMPLE, VERTEX, NodeTree
+
+__all__ = ["BitStar"]
+
+_INF = math.inf
+#: Vertices tried, best estimate first, when joining the moved robot to the kept tree.
+_REJOIN_CANDIDATES = 32
+
+
+class BitStar:
+    """One BIT* search state: the problem, the tree, the queues and the best cost.
+
+    Args:
+        cfg: planner settings.
+        path: the taught path.
+        problem: grid, corridor raster and window of this call.
+        p_r, q_r: the robot in (p, q).
+        p_end: the window end (p).
+        rng: random generator of the samples.
+    """
+
+    def __init__(
+        self,
+        cfg: PlannerConfig,
+        path: TaughtPath,
+        problem: fld.Problem,
+        p_r: float,
+        q_r: float,
+        p_end: float,
+        rng: np.random.Generator,
+    ) -> None:
+        self.cfg = cfg
+        self.path = path
+        self.rng = rng
+        self.prob = problem
+        self.p_end = p_end
+        self.p_rooted = p_r
+        self.tree = NodeTree()
+        self.best_cost = _INF
+        self.first_batch = True
+        self.stalled = False
+        self.stall_credit = 0
+        self.vertex_queue: list[tuple[float, int]] = []
+        # The edge queue holds one entry per expansion, its best edge not yet taken:
+        # (key, v, x, expansion, position) over the sorted lists ``edge_lists``; merged so, the
+        # edges pop in the order of one heap of every (key, v, x), with far fewer pushes.
+        self.edge_queue: list[tuple[float, int, int, int, int]] = []
+        self.edge_lists: list[tuple[list[float], list[int]]] = []
+        self.batch_started = False
+        self.radius = cfg.connection_radius
+        self.neighbours = np.zeros(0, np.int64)
+        self.neighbour_start = np.zeros(1, np.int64)
+        self.root_xy = np.zeros((0, 2))
+        self.root_q = np.zeros(0)
+        self._make_roots()
+        self.tree.robot = int(self._add(np.array([[p_r, q_r]]), SAMPLE)[0])
+        self._refresh_heuristics()
+
+    @property
+    def roots(self) -> list[int]:
+        """Ids of the window-end vertices."""
+        return self.tree.roots
+
+    @property
+    def robot_pq(self) -> NDArray[np.float64]:
+        """The robot's node in (p, q)."""
+        return np.asarray(self.tree.pq[self.tree.robot])
+
+    # ------------------------------------------------------------------ nodes and heuristics
+    def _add(self, pq: NDArray[np.float64], state: int) -> NDArray[np.int64]:
+        from pivot_nav.planning._kernels import map_pq
+
+        t = self.tree
+        pq = np.ascontiguousarray(pq)
+        xy = np.ascontiguousarray(map_pq(self.path.array, pq)[:, :2])
+        idx = t.add(pq, xy, state)
+        if t.roots:
+            from_root, to_robot = self._bounds(xy, pq[:, 1])
+            t.lb_from_root[idx] = from_root
+            if t.robot >= 0:
+                t.lb_to_robot[idx] = to_robot
+                t.order_to_robot[idx] = self._order_to_robot(pq, to_robot)
+        return idx
+
+    def _bounds(
+        self, xy: NDArray[np.float64], q: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Admissible (cost from the nearest root, cost to the robot) of points (see the module doc)."""
+        from pivot_nav.planning._search_kernels import node_bounds
+
+        t = self.tree
+        r = t.robot
+        rx, ry, rq = (float(t.xy[r, 0]), float(t.xy[r, 1]), float(t.pq[r, 1])) if r >= 0 else (0.0, 0.0, 0.0)
+        return node_bounds(
+            np.ascontiguousarray(xy), np.ascontiguousarray(q), self.root_xy, self.root_q,
+            rx, ry, rq, self.cfg.alpha, len(self.root_q) > 0,
+        )  # fmt: skip
+
+    def _order_to_robot(self, pq: NDArray[np.float64], lb: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Raster Dijkstra cost to the robot (best of the 4 surrounding nodes), never below ``lb``."""
+        from pivot_nav.planning._search_kernels import order_estimate
+
+        r = self.prob.raster
+        return np.asarray(
+            order_estimate(
+                np.ascontiguousarray(pq), np.ascontiguousarray(lb), float(r.pp[0]), float(r.pp[1] - r.pp[0]),
+                float(r.qq[0]), float(r.qq[1] - r.qq[0]), r.dist,
+            )
+        )  # fmt: skip
+
+    def _refresh_heuristics(self) -> None:
+        t = self.tree
+        n = t.n
+        from_root, to_robot = self._bounds(t.xy[:n], t.pq[:n, 1])
+        t.lb_to_robot[:n] = to_robot
+        t.order_to_robot[:n] = self._order_to_robot(t.pq[:n], to_robot)
+        t.order_to_robot[t.robot] = 0.0
+        if t.roots:
+            t.lb_from_root[:n] = from_root
+            t.lb_from_root[t.roots] = 0.0
+
+    def _make_roots(self) -> None:
+        pq = sampling.root_points(self.cfg, self.path, self.prob, self.p_end)
+        if len(pq) == 0:
+            return
+        t = self.tree
+        idx = self._add(pq, VERTEX)
+        t.roots = [int(i) for i in idx]
+        self.root_xy = t.xy[idx].copy()
+        self.root_q = t.pq[idx, 1].copy()
+        t.cost_from_root[idx] = 0.0
+        t.lb_from_root[idx] = 0.0
+        t.parent_edge_cost[idx] = 0.0
+        t.rewired[idx] = True
+
+    def add_seeds(self) -> None:
+        """Seed samples along the taught path and the raster guide path (:func:`sampling.seed_points`)."""
+        pq = sampling.seed_points(
+            self.cfg, self.path, self.prob, p_robot=float(self.robot_pq[0]), p_end=self.p_end,
+            q_root=float(self.tree.pq[self.roots[0], 1]),
+        )  # fmt: skip
+        if len(pq):
+            self._add(pq, SAMPLE)
+
+    def _sample(self, m: int) -> None:
+        """m free samples, uniform in the window, restricted to the informed set once solved."""
+        p_lo = max(self.prob.p_lo, float(self.robot_pq[0]) - self.cfg.back_margin)
+
+        def bound(xy: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+            from_root, to_robot = self._bounds(xy, q)
+            return np.asarray(from_root + to_robot)
+
+        pq = sampling.draw_samples(
+            self.cfg, self.path, self.prob, self.rng, m, p_lo=p_lo, p_hi=self.p_end,
+            lower_bound=bound, best_cost=self.best_cost,
+        )  # fmt: skip
+        if len(pq):
+            self._add(pq, SAMPLE)
+
+    def prune(self) -> None:
+        """Drop samples that cannot improve the solution and vertices behind the robot."""
+        self.tree.prune(self.best_cost, float(self.robot_pq[0]) - self.cfg.back_margin)
+
+    # ------------------------------------------------------------------ BIT*
+    def _radius(self) -> float:
+        cfg = self.cfg
+        n = max(int(self.tree.alive().sum()), 2)
+        n0 = max(cfg.initial_samples, 2)
+        r = cfg.connection_radius * math.sqrt((math.log(n) / n) / (math.log(n0) / n0))
+        return float(min(cfg.connection_radius, max(cfg.min_connection_radius, r)))
+
+    def start_batch(self, stats: CallStats, *, sample: bool) -> None:
+        """New samples (with ``sample``), fresh neighbour lists, the vertex queue refilled."""
+        from pivot_nav.planning._grid_kernels import neighbour_csr
+
+        stats.batches += 1
+        self.batch_started = True
+        t = self.tree
+        if sample:
+            self.prune()
+            n_alive = int(t.alive().sum())
+            m = self.cfg.initial_samples if self.first_batch else self.cfg.batch_size
+            m = min(m, max(0, self.cfg.max_nodes - n_alive))
+            if m:
+                self._sample(m)
+            self.first_batch = False
+        n = t.n
+        alive = np.nonzero(t.alive())[0]
+        self.radius = self._radius()
+        # Neighbour lists of every node for this batch, as CSR (one bucket-grid pass).
+        self.neighbour_start, self.neighbours = neighbour_csr(t.pq, alive, n, self.radius)
+        verts = t.vertices()
+        ok = t.cost_from_root[verts] + t.lb_to_robot[verts] < self.best_cost
+        keys = t.cost_from_root[verts] + t.order_to_robot[verts]
+        self.vertex_queue = [(float(k), int(v)) for k, v in zip(keys[ok], verts[ok], strict=True)]
+        heapq.heapify(self.vertex_queue)
+        self.edge_queue = []
+        self.edge_lists = []
+
+    def _expand(self, v: int) -> None:
+        from pivot_nav.planning._search_kernels import expand_vertex
+
+        t = self.tree
+        nb = self.neighbours[self.neighbour_start[v] : self.neighbour_start[v + 1]]
+        if len(nb) == 0:
+            return
+        keys, xs = expand_vertex(
+            v, nb, t.state, t.xy, t.pq, t.cost_from_root, t.lb_from_root, t.lb_to_robot,
+            t.order_to_robot, t.parent, not t.rewired[v], self.best_cost, self.cfg.alpha,
+        )  # fmt: skip
+        t.rewired[v] = True
+        if len(keys):
+            k, x = keys.tolist(), xs.tolist()
+            heapq.heappush(self.edge_queue, (k[0], v, x[0], len(self.edge_lists), 0))
+            self.edge_lists.append((k, x))
+
+    def _pop_edge(self) -> tuple[int, int]:
+        """The best queued edge (v, x); the next edge of the same expansion takes its place."""
+        eq = self.edge_queue
+        _key, v, x, e, pos = eq[0]
+        k, xs = self.edge_lists[e]
+        if pos + 1 < len(k):
+            heapq.heapreplace(eq, (k[pos + 1], v, xs[pos + 1], e, pos + 1))
+        else:
+            heapq.heappop(eq)
+        return v, x
+
+    def search(self, stats: CallStats, budget_s: float) -> bool:
+        """Run BIT* until the budget ends or the cost stalls; True when a solution exists."""
+        from pivot_nav.planning._kernels import edge_cost
+
+        cfg = self.cfg
+        t = self.tree
+        deadline = stats.t0 + budget_s
+        if not self.batch_started:
+            self.start_batch(stats, sample=True)
+        path_arr = self.path.array
+        f = self.prob.field
+        blocked, cost, prm = f.blocked, f.cost, f.prm
+        stall = self.stall_credit
+        self.stall_credit = 0
+        self.stalled = False
+        batch_start_cost = self.best_cost
+        clock = time.perf_counter
+        while True:
+            if clock() > deadline:
+                break
+            if not self.edge_queue and not self.vertex_queue:
+                if math.isfinite(self.best_cost) and math.isfinite(batch_start_cost):
+                    gain = (batch_start_cost - self.best_cost) / batch_start_cost
+                    stall = stall + 1 if gain < cfg.stall_tolerance else 0
+                    if cfg.stall_batches and stall >= cfg.stall_batches:
+                        self.stalled = True
+                        break
+                batch_start_cost = self.best_cost
+                self.start_batch(stats, sample=True)
+                if not self.vertex_queue:
+                    if math.isfinite(self.best_cost):
+                        continue
+                    break
+            # The queues are rebuilt by start_batch: read them after it.
+            vq, eq = self.vertex_queue, self.edge_queue
+            g, lb_to, xy, pq, state = t.cost_from_root, t.lb_to_robot, t.xy, t.pq, t.state
+            while vq and (not eq or vq[0][0] <= eq[0][0]):
+                _key, v = heapq.heappop(vq)
+                if state[v] == VERTEX and g[v] + lb_to[v] < self.best_cost:
+                    self._expand(v)
+            if not eq:
+                continue
+            v, x = self._pop_edge()
+            stats.iterations += 1
+            if state[x] == DEAD or state[v] != VERTEX:
+                continue
+            d = math.hypot(xy[x, 0] - xy[v, 0], xy[x, 1] - xy[v, 1])
+            gv = g[v]
+            if gv + d >= g[x] or gv + d + lb_to[x] >= self.best_cost:
+                continue
+            c = edge_cost(path_arr, blocked, cost, prm, pq[v, 0], pq[v, 1], pq[x, 0], pq[x, 1])
+            stats.evals += 1
+            if c == _INF or t.lb_from_root[v] + c + lb_to[x] >= self.best_cost or gv + c >= g[x]:
+                continue
+            self._connect(v, x, c)
+            if t.state[t.robot] == VERTEX:
+                best = float(g[t.robot])
+                if best < self.best_cost:
+                    stats.mark_first()
+                    self.best_cost = best
+        return bool(math.isfinite(self.best_cost))
+
+    def _connect(self, v: int, x: int, c: float) -> None:
+        t = self.tree
+        if t.connect(v, x, c):
+            heapq.heappush(self.vertex_queue, (float(t.cost_from_root[x] + t.order_to_robot[x]), x))
+
+    def solution_pq(self) -> NDArray[np.float64]:
+        """(M, 2) nodes of the best solution, robot first (empty when there is none)."""
+        nodes = self.tree.solution_nodes()
+        return np.asarray(self.tree.pq[nodes], dtype=np.float64).reshape(-1, 2)
+
+    # ------------------------------------------------------------------ replanning
+    def rebind(self, problem: fld.Problem, p_r: float, q_r: float, stats: CallStats) -> None:
+        """Move to a new costmap and robot position, keeping what is still valid."""
+        from pivot_nav.planning._kernels import edge_costs
+
+        t = self.tree
+        self.prob = problem
+        old_robot = t.robot
+        old_path = t.solution_nodes()
+        old_cost = float(self.best_cost)
+        f = problem.field
+        n = t.n
+        verts = np.nonzero((t.state[:n] == VERTEX) & (t.parent[:n] >= 0))[0]
+        bad = np.zeros(n, bool)
+        # Roots blocked on the new map are dropped with their subtrees.
+        root_arr = np.asarray(t.roots, dtype=np.int64)
+        blocked_roots = f.blocked_at(t.xy[root_arr])
+        bad[root_arr[blocked_roots]] = True
+        changed = False
+        if len(verts):
+            pa = t.parent[verts]
+            edges = np.ascontiguousarray(np.concatenate([t.pq[pa], t.pq[verts]], axis=1))
+            new = edge_costs(self.path.array, f.blocked, f.cost, f.prm, edges)
+            stats.rechecked += len(verts)
+            inval = ~np.isfinite(new)
+            bad[verts[inval]] = True
+            old_ec = t.parent_edge_cost[verts]
+            moved = np.isfinite(new) & (np.abs(new - old_ec) > 1e-9 * np.maximum(1.0, old_ec))
+            changed = bool(moved.any() or inval.any())
+            t.parent_edge_cost[verts[~inval]] = new[~inval]
+        # The old robot node (and anything hanging from it) leaves the tree.
+        bad[old_robot] = t.state[old_robot] == VERTEX
+        t.detach(bad)
+        t.state[old_robot] = DEAD
+        if blocked_roots.any():
+            t.state[root_arr[blocked_roots]] = DEAD
+            t.roots = [int(r) for r, b in zip(root_arr, blocked_roots, strict=True) if not b]
+            if t.roots:
+                self.root_xy = t.xy[t.roots].copy()
+                self.root_q = t.pq[t.roots, 1].copy()
+        t.recompute_costs()
+        if changed:
+            # Costs moved: every vertex may now have a better parent nearby.
+            t.rewired[: t.n] = False
+        # Samples that fell into blocked cells are dropped.
+        samp = np.nonzero(t.state[: t.n] == SAMPLE)[0]
+        if len(samp):
+            t.state[samp[f.blocked_at(t.xy[samp])]] = DEAD
+        t.robot = int(self._add(np.array([[p_r, q_r]]), SAMPLE)[0])
+        self._refresh_heuristics()
+        self.best_cost = _INF
+        self._rejoin_robot(stats)
+        path_broken = any(t.state[v] != VERTEX for v in old_path if v != old_robot)
+        stats.path_broken = path_broken
+        stats.kept = bool(
+            old_path
+            and not path_broken
+            and math.isfinite(self.best_cost)
+            and self.best_cost <= old_cost * (1.0 + self.cfg.update_keep_tolerance)
+        )
+        # A tree that had converged on an unchanged map needs one confirming batch, not a full set.
+        if self.stalled and not changed and not path_broken and self.cfg.stall_batches:
+            self.stall_credit = self.cfg.stall_batches - 1
+        if path_broken or not old_path:
+            self.add_seeds()
+        self.first_batch = False
+        self.prune()
+        self.start_batch(stats, sample=False)
+
+    def _rejoin_robot(self, stats: CallStats) -> None:
+        """Join the moved robot to the best nearby vertex (exact checks, best-first, bounded)."""
+        from pivot_nav.planning._kernels import edge_cost
+
+        t = self.tree
+        r = t.robot
+        verts = t.vertices()
+        if len(verts) == 0:
+            return
+        d = np.hypot(t.xy[verts, 0] - t.xy[r, 0], t.xy[verts, 1] - t.xy[r, 1])
+        near = d <= self._radius()
+        verts, d = verts[near], d[near]
+        g = t.cost_from_root
+        order = np.argsort(g[verts] + d, kind="stable")
+        f = self.prob.field
+        best, best_v, best_c = _INF, -1, _INF
+        for k in order[:_REJOIN_CANDIDATES]:
+            v = int(verts[k])
+            if g[v] + d[k] >= best:
+                break
+            c = edge_cost(self.path.array, f.blocked, f.cost, f.prm, *t.pq[v], *t.pq[r])
+            stats.evals += 1
+            if g[v] + c < best:
+                best, best_v, best_c = g[v] + c, v, c
+        if best_v >= 0:
+            self._connect(best_v, r, best_c)
+            self.best_cost = float(g[r])
+            stats.first_ms = stats.elapsed_ms()
+            stats.first_evals = stats.evals
