@@ -66,6 +66,8 @@ DEFAULT_MATERIALS: dict[str, dict[str, float | bool]] = {
     "leaf-litter": dict(rolling_resistance=0.07, roughness=0.020, slip=0.10, friction=0.5, reflectivity=0.35),
     "snow": dict(rolling_resistance=0.10, roughness=0.010, slip=0.20, friction=0.3, reflectivity=0.80),
     "mud": dict(rolling_resistance=0.18, roughness=0.014, slip=0.30, friction=0.35, reflectivity=0.12),
+    # Roots across a woodland trail: below the clearance band, rough and slippery.
+    "roots": dict(rolling_resistance=0.08, roughness=0.032, slip=0.12, friction=0.45, reflectivity=0.30),
     "tree-trunk": dict(traversable=False, roughness=0.0, reflectivity=0.30),
     "building-wall": dict(traversable=False, roughness=0.0, reflectivity=0.35),
     "fence": dict(traversable=False, roughness=0.0, reflectivity=0.28),
