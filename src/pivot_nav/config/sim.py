@@ -10,6 +10,7 @@ __all__ = [
     "DEFAULT_MATERIALS",
     "LidarConfig",
     "MaterialSpec",
+    "OperatorConfig",
     "RatesConfig",
     "ResponseConfig",
     "SimConfig",
@@ -184,6 +185,30 @@ class SimVlmConfig(Section):
         return (float(self.noise[0]), float(self.noise[1]), float(self.noise[2]))
 
 
+class OperatorConfig(Section):
+    """The human operator of closed-loop trials: how fast they react, drive and hand back."""
+
+    reaction_s: float = Field(
+        15.0, ge=0, description="Time from the intervention request until the operator drives (s)."
+    )
+    speed: float = Field(0.8, gt=0, description="Manual driving speed along the taught path (m/s).")
+    check_every_m: float = Field(
+        1.0, gt=0, description="While driving, the operator asks the robot whether it can plan every this far (m)."
+    )
+    handback_successes: int = Field(
+        2, ge=1, description="Consecutive successful plans on the robot's geometric costmap before handing back."
+    )
+    min_advance_m: float = Field(2.0, ge=0, description="The operator drives at least this far (m).")
+    swept_half_width_m: float = Field(
+        0.8,
+        gt=0,
+        description=(
+            "Half-width of the strip along the taught path the robot sweeps (half the Warthog's 1.38 m "
+            "plus a margin); a takeover is a true positive when this strip holds non-traversable terrain."
+        ),
+    )
+
+
 class SimConfig(Section):
     """World, LiDAR and robot-response settings of the field simulator."""
 
@@ -200,4 +225,5 @@ class SimConfig(Section):
     response: ResponseConfig = Field(default_factory=ResponseConfig)
     rates: RatesConfig = Field(default_factory=RatesConfig)
     vlm: SimVlmConfig = Field(default_factory=SimVlmConfig)
+    operator: OperatorConfig = Field(default_factory=OperatorConfig)
     materials: dict[str, MaterialSpec] = Field(default_factory=_default_materials)

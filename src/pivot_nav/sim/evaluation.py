@@ -7,6 +7,9 @@ Per trial and per route segment:
 - human interventions: each continuous operator takeover is one, a true positive (TP) when the
   terrain really was non-traversable, a false positive (FP) otherwise; it counts in the segment
   where the takeover began;
+- collisions: a safety failure, counted in their own column and never as an intervention (a
+  takeover after a collision is neither TP nor FP; its manual distance still counts against
+  autonomy);
 - MDBI ``= d_auto / N_int`` (None, printed "-", when there was no intervention);
 - traversal time.
 
@@ -81,6 +84,8 @@ class InterventionRecord:
         t_s: simulation time at the request (s).
         manual_m: distance the operator drove (m).
         reason: why the navigator asked (e.g. "no-path", "assessor-failed", "no-go").
+        collision: the takeover followed a collision: a safety failure, counted in the
+            ``collisions`` column and never as an intervention (TP or FP).
     """
 
     start_m: float
@@ -91,6 +96,7 @@ class InterventionRecord:
     t_s: float = 0.0
     manual_m: float = 0.0
     reason: str = ""
+    collision: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""
@@ -103,6 +109,7 @@ class InterventionRecord:
             "t_s": self.t_s,
             "manual_m": self.manual_m,
             "reason": self.reason,
+            "collision": self.collision,
         }
 
 
@@ -259,7 +266,9 @@ def trial_metrics(
         start_p = a0
         in_seg = (start_p >= s0) & ((start_p <= s1) if last else (start_p < s1))
         ivs = [
-            iv for iv in interventions if s0 <= iv.start_m and (iv.start_m <= s1 if last else iv.start_m < s1)
+            iv
+            for iv in interventions
+            if not iv.collision and s0 <= iv.start_m and (iv.start_m <= s1 if last else iv.start_m < s1)
         ]
         n_col = sum(1 for c in collisions if s0 <= c and (c <= s1 if last else c < s1))
         tp = sum(1 for iv in ivs if iv.true_positive)

@@ -1,13 +1,21 @@
 """The human operator of the closed-loop experiment (paper section IV-C).
 
-On an intervention request the operator takes over, drives past the blocking region along the
-taught path and hands back. It records the manual distance and whether the takeover was
-necessary: a true positive when the blocked terrain really was non-traversable (ground truth
-from the scenario), a false positive when the robot could have driven through.
+On an intervention request the operator takes over after a reaction time and drives along the
+taught path until the robot's own nominal planner can plan again from its current scan (the
+check the trial passes as ``can_plan``: a scan, the geometric costmap and a fresh C-BIT* plan,
+see :func:`geometric_check`), then hands back: every ``check_every_m`` metres the robot is asked,
+and ``handback_successes`` consecutive successes after at least ``min_advance_m`` end the
+takeover. A takeover through a long stretch of tall grass is therefore one long intervention.
+Without a check the operator drives past the ground-truth obstacle (:meth:`Operator.obstacle_end`).
+
+Each takeover records the manual distance and whether it was necessary: a true positive when the
+strip the robot sweeps along the path holds really non-traversable terrain (ground truth from
+the scenario), a false positive when the robot could have driven through.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -16,7 +24,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.sim.evaluation import InterventionRecord
 
-__all__ = ["Operator", "OperatorEnv", "Takeover"]
+__all__ = ["Operator", "OperatorEnv", "Takeover", "geometric_check"]
 
 
 class OperatorEnv(Protocol):
@@ -69,6 +77,23 @@ class Operator:
     corridor_m: float = 2.5
     lookahead_m: float = 25.0
     swept_half_width_m: float = 0.8
+    check_every_m: float = 1.0
+    handback_successes: int = 2
+
+    @classmethod
+    def from_config(cls, scenario: Any, path: Any, cfg: Any) -> Operator:
+        """The operator of ``cfg.sim.operator`` (a ``PivotConfig``) on ``scenario`` and ``path``."""
+        oc = cfg.sim.operator
+        return cls(
+            scenario,
+            path,
+            min_advance_m=float(oc.min_advance_m),
+            speed=float(oc.speed),
+            reaction_s=float(oc.reaction_s),
+            swept_half_width_m=float(oc.swept_half_width_m),
+            check_every_m=float(oc.check_every_m),
+            handback_successes=int(oc.handback_successes),
+        )
 
     def necessary(self, regions: list[NDArray[np.float64]], *, p_m: float, block_end_m: float) -> bool:
         """Ground truth: was the blocked terrain really non-traversable (a true positive)?
@@ -142,29 +167,43 @@ class Operator:
         target = max(block_end_m + self.clearance_m, p_m + self.min_advance_m)
         return float(min(target, self.path.length))
 
-    def take_over(self, env: Any, request: Any, *, p_m: float) -> Takeover:
-        """Drive the robot past the blockage and return what happened.
+    def take_over(
+        self, env: Any, request: Any, *, p_m: float, can_plan: Callable[[], bool] | None = None
+    ) -> Takeover:
+        """Drive the robot along the taught path until it can plan again; return what happened.
 
-        The operator drives past the whole blockage (:meth:`obstacle_end`), not only the part
-        the robot's scan showed. The drive follows the taught path: after the reaction time
-        (the robot stands), the
-        environment places the robot on the path at the handover point
-        (``env.teleport_along_path``), counting the distance and advancing the clock at the
-        operator's speed.
+        After the reaction time (the robot stands) the operator drives in steps of
+        ``check_every_m`` (``env.teleport_along_path``, counting the distance and advancing the
+        clock at the operator's speed). With ``can_plan`` the robot is asked after each step
+        once ``min_advance_m`` is driven, and ``handback_successes`` consecutive successes end
+        the takeover; without it the operator drives past the whole ground-truth blockage
+        (:meth:`obstacle_end`). The drive ends at the route end in any case.
         """
         t0 = float(env.time_s)
         x0, y0 = float(request.pose[0]), float(request.pose[1])
         regions = list(request.regions)
         tp = self.necessary(regions, p_m=p_m, block_end_m=float(request.block_end_m))
-        end = self.obstacle_end(regions, p_m=p_m, block_end_m=float(request.block_end_m))
-        p1 = self.handover_p(p_m, end)
-        manual = max(0.0, p1 - p_m)
         remaining = self.reaction_s
         while remaining > 1e-9:
             dt = min(1.0, remaining)
             env.step(0.0, 0.0, dt)
             remaining -= dt
-        env.teleport_along_path(p1, count_distance=True, speed=self.speed)
+        length = float(self.path.length)
+        if can_plan is None:
+            end = self.obstacle_end(regions, p_m=p_m, block_end_m=float(request.block_end_m))
+            p1 = self.handover_p(p_m, end)
+            env.teleport_along_path(p1, count_distance=True, speed=self.speed)
+        else:
+            p1, ok = float(p_m), 0
+            while p1 < length - 1e-6:
+                p1 = min(p1 + self.check_every_m, length)
+                env.teleport_along_path(p1, count_distance=True, speed=self.speed)
+                if p1 - p_m + 1e-9 < self.min_advance_m:
+                    continue
+                ok = ok + 1 if can_plan() else 0
+                if ok >= self.handback_successes:
+                    break
+        manual = max(0.0, p1 - p_m)
         record = InterventionRecord(
             start_m=float(p_m),
             end_m=float(p1),
@@ -176,3 +215,29 @@ class Operator:
             reason=str(request.reason),
         )
         return Takeover(record=record, t_end_s=float(env.time_s), p_end_m=p1)
+
+
+def geometric_check(env: Any, path: Any, cfg: Any) -> Callable[[], bool]:
+    """The robot's own hand-back check: can its nominal planner plan from where it stands?
+
+    Each call takes a scan (not recorded), builds the geometric costmap (``cfg.geometry``) and
+    runs a fresh C-BIT* plan (``cfg.planner``, no tree kept) from the robot's estimated pose; a search that
+    runs out of time without a cut is retried once with ``cfg.navigation.retry_budget_ms``, as
+    the navigator does.
+    """
+    from pivot_nav.planning import CBitStar, NoPath
+    from pivot_nav.terrain import assess_geometry
+
+    planner = CBitStar(path, cfg.planner, robot=cfg.robot)
+
+    def can_plan() -> bool:
+        scan = env.scan(record=False)
+        costmap = assess_geometry(scan, env.sensor_pose(), cfg.geometry, robot=cfg.robot)
+        planner.reset()
+        planner.last_p = max(0.0, float(env.path_progress()[0]) - 0.5)  # where the operator stands
+        result = planner.plan(env.pose, costmap)
+        if isinstance(result, NoPath) and not np.asarray(result.blocking_mask).any():
+            result = planner.plan(env.pose, costmap, budget_ms=float(cfg.navigation.retry_budget_ms))
+        return not isinstance(result, NoPath)
+
+    return can_plan

@@ -16,7 +16,7 @@ import enum
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -27,7 +27,7 @@ from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
 from pivot_nav.errors import PivotError
 from pivot_nav.sim.evaluation import InterventionRecord, Track, TrialMetrics, trial_metrics
-from pivot_nav.sim.operator import Operator
+from pivot_nav.sim.operator import Operator, geometric_check
 
 __all__ = [
     "FAULTS",
@@ -167,12 +167,19 @@ class FaultyAssessor:
         raise AssertionError("unreachable: the garbage answer parsed")  # pragma: no cover
 
 
-def make_trial_assessor(scenario: Any, cfg: Any, *, name: str = "sim", fault: str | None = None) -> Any:
-    """The assessor of a PIVOT trial: "sim" (ground-truth world), "openai" or "replay", maybe faulty."""
+def make_trial_assessor(
+    scenario: Any, cfg: Any, *, name: str = "sim", fault: str | None = None, seed: int = 0
+) -> Any:
+    """The assessor of a PIVOT trial: "sim" (ground-truth world), "openai" or "replay", maybe faulty.
+
+    The simulated VLM gets ``cfg.sim`` (its error model ``cfg.sim.vlm``) and the trial's seed.
+    """
     import pivot_nav.sim  # noqa: F401  (registers the "sim" assessor)
     from pivot_nav.semantic import make_assessor
 
-    kwargs: dict[str, Any] = {"world": scenario.world} if name == "sim" else {}
+    kwargs: dict[str, Any] = (
+        {"world": scenario.world, "sim_cfg": cfg.sim, "seed": int(seed)} if name == "sim" else {}
+    )
     inner = make_assessor(name, cfg.semantic, **kwargs)
     return FaultyAssessor(inner, fault) if fault else inner
 
@@ -455,7 +462,7 @@ def run_trial(
     pivot = method == "pivot"
     cfg.navigation.semantic = pivot
     if pivot and assessor is None:
-        assessor = make_trial_assessor(scenario, cfg, name=assessor_name, fault=fault)
+        assessor = make_trial_assessor(scenario, cfg, name=assessor_name, fault=fault, seed=seed)
     recorder = (
         NavBagRecorder(
             opts.bag,
@@ -469,7 +476,8 @@ def run_trial(
     env = SimEnvironment(scenario, cfg, seed=seed, recorder=recorder)
     env.reset()
     path = TaughtPath.from_points(np.asarray(scenario.taught_path, dtype=np.float64))
-    op = operator or Operator(scenario, path)
+    op = operator or Operator.from_config(scenario, path, cfg)
+    can_plan = geometric_check(env, path, cfg)
 
     def on_event(ev: Any) -> None:
         if recorder is not None and ev.kind in EVENT_TOPICS:
@@ -497,8 +505,10 @@ def run_trial(
     collisions: list[dict[str, Any]] = []
     p_true = 0.0
 
-    def true_progress() -> float:
+    def true_progress(hint: float | None = None) -> float:
         nonlocal p_true
+        if hint is not None:  # after a takeover: project around the handover point
+            p_true = max(0.0, float(hint) - 1.0)
         x, y = env.true_pose[0], env.true_pose[1]
         p_true = float(path.project(float(x), float(y), last_p=p_true)[0])
         return p_true
@@ -557,7 +567,9 @@ def run_trial(
             if step.queries:
                 wait(stood)
             if step.intervention is not None:
-                _take_over(op, env, nav, step.intervention, manual, interventions, sample, true_progress)
+                _take_over(
+                    op, env, nav, step.intervention, manual, interventions, sample, true_progress, can_plan
+                )
                 progress_t, progress_p = float(env.time_s), p_true
                 last_tick_d, last_tick_t = -np.inf, -np.inf
                 continue
@@ -583,9 +595,12 @@ def run_trial(
             reason = "stuck"
         if reason is not None:
             req = nav.request_intervention(env.pose, float(env.time_s), reason=reason, ahead_m=2.0)
-            _take_over(op, env, nav, req, manual, interventions, sample, true_progress)
-            if collisions and reason == "collision":
-                collisions[-1]["intervention"] = len(interventions) - 1
+            _take_over(op, env, nav, req, manual, interventions, sample, true_progress, can_plan)
+            if reason == "collision":
+                # A collision is a safety failure, never a (true-positive) intervention.
+                interventions[-1] = replace(interventions[-1], true_positive=False, collision=True)
+                if collisions:
+                    collisions[-1]["intervention"] = len(interventions) - 1
             in_collision = False
             progress_t, progress_p = float(env.time_s), p_true
             last_tick_d, last_tick_t = -np.inf, -np.inf
@@ -649,11 +664,20 @@ def _take_over(
     manual: list[bool],
     interventions: list[InterventionRecord],
     sample: Callable[[], None],
-    true_progress: Callable[[], float],
+    true_progress: Callable[..., float],
+    can_plan: Callable[[], bool] | None = None,
 ) -> None:
     manual[-1] = True  # the step from here to the handover is the operator's
     p0 = true_progress()
-    takeover = op.take_over(env, request, p_m=p0)
+    takeover = op.take_over(env, request, p_m=p0, can_plan=can_plan)
     interventions.append(takeover.record)
+    true_progress(takeover.p_end_m)
     sample()
+    # A takeover may be tens of metres long: the navigator's and the planner's progress hints
+    # (they search a few metres around the last projection) start again where the operator
+    # handed back.
+    nav.p_m = max(0.0, float(takeover.p_end_m) - 1.0)
+    reset = getattr(nav.planner, "reset", None)
+    if callable(reset):
+        reset()
     nav.resume(env.pose, float(env.time_s))
