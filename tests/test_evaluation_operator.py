@@ -72,11 +72,19 @@ def test_take_over_moves_the_robot_and_counts_time_and_distance() -> None:
 
 
 def test_blockage_in_a_narrow_passage_is_judged_on_the_swept_strip() -> None:
-    sc = make_route(0, segment="building")
+    # The building segment draws its passages, hedges and manikin per seed: take the first seed
+    # with a hedged passage and the manikin.
+    for seed in range(20):
+        sc = make_route(seed, segment="building")
+        by_name = {o.name: o for o in sc.obstacles}
+        hedges = [n for n in by_name if n.startswith("hedge-")]
+        if hedges and "manikin" in by_name:
+            break
+    else:
+        pytest.fail("no seed in 0..19 has both a hedge and the manikin")
     path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
     op = Operator(sc, path)
-    by_name = {o.name: o for o in sc.obstacles}
-    for name, necessary in (("hedge-0", False), ("manikin", True)):
+    for name, necessary in ((hedges[0], False), ("manikin", True)):
         ob = by_name[name]
         p = float(ob.s_m)
         # The blocking region spans the passage wall to wall, as the planner reports it.

@@ -22,19 +22,47 @@ def test_route_has_the_papers_segments_and_ground_truth() -> None:
     for seg in sc.segments:
         assert seg.length == pytest.approx(SEGMENTS[seg.name], abs=0.05)
     assert sc.length == pytest.approx(1277.0, abs=0.2)
-    truth = {o.name: o.traversable for o in sc.obstacles}
-    assert truth["manikin"] is False and truth["door"] is False and truth["branch"] is False
-    assert all(v for k, v in truth.items() if k.startswith(("tall-grass", "undergrowth", "curb")))
-    assert sum(k.startswith("tall-grass") for k in truth) >= 3
-    by_name = {o.name: o for o in sc.obstacles}
-    assert sc.segment_at(by_name["door"].s_m).name == "woods"
-    assert sc.segment_at(by_name["manikin"].s_m).name == "building"
-    assert not sc.is_traversable_region(by_name["door"].polygon)
-    assert sc.is_traversable_region(by_name["tall-grass-0"].polygon)
-    # The teach world has the stoppers removed: the door opening becomes drivable.
-    assert sc.teach_world().traversable_at(by_name["door"].polygon.mean(axis=0, keepdims=True)).all()
-    # The taught path itself is free in the teach world.
-    assert sc.teach_world().traversable_at(sc.taught_path).all()
+    # Stoppers are non-traversable ground truth, vegetation and curbs traversable.
+    for ob in sc.obstacles:
+        if ob.kind == "stopper":
+            assert ob.traversable is False and ob.name in sc.stoppers
+            assert not sc.is_traversable_region(ob.polygon)
+        elif ob.kind in ("vegetation", "curb", "ground"):
+            assert ob.traversable is True, ob.name
+    assert set(sc.stoppers) == {o.name for o in sc.obstacles if o.kind == "stopper"}
+    # The teach world has the stoppers removed, and the taught path itself is free there.
+    teach = sc.teach_world()
+    for ob in sc.obstacles:
+        if ob.kind == "stopper":
+            assert teach.traversable_at(ob.polygon.mean(axis=0, keepdims=True)).all()
+    assert teach.traversable_at(sc.taught_path).all()
+
+
+def test_segments_are_terrain_fields_drawn_per_seed() -> None:
+    kinds: dict[str, list[str]] = {}
+    grass_share = []
+    for seed in range(10):
+        for name in ("grass", "woods", "building") if seed < 3 else ("building",):
+            sc = make_route(seed, name)
+            assert {o.segment for o in sc.obstacles} <= {name}
+            kinds.setdefault(name, []).append(",".join(sorted(sc.stoppers)))
+            if name == "grass":
+                # Most of the taught path runs through tall grass, in stretches tens of metres long.
+                mats = sc.world.object_material_at(sc.taught_path)
+                grass_share.append(float((mats == sc.world.materials.id("tall-grass")).mean()))
+                veg = [o for o in sc.obstacles if o.name.startswith("tall-grass")]
+                assert veg
+                s0 = [sc.project(o.polygon[0])[0] for o in veg]
+                s1 = [sc.project(o.polygon[len(o.polygon) // 2 - 1])[0] for o in veg]
+                assert max(b - a for a, b in zip(s0, s1, strict=True)) >= 20.0
+                # Height varies inside a field (not one box of grass).
+                tops = sc.world.obj_top - sc.world.ground_z
+                sel = sc.world.obj_mat == sc.world.materials.id("tall-grass")
+                assert float(np.nanstd(tops[sel])) > 0.02
+    assert min(grass_share) > 0.5
+    # The stoppers drawn differ between seeds (a probability per segment, not a fixed count).
+    assert len(set(kinds["woods"])) > 1 and len(set(kinds["building"])) > 1
+    assert kinds["grass"] == [""] * 3  # nothing stops a robot in the meadow
 
 
 def test_route_is_reproducible_per_seed() -> None:
@@ -133,10 +161,12 @@ def test_teach_bag_with_sim_predictions_gives_positive_r(tmp_path: Path) -> None
     out = grounding.ground(
         signals, cfg.grounding, predictions=grounding.FilePredictions.load(tmp_path / "pred.csv")
     )
-    # The paper's order (R^2 0.57-0.74), not a perfect oracle.
-    for m in ("power", "vibration", "slip"):
+    # The default error model is the paper's R^2 (0.74, 0.67, 0.57) as score noise: against the
+    # simulated measurements (which carry their own noise) each R^2 is clearly positive and not
+    # above the paper's by more than the scatter of 80 windows; not a perfect oracle.
+    for m, paper_r2 in (("power", 0.74), ("vibration", 0.67), ("slip", 0.57)):
         corr = out.correlations[m]
-        assert corr is not None and corr.r > 0.0 and 0.5 <= corr.r**2 <= 0.85, (m, corr)
+        assert corr is not None and corr.r > 0.0 and 0.25 <= corr.r**2 <= paper_r2 + 0.12, (m, corr)
     w = out.calibration.weights
     for m in ("power", "vibration", "slip"):
         assert 0.15 < w[m] < 0.55

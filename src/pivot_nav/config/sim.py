@@ -135,18 +135,32 @@ class RatesConfig(Section):
 
 
 class SimVlmConfig(Section):
-    """Simulated VLM: ground-truth materials under the ROI plus noise and confusion."""
+    """The simulated VLM's error model: it sees the ground truth under the ROI, then errs.
 
-    noise: float | tuple[float, float, float] = Field(
-        (0.05, 0.03, 0.035),
-        description="Score noise standard deviation: one for all, or (power, vibration, slip).",
+    Defaults and where they come from are in the README ("The simulated VLM"). Score noise by
+    default follows from the paper's R^2 (``score_r2``); stopper misses and false stops are
+    rates per query; the latency is log-normal.
+    """
+
+    score_r2: tuple[float, float, float] = Field(
+        (0.74, 0.67, 0.57),
+        description=(
+            "R^2 of (power, vibration, slip) predictions against measurements (the paper's); with "
+            "noise unset the score noise is sd(true scores) * sqrt(1/R^2 - 1)."
+        ),
+    )
+    noise: float | tuple[float, float, float] | None = Field(
+        None,
+        description=(
+            "Score noise standard deviation: one for all, or (power, vibration, slip); None: from score_r2."
+        ),
     )
     noise_relative: tuple[float, float, float] = Field(
-        (0.25, 0.4, 0.3),
+        (0.0, 0.0, 0.0),
         description="Extra noise standard deviation per unit score of (power, vibration, slip).",
     )
     confusion_rate: float = Field(
-        0.02,
+        0.05,
         ge=0,
         le=1,
         description="Probability of answering another traversable material (traversable ROIs only).",
@@ -155,31 +169,60 @@ class SimVlmConfig(Section):
         0.02,
         ge=0,
         le=1,
-        description="Non-traversable share of the ROI cells above which the answer is no-go.",
+        description="Non-traversable share of the ROI cells above which a stopper is seen.",
     )
     stopper_min_cells: int = Field(
-        4, ge=1, description="Non-traversable ROI cells at or above which the answer is no-go."
+        4, ge=1, description="Non-traversable ROI cells at or above which a stopper is seen."
     )
     stopper_noise: float = Field(0.03, ge=0, description="Noise of the scores of a no-go answer.")
     stopper_miss_rate: float = Field(
-        0.0, ge=0, le=1, description="Probability of overlooking a stopper (answering its surroundings)."
+        0.0,
+        ge=0,
+        le=1,
+        description=(
+            "Probability of overlooking a stopper: the ROI is answered as its traversable surroundings."
+        ),
     )
-    latency_s: float = Field(4.0, ge=0, description="Mean simulated latency (s).")
-    latency_jitter_s: float = Field(1.0, ge=0, description="Latency standard deviation (s).")
+    false_stop_rate: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description=(
+            "Probability of answering a ROI without a stopper as no-go (a stopper that is not there)."
+        ),
+    )
+    latency_s: float = Field(10.0, ge=0, description="Median simulated latency of one query (s).")
+    latency_sigma: float = Field(
+        0.5, ge=0, description="Log-normal shape of the latency (standard deviation of its log)."
+    )
+    latency_min_s: float = Field(1.0, ge=0, description="Shortest latency (s): upload and decoding.")
     sleep: bool = Field(False, description="Actually wait for the latency (off: report it only).")
     model: str = Field("sim-vlm (simulated)", description="Model label in every output.")
 
     @field_validator("noise")
     @classmethod
-    def _non_negative_noise(cls, v: float | tuple[float, float, float]) -> float | tuple[float, float, float]:
+    def _non_negative_noise(
+        cls, v: float | tuple[float, float, float] | None
+    ) -> float | tuple[float, float, float] | None:
+        if v is None:
+            return v
         vals = (v,) if isinstance(v, (int, float)) else v
         if any(x < 0 for x in vals):
             raise ValueError("noise standard deviations must be >= 0")
         return v
 
+    @field_validator("score_r2")
+    @classmethod
+    def _r2_in_range(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(not 0.0 < x <= 1.0 for x in v):
+            raise ValueError("score_r2 values must lie in (0, 1]")
+        return v
+
     @property
-    def noise_per_score(self) -> tuple[float, float, float]:
-        """Noise standard deviation of (power, vibration, slip)."""
+    def noise_per_score(self) -> tuple[float, float, float] | None:
+        """Noise standard deviation of (power, vibration, slip); None: derive it from ``score_r2``."""
+        if self.noise is None:
+            return None
         if isinstance(self.noise, (int, float)):
             return (float(self.noise),) * 3
         return (float(self.noise[0]), float(self.noise[1]), float(self.noise[2]))
@@ -193,10 +236,14 @@ class OperatorConfig(Section):
     )
     speed: float = Field(0.8, gt=0, description="Manual driving speed along the taught path (m/s).")
     check_every_m: float = Field(
-        1.0, gt=0, description="While driving, the operator asks the robot whether it can plan every this far (m)."
+        1.0,
+        gt=0,
+        description="While driving, the operator asks the robot whether it can plan every this far (m).",
     )
     handback_successes: int = Field(
-        2, ge=1, description="Consecutive successful plans on the robot's geometric costmap before handing back."
+        2,
+        ge=1,
+        description="Consecutive successful plans on the robot's geometric costmap before handing back.",
     )
     min_advance_m: float = Field(2.0, ge=0, description="The operator drives at least this far (m).")
     swept_half_width_m: float = Field(

@@ -1,13 +1,19 @@
-"""Simulated VLM: answers the three PIVOT scores from the ground-truth materials under the ROI.
+"""The simulated VLM: it sees the ground truth under the ROI, then errs as its error model says.
 
 A ROI with a stopper in it (door, branch, person, wall, fence, car, trunk: any non-traversable
 material over more than a small share of its cells, or a few cells of it) is answered no-go,
-like a VLM looking at the views would. Otherwise the answer is the ROI's area-weighted physical
-scores (power from rolling resistance and vegetation drag, vibration from roughness, slip from
-slip tendency) plus Gaussian noise, and with probability ``confusion_rate`` the scores of a
-different, randomly chosen traversable material. Every answer is marked ``simulated=True`` and carries the
-model label "sim-vlm (simulated)". The latency is drawn and reported, not waited for, unless
-``sleep`` is set.
+like a VLM looking at the views would, unless the stopper is overlooked (``stopper_miss_rate``:
+the ROI is then answered as its traversable surroundings). A ROI without a stopper is answered
+with its area-weighted physical scores (power from rolling resistance, vegetation drag and
+grade, vibration from roughness, slip from slip tendency and grade), with probability
+``confusion_rate`` those of another traversable material, with probability ``false_stop_rate``
+as no-go (a stopper that is not there), plus Gaussian score noise. The noise defaults to what
+the paper's R^2 imply: ``sd(true scores) * sqrt(1/R^2 - 1)`` per score, the spread taken over
+the traversable materials of the table. The latency of each answer is drawn from a log-normal
+(median ``latency_s``, shape ``latency_sigma``, at least ``latency_min_s``), reported in
+``Assessment.latency_s`` and, unless ``sleep`` is set, not waited for here: the caller resolves
+the answer after that latency on its own clock. Every answer is marked ``simulated=True`` and
+carries the model label ``cfg.model``.
 """
 
 from __future__ import annotations
@@ -24,7 +30,14 @@ from pivot_nav.sim.materials import NO_MATERIAL, MaterialTable
 from pivot_nav.sim.robot import GRAVITY
 from pivot_nav.sim.world import World
 
-__all__ = ["SimAssessor", "material_scores", "region_scores", "sim_assessor_factory"]
+__all__ = [
+    "SimAssessor",
+    "draw_latency",
+    "material_scores",
+    "region_scores",
+    "score_noise",
+    "sim_assessor_factory",
+]
 
 # Normalisers mapping physical parameters to [0, 1] scores. Power and slip grow linearly with
 # the effort (rolling resistance + drag) and the slip tendency; the vibration score follows the
@@ -67,6 +80,23 @@ def _grade(world: World, pts: NDArray[np.float64], heading: float) -> float:
     return float(coef[0] * np.cos(heading) + coef[1] * np.sin(heading))
 
 
+def score_noise(cfg: SimVlmConfig, materials: MaterialTable, *, mass: float = 280.0) -> NDArray[np.float64]:
+    """Score noise standard deviation (3,) of (power, vibration, slip).
+
+    ``cfg.noise`` when set; otherwise from the R^2 of ``cfg.score_r2``: a prediction that is
+    the true score plus independent noise has R^2 = var(true) / (var(true) + sigma^2), so
+    sigma = sd(true) sqrt(1/R^2 - 1), with sd(true) the spread of the noise-free scores over
+    the traversable materials of the table.
+    """
+    given = cfg.noise_per_score
+    if given is not None:
+        return np.asarray(given, dtype=np.float64)
+    table = material_scores(materials, mass=mass)[materials.traversable]
+    spread = table.std(axis=0, ddof=1) if table.shape[0] > 1 else np.zeros(3)
+    r2 = np.asarray(cfg.score_r2, dtype=np.float64)
+    return np.asarray(spread * np.sqrt(1.0 / r2 - 1.0), dtype=np.float64)
+
+
 def region_scores(
     world: World,
     polygon: Any,
@@ -84,8 +114,10 @@ def region_scores(
     ``cfg.stopper_fraction`` of the ROI cells, or at least ``cfg.stopper_min_cells`` of them,
     the answer is the stopper's (scores near 1 with ``cfg.stopper_noise``), unless the stopper
     is overlooked (probability ``cfg.stopper_miss_rate``). Otherwise the answer is the
-    area-weighted scores of the traversable materials with ``cfg.noise``, and with probability
-    ``cfg.confusion_rate`` those of another traversable material. With the direction of travel
+    area-weighted scores of the traversable materials with the score noise
+    (:func:`score_noise` plus ``cfg.noise_relative`` per unit score), with probability
+    ``cfg.confusion_rate`` those of another traversable material, and with probability
+    ``cfg.false_stop_rate`` a no-go (material ``"false-stop"``). With the direction of travel
     ``heading`` (rad, world frame) the uphill grade of the ROI's ground adds to power (grade
     resistance) and slip (``slope_slip_gain`` per unit grade), as the robot model has it.
     """
@@ -101,15 +133,18 @@ def region_scores(
     n_stop = int(counts[~trav].sum())
     n_all = int(counts.sum())
     stopper = n_stop > 0 and (n_stop >= cfg.stopper_min_cells or n_stop > cfg.stopper_fraction * n_all)
-    # The two draws are made whatever the branch, so one query's answer does not shift the
-    # random stream of the next.
-    u_miss, u_conf = rng.uniform(size=2)
+    # Every draw is made whatever the branch, so one query's answer does not shift the random
+    # stream of the next.
+    u_miss, u_conf, u_false = rng.uniform(size=3)
     noise = rng.standard_normal(3)
     if stopper and (u_miss >= cfg.stopper_miss_rate or not trav.any()):
         sid, scount = ids[~trav], counts[~trav]
         dominant = int(sid[np.argmax(scount)])
         scores = np.clip(table[dominant] - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
         return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
+    if not stopper and u_false < cfg.false_stop_rate:
+        scores = np.clip(1.0 - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
+        return float(scores[0]), float(scores[1]), float(scores[2]), "false-stop"
     if not trav.any():
         # Nothing known under the ROI: answer the ground default.
         ids, counts = np.array([world.default_material]), np.array([1])
@@ -125,13 +160,25 @@ def region_scores(
     if heading is not None:
         grade = _grade(world, pts, heading)
         scores = scores + np.array([grade / _POWER_FULL, 0.0, slope_slip_gain * max(grade, 0.0) / _SLIP_FULL])
-    sigma = np.asarray(cfg.noise_per_score) + np.asarray(cfg.noise_relative) * np.clip(scores, 0.0, 1.0)
+    sigma = score_noise(cfg, world.materials, mass=mass) + np.asarray(cfg.noise_relative) * np.clip(
+        scores, 0.0, 1.0
+    )
     scores = np.clip(scores + sigma * noise, 0.0, 1.0)
     return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
 
 
+def draw_latency(cfg: SimVlmConfig, rng: np.random.Generator) -> float:
+    """One latency (s): log-normal with median ``cfg.latency_s`` and shape ``cfg.latency_sigma``."""
+    z = float(rng.standard_normal())
+    return max(float(cfg.latency_min_s), float(cfg.latency_s) * float(np.exp(cfg.latency_sigma * z)))
+
+
 class SimAssessor:
-    """The ``sim`` assessor of the semantic registry (see :mod:`pivot_nav.semantic`)."""
+    """The ``sim`` assessor of the semantic registry (see :mod:`pivot_nav.semantic`).
+
+    ``last_latency_s`` is the latency drawn for the latest answer (also its
+    ``Assessment.latency_s``).
+    """
 
     simulated = True
 
@@ -150,7 +197,12 @@ class SimAssessor:
         self.name = "sim"
         self.model = self.cfg.model
         self.mass = mass
-        self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7007]))
+        # Answers and latencies from separate streams: a latency setting does not change answers.
+        answers, latencies = np.random.SeedSequence([int(seed), 7007]).spawn(2)
+        self._rng = np.random.default_rng(answers)
+        self._latency_rng = np.random.default_rng(latencies)
+        self.seed = int(seed)
+        self.last_latency_s = 0.0
         self._count = 0
 
     def assess(self, query: Any) -> Any:
@@ -169,9 +221,8 @@ class SimAssessor:
             heading=heading,
             slope_slip_gain=self.slope_slip_gain,
         )
-        latency = max(
-            0.0, float(self.cfg.latency_s + self.cfg.latency_jitter_s * self._rng.standard_normal())
-        )
+        latency = draw_latency(self.cfg, self._latency_rng)
+        self.last_latency_s = latency
         if self.cfg.sleep:
             time.sleep(latency)
         self._count += 1
