@@ -120,6 +120,22 @@ def test_trial_metrics_per_segment() -> None:
     assert m.vlm_queries == 2
 
 
+def test_a_takeover_after_a_collision_is_a_safety_failure_never_an_intervention() -> None:
+    track, ivs = _track_with_takeover()
+    # The grass takeover followed a collision with something really non-traversable.
+    crash = InterventionRecord(
+        start_m=130, end_m=160, x=130, y=0, true_positive=False, reason="collision", collision=True
+    )
+    segs = [("building", 0.0, 100.0), ("grass", 100.0, 276.0)]
+    m = trial_metrics(track, segs, [ivs[0], crash], method="pivot", seed=3, collisions=[131.0])
+    g, c = m.segments["grass"], m.segments[COMPLETE]
+    assert (g.interventions, g.tp, g.fp, g.collisions) == (0, 0, 0, 1)
+    assert (c.interventions, c.tp, c.fp, c.collisions) == (1, 1, 0, 1)
+    # The operator's drive after the collision still counts against autonomy.
+    assert g.d_auto_m == pytest.approx(136.0)
+    assert crash.to_dict()["collision"] is True
+
+
 def test_progress_is_counted_once_when_the_robot_backs_up() -> None:
     p = np.array([0.0, 5.0, 3.0, 5.0, 10.0])
     m = trial_metrics(
@@ -172,8 +188,9 @@ def _paper_trials() -> list:
 
 
 def test_results_document_shape_and_paper_table() -> None:
-    doc = results_document(_paper_trials(), wall_s=12.5)
-    assert set(doc) == {"route_m", "trials", "vlm_queries", "wall_s", "segments"}
+    doc = results_document(_paper_trials(), wall_s=12.5, vlm="gpt-5")
+    assert set(doc) == {"route_m", "trials", "vlm", "seeds", "vlm_queries", "wall_s", "segments"}
+    assert doc["vlm"] == "gpt-5" and doc["seeds"] == [0]
     assert doc["route_m"] == 1277 and doc["trials"] == 1 and doc["vlm_queries"] == 5
     assert list(doc["segments"]) == ["building", "grass", "woods", "parking-lot", COMPLETE]
     piv = doc["segments"][COMPLETE]["pivot"]
@@ -193,8 +210,10 @@ def test_results_document_shape_and_paper_table() -> None:
     assert doc["segments"]["grass"]["geometry"]["fp"] == 3
     json.dumps(doc)  # JSON-ready
     md = format_table_markdown(doc)
-    lines = md.strip().splitlines()
+    assert md.startswith("VLM: gpt-5\n\n")  # the table names the VLM that answered
+    lines = md.strip().splitlines()[2:]
     assert len(lines) == 2 + 10
+    assert lines[0].split("|")[-2].strip() == "Collisions"
     assert lines[2].split("|")[1:12] == [
         " Building Segment ",
         " 319 ",
@@ -208,8 +227,8 @@ def test_results_document_shape_and_paper_table() -> None:
         " 10.2 ",
         " ±0.0 ",
     ]
-    assert "| Complete Route | 1277 | Geometry | 59.6 | ±0.0 | 11 | 3 | 8 | 69.2 | 45.2 | ±0.0 |" in md
-    assert "|  |  | PIVOT | 100.0 | ±0.0 | 0 | 0 | 0 | - | 13.8 | ±0.0 |" in md
+    assert "| Complete Route | 1277 | Geometry | 59.6 | ±0.0 | 11 | 3 | 8 | 69.2 | 45.2 | ±0.0 | 0 |" in md
+    assert "|  |  | PIVOT | 100.0 | ±0.0 | 0 | 0 | 0 | - | 13.8 | ±0.0 | 0 |" in md
     table = format_table_rich(doc)
     assert table.row_count == 10
 

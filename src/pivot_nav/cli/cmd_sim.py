@@ -3,12 +3,16 @@
 Examples::
 
     pivot sim --method both --trials 5 --workers 2
+    pivot sim --seeds 0-9 --trials 1 --workers 2
+    pivot sim --segment grass --seeds 0-2 --trials 1 --workers 1
     pivot sim --segment grass --trials 1 --json
     pivot sim --method pivot --fault vlm-timeout --segment woods
     pivot sim --assessor openai --set semantic.base_url=http://localhost:8000/v1 --segment grass
 
-The run directory gets ``results.json``, ``table.md``, ``route_map.png``, ``trials.json``, one
-ROS 2 bag per trial under ``bags/`` and the config used. Closed-loop speed settings (LiDAR
+``--seeds`` builds one world per seed (``--trials`` repeats on each) and reports mean +- std
+over every run. The run directory gets ``results.json``, ``table.md``, ``runs.csv`` (every run),
+``route_map.png`` (the first world), ``trials.json``, one ROS 2 bag per trial under ``bags/`` and
+the config used; each names the VLM that answered. Closed-loop speed settings (LiDAR
 columns, planner budget, costmap size, footprint margin) default to :data:`FAST_OVERRIDES`;
 ``--set`` wins.
 """
@@ -81,18 +85,21 @@ def run_sim_command(
     overrides: list[str] | None,
     bags: bool = True,
     title: str | None = None,
+    seeds: str | None = None,
 ) -> dict[str, Any]:
     """Shared body of ``pivot sim`` and ``pivot demo``: run, print, write; returns results.json."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from pivot_nav.sim.evaluation import format_table_rich
-    from pivot_nav.sim.experiment import build_scenario, run_experiment, write_outputs
+    from pivot_nav.sim.experiment import build_scenario, parse_seeds, run_experiment, write_outputs
 
     methods = _methods(method)
+    with exit_on_error(json_out, code=EXIT_BAD_INPUT):
+        worlds = parse_seeds(seeds) if seeds is not None else [int(seed)]
     with exit_on_error(json_out):
         cfg = load_cli_config(config, [*FAST_OVERRIDES, *(overrides or [])])
     run = make_run(cfg, name, out)
-    total = trials * len(methods)
+    total = trials * len(methods) * len(worlds)
     with exit_on_error(json_out, code=EXIT_BAD_INPUT):
         from pivot_nav.sim.experiment import _validate
 
@@ -107,7 +114,12 @@ def run_sim_command(
         transient=False,
     )
     tasks: dict[int, Any] = {}
-    labels = [f"{m} #{k}" for k in range(trials) for m in methods]
+    labels = [
+        f"{m} #{k}" if len(worlds) == 1 else f"seed {w} {m} #{k}"
+        for w in worlds
+        for k in range(trials)
+        for m in methods
+    ]
 
     def on_progress(job: int, p: float, length: float) -> None:
         if job not in tasks:
@@ -119,7 +131,7 @@ def run_sim_command(
             cfg,
             methods=methods,
             trials=trials,
-            seed=seed,
+            seeds=worlds,
             segment=segment,
             assessor=assessor,
             fault=fault,
@@ -129,28 +141,33 @@ def run_sim_command(
         )
     if total and len(exp.trials) != total:  # pragma: no cover - defensive
         raise typer.Exit(EXIT_FAILED)
-    scenario = build_scenario(seed=seed, segment=segment, cfg_json=cfg.model_dump_json())
+    scenario = build_scenario(seed=worlds[0], segment=segment, cfg_json=cfg.model_dump_json())
     paths = write_outputs(run.path, exp, scenario)
     if json_out:
         print_json(exp.results)
     else:
-        simulated = assessor == "sim" and "pivot" in methods
-        caption = title or f"{segment} route, {trials} trial(s) per method, seed {seed}"
-        if simulated:
-            caption += " — VLM: sim-vlm (simulated)"
+        where = f"seed {worlds[0]}" if len(worlds) == 1 else f"seeds {seeds} ({len(worlds)} worlds)"
+        caption = title or f"{segment} route, {trials} trial(s) per method and world, {where}"
+        caption += f" — VLM: {exp.vlm}"
         console.print(format_table_rich(exp.results, title=caption))
         queries = exp.results["vlm_queries"]
         console.print(
             f"VLM queries: {queries}   wall time: {exp.wall_s:.1f} s   "
-            f"run directory: {run.path}   map: {paths['map'].name}"
+            f"run directory: {run.path}   map: {paths['map'].name}   runs: {paths['runs'].name}"
         )
     return exp.results
 
 
 def sim(
     method: Annotated[str, typer.Option(help="geometry, pivot or both.")] = "both",
-    trials: Annotated[int, typer.Option(help="Trials per method.")] = 5,
-    seed: Annotated[int, typer.Option(help="Route seed; trial k uses environment seed seed+k.")] = 0,
+    trials: Annotated[
+        int | None, typer.Option(help="Trials per method and world (default 5, or 1 with --seeds).")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="World seed (when --seeds is not given).")] = 0,
+    seeds: Annotated[
+        str | None,
+        typer.Option(help="World seeds, one world each: 0-9, 0,3,5-7; trial k on world s: env seed s+1000k."),
+    ] = None,
     assessor: Annotated[str, typer.Option(help="PIVOT's assessor: sim, openai or replay.")] = "sim",
     segment: Annotated[str, typer.Option(help="all, building, grass, woods or parking-lot.")] = "all",
     workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
@@ -169,7 +186,7 @@ def sim(
     run_sim_command(
         name="sim",
         method=method,
-        trials=trials,
+        trials=trials if trials is not None else (5 if seeds is None else 1),
         seed=seed,
         assessor=assessor,
         segment=segment,
@@ -180,6 +197,7 @@ def sim(
         config=config,
         overrides=overrides,
         bags=not no_bags,
+        seeds=seeds,
     )
 
 

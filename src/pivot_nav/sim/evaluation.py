@@ -362,14 +362,17 @@ def results_document(
     *,
     wall_s: float,
     segment_names: Sequence[str] | None = None,
+    vlm: str | None = None,
+    seeds: Sequence[int] | None = None,
 ) -> dict[str, Any]:
     """The ``results.json`` object.
 
-    Shape: ``{"route_m", "trials", "vlm_queries", "wall_s", "segments": {NAME: {"distance_m",
+    Shape: ``{"route_m", "trials", "vlm", "seeds", "vlm_queries", "wall_s", "segments": {NAME: {"distance_m",
     METHOD: {autonomy_mean, autonomy_std, interventions, tp, fp, mdbi_m, time_min_mean,
     time_min_std, collisions}}}}`` with NAME the segments driven plus ``"complete"`` and METHOD
-    each method that ran. ``trials`` is the number of trials per method; ``vlm_queries`` the
-    assessor queries over all trials.
+    each method that ran. ``trials`` is the number of runs per method (over every world seed);
+    ``vlm`` names the VLM that answered (``"simulated"`` or the model; None: not given);
+    ``seeds`` the world seeds; ``vlm_queries`` the assessor queries over all trials.
 
     Raises:
         EvaluationError: no trials, or a requested segment missing from a trial.
@@ -400,6 +403,8 @@ def results_document(
     return {
         "route_m": segments[COMPLETE]["distance_m"],
         "trials": max(len(v) for v in per_method.values()),
+        "vlm": vlm,
+        "seeds": sorted({int(t.seed) for t in trials}) if seeds is None else [int(x) for x in seeds],
         "vlm_queries": int(sum(t.vlm_queries for t in trials)),
         "wall_s": float(wall_s),
         "segments": segments,
@@ -419,6 +424,7 @@ TABLE_HEADER = (
     "MDBI (m)",
     "Time Mean (min)",
     "Time Std",
+    "Collisions",
 )
 
 
@@ -447,14 +453,21 @@ def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
                     "-" if s["mdbi_m"] is None else f"{s['mdbi_m']:.1f}",
                     f"{s['time_min_mean']:.1f}",
                     f"±{s['time_min_std']:.1f}",
+                    _fmt_count(s.get("collisions", 0)),
                 ]
             )
     return rows
 
 
-def format_table_markdown(results: Mapping[str, Any]) -> str:
-    """The paper's table as GitHub markdown."""
-    lines = [
+def format_table_markdown(results: Mapping[str, Any], *, caption: str | None = None) -> str:
+    """The paper's table as GitHub markdown (plus a collisions column), under ``caption``.
+
+    Without a caption, one naming the VLM (``results["vlm"]``) is written when the results have it.
+    """
+    if caption is None and results.get("vlm"):
+        caption = f"VLM: {results['vlm']}"
+    lines = [caption, ""] if caption else []
+    lines += [
         "| " + " | ".join(TABLE_HEADER) + " |",
         "|" + "|".join([":---"] + [":---:"] * (len(TABLE_HEADER) - 1)) + "|",
     ]
@@ -466,7 +479,9 @@ def format_table_rich(results: Mapping[str, Any], *, title: str | None = None) -
     """The paper's table as a ``rich.table.Table`` (PIVOT rows in bold)."""
     from rich.table import Table
 
-    table = Table(title=title or "Online navigation performance", show_lines=False)
+    if title is None:
+        title = "Online navigation performance" + (f" — VLM: {results['vlm']}" if results.get("vlm") else "")
+    table = Table(title=title, show_lines=False)
     for k, h in enumerate(TABLE_HEADER):
         table.add_column(h, justify="left" if k < 3 else "center")
     rows = table_rows(results)

@@ -1,10 +1,12 @@
-"""Repeated closed-loop trials of geometry-only vs PIVOT, in parallel, and their outputs.
+"""Repeated closed-loop trials of geometry-only vs PIVOT over many worlds, in parallel, and their outputs.
 
-``run_experiment`` runs ``trials`` trials of each method on the same scenario (trial k uses seed
-``seed + k`` for the environment; the route world is built from ``seed``), across worker
-processes (spawn-safe: each job is a plain dict handled by a top-level function). ``write_outputs``
-writes ``results.json`` (the shape of :func:`~pivot_nav.sim.evaluation.results_document`),
-``table.md``, ``route_map.png`` and ``trials.json`` into a run directory.
+``run_experiment`` builds one world per seed (``seeds``) and runs ``trials`` trials of each method
+on each (trial k on world s uses environment seed ``s + 1000 k``: sensor noise, robot response and
+the simulated VLM's draws), across worker processes (spawn-safe: each job is a plain dict handled
+by a top-level function). ``write_outputs`` writes ``results.json`` (the shape of
+:func:`~pivot_nav.sim.evaluation.results_document`: mean and std over every run), ``table.md``,
+``runs.csv`` (one row per run and segment), ``route_map.png`` and ``trials.json`` into a run
+directory; each names the VLM that answered.
 """
 
 from __future__ import annotations
@@ -21,13 +23,38 @@ from pivot_nav.sim.evaluation import SEGMENT_NAMES, format_table_markdown, resul
 from pivot_nav.sim.trial import FAULTS, METHODS, TrialOptions, TrialResult, run_trial
 
 __all__ = [
+    "RUNS_CSV_COLUMNS",
     "ExperimentError",
     "ExperimentResult",
     "build_scenario",
+    "parse_seeds",
     "run_experiment",
     "run_job",
+    "vlm_label",
     "write_outputs",
+    "write_runs_csv",
 ]
+
+RUNS_CSV_COLUMNS = (
+    "seed",
+    "trial",
+    "env_seed",
+    "method",
+    "vlm",
+    "segment",
+    "distance_m",
+    "d_auto_m",
+    "autonomy",
+    "interventions",
+    "tp",
+    "fp",
+    "collisions",
+    "mdbi_m",
+    "time_min",
+    "vlm_queries",
+    "completed",
+)
+"""Columns of ``runs.csv``: one row per run (world seed, trial, method) and segment."""
 
 ProgressFn = Callable[[int, float, float], None]
 
@@ -44,6 +71,8 @@ class ExperimentResult:
     results: dict[str, Any]
     wall_s: float
     jobs: list[dict[str, Any]]
+    vlm: str = "simulated"
+    seeds: tuple[int, ...] = (0,)
 
 
 _SCENARIOS: dict[str, Any] = {}
@@ -58,7 +87,7 @@ def build_scenario(*, seed: int, segment: str, cfg_json: str, test_kind: str | N
     if key not in _SCENARIOS:
         cfg = PivotConfig.model_validate_json(cfg_json)
         if test_kind is not None:
-            _SCENARIOS[key] = make_test_scenario(test_kind, seed)
+            _SCENARIOS[key] = make_test_scenario(test_kind, seed, cfg=cfg)
         else:
             _SCENARIOS[key] = make_route(seed, segment=segment, cfg=cfg)
     return _SCENARIOS[key]
@@ -98,6 +127,45 @@ def run_job(job: dict[str, Any], queue: Any = None) -> TrialResult:
     )
 
 
+def parse_seeds(text: str) -> list[int]:
+    """World seeds from ``"3"``, ``"0-9"`` or ``"0,2,5-7"`` (ranges inclusive, order kept, no repeats).
+
+    Raises:
+        ExperimentError: not a seed list.
+    """
+    out: list[int] = []
+    try:
+        for part in str(text).split(","):
+            part = part.strip()
+            if not part:
+                raise ValueError("empty item")
+            if "-" in part[1:]:
+                k = part.index("-", 1)
+                a, b = int(part[:k]), int(part[k + 1 :])
+                if b < a:
+                    raise ValueError(f"range {part} runs backwards")
+                items = list(range(a, b + 1))
+            else:
+                items = [int(part)]
+            out += [x for x in items if x not in out]
+    except ValueError as exc:
+        raise ExperimentError(
+            f"invalid seeds {text!r} ({exc}); accepted: a seed, a range A-B or a comma list, "
+            "e.g. 0-9 or 0,3,5-7"
+        ) from None
+    return out
+
+
+def vlm_label(cfg: Any, assessor: str, methods: Sequence[str]) -> str:
+    """Which VLM answered: ``"simulated"``, the model name (openai, replay), or none (geometry only)."""
+    if "pivot" not in methods:
+        return "none (geometry only)"
+    if assessor == "sim":
+        return "simulated"
+    model = str(getattr(getattr(cfg, "semantic", None), "model", "") or assessor)
+    return model if assessor == "openai" else f"{model} ({assessor})"
+
+
 def _validate(methods: Sequence[str], trials: int, segment: str, workers: int, fault: str | None) -> None:
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
@@ -118,6 +186,7 @@ def run_experiment(
     methods: Sequence[str] = METHODS,
     trials: int = 5,
     seed: int = 0,
+    seeds: Sequence[int] | None = None,
     segment: str = "all",
     assessor: str = "sim",
     fault: str | None = None,
@@ -133,13 +202,16 @@ def run_experiment(
     Args:
         cfg: ``PivotConfig``.
         methods: "geometry" and/or "pivot".
-        trials: trials per method.
-        seed: route seed; trial k uses environment seed ``seed + k``.
+        trials: trials per method and world.
+        seed: the world seed when ``seeds`` is None.
+        seeds: world seeds (one world each); trial k on world s uses environment seed
+            ``s + 1000 k``.
         segment: "all" or one segment name.
         assessor: PIVOT's assessor backend ("sim", "openai", "replay").
         fault: inject "vlm-timeout" or "vlm-garbage" into PIVOT's assessor.
         workers: parallel worker processes (1: in this process).
-        bag_dir: write one bag per trial here (``<method>-<k>``); None: no bags.
+        bag_dir: write one bag per trial here (``<method>-<k>``, ``s<seed>-<method>-<k>`` with
+            several seeds); None: no bags.
         views_dir: save the views of each query under here.
         options: :class:`~pivot_nav.sim.trial.TrialOptions` fields for every trial.
         progress: called with (job index, route progress m, route length m).
@@ -149,27 +221,33 @@ def run_experiment(
         ExperimentError: invalid arguments.
     """
     _validate(methods, trials, segment, workers, fault)
+    worlds = [int(seed)] if seeds is None else [int(x) for x in seeds]
+    if not worlds:
+        raise ExperimentError("seeds must name at least one world seed")
     cfg_json = cfg.model_dump_json()
     jobs: list[dict[str, Any]] = []
-    for k in range(trials):
-        for method in methods:
-            job: dict[str, Any] = {
-                "id": len(jobs),
-                "method": method,
-                "seed": int(seed) + k,
-                "scenario_seed": int(seed),
-                "segment": segment,
-                "cfg": cfg_json,
-                "assessor": assessor,
-                "fault": fault if method == "pivot" else None,
-                "options": dict(options or {}),
-                "test_kind": test_kind,
-            }
-            if bag_dir is not None:
-                job["bag"] = str(Path(bag_dir) / f"{method}-{k}")
-            if views_dir is not None:
-                job["views_dir"] = str(Path(views_dir) / f"{method}-{k}")
-            jobs.append(job)
+    for s in worlds:
+        for k in range(trials):
+            for method in methods:
+                job: dict[str, Any] = {
+                    "id": len(jobs),
+                    "method": method,
+                    "seed": s + 1000 * k,
+                    "trial": k,
+                    "scenario_seed": s,
+                    "segment": segment,
+                    "cfg": cfg_json,
+                    "assessor": assessor,
+                    "fault": fault if method == "pivot" else None,
+                    "options": dict(options or {}),
+                    "test_kind": test_kind,
+                }
+                tag = f"{method}-{k}" if len(worlds) == 1 else f"s{s}-{method}-{k}"
+                if bag_dir is not None:
+                    job["bag"] = str(Path(bag_dir) / tag)
+                if views_dir is not None:
+                    job["views_dir"] = str(Path(views_dir) / tag)
+                jobs.append(job)
     t0 = time.perf_counter()
     if workers == 1 or len(jobs) == 1:
         results = []
@@ -180,11 +258,17 @@ def run_experiment(
         results = _run_parallel(jobs, workers, progress)
     wall = time.perf_counter() - t0
     names = [
-        s.name
-        for s in build_scenario(seed=seed, segment=segment, cfg_json=cfg_json, test_kind=test_kind).segments
+        sg.name
+        for sg in build_scenario(
+            seed=worlds[0], segment=segment, cfg_json=cfg_json, test_kind=test_kind
+        ).segments
     ]
-    doc = results_document([r.metrics for r in results], wall_s=wall, segment_names=names)
-    return ExperimentResult(trials=results, results=doc, wall_s=wall, jobs=jobs)
+    vlm = vlm_label(cfg, assessor, methods)
+    doc = results_document(
+        [r.metrics for r in results], wall_s=wall, segment_names=names, vlm=vlm, seeds=worlds
+    )
+    doc["trials_per_seed"] = int(trials)
+    return ExperimentResult(trials=results, results=doc, wall_s=wall, jobs=jobs, vlm=vlm, seeds=tuple(worlds))
 
 
 class _InlineQueue:
@@ -220,7 +304,10 @@ def _run_parallel(jobs: list[dict[str, Any]], workers: int, progress: ProgressFn
 def write_outputs(
     run_dir: Path, exp: ExperimentResult, scenario: Any, *, map_name: str = "route_map.png"
 ) -> dict[str, Path]:
-    """Write results.json, table.md, trials.json and the route map into ``run_dir``."""
+    """Write results.json, table.md, runs.csv, trials.json and the route map into ``run_dir``.
+
+    The route map shows the runs on ``scenario`` (the first world).
+    """
     from pivot_nav.sim.routemap import render_route_map
 
     run_dir = Path(run_dir)
@@ -228,25 +315,69 @@ def write_outputs(
     paths = {
         "results": run_dir / "results.json",
         "table": run_dir / "table.md",
+        "runs": run_dir / "runs.csv",
         "trials": run_dir / "trials.json",
         "map": run_dir / map_name,
     }
     paths["results"].write_text(json.dumps(exp.results, indent=2) + "\n", encoding="utf-8")
-    paths["table"].write_text(format_table_markdown(exp.results), encoding="utf-8")
+    seeds = ", ".join(str(x) for x in exp.seeds)
+    runs = len(exp.trials) // max(1, len({t.method for t in exp.trials}))
+    caption = f"VLM: {exp.vlm}; world seeds {seeds}; {runs} run(s) per method (mean ± std over runs)"
+    paths["table"].write_text(format_table_markdown(exp.results, caption=caption), encoding="utf-8")
+    write_runs_csv(paths["runs"], exp)
     paths["trials"].write_text(
         json.dumps([t.summary() for t in exp.trials], indent=2, default=_default) + "\n", encoding="utf-8"
     )
     first: dict[str, TrialResult] = {}
-    for t in exp.trials:
-        first.setdefault(t.method, t)
+    for t, job in zip(exp.trials, exp.jobs, strict=False):
+        if int(job.get("scenario_seed", exp.seeds[0])) == int(getattr(scenario, "seed", exp.seeds[0])):
+            first.setdefault(t.method, t)
     render_route_map(
         scenario.world,
         list(first.values()),
         paths["map"],
         taught_path=scenario.taught_path,
         segments=getattr(scenario, "segments", ()),
+        title=(
+            f"Closed-loop route (world seed {getattr(scenario, 'seed', exp.seeds[0])}): trajectories, "
+            f"interventions and VLM queries — VLM: {exp.vlm}"
+        ),
     )
     return paths
+
+
+def write_runs_csv(path: Path, exp: ExperimentResult) -> Path:
+    """``runs.csv``: one row per run (world seed, trial, method) and segment (:data:`RUNS_CSV_COLUMNS`)."""
+    import csv
+
+    path = Path(path)
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(RUNS_CSV_COLUMNS)
+        for t, job in zip(exp.trials, exp.jobs, strict=True):
+            for name, m in t.metrics.segments.items():
+                w.writerow(
+                    [
+                        job.get("scenario_seed", ""),
+                        job.get("trial", ""),
+                        t.seed,
+                        t.method,
+                        exp.vlm if t.method == "pivot" else "none",
+                        name,
+                        f"{m.distance_m:.2f}",
+                        f"{m.d_auto_m:.2f}",
+                        f"{m.autonomy:.3f}",
+                        m.interventions,
+                        m.tp,
+                        m.fp,
+                        m.collisions,
+                        "" if m.mdbi_m is None else f"{m.mdbi_m:.2f}",
+                        f"{m.time_min:.3f}",
+                        t.metrics.vlm_queries,
+                        int(bool(t.completed)),
+                    ]
+                )
+    return path
 
 
 def _default(o: Any) -> Any:

@@ -18,6 +18,8 @@ from numpy.typing import NDArray
 __all__ = ["CLASS_COLOURS", "MATERIAL_COLOURS", "material_image", "render_route_map"]
 
 CLASS_COLOURS = {"clear": "#2ca02c", "caution": "#ffbf00", "no-go": "#d62728"}
+COLLISION_COLOUR = "#000000"
+"""Marker colour of a takeover after a collision (a safety failure)."""
 METHOD_COLOURS = {"geometry": "#ff7f0e", "pivot": "#1f77b4"}
 MATERIAL_COLOURS: dict[str, tuple[int, int, int]] = {
     "asphalt": (90, 90, 95),
@@ -108,14 +110,17 @@ def _draw(
             continue
         ax.plot(xy[:, 0], xy[:, 1], lw=1.6, color=colour, alpha=0.9, zorder=3)
         for iv in trial.interventions:
+            crash = bool(getattr(iv, "collision", False))
             ax.plot(
-                [iv.x], [iv.y], marker="X", ms=9 * marker_scale, mec="black",
-                mfc="#d62728" if iv.true_positive else "#ff9896", ls="none", zorder=5,
+                [iv.x], [iv.y], marker="P" if crash else "X", ms=9 * marker_scale, mec="black",
+                mfc=COLLISION_COLOUR if crash else ("#d62728" if iv.true_positive else "#ff9896"),
+                ls="none", zorder=5,
             )  # fmt: skip
             if annotate:
                 label = {"geometry": "geo", "pivot": "PIVOT"}.get(method, method)
+                kind = "COLLISION" if crash else ("TP" if iv.true_positive else "FP")
                 ax.annotate(
-                    f"{label} {'TP' if iv.true_positive else 'FP'}", (iv.x, iv.y), xytext=(4, -11),
+                    f"{label} {kind}", (iv.x, iv.y), xytext=(4, -11),
                     textcoords="offset points", fontsize=7, color="black",
                 )  # fmt: skip
         for q in trial.queries:
@@ -186,7 +191,7 @@ def render_route_map(
     grid = fig.add_gridspec(len(rows), 1, height_ratios=rows)
     overview = fig.add_subplot(grid[0, 0])
     _draw(overview, img, extent, trials, taught_path, annotate=not boxes, marker_scale=0.7)
-    overview.set_title(title or "Closed-loop route: trajectories, interventions and VLM queries (simulated)")
+    overview.set_title(title or "Closed-loop route: trajectories, interventions and VLM queries")
     overview.set_xlabel("x (m, odom)")
     overview.set_ylabel("y (m, odom)")
     for k, (name, (x0, x1, y0, y1)) in enumerate(boxes):
@@ -216,6 +221,7 @@ def render_route_map(
     handles += [
         Line2D([], [], marker="X", ms=9, ls="none", mec="black", mfc="#d62728", label="Intervention (TP)"),
         Line2D([], [], marker="X", ms=9, ls="none", mec="black", mfc="#ff9896", label="Intervention (FP)"),
+        Line2D([], [], marker="P", ms=9, ls="none", mec="black", mfc=COLLISION_COLOUR, label="Collision"),
         Line2D([], [], ls="--", color="white", lw=1, label="taught path"),
     ]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, framealpha=0.9)
