@@ -91,3 +91,68 @@ def test_blockage_in_a_narrow_passage_is_judged_on_the_swept_strip() -> None:
         region = path.to_xy(np.array([p - 0.5, p + 2.5, p + 2.5, p - 0.5]), np.array([-2.0, -2.0, 2.0, 2.0]))
         assert not sc.is_traversable_region(region)  # the walls are inside the region
         assert op.necessary([region], p_m=p - 6.0, block_end_m=p + 2.5) is necessary
+
+
+def _request(env: SimEnvironment, p: float, regions: list[np.ndarray]) -> InterventionRequest:
+    return InterventionRequest(
+        t_s=env.time_s, pose=env.pose, p_m=p, reason="no-path", regions=regions, block_end_m=p + 3.0
+    )
+
+
+def test_hand_back_rule_check_spacing_consecutive_successes_and_minimum_advance() -> None:
+    sc = make_test_scenario("asphalt", 0, length=60.0)
+    path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
+    cfg = PivotConfig()
+    cfg.sim.operator.check_every_m = 2.0
+    cfg.sim.operator.handback_successes = 3
+    cfg.sim.operator.min_advance_m = 5.0
+    cfg.sim.operator.reaction_s = 4.0
+    cfg.sim.operator.speed = 0.5
+    op = Operator.from_config(sc, path, cfg)
+    env = SimEnvironment(sc, cfg, seed=0)
+    env.teleport_along_path(10.0, count_distance=False)
+    asked: list[float] = []
+    answers = iter([True, False, True, True, True, True])
+
+    def can_plan() -> bool:
+        asked.append(env.path_progress()[0])
+        return next(answers)
+
+    t0 = env.time_s
+    done = op.take_over(env, _request(env, 10.0, []), p_m=10.0, can_plan=can_plan)
+    # Asked every 2 m once 5 m were driven: at 16, 18 (no), 20, 22, 24 -> three in a row.
+    assert asked == pytest.approx([16.0, 18.0, 20.0, 22.0, 24.0], abs=1e-6)
+    assert done.record.manual_m == pytest.approx(14.0) and done.p_end_m == pytest.approx(24.0)
+    assert env.time_s - t0 == pytest.approx(4.0 + 14.0 / 0.5, abs=0.05)
+    # A robot that never can plan again is driven to the route end: one takeover.
+    env.teleport_along_path(30.0, count_distance=False)
+    done = op.take_over(env, _request(env, 30.0, []), p_m=30.0, can_plan=lambda: False)
+    assert done.p_end_m == pytest.approx(path.length)
+
+
+def test_a_takeover_through_a_long_stretch_of_tall_grass_is_one_long_intervention() -> None:
+    from pivot_nav.cli.cmd_sim import FAST_OVERRIDES
+    from pivot_nav.config import apply_overrides
+    from pivot_nav.sim.operator import geometric_check
+
+    cfg = apply_overrides(PivotConfig(), FAST_OVERRIDES)
+    sc = make_route(0, "grass", cfg)
+    path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
+    fields = sorted((o for o in sc.obstacles if o.name.startswith("tall-grass")), key=lambda o: o.s_m)
+    field = next(o for o in fields if sc.project(o.polygon[len(o.polygon) // 2 - 1])[0] - o.s_m >= 30.0)
+    end = sc.project(field.polygon[len(field.polygon) // 2 - 1])[0]
+    env = SimEnvironment(sc, cfg, seed=0)
+    p0 = field.s_m - 3.0
+    env.teleport_along_path(p0, count_distance=False)
+    can_plan = geometric_check(env, path, cfg)
+    assert can_plan() is False  # the robot's own costmap: tall grass ahead reads as an obstacle
+    op = Operator.from_config(sc, path, cfg)
+    region = path.to_xy(
+        np.array([field.s_m, field.s_m + 2, field.s_m + 2, field.s_m]), np.array([-2.0, -2.0, 2.0, 2.0])
+    )
+    done = op.take_over(env, _request(env, p0, [region]), p_m=p0, can_plan=can_plan)
+    # One takeover, past the whole stretch (the robot cannot plan while grass fills its window).
+    assert done.p_end_m > end
+    assert done.record.manual_m >= end - p0
+    assert done.record.true_positive is False  # tall grass is traversable: a false positive
+    assert can_plan() is True
