@@ -34,7 +34,7 @@ def _root() -> None:
 
 
 # Subcommand modules; each defines ``register(app)``.
-_COMMANDS = ("demo", "costmap", "plan", "assess", "ground", "teach", "sim", "bench")
+_COMMANDS = ("demo", "costmap", "plan", "assess", "ground", "teach", "sim", "study", "bench")
 
 
 _registered = False

@@ -1,0 +1,378 @@
+"""Sensitivity study: closed-loop trials over a grid of configuration values (``pivot study``).
+
+Each ``--vary key=v1,v2,...`` is one axis of the grid; every grid point runs every method on every
+world seed (``trials`` times), all as plain-dict jobs of :func:`~pivot_nav.sim.experiment.run_job`
+on one pool of worker processes. A geometry-only run does not depend on settings of the simulated
+VLM (``sim.vlm.*``), so when every varied key is one of those, geometry runs once per seed and
+trial and stands for every grid point. ``study.csv`` has one row per grid point, method and
+segment (mean and std over the runs), ``runs.csv`` one per run and segment, and ``study.png``
+plots autonomy, interventions (TP and FP), collisions and time against each varied parameter
+(averaged over the other axes), one line per method.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pivot_nav.sim.evaluation import TrialMetrics, summarize
+from pivot_nav.sim.experiment import ExperimentError, _validate, build_scenario, run_job, vlm_label
+from pivot_nav.sim.trial import METHODS, TrialResult
+
+__all__ = [
+    "STUDY_CSV_COLUMNS",
+    "GridPoint",
+    "StudyResult",
+    "parse_vary",
+    "plot_study",
+    "run_study",
+    "write_study",
+]
+
+STUDY_CSV_COLUMNS = (
+    "method",
+    "segment",
+    "runs",
+    "autonomy_mean",
+    "autonomy_std",
+    "interventions",
+    "tp",
+    "fp",
+    "collisions",
+    "time_min_mean",
+    "time_min_std",
+    "vlm_queries",
+    "vlm",
+)
+"""Columns of ``study.csv`` after one column per varied key."""
+
+_VLM_PREFIX = "sim.vlm."
+
+
+@dataclass(frozen=True)
+class GridPoint:
+    """One point of the grid: the value of each varied key (in ``--vary`` order)."""
+
+    values: tuple[tuple[str, Any], ...]
+
+    def overrides(self) -> list[str]:
+        """The ``section.field=value`` overrides of this point."""
+        return [f"{k}={json.dumps(v)}" for k, v in self.values]
+
+    def as_dict(self) -> dict[str, Any]:
+        """``{key: value}``."""
+        return dict(self.values)
+
+
+@dataclass
+class StudyResult:
+    """What a study ran and found."""
+
+    keys: list[str]
+    points: list[GridPoint]
+    methods: list[str]
+    seeds: list[int]
+    trials: int
+    runs: dict[tuple[int, str], list[tuple[dict[str, Any], TrialResult]]] = field(default_factory=dict)
+    wall_s: float = 0.0
+    vlm: str = "simulated"
+    segment_names: list[str] = field(default_factory=list)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """The ``study.csv`` rows: one per grid point, method and segment."""
+        out: list[dict[str, Any]] = []
+        for pi, point in enumerate(self.points):
+            for method in self.methods:
+                runs = self.runs.get((pi, method), [])
+                if not runs:
+                    continue
+                metrics: list[TrialMetrics] = [t.metrics for _, t in runs]
+                for name in [*self.segment_names, "complete"]:
+                    s = summarize([m.segments[name] for m in metrics])
+                    row: dict[str, Any] = point.as_dict()
+                    row.update(
+                        method=method,
+                        segment=name,
+                        runs=len(runs),
+                        autonomy_mean=s.autonomy_mean,
+                        autonomy_std=s.autonomy_std,
+                        interventions=s.interventions,
+                        tp=s.tp,
+                        fp=s.fp,
+                        collisions=s.collisions,
+                        time_min_mean=s.time_min_mean,
+                        time_min_std=s.time_min_std,
+                        vlm_queries=float(np.mean([m.vlm_queries for m in metrics])),
+                        vlm=self.vlm if method == "pivot" else "none",
+                    )
+                    out.append(row)
+        return out
+
+
+def parse_vary(items: Sequence[str]) -> list[tuple[str, list[Any]]]:
+    """``["sim.vlm.latency_s=2,4,8", ...]`` -> ``[("sim.vlm.latency_s", [2, 4, 8]), ...]``.
+
+    Values are parsed as YAML scalars (numbers, booleans, strings); each key may appear once.
+
+    Raises:
+        ExperimentError: an item without ``=`` or values, a key that is not section.field, or a
+            key given twice.
+    """
+    import yaml
+
+    out: list[tuple[str, list[Any]]] = []
+    for item in items:
+        key, sep, raw = str(item).partition("=")
+        key = key.strip()
+        values = [v.strip() for v in raw.split(",")] if sep else []
+        if not sep or len(key.split(".")) < 2 or not values or not all(values):
+            raise ExperimentError(
+                f"--vary {item!r} must look like section.field=v1,v2,... "
+                "(e.g. sim.vlm.stopper_miss_rate=0,0.05,0.1,0.2)"
+            )
+        if any(k == key for k, _ in out):
+            raise ExperimentError(f"--vary names {key!r} twice; give each key once with all its values")
+        out.append((key, [yaml.safe_load(v) for v in values]))
+    if not out:
+        raise ExperimentError("a study needs at least one --vary section.field=v1,v2,...")
+    return out
+
+
+def run_study(
+    cfg: Any,
+    vary: Sequence[tuple[str, Sequence[Any]]],
+    *,
+    seeds: Sequence[int],
+    methods: Sequence[str] = METHODS,
+    trials: int = 1,
+    segment: str = "all",
+    workers: int = 1,
+    assessor: str = "sim",
+    options: dict[str, Any] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    test_kind: str | None = None,
+) -> StudyResult:
+    """Run every method on every seed at every grid point of ``vary``.
+
+    Args:
+        cfg: ``PivotConfig`` every grid point starts from.
+        vary: (key, values) axes of the grid.
+        seeds: world seeds (one world each).
+        methods: "geometry" and/or "pivot".
+        trials: trials per method, world and grid point (trial k: environment seed s + 1000 k).
+        segment: "all" or one route segment.
+        workers: worker processes (1: in this process).
+        assessor: PIVOT's assessor backend.
+        options: :class:`~pivot_nav.sim.trial.TrialOptions` fields for every trial.
+        progress: called with (jobs done, jobs total).
+        test_kind: run on ``make_test_scenario(test_kind, seed)`` instead of the route.
+
+    Raises:
+        ExperimentError: invalid arguments, or a varied value the config rejects.
+        ConfigError: a varied key that is not in the config.
+    """
+    from pivot_nav.config import apply_overrides
+
+    _validate(list(methods), trials, segment, workers, None)
+    if not seeds:
+        raise ExperimentError("a study needs at least one world seed")
+    keys = [k for k, _ in vary]
+    points = [
+        GridPoint(tuple(zip(keys, combo, strict=True))) for combo in itertools.product(*(v for _, v in vary))
+    ]
+    cfgs = [apply_overrides(cfg, p.overrides()) for p in points]
+    shared_geometry = all(k.startswith(_VLM_PREFIX) for k in keys)
+    jobs: list[dict[str, Any]] = []
+    owners: list[list[int]] = []  # grid points each job stands for
+    for pi, pcfg in enumerate(cfgs):
+        cfg_json = pcfg.model_dump_json()
+        for s in seeds:
+            for k in range(trials):
+                for method in methods:
+                    if method == "geometry" and shared_geometry and pi > 0:
+                        continue
+                    jobs.append(
+                        {
+                            "id": len(jobs),
+                            "method": method,
+                            "seed": int(s) + 1000 * k,
+                            "trial": k,
+                            "scenario_seed": int(s),
+                            "segment": segment,
+                            "cfg": cfg_json,
+                            "assessor": assessor,
+                            "fault": None,
+                            "options": dict(options or {}),
+                            "test_kind": test_kind,
+                        }
+                    )
+                    shared = method == "geometry" and shared_geometry
+                    owners.append(list(range(len(points))) if shared else [pi])
+    t0 = time.perf_counter()
+    results = _run_all(jobs, workers, progress)
+    out = StudyResult(
+        keys=keys,
+        points=points,
+        methods=list(methods),
+        seeds=[int(s) for s in seeds],
+        trials=int(trials),
+        wall_s=time.perf_counter() - t0,
+        vlm=vlm_label(cfg, assessor, methods),
+    )
+    for job, res, own in zip(jobs, results, owners, strict=True):
+        for pi in own:
+            out.runs.setdefault((pi, job["method"]), []).append((job, res))
+    sc = build_scenario(
+        seed=int(seeds[0]), segment=segment, cfg_json=cfgs[0].model_dump_json(), test_kind=test_kind
+    )
+    out.segment_names = [sg.name for sg in sc.segments]
+    return out
+
+
+def _run_all(
+    jobs: list[dict[str, Any]], workers: int, progress: Callable[[int, int], None] | None
+) -> list[TrialResult]:
+    total = len(jobs)
+    if workers == 1 or total == 1:
+        results = []
+        for n, job in enumerate(jobs):
+            results.append(run_job(job))
+            if progress is not None:
+                progress(n + 1, total)
+        return results
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = mp.get_context("spawn")
+    # Jobs of the same world next to each other: each worker builds few worlds (cached per process).
+    by_id: dict[int, TrialResult] = {}
+    with ProcessPoolExecutor(max_workers=min(workers, total), mp_context=ctx) as pool:
+        futures = {pool.submit(run_job, job): job["id"] for job in jobs}
+        for n, fut in enumerate(as_completed(futures)):
+            by_id[futures[fut]] = fut.result()
+            if progress is not None:
+                progress(n + 1, total)
+    return [by_id[j["id"]] for j in jobs]
+
+
+def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
+    """Write ``study.csv``, ``runs.csv``, ``study.json`` and ``study.png`` into ``run_dir``."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "csv": run_dir / "study.csv",
+        "runs": run_dir / "runs.csv",
+        "json": run_dir / "study.json",
+        "figure": run_dir / "study.png",
+    }
+    rows = study.rows()
+    with paths["csv"].open("w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=[*study.keys, *STUDY_CSV_COLUMNS])
+        w.writeheader()
+        w.writerows(rows)
+    with paths["runs"].open("w", newline="", encoding="utf-8") as fh:
+        w2 = csv.writer(fh)
+        w2.writerow(
+            [*study.keys, "seed", "trial", "env_seed", "method", "vlm", "segment", "autonomy"]
+            + ["interventions", "tp", "fp", "collisions", "time_min", "vlm_queries", "completed"]
+        )
+        for (pi, method), runs in sorted(study.runs.items()):
+            for job, res in runs:
+                for name, m in res.metrics.segments.items():
+                    w2.writerow(
+                        [
+                            *(v for _, v in study.points[pi].values),
+                            job["scenario_seed"],
+                            job["trial"],
+                            res.seed,
+                        ]
+                        + [method, study.vlm if method == "pivot" else "none", name, f"{m.autonomy:.3f}"]
+                        + [m.interventions, m.tp, m.fp, m.collisions, f"{m.time_min:.3f}"]
+                        + [res.metrics.vlm_queries, int(bool(res.completed))]
+                    )
+    doc = {
+        "vlm": study.vlm,
+        "vary": {k: [p.as_dict()[k] for p in study.points] for k in study.keys},
+        "seeds": study.seeds,
+        "trials_per_seed": study.trials,
+        "methods": study.methods,
+        "wall_s": study.wall_s,
+        "rows": rows,
+    }
+    paths["json"].write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    plot_study(study, paths["figure"], rows=rows)
+    return paths
+
+
+_PANELS = (
+    ("autonomy_mean", "autonomy (%)"),
+    ("interventions", "interventions / run (TP solid, FP dashed)"),
+    ("collisions", "collisions / run"),
+    ("time_min_mean", "time (min)"),
+)
+
+
+def plot_study(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | None = None) -> Path:
+    """The study figure: one column per varied key, rows autonomy, interventions, collisions, time.
+
+    Values are for the complete route (or the one segment run), averaged over the other axes.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pivot_nav.sim.routemap import METHOD_COLOURS
+
+    rows = [r for r in (rows if rows is not None else study.rows()) if r["segment"] == "complete"]
+    n = len(study.keys)
+    fig, axes = plt.subplots(len(_PANELS), n, figsize=(4.2 * n, 10.5), squeeze=False)
+    for col, key in enumerate(study.keys):
+        values = sorted({r[key] for r in rows}, key=_sort_key)
+        for method in study.methods:
+            colour = METHOD_COLOURS.get(method, "#9467bd")
+            label = {"geometry": "Geometry", "pivot": "PIVOT"}.get(method, method)
+            mine = [r for r in rows if r["method"] == method]
+
+            xs = np.arange(len(values)) if not all(isinstance(v, (int, float)) for v in values) else values
+            for row_i, (metric, _) in enumerate(_PANELS):
+                ax = axes[row_i][col]
+                if metric == "interventions":
+                    ax.plot(xs, _means(mine, key, values, "tp"), "-o", color=colour, label=f"{label} TP")
+                    ax.plot(xs, _means(mine, key, values, "fp"), "--s", color=colour, label=f"{label} FP")
+                else:
+                    ax.plot(xs, _means(mine, key, values, metric), "-o", color=colour, label=label)
+        for row_i, (_, title) in enumerate(_PANELS):
+            ax = axes[row_i][col]
+            ax.set_ylabel(title, fontsize=8)
+            ax.grid(alpha=0.3)
+            if not all(isinstance(v, (int, float)) for v in values):
+                ax.set_xticks(np.arange(len(values)), [str(v) for v in values])
+            if row_i == len(_PANELS) - 1:
+                ax.set_xlabel(key)
+            if col == 0:
+                ax.legend(fontsize=7)
+    seeds = ",".join(str(s) for s in study.seeds)
+    fig.suptitle(f"Sensitivity study — VLM: {study.vlm}; world seeds {seeds}; {study.trials} trial(s) each")
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    out = Path(png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _means(rows: list[dict[str, Any]], key: str, values: list[Any], metric: str) -> list[float]:
+    return [float(np.mean([r[metric] for r in rows if r[key] == v])) for v in values]
+
+
+def _sort_key(v: Any) -> tuple[int, Any]:
+    return (0, float(v)) if isinstance(v, (int, float)) and not isinstance(v, bool) else (1, str(v))
