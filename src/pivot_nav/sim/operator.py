@@ -175,8 +175,8 @@ class Operator:
         After the reaction time (the robot stands) the operator drives in steps of
         ``check_every_m`` (``env.teleport_along_path``, counting the distance and advancing the
         clock at the operator's speed). With ``can_plan`` the robot is asked after each step
-        once ``min_advance_m`` is driven, and ``handback_successes`` consecutive successes end
-        the takeover; without it the operator drives past the whole ground-truth blockage
+        once ``min_advance_m`` is driven, and ``handback_successes`` consecutive successes (with
+        the footprint clear of every obstacle) end the takeover; without it the operator drives past the whole ground-truth blockage
         (:meth:`obstacle_end`). The drive ends at the route end in any case.
         """
         t0 = float(env.time_s)
@@ -200,7 +200,8 @@ class Operator:
                 env.teleport_along_path(p1, count_distance=True, speed=self.speed)
                 if p1 - p_m + 1e-9 < self.min_advance_m:
                     continue
-                ok = ok + 1 if can_plan() else 0
+                # No operator hands back a robot pressed against a door or lying on a branch.
+                ok = ok + 1 if not _in_contact(env) and can_plan() else 0
                 if ok >= self.handback_successes:
                     break
         manual = max(0.0, p1 - p_m)
@@ -215,6 +216,15 @@ class Operator:
             reason=str(request.reason),
         )
         return Takeover(record=record, t_end_s=float(env.time_s), p_end_m=p1)
+
+
+def _in_contact(env: Any) -> bool:
+    """Whether the robot's footprint touches a non-traversable object where it stands."""
+    robot, world = getattr(env, "robot", None), getattr(env, "world", None)
+    if robot is None or world is None or not hasattr(robot, "collides"):
+        return False
+    x, y, yaw = env.true_pose
+    return bool(robot.collides(world, float(x), float(y), float(yaw)))
 
 
 def geometric_check(env: Any, path: Any, cfg: Any) -> Callable[[], bool]:
