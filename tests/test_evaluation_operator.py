@@ -156,3 +156,18 @@ def test_a_takeover_through_a_long_stretch_of_tall_grass_is_one_long_interventio
     assert done.record.manual_m >= end - p0
     assert done.record.true_positive is False  # tall grass is traversable: a false positive
     assert can_plan() is True
+
+
+def test_the_operator_never_hands_back_a_robot_touching_a_stopper() -> None:
+    sc = make_test_scenario("door", 0)
+    path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
+    cfg = PivotConfig()
+    cfg.sim.operator.check_every_m = 0.5
+    cfg.sim.operator.min_advance_m = 0.5
+    op = Operator.from_config(sc, path, cfg)
+    env = SimEnvironment(sc, cfg, seed=0)
+    env.teleport_along_path(18.5, count_distance=False)
+    done = op.take_over(env, _request(env, 18.5, []), p_m=18.5, can_plan=lambda: True)
+    # The robot would "plan" anywhere here; the door at 20 m is behind its rear at the handback.
+    assert done.p_end_m > 20.0 + 0.5 * cfg.robot.length
+    assert not env.robot.collides(env.world, *env.true_pose)
