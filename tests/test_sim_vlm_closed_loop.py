@@ -38,7 +38,9 @@ def test_set_sim_vlm_fields_and_the_trial_seed_change_closed_loop_answers() -> N
     # --set sim.vlm.latency_s: the drawn latency follows the median; the answers do not move.
     slow = _first_answer("tall-grass", _cfg("sim.vlm.latency_s=40", "sim.vlm.latency_sigma=0"), seed=3)
     assert slow[3] == pytest.approx(40.0) and slow[:3] == base[:3]
-    a = make_trial_assessor(make_test_scenario("tall-grass", 0), _cfg("sim.vlm.stopper_miss_rate=0.3"), seed=9)
+    a = make_trial_assessor(
+        make_test_scenario("tall-grass", 0), _cfg("sim.vlm.stopper_miss_rate=0.3"), seed=9
+    )
     assert a.cfg.stopper_miss_rate == 0.3 and a.seed == 9
 
 

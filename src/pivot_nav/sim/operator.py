@@ -175,8 +175,9 @@ class Operator:
         After the reaction time (the robot stands) the operator drives in steps of
         ``check_every_m`` (``env.teleport_along_path``, counting the distance and advancing the
         clock at the operator's speed). With ``can_plan`` the robot is asked after each step
-        once ``min_advance_m`` is driven, and ``handback_successes`` consecutive successes (with
-        the footprint clear of every obstacle) end the takeover; without it the operator drives past the whole ground-truth blockage
+        once ``min_advance_m`` is driven, and ``handback_successes`` consecutive successes
+        (with the footprint clear of every obstacle) end the takeover; without it the operator
+        drives past the whole ground-truth blockage
         (:meth:`obstacle_end`). The drive ends at the route end in any case.
         """
         t0 = float(env.time_s)

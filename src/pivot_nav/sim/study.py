@@ -55,6 +55,22 @@ STUDY_CSV_COLUMNS = (
 """Columns of ``study.csv`` after one column per varied key."""
 
 _VLM_PREFIX = "sim.vlm."
+_RUN_COLUMNS = (
+    "seed",
+    "trial",
+    "env_seed",
+    "method",
+    "vlm",
+    "segment",
+    "autonomy",
+    "interventions",
+    "tp",
+    "fp",
+    "collisions",
+    "time_min",
+    "vlm_queries",
+    "completed",
+)
 
 
 @dataclass(frozen=True)
@@ -280,10 +296,7 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
         w.writerows(rows)
     with paths["runs"].open("w", newline="", encoding="utf-8") as fh:
         w2 = csv.writer(fh)
-        w2.writerow(
-            [*study.keys, "seed", "trial", "env_seed", "method", "vlm", "segment", "autonomy"]
-            + ["interventions", "tp", "fp", "collisions", "time_min", "vlm_queries", "completed"]
-        )
+        w2.writerow([*study.keys, *_RUN_COLUMNS])
         for (pi, method), runs in sorted(study.runs.items()):
             for job, res in runs:
                 for name, m in res.metrics.segments.items():
@@ -293,10 +306,18 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
                             job["scenario_seed"],
                             job["trial"],
                             res.seed,
+                            method,
+                            study.vlm if method == "pivot" else "none",
+                            name,
+                            f"{m.autonomy:.3f}",
+                            m.interventions,
+                            m.tp,
+                            m.fp,
+                            m.collisions,
+                            f"{m.time_min:.3f}",
+                            res.metrics.vlm_queries,
+                            int(bool(res.completed)),
                         ]
-                        + [method, study.vlm if method == "pivot" else "none", name, f"{m.autonomy:.3f}"]
-                        + [m.interventions, m.tp, m.fp, m.collisions, f"{m.time_min:.3f}"]
-                        + [res.metrics.vlm_queries, int(bool(res.completed))]
                     )
     doc = {
         "vlm": study.vlm,
