@@ -100,3 +100,24 @@ def test_full_route_one_trial_per_method(cfg: PivotConfig) -> None:
         abs(seg["parking-lot"]["geometry"]["autonomy_mean"] - seg["parking-lot"]["pivot"]["autonomy_mean"])
         <= 1.0
     )
+
+
+def test_many_seeds_one_world_each_with_a_csv_of_every_run(cfg: PivotConfig, tmp_path) -> None:
+    import csv
+
+    exp = run_experiment(cfg, methods=["geometry"], trials=2, seeds=[3, 5], workers=1, test_kind="door")
+    doc = exp.results
+    assert doc["seeds"] == [3, 5] and doc["trials"] == 4 and doc["trials_per_seed"] == 2
+    assert doc["vlm"] == "none (geometry only)"
+    assert [(j["scenario_seed"], j["seed"]) for j in exp.jobs] == [(3, 3), (3, 1003), (5, 5), (5, 1005)]
+    scenario = build_scenario(seed=3, segment="all", cfg_json=cfg.model_dump_json(), test_kind="door")
+    paths = write_outputs(tmp_path, exp, scenario)
+    with paths["runs"].open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4 * 2  # four runs, one segment plus the complete route
+    assert {(r["seed"], r["trial"]) for r in rows} == {("3", "0"), ("3", "1"), ("5", "0"), ("5", "1")}
+    # A closed door is really non-traversable: every geometry takeover there is a TP.
+    assert all(r["tp"] == r["interventions"] and r["fp"] == "0" for r in rows)
+    assert paths["table"].read_text().startswith("VLM: none (geometry only); world seeds 3, 5;")
+    with pytest.raises(ExperimentError, match="seed"):
+        run_experiment(cfg, seeds=[], trials=1)
