@@ -83,7 +83,8 @@ def test_manikin_beside_the_path_is_passed_with_clearance(method: str, cfg: Pivo
 
 def test_collision_is_an_operator_takeover_with_its_reason() -> None:
     # With the bare inscribed-radius inflation the plan grazes the manikin and a corner hits it:
-    # after 3 s of contact the operator takes over (reason "collision", a necessary takeover).
+    # after 3 s of contact the operator takes over (reason "collision": a safety failure,
+    # counted as a collision, never as a true-positive intervention).
     # Budgets large enough for the planner to stop by convergence make the run deterministic.
     bare = apply_overrides(
         PivotConfig(),
@@ -98,10 +99,13 @@ def test_collision_is_an_operator_takeover_with_its_reason() -> None:
     r = run_trial(make_test_scenario("manikin", 0), "geometry", 0, cfg=bare)
     assert r.completed and len(r.interventions) == 1 and 1 <= len(r.collisions) <= 2
     iv, hit = r.interventions[0], r.collisions[-1]
-    assert iv.reason == "collision" and iv.true_positive and hit["intervention"] == 0
+    assert iv.reason == "collision" and iv.collision and not iv.true_positive and hit["intervention"] == 0
+    m = r.metrics.segments["complete"]
+    assert (m.collisions, m.interventions, m.tp) == (len(r.collisions), 0, 0)
     assert hit["p_m"] == pytest.approx(18.85, abs=0.3) and iv.start_m == pytest.approx(hit["p_m"], abs=0.1)
     assert iv.t_s - hit["t_s"] == pytest.approx(3.0, abs=0.3)
-    assert iv.manual_m == pytest.approx(5.0, abs=0.1)  # min_advance 3 m past block end p + 2 m
+    # The operator drives past the reported block end (p + 2 m) by past_block_m before asking.
+    assert iv.manual_m >= 2.0 + bare.sim.operator.past_block_m - 1e-6
 
 
 def test_asphalt_no_query_same_time(cfg: PivotConfig) -> None:

@@ -246,6 +246,15 @@ class OperatorConfig(Section):
         description="Consecutive successful plans on the robot's geometric costmap before handing back.",
     )
     min_advance_m: float = Field(2.0, ge=0, description="The operator drives at least this far (m).")
+    past_block_m: float = Field(
+        1.0,
+        ge=0,
+        description=(
+            "The operator hands back only with the robot's centre this far past the far edge of the "
+            "blockage the robot reported (m): half the Warthog's 1.52 m plus a margin, so a stopper "
+            "in the LiDAR's blind zone in front of the robot is behind it."
+        ),
+    )
     swept_half_width_m: float = Field(
         0.8,
         gt=0,

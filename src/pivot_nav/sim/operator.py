@@ -3,10 +3,10 @@
 On an intervention request the operator takes over after a reaction time and drives along the
 taught path until the robot's own nominal planner can plan again from its current scan (the
 check the trial passes as ``can_plan``: a scan, the geometric costmap and a fresh C-BIT* plan,
-see :func:`geometric_check`), then hands back: every ``check_every_m`` metres the robot is asked,
-and ``handback_successes`` consecutive successes after at least ``min_advance_m`` end the
-takeover. A takeover through a long stretch of tall grass is therefore one long intervention.
-Without a check the operator drives past the ground-truth obstacle (:meth:`Operator.obstacle_end`).
+see :func:`geometric_check`), then hands back: once past what the robot reported blocked, every
+``check_every_m`` metres the robot is asked, and ``handback_successes`` consecutive successes
+(footprint clear of obstacles) after at least ``min_advance_m`` end the takeover. A takeover
+through a long stretch of tall grass is therefore one long intervention. Without a check the operator drives past the ground-truth obstacle (:meth:`Operator.obstacle_end`).
 
 Each takeover records the manual distance and whether it was necessary: a true positive when the
 strip the robot sweeps along the path holds really non-traversable terrain (ground truth from
@@ -79,6 +79,7 @@ class Operator:
     swept_half_width_m: float = 0.8
     check_every_m: float = 1.0
     handback_successes: int = 2
+    past_block_m: float = 1.0
 
     @classmethod
     def from_config(cls, scenario: Any, path: Any, cfg: Any) -> Operator:
@@ -93,6 +94,7 @@ class Operator:
             swept_half_width_m=float(oc.swept_half_width_m),
             check_every_m=float(oc.check_every_m),
             handback_successes=int(oc.handback_successes),
+            past_block_m=float(oc.past_block_m),
         )
 
     def necessary(self, regions: list[NDArray[np.float64]], *, p_m: float, block_end_m: float) -> bool:
@@ -175,7 +177,8 @@ class Operator:
         After the reaction time (the robot stands) the operator drives in steps of
         ``check_every_m`` (``env.teleport_along_path``, counting the distance and advancing the
         clock at the operator's speed). With ``can_plan`` the robot is asked after each step
-        once ``min_advance_m`` is driven, and ``handback_successes`` consecutive successes
+        once ``min_advance_m`` is driven and the robot is ``past_block_m`` past the far edge of
+        the blockage it reported (``request.block_end_m``), and ``handback_successes`` consecutive successes
         (with the footprint clear of every obstacle) end the takeover; without it the operator
         drives past the whole ground-truth blockage
         (:meth:`obstacle_end`). The drive ends at the route end in any case.
@@ -195,11 +198,14 @@ class Operator:
             p1 = self.handover_p(p_m, end)
             env.teleport_along_path(p1, count_distance=True, speed=self.speed)
         else:
+            # The operator gets the robot past what it reported blocked before asking it (a
+            # stopper right in front of the robot is in the LiDAR's blind zone).
+            first = max(p_m + self.min_advance_m, float(request.block_end_m) + self.past_block_m)
             p1, ok = float(p_m), 0
             while p1 < length - 1e-6:
                 p1 = min(p1 + self.check_every_m, length)
                 env.teleport_along_path(p1, count_distance=True, speed=self.speed)
-                if p1 - p_m + 1e-9 < self.min_advance_m:
+                if p1 + 1e-9 < first:
                     continue
                 # No operator hands back a robot pressed against a door or lying on a branch.
                 ok = ok + 1 if not _in_contact(env) and can_plan() else 0
