@@ -6,7 +6,8 @@ check the trial passes as ``can_plan``: a scan, the geometric costmap and a fres
 see :func:`geometric_check`), then hands back: once past what the robot reported blocked, every
 ``check_every_m`` metres the robot is asked, and ``handback_successes`` consecutive successes
 (footprint clear of obstacles) after at least ``min_advance_m`` end the takeover. A takeover
-through a long stretch of tall grass is therefore one long intervention. Without a check the operator drives past the ground-truth obstacle (:meth:`Operator.obstacle_end`).
+through a long stretch of tall grass is therefore one long intervention. Without a check the
+operator drives past the ground-truth obstacle (:meth:`Operator.obstacle_end`).
 
 Each takeover records the manual distance and whether it was necessary: a true positive when the
 strip the robot sweeps along the path holds really non-traversable terrain (ground truth from
