@@ -355,7 +355,7 @@ def plot_study(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | No
 
     rows = [r for r in (rows if rows is not None else study.rows()) if r["segment"] == "complete"]
     n = len(study.keys)
-    fig, axes = plt.subplots(len(_PANELS), n, figsize=(4.2 * n, 10.5), squeeze=False)
+    fig, axes = plt.subplots(len(_PANELS), n, figsize=(max(7.0, 4.2 * n), 10.5), squeeze=False)
     for col, key in enumerate(study.keys):
         values = sorted({r[key] for r in rows}, key=_sort_key)
         for method in study.methods:
