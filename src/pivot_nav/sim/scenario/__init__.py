@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pivot_nav.sim.scenario.base import Obstacle, Scenario, Segment
 from pivot_nav.sim.scenario.route import SEGMENTS, make_route
-from pivot_nav.sim.scenario.test_scenes import TEST_KINDS, make_test_scenario
+from pivot_nav.sim.scenario.scenes import TEST_KINDS, make_test_scenario
 
 __all__ = [
     "SEGMENTS",
