@@ -19,8 +19,8 @@ import resource
 import sys
 import time
 
-from pivot_nav.cli.cmd_sim import FAST_OVERRIDES
 from pivot_nav.config import PivotConfig, apply_overrides
+from pivot_nav.config.profiles import profile_overrides
 from pivot_nav.sim.experiment import run_experiment
 
 
@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     args = ap.parse_args(argv)
-    cfg = apply_overrides(PivotConfig(), [*FAST_OVERRIDES, *args.overrides])
+    cfg = apply_overrides(PivotConfig(), [*profile_overrides("fast"), *args.overrides])
     cpu0 = time.process_time()
     exp = run_experiment(cfg, trials=args.trials, seed=args.seed, segment=args.segment, workers=args.workers)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)

@@ -6,14 +6,14 @@ import json
 
 import pytest
 
-from pivot_nav.cli.cmd_sim import FAST_OVERRIDES
 from pivot_nav.config import PivotConfig, apply_overrides
+from pivot_nav.config.profiles import profile_overrides
 from pivot_nav.sim.experiment import ExperimentError, build_scenario, run_experiment, write_outputs
 
 
 @pytest.fixture(scope="module")
 def cfg() -> PivotConfig:
-    return apply_overrides(PivotConfig(), FAST_OVERRIDES)
+    return apply_overrides(PivotConfig(), profile_overrides("fast"))
 
 
 def test_experiment_outputs_on_a_short_scenario(cfg: PivotConfig, tmp_path) -> None:
@@ -87,11 +87,38 @@ def test_full_route_one_trial_per_method(cfg: PivotConfig) -> None:
     exp = run_experiment(cfg, trials=1, seed=0, workers=2)
     seg = exp.results["segments"]
     geo, piv = seg["complete"]["geometry"], seg["complete"]["pivot"]
+    assert exp.results["vlm"] == "simulated"
     assert piv["autonomy_mean"] > geo["autonomy_mean"]
-    assert piv["fp"] == 0 and piv["tp"] == piv["interventions"]
-    assert seg["grass"]["geometry"]["fp"] > 0 and seg["woods"]["geometry"]["fp"] > 0
-    # Building: geometry stops at the hedges in the passages, both stop at the manikin.
-    assert seg["building"]["geometry"]["fp"] > 0 and seg["building"]["pivot"]["tp"] >= 1
-    assert seg["parking-lot"]["geometry"]["autonomy_mean"] == pytest.approx(
-        seg["parking-lot"]["pivot"]["autonomy_mean"]
+    # Tall grass is traversable: every geometry-only stop in the meadow is a false positive.
+    assert seg["grass"]["geometry"]["fp"] > 0 and seg["grass"]["geometry"]["tp"] == 0
+    for block in seg.values():
+        for m in ("geometry", "pivot"):
+            assert block[m]["tp"] + block[m]["fp"] == block[m]["interventions"]
+    for t in exp.trials:
+        assert not any(iv.collision and iv.true_positive for iv in t.interventions)
+    # Nothing in the parking lot needs the VLM.
+    assert (
+        abs(seg["parking-lot"]["geometry"]["autonomy_mean"] - seg["parking-lot"]["pivot"]["autonomy_mean"])
+        <= 1.0
     )
+
+
+def test_many_seeds_one_world_each_with_a_csv_of_every_run(cfg: PivotConfig, tmp_path) -> None:
+    import csv
+
+    exp = run_experiment(cfg, methods=["geometry"], trials=2, seeds=[3, 5], workers=1, test_kind="door")
+    doc = exp.results
+    assert doc["seeds"] == [3, 5] and doc["trials"] == 4 and doc["trials_per_seed"] == 2
+    assert doc["vlm"] == "none (geometry only)"
+    assert [(j["scenario_seed"], j["seed"]) for j in exp.jobs] == [(3, 3), (3, 1003), (5, 5), (5, 1005)]
+    scenario = build_scenario(seed=3, segment="all", cfg_json=cfg.model_dump_json(), test_kind="door")
+    paths = write_outputs(tmp_path, exp, scenario)
+    with paths["runs"].open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4 * 2  # four runs, one segment plus the complete route
+    assert {(r["seed"], r["trial"]) for r in rows} == {("3", "0"), ("3", "1"), ("5", "0"), ("5", "1")}
+    # A closed door is really non-traversable: every geometry takeover there is a TP.
+    assert all(r["tp"] == r["interventions"] and r["fp"] == "0" for r in rows)
+    assert paths["table"].read_text().startswith("VLM: none (geometry only); world seeds 3, 5;")
+    with pytest.raises(ExperimentError, match="seed"):
+        run_experiment(cfg, seeds=[], trials=1)

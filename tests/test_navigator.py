@@ -75,6 +75,9 @@ class FakePlanner:
         return Plan(xy, np.zeros(25), xy.copy(), cost=c, length=self.window, first_solution_ms=1.0,
                     elapsed_ms=1.0, iterations=1)  # fmt: skip
 
+    def reset(self) -> None:
+        self.resets = getattr(self, "resets", 0) + 1
+
     def corridor_cut(self, robot_pose: Any, costmap: Costmap, *, ahead_m: float) -> NoPath | None:
         self.cuts.append(float(robot_pose[0]))
         return self._cut(robot_pose, costmap, ahead_m)

@@ -15,7 +15,7 @@ from typing import Annotated
 
 import typer
 
-from pivot_nav.cli.cmd_sim import run_sim_command
+from pivot_nav.cli.cmd_sim import DEFAULT_PROFILE, ProfileOption, run_sim_command
 
 __all__ = ["demo", "register"]
 
@@ -30,6 +30,7 @@ def demo(
     overrides: Annotated[
         list[str] | None, typer.Option("--set", help="Override section.field=value (repeatable).")
     ] = None,
+    profile: ProfileOption = DEFAULT_PROFILE,
 ) -> None:
     """Geometry-only vs PIVOT on the simulated 1277 m route: table, map, bags."""
     run_sim_command(
@@ -45,6 +46,7 @@ def demo(
         json_out=json_out,
         config=config,
         overrides=overrides,
+        profile=profile,
         bags=True,
         title=f"PIVOT demo: {segment} route, seed {seed}, one trial per method",
     )

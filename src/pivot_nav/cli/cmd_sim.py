@@ -3,14 +3,18 @@
 Examples::
 
     pivot sim --method both --trials 5 --workers 2
+    pivot sim --seeds 0-9 --trials 1 --workers 2
+    pivot sim --segment grass --seeds 0-2 --trials 1 --workers 1
     pivot sim --segment grass --trials 1 --json
     pivot sim --method pivot --fault vlm-timeout --segment woods
     pivot sim --assessor openai --set semantic.base_url=http://localhost:8000/v1 --segment grass
 
-The run directory gets ``results.json``, ``table.md``, ``route_map.png``, ``trials.json``, one
-ROS 2 bag per trial under ``bags/`` and the config used. Closed-loop speed settings (LiDAR
-columns, planner budget, costmap size, footprint margin) default to :data:`FAST_OVERRIDES`;
-``--set`` wins.
+``--seeds`` builds one world per seed (``--trials`` repeats on each) and reports mean +- std
+over every run. The run directory gets ``results.json``, ``table.md``, ``runs.csv`` (every run),
+``route_map.png`` (the first world), ``trials.json``, one ROS 2 bag per trial under ``bags/`` and
+the config used; each names the VLM that answered. Closed-loop speed settings (LiDAR
+columns, planner budget, costmap size, recording rates) come from the ``fast`` profile
+(``--profile none`` for the plain defaults); ``--config`` and ``--set`` win.
 """
 
 from __future__ import annotations
@@ -31,28 +35,18 @@ from pivot_nav.cli.common import (
     print_json,
 )
 
-__all__ = ["FAST_OVERRIDES", "register", "run_sim_command", "sim"]
+__all__ = ["DEFAULT_PROFILE", "ProfileOption", "register", "run_sim_command", "sim"]
 
-#: Closed-loop defaults applied before the user's ``--set`` overrides (also used by the
-#: closed-loop benchmark and tests). Speed: 512 LiDAR columns, a 50 ms planner budget, a
-#: 30 m x 30 m costmap (the 12 m planning window fits with margin), recording rates of 1 Hz
-#: (trial bags keep odometry, battery and commands at 1 s and no IMU, so the simulator need
-#: not synthesise them at 50-200 Hz). Footprint margin: the planner's inscribed-radius
-#: inflation (0.69 m) lets plans graze obstacles, and the 1.52 m x 1.38 m rectangle swerving
-#: at 0.3 rad reaches 0.69 cos 0.3 + 0.76 sin 0.3 = 0.88 m sideways, so a passing robot
-#: clipped a manikin; lethal cells are inflated by 0.85 m and cells within the circumscribed
-#: radius (1.03 m) cost at least 0.5.
-FAST_OVERRIDES = [
-    "sim.lidar_columns=512",
-    "sim.rates.imu_hz=1",
-    "sim.rates.odom_hz=1",
-    "sim.rates.cmd_hz=1",
-    "sim.rates.battery_hz=1",
-    "planner.budget_ms=50",
-    "planner.inflation_radius=0.85",
-    "planner.circumscribed_cost=0.5",
-    "geometry.size_x=30",
-    "geometry.size_y=30",
+#: The profile the simulator's commands run with unless ``--profile`` names another (see
+#: ``pivot_nav/config/profiles/fast.yaml``: speed-only settings; the footprint margin the closed
+#: loop needs is the planner's own default).
+DEFAULT_PROFILE = "fast"
+
+ProfileOption = Annotated[
+    str,
+    typer.Option(
+        "--profile", help="Shipped config profile under --config and --set: fast (speed only) or none."
+    ),
 ]
 
 
@@ -81,18 +75,22 @@ def run_sim_command(
     overrides: list[str] | None,
     bags: bool = True,
     title: str | None = None,
+    seeds: str | None = None,
+    profile: str = DEFAULT_PROFILE,
 ) -> dict[str, Any]:
     """Shared body of ``pivot sim`` and ``pivot demo``: run, print, write; returns results.json."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from pivot_nav.sim.evaluation import format_table_rich
-    from pivot_nav.sim.experiment import build_scenario, run_experiment, write_outputs
+    from pivot_nav.sim.experiment import build_scenario, parse_seeds, run_experiment, write_outputs
 
     methods = _methods(method)
+    with exit_on_error(json_out, code=EXIT_BAD_INPUT):
+        worlds = parse_seeds(seeds) if seeds is not None else [int(seed)]
     with exit_on_error(json_out):
-        cfg = load_cli_config(config, [*FAST_OVERRIDES, *(overrides or [])])
+        cfg = load_cli_config(config, overrides, profile=profile)
     run = make_run(cfg, name, out)
-    total = trials * len(methods)
+    total = trials * len(methods) * len(worlds)
     with exit_on_error(json_out, code=EXIT_BAD_INPUT):
         from pivot_nav.sim.experiment import _validate
 
@@ -107,7 +105,12 @@ def run_sim_command(
         transient=False,
     )
     tasks: dict[int, Any] = {}
-    labels = [f"{m} #{k}" for k in range(trials) for m in methods]
+    labels = [
+        f"{m} #{k}" if len(worlds) == 1 else f"seed {w} {m} #{k}"
+        for w in worlds
+        for k in range(trials)
+        for m in methods
+    ]
 
     def on_progress(job: int, p: float, length: float) -> None:
         if job not in tasks:
@@ -119,7 +122,7 @@ def run_sim_command(
             cfg,
             methods=methods,
             trials=trials,
-            seed=seed,
+            seeds=worlds,
             segment=segment,
             assessor=assessor,
             fault=fault,
@@ -129,28 +132,33 @@ def run_sim_command(
         )
     if total and len(exp.trials) != total:  # pragma: no cover - defensive
         raise typer.Exit(EXIT_FAILED)
-    scenario = build_scenario(seed=seed, segment=segment, cfg_json=cfg.model_dump_json())
+    scenario = build_scenario(seed=worlds[0], segment=segment, cfg_json=cfg.model_dump_json())
     paths = write_outputs(run.path, exp, scenario)
     if json_out:
         print_json(exp.results)
     else:
-        simulated = assessor == "sim" and "pivot" in methods
-        caption = title or f"{segment} route, {trials} trial(s) per method, seed {seed}"
-        if simulated:
-            caption += " — VLM: sim-vlm (simulated)"
+        where = f"seed {worlds[0]}" if len(worlds) == 1 else f"seeds {seeds} ({len(worlds)} worlds)"
+        caption = title or f"{segment} route, {trials} trial(s) per method and world, {where}"
+        caption += f" — VLM: {exp.vlm}"
         console.print(format_table_rich(exp.results, title=caption))
         queries = exp.results["vlm_queries"]
         console.print(
             f"VLM queries: {queries}   wall time: {exp.wall_s:.1f} s   "
-            f"run directory: {run.path}   map: {paths['map'].name}"
+            f"run directory: {run.path}   map: {paths['map'].name}   runs: {paths['runs'].name}"
         )
     return exp.results
 
 
 def sim(
     method: Annotated[str, typer.Option(help="geometry, pivot or both.")] = "both",
-    trials: Annotated[int, typer.Option(help="Trials per method.")] = 5,
-    seed: Annotated[int, typer.Option(help="Route seed; trial k uses environment seed seed+k.")] = 0,
+    trials: Annotated[
+        int | None, typer.Option(help="Trials per method and world (default 5, or 1 with --seeds).")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="World seed (when --seeds is not given).")] = 0,
+    seeds: Annotated[
+        str | None,
+        typer.Option(help="World seeds, one world each: 0-9, 0,3,5-7; trial k on world s: env seed s+1000k."),
+    ] = None,
     assessor: Annotated[str, typer.Option(help="PIVOT's assessor: sim, openai or replay.")] = "sim",
     segment: Annotated[str, typer.Option(help="all, building, grass, woods or parking-lot.")] = "all",
     workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
@@ -164,12 +172,13 @@ def sim(
     overrides: Annotated[
         list[str] | None, typer.Option("--set", help="Override section.field=value (repeatable).")
     ] = None,
+    profile: ProfileOption = DEFAULT_PROFILE,
 ) -> None:
     """Run closed-loop trials of geometry-only vs PIVOT; print the paper's table."""
     run_sim_command(
         name="sim",
         method=method,
-        trials=trials,
+        trials=trials if trials is not None else (5 if seeds is None else 1),
         seed=seed,
         assessor=assessor,
         segment=segment,
@@ -179,7 +188,9 @@ def sim(
         json_out=json_out,
         config=config,
         overrides=overrides,
+        profile=profile,
         bags=not no_bags,
+        seeds=seeds,
     )
 
 

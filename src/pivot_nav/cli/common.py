@@ -57,9 +57,11 @@ err_console = Console(stderr=True)
 T = TypeVar("T")
 
 
-def load_cli_config(config: Path | None, overrides: list[str] | None) -> PivotConfig:
-    """Load ``--config`` and ``--set section.field=value`` overrides."""
-    return load_config(config, overrides or [])
+def load_cli_config(
+    config: Path | None, overrides: list[str] | None, *, profile: str | None = None
+) -> PivotConfig:
+    """Load a shipped ``--profile`` (under everything else), ``--config`` and ``--set`` overrides."""
+    return load_config(config, overrides or [], profile=profile)
 
 
 def make_run(cfg: PivotConfig, name: str, out: Path | None = None) -> RunDir:

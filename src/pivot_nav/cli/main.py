@@ -34,7 +34,19 @@ def _root() -> None:
 
 
 # Subcommand modules; each defines ``register(app)``.
-_COMMANDS = ("demo", "costmap", "plan", "assess", "ground", "calibrate", "teach", "sim", "bench", "ros")
+_COMMANDS = (
+    "demo",
+    "costmap",
+    "plan",
+    "assess",
+    "ground",
+    "calibrate",
+    "teach",
+    "sim",
+    "study",
+    "bench",
+    "ros",
+)
 
 
 _registered = False

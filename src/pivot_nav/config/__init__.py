@@ -77,16 +77,23 @@ def read_yaml(path: str | Path, *, what: str, error: type[Exception] = ConfigErr
         raise error(f"{what} {p} is not valid YAML: {exc}") from None
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> PivotConfig:
+def load_config(
+    path: str | Path | None = None, overrides: list[str] | None = None, *, profile: str | None = None
+) -> PivotConfig:
     """Load a config from YAML (defaults when ``path`` is None) and apply overrides.
 
     Args:
         path: YAML file whose keys are section names; missing keys keep their defaults.
         overrides: ``section.field=value`` strings, values parsed as YAML scalars.
+        profile: a shipped profile (``pivot_nav.config.profiles``) applied under the file and
+            the overrides; None or "none": no profile.
 
     Raises:
-        ConfigError: the file is missing, not YAML, not a mapping, or fails validation.
+        ConfigError: the file is missing, not YAML, not a mapping, or fails validation, or the
+            profile does not exist.
     """
+    from pivot_nav.config.profiles import profile_data
+
     data: dict[str, Any] = {}
     source = "defaults"
     if path is not None:
@@ -98,10 +105,21 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         if not isinstance(loaded, dict):
             raise ConfigError(f"config file {p} must hold a mapping of sections, got {type(loaded).__name__}")
         data = loaded
+    if profile and profile != "none":
+        data = _deep_merge(profile_data(profile), data)
+        source = f"{source} over profile {profile!r}"
     cfg = _validate(data, source)
     if overrides:
         cfg = apply_overrides(cfg, overrides)
     return cfg
+
+
+def _deep_merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in top.items():
+        both = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = _deep_merge(out[key], value) if both else value
+    return out
 
 
 def apply_overrides(cfg: PivotConfig, overrides: list[str]) -> PivotConfig:

@@ -233,10 +233,18 @@ class Navigator:
         p = self.progress(pose)
         return self._request(pose, p, why, [], p + float(ahead_m), (), float(t_s))
 
-    def resume(self, pose: Pose2, t_s: float, *, why: str = "takeover ended") -> None:
-        """Return to NOMINAL after an operator takeover or a new waypoint (planner tree reset)."""
+    def resume(
+        self, pose: Pose2, t_s: float, *, why: str = "takeover ended", p_m: float | None = None
+    ) -> None:
+        """Return to NOMINAL after an operator takeover or a new waypoint (planner tree reset).
+
+        ``p_m``: the progress along the taught path where the human handed back, when known (a
+        long takeover leaves the last projection far behind).
+        """
         if self.state is NavState.DONE:
             return
+        if p_m is not None:
+            self.p_m = max(0.0, float(p_m) - 1.0)
         self.progress(pose)
         self.nominal.reset()
         self.poll(t_s)

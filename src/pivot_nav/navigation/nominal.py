@@ -45,6 +45,10 @@ class PlannerLike(Protocol):
         """The blocking rule over the corridor ``ahead_m`` ahead, without a search."""
         ...
 
+    def reset(self) -> None:
+        """Forget the tree and the last projection (the next call plans from scratch)."""
+        ...
+
 
 class TrackerLike(Protocol):
     """The path tracker interface (``pivot_nav.navigation.tracker.Tracker``)."""
@@ -89,8 +93,9 @@ class NominalLevel:
         self._planned_at_p = -np.inf
 
     def reset(self) -> None:
-        """Forget the plan; the next call plans from scratch."""
+        """Forget the plan and the planner's tree and projection; the next call plans from scratch."""
         self.plan, self.fresh = None, True
+        self.planner.reset()
 
     def next(self, pose: Pose2, p: float, step: NavStep, *, keep: bool) -> Plan | NoPath | Blocked:
         """The plan to follow on ``step.costmap``: kept (``keep``: it was followed), extended, or new."""

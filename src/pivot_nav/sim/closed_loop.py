@@ -12,7 +12,8 @@ after its latency on it while the robot keeps driving (look-ahead) or holds (``W
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -96,6 +97,8 @@ class ClosedLoop:
         opts: closed-loop options (tick rates, watchdog times, recorder, progress callback).
         clock: the navigator's clock, set from the simulator's time before every tick.
         recorder: a trial bag recorder (or None).
+        can_plan: the operator's hand-back test (the robot's own geometric costmap and a fresh
+            C-BIT* plan from its current scan); None: the operator drives past the blockage.
     """
 
     def __init__(
@@ -109,9 +112,10 @@ class ClosedLoop:
         *,
         clock: ManualClock,
         recorder: Any = None,
+        can_plan: Callable[[], bool] | None = None,
     ) -> None:
         self.env, self.nav, self.op, self.path, self.cfg, self.opts = env, nav, operator, path, cfg, opts
-        self.clock, self.recorder = clock, recorder
+        self.clock, self.recorder, self.can_plan = clock, recorder, can_plan
         self.timer = StageTimer()
         self.samples = _Samples()
         self.interventions: list[InterventionRecord] = []
@@ -158,15 +162,24 @@ class ClosedLoop:
             return False
         return True
 
-    def takeover(self, request: Any) -> None:
-        """The operator drives until it hands back; the navigator resumes."""
+    def takeover(self, request: Any, *, collision: bool = False) -> None:
+        """The operator drives until it hands back; the navigator resumes.
+
+        A takeover after a collision is recorded as a safety failure (``collision``), never as
+        a (true-positive) intervention.
+        """
         s = self.samples
         s.manual[-1] = True  # the step from here to the handover is the operator's
-        takeover = self.op.take_over(self.env, request, p_m=self.true_progress())
-        self.interventions.append(takeover.record)
+        takeover = self.op.take_over(self.env, request, p_m=self.true_progress(), can_plan=self.can_plan)
+        record = takeover.record
+        if collision:
+            record = replace(record, true_positive=False, collision=True)
+        self.interventions.append(record)
         self.clock.set(float(self.env.time_s))
+        # A takeover may be tens of metres long: progress is searched again from the handover.
+        self._p_true = max(0.0, float(takeover.p_end_m) - 1.0)
         self._sample()
-        self.nav.resume(self.env.pose, float(self.env.time_s))
+        self.nav.resume(self.env.pose, float(self.env.time_s), p_m=float(takeover.p_end_m))
         self._progress = (float(self.env.time_s), self._p_true)
         self._last_tick = (-np.inf, -np.inf)
 
@@ -254,7 +267,7 @@ class ClosedLoop:
         if reason is None:
             return
         req = nav.request_intervention(env.pose, now, reason=reason, ahead_m=2.0)
-        self.takeover(req)
+        self.takeover(req, collision=reason == "collision")
         if self.collisions and reason == "collision":
             self.collisions[-1]["intervention"] = len(self.interventions) - 1
         self._in_collision = False

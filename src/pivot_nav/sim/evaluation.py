@@ -7,6 +7,9 @@ Per trial and per route segment:
 - human interventions: each continuous operator takeover is one, a true positive (TP) when the
   terrain really was non-traversable, a false positive (FP) otherwise; it counts in the segment
   where the takeover began;
+- collisions: a safety failure, counted in their own column and never as an intervention (a
+  takeover after a collision is neither TP nor FP; its manual distance still counts against
+  autonomy);
 - MDBI ``= d_auto / N_int`` (None, printed "-", when there was no intervention);
 - traversal time.
 
@@ -81,6 +84,8 @@ class InterventionRecord:
         t_s: simulation time at the request (s).
         manual_m: distance the operator drove (m).
         reason: why the navigator asked (e.g. "no-path", "assessor-failed", "no-go").
+        collision: the takeover followed a collision: a safety failure, counted in the
+            ``collisions`` column and never as an intervention (TP or FP).
     """
 
     start_m: float
@@ -91,6 +96,7 @@ class InterventionRecord:
     t_s: float = 0.0
     manual_m: float = 0.0
     reason: str = ""
+    collision: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""
@@ -103,6 +109,7 @@ class InterventionRecord:
             "t_s": self.t_s,
             "manual_m": self.manual_m,
             "reason": self.reason,
+            "collision": self.collision,
         }
 
 
@@ -279,7 +286,9 @@ def trial_metrics(
         start_p = a0
         in_seg = (start_p >= s0) & ((start_p <= s1) if last else (start_p < s1))
         ivs = [
-            iv for iv in interventions if s0 <= iv.start_m and (iv.start_m <= s1 if last else iv.start_m < s1)
+            iv
+            for iv in interventions
+            if not iv.collision and s0 <= iv.start_m and (iv.start_m <= s1 if last else iv.start_m < s1)
         ]
         n_col = sum(1 for c in collisions if s0 <= c and (c <= s1 if last else c < s1))
         n_q = sum(1 for q in query_p_m if s0 <= q and (q <= s1 if last else q < s1))
@@ -386,14 +395,19 @@ def results_document(
     *,
     wall_s: float,
     segment_names: Sequence[str] | None = None,
+    vlm: str | None = None,
+    seeds: Sequence[int] | None = None,
 ) -> dict[str, Any]:
     """The ``results.json`` object.
 
-    Shape: ``{"route_m", "trials", "vlm_queries", "wall_s", "segments": {NAME: {"distance_m",
+    Shape: ``{"route_m", "trials", "vlm", "seeds", "vlm_queries", "wall_s", "segments": {NAME:
+    {"distance_m",
     METHOD: {autonomy_mean, autonomy_std, interventions, tp, fp, mdbi_m, time_min_mean,
-    time_min_std, collisions, vlm_wait_s, caution_s, vlm_queries}}}}`` (per trial) with NAME the
+    time_min_std, collisions, vlm_wait_s, caution_s, vlm_queries}}}}`` (per run) with NAME the
     segments driven plus ``"complete"`` and METHOD each method that ran. ``trials`` is the number
-    of trials per method; ``vlm_queries`` the assessor queries over all trials.
+    of runs per method (over every world seed); ``vlm`` names the VLM that answered
+    (``"simulated"`` or the model; None: not given); ``seeds`` the world seeds; ``vlm_queries``
+    the assessor queries over all trials.
 
     Raises:
         EvaluationError: no trials, or a requested segment missing from a trial.
@@ -424,6 +438,8 @@ def results_document(
     return {
         "route_m": segments[COMPLETE]["distance_m"],
         "trials": max(len(v) for v in per_method.values()),
+        "vlm": vlm,
+        "seeds": sorted({int(t.seed) for t in trials}) if seeds is None else [int(x) for x in seeds],
         "vlm_queries": int(sum(t.vlm_queries for t in trials)),
         "wall_s": float(wall_s),
         "segments": segments,
@@ -443,6 +459,7 @@ TABLE_HEADER = (
     "MDBI (m)",
     "Time Mean (min)",
     "Time Std",
+    "Collisions",
     "VLM wait (s)",
     "Caution (s)",
     "Queries",
@@ -474,6 +491,7 @@ def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
                     "-" if s["mdbi_m"] is None else f"{s['mdbi_m']:.1f}",
                     f"{s['time_min_mean']:.1f}",
                     f"±{s['time_min_std']:.1f}",
+                    _fmt_count(s.get("collisions", 0)),
                     f"{s.get('vlm_wait_s', 0.0):.0f}",
                     f"{s.get('caution_s', 0.0):.0f}",
                     _fmt_count(s.get("vlm_queries", 0)),
@@ -482,9 +500,15 @@ def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
     return rows
 
 
-def format_table_markdown(results: Mapping[str, Any]) -> str:
-    """The paper's table as GitHub markdown."""
-    lines = [
+def format_table_markdown(results: Mapping[str, Any], *, caption: str | None = None) -> str:
+    """The paper's table as GitHub markdown (plus a collisions column), under ``caption``.
+
+    Without a caption, one naming the VLM (``results["vlm"]``) is written when the results have it.
+    """
+    if caption is None and results.get("vlm"):
+        caption = f"VLM: {results['vlm']}"
+    lines = [caption, ""] if caption else []
+    lines += [
         "| " + " | ".join(TABLE_HEADER) + " |",
         "|" + "|".join([":---"] + [":---:"] * (len(TABLE_HEADER) - 1)) + "|",
     ]
@@ -496,7 +520,9 @@ def format_table_rich(results: Mapping[str, Any], *, title: str | None = None) -
     """The paper's table as a ``rich.table.Table`` (PIVOT rows in bold)."""
     from rich.table import Table
 
-    table = Table(title=title or "Online navigation performance", show_lines=False)
+    if title is None:
+        title = "Online navigation performance" + (f" — VLM: {results['vlm']}" if results.get("vlm") else "")
+    table = Table(title=title, show_lines=False)
     for k, h in enumerate(TABLE_HEADER):
         table.add_column(h, justify="left" if k < 3 else "center")
     rows = table_rows(results)

@@ -27,7 +27,7 @@ from pivot_nav.costmap import Costmap
 from pivot_nav.errors import PivotError
 from pivot_nav.navigation.records import json_default
 from pivot_nav.sim.evaluation import InterventionRecord, Track, TrialMetrics, trial_metrics
-from pivot_nav.sim.operator import Operator
+from pivot_nav.sim.operator import Operator, geometric_check
 
 __all__ = [
     "FAULTS",
@@ -181,12 +181,19 @@ class FaultyAssessor:
         raise AssertionError("unreachable: the garbage answer parsed")  # pragma: no cover
 
 
-def make_trial_assessor(scenario: Any, cfg: Any, *, name: str = "sim", fault: str | None = None) -> Any:
-    """The assessor of a PIVOT trial: "sim" (ground-truth world), "openai" or "replay", maybe faulty."""
+def make_trial_assessor(
+    scenario: Any, cfg: Any, *, name: str = "sim", fault: str | None = None, seed: int = 0
+) -> Any:
+    """The assessor of a PIVOT trial: "sim" (ground-truth world), "openai" or "replay", maybe faulty.
+
+    The simulated VLM gets ``cfg.sim`` (its error model ``cfg.sim.vlm``) and the trial's seed.
+    """
     import pivot_nav.sim  # noqa: F401  (registers the "sim" assessor)
     from pivot_nav.semantic import make_assessor
 
-    kwargs: dict[str, Any] = {"world": scenario.world} if name == "sim" else {}
+    kwargs: dict[str, Any] = (
+        {"world": scenario.world, "sim_cfg": cfg.sim, "seed": int(seed)} if name == "sim" else {}
+    )
     inner = make_assessor(name, cfg.semantic, **kwargs)
     return FaultyAssessor(inner, fault) if fault else inner
 
@@ -450,7 +457,7 @@ def run_trial(
     pivot = method == "pivot"
     cfg.navigation.semantic = pivot
     if pivot and assessor is None:
-        assessor = make_trial_assessor(scenario, cfg, name=assessor_name, fault=fault)
+        assessor = make_trial_assessor(scenario, cfg, name=assessor_name, fault=fault, seed=seed)
     if pivot and assessor.simulated and not isinstance(assessor, AsyncAssessor):
         assessor = ClockedAssessor(assessor)
     recorder = (
@@ -474,8 +481,9 @@ def run_trial(
         views_dir=opts.views_dir, on_event=on_event,
     )  # fmt: skip
     loop = ClosedLoop(
-        env, nav, operator or Operator(scenario, path), path, cfg, opts, clock=clock, recorder=recorder
-    )
+        env, nav, operator or Operator.from_config(scenario, path, cfg), path, cfg, opts,
+        clock=clock, recorder=recorder, can_plan=geometric_check(env, path, cfg),
+    )  # fmt: skip
     max_time = (
         opts.max_time_s
         if opts.max_time_s is not None
