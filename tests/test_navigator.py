@@ -349,8 +349,8 @@ def test_look_ahead_asks_while_driving_and_the_robot_never_holds() -> None:
     for k, x in enumerate((0.0, 1.0, 2.0, 3.0)):
         step = navi.tick(SCAN, (x, 0.0, 0.0), pose6(x), t_s=1.0 + k)
         assert step.state is NavState.NOMINAL and step.v == 1.0
-    # The patch was first seen at the map's edge (1 m of it); seen whole it doubled and was
-    # asked about once more, still while driving.
+    # The patch was first seen at the map's edge; seen whole, its cells beyond the ROI that was
+    # shown grew past reask_growth and it was asked about once more, still while driving.
     assert navi.queries == 2 and navi.memory.get("r2").reasked and navi.memory.get("r2").cls == "clear"
     assert [e.kind for e in navi.events].count("transition") == 0 and navi.held_s == 0.0
 
@@ -458,7 +458,7 @@ def test_late_answer_after_a_takeover_is_ignored_and_logged() -> None:
         navi.request_intervention((2.0, 0.0, 0.0), 41.0, reason="bored")
 
 
-def test_region_that_doubles_is_reasked_once() -> None:
+def test_region_grown_beyond_what_was_shown_is_asked_again_never_inherited() -> None:
     fake = FakeAssessor(scores=(0.1, 0.1, 0.1), latency_s=1.0)
     navi, _ = make(assessor=fake)
     extra: list[float] = []
@@ -479,10 +479,16 @@ def test_region_that_doubles_is_reasked_once() -> None:
     step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=2.0)
     assert navi.queries == 2 and step.submitted == ["r2"] and navi.memory.get("r2").reasked
     assert step.state is NavState.WAITING  # the new part keeps its geometry until the answer
-    navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=3.0)
-    extra.append(16.0)  # grows again: no third query, the growth takes the class
+    step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=3.0)
+    assert step.state is NavState.NOMINAL and navi.memory.get("r1").asked_again
+    # r1 is not asked about a second time: its growth is r2's now
     step = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=4.0)
     assert navi.queries == 2 and step.state is NavState.NOMINAL
+    extra.append(16.0)  # seen from x = 6 it reaches 16 m, beyond what r2 was shown: asked again
+    step = navi.tick(SCAN, (6.0, 0.0, 0.0), pose6(6.0), t_s=5.0)
+    assert navi.queries == 3 and step.submitted == ["r3"] and step.state is NavState.WAITING
+    step = navi.tick(SCAN, (6.0, 0.0, 0.0), pose6(6.0), t_s=6.0)
+    assert step.state is NavState.NOMINAL and navi.queries == 3
 
 
 def test_region_is_forgotten_when_out_of_view() -> None:

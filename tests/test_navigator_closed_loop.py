@@ -44,16 +44,18 @@ def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfi
     assert geo.queries == [] and geo.completed
     # PIVOT asks about the grass ahead while driving, hears "clear", drives through on its own
     assert piv.queries and all(q["class"] == "clear" and q["simulated"] for q in piv.queries)
-    assert piv.queries[0]["purpose"] == "ahead" and piv.queries[0]["tau"] <= cfg.semantic.clear_max_tau
-    # fragments first seen at range may be asked about separately; a region that grew is asked
-    # again at most once (each re-ask stands for one earlier query)
-    reasked = sum(bool(q["reasked"]) for q in piv.queries)
-    assert reasked <= len(piv.queries) - reasked
+    first = piv.queries[0]
+    assert first["purpose"] == "ahead" and first["tau"] <= cfg.semantic.clear_max_tau
+    # ... and kept driving while that first answer was in flight
+    held = [e["t_s"] for e in piv.events if e["kind"] == "transition" and e["dst"] == "waiting"]
+    assert not held or min(held) >= first["answered_s"]
+    # the grass is revealed as the robot enters it: what lies beyond the ROI an answer was about
+    # is asked about again (never cleared by the old answer), each region at most once
+    again = [q for q in piv.queries if q["reasked"]]
+    assert len(again) == len(piv.queries) - 1
     assert p.interventions == 0 and p.autonomy == pytest.approx(100.0)
     assert piv.completed and piv.collisions == []
     assert p.autonomy > g.autonomy
-    # the answer was in before the robot got there: it never held for it
-    assert piv.vlm_wait_s == 0.0 and p.vlm_wait_s == 0.0
 
 
 def test_tall_grass_stop_and_ask_holds_for_the_answer(cfg: PivotConfig) -> None:
@@ -64,16 +66,15 @@ def test_tall_grass_stop_and_ask_holds_for_the_answer(cfg: PivotConfig) -> None:
         cfg=apply_overrides(cfg, ["navigation.query_ahead_m=0"]),
     )
     p = piv.metrics.segments["complete"]
-    assert (
-        len(piv.queries) == 1 and piv.queries[0]["class"] == "clear" and piv.queries[0]["purpose"] == "stop"
-    )
+    assert piv.queries and all(q["class"] == "clear" and q["purpose"] == "stop" for q in piv.queries)
     assert p.interventions == 0 and piv.completed and piv.collisions == []
-    # the robot held (zero command, state waiting) for the latency of the answer, on the sim clock
-    latency = piv.queries[0]["latency_s"]
-    assert latency > 0 and p.vlm_wait_s == pytest.approx(latency, abs=0.3)
-    assert piv.vlm_wait_s == pytest.approx(latency, abs=0.3)
+    # the robot held (zero command, state waiting) for the answers, on the sim clock: at least
+    # the whole latency of the first, at most the sum of all (a later region may clear first)
+    first, total = piv.queries[0]["latency_s"], sum(q["latency_s"] for q in piv.queries)
+    assert first > 0 and first - 0.3 <= p.vlm_wait_s <= total + 0.3 * len(piv.queries)
+    assert piv.vlm_wait_s == pytest.approx(p.vlm_wait_s, abs=0.3)
     held = [e for e in piv.events if e["kind"] == "transition" and e["dst"] == "waiting"]
-    assert len(held) == 1
+    assert 1 <= len(held) <= len(piv.queries) + 2
 
 
 @pytest.mark.parametrize("kind", ["door", "branch"])

@@ -118,8 +118,10 @@ class NavigationConfig(Section):
         "robot asks a human when it reaches the region (s).",
     )
     reask_growth: float = Field(
-        1.0,
+        0.5,
         gt=0,
-        description="A remembered region whose newly seen cells reach this multiple of its own "
-        "(it grew as the robot came closer) is asked again, once; smaller growth takes its class.",
+        description="Looking ahead, a remembered region whose cells beyond the ROI the VLM was shown "
+        "reach this multiple of its own (it grew as the robot came closer) is asked about again, "
+        "once per region; such cells are never cleared by the old answer (when the planner needs "
+        "them they are asked about at once).",
     )

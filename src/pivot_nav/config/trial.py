@@ -15,7 +15,10 @@ class TrialConfig(Section):
         1.0, gt=0, description="A new scan (navigator tick) after this much driving (m)."
     )
     tick_period_s: float = Field(
-        1.0, gt=0, description="... or after this much time, e.g. while standing (s)."
+        2.5,
+        gt=0,
+        description="... or after this much time (s): standing, or slower than 0.4 m/s (while holding "
+        "for an answer the tick comes as soon as it is in).",
     )
     max_time_s: float | None = Field(
         None,

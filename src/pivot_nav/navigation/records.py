@@ -110,7 +110,8 @@ class AssessmentRecord:
         model: model name of the answer; simulated: answer from a simulated assessor.
         reasoning: the assessor's reasoning text.
         purpose: "stop" (asked because the planner failed) or "ahead" (look-ahead, while driving).
-        reasked: the region grew and was asked a second time (at most once).
+        reasked: this query asks again about a region that grew beyond what it was shown.
+        asked_again: this region has been asked about again (at most once per region).
     """
 
     region_id: str
@@ -133,6 +134,7 @@ class AssessmentRecord:
     reused: int = 0
     purpose: str = "stop"
     reasked: bool = False
+    asked_again: bool = False
 
     @property
     def pending(self) -> bool:

@@ -229,6 +229,12 @@ class RoiGeometry:
             mask[i[ok], j[ok]] = True
         return np.asarray(mask, dtype=bool)
 
+    def shown(self, costmap: Costmap, polygon: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Cells of a queried ROI polygon grown by the ROI margin: what the VLM was shown."""
+        mask = np.asarray(costmap.polygon_mask(polygon), dtype=bool)
+        r = self.margin_m / costmap.resolution
+        return np.asarray(ndimage.binary_dilation(mask, structure=disk(r)) if r >= 1.0 else mask, dtype=bool)
+
     def dilated_xy(self, costmap: Costmap, mask: NDArray[np.bool_]) -> NDArray[np.float64]:
         """Odom centres of ``mask`` grown by the ROI margin."""
         r = self.margin_m / costmap.resolution

@@ -143,10 +143,15 @@ class SemanticLevel:
         *,
         purpose: str,
     ) -> tuple[bool, AssessmentRecord | None]:
-        """A known region seen again: re-ask once when it grew a lot, else extend it with its class.
+        """A known region seen again with cells it did not have.
 
-        Returns (whether the revised map changed: newly seen cells that are not no-go, the
-        pending record of the second query when one was sent).
+        An answer covers what the VLM was shown: newly seen cells inside the queried ROI (and its
+        margin) take the region's class; a no-go region takes every new cell (the conservative
+        side). Cells beyond what was shown are never cleared by inheritance: the region as it is
+        now is asked about again (each region once; the new query is a region of its own), when
+        the planner needs it or, looking ahead, once they reach ``reask_growth`` of the region.
+
+        Returns (whether the revised map changed, the pending record of a new query if one was sent).
         """
         g = scene.geometric
         known = mask_of(g, rec.cells_xy)
@@ -155,13 +160,21 @@ class SemanticLevel:
         self._log(scene.t, EventKind.REUSE, region_id=rec.region_id, cls=rec.cls, tau=rec.tau)
         if not new.any() or rec.pending:
             return False, None
-        if not rec.reasked and new.sum() >= self.nav.reask_growth * max(int((known & mask).sum()), 1):
-            # Much more of it is seen now than was asked about: ask once more about all of it;
-            # the new cells keep their geometry until the answer is in.
-            rec.reasked = True
-            return False, self.ask(scene, poly, mask | known, step, purpose=purpose, reasked=True)
-        self.memory.extend(rec, self.geometry.dilated_xy(g, new))
-        return rec.cls != AssessClass.NO_GO, None
+        if rec.cls == AssessClass.NO_GO:
+            self.memory.extend(rec, self.geometry.dilated_xy(g, new))
+            return False, None
+        shown = self.geometry.shown(g, rec.polygon)
+        inside, beyond = new & shown, new & ~shown
+        changed = bool(inside.any())
+        if changed:
+            self.memory.extend(rec, self.geometry.dilated_xy(g, inside))
+        if not beyond.any() or rec.asked_again:
+            return changed, None
+        grown = beyond.sum() >= self.nav.reask_growth * max(int((known & mask).sum()), 1)
+        if purpose != "stop" and not grown:
+            return changed, None  # not in the way yet and still small: ask when it matters
+        rec.asked_again = True
+        return changed, self.ask(scene, poly, mask | known, step, purpose=purpose, reasked=True)
 
     def _regions(self, scene: Scene, result: Blocked) -> list[tuple[NDArray[np.float64], NDArray[np.bool_]]]:
         blocking = np.asarray(result.blocking_mask, dtype=bool)

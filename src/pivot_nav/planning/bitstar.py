@@ -387,7 +387,7 @@ class BitStar:
         # A tree that had converged on an unchanged map needs one confirming batch, not a full set.
         if self.stalled and not changed and not path_broken and self.cfg.stall_batches:
             self.stall_credit = self.cfg.stall_batches - 1
-        if path_broken or not old_path:
+        if (path_broken or not old_path) and self.roots:  # no root left: the caller reports NoPath
             self.add_seeds()
         self.first_batch = False
         self.prune()

@@ -65,7 +65,7 @@ class TrialOptions:
 
     control_dt_s: float = 0.25
     tick_distance_m: float = 1.0
-    tick_period_s: float = 1.0
+    tick_period_s: float = 2.5
     max_time_s: float | None = None
     stuck_s: float = 30.0
     collision_s: float = 3.0
