@@ -216,7 +216,8 @@ def test_results_document_shape_and_paper_table() -> None:
     assert md.startswith("VLM: gpt-5\n\n")  # the table names the VLM that answered
     lines = md.strip().splitlines()[2:]
     assert len(lines) == 2 + 10
-    assert lines[0].split("|")[-2].strip() == "Collisions"
+    header = [c.strip() for c in lines[0].split("|")[1:-1]]
+    assert header[-4:] == ["Collisions", "VLM wait (s)", "Caution (s)", "Queries"]
     assert lines[2].split("|")[1:12] == [
         " Building Segment ",
         " 319 ",

@@ -167,6 +167,8 @@ def make(
     cfg = PivotConfig()
     # The ROI strip covers the fake planner's lane unless a test narrows both.
     nav.setdefault("roi_strip_m", lane + 0.5)
+    # Stop-and-ask unless a test looks ahead (then unanswered regions are planned through).
+    nav.setdefault("query_ahead_m", 0.0)
     for k, v in nav.items():
         setattr(cfg.navigation, k, v)
     planner = FakePlanner(window=window, q_max=lane)
@@ -353,6 +355,36 @@ def test_look_ahead_asks_while_driving_and_the_robot_never_holds() -> None:
     # shown grew past reask_growth and it was asked about once more, still while driving.
     assert navi.queries == 2 and navi.memory.get("r2").reasked and navi.memory.get("r2").cls == "clear"
     assert [e.kind for e in navi.events].count("transition") == 0 and navi.held_s == 0.0
+
+
+def test_looking_ahead_the_robot_drives_toward_an_unanswered_region_and_holds_short_of_it() -> None:
+    fake = FakeAssessor(scores=(0.3, 0.2, 0.1), latency_s=30.0)
+    navi, planner = make(assessor=fake, window=6.0, query_ahead_m=15.0, hold_distance_m=4.0)
+    step = navi.tick(SCAN, (-1.0, 0.0, 0.0), pose6(-1.0), t_s=0.0)  # patch 9 m ahead
+    assert step.submitted == ["r1"] and step.state is NavState.NOMINAL and step.v > 0
+    # planned through at caution cost (not lethal) while the answer is in flight
+    assert not planner.seen[-1].lookup(np.array([[9.0, 0.0]]))["lethal"].any()
+    step = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=8.0)  # 5 m before it: still driving
+    assert step.state is NavState.NOMINAL and step.v > 0
+    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=11.0)  # within 4 m + the footprint
+    assert step.state is NavState.WAITING and step.waiting_for == ("r1",) and (step.v, step.omega) == (0, 0)
+    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=30.0)  # answered clear ...
+    assert navi.memory.get("r1").cls == "clear"
+    # ... about the part seen from afar; seen whole now, the rest is asked about, not inherited
+    assert step.state is NavState.WAITING and step.submitted == ["r2"]
+    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=60.0)
+    assert step.state is NavState.NOMINAL and step.v > 0
+
+
+def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> None:
+    fake = FakeAssessor(scores=(0.95, 0.9, 0.9), latency_s=20.0)
+    navi, _ = make(assessor=fake, window=6.0, query_ahead_m=15.0, hold_distance_m=4.0)
+    navi.tick(SCAN, (-1.0, 0.0, 0.0), pose6(-1.0), t_s=0.0)
+    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=10.0)
+    assert step.state is NavState.WAITING
+    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=20.0)
+    assert step.state is NavState.INTERVENTION and step.intervention is not None
+    assert step.intervention.reason == "no-go"
 
 
 def test_look_ahead_off_is_stop_and_ask() -> None:

@@ -108,6 +108,14 @@ class NavigationConfig(Section):
         "there, so the answer is in when it arrives (m); 0: ask only when the planner fails and "
         "hold for the answer (the paper's stop-and-ask).",
     )
+    hold_distance_m: float = Field(
+        2.0,
+        ge=0,
+        description="With look-ahead on, a region whose answer is still in flight is planned through "
+        "at caution cost and speed, and the robot holds this far (plus the footprint inflation) "
+        "before it until the answer is in; it never enters an unanswered region. Keep it above the "
+        "distance driven between two scans (m).",
+    )
     max_inflight: int = Field(
         2, ge=1, description="Queries in flight at once (look-ahead queries wait for a free slot)."
     )

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -54,8 +55,8 @@ from pivot_nav.navigation.records import (
     Pose2,
     json_default,
 )
-from pivot_nav.navigation.revision import FootprintCheck, caution_ahead, revise_costmap
-from pivot_nav.navigation.roi import Blocked, PathLike, RoiGeometry
+from pivot_nav.navigation.revision import FootprintCheck, caution_ahead, plan_prefix, revise_costmap
+from pivot_nav.navigation.roi import Blocked, PathLike, RoiGeometry, mask_of
 from pivot_nav.navigation.semantic_level import Scene, SemanticLevel
 from pivot_nav.planning import Plan
 
@@ -113,6 +114,7 @@ class Navigator:
             self.nav.roi_strip_m, self.nav.roi_cluster_m, self.nav.roi_margin_m,
         )  # fmt: skip
         footprint = FootprintCheck(inflation_m, unknown_is_lethal=cfg.planner.unknown_is_lethal)
+        self.footprint = footprint
         self.nominal = NominalLevel(
             planner, path, cfg, geometry=self.geometry, footprint=footprint,
             log_retry=lambda why: self._log(self.t_s, EventKind.PLANNER_RETRY, reason=why),
@@ -130,6 +132,7 @@ class Navigator:
         self.events: list[NavEvent] = []
         self.costmap: Costmap | None = None
         self.caution_mask: NDArray[np.bool_] | None = None
+        self.pending_mask: NDArray[np.bool_] | None = None
         self.speed_limit: float | None = None
         self.p_m = self.t_s = self.held_s = 0.0
 
@@ -301,14 +304,28 @@ class Navigator:
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
 
     def _revised(self, geometric: Costmap) -> Costmap:
+        self.caution_mask = self.pending_mask = None
         if not self.memory:
-            self.caution_mask = None
             return geometric
-        out, caution = revise_costmap(
-            geometric, self.memory.records,
-            clear_cost_scale=self.nav.clear_cost_scale, caution_cost=self.nav.caution_cost,
-        )  # fmt: skip
-        self.caution_mask = caution if caution.any() else None
+        records = self.memory.records
+        if self.nav.query_ahead_m > 0 and any(r.pending for r in records):
+            # Looking ahead, a region whose answer is in flight is planned through at caution
+            # cost; the robot holds hold_distance_m before it (see _follow) until the answer.
+            pending = np.zeros(geometric.shape, dtype=bool)
+            for r in records:
+                if r.pending:
+                    pending |= mask_of(geometric, r.cells_xy)
+            self.pending_mask = pending & geometric.lethal  # only what the answer is needed for
+            caution = AssessClass.CAUTION.value
+            records = [
+                replace(r, cls=caution, tau=self.nav.caution_cost) if r.pending else r for r in records
+            ]
+        out, caution_mask = revise_costmap(
+            geometric, records, clear_cost_scale=self.nav.clear_cost_scale, caution_cost=self.nav.caution_cost
+        )
+        if self.pending_mask is not None:
+            caution_mask |= self.pending_mask
+        self.caution_mask = caution_mask if caution_mask.any() else None
         return out
 
     def _follow(self, step: NavStep, pose: Pose2, plan: Plan, t: float) -> NavStep:
@@ -316,6 +333,16 @@ class Navigator:
             self._log(t, EventKind.REPLAN, ok=True, regions=[r.region_id for r in self.memory.answered()])
         if self.level is not None:
             self.level.event_queries = 0
+        if self.pending_mask is not None and step.costmap is not None:
+            near = plan_prefix(plan.xy, self.nav.hold_distance_m)
+            if self.footprint.touches(step.costmap, near, self.pending_mask):
+                # The plan reaches a region whose answer is not in yet: hold short of it.
+                pending = tuple(r.region_id for r in self.memory if r.pending)
+                self.nominal.plan = None
+                self._goto(NavState.WAITING, t, f"holding before {', '.join(pending)} for its answer")
+                step.state, step.waiting_for, step.plan = NavState.WAITING, pending, None
+                step.v = step.omega = 0.0
+                return step
         self.nominal.plan, self.costmap, self.speed_limit = plan, step.costmap, None
         if self.caution_mask is not None and step.costmap is not None:
             within = self.nav.caution_lookahead_m + self.nav.lookahead_m

@@ -12,7 +12,7 @@ from pivot_nav.costmap import Costmap
 from pivot_nav.navigation.records import SEVERITY, AssessmentRecord
 from pivot_nav.navigation.roi import cells_of, disk, mask_of
 
-__all__ = ["FootprintCheck", "caution_ahead", "revise_costmap"]
+__all__ = ["FootprintCheck", "caution_ahead", "plan_prefix", "revise_costmap"]
 
 
 def revise_costmap(
@@ -83,6 +83,14 @@ class FootprintCheck:
 
     def blocked(self, costmap: Costmap, xy: NDArray[np.float64]) -> bool:
         """Any point of ``xy`` within the inflation of a lethal (or lethal-unknown) cell."""
+        lethal = costmap.lethal | costmap.unknown if self.unknown_is_lethal else costmap.lethal
+        return self.touches(costmap, xy, lethal, off_map=self.unknown_is_lethal)
+
+    def touches(
+        self, costmap: Costmap, xy: NDArray[np.float64], mask: NDArray[np.bool_], *, off_map: bool = False
+    ) -> bool:
+        """Any point of ``xy`` within the inflation of a cell of ``mask`` (``off_map``: points off
+        the grid count as touching)."""
         res = float(costmap.resolution)
         if res not in self._offsets:
             d = disk(self.inflation_m / res)
@@ -92,14 +100,22 @@ class FootprintCheck:
         di, dj = self._offsets[res]
         i, j = costmap.world_to_cell(xy)
         inside = costmap.in_bounds(i, j)
-        if not inside.all() and self.unknown_is_lethal:
+        if not inside.all() and off_map:
             return True  # outside the map counts as unknown, as for the planner
         ii = i[inside][:, None] + di[None, :]
         jj = j[inside][:, None] + dj[None, :]
         h, w = costmap.shape
         ok = (ii >= 0) & (ii < h) & (jj >= 0) & (jj < w)
-        lethal = costmap.lethal | costmap.unknown if self.unknown_is_lethal else costmap.lethal
-        return bool(lethal[ii[ok], jj[ok]].any())
+        return bool(mask[ii[ok], jj[ok]].any())
+
+
+def plan_prefix(plan_xy: NDArray[np.float64], within_m: float) -> NDArray[np.float64]:
+    """The points of a plan within ``within_m`` of its start (along it)."""
+    xy = np.asarray(plan_xy, dtype=np.float64).reshape(-1, 2)
+    if xy.shape[0] == 0:
+        return xy
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    return xy[s <= within_m]
 
 
 def caution_ahead(
