@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = [
         ("geometry", "geometry", []),
         ("pivot stop-and-ask", "pivot", ["navigation.query_ahead_m=0"]),
-        ("pivot look-ahead", "pivot", []),
+        ("pivot look-ahead", "pivot", ["navigation.query_ahead_m=15"]),
     ]
     for label, method, extra in runs:
         cfg = apply_overrides(PivotConfig(), [*base, *extra])

@@ -36,7 +36,12 @@ def _run(
 
 def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfig) -> None:
     geo = _run("tall-grass", "geometry", cfg)
-    piv = _run("tall-grass", "pivot", cfg)
+    piv = run_trial(
+        make_test_scenario("tall-grass", 0),
+        "pivot",
+        0,
+        cfg=apply_overrides(cfg, ["navigation.query_ahead_m=15"]),
+    )
     g, p = geo.metrics.segments["complete"], piv.metrics.segments["complete"]
     # geometry-only stops at the grass and asks for a human, who was not needed
     assert (g.interventions, g.tp, g.fp) == (1, 0, 1)
@@ -59,12 +64,7 @@ def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfi
 
 
 def test_tall_grass_stop_and_ask_holds_for_the_answer(cfg: PivotConfig) -> None:
-    piv = run_trial(
-        make_test_scenario("tall-grass", 0),
-        "pivot",
-        0,
-        cfg=apply_overrides(cfg, ["navigation.query_ahead_m=0"]),
-    )
+    piv = _run("tall-grass", "pivot", cfg)  # query_ahead_m 0 by default: stop-and-ask
     p = piv.metrics.segments["complete"]
     assert piv.queries and all(q["class"] == "clear" and q["purpose"] == "stop" for q in piv.queries)
     assert p.interventions == 0 and piv.completed and piv.collisions == []

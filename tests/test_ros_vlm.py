@@ -50,6 +50,9 @@ def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear
             "--set", "semantic.retries=0",
             "--set", "semantic.cache=false",
             "--set", "semantic.timeout_s=20",
+            # stop-and-ask: the robot holds where the planner failed for the whole answer
+            # (looking ahead it would first drive up to navigation.hold_distance_m)
+            "--set", "navigation.query_ahead_m=0",
         ]  # fmt: skip
         domain = next_domain()
         bus = Bus(domain)
