@@ -17,7 +17,13 @@ from numpy.typing import NDArray
 from pivot_nav.cloud.pointcloud import PointCloud
 from pivot_nav.errors import CloudError
 
-__all__ = ["POINTFIELD_DTYPES", "decode_pointcloud2", "encode_pointcloud2", "make_header"]
+__all__ = [
+    "POINTFIELD_DTYPES",
+    "decode_pointcloud2",
+    "encode_pointcloud2",
+    "make_header",
+    "pointcloud2_dtype",
+]
 
 # sensor_msgs/PointField datatype constants -> numpy kind.
 POINTFIELD_DTYPES: dict[int, str] = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
@@ -26,7 +32,13 @@ _INTENSITY_NAMES = ("intensity", "i", "reflectivity", "signal")
 _RING_NAMES = ("ring", "channel", "laser_id")
 
 
-def _field_dtype(msg: Any, source: str) -> np.dtype[Any]:
+def pointcloud2_dtype(msg: Any, source: str) -> np.dtype[Any]:
+    """The structured dtype of one point of a PointCloud2 (rosbags' or rclpy's message alike).
+
+    Raises:
+        CloudError: an unknown field datatype, a non-positive ``point_step``, or fields that do
+            not fit ``point_step``.
+    """
     order = ">" if bool(msg.is_bigendian) else "<"
     names, formats, offsets = [], [], []
     for f in msg.fields:
@@ -49,7 +61,9 @@ def _field_dtype(msg: Any, source: str) -> np.dtype[Any]:
             {"names": names, "formats": formats, "offsets": offsets, "itemsize": int(msg.point_step)}
         )
     except ValueError as exc:
-        raise CloudError(f"{source}: PointCloud2 fields do not fit point_step: {exc}") from None
+        raise CloudError(
+            f"{source}: PointCloud2 fields do not fit point_step={msg.point_step}: {exc}"
+        ) from None
 
 
 def decode_pointcloud2(msg: Any, *, source: str = "PointCloud2") -> PointCloud:
@@ -58,7 +72,7 @@ def decode_pointcloud2(msg: Any, *, source: str = "PointCloud2") -> PointCloud:
     Raises:
         CloudError: x, y or z is missing, a datatype is unknown, or the data is truncated.
     """
-    dtype = _field_dtype(msg, source)
+    dtype = pointcloud2_dtype(msg, source)
     missing = [k for k in ("x", "y", "z") if k not in (dtype.names or ())]
     if missing:
         raise CloudError(f"{source}: PointCloud2 lacks fields {missing}; it has {list(dtype.names or ())}")

@@ -25,7 +25,7 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from pivot_nav.cloud import PointCloud
-from pivot_nav.cloud.ros import POINTFIELD_DTYPES
+from pivot_nav.cloud.ros import POINTFIELD_DTYPES, pointcloud2_dtype
 from pivot_nav.costmap import Costmap
 from pivot_nav.errors import CloudError
 from pivot_nav.transforms import pose_to_matrix
@@ -79,37 +79,6 @@ def quaternion_from_yaw(yaw: float) -> Quaternion:
 
 
 # ----------------------------------------------------------------------------- PointCloud2
-def _point_dtype(msg: Any, source: str) -> np.dtype[Any]:
-    """The structured dtype of one point from ``fields``, ``point_step`` and endianness."""
-    order = ">" if bool(msg.is_bigendian) else "<"
-    names: list[str] = []
-    formats: list[Any] = []
-    offsets: list[int] = []
-    for f in msg.fields:
-        if int(f.datatype) not in POINTFIELD_DTYPES:
-            raise CloudError(
-                f"{source}: PointCloud2 field {f.name!r} has unknown datatype {f.datatype}; "
-                f"accepted: {sorted(POINTFIELD_DTYPES)}"
-            )
-        if f.name in names:
-            continue
-        base = order + POINTFIELD_DTYPES[int(f.datatype)]
-        count = max(1, int(f.count))
-        names.append(str(f.name))
-        formats.append(base if count == 1 else (base, (count,)))
-        offsets.append(int(f.offset))
-    if int(msg.point_step) <= 0:
-        raise CloudError(f"{source}: PointCloud2 point_step must be positive, got {msg.point_step}")
-    try:
-        return np.dtype(
-            {"names": names, "formats": formats, "offsets": offsets, "itemsize": int(msg.point_step)}
-        )
-    except ValueError as exc:
-        raise CloudError(
-            f"{source}: PointCloud2 fields do not fit point_step={msg.point_step}: {exc}"
-        ) from None
-
-
 def check_cloud_layout(msg: Any, *, source: str = "points") -> tuple[np.dtype[Any], int]:
     """Validate a PointCloud2's layout without touching its points: (point dtype, row_step).
 
@@ -118,7 +87,7 @@ def check_cloud_layout(msg: Any, *, source: str = "points") -> tuple[np.dtype[An
             fields, or ``data`` shorter than ``height * row_step``.
     """
     h, w = int(msg.height), int(msg.width)
-    dtype = _point_dtype(msg, source)
+    dtype = pointcloud2_dtype(msg, source)
     names = dtype.names or ()
     missing = [k for k in ("x", "y", "z") if k not in names]
     if missing:
