@@ -229,17 +229,18 @@ class RoiGeometry:
             mask[i[ok], j[ok]] = True
         return np.asarray(mask, dtype=bool)
 
-    def shown(self, costmap: Costmap, polygon: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Cells of a queried ROI polygon grown by the ROI margin: what the VLM was shown."""
-        mask = np.asarray(costmap.polygon_mask(polygon), dtype=bool)
+    def grown(self, costmap: Costmap, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """``mask`` grown by the ROI margin."""
         r = self.margin_m / costmap.resolution
         return np.asarray(ndimage.binary_dilation(mask, structure=disk(r)) if r >= 1.0 else mask, dtype=bool)
 
+    def shown(self, costmap: Costmap, polygon: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Cells of a queried ROI polygon grown by the ROI margin: what the VLM was shown."""
+        return self.grown(costmap, np.asarray(costmap.polygon_mask(polygon), dtype=bool))
+
     def dilated_xy(self, costmap: Costmap, mask: NDArray[np.bool_]) -> NDArray[np.float64]:
         """Odom centres of ``mask`` grown by the ROI margin."""
-        r = self.margin_m / costmap.resolution
-        grown = ndimage.binary_dilation(mask, structure=disk(r)) if r >= 1.0 else mask
-        i, j = np.nonzero(grown)
+        i, j = np.nonzero(self.grown(costmap, mask))
         return costmap.cell_to_world(i, j)
 
     def block_end(self, p0: float, regions: Sequence[NDArray[np.float64]]) -> float:

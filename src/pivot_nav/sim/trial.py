@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.cloud import PointCloud
+from pivot_nav.config.trial import TrialConfig
 from pivot_nav.costmap import Costmap
 from pivot_nav.errors import PivotError
 from pivot_nav.navigation.records import json_default
@@ -50,6 +51,10 @@ class TrialError(PivotError, ValueError):
 
 
 # ----------------------------------------------------------------------------- options/results
+#: The saved trial settings' defaults (one source: :class:`~pivot_nav.config.trial.TrialConfig`).
+_TRIAL_DEFAULTS: dict[str, Any] = {k: f.default for k, f in TrialConfig.model_fields.items()}
+
+
 @dataclass
 class TrialOptions:
     """How one closed-loop trial is run: the saved settings (``cfg.sim.trial``) plus run-time objects.
@@ -63,16 +68,16 @@ class TrialOptions:
         progress: called with (route progress m, route length m) after each tick.
     """
 
-    control_dt_s: float = 0.25
-    tick_distance_m: float = 1.0
-    tick_period_s: float = 2.5
-    max_time_s: float | None = None
-    stuck_s: float = 30.0
-    collision_s: float = 3.0
+    control_dt_s: float = _TRIAL_DEFAULTS["control_dt_s"]
+    tick_distance_m: float = _TRIAL_DEFAULTS["tick_distance_m"]
+    tick_period_s: float = _TRIAL_DEFAULTS["tick_period_s"]
+    max_time_s: float | None = _TRIAL_DEFAULTS["max_time_s"]
+    stuck_s: float = _TRIAL_DEFAULTS["stuck_s"]
+    collision_s: float = _TRIAL_DEFAULTS["collision_s"]
     bag: Path | None = None
-    bag_scan_every: int = 40
-    bag_costmap_every: int = 5
-    odom_period_s: float = 1.0
+    bag_scan_every: int = _TRIAL_DEFAULTS["bag_scan_every"]
+    bag_costmap_every: int = _TRIAL_DEFAULTS["bag_costmap_every"]
+    odom_period_s: float = _TRIAL_DEFAULTS["odom_period_s"]
     views_dir: Path | None = None
     progress: Callable[[float, float], None] | None = None
 
