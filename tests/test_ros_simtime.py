@@ -56,7 +56,13 @@ def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Pa
         assert wait_until(lambda: any(e["kind"] == "clock-jump" for e in log()), 2.0)
         jump = next(e for e in log() if e["kind"] == "clock-jump")
         assert jump["src_s"] > 1000.0 and 500.0 <= jump["dst_s"] < 501.0
-        zeros = [t for t, m in cmd.since(t_jump) if m.linear.x == 0.0]
+
+        # wait (bounded) for the zero command to reach the bus; it must have been sent within 1 s
+        def zeros_since_jump() -> list[float]:
+            return [t for t, m in cmd.since(t_jump) if m.linear.x == 0.0]
+
+        assert wait_until(zeros_since_jump, 2.0)
+        zeros = zeros_since_jump()
         assert zeros and zeros[0] - t_jump <= 1.0
         # Scans and odometry keep coming on the new timeline: the robot goes again.
         assert moving_since(zeros[0], 10.0)
