@@ -171,24 +171,16 @@ def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(b
 def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -> None:
     """The same drive, assessed from its own scans: the answers and R^2 of pivot teach's predictions.
 
-    The simulated VLM's noise is off here (in the teach run, whose config the calibration
-    rebuilds the world and the VLM from): with it on, the two commands draw independent noise
-    and their R^2 differ by sampling alone (about 0.08 standard deviation on ~107 windows).
+    The simulated VLM at its defaults (score noise from the paper's R^2, confusions): its errors
+    belong to the terrain (the error field), so the two commands see the same errors where they
+    look at the same ground (within a few hundredths here), and their R^2 agree.
     """
     import csv
 
     small = ["--set", "sim.lidar_rings=16", "--set", "sim.lidar_columns=256"]
-    exact = [
-        "--set",
-        "sim.vlm.noise=0",
-        "--set",
-        "sim.vlm.noise_relative=[0,0,0]",
-        "--set",
-        "sim.vlm.confusion_rate=0",
-    ]
     teach_dir = tmp_path / "teach"
     args = ["--segment", "grass", "--seed", "1", "--scan-spacing", "1.0", "--out", str(teach_dir), "--json"]
-    teach = _cli(["teach", *args, *small, *exact])
+    teach = _cli(["teach", *args, *small])
     bag = teach["bag"]
     calib = _cli(
         ["calibrate", bag, "--assessor", "sim", "--json", "--no-plots", "--out", str(tmp_path / "c")]

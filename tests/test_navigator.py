@@ -283,9 +283,12 @@ def test_clear_region_is_asked_held_for_revised_and_driven_through() -> None:
     assert q.roi_world()[:, 0].min() == pytest.approx(8.0)
     assert q.roi_polygon[:, 0].min() == pytest.approx(6.0)
     assert q.cloud.xyz[0].tolist() == pytest.approx([9.0, 0.0, 0.45], abs=1e-6)  # sensor 0.95 m up
-    # Still in flight 5 s later: hold again, no second query.
+    # Still in flight 5 s later: hold again, no second query; the robot has not moved, so it does
+    # not plan again before hold_replan_s (10 s) has passed.
+    calls = len(planner.calls)
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=10.0)
     assert step.state is NavState.WAITING and navi.queries == 1 and step.submitted == []
+    assert step.waiting_for == ("r1",) and len(planner.calls) == calls
     assert not navi.answers_ready(12.4) and navi.answers_ready(12.5)
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=12.5)
     tau = 0.37 * 0.3 + 0.34 * 0.2 + 0.29 * 0.1
@@ -307,12 +310,11 @@ def test_clear_region_is_asked_held_for_revised_and_driven_through() -> None:
         ("transition", "semantic"),
         ("submit", None),
         ("transition", "waiting"),
-        ("reuse", None),
         ("query", None),
         ("replan", None),
         ("transition", "nominal"),
     ]
-    q_event = navi.events[4].data
+    q_event = navi.events[3].data
     assert q_event["class"] == "clear" and q_event["scores"] == {"power": 0.3, "vibration": 0.2, "slip": 0.1}
     # the next scan builds a fresh geometric map: the remembered assessment is applied again
     calls = len(planner.calls)
@@ -603,3 +605,26 @@ def test_registered_fake_assessor_drives_the_navigator() -> None:
     assert step.queries[0].tau == pytest.approx(fuse(FakeAssessor(scores=(0.1, 0.1, 0.1)).assess(None)))
     assert step.state is NavState.NOMINAL
     assert navi.events_jsonl().count("\n") == 6
+
+
+@pytest.mark.parametrize("every_s", [10.0, 0.0])
+def test_a_held_robot_plans_again_when_due_moved_or_answered(every_s: float) -> None:
+    """While WAITING and still, planning repeats every hold_replan_s; moving plans at once."""
+    fake = FakeAssessor(scores=(0.3, 0.2, 0.1), latency_s=40.0)
+    navi, planner = make(assessor=fake, hold_replan_s=every_s)
+    assert navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0).state is NavState.WAITING
+    planned = []
+    for t in (2.5, 5.0, 7.5, 10.0, 12.5):
+        calls = len(planner.calls)
+        step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=t)
+        assert step.state is NavState.WAITING and step.waiting_for == ("r1",) and (step.v, step.omega) == (0, 0)
+        planned.append(len(planner.calls) > calls)
+    # Paced: only the tick 10 s after the last planning tick plans; unpaced: every tick.
+    assert planned == ([False, False, False, True, False] if every_s else [True] * 5)
+    # A robot pushed 0.2 m (still held) plans at once.
+    calls = len(planner.calls)
+    navi.tick(SCAN, (2.2, 0.0, 0.0), pose6(2.2), t_s=13.0)
+    assert len(planner.calls) > calls
+    # The answer coming in plans at once too, and the robot drives on.
+    step = navi.tick(SCAN, (2.2, 0.0, 0.0), pose6(2.2), t_s=40.0)
+    assert step.state is NavState.NOMINAL and len(step.queries) == 1 and navi.held_s == pytest.approx(40.0)

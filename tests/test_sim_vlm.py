@@ -98,3 +98,43 @@ def test_uphill_grade_adds_to_power_and_slip() -> None:
     assert up[1] == pytest.approx(flat[1])
     # Downhill: no grade resistance to pay, power clipped at zero, slip unchanged.
     assert down[0] == 0.0 and down[2] == pytest.approx(flat[2])
+
+
+def test_error_field_has_unit_variance_and_a_correlation_length() -> None:
+    from pivot_nav.sim.vlm import ErrorField
+
+    field = ErrorField(seed=3, length_m=4.0)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-300.0, 300.0, (4000, 2))
+    z = np.array([field.at(p) for p in pts])
+    assert z.shape == (4000, ErrorField.CHANNELS)
+    assert np.abs(z.mean(axis=0)).max() < 0.1 and np.abs(z.std(axis=0) - 1.0).max() < 0.1
+    # Squared-exponential correlation: ~0.97 at 1 m, ~0.61 at one length, ~0 at four lengths.
+    for d, lo, hi in ((1.0, 0.9, 1.0), (4.0, 0.45, 0.75), (16.0, -0.1, 0.1)):
+        near = np.array([field.at(p + np.array([d, 0.0])) for p in pts])
+        r = np.mean([np.corrcoef(z[:, c], near[:, c])[0, 1] for c in range(3)])
+        assert lo <= r <= hi, (d, r)
+    # Seeded: the same seed gives the same field, another seed another.
+    assert np.allclose(ErrorField(seed=3, length_m=4.0).at((1.0, 2.0)), field.at((1.0, 2.0)))
+    assert not np.allclose(ErrorField(seed=4, length_m=4.0).at((1.0, 2.0)), field.at((1.0, 2.0)))
+
+
+def test_the_same_terrain_is_answered_with_the_same_error() -> None:
+    """With the error field the noise belongs to the ground; with noise_length_m 0 to the draw."""
+    import pivot_nav.sim  # noqa: F401  (registers "sim")
+    from pivot_nav.cloud import PointCloud
+
+    sc = make_test_scenario("tall-grass", 0)
+    answers = {}
+    for length, noise in ((4.0, None), (0.0, None), (4.0, 0.0)):
+        cfg = PivotConfig()
+        cfg.sim.vlm.noise_length_m = length
+        cfg.sim.vlm.noise = noise
+        cfg.sim.vlm.confusion_rate = 0.0
+        a = semantic.make_assessor("sim", cfg.semantic, world=sc.world, sim_cfg=cfg.sim, seed=0)
+        q = semantic.Query(cloud=PointCloud(xyz=np.zeros((4, 3), np.float32)), roi_polygon=_ROI, pose=_POSE)
+        answers[length, noise] = np.array([[x.power, x.vibration, x.slip] for x in (a.assess(q) for _ in range(20))])
+    assert np.ptp(answers[4.0, None], axis=0).max() == 0.0  # asked 20 times, answered alike
+    assert np.ptp(answers[0.0, None], axis=0).max() > 0.02  # independent draws
+    # The repeated answer still carries the score noise: it is not the noise-free one.
+    assert np.abs(answers[4.0, None][0] - answers[4.0, 0.0][0]).max() > 0.005

@@ -118,6 +118,12 @@ class NavigationConfig(Section):
         "before it until the answer is in; it never enters an unanswered region. Keep it above the "
         "distance driven between two scans (m).",
     )
+    hold_replan_s: float = Field(
+        10.0,
+        ge=0,
+        description="While holding for an answer without moving, plan again from a new scan at most "
+        "this often (s); an answer coming in or the robot moving plans at once; 0: every tick.",
+    )
     max_inflight: int = Field(
         2, ge=1, description="Queries in flight at once (look-ahead queries wait for a free slot)."
     )

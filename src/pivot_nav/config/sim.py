@@ -160,6 +160,14 @@ class SimVlmConfig(Section):
         (0.0, 0.0, 0.0),
         description="Extra noise standard deviation per unit score of (power, vibration, slip).",
     )
+    noise_length_m: float = Field(
+        1.0,
+        ge=0,
+        description=(
+            "Correlation length of the score noise and confusions over the ground (m): the same "
+            "terrain is answered with the same error; 0: independent draws per query."
+        ),
+    )
     confusion_rate: float = Field(
         0.05,
         ge=0,

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
-from pivot_nav.navigation.clock import Clock, WallClock
+from pivot_nav.navigation.clock import Clock, HoldPacer, WallClock
 from pivot_nav.navigation.memory import SemanticMemory
 from pivot_nav.navigation.nominal import (
     CostmapFn,
@@ -135,6 +135,8 @@ class Navigator:
         self.pending_mask: NDArray[np.bool_] | None = None
         self.speed_limit: float | None = None
         self.p_m = self.t_s = self.held_s = 0.0
+        self.pacer = HoldPacer(self.nav.hold_replan_s)
+        self.waiting_for: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ public API
     @property
@@ -173,6 +175,9 @@ class Navigator:
         self.t_s = t
         step = NavStep(self.state, 0.0, 0.0, None, self.costmap, None, timings_ms=_timings())
         step.queries = self.poll(t)  # answers in
+        if self.state is NavState.WAITING and not step.queries and self.pacer.may_skip(pose, t):
+            step.waiting_for = self.waiting_for  # held, nothing new: no need to plan again yet
+            return step
         p = self.progress(pose)
         if self.state is NavState.DONE or p >= self.path.length - self.nav.goal_tolerance_m:
             self._goto(NavState.DONE, t, "route end reached")
@@ -288,9 +293,9 @@ class Navigator:
             result = replanned
         pending = tuple(r.region_id for r in involved if r.pending)
         if pending:
-            self._goto(NavState.WAITING, t, f"waiting for the answer about {', '.join(pending)}")
-            step.state, step.waiting_for = NavState.WAITING, pending
-            return step
+            return self._hold(
+                step, scene.pose, t, pending, f"waiting for the answer about {', '.join(pending)}"
+            )
         if any(r.failed for r in involved):
             why = InterventionReason.ASSESSOR_FAILED
         elif any(r.cls == AssessClass.NO_GO for r in involved):
@@ -328,6 +333,14 @@ class Navigator:
         self.caution_mask = caution_mask if caution_mask.any() else None
         return out
 
+    def _hold(self, step: NavStep, pose: Pose2, t: float, pending: tuple[str, ...], why: str) -> NavStep:
+        """WAITING: zero command while the answers about ``pending`` are in flight."""
+        self._goto(NavState.WAITING, t, why)
+        self.waiting_for = pending
+        self.pacer.mark(pose, t)
+        step.state, step.waiting_for, step.v, step.omega = NavState.WAITING, pending, 0.0, 0.0
+        return step
+
     def _follow(self, step: NavStep, pose: Pose2, plan: Plan, t: float) -> NavStep:
         if self.state in (NavState.SEMANTIC, NavState.WAITING):
             self._log(t, EventKind.REPLAN, ok=True, regions=[r.region_id for r in self.memory.answered()])
@@ -338,11 +351,10 @@ class Navigator:
             if self.footprint.touches(step.costmap, near, self.pending_mask):
                 # The plan reaches a region whose answer is not in yet: hold short of it.
                 pending = tuple(r.region_id for r in self.memory if r.pending)
-                self.nominal.plan = None
-                self._goto(NavState.WAITING, t, f"holding before {', '.join(pending)} for its answer")
-                step.state, step.waiting_for, step.plan = NavState.WAITING, pending, None
-                step.v = step.omega = 0.0
-                return step
+                self.nominal.plan, step.plan = None, None
+                return self._hold(
+                    step, pose, t, pending, f"holding before {', '.join(pending)} for its answer"
+                )
         self.nominal.plan, self.costmap, self.speed_limit = plan, step.costmap, None
         if self.caution_mask is not None and step.costmap is not None:
             within = self.nav.caution_lookahead_m + self.nav.lookahead_m

@@ -15,6 +15,9 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
@@ -260,33 +263,27 @@ def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: 
     grown by ``pad / 2``. Order: the cluster of the first (nearest) fragment first. With
     ``members`` each item is ``(polygon, indices of the fragments in it)``.
     """
-    pairs = [(k, _as_roi_polygon(r, max(pad, 0.05))) for k, r in enumerate(regions)]
-    index = [k for k, q in pairs if q is not None]
-    polys = [q for _, q in pairs if q is not None]
+    index, polys = _roi_polygons(regions, max(pad, 0.05))
     if not polys:
         return []
+    n = len(polys)
     lo = np.array([p.min(axis=0) for p in polys])
     hi = np.array([p.max(axis=0) for p in polys])
-    n = len(polys)
-    parent = list(range(n))
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    gap = np.maximum(0.0, np.maximum(lo[:, None, :] - hi[None, :, :], lo[None, :, :] - hi[:, None, :]))
-    close = np.hypot(gap[..., 0], gap[..., 1]) <= gap_m
-    for a, b in zip(*np.nonzero(np.triu(close, 1)), strict=True):
-        ra, rb = find(int(a)), find(int(b))
-        if ra != rb:
-            parent[max(ra, rb)] = min(ra, rb)
-    groups: dict[int, list[int]] = {}
-    for k in range(n):
-        groups.setdefault(find(k), []).append(k)
+    # Candidate pairs by box centre (within the gap plus both half-diagonals), then the exact box gap.
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    reach = gap_m + 2.0 * float(np.hypot(half[:, 0], half[:, 1]).max())
+    pairs = cKDTree(centre).query_pairs(reach, output_type="ndarray")
+    a, b = pairs[:, 0], pairs[:, 1]
+    gap = np.maximum(0.0, np.maximum(lo[a] - hi[b], lo[b] - hi[a]))
+    keep = np.hypot(gap[:, 0], gap[:, 1]) <= gap_m
+    graph = csr_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    # Clusters in the order of their first fragment.
+    first = np.full(int(labels.max()) + 1, n, dtype=np.intp)
+    np.minimum.at(first, labels, np.arange(n))
     out = []
-    for group in groups.values():
+    for lab in np.argsort(first, kind="stable"):
+        group = np.flatnonzero(labels == lab)
         pts = np.concatenate([polys[k] for k in group])
         poly = hull(_cell_squares(pts, pad) if pad > 0 else pts)
         out.append((poly, [index[k] for k in group]) if members else poly)
@@ -303,6 +300,42 @@ def hull(pts: NDArray[np.float64]) -> NDArray[np.float64]:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
     return np.asarray(pts[h.vertices], dtype=np.float64)
+
+
+def _roi_polygons(regions: Sequence[Any], resolution: float) -> tuple[list[int], list[NDArray[np.float64]]]:
+    """Query-ready polygons of ``regions`` and their indices (regions without a finite vertex dropped).
+
+    The planner's fragments are mostly cell squares: regions with the same vertex count are
+    checked together (finite vertices, area by the shoelace formula); the rest one by one.
+    """
+    arrays = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in regions]
+    out: dict[int, NDArray[np.float64]] = {}
+    by_count: dict[int, list[int]] = {}
+    for k, a in enumerate(arrays):
+        by_count.setdefault(a.shape[0], []).append(k)
+    for n, ks in by_count.items():
+        if n < 3:
+            for k in ks:
+                q = _as_roi_polygon(arrays[k], resolution)
+                if q is not None:
+                    out[k] = q
+            continue
+        stack = np.stack([arrays[k] for k in ks])
+        finite = np.isfinite(stack).all(axis=(1, 2))
+        x, y = stack[..., 0], stack[..., 1]
+        area = 0.5 * np.abs(
+            np.einsum("ij,ij->i", x, np.roll(y, -1, axis=1))
+            - np.einsum("ij,ij->i", y, np.roll(x, -1, axis=1))
+        )
+        for k, ok in zip(ks, finite & (area > 1e-9), strict=True):
+            if ok:
+                out[k] = arrays[k]
+            else:
+                q = _as_roi_polygon(arrays[k], resolution)
+                if q is not None:
+                    out[k] = q
+    index = sorted(out)
+    return index, [out[k] for k in index]
 
 
 def _as_roi_polygon(poly: Any, resolution: float) -> NDArray[np.float64] | None:

@@ -99,6 +99,9 @@ class ClosedLoop:
         recorder: a trial bag recorder (or None).
         can_plan: the operator's hand-back test (the robot's own geometric costmap and a fresh
             C-BIT* plan from its current scan); None: the operator drives past the blockage.
+        real_answers: the assessor answers in real time (a VLM endpoint, not the simulated VLM):
+            while one of its queries is in flight the simulator's clock runs no faster than the
+            wall clock, so the answer's real latency is what the robot waits in the simulation.
     """
 
     def __init__(
@@ -113,9 +116,12 @@ class ClosedLoop:
         clock: ManualClock,
         recorder: Any = None,
         can_plan: Callable[[], bool] | None = None,
+        real_answers: bool = False,
     ) -> None:
         self.env, self.nav, self.op, self.path, self.cfg, self.opts = env, nav, operator, path, cfg, opts
         self.clock, self.recorder, self.can_plan = clock, recorder, can_plan
+        self.real_answers = real_answers
+        self._pace_from: tuple[float, float] | None = None
         self.timer = StageTimer()
         self.samples = _Samples()
         self.interventions: list[InterventionRecord] = []
@@ -140,6 +146,8 @@ class ClosedLoop:
     def step(self) -> bool:
         """One control period; returns False when the trial is over (route end)."""
         env, nav, opts = self.env, self.nav, self.opts
+        if self.real_answers:
+            self._pace()
         if self._tick_due():
             step = self._tick()
             if step.done:
@@ -214,6 +222,21 @@ class ClosedLoop:
             return True
         # Holding for an answer: tick as soon as it is in.
         return self.nav.state is NavState.WAITING and self.nav.answers_ready(float(env.time_s))
+
+    def _pace(self) -> None:
+        """While a real answer is in flight, keep the simulator's clock behind the wall clock."""
+        desk = self.nav.desk
+        if desk is None or not desk.inflight:
+            self._pace_from = None
+            return
+        sim_t, wall_t = float(self.env.time_s), time.monotonic()
+        if self._pace_from is None:
+            self._pace_from = (sim_t, wall_t)
+            return
+        ahead = (sim_t - self._pace_from[0]) - (wall_t - self._pace_from[1])
+        while ahead > 0 and not self.nav.answers_ready(sim_t):
+            time.sleep(min(ahead, 0.01))
+            ahead = (sim_t - self._pace_from[0]) - (time.monotonic() - self._pace_from[1])
 
     def _tick(self) -> NavStep:
         env, nav = self.env, self.nav

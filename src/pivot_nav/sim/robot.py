@@ -26,6 +26,13 @@ __all__ = ["GRAVITY", "Robot", "RobotState", "Surface"]
 
 GRAVITY = 9.80665
 
+#: Wheel speed (m/s) below which wheels commanded to stop are at rest.
+_REST_SPEED = 1e-3
+
+
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
 
 @dataclass
 class RobotState:
@@ -84,6 +91,8 @@ class Robot:
         self._contact_pts = np.concatenate([*edge, inner], axis=0)
         self._slope_pts = np.array([[L / 2, 0.0], [-L / 2, 0.0], [0.0, W / 2], [0.0, -W / 2]])
         self.voltage = self.response.battery_voltage
+        self._surface_memo: tuple[tuple[float, ...], Surface] | None = None
+        self._collides_memo: tuple[tuple[float, ...], bool] | None = None
 
     @staticmethod
     def _to_world(pts: NDArray[np.float64], x: float, y: float, yaw: float) -> NDArray[np.float64]:
@@ -103,9 +112,15 @@ class Robot:
 
     def collides(self, world: World, x: float, y: float, yaw: float) -> bool:
         """True when the footprint at (x, y, yaw) touches a non-traversable object in its height band."""
+        key = (id(world), x, y, yaw)
+        if self._collides_memo is not None and self._collides_memo[0] == key:
+            return self._collides_memo[1]  # at rest: the same pose is checked every step
         pts = self._to_world(self._contact_pts, x, y, yaw)
-        hit = world.blocking_at(pts, clearance=self.response.collision_height, height=self.robot.height)
-        return bool(hit.any())
+        hit = bool(
+            world.blocking_at(pts, clearance=self.response.collision_height, height=self.robot.height).any()
+        )
+        self._collides_memo = (key, hit)
+        return hit
 
     def settle(self, world: World) -> None:
         """Set z, roll and pitch from the ground under the footprint."""
@@ -119,17 +134,21 @@ class Robot:
     def surface_at(self, world: World) -> Surface:
         """Footprint-averaged material parameters and the uphill grade along the heading."""
         st = self.state
+        key = (id(world), st.x, st.y, st.yaw, st.pitch)
+        if self._surface_memo is not None and self._surface_memo[0] == key:
+            return self._surface_memo[1]  # at rest: the footprint has not moved
         pts = self._to_world(self._surface_pts, st.x, st.y, st.yaw)
         mats = world.materials
-        obj = world.object_material_at(pts)
-        ground = world.ground_material_at(pts)
+        i, j, inside = world.cells(pts)
+        obj = np.where(inside, world.obj_mat[i, j], NO_MATERIAL)
+        ground = np.where(inside, world.ground_mat[i, j], world.default_material)
         # Traversable objects (vegetation, curbs) are what the wheels and the body push through.
-        use_obj = (obj != NO_MATERIAL) & mats.traversable[np.where(obj != NO_MATERIAL, obj, 0)]
+        has_obj = obj != NO_MATERIAL
+        use_obj = has_obj & mats.traversable[np.where(has_obj, obj, 0)]
         m = np.where(use_obj, obj, ground)
         veg_drag = float(np.mean(np.where(use_obj, mats.drag[np.where(use_obj, obj, 0)], 0.0)))
-        vals, counts = np.unique(m, return_counts=True)
-        return Surface(
-            material=int(vals[np.argmax(counts)]),
+        surface = Surface(
+            material=int(np.argmax(np.bincount(m))),
             rolling_resistance=float(np.mean(mats.rolling_resistance[m])),
             roughness=float(np.mean(mats.roughness[m])),
             slip=float(np.mean(mats.slip[m])),
@@ -137,36 +156,45 @@ class Robot:
             drag=veg_drag,
             grade=-math.tan(st.pitch),
         )
+        self._surface_memo = (key, surface)
+        return surface
 
     def step(self, world: World, v_cmd: float, omega_cmd: float, dt: float, rng: np.random.Generator) -> bool:
         """Advance by ``dt`` under a velocity command; returns True when the move collided."""
         rc, rsp, st = self.robot, self.response, self.state
-        v_cmd = float(np.clip(v_cmd, -rc.max_speed, rc.max_speed))
-        omega_cmd = float(np.clip(omega_cmd, -rc.max_yaw_rate, rc.max_yaw_rate))
+        v_cmd = _clamp(float(v_cmd), -rc.max_speed, rc.max_speed)
+        omega_cmd = _clamp(float(omega_cmd), -rc.max_yaw_rate, rc.max_yaw_rate)
         surf = self.surface_at(world)
         self.surface = surf
         # Wheel speed: first-order lag with an acceleration limit.
         dv = (v_cmd - st.v_wheel) * (1.0 - math.exp(-dt / rsp.accel_time_constant))
-        dv = float(np.clip(dv, -rsp.max_accel * dt, rsp.max_accel * dt))
+        dv = _clamp(dv, -rsp.max_accel * dt, rsp.max_accel * dt)
         v_wheel = st.v_wheel + dv
+        if v_cmd == 0.0 and abs(v_wheel) < _REST_SPEED:
+            # The wheels stop (the lag would only approach zero): the robot comes to rest.
+            dv, v_wheel = -st.v_wheel, 0.0
         slip = (
             surf.slip
             + rsp.slope_slip_gain * max(surf.grade, 0.0)
             + rsp.slip_noise * float(rng.standard_normal())
         )
-        slip = float(np.clip(slip, 0.0, 0.95))
+        slip = _clamp(slip, 0.0, 0.95)
         v = v_wheel * (1.0 - slip)
         omega = omega_cmd * (1.0 - 0.5 * slip)
-        yaw_mid = st.yaw + 0.5 * omega * dt
-        nx = st.x + v * math.cos(yaw_mid) * dt
-        ny = st.y + v * math.sin(yaw_mid) * dt
-        nyaw = float(wrap_angle(st.yaw + omega * dt))
+        moved = v != 0.0 or omega != 0.0
+        if moved:
+            yaw_mid = st.yaw + 0.5 * omega * dt
+            nx = st.x + v * math.cos(yaw_mid) * dt
+            ny = st.y + v * math.sin(yaw_mid) * dt
+            nyaw = float(wrap_angle(st.yaw + omega * dt))
+        else:
+            nx, ny, nyaw = st.x, st.y, st.yaw  # at rest: the pose (and its checks) stay as they are
         collided = self.collides(world, nx, ny, nyaw)
         accel = (v - st.v) / dt
         wheel_accel = dv / dt
         if collided:
             v_wheel, v, omega, accel, wheel_accel = 0.0, 0.0, 0.0, -st.v / dt, 0.0
-        else:
+        elif moved:
             st.x, st.y, st.yaw = nx, ny, nyaw
             self.settle(world)
         st.accel = accel

@@ -22,7 +22,7 @@ from pivot_nav.config import PivotConfig
 from pivot_nav.sim.env import SimEnvironment
 from pivot_nav.sim.recorder import BagRecorder, MemoryRecorder, Recorder
 from pivot_nav.sim.scenario import Scenario
-from pivot_nav.sim.vlm import region_scores
+from pivot_nav.sim.vlm import error_field, region_scores
 
 __all__ = ["TeachResult", "follow_path", "run_teach", "teach_predictions", "write_predictions"]
 
@@ -121,6 +121,7 @@ def teach_predictions(
     w = cfg.sim.predictions_window_m
     stride = cfg.grounding.stride_m
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7117]))
+    field = error_field(cfg.sim.vlm, int(seed))  # the closed loop's and `pivot calibrate`'s VLM errs alike
     half_w = 0.5 * cfg.robot.width
     out = []
     total = float(odom_distance[-1]) if odom_distance.size else 0.0
@@ -140,6 +141,7 @@ def teach_predictions(
                 mass=cfg.robot.mass,
                 heading=math.atan2(float(heading[1]), float(heading[0])),
                 slope_slip_gain=cfg.sim.response.slope_slip_gain,
+                field=field,
             )
             out.append((round(d, 3), p, v, s))
         d += stride

@@ -488,6 +488,7 @@ def run_trial(
     loop = ClosedLoop(
         env, nav, operator or Operator.from_config(scenario, path, cfg), path, cfg, opts,
         clock=clock, recorder=recorder, can_plan=geometric_check(env, path, cfg),
+        real_answers=pivot and not bool(assessor.simulated),
     )  # fmt: skip
     max_time = (
         opts.max_time_s

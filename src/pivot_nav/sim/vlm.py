@@ -9,16 +9,19 @@ grade, vibration from roughness, slip from slip tendency and grade), with probab
 ``confusion_rate`` those of another traversable material, with probability ``false_stop_rate``
 as no-go (a stopper that is not there), plus Gaussian score noise. The noise defaults to what
 the paper's R^2 imply: ``sd(true scores) * sqrt(1/R^2 - 1)`` per score, the spread taken over
-the traversable materials of the table. The latency of each answer is drawn from a log-normal
-(median ``latency_s``, shape ``latency_sigma``, at least ``latency_min_s``), reported in
-``Assessment.latency_s`` and, unless ``sleep`` is set, not waited for here: the caller resolves
-the answer after that latency on its own clock. Every answer is marked ``simulated=True`` and
-carries the model label ``cfg.model``.
+the traversable materials of the table. Score noise and confusion are properties of the terrain
+shown, not of the draw (:class:`ErrorField`, correlation length ``noise_length_m``): a VLM shown
+the same ground twice errs the same way, and two drives past it see the same error. The latency
+of each answer is drawn from a log-normal (median ``latency_s``, shape ``latency_sigma``, at
+least ``latency_min_s``), reported in ``Assessment.latency_s`` and, unless ``sleep`` is set, not
+waited for here: the caller resolves the answer after that latency on its own clock. Every
+answer is marked ``simulated=True`` and carries the model label ``cfg.model``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import time
 from typing import Any
 
@@ -31,8 +34,10 @@ from pivot_nav.sim.robot import GRAVITY
 from pivot_nav.sim.world import World
 
 __all__ = [
+    "ErrorField",
     "SimAssessor",
     "draw_latency",
+    "error_field",
     "material_scores",
     "region_scores",
     "score_noise",
@@ -97,6 +102,43 @@ def score_noise(cfg: SimVlmConfig, materials: MaterialTable, *, mass: float = 28
     return np.asarray(spread * np.sqrt(1.0 / r2 - 1.0), dtype=np.float64)
 
 
+class ErrorField:
+    """The simulated VLM's errors over the ground: smooth Gaussian fields seeded per world.
+
+    Five unit-variance fields (noise of power, vibration and slip; whether the material is
+    confused; which material it is confused with) with squared-exponential correlation of
+    length ``length_m``, drawn as random Fourier features (``features`` cosines each). The
+    answer for a ROI takes their values at the ROI's centre, so asking about the same terrain
+    again, or from another drive past it, gives the same error.
+    """
+
+    CHANNELS = 5
+
+    def __init__(self, *, seed: int, length_m: float, features: int = 256) -> None:
+        if not length_m > 0:
+            raise ValueError(f"ErrorField needs length_m > 0, got {length_m}")
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7227]))
+        self.length_m = float(length_m)
+        self._omega = rng.standard_normal((self.CHANNELS, features, 2)) / self.length_m
+        self._phase = rng.uniform(0.0, 2.0 * np.pi, (self.CHANNELS, features))
+        self._scale = math.sqrt(2.0 / features)
+
+    def at(self, xy: Any) -> NDArray[np.float64]:
+        """The five field values (standard normal marginals) at a world point."""
+        p = np.asarray(xy, dtype=np.float64).reshape(2)
+        return np.asarray(self._scale * np.cos(self._omega @ p + self._phase).sum(axis=1), dtype=np.float64)
+
+    @staticmethod
+    def uniform(z: float) -> float:
+        """A field value mapped to a uniform in [0, 1) (the standard normal CDF)."""
+        return min(0.5 * (1.0 + math.erf(z / math.sqrt(2.0))), 1.0 - 1e-12)
+
+
+def error_field(cfg: SimVlmConfig, seed: int) -> ErrorField | None:
+    """The error field of ``cfg`` for a seed (None when ``noise_length_m`` is 0: per-query draws)."""
+    return ErrorField(seed=seed, length_m=cfg.noise_length_m) if cfg.noise_length_m > 0 else None
+
+
 def region_scores(
     world: World,
     polygon: Any,
@@ -107,6 +149,7 @@ def region_scores(
     heading: float | None = None,
     slope_slip_gain: float = 0.5,
     seen: NDArray[np.intp] | None = None,
+    field: ErrorField | None = None,
 ) -> tuple[float, float, float, str]:
     """Noisy (power, vibration, slip) for a world polygon, and the material it answered for.
 
@@ -125,6 +168,8 @@ def region_scores(
     ``cfg.false_stop_rate`` a no-go (material ``"false-stop"``). With the direction of travel
     ``heading`` (rad, world frame) the uphill grade of the ROI's ground adds to power (grade
     resistance) and slip (``slope_slip_gain`` per unit grade), as the robot model has it.
+    With ``field`` the score noise and the confusion come from the error field at the ROI's
+    centre instead of ``rng`` (misses and false stops stay per query).
     """
     cfg = cfg or SimVlmConfig()
     poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
@@ -144,6 +189,11 @@ def region_scores(
     # stream of the next.
     u_miss, u_conf, u_false = rng.uniform(size=3)
     noise = rng.standard_normal(3)
+    u_which = float(rng.uniform())
+    score_z = noise
+    if field is not None and pts.shape[0]:
+        z = field.at(pts.mean(axis=0))
+        score_z, u_conf, u_which = z[:3], field.uniform(float(z[3])), field.uniform(float(z[4]))
     if stopper and (u_miss >= cfg.stopper_miss_rate or not trav.any()):
         sid, scount = ids[~trav], counts[~trav]
         dominant = int(sid[np.argmax(scount)])
@@ -162,7 +212,7 @@ def region_scores(
     if u_conf < cfg.confusion_rate:
         others = [m.id for m in world.materials.materials if m.traversable and m.id != dominant]
         if others:
-            dominant = int(others[int(rng.integers(len(others)))])
+            dominant = int(others[min(int(u_which * len(others)), len(others) - 1)])
             scores = table[dominant].copy()
     if heading is not None:
         grade = _grade(world, pts, heading)
@@ -170,7 +220,7 @@ def region_scores(
     sigma = score_noise(cfg, world.materials, mass=mass) + np.asarray(cfg.noise_relative) * np.clip(
         scores, 0.0, 1.0
     )
-    scores = np.clip(scores + sigma * noise, 0.0, 1.0)
+    scores = np.clip(scores + sigma * score_z, 0.0, 1.0)
     return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
 
 
@@ -230,6 +280,7 @@ class SimAssessor:
         self._rng = np.random.default_rng(answers)
         self._latency_rng = np.random.default_rng(latencies)
         self.seed = int(seed)
+        self.field = error_field(self.cfg, self.seed)
         self.last_latency_s = 0.0
         self._count = 0
 
@@ -249,6 +300,7 @@ class SimAssessor:
             heading=heading,
             slope_slip_gain=self.slope_slip_gain,
             seen=_seen_materials(query),
+            field=self.field,
         )
         latency = draw_latency(self.cfg, self._latency_rng)
         self.last_latency_s = latency
