@@ -617,7 +617,8 @@ def test_a_held_robot_plans_again_when_due_moved_or_answered(every_s: float) -> 
     for t in (2.5, 5.0, 7.5, 10.0, 12.5):
         calls = len(planner.calls)
         step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=t)
-        assert step.state is NavState.WAITING and step.waiting_for == ("r1",) and (step.v, step.omega) == (0, 0)
+        assert step.state is NavState.WAITING and step.waiting_for == ("r1",)
+        assert (step.v, step.omega) == (0.0, 0.0)
         planned.append(len(planner.calls) > calls)
     # Paced: only the tick 10 s after the last planning tick plans; unpaced: every tick.
     assert planned == ([False, False, False, True, False] if every_s else [True] * 5)

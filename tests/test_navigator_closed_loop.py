@@ -168,7 +168,8 @@ def test_trial_bag_has_navigation_topics(cfg: PivotConfig, tmp_path) -> None:
         n_assess = sum(e["kind"] in ("submit", "query", "reuse", "late-answer") for e in piv.events)
         assert topics["/navigation/assessment"] == ("std_msgs/msg/String", n_assess)
         assert topics["/odom"][0] == "nav_msgs/msg/Odometry"
-        assert topics["/ouster/points"][1] == -(-piv.ticks // 5)
+        # Every 5th scan the robot took (a held robot between planning ticks takes none).
+        assert topics["/ouster/points"][1] == -(-piv.scans // 5) and 0 < piv.scans <= piv.ticks
         conns = [c for c in reader.connections if c.topic == "/navigation/assessment"]
         records = [json.loads(reader.deserialize(raw, conns[0].msgtype).data)
                    for _, _, raw in reader.messages(connections=conns)]  # fmt: skip

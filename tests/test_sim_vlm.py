@@ -133,7 +133,8 @@ def test_the_same_terrain_is_answered_with_the_same_error() -> None:
         cfg.sim.vlm.confusion_rate = 0.0
         a = semantic.make_assessor("sim", cfg.semantic, world=sc.world, sim_cfg=cfg.sim, seed=0)
         q = semantic.Query(cloud=PointCloud(xyz=np.zeros((4, 3), np.float32)), roi_polygon=_ROI, pose=_POSE)
-        answers[length, noise] = np.array([[x.power, x.vibration, x.slip] for x in (a.assess(q) for _ in range(20))])
+        got = [a.assess(q) for _ in range(20)]
+        answers[length, noise] = np.array([[x.power, x.vibration, x.slip] for x in got])
     assert np.ptp(answers[4.0, None], axis=0).max() == 0.0  # asked 20 times, answered alike
     assert np.ptp(answers[0.0, None], axis=0).max() > 0.02  # independent draws
     # The repeated answer still carries the score noise: it is not the noise-free one.

@@ -201,6 +201,12 @@ class Navigator:
             return self._intervene(step, pose, p, result, InterventionReason.NO_PATH, [])
         return self._semantic(step, scene, result)  # SEMANTIC -> WAITING / NOMINAL / INTERVENTION
 
+    def wants_scan(self, pose: Pose2, t_s: float) -> bool:
+        """Whether a tick at ``t_s`` would look at its scan (a held, unmoved robot between
+        planning ticks does not: a simulator may skip rendering one)."""
+        held = self.state is NavState.WAITING and not self.answers_ready(t_s)
+        return not (held and self.pacer.may_skip(_pose2(pose), t_s))
+
     def poll(self, t_s: float) -> list[AssessmentRecord]:
         """Take in the answers that arrived by ``t_s`` (and log abandoned ones as ignored)."""
         if self.desk is None:

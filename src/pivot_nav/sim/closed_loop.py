@@ -122,6 +122,8 @@ class ClosedLoop:
         self.clock, self.recorder, self.can_plan = clock, recorder, can_plan
         self.real_answers = real_answers
         self._pace_from: tuple[float, float] | None = None
+        self._scan: Any = None
+        self.scans = 0
         self.timer = StageTimer()
         self.samples = _Samples()
         self.interventions: list[InterventionRecord] = []
@@ -241,7 +243,10 @@ class ClosedLoop:
     def _tick(self) -> NavStep:
         env, nav = self.env, self.nav
         t0 = time.perf_counter()
-        scan = env.scan()
+        if self._scan is None or nav.wants_scan(env.pose, float(env.time_s)):
+            self._scan = env.scan()  # (a held robot between planning ticks ignores its scan)
+            self.scans += 1
+        scan = self._scan
         self.timer.add("scan", (time.perf_counter() - t0) * 1e3)
         self.clock.set(float(env.time_s))
         t0 = time.perf_counter()

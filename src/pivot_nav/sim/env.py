@@ -281,6 +281,8 @@ class SimEnvironment:
         return times
 
     def _emit(self, t0: int, t1: int) -> None:
+        if min(self._next.values()) > t1:
+            return  # nothing due in this step (1 Hz recording: most steps)
         rec, st, rsp = self.recorder, self.robot.state, self.cfg.sim.response
         q = quaternion_rpy(st.roll, st.pitch, st.yaw)
         for t in self._due("battery", t1):

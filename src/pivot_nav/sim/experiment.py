@@ -12,6 +12,7 @@ directory; each names the VLM that answered.
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -271,6 +272,12 @@ def run_experiment(
     return ExperimentResult(trials=results, results=doc, wall_s=wall, jobs=jobs, vlm=vlm, seeds=tuple(worlds))
 
 
+def _worker_init(threads: int) -> None:
+    import numba
+
+    numba.set_num_threads(min(threads, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+
+
 class _InlineQueue:
     def __init__(self, fn: ProgressFn) -> None:
         self.fn = fn
@@ -285,10 +292,16 @@ def _run_parallel(jobs: list[dict[str, Any]], workers: int, progress: ProgressFn
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = mp.get_context("spawn")
+    n = min(workers, len(jobs))
+    threads = max(1, (os.cpu_count() or 1) // n)  # numba's parallel ray marcher: no oversubscription
     with ctx.Manager() as manager:
         q = manager.Queue() if progress is not None else None
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
-            futures = {pool.submit(run_job, job, q): job["id"] for job in jobs}
+        with ProcessPoolExecutor(
+            max_workers=n, mp_context=ctx, initializer=_worker_init, initargs=(threads,)
+        ) as pool:
+            # Longest first (PIVOT trials hold for answers and ask): the last worker finishes sooner.
+            order = sorted(jobs, key=lambda j: j["method"] != "pivot")
+            futures = {pool.submit(run_job, job, q): job["id"] for job in order}
             pending = set(futures)
             while pending:
                 _done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)

@@ -115,9 +115,11 @@ class Robot:
         key = (id(world), x, y, yaw)
         if self._collides_memo is not None and self._collides_memo[0] == key:
             return self._collides_memo[1]  # at rest: the same pose is checked every step
-        pts = self._to_world(self._contact_pts, x, y, yaw)
+        cells = world.posed_cells(self._contact_pts, x, y, yaw)
         hit = bool(
-            world.blocking_at(pts, clearance=self.response.collision_height, height=self.robot.height).any()
+            world.blocking_in(
+                *cells, clearance=self.response.collision_height, height=self.robot.height
+            ).any()
         )
         self._collides_memo = (key, hit)
         return hit
@@ -125,7 +127,8 @@ class Robot:
     def settle(self, world: World) -> None:
         """Set z, roll and pitch from the ground under the footprint."""
         st = self.state
-        z = world.ground_height_at(self._to_world(self._slope_pts, st.x, st.y, st.yaw))
+        i, j, inside = world.posed_cells(self._slope_pts, st.x, st.y, st.yaw)
+        z = np.where(inside, world.ground_z[i, j], 0.0)
         zf, zb, zl, zr = (float(v) for v in z)
         st.z = 0.5 * (zf + zb)
         st.pitch = -math.atan2(zf - zb, self.robot.length)
@@ -137,9 +140,8 @@ class Robot:
         key = (id(world), st.x, st.y, st.yaw, st.pitch)
         if self._surface_memo is not None and self._surface_memo[0] == key:
             return self._surface_memo[1]  # at rest: the footprint has not moved
-        pts = self._to_world(self._surface_pts, st.x, st.y, st.yaw)
         mats = world.materials
-        i, j, inside = world.cells(pts)
+        i, j, inside = world.posed_cells(self._surface_pts, st.x, st.y, st.yaw)
         obj = np.where(inside, world.obj_mat[i, j], NO_MATERIAL)
         ground = np.where(inside, world.ground_mat[i, j], world.default_material)
         # Traversable objects (vegetation, curbs) are what the wheels and the body push through.

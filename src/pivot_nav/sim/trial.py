@@ -113,6 +113,7 @@ class TrialResult:
     plan_sources: dict[str, int] = field(default_factory=dict)
     vlm_wait_s: float = 0.0
     tick_ms: tuple[float, float] = (0.0, 0.0)
+    scans: int = 0
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (no track arrays)."""
@@ -125,6 +126,7 @@ class TrialResult:
             "sim_time_s": self.sim_time_s,
             "wall_s": self.wall_s,
             "ticks": self.ticks,
+            "scans": self.scans,
             "planner_calls": self.planner_calls,
             "plan_reuses": self.plan_reuses,
             "plan_sources": self.plan_sources,
@@ -523,6 +525,7 @@ def run_trial(
         events=[e.to_dict() for e in nav.events],
         timings=loop.timer.as_dict(),
         ticks=loop.ticks,
+        scans=loop.scans,
         wall_s=time.perf_counter() - wall0,
         sim_time_s=float(env.time_s),
         completed=loop.completed,

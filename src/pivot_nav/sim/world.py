@@ -163,12 +163,23 @@ class World:
 
     def cells(self, xy: Any) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
         """Row, column indices (clipped) and an in-bounds mask of (N, 2) points."""
-        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        from pivot_nav.sim._cells import raster_cells
+
+        p = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
         h, w = self.shape
-        j = np.floor((p[:, 0] - self.origin[0]) / self.resolution).astype(np.intp)
-        i = np.floor((p[:, 1] - self.origin[1]) / self.resolution).astype(np.intp)
-        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-        return np.clip(i, 0, h - 1), np.clip(j, 0, w - 1), inside
+        return raster_cells(p, float(self.origin[0]), float(self.origin[1]), float(self.resolution), h, w)  # type: ignore[no-any-return]
+
+    def posed_cells(
+        self, body: NDArray[np.float64], x: float, y: float, yaw: float
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+        """:meth:`cells` of body-frame points (N, 2) at the pose (x, y, yaw) in the world."""
+        from pivot_nav.sim._cells import posed_cells
+
+        h, w = self.shape
+        return posed_cells(  # type: ignore[no-any-return]
+            body, float(x), float(y), float(yaw), float(self.origin[0]), float(self.origin[1]),
+            float(self.resolution), h, w,
+        )  # fmt: skip
 
     def ground_height_at(self, xy: Any) -> NDArray[np.float64]:
         """Ground height (N,) at points; 0 outside the raster."""
@@ -196,7 +207,18 @@ class World:
 
     def blocking_at(self, xy: Any, *, clearance: float = 0.2, height: float = 0.83) -> NDArray[np.bool_]:
         """True (N,) where a non-traversable object occupies the band [clearance, height] above ground."""
-        i, j, inside = self.cells(xy)
+        return self.blocking_in(*self.cells(xy), clearance=clearance, height=height)
+
+    def blocking_in(
+        self,
+        i: NDArray[np.intp],
+        j: NDArray[np.intp],
+        inside: NDArray[np.bool_],
+        *,
+        clearance: float = 0.2,
+        height: float = 0.83,
+    ) -> NDArray[np.bool_]:
+        """:meth:`blocking_at` of cells given by :meth:`cells` (or :meth:`posed_cells`)."""
         mat = self.obj_mat[i, j]
         has = inside & (mat != NO_MATERIAL)
         trav = self.materials.traversable[np.where(has, mat, 0)]
