@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from pivot_nav.config import PivotConfig, apply_overrides
@@ -110,6 +111,12 @@ def test_many_seeds_one_world_each_with_a_csv_of_every_run(cfg: PivotConfig, tmp
     doc = exp.results
     assert doc["seeds"] == [3, 5] and doc["trials"] == 4 and doc["trials_per_seed"] == 2
     assert doc["vlm"] == "none (geometry only)"
+    # Where the time went: per trial and per tick, averaged over the four geometry runs.
+    comp = doc["compute"]["geometry"]
+    assert comp["trials"] == 4 and comp["ticks_mean"] == np.mean([t.ticks for t in exp.trials])
+    assert set(comp["per_tick_ms"]) == {"scan", "costmap", "plan", "views", "assessor", "sim"}
+    assert comp["per_tick_ms"]["scan"] > 0 and comp["per_tick_ms"]["views"] == 0
+    assert comp["scans_mean"] > 0 and comp["wall_s_mean"] > 0
     assert [(j["scenario_seed"], j["seed"]) for j in exp.jobs] == [(3, 3), (3, 1003), (5, 5), (5, 1005)]
     scenario = build_scenario(seed=3, segment="all", cfg_json=cfg.model_dump_json(), test_kind="door")
     paths = write_outputs(tmp_path, exp, scenario)

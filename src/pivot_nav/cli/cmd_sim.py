@@ -82,7 +82,13 @@ def run_sim_command(
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from pivot_nav.sim.evaluation import format_table_rich
-    from pivot_nav.sim.experiment import build_scenario, parse_seeds, run_experiment, write_outputs
+    from pivot_nav.sim.experiment import (
+        build_scenario,
+        format_compute,
+        parse_seeds,
+        run_experiment,
+        write_outputs,
+    )
 
     methods = _methods(method)
     with exit_on_error(json_out, code=EXIT_BAD_INPUT):
@@ -146,6 +152,8 @@ def run_sim_command(
             f"VLM queries: {queries}   wall time: {exp.wall_s:.1f} s   "
             f"run directory: {run.path}   map: {paths['map'].name}   runs: {paths['runs'].name}"
         )
+        for line in format_compute(exp.results.get("compute", {})):
+            console.print(line)
     return exp.results
 
 

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from pivot_nav.errors import PivotError
 from pivot_nav.sim.evaluation import SEGMENT_NAMES, format_table_markdown, results_document
 from pivot_nav.sim.trial import FAULTS, METHODS, TrialOptions, TrialResult, run_trial
@@ -269,6 +271,7 @@ def run_experiment(
         [r.metrics for r in results], wall_s=wall, segment_names=names, vlm=vlm, seeds=worlds
     )
     doc["trials_per_seed"] = int(trials)
+    doc["compute"] = compute_summary(results)
     return ExperimentResult(trials=results, results=doc, wall_s=wall, jobs=jobs, vlm=vlm, seeds=tuple(worlds))
 
 
@@ -276,6 +279,43 @@ def _worker_init(threads: int) -> None:
     import numba
 
     numba.set_num_threads(min(threads, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+
+
+def compute_summary(trials: Sequence[TrialResult]) -> dict[str, dict[str, Any]]:
+    """Where the wall time of each method's trials went: per trial (mean) and per navigator tick.
+
+    ``per_tick_ms`` divides each stage's total (scan rendering, costmap, planning, views,
+    assessor, and the simulator's stepping between ticks, ``sim``) by the ticks of the trial,
+    averaged over the trials.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for method in sorted({t.method for t in trials}):
+        ts = [t for t in trials if t.method == method]
+        stages = list(ts[0].timings) if ts else []
+        per_tick = {
+            k: float(np.mean([t.timings[k]["total_ms"] / max(t.ticks, 1) for t in ts])) for k in stages
+        }
+        out[method] = {
+            "trials": len(ts),
+            "wall_s_mean": float(np.mean([t.wall_s for t in ts])),
+            "cpu_s_mean": float(np.mean([t.cpu_s for t in ts])),
+            "ticks_mean": float(np.mean([t.ticks for t in ts])),
+            "scans_mean": float(np.mean([t.scans for t in ts])),
+            "per_tick_ms": {k: round(v, 2) for k, v in per_tick.items()},
+        }
+    return out
+
+
+def format_compute(compute: dict[str, dict[str, Any]]) -> list[str]:
+    """One console line per method: wall and CPU per trial, ticks, and the per-tick breakdown."""
+    lines = []
+    for method, c in compute.items():
+        tick = ", ".join(f"{k} {v:.1f}" for k, v in c["per_tick_ms"].items() if v > 0)
+        lines.append(
+            f"{method}: {c['wall_s_mean']:.1f} s wall, {c['cpu_s_mean']:.1f} s CPU per trial, "
+            f"{c['ticks_mean']:.0f} ticks ({c['scans_mean']:.0f} scans); per tick (ms): {tick}"
+        )
+    return lines
 
 
 class _InlineQueue:
