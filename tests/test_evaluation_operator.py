@@ -171,3 +171,38 @@ def test_the_operator_never_hands_back_a_robot_touching_a_stopper() -> None:
     # The robot would "plan" anywhere here; the door at 20 m is behind its rear at the handback.
     assert done.p_end_m > 20.0 + 0.5 * cfg.robot.length
     assert not env.robot.collides(env.world, *env.true_pose)
+
+
+def test_the_hand_back_check_keeps_perceiving_from_the_takeover_start() -> None:
+    """A check with a memory is reset when the takeover starts and fed a scan at every step
+    before the first question, so what the LiDAR saw on the way is still there when asked."""
+    sc = make_test_scenario("asphalt", 0, length=60.0)
+    path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
+    cfg = PivotConfig()
+    cfg.sim.operator.check_every_m = 1.0
+    cfg.sim.operator.min_advance_m = 4.0
+    cfg.sim.operator.handback_successes = 1
+    op = Operator.from_config(sc, path, cfg)
+    env = SimEnvironment(sc, cfg, seed=0)
+    env.teleport_along_path(10.0, count_distance=False)
+    log: list[tuple[str, float]] = []
+
+    class Check:
+        def reset(self) -> None:
+            log.append(("reset", env.path_progress()[0]))
+
+        def observe(self) -> None:
+            log.append(("observe", env.path_progress()[0]))
+
+        def __call__(self) -> bool:
+            log.append(("ask", env.path_progress()[0]))
+            return True
+
+    op.take_over(env, _request(env, 10.0, []), p_m=10.0, can_plan=Check())
+    assert [k for k, _ in log] == ["reset", "observe", "observe", "observe", "ask"]
+    assert [p for _, p in log[1:]] == pytest.approx([11.0, 12.0, 13.0, 14.0], abs=1e-6)
+    # The real check remembers with the navigator's near field (navigation.near_memory_m).
+    from pivot_nav.sim.operator import geometric_check
+
+    check = geometric_check(env, path, cfg)
+    assert check.memory.radius_m == cfg.navigation.near_memory_m == 2.5

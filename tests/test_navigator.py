@@ -629,3 +629,39 @@ def test_a_held_robot_plans_again_when_due_moved_or_answered(every_s: float) -> 
     # The answer coming in plans at once too, and the robot drives on.
     step = navi.tick(SCAN, (2.2, 0.0, 0.0), pose6(2.2), t_s=40.0)
     assert step.state is NavState.NOMINAL and len(step.queries) == 1 and navi.held_s == pytest.approx(40.0)
+
+
+def test_near_field_memory_keeps_a_low_obstacle_the_lidar_loses_close_by() -> None:
+    """Lethal cells stay lethal within the near field (no ground seen there); farther out and
+    after a reset every scan decides afresh."""
+    from pivot_nav.navigation.revision import NearFieldMemory
+
+    def scan_map(sensor_x: float, lethal_x: tuple[float, ...]) -> Costmap:
+        cm = Costmap.empty(size_x=20.0, size_y=20.0, resolution=0.2, center=(sensor_x, 0.0), cost=0.1)
+        for x in lethal_x:
+            i, j = cm.world_to_cell(np.array([[x, 0.0]]))
+            cm.lethal[i, j], cm.cost[i, j] = True, 1.0
+        return cm
+
+    mem = NearFieldMemory(2.5)
+    # 3 m ahead the branch is seen (and a noisy cell 8 m ahead); 1.4 m ahead it reads as ground
+    # (sensor moves by whole cells here, so the remembered cell lands exactly on its own).
+    first = mem.merge(scan_map(0.0, (3.0, 8.0)), pose6(0.0))
+    assert first.lethal.sum() == 2
+    close = mem.merge(scan_map(1.6, ()), pose6(1.6))
+    i, j = close.world_to_cell(np.array([[3.0, 0.0], [8.0, 0.0]]))
+    assert close.lethal[i, j].tolist() == [True, False]  # 1.4 m away: kept; 6.4 m: the scan decides
+    assert close.cost[i[0], j[0]] == 1.0 and close.meta["near_field_kept"] == 1
+    # Still in the near field one scan later: the memory chains.
+    again = mem.merge(scan_map(2.0, ()), pose6(2.0))
+    assert again.lethal[again.world_to_cell(np.array([[3.0, 0.0]]))].all()
+    # Behind the sensor by more than the near field: gone.
+    past = mem.merge(scan_map(6.0, ()), pose6(6.0))
+    assert not past.lethal.any()
+    # A reset (takeover) forgets; radius 0 turns it off.
+    mem.merge(scan_map(0.0, (3.0,)), pose6(0.0))
+    mem.reset()
+    assert not mem.merge(scan_map(1.6, ()), pose6(1.6)).lethal.any()
+    off = NearFieldMemory(0.0)
+    off.merge(scan_map(0.0, (3.0,)), pose6(0.0))
+    assert not off.merge(scan_map(1.6, ()), pose6(1.6)).lethal.any()

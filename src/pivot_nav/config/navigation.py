@@ -118,6 +118,12 @@ class NavigationConfig(Section):
         "before it until the answer is in; it never enters an unanswered region. Keep it above the "
         "distance driven between two scans (m).",
     )
+    near_memory_m: float = Field(
+        2.5,
+        ge=0,
+        description="Lethal cells within this distance of the LiDAR keep their state from earlier "
+        "scans (the LiDAR sees no ground there, so a low obstacle reads as raised ground); 0: off.",
+    )
     hold_replan_s: float = Field(
         10.0,
         ge=0,

@@ -55,7 +55,13 @@ from pivot_nav.navigation.records import (
     Pose2,
     json_default,
 )
-from pivot_nav.navigation.revision import FootprintCheck, caution_ahead, plan_prefix, revise_costmap
+from pivot_nav.navigation.revision import (
+    FootprintCheck,
+    NearFieldMemory,
+    caution_ahead,
+    plan_prefix,
+    revise_costmap,
+)
 from pivot_nav.navigation.roi import Blocked, PathLike, RoiGeometry, mask_of
 from pivot_nav.navigation.semantic_level import Scene, SemanticLevel
 from pivot_nav.planning import Plan
@@ -136,6 +142,7 @@ class Navigator:
         self.speed_limit: float | None = None
         self.p_m = self.t_s = self.held_s = 0.0
         self.pacer = HoldPacer(self.nav.hold_replan_s)
+        self.near = NearFieldMemory(self.nav.near_memory_m)
         self.waiting_for: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ public API
@@ -184,7 +191,7 @@ class Navigator:
             self.nominal.plan, step.state, step.done = None, NavState.DONE, True
             return step
         t0 = time.perf_counter()
-        geometric = self.costmapper(scan, sensor_pose)
+        geometric = self.near.merge(self.costmapper(scan, sensor_pose), sensor_pose)
         step.timings_ms["costmap"] = (time.perf_counter() - t0) * 1e3
         self.memory.forget_out_of_view(geometric)
         step.costmap, step.geometric = self._revised(geometric), geometric
@@ -261,6 +268,7 @@ class Navigator:
             self.p_m = max(0.0, float(p_m) - 1.0)
         self.progress(pose)
         self.nominal.reset()
+        self.near.reset()
         self.poll(t_s)
         self._log(t_s, EventKind.RESUME, pose=list(map(float, pose)), p_m=self.p_m, why=why)
         self._goto(NavState.NOMINAL, t_s, why)

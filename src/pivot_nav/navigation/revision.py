@@ -11,8 +11,9 @@ from numpy.typing import NDArray
 from pivot_nav.costmap import Costmap
 from pivot_nav.navigation.records import SEVERITY, AssessmentRecord
 from pivot_nav.navigation.roi import cells_of, disk, mask_of
+from pivot_nav.transforms import pose_to_matrix
 
-__all__ = ["FootprintCheck", "caution_ahead", "plan_prefix", "revise_costmap"]
+__all__ = ["FootprintCheck", "NearFieldMemory", "caution_ahead", "plan_prefix", "revise_costmap"]
 
 
 def revise_costmap(
@@ -128,3 +129,51 @@ def caution_ahead(
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
     i, j = cells_of(costmap, xy[s <= within_m])
     return bool(i.size and caution[i, j].any())
+
+
+class NearFieldMemory:
+    """Lethal cells close to the sensor, kept from earlier scans (both levels' geometric map).
+
+    A spinning LiDAR sees no ground within a few metres of itself (on a Warthog its lowest ring
+    meets the ground about 2.3 m away). A low obstacle that has come that close (a fallen branch
+    a few centimetres above the clearance band) is then seen by its top only, with no ground
+    around it to compare with, and reads as raised ground: the single-scan map loses it just
+    before the robot reaches it. A cell that was lethal in the previous map stays lethal while
+    it is within ``radius_m`` of the sensor; farther out every scan decides afresh.
+
+    Args:
+        radius_m: the near field (m); 0 turns the memory off.
+        keep_m: lethal cells this much beyond the near field are remembered for the next scan.
+    """
+
+    def __init__(self, radius_m: float, *, keep_m: float = 4.0) -> None:
+        self.radius_m, self.keep_m = float(radius_m), float(keep_m)
+        self._xy = np.zeros((0, 2))
+
+    def reset(self) -> None:
+        """Forget every cell (after a takeover: the robot was moved)."""
+        self._xy = np.zeros((0, 2))
+
+    def merge(self, costmap: Costmap, sensor_pose: object) -> Costmap:
+        """``costmap`` with the remembered lethal cells of the near field added (a copy if any)."""
+        if self.radius_m <= 0:
+            return costmap
+        arr = np.asarray(sensor_pose, dtype=np.float64)
+        sensor = (arr if arr.shape == (4, 4) else pose_to_matrix(arr))[:2, 3]
+        out = costmap
+        if self._xy.shape[0]:
+            near = self._xy[np.hypot(*(self._xy - sensor).T) <= self.radius_m]
+            i, j = costmap.world_to_cell(near)
+            ok = costmap.in_bounds(i, j)
+            i, j = i[ok], j[ok]
+            new = ~costmap.lethal[i, j]
+            if new.any():
+                out = costmap.copy()
+                out.lethal[i[new], j[new]] = True
+                out.cost[i[new], j[new]] = 1.0
+                out.unknown[i[new], j[new]] = False
+                out.meta["near_field_kept"] = int(new.sum())
+        li, lj = np.nonzero(out.lethal)
+        xy = out.cell_to_world(li, lj)
+        self._xy = xy[np.hypot(*(xy - sensor).T) <= self.radius_m + self.keep_m]
+        return out

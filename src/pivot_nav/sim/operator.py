@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.sim.evaluation import InterventionRecord
 
-__all__ = ["Operator", "OperatorEnv", "Takeover", "geometric_check"]
+__all__ = ["GeometricCheck", "Operator", "OperatorEnv", "Takeover", "geometric_check"]
 
 
 class OperatorEnv(Protocol):
@@ -203,10 +203,15 @@ class Operator:
             # stopper right in front of the robot is in the LiDAR's blind zone).
             first = max(p_m + self.min_advance_m, float(request.block_end_m) + self.past_block_m)
             p1, ok = float(p_m), 0
+            observe = getattr(can_plan, "observe", None)  # the robot keeps perceiving while driven
+            if hasattr(can_plan, "reset"):
+                can_plan.reset()
             while p1 < length - 1e-6:
                 p1 = min(p1 + self.check_every_m, length)
                 env.teleport_along_path(p1, count_distance=True, speed=self.speed)
                 if p1 + 1e-9 < first:
+                    if observe is not None:
+                        observe()
                     continue
                 # No operator hands back a robot pressed against a door or lying on a branch.
                 ok = ok + 1 if not _in_contact(env) and can_plan() else 0
@@ -235,27 +240,54 @@ def _in_contact(env: Any) -> bool:
     return bool(robot.collides(world, float(x), float(y), float(yaw)))
 
 
-def geometric_check(env: Any, path: Any, cfg: Any) -> Callable[[], bool]:
+def geometric_check(env: Any, path: Any, cfg: Any) -> GeometricCheck:
+    """The robot's own hand-back check (see :class:`GeometricCheck`)."""
+    return GeometricCheck(env, path, cfg)
+
+
+class GeometricCheck:
     """The robot's own hand-back check: can its nominal planner plan from where it stands?
 
-    Each call takes a scan (not recorded), builds the geometric costmap (``cfg.geometry``) and
-    runs a fresh C-BIT* plan (``cfg.planner``, no tree kept) from the robot's estimated pose; a search that
-    runs out of time without a cut is retried once with ``cfg.navigation.retry_budget_ms``, as
-    the navigator does.
+    Each call takes a scan (not recorded), builds the geometric costmap (``cfg.geometry``) with
+    the navigator's near-field memory of lethal cells (``cfg.navigation.near_memory_m``: a low
+    obstacle the LiDAR loses close by stays lethal, so the robot is not handed back right in
+    front of it) and runs a fresh C-BIT* plan (``cfg.planner``, no tree kept) from the robot's
+    estimated pose; a search that runs out of time without a cut is retried once with
+    ``cfg.navigation.retry_budget_ms``, as the navigator does. :meth:`observe` feeds a scan to
+    the memory without planning (the operator's steps before the first check); :meth:`reset`
+    forgets it (a new takeover).
     """
-    from pivot_nav.planning import CBitStar, NoPath
-    from pivot_nav.terrain import assess_geometry
 
-    planner = CBitStar(path, cfg.planner, robot=cfg.robot)
+    def __init__(self, env: Any, path: Any, cfg: Any) -> None:
+        from pivot_nav.navigation.revision import NearFieldMemory
+        from pivot_nav.planning import CBitStar
 
-    def can_plan() -> bool:
+        self.env, self.cfg = env, cfg
+        self.planner = CBitStar(path, cfg.planner, robot=cfg.robot)
+        self.memory = NearFieldMemory(float(cfg.navigation.near_memory_m))
+
+    def reset(self) -> None:
+        """Forget the near-field memory."""
+        self.memory.reset()
+
+    def observe(self) -> Any:
+        """One scan into the memory; returns the merged geometric costmap."""
+        from pivot_nav.terrain import assess_geometry
+
+        env, cfg = self.env, self.cfg
         scan = env.scan(record=False)
         costmap = assess_geometry(scan, env.sensor_pose(), cfg.geometry, robot=cfg.robot)
+        return self.memory.merge(costmap, env.sensor_pose())
+
+    def __call__(self) -> bool:
+        """Whether a fresh plan from the current scan (and the memory) succeeds."""
+        from pivot_nav.planning import NoPath
+
+        env, cfg, planner = self.env, self.cfg, self.planner
+        costmap = self.observe()
         planner.reset()
         planner.last_p = max(0.0, float(env.path_progress()[0]) - 0.5)  # where the operator stands
         result = planner.plan(env.pose, costmap)
         if isinstance(result, NoPath) and not np.asarray(result.blocking_mask).any():
             result = planner.plan(env.pose, costmap, budget_ms=float(cfg.navigation.retry_budget_ms))
         return not isinstance(result, NoPath)
-
-    return can_plan
