@@ -79,16 +79,26 @@ class ExperimentResult:
 
 
 _SCENARIOS: dict[str, Any] = {}
+_SCENARIO_CACHE_SIZE = 2
+"""Route worlds kept per process (tens of MB each; a study's jobs come world by world)."""
 
 
 def build_scenario(*, seed: int, segment: str, cfg_json: str, test_kind: str | None = None) -> Any:
-    """The scenario of an experiment, cached per process (the route world is costly to build)."""
+    """The scenario of an experiment, cached per process (the route world is costly to build).
+
+    The simulated VLM's settings (``sim.vlm``) do not shape the world, so grid points that vary
+    only them share one cached world; at most ``_SCENARIO_CACHE_SIZE`` worlds are kept.
+    """
     from pivot_nav.config import PivotConfig
     from pivot_nav.sim.scenario import make_route, make_test_scenario
 
-    key = f"{seed}|{segment}|{test_kind}|{cfg_json}"
+    cfg = PivotConfig.model_validate_json(cfg_json)
+    shaping = cfg.model_copy(deep=True)
+    shaping.sim.vlm = type(cfg.sim.vlm)()
+    key = f"{seed}|{segment}|{test_kind}|{shaping.model_dump_json()}"
     if key not in _SCENARIOS:
-        cfg = PivotConfig.model_validate_json(cfg_json)
+        while len(_SCENARIOS) >= _SCENARIO_CACHE_SIZE:
+            _SCENARIOS.pop(next(iter(_SCENARIOS)))
         if test_kind is not None:
             _SCENARIOS[key] = make_test_scenario(test_kind, seed, cfg=cfg)
         else:

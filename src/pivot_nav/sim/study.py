@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +25,14 @@ from typing import Any
 import numpy as np
 
 from pivot_nav.sim.evaluation import TrialMetrics, summarize
-from pivot_nav.sim.experiment import ExperimentError, _validate, build_scenario, run_job, vlm_label
+from pivot_nav.sim.experiment import (
+    ExperimentError,
+    _validate,
+    _worker_init,
+    build_scenario,
+    run_job,
+    vlm_label,
+)
 from pivot_nav.sim.trial import METHODS, TrialResult
 
 __all__ = [
@@ -208,9 +216,10 @@ def run_study(
     shared_geometry = all(k.startswith(_VLM_PREFIX) for k in keys)
     jobs: list[dict[str, Any]] = []
     owners: list[list[int]] = []  # grid points each job stands for
-    for pi, pcfg in enumerate(cfgs):
-        cfg_json = pcfg.model_dump_json()
-        for s in seeds:
+    cfg_jsons = [pcfg.model_dump_json() for pcfg in cfgs]
+    # World by world: consecutive jobs share the cached world (it depends on the seed only).
+    for s in seeds:
+        for pi, cfg_json in enumerate(cfg_jsons):
             for k in range(trials):
                 for method in methods:
                     if method == "geometry" and shared_geometry and pi > 0:
@@ -270,7 +279,11 @@ def _run_all(
     ctx = mp.get_context("spawn")
     # Jobs of the same world next to each other: each worker builds few worlds (cached per process).
     by_id: dict[int, TrialResult] = {}
-    with ProcessPoolExecutor(max_workers=min(workers, total), mp_context=ctx) as pool:
+    n_workers = min(workers, total)
+    threads = max(1, (os.cpu_count() or 1) // n_workers)
+    with ProcessPoolExecutor(
+        max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(threads,)
+    ) as pool:
         futures = {pool.submit(run_job, job): job["id"] for job in jobs}
         for n, fut in enumerate(as_completed(futures)):
             by_id[futures[fut]] = fut.result()
