@@ -48,7 +48,9 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
         rc = stop(proc)
         bus.close()
     assert rc == 0, (tmp_path / "teach.log").read_text()
-    summary = json.loads((tmp_path / "teach.log").read_text().strip().splitlines()[-1])
+    # stdout and stderr share the log; rclpy may print a shutdown note after the JSON summary.
+    lines = (tmp_path / "teach.log").read_text().strip().splitlines()
+    summary = json.loads(next(ln for ln in reversed(lines) if ln.startswith("{")))
     xy = np.loadtxt(out, delimiter=",", skiprows=1)
     assert summary["points"] == len(xy) and summary["step_m"] == 0.5
     gaps = np.hypot(*np.diff(xy, axis=0).T)

@@ -121,9 +121,10 @@ def test_teach_bag_topics_types_and_determinism(tmp_path: Path) -> None:
     assert r3.scans == 6
 
 
-def test_scans_in_the_bag_decode_with_material() -> None:
+def test_scans_in_the_bag_decode_with_material(tmp_path: Path) -> None:
+    """Every scan_every-th scan goes into a real bag and reads back with its material field."""
     from pivot_nav.cloud.ros import decode_pointcloud2
-    from pivot_nav.io import default_typestore
+    from pivot_nav.io.bags import open_bag
     from pivot_nav.sim.env import SimEnvironment
     from pivot_nav.sim.recorder import BagRecorder
 
@@ -131,14 +132,16 @@ def test_scans_in_the_bag_decode_with_material() -> None:
     sc = make_test_scenario("wall", 0)
     env = SimEnvironment(sc, cfg, seed=0)
     cloud = env.scan(record=False)
-    ts = default_typestore()
-    rec = BagRecorder.__new__(BagRecorder)
-    rec._ts = ts
-    msgs: list[bytes] = []
-    rec._write = lambda topic, t, msg: msgs.append(ts.serialize_cdr(msg, "sensor_msgs/msg/PointCloud2"))  # type: ignore[method-assign]
-    rec.lidar_frame = "os_sensor"
-    rec.scan(0, cloud)
-    back = decode_pointcloud2(ts.deserialize_cdr(msgs[0], "sensor_msgs/msg/PointCloud2"))
+    rec = BagRecorder(tmp_path / "bag", scan_every=2)
+    for k in range(3):
+        rec.scan(k * 100_000_000, cloud)
+    rec.close()
+    assert rec.counts["/ouster/points"] == 2  # scans 0 and 2
+    with open_bag(tmp_path / "bag") as reader:
+        conns = [c for c in reader.connections if c.topic == "/ouster/points"]
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=conns)]
+    assert len(msgs) == 2 and msgs[0].header.frame_id == "os_sensor"
+    back = decode_pointcloud2(msgs[0])
     assert back.shape == (32, 512)
     np.testing.assert_array_equal(back.fields["material"], cloud.fields["material"])
     np.testing.assert_allclose(back.intensity, cloud.intensity)

@@ -12,14 +12,18 @@ Topics and standard types of the bag (the contract every reader relies on):
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.cloud.pointcloud import PointCloud
+
+if TYPE_CHECKING:
+    from pivot_nav.costmap import Costmap
 
 __all__ = [
     "TOPICS",
@@ -46,6 +50,8 @@ _TYPES = {
     "/odom": "nav_msgs/msg/Odometry",
     "/ouster/points": "sensor_msgs/msg/PointCloud2",
     "/tf": "tf2_msgs/msg/TFMessage",
+    "/navigation/costmap": "nav_msgs/msg/OccupancyGrid",
+    "/navigation/plan": "nav_msgs/msg/Path",
 }
 
 
@@ -185,7 +191,14 @@ class MemoryRecorder:
 
 
 class BagRecorder:
-    """Writes the measurements as a ROS 2 bag (mcap by default) with the standard message types."""
+    """Writes the simulator's measurements (and the navigator's output) as a ROS 2 bag.
+
+    At its defaults every measurement is written (a ``pivot teach`` calibration bag). A
+    closed-loop trial keeps its bag cheap: ``period_s`` writes odometry, battery and commands at
+    most once per period, ``imu=False`` leaves the IMU out, ``scan_every`` keeps every n-th scan;
+    the navigator's costmaps (every ``costmap_every``-th, or when forced), plans and JSON events
+    go on ``/navigation/*``.
+    """
 
     def __init__(
         self,
@@ -196,6 +209,10 @@ class BagRecorder:
         odom_frame: str = "odom",
         imu_frame: str = "imu_link",
         lidar_frame: str = "os_sensor",
+        period_s: float = 0.0,
+        imu: bool = True,
+        scan_every: int = 1,
+        costmap_every: int = 5,
     ) -> None:
         from pivot_nav.io.bags import BagWriter
 
@@ -215,7 +232,25 @@ class BagRecorder:
         self._zeros9 = np.zeros(9, dtype=np.float64)
         self._imu_cov = np.diag([1e-4, 1e-4, 1e-4]).ravel()
         self._odom_cov = np.diag([1e-3, 1e-3, 1e-3, 1e-4, 1e-4, 1e-3]).ravel()
+        self.period_ns = round(float(period_s) * 1e9)
+        self.with_imu = bool(imu)
+        self.scan_every = max(1, int(scan_every))
+        self.costmap_every = max(1, int(costmap_every))
+        self._last = {"odom": -(10**18), "battery": -(10**18), "cmd": -(10**18)}
+        self._n = {"scan": 0, "costmap": 0, "plan": 0}
         self._closed = False
+
+    def _due(self, key: str, t_ns: int) -> bool:
+        """Whether a message of ``key`` at ``t_ns`` is written (one per ``period_s``)."""
+        if t_ns - self._last[key] >= self.period_ns:
+            self._last[key] = t_ns
+            return True
+        return False
+
+    def _every(self, key: str, n: int, force: bool = False) -> bool:
+        """Whether this call is the one in ``n`` of ``key`` that is written."""
+        self._n[key] += 1
+        return force or (self._n[key] - 1) % n == 0
 
     def _header(self, t_ns: int, frame: str) -> Any:
         stamp = self._t["builtin_interfaces/msg/Time"](
@@ -232,12 +267,14 @@ class BagRecorder:
         )
 
     def _write(self, topic: str, t_ns: int, msg: Any) -> None:
-        msgtype = _TYPES[topic]
+        msgtype = _TYPES.get(topic, "std_msgs/msg/String")
         self._writer.write_raw(topic, msgtype, int(t_ns), bytes(self._ts.serialize_cdr(msg, msgtype)))
         self.counts[topic] += 1
 
     def battery(self, t_ns: int, voltage: float, current: float) -> None:
         """Write one sensor_msgs/BatteryState (current negative while discharging, REP 145 style)."""
+        if not self._due("battery", int(t_ns)):
+            return
         bs = self._t["sensor_msgs/msg/BatteryState"]
         msg = bs(
             header=self._header(t_ns, self.base_frame),
@@ -266,7 +303,9 @@ class BagRecorder:
         gyro: NDArray[np.float64],
         quat: NDArray[np.float64],
     ) -> None:
-        """Write a batch of sensor_msgs/Imu."""
+        """Write a batch of sensor_msgs/Imu (none with ``imu=False``)."""
+        if not self.with_imu:
+            return
         imu_t = self._t["sensor_msgs/msg/Imu"]
         for k in range(len(t_ns)):
             a, g = accel[k], gyro[k]
@@ -283,6 +322,8 @@ class BagRecorder:
 
     def cmd(self, t_ns: int, v: float, omega: float) -> None:
         """Write one geometry_msgs/TwistStamped."""
+        if not self._due("cmd", int(t_ns)):
+            return
         tw = self._t["geometry_msgs/msg/Twist"](linear=self._vec(v, 0, 0), angular=self._vec(0, 0, omega))
         msg = self._t["geometry_msgs/msg/TwistStamped"](header=self._header(t_ns, self.base_frame), twist=tw)
         self._write("/cmd_vel", t_ns, msg)
@@ -291,6 +332,8 @@ class BagRecorder:
         self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float
     ) -> None:
         """Write one nav_msgs/Odometry and the matching odom -> base_link transform on /tf."""
+        if not self._due("odom", int(t_ns)):
+            return
         T = self._t
         point = T["geometry_msgs/msg/Point"](x=float(pose[0]), y=float(pose[1]), z=float(pose[2]))
         q = self._quat(quat)
@@ -313,7 +356,10 @@ class BagRecorder:
         self._write("/tf", t_ns, T["tf2_msgs/msg/TFMessage"](transforms=[tf]))
 
     def scan(self, t_ns: int, cloud: PointCloud) -> None:
-        """Write one sensor_msgs/PointCloud2 with x, y, z, intensity and material."""
+        """Write one sensor_msgs/PointCloud2 with x, y, z, intensity and material (every
+        ``scan_every``-th scan)."""
+        if not self._every("scan", self.scan_every):
+            return
         from pivot_nav.cloud.ros import encode_pointcloud2
 
         bare = PointCloud(
@@ -325,6 +371,54 @@ class BagRecorder:
         )
         msg = encode_pointcloud2(bare, self._ts, stamp_ns=t_ns, frame_id=self.lidar_frame)
         self._write("/ouster/points", t_ns, msg)
+
+    # navigator topics
+    def _pose(self, x: float, y: float, yaw: float) -> Any:
+        T = self._t
+        return T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+            orientation=self._quat(np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])),
+        )
+
+    def costmap(self, t_ns: int, costmap: Costmap, *, force: bool = False) -> None:
+        """Every ``costmap_every``-th costmap (and every forced one) as nav_msgs/OccupancyGrid."""
+        if not self._every("costmap", self.costmap_every, force):
+            return
+        T = self._t
+        h, w = costmap.shape
+        info = T["nav_msgs/msg/MapMetaData"](
+            map_load_time=T["builtin_interfaces/msg/Time"](sec=int(t_ns // 10**9), nanosec=int(t_ns % 10**9)),
+            resolution=float(costmap.resolution),
+            width=int(w),
+            height=int(h),
+            origin=self._pose(costmap.origin[0], costmap.origin[1], 0.0),
+        )
+        msg = T["nav_msgs/msg/OccupancyGrid"](
+            header=self._header(t_ns, costmap.frame_id),
+            info=info,
+            data=np.ascontiguousarray(costmap.to_occupancy_grid().reshape(-1), dtype=np.int8),
+        )
+        self._write("/navigation/costmap", t_ns, msg)
+
+    def plan(self, t_ns: int, plan: Any, *, force: bool = False) -> None:
+        """Every ``costmap_every``-th plan (and every forced one) as nav_msgs/Path."""
+        if not self._every("plan", self.costmap_every, force):
+            return
+        T = self._t
+        xy = np.asarray(plan.xy, dtype=np.float64).reshape(-1, 2)
+        yaw = np.asarray(plan.yaw, dtype=np.float64).reshape(-1)
+        header = self._header(t_ns, self.odom_frame)
+        poses = [
+            T["geometry_msgs/msg/PoseStamped"](header=header, pose=self._pose(x, y, a))
+            for (x, y), a in zip(xy, yaw, strict=False)
+        ]
+        self._write("/navigation/plan", t_ns, T["nav_msgs/msg/Path"](header=header, poses=poses))
+
+    def event(self, t_ns: int, topic: str, obj: dict[str, Any]) -> None:
+        """A JSON event as std_msgs/String on ``topic``."""
+        from pivot_nav.navigation.records import json_default
+
+        self._write(topic, t_ns, self._t["std_msgs/msg/String"](data=json.dumps(obj, default=json_default)))
 
     def close(self) -> None:
         """Finish the bag."""

@@ -81,15 +81,21 @@ def follow_path(
     end_s: float | None = None,
     lookahead: float = 1.5,
     max_time_s: float | None = None,
+    min_step_m: float = 0.02,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
-    """Drive ``env`` along its taught path to ``end_s``; returns true xy (N, 2), odom distance (N,), scans."""
+    """Drive ``env`` along its taught path to ``end_s``; returns true xy (N, 2), odom distance (N,), scans.
+
+    The odometry distance is measured as the grounding measures it from the bag's ``/odom``
+    (3-D positions, moves shorter than ``min_step_m`` not counted), so the teach predictions'
+    windows are the grounding's windows.
+    """
+    from pivot_nav.grounding.windows import travelled_distance
+
     sc = env.scenario
     end = sc.length - 0.3 if end_s is None else end_s
     limit = max_time_s if max_time_s is not None else 3.0 * sc.length / speed + 60.0
     traj = [env.true_pose[:2]]
-    odom_d = [0.0]
-    prev = env.pose[:2]
-    d_est = 0.0
+    odom_xyz = [(*env.pose[:2], env.robot.state.z)]
     next_scan = 0.0
     scans = 0
     s = 0.0
@@ -100,13 +106,11 @@ def follow_path(
             next_scan += scan_spacing_m
         v, omega, s = _pursuit(env, s, lookahead, speed)
         env.step(v, omega, dt)
-        p = env.pose[:2]
-        d_est += math.hypot(p[0] - prev[0], p[1] - prev[1])
-        prev = p
         traj.append(env.true_pose[:2])
-        odom_d.append(d_est)
+        odom_xyz.append((*env.pose[:2], env.robot.state.z))
     env.step(0.0, 0.0, 1.0)
-    return np.asarray(traj), np.asarray(odom_d), scans
+    odom_d = travelled_distance(np.asarray(odom_xyz, dtype=np.float64), min_step_m=min_step_m)
+    return np.asarray(traj), odom_d, scans
 
 
 def teach_predictions(
@@ -194,7 +198,11 @@ def run_teach(
     try:
         spacing = cfg.sim.scan_spacing_m if scan_spacing_m is None else scan_spacing_m
         traj, odom_d, scans = follow_path(
-            env, speed=cfg.sim.teach_speed, dt=cfg.sim.control_dt, scan_spacing_m=spacing
+            env,
+            speed=cfg.sim.teach_speed,
+            dt=cfg.sim.control_dt,
+            scan_spacing_m=spacing,
+            min_step_m=cfg.grounding.min_step_m,
         )
     finally:
         rec.close()

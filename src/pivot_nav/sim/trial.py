@@ -12,29 +12,24 @@ assessments, interventions and transitions (``std_msgs/msg/String`` JSON).
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from pivot_nav.cloud import PointCloud
 from pivot_nav.config.trial import TrialConfig
-from pivot_nav.costmap import Costmap
 from pivot_nav.errors import PivotError
-from pivot_nav.navigation.records import json_default
 from pivot_nav.sim.evaluation import InterventionRecord, Track, TrialMetrics, trial_metrics
 from pivot_nav.sim.operator import Operator, geometric_check
+from pivot_nav.sim.recorder import BagRecorder
 
 __all__ = [
     "FAULTS",
     "METHODS",
     "FaultyAssessor",
-    "NavBagRecorder",
     "TrialError",
     "TrialOptions",
     "TrialResult",
@@ -206,206 +201,6 @@ def make_trial_assessor(
 
 
 # ----------------------------------------------------------------------------- bag
-class NavBagRecorder:
-    """A cheap ROS 2 bag for closed-loop trials.
-
-    It is a simulator recorder (scans decimated, odometry at ``odom_period_s``, battery and
-    commands at the same period, IMU left out to keep trials fast) and also takes the
-    navigator's costmaps, plans and JSON events.
-    """
-
-    def __init__(
-        self,
-        path: str | Path,
-        *,
-        scan_every: int = 10,
-        costmap_every: int = 5,
-        odom_period_s: float = 1.0,
-        storage: Literal["mcap", "sqlite3"] = "mcap",
-    ) -> None:
-        from pivot_nav.io import BagWriter
-
-        self.path = Path(path)
-        self._w = BagWriter(self.path, storage=storage)
-        self._w.open()
-        self._ts = self._w.typestore
-        self._T = self._ts.types
-        self.scan_every = max(1, int(scan_every))
-        self.costmap_every = max(1, int(costmap_every))
-        self.period_ns = int(odom_period_s * 1e9)
-        self._n_scan = 0
-        self._n_map = 0
-        self._n_plan = 0
-        self._last = {"odom": -(10**18), "battery": -(10**18), "cmd": -(10**18)}
-        self.counts: dict[str, int] = {}
-        self._closed = False
-
-    def _header(self, t_ns: int, frame: str) -> Any:
-        from pivot_nav.cloud.ros import make_header
-
-        return make_header(self._ts, int(t_ns), frame)
-
-    def _write(self, topic: str, msgtype: str, t_ns: int, msg: Any) -> None:
-        self._w.write(topic, msgtype, int(t_ns), msg)
-        self.counts[topic] = self.counts.get(topic, 0) + 1
-
-    def _due(self, key: str, t_ns: int) -> bool:
-        if t_ns - self._last[key] >= self.period_ns:
-            self._last[key] = t_ns
-            return True
-        return False
-
-    # simulator Recorder protocol
-    def battery(self, t_ns: int, voltage: float, current: float) -> None:
-        """Battery state at the odometry period."""
-        if not self._due("battery", int(t_ns)):
-            return
-        nan = float("nan")
-        msg = self._T["sensor_msgs/msg/BatteryState"](
-            header=self._header(t_ns, "base_link"),
-            voltage=float(voltage),
-            temperature=nan,
-            current=-float(current),
-            charge=nan,
-            capacity=nan,
-            design_capacity=nan,
-            percentage=nan,
-            power_supply_status=2,
-            power_supply_health=1,
-            power_supply_technology=0,
-            present=True,
-            cell_voltage=np.zeros(0, dtype=np.float32),
-            cell_temperature=np.zeros(0, dtype=np.float32),
-            location="main",
-            serial_number="",
-        )
-        self._write("/battery", "sensor_msgs/msg/BatteryState", t_ns, msg)
-
-    def imu(self, t_ns: Any, accel: Any, gyro: Any, quat: Any) -> None:
-        """IMU is left out of trial bags (use ``pivot teach`` for grounding data)."""
-
-    def cmd(self, t_ns: int, v: float, omega: float) -> None:
-        """Commanded velocity at the odometry period."""
-        if not self._due("cmd", int(t_ns)):
-            return
-        T = self._T
-        tw = T["geometry_msgs/msg/Twist"](linear=self._vec(v, 0.0, 0.0), angular=self._vec(0.0, 0.0, omega))
-        msg = T["geometry_msgs/msg/TwistStamped"](header=self._header(t_ns, "base_link"), twist=tw)
-        self._write("/cmd_vel", "geometry_msgs/msg/TwistStamped", t_ns, msg)
-
-    def _vec(self, x: float, y: float, z: float) -> Any:
-        return self._T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z))
-
-    def _pose(self, x: float, y: float, z: float, quat: NDArray[np.float64]) -> Any:
-        T = self._T
-        return T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=float(z)),
-            orientation=T["geometry_msgs/msg/Quaternion"](
-                x=float(quat[0]), y=float(quat[1]), z=float(quat[2]), w=float(quat[3])
-            ),
-        )
-
-    def odom(self, t_ns: int, pose: Any, quat: Any, v: float, omega: float) -> None:
-        """Odometry and odom -> base_link on /tf at the odometry period."""
-        if not self._due("odom", int(t_ns)):
-            return
-        T = self._T
-        q = np.asarray(quat, dtype=np.float64)
-        cov = np.zeros(36, dtype=np.float64)
-        pwc = T["geometry_msgs/msg/PoseWithCovariance"](
-            pose=self._pose(pose[0], pose[1], pose[2], q), covariance=cov
-        )
-        twc = T["geometry_msgs/msg/TwistWithCovariance"](
-            twist=T["geometry_msgs/msg/Twist"](linear=self._vec(v, 0, 0), angular=self._vec(0, 0, omega)),
-            covariance=cov,
-        )
-        msg = T["nav_msgs/msg/Odometry"](
-            header=self._header(t_ns, "odom"), child_frame_id="base_link", pose=pwc, twist=twc
-        )
-        self._write("/odom", "nav_msgs/msg/Odometry", t_ns, msg)
-        tf = T["geometry_msgs/msg/TransformStamped"](
-            header=self._header(t_ns, "odom"),
-            child_frame_id="base_link",
-            transform=T["geometry_msgs/msg/Transform"](
-                translation=self._vec(pose[0], pose[1], pose[2]),
-                rotation=T["geometry_msgs/msg/Quaternion"](
-                    x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
-                ),
-            ),
-        )
-        self._write("/tf", "tf2_msgs/msg/TFMessage", t_ns, T["tf2_msgs/msg/TFMessage"](transforms=[tf]))
-
-    def scan(self, t_ns: int, cloud: PointCloud) -> None:
-        """Every ``scan_every``-th scan as PointCloud2 (x, y, z, intensity, material)."""
-        self._n_scan += 1
-        if (self._n_scan - 1) % self.scan_every:
-            return
-        from pivot_nav.cloud.ros import encode_pointcloud2
-
-        bare = PointCloud(
-            xyz=cloud.xyz,
-            intensity=cloud.intensity,
-            shape=cloud.shape,
-            fields={"material": cloud.fields["material"]} if "material" in cloud.fields else {},
-            frame_id=cloud.frame_id,
-        )
-        msg = encode_pointcloud2(bare, self._ts, stamp_ns=int(t_ns), frame_id="os_sensor")
-        self._write("/ouster/points", "sensor_msgs/msg/PointCloud2", t_ns, msg)
-
-    # navigator topics
-    def costmap(self, t_ns: int, costmap: Costmap, *, force: bool = False) -> None:
-        """Every ``costmap_every``-th costmap (and every forced one) as nav_msgs/OccupancyGrid."""
-        self._n_map += 1
-        if not force and (self._n_map - 1) % self.costmap_every:
-            return
-        T = self._T
-        h, w = costmap.shape
-        info = T["nav_msgs/msg/MapMetaData"](
-            map_load_time=T["builtin_interfaces/msg/Time"](sec=int(t_ns // 10**9), nanosec=int(t_ns % 10**9)),
-            resolution=float(costmap.resolution),
-            width=int(w),
-            height=int(h),
-            origin=self._pose(costmap.origin[0], costmap.origin[1], 0.0, np.array([0.0, 0.0, 0.0, 1.0])),
-        )
-        msg = T["nav_msgs/msg/OccupancyGrid"](
-            header=self._header(t_ns, costmap.frame_id),
-            info=info,
-            data=np.ascontiguousarray(costmap.to_occupancy_grid().reshape(-1), dtype=np.int8),
-        )
-        self._write("/navigation/costmap", "nav_msgs/msg/OccupancyGrid", t_ns, msg)
-
-    def plan(self, t_ns: int, plan: Any, *, force: bool = False) -> None:
-        """Every ``costmap_every``-th plan as nav_msgs/Path."""
-        self._n_plan += 1
-        if not force and (self._n_plan - 1) % self.costmap_every:
-            return
-        T = self._T
-        xy = np.asarray(plan.xy, dtype=np.float64).reshape(-1, 2)
-        yaw = np.asarray(plan.yaw, dtype=np.float64).reshape(-1)
-        header = self._header(t_ns, "odom")
-        poses = [
-            T["geometry_msgs/msg/PoseStamped"](
-                header=header,
-                pose=self._pose(x, y, 0.0, np.array([0.0, 0.0, np.sin(a / 2), np.cos(a / 2)])),
-            )
-            for (x, y), a in zip(xy, yaw, strict=False)
-        ]
-        self._write(
-            "/navigation/plan", "nav_msgs/msg/Path", t_ns, T["nav_msgs/msg/Path"](header=header, poses=poses)
-        )
-
-    def event(self, t_ns: int, topic: str, obj: dict[str, Any]) -> None:
-        """A JSON event as std_msgs/String on ``topic``."""
-        msg = self._T["std_msgs/msg/String"](data=json.dumps(obj, default=json_default))
-        self._write(topic, "std_msgs/msg/String", t_ns, msg)
-
-    def close(self) -> None:
-        """Finish the bag."""
-        if not self._closed:
-            self._w.close()
-            self._closed = True
-
-
 EVENT_TOPICS = {
     "submit": "/navigation/assessment",
     "query": "/navigation/assessment",
@@ -468,9 +263,9 @@ def run_trial(
     if pivot and assessor.simulated and not isinstance(assessor, AsyncAssessor):
         assessor = ClockedAssessor(assessor)
     recorder = (
-        NavBagRecorder(
+        BagRecorder(
             opts.bag, scan_every=opts.bag_scan_every, costmap_every=opts.bag_costmap_every,
-            odom_period_s=opts.odom_period_s,
+            period_s=opts.odom_period_s, imu=False,
         )
         if opts.bag is not None
         else None
