@@ -613,15 +613,17 @@ def test_a_held_robot_plans_again_when_due_moved_or_answered(every_s: float) -> 
     fake = FakeAssessor(scores=(0.3, 0.2, 0.1), latency_s=40.0)
     navi, planner = make(assessor=fake, hold_replan_s=every_s)
     assert navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0).state is NavState.WAITING
-    planned = []
+    planned, wanted = [], []
     for t in (2.5, 5.0, 7.5, 10.0, 12.5):
         calls = len(planner.calls)
+        wanted.append(navi.wants_scan((2.0, 0.0, 0.0), t))
         step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=t)
         assert step.state is NavState.WAITING and step.waiting_for == ("r1",)
         assert (step.v, step.omega) == (0.0, 0.0)
         planned.append(len(planner.calls) > calls)
     # Paced: only the tick 10 s after the last planning tick plans; unpaced: every tick.
     assert planned == ([False, False, False, True, False] if every_s else [True] * 5)
+    assert wanted == planned  # a simulator need not render the scans of the ticks that skip
     # A robot pushed 0.2 m (still held) plans at once.
     calls = len(planner.calls)
     navi.tick(SCAN, (2.2, 0.0, 0.0), pose6(2.2), t_s=13.0)
