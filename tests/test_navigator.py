@@ -289,6 +289,7 @@ def test_clear_region_is_asked_held_for_revised_and_driven_through() -> None:
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=10.0)
     assert step.state is NavState.WAITING and navi.queries == 1 and step.submitted == []
     assert step.waiting_for == ("r1",) and len(planner.calls) == calls
+    assert step.costmap is not None and step.costmap is navi.costmap  # the map it holds on
     assert not navi.answers_ready(12.4) and navi.answers_ready(12.5)
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=12.5)
     tau = 0.37 * 0.3 + 0.34 * 0.2 + 0.29 * 0.1

@@ -351,6 +351,8 @@ class Navigator:
         """WAITING: zero command while the answers about ``pending`` are in flight."""
         self._goto(NavState.WAITING, t, why)
         self.waiting_for = pending
+        if step.costmap is not None:
+            self.costmap = step.costmap  # what held ticks in between report (and a node publishes)
         self.pacer.mark(pose, t)
         step.state, step.waiting_for, step.v, step.omega = NavState.WAITING, pending, 0.0, 0.0
         return step
