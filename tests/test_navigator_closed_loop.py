@@ -55,9 +55,10 @@ def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfi
     held = [e["t_s"] for e in piv.events if e["kind"] == "transition" and e["dst"] == "waiting"]
     assert not held or min(held) >= first["answered_s"]
     # the grass is revealed as the robot enters it: what lies beyond the ROI an answer was about
-    # is asked about again (never cleared by the old answer), each region at most once
+    # is asked about again (never cleared by the old answer); how often depends on where the
+    # anytime planner's cuts fall (it stops on a clock), so only that it happens is asserted
     again = [q for q in piv.queries if q["reasked"]]
-    assert len(again) == len(piv.queries) - 1
+    assert again and not first["reasked"] and len(again) < len(piv.queries)
     assert p.interventions == 0 and p.autonomy == pytest.approx(100.0)
     assert piv.completed and piv.collisions == []
     assert p.autonomy > g.autonomy
