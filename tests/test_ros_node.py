@@ -198,6 +198,14 @@ def test_forward_cmd_vel_on_a_clear_path(node: NodeUnderTest) -> None:
 def test_zero_cmd_vel_within_1s_of_scans_stopping(node: NodeUnderTest) -> None:
     assert node.moving()
     node.feeder.scans_on.clear()
+    try:
+        _scans_stop_then_zero(node)
+    finally:
+        node.feeder.scans_on.set()  # the module's node drives on for the next tests either way
+    assert node.moving(10.0), "the robot did not go again when scans came back"
+
+
+def _scans_stop_then_zero(node: NodeUnderTest) -> None:
     time.sleep(0.15)  # let a scan in flight land; last_scan_at is the last one published
     t_last = node.feeder.last_scan_at
 
@@ -214,7 +222,6 @@ def test_zero_cmd_vel_within_1s_of_scans_stopping(node: NodeUnderTest) -> None:
     holds = [e for e in node.event_list() if e["kind"] == "watchdog" and e["hold"]]
     assert holds and "scan" in holds[-1]["stale"]
     node.feeder.scans_on.set()
-    assert node.moving(10.0), "the robot did not go again when scans came back"
     assert wait_until(
         lambda: any(e["kind"] == "watchdog" and not e["hold"] for e in node.event_list()[len(holds) :]), 5.0
     )

@@ -65,6 +65,9 @@ from pivot_nav.transforms import pose_to_matrix
 __all__ = ["PivotNode", "RosClock", "make_navigator", "run_node", "spin_until_stopped"]
 
 _NS = 1_000_000_000
+_MAX_BACKDATE_S = 10.0
+"""A scan stamped up to this long ago (by the node's clock) counts from its stamp; an older stamp
+means the clocks disagree, and its arrival time counts."""
 
 
 class RosClock:
@@ -241,8 +244,15 @@ class PivotNode(Node):
         except PivotError as exc:
             self.emit("bad-scan", error=f"{type(exc).__name__}: {exc}")
             return
+        at = time.monotonic()
+        stamp_ns = int(msg.header.stamp.sec) * _NS + int(msg.header.stamp.nanosec)
+        age_s = (self.get_clock().now().nanoseconds - stamp_ns) / _NS
+        if 0.0 < age_s <= _MAX_BACKDATE_S:
+            # When the sensor's clock agrees with ours, a scan handled late (a busy executor) is as
+            # old as its stamp says, not fresh: the watchdog must not release on it.
+            at -= age_s
         with self._lock:
-            self._sh.scan_at = time.monotonic()
+            self._sh.scan_at = max(at, self._sh.scan_at) if self._sh.scan_at is not None else at
 
     def _on_odom(self, msg: Odometry) -> None:
         pose6 = odom_pose(msg)
