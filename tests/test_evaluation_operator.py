@@ -99,18 +99,23 @@ def _request(env: SimEnvironment, p: float, regions: list[np.ndarray]) -> Interv
     )
 
 
-def test_hand_back_rule_check_spacing_consecutive_successes_and_minimum_advance() -> None:
+def _asphalt_operator(**operator: float) -> tuple[TaughtPath, PivotConfig, Operator, SimEnvironment]:
+    """A 60 m asphalt scenario, an operator with ``cfg.sim.operator`` fields set, the robot at 10 m."""
     sc = make_test_scenario("asphalt", 0, length=60.0)
     path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
     cfg = PivotConfig()
-    cfg.sim.operator.check_every_m = 2.0
-    cfg.sim.operator.handback_successes = 3
-    cfg.sim.operator.min_advance_m = 5.0
-    cfg.sim.operator.reaction_s = 4.0
-    cfg.sim.operator.speed = 0.5
+    for k, v in operator.items():
+        setattr(cfg.sim.operator, k, v)
     op = Operator.from_config(sc, path, cfg)
     env = SimEnvironment(sc, cfg, seed=0)
     env.teleport_along_path(10.0, count_distance=False)
+    return path, cfg, op, env
+
+
+def test_hand_back_rule_check_spacing_consecutive_successes_and_minimum_advance() -> None:
+    path, _cfg, op, env = _asphalt_operator(
+        check_every_m=2.0, handback_successes=3, min_advance_m=5.0, reaction_s=4.0, speed=0.5
+    )
     asked: list[float] = []
     answers = iter([True, False, True, True, True, True])
 
@@ -176,15 +181,7 @@ def test_the_operator_never_hands_back_a_robot_touching_a_stopper() -> None:
 def test_the_hand_back_check_keeps_perceiving_from_the_takeover_start() -> None:
     """A check with a memory is reset when the takeover starts and fed a scan at every step
     before the first question, so what the LiDAR saw on the way is still there when asked."""
-    sc = make_test_scenario("asphalt", 0, length=60.0)
-    path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
-    cfg = PivotConfig()
-    cfg.sim.operator.check_every_m = 1.0
-    cfg.sim.operator.min_advance_m = 4.0
-    cfg.sim.operator.handback_successes = 1
-    op = Operator.from_config(sc, path, cfg)
-    env = SimEnvironment(sc, cfg, seed=0)
-    env.teleport_along_path(10.0, count_distance=False)
+    path, cfg, op, env = _asphalt_operator(check_every_m=1.0, min_advance_m=4.0, handback_successes=1)
     log: list[tuple[str, float]] = []
 
     class Check:

@@ -127,8 +127,7 @@ class Robot:
     def settle(self, world: World) -> None:
         """Set z, roll and pitch from the ground under the footprint."""
         st = self.state
-        i, j, inside = world.posed_cells(self._slope_pts, st.x, st.y, st.yaw)
-        z = np.where(inside, world.ground_z[i, j], 0.0)
+        z = world.ground_height_in(*world.posed_cells(self._slope_pts, st.x, st.y, st.yaw))
         zf, zb, zl, zr = (float(v) for v in z)
         st.z = 0.5 * (zf + zb)
         st.pitch = -math.atan2(zf - zb, self.robot.length)
@@ -141,9 +140,8 @@ class Robot:
         if self._surface_memo is not None and self._surface_memo[0] == key:
             return self._surface_memo[1]  # at rest: the footprint has not moved
         mats = world.materials
-        i, j, inside = world.posed_cells(self._surface_pts, st.x, st.y, st.yaw)
-        obj = np.where(inside, world.obj_mat[i, j], NO_MATERIAL)
-        ground = np.where(inside, world.ground_mat[i, j], world.default_material)
+        cells = world.posed_cells(self._surface_pts, st.x, st.y, st.yaw)
+        obj, ground = world.object_material_in(*cells), world.ground_material_in(*cells)
         # Traversable objects (vegetation, curbs) are what the wheels and the body push through.
         has_obj = obj != NO_MATERIAL
         use_obj = has_obj & mats.traversable[np.where(has_obj, obj, 0)]

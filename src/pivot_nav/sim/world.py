@@ -183,17 +183,32 @@ class World:
 
     def ground_height_at(self, xy: Any) -> NDArray[np.float64]:
         """Ground height (N,) at points; 0 outside the raster."""
-        i, j, inside = self.cells(xy)
-        return np.where(inside, self.ground_z[i, j], 0.0).astype(np.float64)
+        return self.ground_height_in(*self.cells(xy))
 
     def ground_material_at(self, xy: Any) -> NDArray[np.intp]:
         """Ground material id (N,) at points."""
-        i, j, inside = self.cells(xy)
-        return np.where(inside, self.ground_mat[i, j], self.default_material).astype(np.intp)
+        return self.ground_material_in(*self.cells(xy))
 
     def object_material_at(self, xy: Any) -> NDArray[np.intp]:
         """Object material id (N,) at points (:data:`NO_MATERIAL` where there is none)."""
-        i, j, inside = self.cells(xy)
+        return self.object_material_in(*self.cells(xy))
+
+    def ground_height_in(
+        self, i: NDArray[np.intp], j: NDArray[np.intp], inside: NDArray[np.bool_]
+    ) -> NDArray[np.float64]:
+        """:meth:`ground_height_at` of cells given by :meth:`cells` (or :meth:`posed_cells`)."""
+        return np.where(inside, self.ground_z[i, j], 0.0).astype(np.float64)
+
+    def ground_material_in(
+        self, i: NDArray[np.intp], j: NDArray[np.intp], inside: NDArray[np.bool_]
+    ) -> NDArray[np.intp]:
+        """:meth:`ground_material_at` of cells given by :meth:`cells` (or :meth:`posed_cells`)."""
+        return np.where(inside, self.ground_mat[i, j], self.default_material).astype(np.intp)
+
+    def object_material_in(
+        self, i: NDArray[np.intp], j: NDArray[np.intp], inside: NDArray[np.bool_]
+    ) -> NDArray[np.intp]:
+        """:meth:`object_material_at` of cells given by :meth:`cells` (or :meth:`posed_cells`)."""
         return np.where(inside, self.obj_mat[i, j], NO_MATERIAL).astype(np.intp)
 
     def material_at(self, xy: Any) -> NDArray[np.intp]:
