@@ -78,6 +78,17 @@ class GroundingConfig(Section):
         "simulated-time bags (s).",
     )
     bulk_decode: bool = Field(True, description="Decode fixed-layout messages in bulk with numpy.")
+    spill_imu: bool = Field(
+        True,
+        description="Keep a bag's decoded IMU samples in an unlinked temporary file (TMPDIR) while it is "
+        "grounded, so memory holds their times only and does not grow with the drive's length.",
+    )
+    block_s: float = Field(
+        300.0,
+        gt=0,
+        description="The vibration spectrum is computed over blocks of this many seconds of IMU samples "
+        "(read one block at a time); the result does not depend on it.",
+    )
     topics: dict[str, str] = Field(
         default_factory=dict, description="Topic per signal: keys battery, imu, cmd, odom."
     )

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.grounding.signals import Series, Signals
+from pivot_nav.grounding.spill import SpillWriter
 from pivot_nav.io.bags import find_topic, list_topics, open_bag
 
 __all__ = ["SIGNAL_MSGTYPES", "ProgressFn", "iterate_raw", "open_readable", "read_bag_signals"]
@@ -329,8 +330,9 @@ def read_bag_signals(
     bulk: bool = True,
     time_source: str = "header",
     progress: ProgressFn | None = None,
-    chunk_messages: int = 50_000,
+    chunk_messages: int = 10_000,
     clock_tolerance_s: float = 1.0,
+    spill_imu: bool = False,
 ) -> Signals:
     """Read battery, IMU, command and odometry signals from one or more bags.
 
@@ -350,6 +352,8 @@ def read_bag_signals(
         progress: called as ``progress(done, total)`` every few thousand messages.
         chunk_messages: raw messages of one signal decoded together.
         clock_tolerance_s: header and log clocks further apart than this are different clocks.
+        spill_imu: keep the decoded IMU samples in an unlinked temporary file, chunk by chunk
+            (:mod:`pivot_nav.grounding.spill`): memory then holds their times only.
 
     Raises:
         BagError: a named topic is missing or has another type, or several topics could hold a
@@ -380,6 +384,8 @@ def read_bag_signals(
         cids: dict[str, list[int]] = {n: [] for n in selected}
         times: dict[str, list[int]] = {n: [] for n in selected}
         chunks: dict[str, _Chunks] = {n: _Chunks() for n in selected}
+        spill = SpillWriter(_IMU_COLUMNS) if spill_imu and "imu" in selected else None
+        imu_valid = [0]
 
         def flush(name: str) -> None:
             if not raws[name]:
@@ -388,6 +394,11 @@ def read_bag_signals(
                 reader, conn_map, np.asarray(cids[name], dtype=np.int64), raws[name], bulk=bulk
             )
             log = np.asarray(times[name], dtype=np.int64).astype(np.float64) * 1e-9
+            if name == "imu" and spill is not None:
+                values, valid = _imu_values(cols, len(log))
+                spill.append(values)
+                imu_valid[0] += int(valid.sum())
+                cols = {}
             chunks[name].add(cols, stamps, log, path)
             raws[name], cids[name], times[name] = [], [], []
 
@@ -437,30 +448,57 @@ def read_bag_signals(
             }
             if name not in topics:
                 sig.notes.append(f"{name}: using {topic} (the only {selected[name][0].msgtype} topic)")
-            series = _to_series(name, t_of[name], cols, sig.notes)
+            if name == "imu" and spill is not None:
+                series: Series = _spilled_imu(spill, t_of[name], imu_valid[0], sig.notes)
+            else:
+                series = _to_series(name, t_of[name], cols, sig.notes)
             setattr(sig, name, series)
         seq = [paths] if isinstance(paths, str | Path) else list(paths)
         sig.sources["_bag"] = {"paths": [str(p) for p in seq], "topics": available}
     return sig
 
 
+_IMU_COLUMNS = ("ax", "ay", "az", "qx", "qy", "qz", "qw")
+_MIN_VALID_ORIENTATION = 0.99
+"""An IMU orientation is used when at least this share of its messages carries a valid one."""
+
+
+def _imu_values(
+    cols: dict[str, NDArray[np.float64]], n: int
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """(n, 7) acceleration and unit quaternion of decoded IMU columns, and which quaternions are valid."""
+    if n == 0 or "qx" not in cols:
+        return np.full((n, len(_IMU_COLUMNS)), np.nan), np.zeros(n, dtype=bool)
+    q = np.stack([cols["qx"], cols["qy"], cols["qz"], cols["qw"]], axis=1)
+    norm = np.linalg.norm(q, axis=1)
+    valid = (cols["qcov0"] != -1) & (np.abs(norm - 1.0) < 0.05)
+    qn = q / np.where(norm > 0, norm, 1.0)[:, None]
+    return np.column_stack([cols["ax"], cols["ay"], cols["az"], qn]), valid
+
+
+def _orientation_used(n: int, n_valid: int, notes: list[str]) -> bool:
+    if n and n_valid / n >= _MIN_VALID_ORIENTATION:
+        return True
+    if n:
+        notes.append(
+            f"imu: orientation unavailable in {100 * (1 - n_valid / n):.0f}% of messages "
+            "(covariance[0] = -1 or not a unit quaternion): not used"
+        )
+    return False
+
+
+def _spilled_imu(spill: SpillWriter, t: NDArray[np.float64], n_valid: int, notes: list[str]) -> Series:
+    keep = len(_IMU_COLUMNS) if _orientation_used(len(t), n_valid, notes) else 3
+    return spill.series(t, keep=keep)
+
+
 def _to_series(
     name: str, t: NDArray[np.float64], cols: dict[str, NDArray[np.float64]], notes: list[str]
 ) -> Series:
     if name == "imu":
-        q = np.stack([cols["qx"], cols["qy"], cols["qz"], cols["qw"]], axis=1)
-        norm = np.linalg.norm(q, axis=1)
-        valid = (cols["qcov0"] != -1) & (np.abs(norm - 1.0) < 0.05)
-        acc = {k: cols[k] for k in ("ax", "ay", "az")}
-        if len(t) and valid.mean() >= 0.99:
-            qn = q / np.where(norm > 0, norm, 1.0)[:, None]
-            return Series.from_columns(t, **acc, qx=qn[:, 0], qy=qn[:, 1], qz=qn[:, 2], qw=qn[:, 3])
-        if len(t):
-            notes.append(
-                f"imu: orientation unavailable in {100 * (1 - valid.mean()):.0f}% of messages "
-                "(covariance[0] = -1 or not a unit quaternion): not used"
-            )
-        return Series.from_columns(t, **acc)
+        values, valid = _imu_values(cols, len(t))
+        keep = len(_IMU_COLUMNS) if _orientation_used(len(t), int(valid.sum()), notes) else 3
+        return Series(t, values[:, :keep], _IMU_COLUMNS[:keep])
     if name == "odom":
         qx, qy, qz, qw = (cols[k] for k in ("oqx", "oqy", "oqz", "oqw"))
         yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))

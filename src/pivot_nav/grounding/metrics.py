@@ -181,6 +181,28 @@ def compensate_gravity(
     return a - _lowpass(a, rate, lowpass_hz), f"lowpass {lowpass_hz:g} Hz"
 
 
+def _band_power(
+    acc: NDArray[np.float64], n_seg: int, nperseg: int, hop: int, win: NDArray[np.float64],
+    weights: NDArray[np.float64], detrend: str,
+) -> NDArray[np.float64]:  # fmt: skip
+    """Band power of each of ``n_seg`` Welch segments of ``acc`` (segment j starts at j * hop)."""
+    ramp = np.arange(nperseg) - (nperseg - 1) / 2.0
+    ramp_ss = float(np.sum(ramp * ramp))
+    band = np.zeros(n_seg)
+    chunk = 4096
+    for s0 in range(0, n_seg, chunk):
+        s1 = min(n_seg, s0 + chunk)
+        idx = (np.arange(s0, s1) * hop)[:, None] + np.arange(nperseg)[None, :]
+        for k in range(3):
+            seg = acc[idx, k]
+            seg = seg - seg.mean(axis=1, keepdims=True)
+            if detrend == "linear":
+                seg = seg - (seg @ ramp / ramp_ss)[:, None] * ramp[None, :]
+            spec = np.fft.rfft(seg * win[None, :], axis=1)
+            band[s0:s1] += np.sum((spec.real**2 + spec.imag**2) * weights, axis=1)
+    return band
+
+
 def _auto_nperseg(n_samples: NDArray[np.float64], cap: int) -> int:
     n_min = float(np.percentile(n_samples, 5)) if n_samples.size else float(cap)
     target = max(n_min / 2.0, 8.0)
@@ -198,12 +220,19 @@ def vibration_metric(
     nperseg: int = 0,
     nperseg_max: int = 256,
     detrend: str = "linear",
+    block_s: float = 300.0,
 ) -> tuple[NDArray[np.float64], VibrationInfo]:
     """Welch band power of the gravity-compensated acceleration per window ((m/s^2)^2).
 
     ``detrend`` per segment: ``linear`` (default; keeps slow body motion out of the band
     with the short segments a distance window allows) or ``constant`` (scipy's default).
     Windows too short for one Welch segment get NaN (reported in ``info.notes``).
+
+    The samples are resampled onto one grid from the first IMU sample and its Welch segments
+    are computed ``block_s`` seconds at a time, reading only the IMU rows of that block
+    (:meth:`Series.rows`; a spilled series reads them from disk): memory follows the block,
+    the result does not depend on it (a low-pass gravity estimate runs over the block plus a
+    margin of 20 time constants of the filter on each side).
     """
     from scipy.signal import get_window
 
@@ -213,20 +242,16 @@ def vibration_metric(
     notes: list[str] = []
     t0 = float(imu.t[0])
     n = int(np.floor((imu.t[-1] - t0) * fs)) + 1
-    tg = t0 + np.arange(n) / fs
     if gravity == "auto" and not all(imu.has(c) for c in ("qx", "qy", "qz", "qw")):
         gravity = "lowpass"
     if gravity in ("orientation", "auto"):
-        a_c, method = compensate_gravity(imu, mode=gravity)
-        acc = np.stack([np.interp(tg, imu.t, a_c[:, k]) for k in range(3)], axis=1)
+        if gravity == "orientation" and not all(imu.has(c) for c in ("qx", "qy", "qz", "qw")):
+            raise SignalError("gravity = 'orientation' needs a valid IMU orientation; the IMU has none")
+        method = "orientation"
+    elif gravity == "lowpass":
+        method = f"lowpass {gravity_lowpass_hz:g} Hz"
     else:
-        a = imu.cols("ax", "ay", "az")
-        acc = np.stack([np.interp(tg, imu.t, a[:, k]) for k in range(3)], axis=1)
-        if gravity == "lowpass":
-            acc = acc - _lowpass(acc, fs, gravity_lowpass_hz)
-            method = f"lowpass {gravity_lowpass_hz:g} Hz"
-        else:
-            method = "none"
+        method = "none"
     if nperseg <= 0:
         nperseg = _auto_nperseg(windows.duration * fs, nperseg_max)
     nperseg = int(min(nperseg, n))
@@ -253,21 +278,27 @@ def vibration_metric(
     weights = (one_sided * scale * df * in_band)[None, :]
     if detrend not in ("linear", "constant"):
         raise SignalError(f"detrend must be 'linear' or 'constant', got {detrend!r}")
-    ramp = np.arange(nperseg) - (nperseg - 1) / 2.0
-    ramp_ss = float(np.sum(ramp * ramp))
     n_seg = (n - nperseg) // hop + 1
     band = np.zeros(n_seg)
-    chunk = 4096
-    for s0 in range(0, n_seg, chunk):
-        s1 = min(n_seg, s0 + chunk)
-        idx = (np.arange(s0, s1) * hop)[:, None] + np.arange(nperseg)[None, :]
-        for k in range(3):
-            seg = acc[idx, k]
-            seg = seg - seg.mean(axis=1, keepdims=True)
-            if detrend == "linear":
-                seg = seg - (seg @ ramp / ramp_ss)[:, None] * ramp[None, :]
-            spec = np.fft.rfft(seg * win[None, :], axis=1)
-            band[s0:s1] += np.sum((spec.real**2 + spec.imag**2) * weights, axis=1)
+    seg_per_block = max(1, int(block_s * fs) // hop)
+    margin = int(np.ceil(20.0 / (2 * np.pi * gravity_lowpass_hz) * fs)) if method.startswith("lowpass") else 0
+    for s_lo in range(0, n_seg, seg_per_block):
+        s_hi = min(n_seg, s_lo + seg_per_block)
+        g_lo, g_hi = s_lo * hop, (s_hi - 1) * hop + nperseg  # grid samples the block's segments use
+        e_lo, e_hi = max(0, g_lo - margin), min(n, g_hi + margin)
+        tg = t0 + np.arange(e_lo, e_hi) / fs
+        i0 = max(int(np.searchsorted(imu.t, tg[0], side="right")) - 1, 0)
+        i1 = min(int(np.searchsorted(imu.t, tg[-1], side="left")) + 1, len(imu))
+        rows = imu.rows(i0, i1)
+        if method == "orientation":
+            a_c, _ = compensate_gravity(rows, mode="orientation")
+        else:
+            a_c = rows.cols("ax", "ay", "az")
+        acc = np.stack([np.interp(tg, rows.t, a_c[:, k]) for k in range(3)], axis=1)
+        if method.startswith("lowpass"):
+            acc = acc - _lowpass(acc, fs, gravity_lowpass_hz)
+        acc = acc[g_lo - e_lo : g_hi - e_lo]
+        band[s_lo:s_hi] = _band_power(acc, s_hi - s_lo, nperseg, hop, win, weights, detrend)
     csum = np.concatenate([[0.0], np.cumsum(band)])
     # Segments lying inside each window; windows shorter than that use the segments centred in them.
     a_pos = (windows.t_start - t0) * fs

@@ -69,6 +69,7 @@ def read_signals(
         time_source=cfg.time_source,
         clock_tolerance_s=cfg.clock_tolerance_s,
         progress=progress,
+        spill_imu=cfg.spill_imu,
     )
 
 
@@ -249,7 +250,7 @@ def compute_metrics(
         vib, vinfo = vibration_metric(
             signals.imu, windows, band_hz=cfg.band_hz, gravity=cfg.gravity,
             gravity_lowpass_hz=cfg.gravity_lowpass_hz, resample_hz=cfg.resample_hz,
-            nperseg=cfg.nperseg, nperseg_max=cfg.nperseg_max, detrend=cfg.detrend,
+            nperseg=cfg.nperseg, nperseg_max=cfg.nperseg_max, detrend=cfg.detrend, block_s=cfg.block_s,
         )  # fmt: skip
     if signals.cmd is not None:
         od = odom

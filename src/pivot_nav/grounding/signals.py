@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from pivot_nav.grounding.errors import ClockJumpError, SignalError
 from pivot_nav.io.logs import LOG_COLUMNS, read_log
 
-__all__ = ["SIGNAL_COLUMNS", "SIGNAL_NAMES", "Series", "Signals", "signals_from_logs"]
+__all__ = ["SIGNAL_COLUMNS", "SIGNAL_NAMES", "Series", "Signals", "clean_index", "signals_from_logs"]
 
 SIGNAL_NAMES = ("battery", "imu", "cmd", "odom")
 
@@ -102,39 +102,64 @@ class Series:
             ClockJumpError: time runs backwards by more than ``max_gap_s``.
             SignalError: nothing is left.
         """
-        notes: list[str] = []
         s = self
         _, optional = SIGNAL_COLUMNS.get(name, ((), ()))
         empty = [c for c in s.columns if c in optional and not np.isfinite(s.col(c)).any()]
         if empty:
             s = s.drop(*empty)
         finite = np.isfinite(s.t) & np.isfinite(s.values).all(axis=1)
-        n_bad = int((~finite).sum())
-        if n_bad:
-            notes.append(f"{name}: dropped {n_bad} sample(s) with NaN or infinite values")
-            s = Series(s.t[finite], s.values[finite], s.columns)
-        if len(s) == 0:
-            raise SignalError(f"{name}: no finite samples")
-        dt = np.diff(s.t)
-        back = np.flatnonzero(dt < -max_gap_s)
-        if back.size:
-            k = int(back[0])
-            raise ClockJumpError(
-                f"{name}: time jumps back by {-dt[k]:.3f} s at sample {k + 1} "
-                f"(t = {s.t[k]:.3f} s -> {s.t[k + 1]:.3f} s), more than max_gap_s = {max_gap_s} s; "
-                "split the log at the jump or fix the clock"
-            )
-        n_unsorted = int((dt < 0).sum())
-        if n_unsorted:
-            order = np.argsort(s.t, kind="stable")
-            s = Series(s.t[order], s.values[order], s.columns)
-            notes.append(f"{name}: sorted {n_unsorted} out-of-order timestamp(s)")
-        dup = np.concatenate([[False], np.diff(s.t) == 0])
-        n_dup = int(dup.sum())
-        if n_dup:
-            s = Series(s.t[~dup], s.values[~dup], s.columns)
-            notes.append(f"{name}: dropped {n_dup} sample(s) with a duplicated timestamp (kept the first)")
+        keep, notes = clean_index(name, s.t, finite, max_gap_s)
+        if keep is not None:
+            s = Series(s.t[keep], s.values[keep], s.columns)
         return s, notes
+
+    def rows(self, i0: int, i1: int) -> Series:
+        """Rows ``[i0, i1)`` (views); a spilled series reads them from its file."""
+        return Series(self.t[i0:i1], self.values[i0:i1], self.columns)
+
+
+def clean_index(
+    name: str, t: NDArray[np.float64], finite: NDArray[np.bool_], max_gap_s: float
+) -> tuple[NDArray[np.intp] | None, list[str]]:
+    """The rows of a signal that survive the input rules, in time order (None: all, as they are).
+
+    ``finite`` flags the rows whose time and values are finite. Rows that are not are dropped,
+    small reorderings sorted, duplicated stamps keep their first row; returns (rows, notes).
+
+    Raises:
+        ClockJumpError: time runs backwards by more than ``max_gap_s``.
+        SignalError: nothing is left.
+    """
+    notes: list[str] = []
+    idx: NDArray[np.intp] | None = None
+    n_bad = int((~finite).sum())
+    if n_bad:
+        notes.append(f"{name}: dropped {n_bad} sample(s) with NaN or infinite values")
+        idx = np.flatnonzero(finite)
+    tt = t if idx is None else t[idx]
+    if len(tt) == 0:
+        raise SignalError(f"{name}: no finite samples")
+    dt = np.diff(tt)
+    back = np.flatnonzero(dt < -max_gap_s)
+    if back.size:
+        k = int(back[0])
+        raise ClockJumpError(
+            f"{name}: time jumps back by {-dt[k]:.3f} s at sample {k + 1} "
+            f"(t = {tt[k]:.3f} s -> {tt[k + 1]:.3f} s), more than max_gap_s = {max_gap_s} s; "
+            "split the log at the jump or fix the clock"
+        )
+    n_unsorted = int((dt < 0).sum())
+    if n_unsorted:
+        order = np.argsort(tt, kind="stable")
+        idx = order if idx is None else idx[order]
+        tt = tt[order]
+        notes.append(f"{name}: sorted {n_unsorted} out-of-order timestamp(s)")
+    dup = np.concatenate([[False], np.diff(tt) == 0])
+    n_dup = int(dup.sum())
+    if n_dup:
+        idx = np.flatnonzero(~dup) if idx is None else idx[~dup]
+        notes.append(f"{name}: dropped {n_dup} sample(s) with a duplicated timestamp (kept the first)")
+    return idx, notes
 
 
 @dataclass
