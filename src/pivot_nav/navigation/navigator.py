@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -53,6 +52,7 @@ from pivot_nav.navigation.records import (
     NavState,
     NavStep,
     Pose2,
+    as_pose2,
     json_default,
 )
 from pivot_nav.navigation.revision import (
@@ -60,9 +60,9 @@ from pivot_nav.navigation.revision import (
     NearFieldMemory,
     caution_ahead,
     plan_prefix,
-    revise_costmap,
+    semantic_costmap,
 )
-from pivot_nav.navigation.roi import Blocked, PathLike, RoiGeometry, mask_of
+from pivot_nav.navigation.roi import Blocked, PathLike, RoiGeometry
 from pivot_nav.navigation.semantic_level import Scene, SemanticLevel
 from pivot_nav.planning import Plan
 
@@ -113,26 +113,18 @@ class Navigator:
         self.costmapper: CostmapFn = costmapper or default_costmapper(cfg)
         self.clock: Clock = clock or WallClock()
         self.on_event = on_event
-        inflation = cfg.planner.inflation_radius
-        inflation_m = float(inflation) if inflation is not None else float(cfg.robot.inscribed_radius)
-        self.geometry = RoiGeometry(
-            path, cfg.planner.window_length, cfg.planner.q_max, inflation_m,
-            self.nav.roi_strip_m, self.nav.roi_cluster_m, self.nav.roi_margin_m,
-        )  # fmt: skip
-        footprint = FootprintCheck(inflation_m, unknown_is_lethal=cfg.planner.unknown_is_lethal)
-        self.footprint = footprint
+        self.geometry = RoiGeometry.from_config(path, cfg)
+        lethal_unknown = cfg.planner.unknown_is_lethal
+        self.footprint = FootprintCheck(self.geometry.inflation_m, unknown_is_lethal=lethal_unknown)
         self.nominal = NominalLevel(
-            planner, path, cfg, geometry=self.geometry, footprint=footprint,
+            planner, path, cfg, geometry=self.geometry, footprint=self.footprint,
             log_retry=lambda why: self._log(self.t_s, EventKind.PLANNER_RETRY, reason=why),
         )  # fmt: skip
         self.memory = SemanticMemory(reuse_overlap=self.nav.reuse_overlap)
         self.desk: QueryDesk | None = None
         self.level: SemanticLevel | None = None
         if self.semantic:
-            from pivot_nav.semantic import as_async
-
-            vdir = Path(views_dir) if views_dir is not None else None
-            self.desk = QueryDesk(as_async(assessor, max_workers=self.nav.max_inflight), cfg, views_dir=vdir)
+            self.desk = QueryDesk.for_assessor(assessor, cfg, views_dir=views_dir)
             self.level = SemanticLevel(self.desk, self.memory, self.geometry, cfg, self._log)
         self.state = NavState.NOMINAL
         self.events: list[NavEvent] = []
@@ -173,14 +165,14 @@ class Navigator:
         Raises:
             NavigationError: called while an intervention is pending (call :meth:`resume`).
         """
-        pose = _pose2(pose)
+        pose = as_pose2(pose)
         if self.state is NavState.INTERVENTION:
             raise NavigationError("an intervention is pending: call resume() after the takeover")
         t = self.clock.now() if t_s is None else float(t_s)
         if self.state is NavState.WAITING:
             self.held_s += max(0.0, t - self.t_s)
         self.t_s = t
-        step = NavStep(self.state, 0.0, 0.0, None, self.costmap, None, timings_ms=_timings())
+        step = NavStep.start(self.state, self.costmap)
         step.queries = self.poll(t)  # answers in
         if self.state is NavState.WAITING and not step.queries and self.pacer.may_skip(pose, t):
             step.waiting_for = self.waiting_for  # held, nothing new: no need to plan again yet
@@ -199,9 +191,7 @@ class Navigator:
         result = self.nominal.next(pose, p, step, keep=self.state is NavState.NOMINAL)  # NOMINAL
         if isinstance(result, Plan):
             if self.level is not None and self.nav.query_ahead_m > 0:
-                t0 = time.perf_counter()
                 self.level.look_ahead(self.nominal.planner, scene, step.costmap, step)
-                step.timings_ms["plan"] += (time.perf_counter() - t0) * 1e3
             return self._follow(step, pose, result, t)
         self.nominal.plan = None
         if self.level is None:
@@ -212,18 +202,11 @@ class Navigator:
         """Whether a tick at ``t_s`` would look at its scan (a held, unmoved robot between
         planning ticks does not: a simulator may skip rendering one)."""
         held = self.state is NavState.WAITING and not self.answers_ready(t_s)
-        return not (held and self.pacer.may_skip(_pose2(pose), t_s))
+        return not (held and self.pacer.may_skip(as_pose2(pose), t_s))
 
     def poll(self, t_s: float) -> list[AssessmentRecord]:
         """Take in the answers that arrived by ``t_s`` (and log abandoned ones as ignored)."""
-        if self.desk is None:
-            return []
-        for rid, waited in self.desk.late(t_s):
-            self._log(t_s, EventKind.LATE_ANSWER, region_id=rid, waited_s=waited, why="a human took over")
-        done = self.desk.poll(t_s)
-        for rec in done:
-            self._log(t_s, EventKind.QUERY, **rec.to_dict())
-        return done
+        return [] if self.level is None else self.level.take_in(t_s)
 
     def answers_ready(self, t_s: float) -> bool:
         """Whether an answer not taken in yet (or a deadline) is due at ``t_s``."""
@@ -245,14 +228,10 @@ class Navigator:
         self, pose: Pose2, t_s: float, *, reason: InterventionReason | str, ahead_m: float = 2.0
     ) -> InterventionRequest:
         """Ask for a human outside a planning failure (stuck, collision); logged like any other."""
-        try:
-            why = InterventionReason(reason)
-        except ValueError:
-            accepted = ", ".join(r.value for r in InterventionReason)
-            raise NavigationError(f"unknown intervention reason {reason!r}; accepted: {accepted}") from None
-        pose = _pose2(pose)
+        why = InterventionReason.parse(reason)
+        pose = as_pose2(pose)
         p = self.progress(pose)
-        return self._request(pose, p, why, [], p + float(ahead_m), (), float(t_s))
+        return self._request(InterventionRequest(float(t_s), pose, p, why, [], p + float(ahead_m)))
 
     def resume(
         self, pose: Pose2, t_s: float, *, why: str = "takeover ended", p_m: float | None = None
@@ -297,13 +276,8 @@ class Navigator:
             )
             if isinstance(replanned, Plan):
                 return self._follow(step, scene.pose, replanned, t)
-            self._log(
-                t,
-                EventKind.REPLAN,
-                ok=False,
-                regions=[r.region_id for r in involved],
-                reason=replanned.reason,
-            )
+            ids = [r.region_id for r in involved]
+            self._log(t, EventKind.REPLAN, ok=False, regions=ids, reason=replanned.reason)
             result = replanned
         pending = tuple(r.region_id for r in involved if r.pending)
         if pending:
@@ -323,28 +297,12 @@ class Navigator:
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
 
     def _revised(self, geometric: Costmap) -> Costmap:
-        self.caution_mask = self.pending_mask = None
-        if not self.memory:
-            return geometric
-        records = self.memory.records
-        if self.nav.query_ahead_m > 0 and any(r.pending for r in records):
-            # Looking ahead, a region whose answer is in flight is planned through at caution
-            # cost; the robot holds hold_distance_m before it (see _follow) until the answer.
-            pending = np.zeros(geometric.shape, dtype=bool)
-            for r in records:
-                if r.pending:
-                    pending |= mask_of(geometric, r.cells_xy)
-            self.pending_mask = pending & geometric.lethal  # only what the answer is needed for
-            caution = AssessClass.CAUTION.value
-            records = [
-                replace(r, cls=caution, tau=self.nav.caution_cost) if r.pending else r for r in records
-            ]
-        out, caution_mask = revise_costmap(
-            geometric, records, clear_cost_scale=self.nav.clear_cost_scale, caution_cost=self.nav.caution_cost
-        )
-        if self.pending_mask is not None:
-            caution_mask |= self.pending_mask
-        self.caution_mask = caution_mask if caution_mask.any() else None
+        """The remembered regions applied to ``geometric``; sets this map's caution mask (slow
+        down) and pending mask (answers in flight, looking ahead: _follow holds short of them)."""
+        out, self.caution_mask, self.pending_mask = semantic_costmap(
+            geometric, self.memory.records, look_ahead=self.nav.query_ahead_m > 0,
+            clear_cost_scale=self.nav.clear_cost_scale, caution_cost=self.nav.caution_cost,
+        )  # fmt: skip
         return out
 
     def _hold(self, step: NavStep, pose: Pose2, t: float, pending: tuple[str, ...], why: str) -> NavStep:
@@ -391,37 +349,22 @@ class Navigator:
         why: InterventionReason,
         involved: list[AssessmentRecord],
     ) -> NavStep:
-        regions = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in result.regions]
         # The regions assessed no-go (or whose assessment failed) stop the robot: the whole ROI,
         # not only the planner's fragments of it.
-        regions += [r.polygon for r in involved if r.cls == AssessClass.NO_GO]
-        block_end = self.geometry.block_end(p, regions)
-        blocking = np.asarray(result.blocking_mask, dtype=bool)
-        if block_end <= p and step.costmap is not None and blocking.shape == step.costmap.shape:
-            i, j = np.nonzero(blocking)
-            block_end = self.geometry.block_end(p, [step.costmap.cell_to_world(i, j)])
+        nogo = [r.polygon for r in involved if r.cls == AssessClass.NO_GO]
+        regions, end = self.geometry.blocked_extent(p, result, nogo, step.costmap)
         ids = tuple(r.region_id for r in involved)
-        step.intervention = self._request(pose, p, why, regions, block_end, ids, self.t_s)
+        step.intervention = self._request(InterventionRequest(self.t_s, pose, p, why, regions, end, ids))
         step.state = self.state
         return step
 
-    def _request(
-        self,
-        pose: Pose2,
-        p: float,
-        why: InterventionReason,
-        regions: list[NDArray[np.float64]],
-        block_end: float,
-        region_ids: tuple[str, ...],
-        t: float,
-    ) -> InterventionRequest:
+    def _request(self, req: InterventionRequest) -> InterventionRequest:
+        """INTERVENTION: no plan, the queries in flight abandoned, a human asked (and logged)."""
         self.nominal.plan = None
-        self._goto(NavState.INTERVENTION, t, str(why))
+        self._goto(NavState.INTERVENTION, req.t_s, str(req.reason))
         if self.desk is not None:
-            for rid in self.desk.abandon():  # their answers, when they come, are ignored
-                self.memory.remove(rid)
-        req = InterventionRequest(t, pose, p, why, regions, block_end, region_ids)
-        self._log(t, EventKind.INTERVENTION, **req.to_dict())
+            self.desk.abandon(self.memory)  # their answers, when they come, are ignored
+        self._log(req.t_s, EventKind.INTERVENTION, **req.to_dict())
         return req
 
     # ------------------------------------------------------------------ logging
@@ -435,14 +378,3 @@ class Navigator:
         if state is not self.state:
             self._log(t_s, EventKind.TRANSITION, src=self.state.value, dst=state.value, why=why)
             self.state = state
-
-
-def _timings() -> dict[str, float]:
-    return {"costmap": 0.0, "plan": 0.0, "views": 0.0, "assessor": 0.0}
-
-
-def _pose2(pose: Any) -> Pose2:
-    p = np.asarray(pose, dtype=np.float64).reshape(-1)
-    if p.shape[0] < 3 or not np.isfinite(p[:3]).all():
-        raise NavigationError(f"pose must be finite (x, y, yaw), got {pose!r}")
-    return (float(p[0]), float(p[1]), float(p[2]))

@@ -21,6 +21,7 @@ from pivot_nav.transforms import to_frame2d
 
 if TYPE_CHECKING:
     from pivot_nav.config import PivotConfig
+    from pivot_nav.navigation.memory import SemanticMemory
     from pivot_nav.semantic import AsyncAssessor, PendingAnswer
 
 __all__ = ["InFlight", "QueryDesk"]
@@ -53,6 +54,17 @@ class QueryDesk:
         self.inflight: dict[str, InFlight] = {}
         self.abandoned: dict[str, InFlight] = {}
         self.submitted = 0
+
+    @classmethod
+    def for_assessor(
+        cls, assessor: Any, cfg: PivotConfig, *, views_dir: str | Path | None = None
+    ) -> QueryDesk:
+        """A desk for any assessor: a blocking one runs on a pool of ``navigation.max_inflight``
+        threads (``pivot_nav.semantic.as_async``), an asynchronous one is used as it is."""
+        from pivot_nav.semantic import as_async
+
+        vdir = Path(views_dir) if views_dir is not None else None
+        return cls(as_async(assessor, max_workers=cfg.navigation.max_inflight), cfg, views_dir=vdir)
 
     def submit(self, rec: AssessmentRecord, cloud_r: PointCloud, now_s: float) -> float:
         """Send the query of the pending region ``rec`` (robot-frame scan ``cloud_r``); returns
@@ -97,11 +109,18 @@ class QueryDesk:
             done.append(f.record)
         return done
 
-    def abandon(self) -> list[str]:
-        """Give up on every query in flight (a human took over); returns their region ids."""
+    def abandon(self, memory: SemanticMemory | None = None) -> list[str]:
+        """Give up on every query in flight (a human took over); returns their region ids.
+
+        Their pending regions are forgotten from ``memory`` when given; their answers, when
+        they come, are only logged (:meth:`late`).
+        """
         ids = list(self.inflight)
         self.abandoned.update(self.inflight)
         self.inflight.clear()
+        if memory is not None:
+            for rid in ids:
+                memory.remove(rid)
         return ids
 
     def late(self, now_s: float) -> list[tuple[str, float]]:

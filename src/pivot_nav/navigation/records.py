@@ -31,6 +31,7 @@ __all__ = [
     "NavStep",
     "NavigationError",
     "Pose2",
+    "as_pose2",
     "json_default",
 ]
 
@@ -74,6 +75,19 @@ class InterventionReason(enum.StrEnum):
     SEMANTIC_REPLAN_FAILED = "semantic-replan-failed"
     STUCK = "stuck"
     COLLISION = "collision"
+
+    @classmethod
+    def parse(cls, reason: InterventionReason | str) -> InterventionReason:
+        """The reason named ``reason``.
+
+        Raises:
+            NavigationError: no such reason (the message lists those accepted).
+        """
+        try:
+            return cls(reason)
+        except ValueError:
+            accepted = ", ".join(r.value for r in cls)
+            raise NavigationError(f"unknown intervention reason {reason!r}; accepted: {accepted}") from None
 
 
 class AssessClass(enum.StrEnum):
@@ -256,6 +270,25 @@ class NavStep:
     done: bool = False
     speed_limit: float | None = None
     reused_plan: bool = False
+
+    @classmethod
+    def start(cls, state: NavState, costmap: Costmap | None) -> NavStep:
+        """A tick's step before it decides: zero command, no plan, ``costmap`` (the map held
+        on), every stage timing at zero."""
+        timings = {"costmap": 0.0, "plan": 0.0, "views": 0.0, "assessor": 0.0}
+        return cls(state, 0.0, 0.0, None, costmap, None, timings_ms=timings)
+
+
+def as_pose2(pose: Any) -> Pose2:
+    """``(x, y, yaw)`` of a pose given as any sequence or array (extra entries are ignored).
+
+    Raises:
+        NavigationError: fewer than three entries, or a non-finite one.
+    """
+    p = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if p.shape[0] < 3 or not np.isfinite(p[:3]).all():
+        raise NavigationError(f"pose must be finite (x, y, yaw), got {pose!r}")
+    return (float(p[0]), float(p[1]), float(p[2]))
 
 
 def json_default(o: Any) -> Any:

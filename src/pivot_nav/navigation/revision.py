@@ -4,16 +4,24 @@ and the footprint test that says whether a plan is still safe on a new one."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.costmap import Costmap
-from pivot_nav.navigation.records import SEVERITY, AssessmentRecord
+from pivot_nav.navigation.records import SEVERITY, AssessClass, AssessmentRecord
 from pivot_nav.navigation.roi import cells_of, disk, mask_of
 from pivot_nav.transforms import pose_to_matrix
 
-__all__ = ["FootprintCheck", "NearFieldMemory", "caution_ahead", "plan_prefix", "revise_costmap"]
+__all__ = [
+    "FootprintCheck",
+    "NearFieldMemory",
+    "caution_ahead",
+    "plan_prefix",
+    "revise_costmap",
+    "semantic_costmap",
+]
 
 
 def revise_costmap(
@@ -67,6 +75,45 @@ def revise_costmap(
     if touched:
         out.meta["semantic_regions"] = len(records)
     return out, caution
+
+
+def semantic_costmap(
+    geometric: Costmap,
+    records: Sequence[AssessmentRecord],
+    *,
+    look_ahead: bool,
+    clear_cost_scale: float = 1.0,
+    caution_cost: float = 0.85,
+) -> tuple[Costmap, NDArray[np.bool_] | None, NDArray[np.bool_] | None]:
+    """The costmap the navigator plans on: :func:`revise_costmap` of the remembered regions.
+
+    Looking ahead (``look_ahead``: ``navigation.query_ahead_m > 0``), a region whose answer is in
+    flight is planned through at caution cost; the navigator holds ``hold_distance_m`` before
+    it until the answer is in (the pending mask, its lethal cells: only what the answer is
+    needed for). Without look-ahead a pending region changes nothing.
+
+    Returns:
+        (revised costmap, or ``geometric`` itself when nothing is remembered; caution mask,
+        pending cells included, None when empty; pending mask, None when nothing is pending or
+        without look-ahead).
+    """
+    if not records:
+        return geometric, None, None
+    pending_mask = None
+    if look_ahead and any(r.pending for r in records):
+        pending = np.zeros(geometric.shape, dtype=bool)
+        for r in records:
+            if r.pending:
+                pending |= mask_of(geometric, r.cells_xy)
+        pending_mask = pending & geometric.lethal
+        caution = AssessClass.CAUTION.value
+        records = [replace(r, cls=caution, tau=caution_cost) if r.pending else r for r in records]
+    out, caution_mask = revise_costmap(
+        geometric, records, clear_cost_scale=clear_cost_scale, caution_cost=caution_cost
+    )
+    if pending_mask is not None:
+        caution_mask |= pending_mask
+    return out, (caution_mask if caution_mask.any() else None), pending_mask
 
 
 class FootprintCheck:

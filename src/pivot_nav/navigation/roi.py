@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +23,9 @@ from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
 from pivot_nav.navigation.records import Pose2
 from pivot_nav.transforms import pose_to_matrix
+
+if TYPE_CHECKING:
+    from pivot_nav.config import PivotConfig
 
 __all__ = [
     "Blocked",
@@ -158,6 +161,18 @@ class RoiGeometry:
     cluster_m: float
     margin_m: float
 
+    @classmethod
+    def from_config(cls, path: PathLike, cfg: PivotConfig) -> RoiGeometry:
+        """The rules of the planner and navigation sections (inflation: the planner's, else the
+        robot's inscribed radius)."""
+        planner, nav = cfg.planner, cfg.navigation
+        inflation = planner.inflation_radius
+        inflation_m = float(inflation) if inflation is not None else float(cfg.robot.inscribed_radius)
+        return cls(
+            path, planner.window_length, planner.q_max, inflation_m,
+            nav.roi_strip_m, nav.roi_cluster_m, nav.roi_margin_m,
+        )  # fmt: skip
+
     def _pq(self, xy: NDArray[np.float64], p0: float) -> NDArray[np.float64]:
         pq = self.path.to_pq(xy, p_hint=p0, window=self.window_m + 5.0)
         return np.asarray(pq, dtype=np.float64).reshape(-1, 2)
@@ -253,6 +268,24 @@ class RoiGeometry:
         if not pts:
             return p0
         return max(p0, float(self._pq(np.concatenate(pts), p0)[:, 0].max()))
+
+    def blocked_extent(
+        self, p0: float, result: Blocked, extra: Sequence[NDArray[np.float64]], costmap: Costmap | None
+    ) -> tuple[list[NDArray[np.float64]], float]:
+        """What stops the robot, for an intervention: the regions and the progress where they end.
+
+        The regions are the result's polygons and ``extra`` (whole ROIs assessed no-go); when
+        they end at ``p0`` or behind it, the end is that of the result's blocking cells on
+        ``costmap``.
+        """
+        regions = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in result.regions]
+        regions += extra
+        end = self.block_end(p0, regions)
+        blocking = np.asarray(result.blocking_mask, dtype=bool)
+        if end <= p0 and costmap is not None and blocking.shape == costmap.shape:
+            i, j = np.nonzero(blocking)
+            end = self.block_end(p0, [costmap.cell_to_world(i, j)])
+        return regions, end
 
 
 def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: bool = False) -> list[Any]:

@@ -9,6 +9,7 @@ came closer is asked again, once; a smaller growth takes the region's class.
 from __future__ import annotations
 
 import itertools
+import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -91,8 +92,23 @@ class SemanticLevel:
             involved.append(rec)
         return involved, changed
 
+    def take_in(self, t_s: float) -> list[AssessmentRecord]:
+        """Take in the answers that arrived by ``t_s`` (and log abandoned ones as ignored)."""
+        for rid, waited in self.desk.late(t_s):
+            self._log(t_s, EventKind.LATE_ANSWER, region_id=rid, waited_s=waited, why="a human took over")
+        done = self.desk.poll(t_s)
+        for rec in done:
+            self._log(t_s, EventKind.QUERY, **rec.to_dict())
+        return done
+
     def look_ahead(self, planner: PlannerLike, scene: Scene, costmap: Costmap, step: NavStep) -> None:
-        """Ask now about a region that would cut the corridor within ``query_ahead_m``."""
+        """Ask now about a region that would cut the corridor within ``query_ahead_m`` (the time
+        spent counts as planning in ``step``)."""
+        t0 = time.perf_counter()
+        self._look_ahead(planner, scene, costmap, step)
+        step.timings_ms["plan"] += (time.perf_counter() - t0) * 1e3
+
+    def _look_ahead(self, planner: PlannerLike, scene: Scene, costmap: Costmap, step: NavStep) -> None:
         if len(self.desk.inflight) >= self.nav.max_inflight:
             return
         cut = planner.corridor_cut(scene.pose, costmap, ahead_m=self.nav.query_ahead_m)
