@@ -212,7 +212,15 @@ def _child(code: str) -> tuple[float, float, dict]:
     return wall, out.pop("peak_kb") / 1024.0, out
 
 
-_PEAK = "import resource; _peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss"
+# The child's own high-water mark: VmHWM belongs to the process image, whereas Linux carries
+# ru_maxrss over from the forked parent across exec (a large parent would be measured instead).
+_PEAK = """
+import resource
+try:
+    _peak = next(int(ln.split()[1]) for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
+except (OSError, StopIteration):
+    _peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+"""
 
 GROUND = """
 import json, warnings

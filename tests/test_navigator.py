@@ -25,6 +25,7 @@ from pivot_nav.navigation import (
     revise_costmap,
     robot_frame_cloud,
 )
+from pivot_nav.navigation.roi import mask_of
 from pivot_nav.planning import NoPath, Plan
 from pivot_nav.semantic import AnswerAt, Assessment, AssessmentError, AssessorTimeout, fuse
 
@@ -370,12 +371,19 @@ def test_looking_ahead_the_robot_drives_toward_an_unanswered_region_and_holds_sh
     step = navi.tick(SCAN, (3.0, 0.0, 0.0), pose6(3.0), t_s=8.0)  # 5 m before it: still driving
     assert step.state is NavState.NOMINAL and step.v > 0
     step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=11.0)  # within 4 m + the footprint
-    assert step.state is NavState.WAITING and step.waiting_for == ("r1",) and (step.v, step.omega) == (0, 0)
-    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=30.0)  # answered clear ...
-    assert navi.memory.get("r1").cls == "clear"
-    # ... about the part seen from afar; seen whole now, the rest is asked about, not inherited
+    # Seen whole now: the rest of the patch is asked about at once (r2), not after r1's answer,
+    # and not inherited from it.
     assert step.state is NavState.WAITING and step.submitted == ["r2"]
-    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=60.0)
+    assert step.waiting_for == ("r1", "r2") and (step.v, step.omega) == (0, 0)
+    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=30.0)  # r1 answered clear ...
+    assert navi.memory.get("r1").cls == "clear" and navi.memory.get("r2").pending
+    # ... about the part seen from afar: only the cells it did not cover wait for r2
+    answered = mask_of(step.costmap, navi.memory.get("r1").cells_xy)
+    assert navi.pending_mask is not None and navi.pending_mask.any()
+    assert not (navi.pending_mask & answered).any()
+    assert step.state is NavState.WAITING and step.waiting_for == ("r2",)
+    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=45.0)  # r2 answered clear
+    assert navi.memory.get("r2").cls == "clear"
     assert step.state is NavState.NOMINAL and step.v > 0
 
 
@@ -384,8 +392,12 @@ def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> Non
     navi, _ = make(assessor=fake, window=6.0, query_ahead_m=15.0, hold_distance_m=4.0)
     navi.tick(SCAN, (-1.0, 0.0, 0.0), pose6(-1.0), t_s=0.0)
     step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=10.0)
-    assert step.state is NavState.WAITING
+    assert step.state is NavState.WAITING and step.submitted == ["r2"]  # the rest, seen whole now
     step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=20.0)
+    # r1 (seen from afar) is no-go; the ways past it cross regions still in flight: hold for them
+    assert navi.memory.get("r1").cls == "no-go" and step.state is NavState.WAITING
+    assert "r2" in step.waiting_for and "r1" not in step.waiting_for and step.v == 0
+    step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=45.0)  # every answer in, all no-go
     assert step.state is NavState.INTERVENTION and step.intervention is not None
     assert step.intervention.reason == "no-go"
 

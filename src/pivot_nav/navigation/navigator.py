@@ -72,6 +72,11 @@ if TYPE_CHECKING:
 __all__ = ["Navigator"]
 
 
+_AHEAD_ROUNDS = 3
+"""Looking ahead, plan-and-ask rounds in one tick: cells that block behind a region in flight are
+asked about at once (each round a new region, few in practice: the regions of one scan)."""
+
+
 class Navigator:
     """The two-level PIVOT navigator (geometry-only when ``semantic`` is False).
 
@@ -269,7 +274,10 @@ class Navigator:
         if self.state is not NavState.WAITING:
             self._goto(NavState.SEMANTIC, t, f"no path: {result.reason}")
         involved, changed = self.level.blocking(scene, result, step)
-        if changed:  # newly seen cells of assessed regions: plan again on the revised map
+        ahead = self.nav.query_ahead_m > 0 and any(r.pending for r in involved)
+        for _ in range(_AHEAD_ROUNDS if ahead else 1 if changed else 0):
+            # Newly seen cells, or (looking ahead) regions in flight: plan again on the revised
+            # map; looking ahead, what blocks behind a region in flight is asked about at once.
             step.costmap = self._revised(scene.geometric)
             replanned = self.nominal.run(
                 scene.pose, scene.p, step, fresh=True, budget=self.nav.replan_budget_ms
@@ -279,8 +287,15 @@ class Navigator:
             ids = [r.region_id for r in involved]
             self._log(t, EventKind.REPLAN, ok=False, regions=ids, reason=replanned.reason)
             result = replanned
+            if not ahead:
+                break
+            more = [r for r in self.level.blocking(scene, result, step)[0] if r not in involved]
+            if not any(r.pending for r in more):
+                break
+            involved += more
         pending = tuple(r.region_id for r in involved if r.pending)
-        if pending:
+        stopped = any(r.failed or r.cls == AssessClass.NO_GO for r in involved)
+        if pending and not (ahead and stopped):  # looking ahead, a no-go does not wait for the rest
             return self._hold(
                 step, scene.pose, t, pending, f"waiting for the answer about {', '.join(pending)}"
             )

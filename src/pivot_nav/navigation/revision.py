@@ -89,8 +89,10 @@ def semantic_costmap(
 
     Looking ahead (``look_ahead``: ``navigation.query_ahead_m > 0``), a region whose answer is in
     flight is planned through at caution cost; the navigator holds ``hold_distance_m`` before
-    it until the answer is in (the pending mask, its lethal cells: only what the answer is
-    needed for). Without look-ahead a pending region changes nothing.
+    it until the answer is in (the pending mask: its lethal cells that no traversable answer
+    covers, i.e. only what the answer is needed for; a region asked again as it grew is
+    driven through as its first answer said up to where that answer's ROI ended). Without
+    look-ahead a pending region changes nothing.
 
     Returns:
         (revised costmap, or ``geometric`` itself when nothing is remembered; caution mask,
@@ -105,7 +107,13 @@ def semantic_costmap(
         for r in records:
             if r.pending:
                 pending |= mask_of(geometric, r.cells_xy)
-        pending_mask = pending & geometric.lethal
+        # Only what the answer is needed for: lethal cells no traversable answer covers yet
+        # (a region asked again keeps its first answer for what the VLM was shown then).
+        answered = np.zeros(geometric.shape, dtype=bool)
+        for r in records:
+            if not r.pending and not r.failed and r.cls != AssessClass.NO_GO:
+                answered |= mask_of(geometric, r.cells_xy)
+        pending_mask = pending & geometric.lethal & ~answered
         caution = AssessClass.CAUTION.value
         records = [replace(r, cls=caution, tau=caution_cost) if r.pending else r for r in records]
     out, caution_mask = revise_costmap(

@@ -74,6 +74,7 @@ class SemanticLevel:
         self._log = log
         self._ids = itertools.count(1)
         self.event_queries = 0
+        self._asked_beside: set[str] = set()
 
     def blocking(self, scene: Scene, result: Blocked, step: NavStep) -> tuple[list[AssessmentRecord], bool]:
         """The regions of a NoPath, asked about when new; returns (records involved, map changed)."""
@@ -174,8 +175,15 @@ class SemanticLevel:
         new = mask & ~known
         rec.reused += 1
         self._log(scene.t, EventKind.REUSE, region_id=rec.region_id, cls=rec.cls, tau=rec.tau)
-        if not new.any() or rec.pending:
+        if not new.any():
             return False, None
+        if rec.pending:
+            if purpose != "stop" or self.nav.query_ahead_m <= 0 or rec.region_id in self._asked_beside:
+                return False, None
+            # Looking ahead, cells that block beside or behind a region still in flight are
+            # asked about at once (once per region in flight), not after its answer.
+            self._asked_beside.add(rec.region_id)
+            return False, self.ask(scene, poly, new, step, purpose=purpose, reasked=True)
         if rec.cls == AssessClass.NO_GO:
             self.memory.extend(rec, self.geometry.dilated_xy(g, new))
             return False, None
