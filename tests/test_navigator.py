@@ -604,6 +604,7 @@ def test_registered_fake_assessor_drives_the_navigator() -> None:
     assert "test-fake-nav" in available_assessors()
     cfg = PivotConfig()
     cfg.navigation.roi_strip_m = 3.0  # the fake planner's whole corridor, as in make()
+    cfg.navigation.query_ahead_m = 0.0  # stop-and-ask, as in make(): the event count below
     navi = Navigator(
         FakePath(60.0),
         cfg,

@@ -65,7 +65,8 @@ def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfi
 
 
 def test_tall_grass_stop_and_ask_holds_for_the_answer(cfg: PivotConfig) -> None:
-    piv = _run("tall-grass", "pivot", cfg)  # query_ahead_m 0 by default: stop-and-ask
+    stop_and_ask = apply_overrides(cfg, ["navigation.query_ahead_m=0"])
+    piv = run_trial(make_test_scenario("tall-grass", 0), "pivot", 0, cfg=stop_and_ask)
     p = piv.metrics.segments["complete"]
     assert piv.queries and all(q["class"] == "clear" and q["purpose"] == "stop" for q in piv.queries)
     assert p.interventions == 0 and piv.completed and piv.collisions == []
@@ -146,7 +147,9 @@ def test_faults_intervene_instead_of_clear(fault: str, cfg: PivotConfig) -> None
     piv = _run("tall-grass", "pivot", cfg, fault=fault)
     m = piv.metrics.segments["complete"]
     assert piv.completed and piv.collisions == []
-    assert 1 <= len(piv.queries) <= cfg.navigation.max_queries_per_event
+    # (looking ahead, queries about regions ahead come on top of the capped ones of the stop)
+    stops = [q for q in piv.queries if q["purpose"] == "stop" and not q["reasked"]]
+    assert piv.queries and len(stops) <= cfg.navigation.max_queries_per_event
     for q in piv.queries:
         assert q["failed"] and q["class"] == "no-go" and q["tau"] == 1.0
         assert ("deadline" if fault == "vlm-timeout" else "AssessmentError") in q["error"]

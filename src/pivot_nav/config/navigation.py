@@ -101,14 +101,13 @@ class NavigationConfig(Section):
     save_views: bool = Field(False, description="Render and save the five views of every query.")
     tracker: TrackerConfig = Field(default_factory=TrackerConfig, description="Pure-pursuit details.")
     query_ahead_m: float = Field(
-        0.0,
+        15.0,
         ge=0,
         description="Look-ahead (m): while driving, a region that would cut the taught-path corridor "
         "within this distance ahead (the planner's own blocking rule) is asked about before the "
-        "robot gets there, e.g. 15; 0 (default): ask only when the planner fails and hold for the "
-        "answer (the paper's stop-and-ask). Off by default: in the simulated study look-ahead did "
-        "not shorten the time held (vegetation is revealed metre by metre, and what an answer "
-        "was not shown is asked about again) and added false stops; see the README.",
+        "robot gets there; while an answer is in flight the robot drives on as far as the answers "
+        "already in cover, and holds short of the rest. 0: ask only when the planner fails and hold "
+        "for the answer (the paper's stop-and-ask).",
     )
     hold_distance_m: float = Field(
         2.0,
