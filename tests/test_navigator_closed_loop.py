@@ -192,3 +192,17 @@ def test_unknown_method_and_fault(cfg: PivotConfig) -> None:
         run_trial(sc, "lidar-only", 0, cfg=cfg)
     with pytest.raises(TrialError, match="unknown fault"):
         run_trial(sc, "pivot", 0, cfg=cfg, fault="vlm-slow")
+
+
+def test_looking_ahead_holds_less_than_stop_and_ask_on_the_same_grass(cfg: PivotConfig) -> None:
+    """The look-ahead's purpose: the robot drives while answers are in flight, safely."""
+    waits = {}
+    for ahead in (0, 15):
+        c = apply_overrides(cfg, [f"navigation.query_ahead_m={ahead}"])
+        runs = [run_trial(make_test_scenario("tall-grass", s), "pivot", s, cfg=c) for s in (0, 1)]
+        for r in runs:
+            m = r.metrics.segments["complete"]
+            assert r.completed and r.collisions == [] and m.interventions == 0 and r.queries
+        waits[ahead] = sum(r.vlm_wait_s for r in runs)
+    assert waits[0] > 30.0  # stop-and-ask holds for every answer (median latency 10 s)
+    assert waits[15] < 0.5 * waits[0]
