@@ -242,3 +242,20 @@ def test_results_document_missing_segment() -> None:
     del trials[1].segments["woods"]
     with pytest.raises(EvaluationError, match="no segment 'woods'"):
         results_document(trials, wall_s=0.0)
+
+
+def test_a_long_step_across_segments_splits_its_time_by_the_way_covered() -> None:
+    # A takeover recorded as one step from 90 m to 190 m over 200 s: 10 m (20 s) of it in
+    # "a", 90 m (180 s) in "b"; a 30 s hold in place at 190 m counts in "b" only.
+    track = Track(
+        t_s=np.array([0.0, 90.0, 290.0, 320.0, 330.0]),
+        p_m=np.array([0.0, 90.0, 190.0, 190.0, 200.0]),
+        manual=np.array([False, True, False, False, False]),
+        held=np.array([False, False, True, False, False]),
+        caution=np.zeros(5, bool),
+    )
+    m = trial_metrics(track, [("a", 0.0, 100.0), ("b", 100.0, 200.0)], [], method="geometry", seed=0)
+    assert m.segments["a"].time_s == pytest.approx(90.0 + 20.0)
+    assert m.segments["b"].time_s == pytest.approx(180.0 + 30.0 + 10.0)
+    assert m.segments["b"].vlm_wait_s == pytest.approx(30.0) and m.segments["a"].vlm_wait_s == 0
+    assert m.segments[COMPLETE].time_s == pytest.approx(330.0)

@@ -285,6 +285,11 @@ def trial_metrics(
         auto = float(_overlap(a0[~step_manual], a1[~step_manual], s0, s1).sum())
         start_p = a0
         in_seg = (start_p >= s0) & ((start_p <= s1) if last else (start_p < s1))
+        # A step that moves along the route counts in each segment for the share of its way
+        # there (a takeover recorded as a few long steps spans segments); a step in place
+        # counts where it starts.
+        moved = a1 > a0
+        share = np.where(moved, _overlap(a0, a1, s0, s1) / np.where(moved, a1 - a0, 1.0), in_seg)
         ivs = [
             iv
             for iv in interventions
@@ -300,10 +305,10 @@ def trial_metrics(
             interventions=len(ivs),
             tp=tp,
             fp=len(ivs) - tp,
-            time_s=float(dt[in_seg].sum()),
+            time_s=float((dt * share).sum()),
             collisions=n_col,
             vlm_wait_s=float(dt[in_seg & held].sum()),
-            caution_s=float(dt[in_seg & caution].sum()),
+            caution_s=float((dt * share * caution).sum()),
             vlm_queries=n_q,
         )
     return out
