@@ -276,14 +276,16 @@ def test_pause_and_resume_services(node: NodeUnderTest) -> None:
 
     assert node.moving()
     resp = node.bus.call(SetBool, f"{NS}/pivot_navigator/pause", SetBool.Request(data=True))
-    assert resp.success
-    t0 = time.monotonic()
-    time.sleep(0.4)
-    after = [m for t, m in node.cmd.since(t0 + 0.1)]  # type: ignore[attr-defined]
-    assert after and all(m.linear.x == 0.0 for m in after)
-    nothing = node.bus.call(Trigger, f"{NS}/pivot_navigator/resume", Trigger.Request())
-    assert not nothing.success and "nothing to resume" in nothing.message
-    resp = node.bus.call(SetBool, f"{NS}/pivot_navigator/pause", SetBool.Request(data=False))
+    try:
+        assert resp.success
+        t0 = time.monotonic() + 0.1  # a command already on the wire may still arrive
+        # Paused, every command is zero (wait for a few: a loaded host delays the node's ticks).
+        assert wait_until(lambda: len(node.cmd.since(t0)) >= 3, 5.0)  # type: ignore[attr-defined]
+        assert all(m.linear.x == 0.0 for _, m in node.cmd.since(t0))  # type: ignore[attr-defined]
+        nothing = node.bus.call(Trigger, f"{NS}/pivot_navigator/resume", Trigger.Request())
+        assert not nothing.success and "nothing to resume" in nothing.message
+    finally:  # unpause whatever happened, so one failure here does not fail the tests after it
+        resp = node.bus.call(SetBool, f"{NS}/pivot_navigator/pause", SetBool.Request(data=False))
     assert resp.success
     assert node.moving(10.0)
     kinds = [e["kind"] for e in node.event_list()]
