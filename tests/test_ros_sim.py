@@ -45,7 +45,10 @@ def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) 
     battery = bus.record(BatteryState, "battery")
     points = bus.record(PointCloud2, "points", qos_profile_sensor_data)
     node = start_pivot(
+        # Stop-and-ask (the paper's flow): the robot holds at each blockage for its answer, so
+        # the sequence below (hedge asked, cleared; manikin asked, no-go, handed over) is fixed.
         ["ros", "run", "--assessor", "sim", "--scene", "hedge-manikin", "--seed", "0", *FAST,
+         "--set", "navigation.query_ahead_m=0",
          "--out", str(tmp_path / "node"), "--ros-args", "-p", "use_sim_time:=true"],
         domain,
         tmp_path / "node.log",
@@ -84,7 +87,7 @@ def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) 
     # The manikin (30 m, in a passage): no-go, one intervention, necessary, after the hedge.
     assert manikin and any(q["class"] == "no-go" for q in manikin)
     (iv,) = out["interventions"]
-    assert iv["reason"] == "no-go" and iv["true_positive"]
+    assert iv["reason"] == "no-go" and iv["true_positive"], (iv, out["queries"])
     assert iv["start_m"] > 10.0 and iv["end_m"] > 30.0
     assert out["resumes"] == [{"success": True, "message": "resumed", "t_s": out["resumes"][0]["t_s"]}]
     # The node's own log tells the same story, in order, on simulated time.
