@@ -100,7 +100,11 @@ def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) 
     resume = next(e for e in events if e["kind"] == "resume")
     assert resume["t_s"] == pytest.approx(out["resumes"][0]["t_s"], abs=0.5)
     assert resume["p_m"] >= iv["end_m"] - 1.0
-    assert events[0]["kind"] == "taught-path" and events[0]["source"] == "topic"
+    # The taught path came over its topic; before it the node only said it was not ready (scans
+    # can arrive first when DDS discovery is slow).
+    first = next(i for i, e in enumerate(events) if e["kind"] == "taught-path")
+    assert events[first]["source"] == "topic"
+    assert all(e["kind"] == "not-ready" for e in events[:first]), events[:first]
     # The robot's other streams were on the bus: simulated time, IMU, battery, Ouster-like scans.
     stamps = [m.clock.sec + 1e-9 * m.clock.nanosec for m in clock.msgs]
     assert stamps and max(stamps) >= out["sim_time_s"] - 1.0
