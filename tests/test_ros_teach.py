@@ -32,8 +32,9 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
             tmp_path / "teach.log"
         ).read_text()
         # A quarter circle of radius 4 m driven at ~2 m/s, odometry at 100 Hz (0.02 m apart).
-        # The robot stands at the start for 0.5 s (as when the recorder is started), then drives.
-        s = np.concatenate([np.zeros(50), np.arange(0.0, 0.5 * math.pi * 4.0, 0.02)])
+        # The robot stands at the start for 2 s (as when the recorder is started; also time for
+        # DDS to match the two ends on a loaded host, so no moving sample is lost), then drives.
+        s = np.concatenate([np.zeros(200), np.arange(0.0, 0.5 * math.pi * 4.0, 0.02)])
         for sk in s:
             a = sk / 4.0
             o = Odometry()
@@ -43,7 +44,9 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
             pub.publish(o)
             time.sleep(0.01)
         expected = int(s[-1] / 0.5)
-        assert wait_until(lambda: out.is_file() and len(out.read_text().splitlines()) >= expected, 5.0)
+        assert wait_until(lambda: out.is_file() and len(out.read_text().splitlines()) >= expected, 10.0), (
+            tmp_path / "teach.log"
+        ).read_text()
     finally:
         rc = stop(proc)
         bus.close()
