@@ -2,8 +2,10 @@
 
 On NoPath each blocking region becomes a query's ROI unless a remembered region matches it;
 while driving, a region that would cut the corridor within ``query_ahead_m`` is asked about
-early (at most ``max_inflight`` in flight). A remembered region that grew a lot as the robot
-came closer is asked again, once; a smaller growth takes the region's class.
+early (at most ``max_inflight`` in flight). A remembered region that grew as the robot came
+closer is asked again, once (the cells its answer was not shown are never cleared by it);
+looking ahead, cells that block beside or behind a region still in flight are asked about at
+once, once per such region, rather than after its answer.
 """
 
 from __future__ import annotations
@@ -167,6 +169,8 @@ class SemanticLevel:
         side). Cells beyond what was shown are never cleared by inheritance: the region as it is
         now is asked about again (each region once; the new query is a region of its own), when
         the planner needs it or, looking ahead, once they reach ``reask_growth`` of the region.
+        Looking ahead, new cells of a region whose answer is still in flight are asked about at
+        once when the planner needs them (once per such region).
 
         Returns (whether the revised map changed, the pending record of a new query if one was sent).
         """
