@@ -385,9 +385,10 @@ def read_bag_signals(
         times: dict[str, list[int]] = {n: [] for n in selected}
         chunks: dict[str, _Chunks] = {n: _Chunks() for n in selected}
         spill = SpillWriter(_IMU_COLUMNS) if spill_imu and "imu" in selected else None
-        imu_valid = [0]
+        imu_valid = 0  # IMU messages with a valid orientation (spilled path)
 
         def flush(name: str) -> None:
+            nonlocal imu_valid
             if not raws[name]:
                 return
             cols, stamps, path = _decode_signal(
@@ -397,7 +398,7 @@ def read_bag_signals(
             if name == "imu" and spill is not None:
                 values, valid = _imu_values(cols, len(log))
                 spill.append(values)
-                imu_valid[0] += int(valid.sum())
+                imu_valid += int(valid.sum())
                 cols = {}
             chunks[name].add(cols, stamps, log, path)
             raws[name], cids[name], times[name] = [], [], []
@@ -449,7 +450,7 @@ def read_bag_signals(
             if name not in topics:
                 sig.notes.append(f"{name}: using {topic} (the only {selected[name][0].msgtype} topic)")
             if name == "imu" and spill is not None:
-                series: Series = _spilled_imu(spill, t_of[name], imu_valid[0], sig.notes)
+                series: Series = _spilled_imu(spill, t_of[name], imu_valid, sig.notes)
             else:
                 series = _to_series(name, t_of[name], cols, sig.notes)
             setattr(sig, name, series)

@@ -245,9 +245,7 @@ def vibration_metric(
     if gravity == "auto" and not all(imu.has(c) for c in ("qx", "qy", "qz", "qw")):
         gravity = "lowpass"
     if gravity in ("orientation", "auto"):
-        if gravity == "orientation" and not all(imu.has(c) for c in ("qx", "qy", "qz", "qw")):
-            raise SignalError("gravity = 'orientation' needs a valid IMU orientation; the IMU has none")
-        method = "orientation"
+        method = "orientation"  # compensate_gravity refuses an IMU without orientation
     elif gravity == "lowpass":
         method = f"lowpass {gravity_lowpass_hz:g} Hz"
     else:

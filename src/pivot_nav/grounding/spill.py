@@ -50,6 +50,8 @@ class SpillWriter:
 
     def series(self, t: NDArray[np.float64], keep: int | None = None) -> SpilledSeries:
         """The written rows as a series with times ``t`` (one per row) and the first ``keep`` columns."""
+        if len(t) != self.rows:
+            raise ValueError(f"{len(t)} times for {self.rows} spilled rows")
         self.file.flush()
         finite = np.concatenate(self._finite) if self._finite else np.zeros((0, len(self.columns)), bool)
         self._finite = []
