@@ -6,7 +6,7 @@ import json
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +44,9 @@ class Feeder:
     scans_on: threading.Event
     stop_ev: threading.Event
     last_scan_at: float = 0.0
+    # Held while a scan is published: clearing ``scans_on`` and then taking it means no scan is
+    # sent after ``last_scan_at`` (a publish begun just before the clear has finished).
+    publishing: threading.Lock = field(default_factory=threading.Lock)
     sim_time: list[float] | None = None  # publish /clock from sim_time[0], advancing 0.05 s a step
     points_topic: str = "points"
     odom_topic: str = "odom"
@@ -72,10 +75,11 @@ class Feeder:
             o.child_frame_id = "base_link"
             o.pose.pose.orientation.w = 1.0
             odom.publish(o)
-            if k % 2 == 0 and self.scans_on.is_set():
-                self.scan.header = header(t_ns, "os_sensor")  # type: ignore[attr-defined]
-                points.publish(self.scan)
-                self.last_scan_at = time.monotonic()
+            with self.publishing:
+                if k % 2 == 0 and self.scans_on.is_set():
+                    self.scan.header = header(t_ns, "os_sensor")  # type: ignore[attr-defined]
+                    points.publish(self.scan)
+                    self.last_scan_at = time.monotonic()
             k += 1
             time.sleep(0.05)
 
@@ -153,7 +157,8 @@ def node(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeUnderTest]:
     thread.start()
     nut = NodeUnderTest(proc, bus, feeder, cmd, costmap, events, tmp / "run")
     try:
-        assert wait_until(lambda: bus.node.count_publishers(f"{NS}/cmd_vel") > 0, 30.0), (
+        # The node advertises cmd_vel once its kernels are loaded (compiled on a first run: ~30 s).
+        assert wait_until(lambda: bus.node.count_publishers(f"{NS}/cmd_vel") > 0, 120.0), (
             f"node did not come up: {(tmp / 'node.log').read_text(errors='replace')}"
         )
         yield nut
@@ -206,24 +211,37 @@ def test_zero_cmd_vel_within_1s_of_scans_stopping(node: NodeUnderTest) -> None:
 
 
 def _scans_stop_then_zero(node: NodeUnderTest) -> None:
-    time.sleep(0.15)  # let a scan in flight land; last_scan_at is the last one published
-    t_last = node.feeder.last_scan_at
+    with node.feeder.publishing:  # scans_on is clear: no scan goes out after this one
+        t_last = node.feeder.last_scan_at
+    n_events = len(node.event_list())
 
     def zero_after() -> float | None:
         late = [(t, m) for t, m in node.cmd.since(t_last) if m.linear.x == 0.0 and m.angular.z == 0.0]  # type: ignore[attr-defined]
         return late[0][0] if late else None
 
+    def hold_at() -> float | None:
+        got = node.events.since(t_last)  # type: ignore[attr-defined]
+        holds = [t for t, m in got if (e := json.loads(m.data))["kind"] == "watchdog" and e["hold"]]
+        return holds[0] if holds else None
+
     t_zero = wait_until(zero_after, 3.0)
     assert t_zero is not None, "cmd_vel never went to zero after scans stopped"
     assert t_zero - t_last <= 1.0
+    t_hold = wait_until(hold_at, 3.0)
+    assert t_hold is not None, "the watchdog never held after scans stopped"
     time.sleep(0.5)
-    after = [m for t, m in node.cmd.since(t_zero + 0.05)]  # type: ignore[attr-defined]
-    assert after and all(m.linear.x == 0.0 for m in after)
-    holds = [e for e in node.event_list() if e["kind"] == "watchdog" and e["hold"]]
+    # From the hold on, every command is zero (one computed just before it may still land).
+    after = [m for _, m in node.cmd.since(t_hold + 0.05)]  # type: ignore[attr-defined]
+    assert after and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in after)
+    holds = [e for e in node.event_list()[n_events:] if e["kind"] == "watchdog" and e["hold"]]
     assert holds and "scan" in holds[-1]["stale"]
+    assert not [e for e in node.event_list()[n_events:] if e["kind"] == "watchdog" and not e["hold"]], (
+        "the watchdog released with no scan coming"
+    )
+    n_held = len(node.event_list())
     node.feeder.scans_on.set()
     assert wait_until(
-        lambda: any(e["kind"] == "watchdog" and not e["hold"] for e in node.event_list()[len(holds) :]), 5.0
+        lambda: any(e["kind"] == "watchdog" and not e["hold"] for e in node.event_list()[n_held:]), 5.0
     )
 
 

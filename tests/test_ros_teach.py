@@ -63,3 +63,32 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
     np.testing.assert_allclose(r, 4.0, atol=0.01)  # on the driven circle
     path = TaughtPath.from_csv(out)  # what pivot ros run --taught-path reads
     assert path.length == pytest.approx(summary["length_m"], rel=0.02)
+
+
+def test_teach_keeps_the_spacing_where_odometry_samples_are_lost(tmp_path: Path) -> None:
+    import rclpy
+    from nav_msgs.msg import Odometry
+
+    from pivot_nav.config import load_config
+    from pivot_nav.ros.teach import TeachRecorder
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    try:
+        with (tmp_path / "taught.csv").open("w", encoding="utf-8") as fh:
+            rec = TeachRecorder(load_config(), out=fh, step=0.5, context=ctx)
+            # A straight drive along x at 0.02 m per sample; every sample between 1.00 and 2.98 m
+            # is lost (a 2 m gap), and later a single sample 1.3 m on (two steps in one).
+            xs = [*np.arange(0.0, 1.0, 0.02), *np.arange(3.0, 5.0, 0.02), 6.3]
+            for x in xs:
+                o = Odometry()
+                o.pose.pose.position.x = float(x)
+                o.pose.pose.orientation.w = 1.0
+                rec._on_odom(o)
+            rec.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    xy = np.loadtxt(tmp_path / "taught.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(xy[:, 0], np.arange(0.0, 6.01, 0.5), atol=2e-3)
+    np.testing.assert_allclose(xy[:, 1], 0.0)
+    assert rec.length_m == pytest.approx(6.0, abs=1e-2)

@@ -127,6 +127,12 @@ def run(
             f"[bold]{cfg.ros.node_name}[/] assessor {_name(engine)}; events -> {run_dir.path}/events.jsonl"
         )
     with exit_on_error(json_out, EXIT_FAILED):
+        from pivot_nav.navigation.warmup import warm_up_kernels
+
+        # Before the node exists, so its first scan is not spent compiling (numba, first run only).
+        took = warm_up_kernels(cfg)
+        if not json_out:
+            console.print(f"kernels ready in {took:.1f} s")
         run_node(
             cfg,
             path=path,

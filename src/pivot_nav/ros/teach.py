@@ -1,8 +1,10 @@
 """``pivot ros teach``: record the taught path from odometry while a person drives.
 
 The first half of teach and repeat: node ``pivot_teach`` subscribes to ``odom`` and appends the
-robot's position to a CSV (``x,y``) every ``step`` metres of driving, flushing each row so an
-interrupted drive keeps what was recorded. The file is what ``pivot ros run --taught-path`` reads.
+robot's position to a CSV (``x,y``) every ``step`` metres of driving (straight-line distance
+from the last point; where odometry samples were lost, the points are placed on the segment
+between the samples either side), flushing each row so an interrupted drive keeps what was
+recorded. The file is what ``pivot ros run --taught-path`` reads.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ __all__ = ["TeachRecorder", "run_teach_node"]
 
 
 class TeachRecorder(Node):
-    """Appends an odometry position to ``out`` whenever the robot is ``step`` m from the last one.
+    """Appends a point to ``out`` each time the robot is ``step`` m from the last one recorded.
 
     Args:
         cfg: configuration (``ros.odom_topic``).
@@ -44,7 +46,8 @@ class TeachRecorder(Node):
         out.flush()
         self.points: list[tuple[float, float]] = []
         self.length_m = 0.0
-        self._last: tuple[float, float] | None = None
+        self._last: tuple[float, float] | None = None  # the last point recorded
+        self._prev: tuple[float, float] | None = None  # the last odometry sample
         self._lock = threading.Lock()
         # Best effort matches any publisher; a deep queue keeps 100 Hz odometry while the host is busy.
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -55,15 +58,39 @@ class TeachRecorder(Node):
         if not (math.isfinite(x) and math.isfinite(y)):
             return
         with self._lock:
-            if self._last is not None:
-                d = math.hypot(x - self._last[0], y - self._last[1])
-                if d < self.step:
-                    return
-                self.length_m += d
-            self._last = (x, y)
-            self.points.append((x, y))
-            self._writer.writerow([f"{x:.3f}", f"{y:.3f}"])
-            self._out.flush()
+            prev, self._prev = self._prev, (x, y)
+            if self._last is None or prev is None:
+                self._record(x, y)
+                return
+            # Every ``step`` m along the drive, also where odometry samples were lost (a best-effort
+            # transport under load): the points missed lie on the segment from the previous sample.
+            while math.hypot(x - self._last[0], y - self._last[1]) >= self.step:
+                self._record(*_at_distance(self._last, prev, (x, y), self.step))
+                prev = self._last
+
+    def _record(self, x: float, y: float) -> None:
+        if self._last is not None:
+            self.length_m += math.hypot(x - self._last[0], y - self._last[1])
+        self._last = (x, y)
+        self.points.append((x, y))
+        self._writer.writerow([f"{x:.3f}", f"{y:.3f}"])
+        self._out.flush()
+
+
+def _at_distance(
+    c: tuple[float, float], a: tuple[float, float], b: tuple[float, float], r: float
+) -> tuple[float, float]:
+    """The point of segment a-b at distance ``r`` from ``c`` nearest to b's end (|c-a| < r <= |c-b|)."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    fx, fy = a[0] - c[0], a[1] - c[1]
+    qa = dx * dx + dy * dy
+    if qa <= 0.0:
+        return b
+    qb = 2.0 * (fx * dx + fy * dy)
+    qc = fx * fx + fy * fy - r * r
+    t = (-qb + math.sqrt(max(qb * qb - 4.0 * qa * qc, 0.0))) / (2.0 * qa)
+    t = min(max(t, 0.0), 1.0)
+    return a[0] + t * dx, a[1] + t * dy
 
 
 def run_teach_node(cfg: PivotConfig, *, out: Path, step: float, ros_args: list[str]) -> TeachRecorder:

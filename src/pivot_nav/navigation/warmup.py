@@ -1,0 +1,44 @@
+"""Load (or, on the first run after an install, compile) the kernels a navigator tick calls.
+
+numba compiles each kernel on its first call and caches it on disk. On a robot that first call
+must not be the first scan: compiling the costmap and planner kernels takes tens of seconds, so a
+node started cold would miss its first ticks. :func:`warm_up_kernels` runs them once on a small
+synthetic scene before the node starts.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pivot_nav.config import PivotConfig
+
+__all__ = ["warm_up_kernels"]
+
+
+def warm_up_kernels(cfg: PivotConfig) -> float:
+    """Run one geometry-only navigator tick (costmap, planner, tracker) on a small synthetic scan.
+
+    Args:
+        cfg: configuration (the warm-up navigator is built from it as a robot's would be).
+
+    Returns:
+        Wall time taken (s): about a second with the kernels cached, tens of seconds the first
+        time after an install.
+    """
+    from pivot_nav.navigation.clock import ManualClock
+    from pivot_nav.navigation.navigator import Navigator
+    from pivot_nav.planning import TaughtPath
+    from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
+
+    t0 = time.perf_counter()
+    scene = SyntheticScene(boxes=(SceneBox(center=(4.0, 1.5), size=(1.0, 1.0, 1.0)),))
+    cloud = synthetic_scan(scene, rng=np.random.default_rng(0), rings=16, columns=256)
+    path = TaughtPath.from_points(np.c_[np.linspace(0.0, 10.0, 21), np.zeros(21)])
+    nav = Navigator(path, cfg, semantic=False, clock=ManualClock(0.0))
+    try:
+        nav.tick(cloud, (0.0, 0.0, 0.0), scene.sensor_pose, t_s=0.0)
+    finally:
+        nav.close()
+    return time.perf_counter() - t0
