@@ -101,6 +101,21 @@ def test_branch_three_metres_up_is_not_lethal() -> None:
     assert m.meta["points_overhang"] > 200
 
 
+@pytest.mark.parametrize("distance", [3.0, 4.0, 5.0])
+def test_low_log_across_the_path_is_lethal_along_its_length(distance: float) -> None:
+    # A log 32 cm high (7 cm above the 25 cm clearance band), 25 cm thick, 4 m long, seen
+    # head-on: the lower part of its face is in the ground band and lifts its own plane fit.
+    log = SceneBox(center=(distance, 0.0), size=(0.25, 4.0, 0.32))
+    m = _assess(SyntheticScene(boxes=(log,), sensor_height=1.1), rings=64, columns=1024, range_noise=0.01)
+    rows = [
+        m.lethal[_rect(m, distance - 0.3, distance + 0.3, y - 0.1, y + 0.1)].any()
+        for y in np.arange(-1.0, 1.01, 0.2)
+    ]
+    assert all(rows), rows  # no gap the robot could be planned through
+    X, _ = m.cell_centers()
+    assert (np.abs(X[m.lethal] - distance) <= 0.3).all()  # and nothing lethal elsewhere
+
+
 def test_porous_vegetation_is_occupied() -> None:
     grass = SceneBox(center=(6.0, 0.0), size=(2.0, 2.0, 1.0), porosity=1.0)
     m = _assess(SyntheticScene(boxes=(grass,)))

@@ -15,6 +15,14 @@ ground slope, and on the cell together with its neighbours (``plane_window``), s
 handful of noisy points cannot fake a lethal slope; roughness and the surface height used for
 the step come from the cell's own points about that plane.
 
+Occupied (lethal) cell: at least ``min_band_points`` clearance-band points, and the cell's top
+rises more than ``min_obstacle_height`` above a reference surface: the lower of the cell's own
+fitted surface and its lowest neighbour's (never below the opening). The neighbour matters for
+a low solid obstacle such as a fallen log: the lower part of its face falls in the ground band,
+so its own plane fit rises with it, and measured from that the top (30-40 cm) stays under the
+threshold; the ground in front of it does not. A cell without a surface of its own is measured
+from its highest neighbour's, so a slope seen only by its upper points is not an obstacle.
+
 Cost: two numba passes over the points (transform + range filter + binning + lowest point;
 then band split + plane moments) and passes over the observed cells only (plane fits, step
 and fusion); ``Costmap.meta["stages_ms"]`` times each stage.

@@ -530,7 +530,16 @@ def fuse_cells(
         occupied = False
         if band[s] >= min_band:
             ref = z
-            if not math.isfinite(ref):
+            if math.isfinite(ref):
+                # The plane fit of a cell holding an obstacle's face takes the face's lower
+                # points as ground and rises with them: measure from the lowest neighbouring
+                # surface when it is lower (the ground in front of a log or a kerb).
+                for ii in range(max(0, i - 1), min(height, i + 2)):
+                    for jj in range(max(0, j - 1), min(width, j + 2)):
+                        sn = surface[ii * width + jj]
+                        if math.isfinite(sn) and sn < ref:
+                            ref = sn
+            else:
                 ref = -np.inf
                 for ii in range(max(0, i - 1), min(height, i + 2)):
                     for jj in range(max(0, j - 1), min(width, j + 2)):
