@@ -41,6 +41,7 @@ TICK_KERNELS = {
     "pivot_nav.planning._grid_kernels.robot_component",
     "pivot_nav.planning._grid_kernels.sample_corridor",
     "pivot_nav.planning._search_kernels.expand_vertex",
+    "pivot_nav.planning._search_kernels.search_edges",
     "pivot_nav.planning._raster_kernels.dijkstra_raster",
 }
 

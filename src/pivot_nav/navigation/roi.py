@@ -300,8 +300,11 @@ def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: 
     if not polys:
         return []
     n = len(polys)
-    lo = np.array([p.min(axis=0) for p in polys])
-    hi = np.array([p.max(axis=0) for p in polys])
+    counts = np.array([p.shape[0] for p in polys])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    allpts = np.concatenate(polys)
+    lo = np.minimum.reduceat(allpts, starts, axis=0)
+    hi = np.maximum.reduceat(allpts, starts, axis=0)
     # Candidate pairs by box centre (within the gap plus both half-diagonals), then the exact box gap.
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     reach = gap_m + 2.0 * float(np.hypot(half[:, 0], half[:, 1]).max())
@@ -310,14 +313,20 @@ def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: 
     gap = np.maximum(0.0, np.maximum(lo[a] - hi[b], lo[b] - hi[a]))
     keep = np.hypot(gap[:, 0], gap[:, 1]) <= gap_m
     graph = csr_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    # Clusters in the order of their first fragment.
-    first = np.full(int(labels.max()) + 1, n, dtype=np.intp)
+    n_labels, labels = connected_components(graph, directed=False)
+    # Clusters in the order of their first fragment; fragments of a cluster in index order.
+    first = np.full(n_labels, n, dtype=np.intp)
     np.minimum.at(first, labels, np.arange(n))
+    rank = np.empty(n_labels, dtype=np.intp)
+    rank[np.argsort(first, kind="stable")] = np.arange(n_labels)
+    order = np.argsort(rank[labels], kind="stable")
+    bounds = np.flatnonzero(np.diff(rank[labels][order])) + 1
+    owner = np.repeat(np.arange(n), counts)
+    pt_order = np.argsort(rank[labels][owner], kind="stable")
+    pt_bounds = np.flatnonzero(np.diff(rank[labels][owner][pt_order])) + 1
     out = []
-    for lab in np.argsort(first, kind="stable"):
-        group = np.flatnonzero(labels == lab)
-        pts = np.concatenate([polys[k] for k in group])
+    for group, pts_idx in zip(np.split(order, bounds), np.split(pt_order, pt_bounds), strict=True):
+        pts = allpts[pts_idx]
         poly = hull(_cell_squares(pts, pad) if pad > 0 else pts)
         out.append((poly, [index[k] for k in group]) if members else poly)
     return out

@@ -11,7 +11,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["expand_vertex", "node_bounds", "order_estimate"]
+from pivot_nav.planning._kernels import edge_cost
+
+__all__ = ["expand_vertex", "node_bounds", "order_estimate", "search_edges"]
 
 
 @njit(cache=True)
@@ -128,3 +130,272 @@ def order_estimate(
                     best = dist[ia, ib]
         out[i] = max(best, lower[i]) if math.isfinite(best) else lower[i]
     return out
+
+
+# ---------------------------------------------------------------------- the search loop
+# Binary min-heaps in flat arrays, ordered lexicographically like the tuples a ``heapq`` of
+# (key, v) and (key, v, x, expansion, position) would hold, so the pops come in the same order.
+
+
+@njit(cache=True, inline="always")
+def _v_less(vk: np.ndarray, vv: np.ndarray, a: int, b: int) -> bool:
+    return bool(vk[a] < vk[b] or (vk[a] == vk[b] and vv[a] < vv[b]))
+
+
+@njit(cache=True)
+def _v_push(vk: np.ndarray, vv: np.ndarray, size: int, key: float, v: int) -> int:
+    i = size
+    vk[i] = key
+    vv[i] = v
+    while i > 0:
+        up = (i - 1) >> 1
+        if _v_less(vk, vv, i, up):
+            vk[i], vk[up] = vk[up], vk[i]
+            vv[i], vv[up] = vv[up], vv[i]
+            i = up
+        else:
+            break
+    return size + 1
+
+
+@njit(cache=True)
+def _v_pop(vk: np.ndarray, vv: np.ndarray, size: int) -> int:
+    """Remove the top (read it before); returns the new size."""
+    size -= 1
+    vk[0] = vk[size]
+    vv[0] = vv[size]
+    i = 0
+    while True:
+        a = 2 * i + 1
+        if a >= size:
+            break
+        b = a + 1
+        c = b if b < size and _v_less(vk, vv, b, a) else a
+        if _v_less(vk, vv, c, i):
+            vk[i], vk[c] = vk[c], vk[i]
+            vv[i], vv[c] = vv[c], vv[i]
+            i = c
+        else:
+            break
+    return size
+
+
+@njit(cache=True, inline="always")
+def _e_less(ek: np.ndarray, ei: np.ndarray, a: int, b: int) -> bool:
+    if ek[a] != ek[b]:
+        return bool(ek[a] < ek[b])
+    for k in range(4):
+        if ei[a, k] != ei[b, k]:
+            return bool(ei[a, k] < ei[b, k])
+    return False
+
+
+@njit(cache=True)
+def _e_swap(ek: np.ndarray, ei: np.ndarray, a: int, b: int) -> None:
+    ek[a], ek[b] = ek[b], ek[a]
+    for k in range(4):
+        ei[a, k], ei[b, k] = ei[b, k], ei[a, k]
+
+
+@njit(cache=True)
+def _e_sift_down(ek: np.ndarray, ei: np.ndarray, size: int, i: int) -> None:
+    while True:
+        a = 2 * i + 1
+        if a >= size:
+            break
+        b = a + 1
+        c = b if b < size and _e_less(ek, ei, b, a) else a
+        if _e_less(ek, ei, c, i):
+            _e_swap(ek, ei, i, c)
+            i = c
+        else:
+            break
+
+
+@njit(cache=True)
+def _e_push(ek: np.ndarray, ei: np.ndarray, size: int, key: float, v: int, x: int, e: int, pos: int) -> int:
+    i = size
+    ek[i] = key
+    ei[i, 0], ei[i, 1], ei[i, 2], ei[i, 3] = v, x, e, pos
+    while i > 0:
+        up = (i - 1) >> 1
+        if _e_less(ek, ei, i, up):
+            _e_swap(ek, ei, i, up)
+            i = up
+        else:
+            break
+    return size + 1
+
+
+@njit(cache=True)
+def search_edges(
+    max_pops: int,
+    path: np.ndarray,
+    blocked: np.ndarray,
+    cost_grid: np.ndarray,
+    prm: np.ndarray,
+    n: int,
+    state: np.ndarray,
+    xy: np.ndarray,
+    pq: np.ndarray,
+    g: np.ndarray,
+    lb_from: np.ndarray,
+    lb_to: np.ndarray,
+    order_to: np.ndarray,
+    parent: np.ndarray,
+    edge_c: np.ndarray,
+    rewired: np.ndarray,
+    nb_start: np.ndarray,
+    nbs: np.ndarray,
+    vk: np.ndarray,
+    vv: np.ndarray,
+    ek: np.ndarray,
+    ei: np.ndarray,
+    pool_k: np.ndarray,
+    pool_x: np.ndarray,
+    lists: np.ndarray,
+    sizes: np.ndarray,
+    best: np.ndarray,
+    robot: int,
+    alpha: float,
+) -> tuple[int, int, int, int]:
+    """The inner loop of a BIT* batch: expand vertices, pop edges, check them exactly, connect.
+
+    State lives in the caller's arrays and persists across calls: the vertex heap
+    (``vk``, ``vv``), the edge heap (``ek``; ``ei`` rows (v, x, expansion, position)), the
+    sorted edge lists of each expansion (``pool_k``, ``pool_x``; ``lists`` rows (start,
+    length)), ``sizes`` = (vertex heap, edge heap, expansions, pool used) and ``best`` (the best
+    cost, one element). Stops after ``max_pops`` edges or when both queues are empty.
+
+    Returns (edges popped, exact edge checks, 1 when the queues are empty else 0, the number of
+    exact checks made when the best cost first improved in this call, -1 when it did not).
+    """
+    # Children as linked lists (first child, next and previous sibling), from ``parent``.
+    first = np.full(n, -1, np.int64)
+    nxt = np.full(n, -1, np.int64)
+    prv = np.full(n, -1, np.int64)
+    for u in range(n - 1, -1, -1):
+        pa = parent[u]
+        if state[u] == 2 and pa >= 0:
+            h = first[pa]
+            nxt[u] = h
+            if h >= 0:
+                prv[h] = u
+            first[pa] = u
+    stack = np.empty(n, np.int64)
+    n_v, n_e, n_lists, n_pool = sizes[0], sizes[1], sizes[2], sizes[3]
+    c_best = best[0]
+    pops = 0
+    evals = 0
+    first_evals = -1
+    empty = 0
+    while pops < max_pops:
+        while n_v > 0 and (n_e == 0 or vk[0] <= ek[0]):
+            v = vv[0]
+            n_v = _v_pop(vk, vv, n_v)
+            if not (state[v] == 2 and g[v] + lb_to[v] < c_best):
+                continue
+            a0, a1 = nb_start[v], nb_start[v + 1]
+            if a1 <= a0:
+                continue
+            keys, xs = expand_vertex(
+                v,
+                nbs[a0:a1],
+                state,
+                xy,
+                pq,
+                g,
+                lb_from,
+                lb_to,
+                order_to,
+                parent,
+                not rewired[v],
+                c_best,
+                alpha,
+            )
+            rewired[v] = True
+            m = keys.shape[0]
+            if m:
+                pool_k[n_pool : n_pool + m] = keys
+                pool_x[n_pool : n_pool + m] = xs
+                lists[n_lists, 0] = n_pool
+                lists[n_lists, 1] = m
+                n_e = _e_push(ek, ei, n_e, keys[0], v, xs[0], n_lists, 0)
+                n_lists += 1
+                n_pool += m
+        if n_e == 0:
+            empty = 1
+            break
+        # Pop the best edge; the next edge of the same expansion takes its place.
+        v, x, e, pos = ei[0, 0], ei[0, 1], ei[0, 2], ei[0, 3]
+        if pos + 1 < lists[e, 1]:
+            q = lists[e, 0] + pos + 1
+            ek[0] = pool_k[q]
+            ei[0, 1], ei[0, 3] = pool_x[q], pos + 1
+        else:
+            n_e -= 1
+            ek[0] = ek[n_e]
+            for k in range(4):
+                ei[0, k] = ei[n_e, k]
+        _e_sift_down(ek, ei, n_e, 0)
+        pops += 1
+        if state[x] == 0 or state[v] != 2:
+            continue
+        d = math.hypot(xy[x, 0] - xy[v, 0], xy[x, 1] - xy[v, 1])
+        gv = g[v]
+        if gv + d >= g[x] or gv + d + lb_to[x] >= c_best:
+            continue
+        c = edge_cost(path, blocked, cost_grid, prm, pq[v, 0], pq[v, 1], pq[x, 0], pq[x, 1])
+        evals += 1
+        if c == np.inf or lb_from[v] + c + lb_to[x] >= c_best or gv + c >= g[x]:
+            continue
+        # Connect x below v: a vertex is rewired (its descendants' costs follow), a sample joins.
+        if state[x] == 2:
+            old = parent[x]
+            if old >= 0:
+                if prv[x] >= 0:
+                    nxt[prv[x]] = nxt[x]
+                else:
+                    first[old] = nxt[x]
+                if nxt[x] >= 0:
+                    prv[nxt[x]] = prv[x]
+            parent[x] = v
+            edge_c[x] = c
+            h = first[v]
+            nxt[x], prv[x] = h, -1
+            if h >= 0:
+                prv[h] = x
+            first[v] = x
+            top = 0
+            stack[0] = x
+            top = 1
+            while top > 0:
+                top -= 1
+                u = stack[top]
+                g[u] = g[parent[u]] + edge_c[u]
+                ch = first[u]
+                while ch >= 0:
+                    stack[top] = ch
+                    top += 1
+                    ch = nxt[ch]
+        else:
+            state[x] = 2
+            parent[x] = v
+            edge_c[x] = c
+            g[x] = gv + c
+            h = first[v]
+            nxt[x], prv[x] = h, -1
+            if h >= 0:
+                prv[h] = x
+            first[v] = x
+            rewired[x] = False
+            n_v = _v_push(vk, vv, n_v, g[x] + order_to[x], x)
+        if state[robot] == 2 and g[robot] < c_best:
+            c_best = g[robot]
+            if first_evals < 0:
+                first_evals = evals
+    if pops >= max_pops and n_e == 0 and n_v == 0:
+        empty = 1
+    sizes[0], sizes[1], sizes[2], sizes[3] = n_v, n_e, n_lists, n_pool
+    best[0] = c_best
+    return pops, evals, empty, first_evals

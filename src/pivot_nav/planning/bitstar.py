@@ -13,7 +13,6 @@ chord; the raster Dijkstra cost (``order_to_robot``) only orders the queues.
 
 from __future__ import annotations
 
-import heapq
 import math
 import time
 
@@ -32,6 +31,8 @@ __all__ = ["BitStar"]
 _INF = math.inf
 #: Vertices tried, best estimate first, when joining the moved robot to the kept tree.
 _REJOIN_CANDIDATES = 32
+#: Edges popped per call of the search kernel between two looks at the clock (~0.1-0.5 ms).
+_CHUNK_EDGES = 512
 
 
 class BitStar:
@@ -67,12 +68,18 @@ class BitStar:
         self.first_batch = True
         self.stalled = False
         self.stall_credit = 0
-        self.vertex_queue: list[tuple[float, int]] = []
-        # The edge queue holds one entry per expansion, its best edge not yet taken:
-        # (key, v, x, expansion, position) over the sorted lists ``edge_lists``; merged so, the
-        # edges pop in the order of one heap of every (key, v, x), with far fewer pushes.
-        self.edge_queue: list[tuple[float, int, int, int, int]] = []
-        self.edge_lists: list[tuple[list[float], list[int]]] = []
+        # The queues of a batch (start_batch, search_edges): the vertex heap; the edge heap with
+        # one entry per expansion, its best edge not yet taken, over the sorted edge lists of the
+        # expansions (merged so, the edges pop in the order of one heap of every (key, v, x),
+        # with far fewer pushes); the heaps' sizes.
+        self._vk = np.zeros(1)
+        self._vv = np.zeros(1, np.int64)
+        self._ek = np.zeros(1)
+        self._ei = np.zeros((1, 4), np.int64)
+        self._pool_k = np.zeros(1)
+        self._pool_x = np.zeros(1, np.int64)
+        self._lists = np.zeros((1, 2), np.int64)
+        self._sizes = np.zeros(4, np.int64)
         self.batch_started = False
         self.radius = cfg.connection_radius
         self.neighbours = np.zeros(0, np.int64)
@@ -218,43 +225,35 @@ class BitStar:
         self.neighbour_start, self.neighbours = neighbour_csr(t.pq, alive, n, self.radius)
         verts = t.vertices()
         ok = t.cost_from_root[verts] + t.lb_to_robot[verts] < self.best_cost
-        keys = t.cost_from_root[verts] + t.order_to_robot[verts]
-        self.vertex_queue = [(float(k), int(v)) for k, v in zip(keys[ok], verts[ok], strict=True)]
-        heapq.heapify(self.vertex_queue)
-        self.edge_queue = []
-        self.edge_lists = []
+        keys, verts = t.cost_from_root[verts] + t.order_to_robot[verts], verts[ok]
+        keys = keys[ok]
+        # The queues of this batch (see search_edges). Each vertex is expanded at most once in a
+        # batch (nodes join the tree but never leave it until the next batch), so n entries per
+        # heap and the neighbour lists' total for the edge pool always suffice.
+        order = np.lexsort((verts, keys))  # sorted by (key, id): already a heap
+        self._vk = np.empty(n + 1)
+        self._vv = np.empty(n + 1, np.int64)
+        self._vk[: len(order)] = keys[order]
+        self._vv[: len(order)] = verts[order]
+        self._ek = np.empty(n + 1)
+        self._ei = np.empty((n + 1, 4), np.int64)
+        self._pool_k = np.empty(len(self.neighbours) + 1)
+        self._pool_x = np.empty(len(self.neighbours) + 1, np.int64)
+        self._lists = np.empty((n + 1, 2), np.int64)
+        self._sizes = np.array([len(order), 0, 0, 0], np.int64)
 
-    def _expand(self, v: int) -> None:
-        from pivot_nav.planning._search_kernels import expand_vertex
-
-        t = self.tree
-        nb = self.neighbours[self.neighbour_start[v] : self.neighbour_start[v + 1]]
-        if len(nb) == 0:
-            return
-        keys, xs = expand_vertex(
-            v, nb, t.state, t.xy, t.pq, t.cost_from_root, t.lb_from_root, t.lb_to_robot,
-            t.order_to_robot, t.parent, not t.rewired[v], self.best_cost, self.cfg.alpha,
-        )  # fmt: skip
-        t.rewired[v] = True
-        if len(keys):
-            k, x = keys.tolist(), xs.tolist()
-            heapq.heappush(self.edge_queue, (k[0], v, x[0], len(self.edge_lists), 0))
-            self.edge_lists.append((k, x))
-
-    def _pop_edge(self) -> tuple[int, int]:
-        """The best queued edge (v, x); the next edge of the same expansion takes its place."""
-        eq = self.edge_queue
-        _key, v, x, e, pos = eq[0]
-        k, xs = self.edge_lists[e]
-        if pos + 1 < len(k):
-            heapq.heapreplace(eq, (k[pos + 1], v, xs[pos + 1], e, pos + 1))
-        else:
-            heapq.heappop(eq)
-        return v, x
+    def queues_empty(self) -> bool:
+        """Both queues of the batch are empty."""
+        return bool(self._sizes[0] == 0 and self._sizes[1] == 0)
 
     def search(self, stats: CallStats, budget_s: float) -> bool:
-        """Run BIT* until the budget ends or the cost stalls; True when a solution exists."""
-        from pivot_nav.planning._kernels import edge_cost
+        """Run BIT* until the budget ends or the cost stalls; True when a solution exists.
+
+        The batch loop (samples, stall test, budget) runs here; the queues run in
+        :func:`~pivot_nav.planning._search_kernels.search_edges`, ``_CHUNK_EDGES`` edges per call
+        between two looks at the clock.
+        """
+        from pivot_nav.planning._search_kernels import search_edges
 
         cfg = self.cfg
         t = self.tree
@@ -269,10 +268,11 @@ class BitStar:
         self.stalled = False
         batch_start_cost = self.best_cost
         clock = time.perf_counter
+        best = np.array([self.best_cost])
         while True:
             if clock() > deadline:
                 break
-            if not self.edge_queue and not self.vertex_queue:
+            if self.queues_empty():
                 if math.isfinite(self.best_cost) and math.isfinite(batch_start_cost):
                     gain = (batch_start_cost - self.best_cost) / batch_start_cost
                     stall = stall + 1 if gain < cfg.stall_tolerance else 0
@@ -281,43 +281,29 @@ class BitStar:
                         break
                 batch_start_cost = self.best_cost
                 self.start_batch(stats, sample=True)
-                if not self.vertex_queue:
+                if self._sizes[0] == 0:
                     if math.isfinite(self.best_cost):
                         continue
                     break
-            # The queues are rebuilt by start_batch: read them after it.
-            vq, eq = self.vertex_queue, self.edge_queue
-            g, lb_to, xy, pq, state = t.cost_from_root, t.lb_to_robot, t.xy, t.pq, t.state
-            while vq and (not eq or vq[0][0] <= eq[0][0]):
-                _key, v = heapq.heappop(vq)
-                if state[v] == VERTEX and g[v] + lb_to[v] < self.best_cost:
-                    self._expand(v)
-            if not eq:
-                continue
-            v, x = self._pop_edge()
-            stats.iterations += 1
-            if state[x] == DEAD or state[v] != VERTEX:
-                continue
-            d = math.hypot(xy[x, 0] - xy[v, 0], xy[x, 1] - xy[v, 1])
-            gv = g[v]
-            if gv + d >= g[x] or gv + d + lb_to[x] >= self.best_cost:
-                continue
-            c = edge_cost(path_arr, blocked, cost, prm, pq[v, 0], pq[v, 1], pq[x, 0], pq[x, 1])
-            stats.evals += 1
-            if c == _INF or t.lb_from_root[v] + c + lb_to[x] >= self.best_cost or gv + c >= g[x]:
-                continue
-            self._connect(v, x, c)
-            if t.state[t.robot] == VERTEX:
-                best = float(g[t.robot])
-                if best < self.best_cost:
-                    stats.mark_first()
-                    self.best_cost = best
+            best[0] = self.best_cost
+            pops, evals, _empty, first = search_edges(
+                _CHUNK_EDGES, path_arr, blocked, cost, prm, t.n, t.state, t.xy, t.pq,
+                t.cost_from_root, t.lb_from_root, t.lb_to_robot, t.order_to_robot, t.parent,
+                t.parent_edge_cost, t.rewired, self.neighbour_start, self.neighbours,
+                self._vk, self._vv, self._ek, self._ei, self._pool_k, self._pool_x, self._lists,
+                self._sizes, best, t.robot, cfg.alpha,
+            )  # fmt: skip
+            t.invalidate_children()
+            stats.iterations += int(pops)
+            if first >= 0 and not math.isfinite(stats.first_ms):
+                stats.first_ms = stats.elapsed_ms()
+                stats.first_evals = stats.evals + int(first)
+            stats.evals += int(evals)
+            self.best_cost = float(best[0])
         return bool(math.isfinite(self.best_cost))
 
     def _connect(self, v: int, x: int, c: float) -> None:
-        t = self.tree
-        if t.connect(v, x, c):
-            heapq.heappush(self.vertex_queue, (float(t.cost_from_root[x] + t.order_to_robot[x]), x))
+        self.tree.connect(v, x, c)  # the next batch's vertex queue takes x in
 
     def solution_pq(self) -> NDArray[np.float64]:
         """(M, 2) nodes of the best solution, robot first (empty when there is none)."""

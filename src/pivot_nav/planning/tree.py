@@ -64,7 +64,7 @@ class NodeTree:
         self.lb_from_root = np.full(cap, _INF)
         self.lb_to_robot = np.full(cap, _INF)
         self.order_to_robot = np.full(cap, _INF)
-        self.children: list[list[int]] = []
+        self._children: list[list[int]] | None = []
         self.roots: list[int] = []
         self.robot = -1
 
@@ -98,7 +98,8 @@ class NodeTree:
         self.cost_from_root[idx] = _INF
         self.parent[idx] = -1
         self.rewired[idx] = False
-        self.children.extend([] for _ in range(m))
+        if self._children is not None:
+            self._children.extend([] for _ in range(m))
         self.n += m
         return idx
 
@@ -129,12 +130,24 @@ class NodeTree:
         self.rebuild_children()
 
     # ------------------------------------------------------------------ links
-    def rebuild_children(self) -> None:
-        """Children lists from ``parent``."""
-        self.children = [[] for _ in range(self.n)]
+    @property
+    def children(self) -> list[list[int]]:
+        """Child ids of each node (rebuilt from ``parent`` after the search kernel linked nodes)."""
+        children = self._children
+        return self.rebuild_children() if children is None else children
+
+    def invalidate_children(self) -> None:
+        """``parent`` was changed outside this class (the search kernel): rebuild on next use."""
+        self._children = None
+
+    def rebuild_children(self) -> list[list[int]]:
+        """Children lists from ``parent`` (returned and kept)."""
+        children: list[list[int]] = [[] for _ in range(self.n)]
         n = self.n
-        for v in np.nonzero((self.state[:n] == VERTEX) & (self.parent[:n] >= 0))[0]:
-            self.children[int(self.parent[v])].append(int(v))
+        for v in np.nonzero((self.state[:n] == VERTEX) & (self.parent[:n] >= 0))[0].tolist():
+            children[int(self.parent[v])].append(v)
+        self._children = children
+        return children
 
     def breadth_first(self) -> list[int]:
         """Vertices in breadth-first order from the roots."""
