@@ -25,6 +25,7 @@ from pivot_nav.navigation import (
     revise_costmap,
     robot_frame_cloud,
 )
+from pivot_nav.navigation.revision import plan_prefix
 from pivot_nav.navigation.roi import mask_of
 from pivot_nav.planning import NoPath, Plan
 from pivot_nav.semantic import AnswerAt, Assessment, AssessmentError, AssessorTimeout, fuse
@@ -385,6 +386,70 @@ def test_looking_ahead_the_robot_drives_toward_an_unanswered_region_and_holds_sh
     step = navi.tick(SCAN, (4.5, 0.0, 0.0), pose6(4.5), t_s=45.0)  # r2 answered clear
     assert navi.memory.get("r2").cls == "clear"
     assert step.state is NavState.NOMINAL and step.v > 0
+
+
+def test_looking_ahead_the_hold_is_measured_from_the_robot_on_a_kept_plan() -> None:
+    """A plan kept over several ticks starts behind the robot: the hold distance is measured from
+    where the robot is (a trial drove into a manikin on a plan it had kept for 2 m)."""
+    from pivot_nav.navigation.records import NavStep
+
+    navi, _ = make(query_ahead_m=15.0, hold_distance_m=2.0)
+    cm = fake_costmapper(SCAN, pose6(0.0))
+    xs = np.linspace(-3.0, 9.0, 61)  # made 3 m back, kept since
+    plan = Plan(np.stack([xs, np.zeros_like(xs)], axis=1), np.zeros(61), np.zeros((61, 2)), cost=1.0,
+                length=12.0, first_solution_ms=1.0, elapsed_ms=1.0, iterations=1)  # fmt: skip
+    X, Y = cm.cell_centers()
+    pending = (np.abs(X - 2.8) < 0.15) & (np.abs(Y) < 0.5)  # unanswered cells 2.8 m ahead
+    for mask, expect in ((pending, NavState.WAITING), (np.zeros_like(pending), NavState.NOMINAL)):
+        navi.pending_mask = mask
+        step = NavStep.start(navi.state, cm)
+        step.costmap = cm
+        step = navi._follow(step, (0.0, 0.0, 0.0), plan, 0.0)
+        assert step.state is expect, (expect, step.state)
+    # 2 m plus the footprint inflation (0.85 m) reaches the cells from the robot, not from the
+    # plan's start (from there the first 2 m end 1 m behind the robot).
+    assert plan_prefix(plan.xy, 2.0, from_xy=(0.0, 0.0))[:, 0].max() == pytest.approx(2.0)
+    assert plan_prefix(plan.xy, 2.0)[:, 0].max() == pytest.approx(-1.0)
+
+
+def test_cells_no_answer_covers_are_asked_about_even_beyond_a_region_asked_twice() -> None:
+    """A region asked about twice already is not asked a third time as such; but when the planner
+    is blocked by its cells that no remembered region covers, those are asked about: otherwise
+    every region involved reads traversable and the robot calls a human for nothing."""
+    from dataclasses import replace as dc_replace
+
+    from pivot_nav.navigation.records import NavStep
+    from pivot_nav.navigation.semantic_level import Scene
+
+    navi, _ = make()
+    level, cm = navi.level, fake_costmapper(SCAN, pose6(0.0))
+    assert level is not None
+    X, Y = cm.cell_centers()
+    near = (X >= 8.0) & (X <= 8.6) & (np.abs(Y) <= 1.0)
+    far = (X >= 9.2) & (X <= 9.8) & (np.abs(Y) <= 1.0)  # beyond what the first ROI showed
+    poly = np.array([[7.9, -1.1], [8.7, -1.1], [8.7, 1.1], [7.9, 1.1]])
+    scene = Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
+    first = level.ask(scene, poly, near, NavStep.start(navi.state, cm), purpose="stop")
+    first.cls, first.tau, first.asked_again = "clear", 0.3, True
+    grown_poly = np.array([[7.9, -1.1], [9.9, -1.1], [9.9, 1.1], [7.9, 1.1]])
+    step = NavStep.start(navi.state, cm)
+    _, again = level.grow(first, scene, grown_poly, near | far, step, purpose="stop")
+    assert again is not None and again.pending and step.submitted == [again.region_id]
+    assert (mask_of(cm, again.cells_xy) & far).sum() == far.sum()  # the uncovered cells
+    # Covered by a remembered region already: nothing more to ask.
+    navi.memory.add(dc_replace(again, region_id="r-other"))
+    navi.memory.remove(again.region_id)
+    level.event_queries = 0
+    assert (
+        level.grow(first, scene, grown_poly, near | far, NavStep.start(navi.state, cm), purpose="stop")[1]
+        is None
+    )
+    # Looking ahead (not blocked yet) it waits until the planner needs the cells.
+    navi.memory.remove("r-other")
+    assert (
+        level.grow(first, scene, grown_poly, near | far, NavStep.start(navi.state, cm), purpose="ahead")[1]
+        is None
+    )
 
 
 def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> None:

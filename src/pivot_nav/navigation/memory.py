@@ -62,6 +62,13 @@ class SemanticMemory:
                 best, best_frac = rec, frac
         return best if best is not None and best_frac >= self.reuse_overlap else None
 
+    def covered(self, costmap: Costmap) -> NDArray[np.bool_]:
+        """Cells of ``costmap`` inside any remembered region (answered or pending)."""
+        out = np.zeros(costmap.shape, dtype=bool)
+        for rec in self.records:
+            out |= mask_of(costmap, rec.cells_xy)
+        return out
+
     @staticmethod
     def extend(rec: AssessmentRecord, new_xy: NDArray[np.float64]) -> None:
         """Add newly seen cells (odom centres) to a region; they take its class."""

@@ -336,7 +336,7 @@ class Navigator:
         if self.level is not None:
             self.level.event_queries = 0
         if self.pending_mask is not None and step.costmap is not None:
-            near = plan_prefix(plan.xy, self.nav.hold_distance_m)
+            near = plan_prefix(plan.xy, self.nav.hold_distance_m, from_xy=pose[:2])
             if self.footprint.touches(step.costmap, near, self.pending_mask):
                 # The plan reaches a region whose answer is not in yet: hold short of it.
                 pending = tuple(r.region_id for r in self.memory if r.pending)
@@ -347,7 +347,7 @@ class Navigator:
         self.nominal.plan, self.costmap, self.speed_limit = plan, step.costmap, None
         if self.caution_mask is not None and step.costmap is not None:
             within = self.nav.caution_lookahead_m + self.nav.lookahead_m
-            if caution_ahead(step.costmap, self.caution_mask, plan.xy, within_m=within):
+            if caution_ahead(step.costmap, self.caution_mask, plan.xy, within_m=within, from_xy=pose[:2]):
                 self.speed_limit = float(self.nav.caution_speed)
         self._goto(NavState.NOMINAL, t, "plan found")
         cmd = self.tracker.command(pose, plan, speed_limit=self.speed_limit)

@@ -165,24 +165,36 @@ class FootprintCheck:
         return bool(mask[ii[ok], jj[ok]].any())
 
 
-def plan_prefix(plan_xy: NDArray[np.float64], within_m: float) -> NDArray[np.float64]:
-    """The points of a plan within ``within_m`` of its start (along it)."""
+def plan_prefix(
+    plan_xy: NDArray[np.float64], within_m: float, *, from_xy: Sequence[float] | None = None
+) -> NDArray[np.float64]:
+    """The points of a plan within ``within_m`` along it, from its start or, with ``from_xy``
+    (the robot), from the plan point nearest to it: a plan kept over several ticks starts
+    behind the robot, and what lies ahead is measured from where the robot is."""
     xy = np.asarray(plan_xy, dtype=np.float64).reshape(-1, 2)
     if xy.shape[0] == 0:
         return xy
+    if from_xy is not None:
+        k = int(np.argmin(np.hypot(xy[:, 0] - from_xy[0], xy[:, 1] - from_xy[1])))
+        xy = np.concatenate([np.asarray(from_xy, dtype=np.float64)[None, :2], xy[k:]])
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
     return xy[s <= within_m]
 
 
 def caution_ahead(
-    costmap: Costmap, caution: NDArray[np.bool_], plan_xy: NDArray[np.float64], *, within_m: float
+    costmap: Costmap,
+    caution: NDArray[np.bool_],
+    plan_xy: NDArray[np.float64],
+    *,
+    within_m: float,
+    from_xy: Sequence[float] | None = None,
 ) -> bool:
-    """Whether the plan enters a caution cell within ``within_m`` of its start."""
-    xy = np.asarray(plan_xy, dtype=np.float64).reshape(-1, 2)
-    if xy.shape[0] == 0:
+    """Whether the plan enters a caution cell within ``within_m`` ahead (of ``from_xy``, see
+    :func:`plan_prefix`)."""
+    ahead = plan_prefix(plan_xy, within_m, from_xy=from_xy)
+    if ahead.shape[0] == 0:
         return False
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
-    i, j = cells_of(costmap, xy[s <= within_m])
+    i, j = cells_of(costmap, ahead)
     return bool(i.size and caution[i, j].any())
 
 

@@ -168,7 +168,9 @@ class SemanticLevel:
         margin) take the region's class; a no-go region takes every new cell (the conservative
         side). Cells beyond what was shown are never cleared by inheritance: the region as it is
         now is asked about again (each region once; the new query is a region of its own), when
-        the planner needs it or, looking ahead, once they reach ``reask_growth`` of the region.
+        the planner needs it or, looking ahead, once they reach ``reask_growth`` of the region;
+        after that, cells the planner needs that no remembered region covers are asked about
+        as a region of their own.
         Looking ahead, new cells of a region whose answer is still in flight are asked about at
         once when the planner needs them (once per such region).
 
@@ -196,8 +198,18 @@ class SemanticLevel:
         changed = bool(inside.any())
         if changed:
             self.memory.extend(rec, self.geometry.dilated_xy(g, inside))
-        if not beyond.any() or rec.asked_again:
+        if not beyond.any():
             return changed, None
+        if rec.asked_again:
+            # Asked about once more already, and its new query is a region of its own. When the
+            # planner is blocked by cells beyond what any answer covers, those are asked about
+            # (within the queries allowed per event): no answer means no "traversable".
+            if purpose != "stop" or self.event_queries >= self.nav.max_queries_per_event:
+                return changed, None
+            uncovered = beyond & ~self.memory.covered(g)
+            if not uncovered.any():
+                return changed, None
+            return changed, self.ask(scene, poly, uncovered, step, purpose=purpose, reasked=True)
         grown = beyond.sum() >= self.nav.reask_growth * max(int((known & mask).sum()), 1)
         if purpose != "stop" and not grown:
             return changed, None  # not in the way yet and still small: ask when it matters
