@@ -452,6 +452,31 @@ def test_cells_no_answer_covers_are_asked_about_even_beyond_a_region_asked_twice
     )
 
 
+def test_a_remembered_no_go_region_cutting_the_corridor_is_the_reason_of_a_failed_replan() -> None:
+    """Every region of this failure reads traversable, but what still cuts the corridor is a door
+    asked about earlier: the intervention is a no-go stop there, not a failed replan."""
+    from pivot_nav.navigation.records import NavStep
+    from pivot_nav.navigation.semantic_level import Scene
+
+    navi, _ = make()
+    level, cm = navi.level, fake_costmapper(SCAN, pose6(0.0))
+    assert level is not None
+    X, Y = cm.cell_centers()
+    door = (X >= 9.4) & (X <= 9.8) & (np.abs(Y) <= 2.0)
+    brush = (X >= 8.0) & (X <= 8.6) & (np.abs(Y) <= 2.0)
+    scene = Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
+    box = np.array([[7.9, -2.1], [9.9, -2.1], [9.9, 2.1], [7.9, 2.1]])
+    a = level.ask(scene, box, door, NavStep.start(navi.state, cm), purpose="ahead")
+    b = level.ask(scene, box, brush, NavStep.start(navi.state, cm), purpose="stop")
+    a.cls, a.tau, b.cls, b.tau = "no-go", 0.97, "clear", 0.3
+
+    def cut(mask: np.ndarray) -> NoPath:
+        return NoPath(mask & cm.lethal, np.zeros((0, 2), np.int64), [], elapsed_ms=1.0, reason="cut")
+
+    assert navi._stoppers_in(cm, cut(door)) == [a]
+    assert navi._stoppers_in(cm, cut(brush)) == []
+
+
 def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> None:
     fake = FakeAssessor(scores=(0.95, 0.9, 0.9), latency_s=20.0)
     navi, _ = make(assessor=fake, window=6.0, query_ahead_m=15.0, hold_distance_m=4.0)
