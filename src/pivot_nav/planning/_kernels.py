@@ -330,6 +330,7 @@ def warm_up(path: np.ndarray) -> None:
     sk.search_edges(
         1, path, blocked, cost, prm, 2, np.array([2, 1], np.int8), np.zeros((2, 2)), np.zeros((2, 2)),
         z, z, z, z, np.array([-1, -1]), z, np.zeros(2, np.bool_), np.zeros(3, np.int64), i1,
-        z, i1, z, np.zeros((2, 4), np.int64), z, i1, np.zeros((2, 2), np.int64), np.zeros(4, np.int64),
+        z, np.zeros((2, 1), np.int64), z, np.zeros((2, 4), np.int64), z, i1, np.zeros((2, 2), np.int64),
+        np.zeros(4, np.int64),
         np.array([np.inf]), 1, 0.0,
     )  # fmt: skip

@@ -133,98 +133,68 @@ def order_estimate(
 
 
 # ---------------------------------------------------------------------- the search loop
-# Binary min-heaps in flat arrays, ordered lexicographically like the tuples a ``heapq`` of
-# (key, v) and (key, v, x, expansion, position) would hold, so the pops come in the same order.
+# Binary min-heaps in arrays (a key and id columns per entry), ordered lexicographically like
+# the tuples a ``heapq`` of (key, v) and (key, v, x, expansion, position) would hold, so the
+# pops come in the same order.
 
 
 @njit(cache=True, inline="always")
-def _v_less(vk: np.ndarray, vv: np.ndarray, a: int, b: int) -> bool:
-    return bool(vk[a] < vk[b] or (vk[a] == vk[b] and vv[a] < vv[b]))
-
-
-@njit(cache=True)
-def _v_push(vk: np.ndarray, vv: np.ndarray, size: int, key: float, v: int) -> int:
-    i = size
-    vk[i] = key
-    vv[i] = v
-    while i > 0:
-        up = (i - 1) >> 1
-        if _v_less(vk, vv, i, up):
-            vk[i], vk[up] = vk[up], vk[i]
-            vv[i], vv[up] = vv[up], vv[i]
-            i = up
-        else:
-            break
-    return size + 1
-
-
-@njit(cache=True)
-def _v_pop(vk: np.ndarray, vv: np.ndarray, size: int) -> int:
-    """Remove the top (read it before); returns the new size."""
-    size -= 1
-    vk[0] = vk[size]
-    vv[0] = vv[size]
-    i = 0
-    while True:
-        a = 2 * i + 1
-        if a >= size:
-            break
-        b = a + 1
-        c = b if b < size and _v_less(vk, vv, b, a) else a
-        if _v_less(vk, vv, c, i):
-            vk[i], vk[c] = vk[c], vk[i]
-            vv[i], vv[c] = vv[c], vv[i]
-            i = c
-        else:
-            break
-    return size
-
-
-@njit(cache=True, inline="always")
-def _e_less(ek: np.ndarray, ei: np.ndarray, a: int, b: int) -> bool:
-    if ek[a] != ek[b]:
-        return bool(ek[a] < ek[b])
-    for k in range(4):
-        if ei[a, k] != ei[b, k]:
-            return bool(ei[a, k] < ei[b, k])
+def _less(keys: np.ndarray, ids: np.ndarray, a: int, b: int) -> bool:
+    """Entry a before entry b: by key, then by the id columns in turn."""
+    if keys[a] != keys[b]:
+        return bool(keys[a] < keys[b])
+    for k in range(ids.shape[1]):
+        if ids[a, k] != ids[b, k]:
+            return bool(ids[a, k] < ids[b, k])
     return False
 
 
 @njit(cache=True)
-def _e_swap(ek: np.ndarray, ei: np.ndarray, a: int, b: int) -> None:
-    ek[a], ek[b] = ek[b], ek[a]
-    for k in range(4):
-        ei[a, k], ei[b, k] = ei[b, k], ei[a, k]
+def _swap(keys: np.ndarray, ids: np.ndarray, a: int, b: int) -> None:
+    keys[a], keys[b] = keys[b], keys[a]
+    for k in range(ids.shape[1]):
+        ids[a, k], ids[b, k] = ids[b, k], ids[a, k]
 
 
 @njit(cache=True)
-def _e_sift_down(ek: np.ndarray, ei: np.ndarray, size: int, i: int) -> None:
+def _sift_down(keys: np.ndarray, ids: np.ndarray, size: int, i: int) -> None:
     while True:
         a = 2 * i + 1
         if a >= size:
             break
         b = a + 1
-        c = b if b < size and _e_less(ek, ei, b, a) else a
-        if _e_less(ek, ei, c, i):
-            _e_swap(ek, ei, i, c)
+        c = b if b < size and _less(keys, ids, b, a) else a
+        if _less(keys, ids, c, i):
+            _swap(keys, ids, i, c)
             i = c
         else:
             break
 
 
 @njit(cache=True)
-def _e_push(ek: np.ndarray, ei: np.ndarray, size: int, key: float, v: int, x: int, e: int, pos: int) -> int:
+def _push(keys: np.ndarray, ids: np.ndarray, size: int, key: float, row: np.ndarray) -> int:
+    """Add an entry (``row``: its id columns); returns the new size."""
     i = size
-    ek[i] = key
-    ei[i, 0], ei[i, 1], ei[i, 2], ei[i, 3] = v, x, e, pos
+    keys[i] = key
+    ids[i, :] = row
     while i > 0:
         up = (i - 1) >> 1
-        if _e_less(ek, ei, i, up):
-            _e_swap(ek, ei, i, up)
+        if _less(keys, ids, i, up):
+            _swap(keys, ids, i, up)
             i = up
         else:
             break
     return size + 1
+
+
+@njit(cache=True)
+def _pop(keys: np.ndarray, ids: np.ndarray, size: int) -> int:
+    """Remove the top entry (read it before); returns the new size."""
+    size -= 1
+    keys[0] = keys[size]
+    ids[0, :] = ids[size, :]
+    _sift_down(keys, ids, size, 0)
+    return size
 
 
 @njit(cache=True)
@@ -248,7 +218,7 @@ def search_edges(
     nb_start: np.ndarray,
     nbs: np.ndarray,
     vk: np.ndarray,
-    vv: np.ndarray,
+    vi: np.ndarray,
     ek: np.ndarray,
     ei: np.ndarray,
     pool_k: np.ndarray,
@@ -262,7 +232,7 @@ def search_edges(
     """The inner loop of a BIT* batch: expand vertices, pop edges, check them exactly, connect.
 
     State lives in the caller's arrays and persists across calls: the vertex heap
-    (``vk``, ``vv``), the edge heap (``ek``; ``ei`` rows (v, x, expansion, position)), the
+    (``vk``; ``vi`` rows (v,)), the edge heap (``ek``; ``ei`` rows (v, x, expansion, position)), the
     sorted edge lists of each expansion (``pool_k``, ``pool_x``; ``lists`` rows (start,
     length)), ``sizes`` = (vertex heap, edge heap, expansions, pool used) and ``best`` (the best
     cost, one element). Stops after ``max_pops`` edges or when both queues are empty.
@@ -283,6 +253,8 @@ def search_edges(
                 prv[h] = u
             first[pa] = u
     stack = np.empty(n, np.int64)
+    row1 = np.empty(1, np.int64)
+    row4 = np.empty(4, np.int64)
     n_v, n_e, n_lists, n_pool = sizes[0], sizes[1], sizes[2], sizes[3]
     c_best = best[0]
     pops = 0
@@ -291,8 +263,8 @@ def search_edges(
     empty = 0
     while pops < max_pops:
         while n_v > 0 and (n_e == 0 or vk[0] <= ek[0]):
-            v = vv[0]
-            n_v = _v_pop(vk, vv, n_v)
+            v = vi[0, 0]
+            n_v = _pop(vk, vi, n_v)
             if not (state[v] == 2 and g[v] + lb_to[v] < c_best):
                 continue
             a0, a1 = nb_start[v], nb_start[v + 1]
@@ -320,7 +292,8 @@ def search_edges(
                 pool_x[n_pool : n_pool + m] = xs
                 lists[n_lists, 0] = n_pool
                 lists[n_lists, 1] = m
-                n_e = _e_push(ek, ei, n_e, keys[0], v, xs[0], n_lists, 0)
+                row4[0], row4[1], row4[2], row4[3] = v, xs[0], n_lists, 0
+                n_e = _push(ek, ei, n_e, keys[0], row4)
                 n_lists += 1
                 n_pool += m
         if n_e == 0:
@@ -332,12 +305,9 @@ def search_edges(
             q = lists[e, 0] + pos + 1
             ek[0] = pool_k[q]
             ei[0, 1], ei[0, 3] = pool_x[q], pos + 1
+            _sift_down(ek, ei, n_e, 0)
         else:
-            n_e -= 1
-            ek[0] = ek[n_e]
-            for k in range(4):
-                ei[0, k] = ei[n_e, k]
-        _e_sift_down(ek, ei, n_e, 0)
+            n_e = _pop(ek, ei, n_e)
         pops += 1
         if state[x] == 0 or state[v] != 2:
             continue
@@ -389,7 +359,8 @@ def search_edges(
                 prv[h] = x
             first[v] = x
             rewired[x] = False
-            n_v = _v_push(vk, vv, n_v, g[x] + order_to[x], x)
+            row1[0] = x
+            n_v = _push(vk, vi, n_v, g[x] + order_to[x], row1)
         if state[robot] == 2 and g[robot] < c_best:
             c_best = g[robot]
             if first_evals < 0:

@@ -73,7 +73,7 @@ class BitStar:
         # expansions (merged so, the edges pop in the order of one heap of every (key, v, x),
         # with far fewer pushes); the heaps' sizes.
         self._vk = np.zeros(1)
-        self._vv = np.zeros(1, np.int64)
+        self._vi = np.zeros((1, 1), np.int64)
         self._ek = np.zeros(1)
         self._ei = np.zeros((1, 4), np.int64)
         self._pool_k = np.zeros(1)
@@ -232,9 +232,9 @@ class BitStar:
         # heap and the neighbour lists' total for the edge pool always suffice.
         order = np.lexsort((verts, keys))  # sorted by (key, id): already a heap
         self._vk = np.empty(n + 1)
-        self._vv = np.empty(n + 1, np.int64)
+        self._vi = np.empty((n + 1, 1), np.int64)
         self._vk[: len(order)] = keys[order]
-        self._vv[: len(order)] = verts[order]
+        self._vi[: len(order), 0] = verts[order]
         self._ek = np.empty(n + 1)
         self._ei = np.empty((n + 1, 4), np.int64)
         self._pool_k = np.empty(len(self.neighbours) + 1)
@@ -290,7 +290,7 @@ class BitStar:
                 _CHUNK_EDGES, path_arr, blocked, cost, prm, t.n, t.state, t.xy, t.pq,
                 t.cost_from_root, t.lb_from_root, t.lb_to_robot, t.order_to_robot, t.parent,
                 t.parent_edge_cost, t.rewired, self.neighbour_start, self.neighbours,
-                self._vk, self._vv, self._ek, self._ei, self._pool_k, self._pool_x, self._lists,
+                self._vk, self._vi, self._ek, self._ei, self._pool_k, self._pool_x, self._lists,
                 self._sizes, best, t.robot, cfg.alpha,
             )  # fmt: skip
             t.invalidate_children()
