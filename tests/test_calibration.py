@@ -316,7 +316,8 @@ def test_dask_calibrate_two_bags_against_the_fake_server(tmp_path, cluster) -> N
             ]
         )
         assert len(vlm.requests) == 18
-    assert s["bags"] == 2 and s["queries"] == 18 and s["asked"] == 18 and s["n"]["power"] == 18
+    assert s.get("bags") == 2, s
+    assert s["queries"] == 18 and s["asked"] == 18 and s["n"]["power"] == 18
     rows = (tmp_path / "o" / "predictions.csv").read_text().splitlines()[1:]
     assert sorted({r.split(",")[0] for r in rows}) == ["d0", "d1"]
 
