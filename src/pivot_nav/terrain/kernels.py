@@ -509,13 +509,16 @@ def fuse_cells(
         i = c // width
         j = c - i * width
         z = surface[c]
-        st = np.nan
-        if math.isfinite(z):
-            st = 0.0
-            for ii in range(max(0, i - 1), min(height, i + 2)):
-                for jj in range(max(0, j - 1), min(width, j + 2)):
-                    d = abs(surface[ii * width + jj] - z)
-                    st = d if d > st else st  # NaN neighbours (no surface) never win
+        # Lowest and highest surface of the 3x3 neighbourhood (the cell's own included; cells
+        # without a surface are left out): the step, and the occupancy reference below.
+        lo_n, hi_n = np.inf, -np.inf
+        for ii in range(max(0, i - 1), min(height, i + 2)):
+            for jj in range(max(0, j - 1), min(width, j + 2)):
+                sn = surface[ii * width + jj]
+                if math.isfinite(sn):
+                    lo_n = sn if sn < lo_n else lo_n
+                    hi_n = sn if sn > hi_n else hi_n
+        st = max(hi_n - z, z - lo_n) if math.isfinite(z) else np.nan
         sl = slope[s]
         r = rough[s]
         slope_out[c] = sl
@@ -529,23 +532,11 @@ def fuse_cells(
         rel_height[c] = top[s] - ground[c]
         occupied = False
         if band[s] >= min_band:
-            ref = z
-            if math.isfinite(ref):
-                # The plane fit of a cell holding an obstacle's face takes the face's lower
-                # points as ground and rises with them: measure from the lowest neighbouring
-                # surface when it is lower (the ground in front of a log or a kerb).
-                for ii in range(max(0, i - 1), min(height, i + 2)):
-                    for jj in range(max(0, j - 1), min(width, j + 2)):
-                        sn = surface[ii * width + jj]
-                        if math.isfinite(sn) and sn < ref:
-                            ref = sn
-            else:
-                ref = -np.inf
-                for ii in range(max(0, i - 1), min(height, i + 2)):
-                    for jj in range(max(0, j - 1), min(width, j + 2)):
-                        sn = surface[ii * width + jj]
-                        if math.isfinite(sn) and sn > ref:
-                            ref = sn
+            # A cell's own plane fit takes the lower points of an obstacle's face as ground and
+            # rises with them: measure from the lowest surface around it (the ground in front of
+            # a log or a kerb). A cell without a surface of its own is measured from the highest
+            # one around it, so a slope seen only by its upper points is not an obstacle.
+            ref = lo_n if math.isfinite(z) else hi_n
             ref = max(ref, ground[c])
             occupied = top[s] - ref > min_obst
         cc = 0.0
