@@ -473,8 +473,8 @@ def test_a_remembered_no_go_region_cutting_the_corridor_is_the_reason_of_a_faile
     def cut(mask: np.ndarray) -> NoPath:
         return NoPath(mask & cm.lethal, np.zeros((0, 2), np.int64), [], elapsed_ms=1.0, reason="cut")
 
-    assert navi._stoppers_in(cm, cut(door)) == [a]
-    assert navi._stoppers_in(cm, cut(brush)) == []
+    assert navi.memory.stoppers_in(cm, cut(door).blocking_mask) == [a]
+    assert navi.memory.stoppers_in(cm, cut(brush).blocking_mask) == []
 
 
 def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> None:

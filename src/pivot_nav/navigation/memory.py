@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.costmap import Costmap
-from pivot_nav.navigation.records import AssessmentRecord
+from pivot_nav.navigation.records import AssessClass, AssessmentRecord
 from pivot_nav.navigation.roi import cells_of, mask_of
 
 __all__ = ["SemanticMemory"]
@@ -68,6 +68,16 @@ class SemanticMemory:
         for rec in self.records:
             out |= mask_of(costmap, rec.cells_xy)
         return out
+
+    def stoppers_in(self, costmap: Costmap, mask: NDArray[np.bool_]) -> list[AssessmentRecord]:
+        """Regions remembered as no-go (or whose assessment failed) holding a cell of ``mask``."""
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != costmap.shape or not mask.any():
+            return []
+        return [
+            r for r in self.records
+            if (r.failed or r.cls == AssessClass.NO_GO) and (mask_of(costmap, r.cells_xy) & mask).any()
+        ]  # fmt: skip
 
     @staticmethod
     def extend(rec: AssessmentRecord, new_xy: NDArray[np.float64]) -> None:

@@ -62,7 +62,7 @@ from pivot_nav.navigation.revision import (
     plan_prefix,
     semantic_costmap,
 )
-from pivot_nav.navigation.roi import Blocked, PathLike, RoiGeometry, mask_of
+from pivot_nav.navigation.roi import Blocked, PathLike, RoiGeometry
 from pivot_nav.navigation.semantic_level import Scene, SemanticLevel
 from pivot_nav.planning import Plan
 
@@ -311,7 +311,7 @@ class Navigator:
             result = retry
             # What still cuts the corridor may be a region remembered as no-go (a door ahead that
             # was asked about earlier, not among this failure's fragments): that is the reason.
-            stoppers = self._stoppers_in(scene.geometric, result)
+            stoppers = self.memory.stoppers_in(scene.geometric, result.blocking_mask)
             involved += [r for r in stoppers if r not in involved]
             if any(r.failed for r in stoppers):
                 why = InterventionReason.ASSESSOR_FAILED
@@ -320,16 +320,6 @@ class Navigator:
             else:
                 why = InterventionReason.SEMANTIC_REPLAN_FAILED
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
-
-    def _stoppers_in(self, geometric: Costmap, result: Blocked) -> list[AssessmentRecord]:
-        """Remembered no-go (or failed) regions holding cells of ``result``'s blocking mask."""
-        blocking = np.asarray(result.blocking_mask, dtype=bool)
-        if blocking.shape != geometric.shape or not blocking.any():
-            return []
-        return [
-            r for r in self.memory.records
-            if (r.failed or r.cls == AssessClass.NO_GO) and (mask_of(geometric, r.cells_xy) & blocking).any()
-        ]  # fmt: skip
 
     def _revised(self, geometric: Costmap) -> Costmap:
         """The remembered regions applied to ``geometric``; sets this map's caution mask (slow

@@ -319,11 +319,12 @@ def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: 
     np.minimum.at(first, labels, np.arange(n))
     rank = np.empty(n_labels, dtype=np.intp)
     rank[np.argsort(first, kind="stable")] = np.arange(n_labels)
-    order = np.argsort(rank[labels], kind="stable")
-    bounds = np.flatnonzero(np.diff(rank[labels][order])) + 1
-    owner = np.repeat(np.arange(n), counts)
-    pt_order = np.argsort(rank[labels][owner], kind="stable")
-    pt_bounds = np.flatnonzero(np.diff(rank[labels][owner][pt_order])) + 1
+    cluster = rank[labels]  # of each fragment
+    order = np.argsort(cluster, kind="stable")
+    bounds = np.flatnonzero(np.diff(cluster[order])) + 1
+    pt_cluster = cluster[np.repeat(np.arange(n), counts)]  # of each vertex
+    pt_order = np.argsort(pt_cluster, kind="stable")
+    pt_bounds = np.flatnonzero(np.diff(pt_cluster[pt_order])) + 1
     out = []
     for group, pts_idx in zip(np.split(order, bounds), np.split(pt_order, pt_bounds), strict=True):
         pts = allpts[pts_idx]

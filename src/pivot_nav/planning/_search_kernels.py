@@ -228,7 +228,7 @@ def search_edges(
     best: np.ndarray,
     robot: int,
     alpha: float,
-) -> tuple[int, int, int, int]:
+) -> tuple[int, int, int]:
     """The inner loop of a BIT* batch: expand vertices, pop edges, check them exactly, connect.
 
     State lives in the caller's arrays and persists across calls: the vertex heap
@@ -237,8 +237,8 @@ def search_edges(
     length)), ``sizes`` = (vertex heap, edge heap, expansions, pool used) and ``best`` (the best
     cost, one element). Stops after ``max_pops`` edges or when both queues are empty.
 
-    Returns (edges popped, exact edge checks, 1 when the queues are empty else 0, the number of
-    exact checks made when the best cost first improved in this call, -1 when it did not).
+    Returns (edges popped, exact edge checks, the number of exact checks made when the best cost
+    first improved in this call, -1 when it did not); ``sizes`` tells whether the queues ran out.
     """
     # Children as linked lists (first child, next and previous sibling), from ``parent``.
     first = np.full(n, -1, np.int64)
@@ -260,7 +260,6 @@ def search_edges(
     pops = 0
     evals = 0
     first_evals = -1
-    empty = 0
     while pops < max_pops:
         while n_v > 0 and (n_e == 0 or vk[0] <= ek[0]):
             v = vi[0, 0]
@@ -297,7 +296,6 @@ def search_edges(
                 n_lists += 1
                 n_pool += m
         if n_e == 0:
-            empty = 1
             break
         # Pop the best edge; the next edge of the same expansion takes its place.
         v, x, e, pos = ei[0, 0], ei[0, 1], ei[0, 2], ei[0, 3]
@@ -336,7 +334,6 @@ def search_edges(
             if h >= 0:
                 prv[h] = x
             first[v] = x
-            top = 0
             stack[0] = x
             top = 1
             while top > 0:
@@ -365,8 +362,6 @@ def search_edges(
             c_best = g[robot]
             if first_evals < 0:
                 first_evals = evals
-    if pops >= max_pops and n_e == 0 and n_v == 0:
-        empty = 1
     sizes[0], sizes[1], sizes[2], sizes[3] = n_v, n_e, n_lists, n_pool
     best[0] = c_best
-    return pops, evals, empty, first_evals
+    return pops, evals, first_evals

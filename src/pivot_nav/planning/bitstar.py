@@ -225,8 +225,8 @@ class BitStar:
         self.neighbour_start, self.neighbours = neighbour_csr(t.pq, alive, n, self.radius)
         verts = t.vertices()
         ok = t.cost_from_root[verts] + t.lb_to_robot[verts] < self.best_cost
-        keys, verts = t.cost_from_root[verts] + t.order_to_robot[verts], verts[ok]
-        keys = keys[ok]
+        verts = verts[ok]
+        keys = t.cost_from_root[verts] + t.order_to_robot[verts]
         # The queues of this batch (see search_edges). Each vertex is expanded at most once in a
         # batch (nodes join the tree but never leave it until the next batch), so n entries per
         # heap and the neighbour lists' total for the edge pool always suffice.
@@ -286,7 +286,7 @@ class BitStar:
                         continue
                     break
             best[0] = self.best_cost
-            pops, evals, _empty, first = search_edges(
+            pops, evals, first = search_edges(
                 _CHUNK_EDGES, path_arr, blocked, cost, prm, t.n, t.state, t.xy, t.pq,
                 t.cost_from_root, t.lb_from_root, t.lb_to_robot, t.order_to_robot, t.parent,
                 t.parent_edge_cost, t.rewired, self.neighbour_start, self.neighbours,
