@@ -27,7 +27,8 @@ _CACHE: dict[tuple[str, str, str | None], object] = {}
 def _run(
     kind: str, method: str, cfg: PivotConfig, fault: str | None = None, options: TrialOptions | None = None
 ):
-    """One trial per (kind, method, fault) for the whole module (trials are deterministic)."""
+    """One trial per (kind, method, fault) for the whole module (reruns could differ slightly:
+    the planner stops on a clock)."""
     key = (kind, method, fault)
     if key not in _CACHE or options is not None:
         _CACHE[key] = run_trial(make_test_scenario(kind, 0), method, 0, cfg=cfg, fault=fault, options=options)
@@ -133,8 +134,13 @@ def test_collision_is_an_operator_takeover_with_its_reason() -> None:
 
 
 def test_asphalt_no_query_same_time(cfg: PivotConfig) -> None:
-    geo = _run("asphalt", "geometry", cfg)
-    piv = _run("asphalt", "pivot", cfg)
+    # The anytime planner stops on a clock, so two runs can differ by a tick; with budgets no
+    # search reaches, it stops on convergence and both methods drive the same plans.
+    converged = apply_overrides(
+        cfg, ["planner.budget_ms=5000", "planner.update_improve_ms=5000", "navigation.extend_budget_ms=5000"]
+    )
+    geo = run_trial(make_test_scenario("asphalt", 0), "geometry", 0, cfg=converged)
+    piv = run_trial(make_test_scenario("asphalt", 0), "pivot", 0, cfg=converged)
     assert piv.queries == [] and piv.metrics.vlm_queries == 0
     assert piv.interventions == [] and geo.interventions == []
     assert piv.sim_time_s == pytest.approx(geo.sim_time_s)
