@@ -274,11 +274,20 @@ def test_malformed_pointcloud2_is_an_event_and_a_skipped_tick(node: NodeUnderTes
     assert node.moving()
     pub = node.bus.publisher(PointCloud2, POINTS, qos_profile_sensor_data)
     assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
-    n0 = sum(1 for e in node.event_list() if e["kind"] == "bad-scan")
+
+    def bad_scans() -> int:
+        return sum(1 for e in node.event_list() if e["kind"] == "bad-scan")
+
+    n0 = bad_scans()
     for m in _malformed(node.feeder.scan):
-        pub.publish(m)
-        time.sleep(0.15)  # one at a time: the node keeps only the newest scan
-    assert wait_until(lambda: sum(1 for e in node.event_list() if e["kind"] == "bad-scan") - n0 >= 4, 5.0)
+        # One at a time. The scan topic is best effort (sensor-data QoS), and a 1 MB sample can be
+        # lost on a loaded host: send it again until the node has reported it (at most 5 times).
+        n = bad_scans()
+        for _ in range(5):
+            pub.publish(m)
+            if wait_until(lambda n=n: bad_scans() > n, 1.0):
+                break
+    assert wait_until(lambda: bad_scans() - n0 >= 4, 5.0)
     errors = [e["error"] for e in node.event_list() if e["kind"] == "bad-scan"][n0:]
     assert any("lacks fields ['z']" in e for e in errors)
     assert any("truncated" in e for e in errors)
