@@ -175,3 +175,52 @@ def test_collision_with_a_wall_stops_the_robot() -> None:
     assert env.true_pose[0] + 0.76 == pytest.approx(20.0, abs=0.12)
     assert env.velocity[0] == 0.0
     assert not sc.is_traversable_region(sc.obstacles[0].polygon)
+
+
+def _surface_reference(robot, world):
+    """The footprint average written out with the world's own lookups (numpy, point by point)."""
+    mats, st = world.materials, robot.state
+    cells = world.posed_cells(robot._surface_pts, st.x, st.y, st.yaw)
+    obj, ground = world.object_material_in(*cells), world.ground_material_in(*cells)
+    use_obj = (obj != NO_MATERIAL) & mats.traversable[np.where(obj != NO_MATERIAL, obj, 0)]
+    m = np.where(use_obj, obj, ground)
+    drag = np.where(use_obj, mats.drag[np.where(use_obj, obj, 0)], 0.0)
+    keys = ("rolling_resistance", "roughness", "slip", "friction")
+    return (
+        int(np.argmax(np.bincount(m))),
+        [float(np.mean(getattr(mats, k)[m])) for k in keys],
+        float(np.mean(drag)),
+    )
+
+
+def test_footprint_kernels_match_the_world_lookups_on_a_woods_trail() -> None:
+    from pivot_nav.sim.robot import Robot, RobotState
+    from pivot_nav.sim.scenario import make_route
+
+    cfg = PivotConfig()
+    sc = make_route(5, segment="woods", cfg=cfg)
+    world = sc.world
+    robot = Robot(cfg.robot, cfg.sim.response)
+    rng = np.random.default_rng(7)
+    path = np.asarray(sc.taught_path, dtype=float)[:, :2]
+    kinds, hits = set(), 0
+    for k in range(400):
+        x, y = path[rng.integers(len(path))] + rng.normal(0.0, 1.5, 2)
+        if k % 50 == 0:
+            x, y = world.origin[0] - 0.4, world.origin[1] + 3.0  # partly off the raster
+        robot.state = RobotState(x=float(x), y=float(y), yaw=float(rng.uniform(-np.pi, np.pi)))
+        surf = robot.surface_at(world)
+        material, props, drag = _surface_reference(robot, world)
+        kinds.add(material)
+        assert surf.material == material
+        np.testing.assert_allclose(
+            [surf.rolling_resistance, surf.roughness, surf.slip, surf.friction], props, rtol=1e-12, atol=1e-15
+        )
+        assert surf.drag == pytest.approx(drag, rel=1e-12, abs=1e-15)
+        st = robot.state
+        cells = world.posed_cells(robot._contact_pts, st.x, st.y, st.yaw)
+        band = {"clearance": cfg.sim.response.collision_height, "height": cfg.robot.height}
+        ref = bool(world.blocking_in(*cells, **band).any())
+        assert robot.collides(world, st.x, st.y, st.yaw) == ref
+        hits += ref
+    assert len(kinds) >= 3 and 0 < hits < 400  # several materials under the wheels, some contact

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -93,6 +94,7 @@ class Robot:
         self.voltage = self.response.battery_voltage
         self._surface_memo: tuple[tuple[float, ...], Surface] | None = None
         self._collides_memo: tuple[tuple[float, ...], bool] | None = None
+        self._props_memo: tuple[Any, NDArray[np.float64]] | None = None
 
     @staticmethod
     def _to_world(pts: NDArray[np.float64], x: float, y: float, yaw: float) -> NDArray[np.float64]:
@@ -115,12 +117,16 @@ class Robot:
         key = (id(world), x, y, yaw)
         if self._collides_memo is not None and self._collides_memo[0] == key:
             return self._collides_memo[1]  # at rest: the same pose is checked every step
-        cells = world.posed_cells(self._contact_pts, x, y, yaw)
+        from pivot_nav.sim._cells import footprint_blocked
+
         hit = bool(
-            world.blocking_in(
-                *cells, clearance=self.response.collision_height, height=self.robot.height
-            ).any()
-        )
+            footprint_blocked(
+                self._contact_pts, float(x), float(y), float(yaw), float(world.origin[0]),
+                float(world.origin[1]), float(world.resolution), world.obj_mat, world.obj_top,
+                world.obj_bottom, world.ground_z, NO_MATERIAL, world.materials.traversable,
+                float(self.response.collision_height), float(self.robot.height),
+            )
+        )  # fmt: skip
         self._collides_memo = (key, hit)
         return hit
 
@@ -133,27 +139,36 @@ class Robot:
         st.pitch = -math.atan2(zf - zb, self.robot.length)
         st.roll = math.atan2(zl - zr, self.robot.width)
 
+    def _material_props(self, mats: Any) -> NDArray[np.float64]:
+        """(materials, 4) rolling resistance, roughness, slip and friction of ``mats`` (cached)."""
+        if self._props_memo is None or self._props_memo[0] is not mats:
+            cols = (mats.rolling_resistance, mats.roughness, mats.slip, mats.friction)
+            self._props_memo = (mats, np.ascontiguousarray(np.stack(cols, axis=1), dtype=np.float64))
+        return self._props_memo[1]
+
     def surface_at(self, world: World) -> Surface:
         """Footprint-averaged material parameters and the uphill grade along the heading."""
         st = self.state
         key = (id(world), st.x, st.y, st.yaw, st.pitch)
         if self._surface_memo is not None and self._surface_memo[0] == key:
             return self._surface_memo[1]  # at rest: the footprint has not moved
+        from pivot_nav.sim._cells import footprint_surface
+
         mats = world.materials
-        cells = world.posed_cells(self._surface_pts, st.x, st.y, st.yaw)
-        obj, ground = world.object_material_in(*cells), world.ground_material_in(*cells)
+        props = self._material_props(mats)
+        material, means, veg_drag = footprint_surface(
+            self._surface_pts, float(st.x), float(st.y), float(st.yaw), float(world.origin[0]),
+            float(world.origin[1]), float(world.resolution), world.obj_mat, world.ground_mat,
+            int(world.default_material), NO_MATERIAL, mats.traversable, props, mats.drag,
+        )  # fmt: skip
         # Traversable objects (vegetation, curbs) are what the wheels and the body push through.
-        has_obj = obj != NO_MATERIAL
-        use_obj = has_obj & mats.traversable[np.where(has_obj, obj, 0)]
-        m = np.where(use_obj, obj, ground)
-        veg_drag = float(np.mean(np.where(use_obj, mats.drag[np.where(use_obj, obj, 0)], 0.0)))
         surface = Surface(
-            material=int(np.argmax(np.bincount(m))),
-            rolling_resistance=float(np.mean(mats.rolling_resistance[m])),
-            roughness=float(np.mean(mats.roughness[m])),
-            slip=float(np.mean(mats.slip[m])),
-            friction=float(np.mean(mats.friction[m])),
-            drag=veg_drag,
+            material=int(material),
+            rolling_resistance=float(means[0]),
+            roughness=float(means[1]),
+            slip=float(means[2]),
+            friction=float(means[3]),
+            drag=float(veg_drag),
             grade=-math.tan(st.pitch),
         )
         self._surface_memo = (key, surface)
