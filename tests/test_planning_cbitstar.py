@@ -424,3 +424,23 @@ def test_corridor_cut_is_the_blocking_rule_over_a_shorter_window_without_a_searc
     assert isinstance(full, NoPath) and (full.blocking_mask == cut.blocking_mask).all()
     # A window that ends before the wall (and its footprint inflation) is not cut.
     assert planner.corridor_cut((2.0, 0.0, 0.0), cm, ahead_m=4.0) is None
+
+
+def test_edge_count_stall_ends_the_search_on_work_not_on_the_clock() -> None:
+    cm = _map()
+    _box(cm, 7.4, 8.6, -0.6, 0.6)
+    _box(cm, 12.0, 12.6, 0.4, 1.6)
+    cfg = CFG.model_copy(update={"stall_edges": 2048})  # a 20 s budget no search reaches
+    a = CBitStar(STRAIGHT, cfg).plan((2.0, 0.0, 0.0), cm)
+    b = CBitStar(STRAIGHT, cfg).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(a, Plan) and isinstance(b, Plan)
+    # The same work, so the same plan: where the search stopped did not depend on timing.
+    assert a.edge_evaluations == b.edge_evaluations
+    assert a.cost == b.cost and np.array_equal(a.pq, b.pq)
+    _assert_clear(a, cm)
+    # Against the batch stall alone (also converged, also deterministic): a quarter of the work,
+    # a plan within 2 % of its cost.
+    ref = CBitStar(STRAIGHT, CFG.model_copy(update={"stall_edges": 0})).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(ref, Plan)
+    assert ref.edge_evaluations > 3 * a.edge_evaluations
+    assert a.cost <= ref.cost * 1.02

@@ -99,6 +99,17 @@ class PlannerConfig(Section):
         "cost by less than stall_tolerance (0 = always use the whole budget).",
     )
     stall_tolerance: float = Field(1e-3, ge=0, description="Relative improvement counted as a stall.")
+    stall_edges: int = Field(
+        0,
+        ge=0,
+        description="Stop before the budget once this many edges have been taken from the queue "
+        "since the best cost last improved by more than stall_tolerance, with at least one new "
+        "batch of samples begun in that time (0 = off). A count of "
+        "work, not of time, so where it ends a search does not depend on the machine's speed; "
+        "2048 edges are 5-9 ms of search on one core. It ends most searches well before a "
+        "50 ms budget at a cost within 1 % of the whole budget's, but it can stop short of a "
+        "late, larger improvement (bench_planner: median cost unchanged, worst +10 %).",
+    )
     max_start_offset: float | None = Field(
         None,
         gt=0,

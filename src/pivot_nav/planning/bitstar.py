@@ -249,6 +249,10 @@ class BitStar:
     def search(self, stats: CallStats, budget_s: float) -> bool:
         """Run BIT* until the budget ends or the cost stalls; True when a solution exists.
 
+        The cost stalls after ``stall_batches`` batches that improved it by less than
+        ``stall_tolerance``, or after ``stall_edges`` edges popped, across at least one new batch
+        of samples, without such an improvement.
+
         The batch loop (samples, stall test, budget) runs here; the queues run in
         :func:`~pivot_nav.planning._search_kernels.search_edges`, ``_CHUNK_EDGES`` edges per call
         between two looks at the clock.
@@ -269,6 +273,8 @@ class BitStar:
         batch_start_cost = self.best_cost
         clock = time.perf_counter
         best = np.array([self.best_cost])
+        # Edges popped (and batches begun) since the best cost last fell by more than stall_tolerance.
+        mark_cost, since_mark, batches_since = self.best_cost, 0, 0
         while True:
             if clock() > deadline:
                 break
@@ -280,6 +286,7 @@ class BitStar:
                         self.stalled = True
                         break
                 batch_start_cost = self.best_cost
+                batches_since += 1
                 self.start_batch(stats, sample=True)
                 if self._sizes[0] == 0:
                     if math.isfinite(self.best_cost):
@@ -300,6 +307,15 @@ class BitStar:
                 stats.first_evals = stats.evals + int(first)
             stats.evals += int(evals)
             self.best_cost = float(best[0])
+            if math.isfinite(self.best_cost) and cfg.stall_edges:
+                if not math.isfinite(mark_cost) or self.best_cost < mark_cost * (1.0 - cfg.stall_tolerance):
+                    mark_cost, since_mark, batches_since = self.best_cost, 0, 0
+                else:
+                    since_mark += int(pops)
+                    # New samples must have had their chance: at least one batch begun since.
+                    if since_mark >= cfg.stall_edges and batches_since > 0:
+                        self.stalled = True
+                        break
         return bool(math.isfinite(self.best_cost))
 
     def _connect(self, v: int, x: int, c: float) -> None:
