@@ -306,10 +306,7 @@ def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: 
     lo = np.minimum.reduceat(allpts, starts, axis=0)
     hi = np.maximum.reduceat(allpts, starts, axis=0)
     # Candidate pairs by box centre (within the gap plus both half-diagonals), then the exact box gap.
-    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    reach = gap_m + 2.0 * float(np.hypot(half[:, 0], half[:, 1]).max())
-    pairs = cKDTree(centre).query_pairs(reach, output_type="ndarray")
-    a, b = pairs[:, 0], pairs[:, 1]
+    a, b = _candidate_pairs(0.5 * (lo + hi), 0.5 * (hi - lo), gap_m)
     gap = np.maximum(0.0, np.maximum(lo[a] - hi[b], lo[b] - hi[a]))
     keep = np.hypot(gap[:, 0], gap[:, 1]) <= gap_m
     graph = csr_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
@@ -331,6 +328,32 @@ def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: 
         poly = hull(_cell_squares(pts, pad) if pad > 0 else pts)
         out.append((poly, [index[k] for k in group]) if members else poly)
     return out
+
+
+def _candidate_pairs(
+    centre: NDArray[np.float64], half: NDArray[np.float64], gap_m: float
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Index pairs (a, b) of boxes whose centres are within ``gap_m`` plus both half-diagonals.
+
+    A superset of the boxes closer than ``gap_m``. The fragments are mostly cell squares with a
+    few large pieces; one search radius sized for the largest would pair everything with
+    everything, so the boxes of the common size are paired among themselves, and each larger one
+    with every box within its own reach (pairs may repeat).
+    """
+    hd = np.hypot(half[:, 0], half[:, 1])
+    r0 = float(np.median(hd))
+    small = np.flatnonzero(hd <= r0)
+    big = np.flatnonzero(hd > r0)
+    pairs = cKDTree(centre[small]).query_pairs(gap_m + 2.0 * r0, output_type="ndarray")
+    a_parts, b_parts = [small[pairs[:, 0]]], [small[pairs[:, 1]]]
+    if big.size:
+        near = cKDTree(centre).query_ball_point(centre[big], gap_m + hd[big] + float(hd.max()))
+        for k, js in zip(big, near, strict=True):
+            js = np.asarray(js, dtype=np.intp)
+            js = js[js != k]
+            a_parts.append(np.full(js.size, k, dtype=np.intp))
+            b_parts.append(js)
+    return np.concatenate(a_parts).astype(np.intp), np.concatenate(b_parts).astype(np.intp)
 
 
 def hull(pts: NDArray[np.float64]) -> NDArray[np.float64]:
