@@ -203,3 +203,39 @@ def test_the_hand_back_check_keeps_perceiving_from_the_takeover_start() -> None:
 
     check = geometric_check(env, path, cfg)
     assert check.memory.radius_m == cfg.navigation.near_memory_m == 2.5
+
+
+def test_the_navigator_hand_back_rule_lets_pivot_go_on_in_tall_grass_but_not_geometry() -> None:
+    """Inside a long tall-grass field the geometric check fails; asked as a whole, a PIVOT
+    navigator goes on (it asks the VLM and holds, or plans on what it remembers) while a
+    geometry-only navigator has only the geometric check, which fails."""
+    from pivot_nav.config import apply_overrides
+    from pivot_nav.config.profiles import profile_overrides
+    from pivot_nav.navigation import ManualClock, Navigator, NavState
+    from pivot_nav.sim.closed_loop import ClockedAssessor
+    from pivot_nav.sim.operator import NavigatorCheck, geometric_check
+    from pivot_nav.sim.trial import make_trial_assessor
+
+    cfg = apply_overrides(PivotConfig(), profile_overrides("fast"))
+    sc = make_route(0, "grass", cfg)
+    path = TaughtPath.from_points(np.asarray(sc.taught_path, dtype=np.float64))
+    fields = sorted((o for o in sc.obstacles if o.name.startswith("tall-grass")), key=lambda o: o.s_m)
+    field = next(o for o in fields if sc.project(o.polygon[len(o.polygon) // 2 - 1])[0] - o.s_m >= 30.0)
+    env = SimEnvironment(sc, cfg, seed=0)
+    env.teleport_along_path(field.s_m + 5.0, count_distance=False)
+    answers = {}
+    for method in ("geometry", "pivot"):
+        clock = ManualClock()
+        pcfg = cfg.model_copy(deep=True)
+        pcfg.navigation.semantic = method == "pivot"
+        assessor = ClockedAssessor(make_trial_assessor(sc, pcfg, seed=0)) if method == "pivot" else None
+        nav = Navigator(path, pcfg, assessor=assessor, semantic=method == "pivot", clock=clock)
+        geometric = geometric_check(env, path, pcfg)
+        assert geometric() is False  # the grass reads as an obstacle on the geometric costmap
+        check = NavigatorCheck(geometric, nav, clock)
+        answers[method] = (check(), nav.state, nav.queries)
+        nav.close()
+    assert answers["geometry"][0] is False and answers["geometry"][2] == 0  # the geometric check alone
+    ok, state, queries = answers["pivot"]
+    assert ok is True and state in (NavState.WAITING, NavState.NOMINAL) and queries >= 1
+    assert PivotConfig().sim.operator.hand_back == "planner"  # the issue's rule stays the default

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, field_validator
 
 from pivot_nav.config.base import Section
@@ -255,6 +257,15 @@ class OperatorConfig(Section):
         description="Consecutive successful plans on the robot's geometric costmap before handing back.",
     )
     min_advance_m: float = Field(2.0, ge=0, description="The operator drives at least this far (m).")
+    hand_back: Literal["planner", "navigator"] = Field(
+        "planner",
+        description=(
+            "What the operator asks before handing back: 'planner', whether the robot's nominal "
+            "planner plans on its geometric costmap (both methods); 'navigator', that or else "
+            "whether one tick of the robot's whole navigator goes on without asking for a human "
+            "(a PIVOT robot may plan on its revised map or hold while it asks the VLM)."
+        ),
+    )
     past_block_m: float = Field(
         1.0,
         ge=0,

@@ -3,11 +3,12 @@
 On an intervention request the operator takes over after a reaction time and drives along the
 taught path until the robot's own nominal planner can plan again from its current scan (the
 check the trial passes as ``can_plan``: a scan, the geometric costmap and a fresh C-BIT* plan,
-see :func:`geometric_check`), then hands back: once past what the robot reported blocked, every
-``check_every_m`` metres the robot is asked, and ``handback_successes`` consecutive successes
-(footprint clear of obstacles) after at least ``min_advance_m`` end the takeover. A takeover
-through a long stretch of tall grass is therefore one long intervention. Without a check the
-operator drives past the ground-truth obstacle (:meth:`Operator.obstacle_end`).
+see :func:`geometric_check`; with ``sim.operator.hand_back: navigator``, :class:`NavigatorCheck`
+asks the robot's whole navigator where that fails), then hands back: once past what the robot
+reported blocked, every ``check_every_m`` metres the robot is asked, and ``handback_successes``
+consecutive successes (footprint clear of obstacles) after at least ``min_advance_m`` end the
+takeover. A takeover through a long stretch of tall grass is therefore one long intervention.
+Without a check the operator drives past the ground-truth obstacle (:meth:`Operator.obstacle_end`).
 
 Each takeover records the manual distance and whether it was necessary: a true positive when the
 strip the robot sweeps along the path holds really non-traversable terrain (ground truth from
@@ -25,7 +26,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.sim.evaluation import InterventionRecord
 
-__all__ = ["GeometricCheck", "Operator", "OperatorEnv", "Takeover", "geometric_check"]
+__all__ = ["GeometricCheck", "NavigatorCheck", "Operator", "OperatorEnv", "Takeover", "geometric_check"]
 
 
 class OperatorEnv(Protocol):
@@ -291,3 +292,40 @@ class GeometricCheck:
         if isinstance(result, NoPath) and not np.asarray(result.blocking_mask).any():
             result = planner.plan(env.pose, costmap, budget_ms=float(cfg.navigation.retry_budget_ms))
         return not isinstance(result, NoPath)
+
+
+class NavigatorCheck:
+    """Hand-back rule ``navigator``: the geometric check, and where it fails the robot's navigator.
+
+    Where the nominal planner cannot plan from the current scan (vegetation ahead of a PIVOT
+    robot, say), the operator hands the robot back for one navigator tick on that scan, as
+    an operator who knows the robot assesses terrain itself would: a plan, or a hold while
+    the semantic level asks about what blocks, counts as a success; a request for a human
+    does not (it is logged by the navigator, and the operator drives on). A geometry-only
+    navigator has no semantic level, so for it this rule is the geometric check.
+    """
+
+    def __init__(self, geometric: GeometricCheck, nav: Any, clock: Any) -> None:
+        self.geometric, self.nav, self.clock = geometric, nav, clock
+
+    def reset(self) -> None:
+        """Forget the geometric check's near-field memory."""
+        self.geometric.reset()
+
+    def observe(self) -> Any:
+        """One scan into the geometric check's memory (see :meth:`GeometricCheck.observe`)."""
+        return self.geometric.observe()
+
+    def __call__(self) -> bool:
+        """Whether the robot can go on: its nominal planner plans, or its navigator does not ask for help."""
+        if self.geometric():
+            return True
+        nav = self.nav
+        if getattr(nav, "level", None) is None:
+            return False
+        env = self.geometric.env
+        t = float(env.time_s)
+        self.clock.set(t)
+        nav.resume(env.pose, t, why="hand-back check", p_m=float(env.path_progress()[0]))
+        step = nav.tick(env.scan(record=False), env.pose, env.sensor_pose())
+        return step.intervention is None

@@ -23,7 +23,7 @@ import numpy as np
 from pivot_nav.config.trial import TrialConfig
 from pivot_nav.errors import PivotError
 from pivot_nav.sim.evaluation import InterventionRecord, Track, TrialMetrics, trial_metrics
-from pivot_nav.sim.operator import Operator, geometric_check
+from pivot_nav.sim.operator import NavigatorCheck, Operator, geometric_check
 from pivot_nav.sim.recorder import BagRecorder
 
 __all__ = [
@@ -282,9 +282,12 @@ def run_trial(
         path, cfg, assessor=assessor if pivot else None, semantic=pivot, clock=clock,
         views_dir=opts.views_dir, on_event=on_event,
     )  # fmt: skip
+    can_plan: Any = geometric_check(env, path, cfg)
+    if cfg.sim.operator.hand_back == "navigator":
+        can_plan = NavigatorCheck(can_plan, nav, clock)
     loop = ClosedLoop(
         env, nav, operator or Operator.from_config(scenario, path, cfg), path, cfg, opts,
-        clock=clock, recorder=recorder, can_plan=geometric_check(env, path, cfg),
+        clock=clock, recorder=recorder, can_plan=can_plan,
         real_answers=pivot and not bool(assessor.simulated),
     )  # fmt: skip
     max_time = (
