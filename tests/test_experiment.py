@@ -129,3 +129,44 @@ def test_many_seeds_one_world_each_with_a_csv_of_every_run(cfg: PivotConfig, tmp
     assert paths["table"].read_text().startswith("VLM: none (geometry only); world seeds 3, 5;")
     with pytest.raises(ExperimentError, match="seed"):
         run_experiment(cfg, seeds=[], trials=1)
+
+
+def test_workers_share_a_built_world_through_the_runs_private_directory(tmp_path, monkeypatch) -> None:
+    import contextlib
+    from pathlib import Path
+
+    import pivot_nav.sim.experiment as ex
+    import pivot_nav.sim.scenario as scenario_pkg
+    from pivot_nav.config import PivotConfig
+
+    cfg_json = PivotConfig().model_dump_json()
+    monkeypatch.setattr(ex, "_SCENARIOS", {})
+    built = ex.build_scenario(seed=4, segment="parking-lot", cfg_json=cfg_json, share_dir=str(tmp_path))
+    files = list(tmp_path.glob("world-*.pkl"))
+    assert len(files) == 1 and not list(tmp_path.glob("*.tmp*"))
+
+    def no_build(*_a, **_k):
+        raise AssertionError("the shared world should have been read, not built")
+
+    # Another worker: nothing cached in its process, the route builder unavailable.
+    monkeypatch.setattr(ex, "_SCENARIOS", {})
+    monkeypatch.setattr(scenario_pkg, "make_route", no_build)
+    read = ex.build_scenario(seed=4, segment="parking-lot", cfg_json=cfg_json, share_dir=str(tmp_path))
+    assert read is not built
+    for k in ("ground_z", "ground_mat", "obj_top", "obj_mat"):
+        np.testing.assert_array_equal(getattr(read.world, k), getattr(built.world, k))
+    assert read.stoppers == built.stoppers and np.array_equal(read.taught_path, built.taught_path)
+    # A damaged file is not trusted: the world is built again.
+    files[0].write_bytes(b"not a pickle")
+    monkeypatch.undo()  # the route builder back
+    monkeypatch.setattr(ex, "_SCENARIOS", {})
+    again = ex.build_scenario(seed=4, segment="parking-lot", cfg_json=cfg_json, share_dir=str(tmp_path))
+    np.testing.assert_array_equal(again.world.obj_mat, built.world.obj_mat)
+    # A run whose jobs each have their own world shares nothing.
+    jobs = [{"scenario_seed": s, "segment": "all"} for s in (0, 1)]
+    with contextlib.ExitStack() as stack:
+        assert ex.share_worlds(jobs, stack) is jobs
+        shared = ex.share_worlds([*jobs, {"scenario_seed": 0, "segment": "all"}], stack)
+        d = shared[0]["share_dir"]
+        assert all(j["share_dir"] == d for j in shared) and Path(d).is_dir()
+    assert not Path(d).exists()

@@ -38,14 +38,14 @@ from pivot_nav.cli.common import (
 __all__ = ["DEFAULT_PROFILE", "ProfileOption", "register", "run_sim_command", "sim"]
 
 #: The profile the simulator's commands run with unless ``--profile`` names another (see
-#: ``pivot_nav/config/profiles/fast.yaml``: speed-only settings; the footprint margin the closed
+#: ``pivot_nav/config/profiles/fast.yaml``: settings for speed; the footprint margin the closed
 #: loop needs is the planner's own default).
 DEFAULT_PROFILE = "fast"
 
 ProfileOption = Annotated[
     str,
     typer.Option(
-        "--profile", help="Shipped config profile under --config and --set: fast (speed only) or none."
+        "--profile", help="Shipped config profile under --config and --set: fast (for speed) or none."
     ),
 ]
 

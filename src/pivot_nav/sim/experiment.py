@@ -11,8 +11,10 @@ directory; each names the VLM that answered.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -83,11 +85,16 @@ _SCENARIO_CACHE_SIZE = 2
 """Route worlds kept per process (tens of MB each; a study's jobs come world by world)."""
 
 
-def build_scenario(*, seed: int, segment: str, cfg_json: str, test_kind: str | None = None) -> Any:
+def build_scenario(
+    *, seed: int, segment: str, cfg_json: str, test_kind: str | None = None, share_dir: str | None = None
+) -> Any:
     """The scenario of an experiment, cached per process (the route world is costly to build).
 
     The simulated VLM's settings (``sim.vlm``) do not shape the world, so grid points that vary
-    only them share one cached world; at most ``_SCENARIO_CACHE_SIZE`` worlds are kept.
+    only them share one cached world; at most ``_SCENARIO_CACHE_SIZE`` worlds are kept. With
+    ``share_dir`` (a private temporary directory of one parallel run) a world built by one
+    worker process is written there and read by the others (0.2 s instead of 4 s for a route);
+    a world that cannot be written or read there is simply built.
     """
     from pivot_nav.config import PivotConfig
     from pivot_nav.sim.scenario import make_route, make_test_scenario
@@ -99,11 +106,50 @@ def build_scenario(*, seed: int, segment: str, cfg_json: str, test_kind: str | N
     if key not in _SCENARIOS:
         while len(_SCENARIOS) >= _SCENARIO_CACHE_SIZE:
             _SCENARIOS.pop(next(iter(_SCENARIOS)))
-        if test_kind is not None:
+        shared = _read_shared(share_dir, key)
+        if shared is not None:
+            _SCENARIOS[key] = shared
+        elif test_kind is not None:
             _SCENARIOS[key] = make_test_scenario(test_kind, seed, cfg=cfg)
         else:
             _SCENARIOS[key] = make_route(seed, segment=segment, cfg=cfg)
+            _write_shared(share_dir, key, _SCENARIOS[key])
     return _SCENARIOS[key]
+
+
+def _shared_path(share_dir: str, key: str) -> Path:
+    import hashlib
+
+    return Path(share_dir) / f"world-{hashlib.sha256(key.encode()).hexdigest()[:24]}.pkl"
+
+
+def _read_shared(share_dir: str | None, key: str) -> Any:
+    """The world another worker wrote for ``key`` (None when there is none or it is unreadable)."""
+    import pickle
+
+    if share_dir is None:
+        return None
+    try:
+        with _shared_path(share_dir, key).open("rb") as f:
+            return pickle.load(f)  # written by this run's own workers into its private directory
+    except (OSError, EOFError, pickle.UnpicklingError):
+        return None
+
+
+def _write_shared(share_dir: str | None, key: str, scenario: Any) -> None:
+    """Offer a built world to the other workers (atomically; a full disk only costs a rebuild)."""
+    import pickle
+
+    if share_dir is None:
+        return
+    path = _shared_path(share_dir, key)
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    try:
+        with tmp.open("wb") as f:
+            pickle.dump(scenario, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
 
 
 def run_job(job: dict[str, Any], queue: Any = None) -> TrialResult:
@@ -112,8 +158,9 @@ def run_job(job: dict[str, Any], queue: Any = None) -> TrialResult:
 
     cfg = PivotConfig.model_validate_json(job["cfg"])
     scenario = build_scenario(
-        seed=job["scenario_seed"], segment=job["segment"], cfg_json=job["cfg"], test_kind=job.get("test_kind")
-    )
+        seed=job["scenario_seed"], segment=job["segment"], cfg_json=job["cfg"],
+        test_kind=job.get("test_kind"), share_dir=job.get("share_dir"),
+    )  # fmt: skip
     opts = TrialOptions.from_config(cfg.sim.trial, **job.get("options", {}))
     if job.get("bag"):
         opts.bag = Path(job["bag"])
@@ -336,6 +383,19 @@ class _InlineQueue:
         self.fn(*item)
 
 
+def share_worlds(jobs: list[dict[str, Any]], stack: contextlib.ExitStack) -> list[dict[str, Any]]:
+    """The jobs of a parallel run, told to share the worlds their workers build.
+
+    When some world serves several jobs, a private temporary directory (removed when ``stack``
+    closes) is named in each job as ``share_dir`` (see :func:`build_scenario`).
+    """
+    worlds = {(j["scenario_seed"], j["segment"], j.get("test_kind")) for j in jobs}
+    if len(worlds) == len(jobs):
+        return jobs
+    share = stack.enter_context(tempfile.TemporaryDirectory(prefix="pivot-worlds-"))
+    return [dict(j, share_dir=share) for j in jobs]
+
+
 def _run_parallel(jobs: list[dict[str, Any]], workers: int, progress: ProgressFn | None) -> list[TrialResult]:
     import multiprocessing as mp
     import queue as queue_mod
@@ -344,7 +404,8 @@ def _run_parallel(jobs: list[dict[str, Any]], workers: int, progress: ProgressFn
     ctx = mp.get_context("spawn")
     n = min(workers, len(jobs))
     threads = max(1, (os.cpu_count() or 1) // n)  # numba's parallel ray marcher: no oversubscription
-    with ctx.Manager() as manager:
+    with contextlib.ExitStack() as stack, ctx.Manager() as manager:
+        jobs = share_worlds(jobs, stack)
         q = manager.Queue() if progress is not None else None
         with ProcessPoolExecutor(
             max_workers=n, mp_context=ctx, initializer=_worker_init, initargs=(threads,)

@@ -12,6 +12,7 @@ plots autonomy, interventions (TP and FP), collisions and time against each vari
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import json
@@ -31,6 +32,7 @@ from pivot_nav.sim.experiment import (
     _worker_init,
     build_scenario,
     run_job,
+    share_worlds,
     vlm_label,
 )
 from pivot_nav.sim.trial import METHODS, TrialResult
@@ -281,10 +283,13 @@ def _run_all(
     by_id: dict[int, TrialResult] = {}
     n_workers = min(workers, total)
     threads = max(1, (os.cpu_count() or 1) // n_workers)
-    with ProcessPoolExecutor(
-        max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(threads,)
-    ) as pool:
-        futures = {pool.submit(run_job, job): job["id"] for job in jobs}
+    with (
+        contextlib.ExitStack() as stack,
+        ProcessPoolExecutor(
+            max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(threads,)
+        ) as pool,
+    ):
+        futures = {pool.submit(run_job, job): job["id"] for job in share_worlds(jobs, stack)}
         for n, fut in enumerate(as_completed(futures)):
             by_id[futures[fut]] = fut.result()
             if progress is not None:
