@@ -60,7 +60,10 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
     assert gaps.min() >= 0.5 - 1e-3 and gaps.max() <= 0.5 + 0.1  # every step, none skipped
     assert np.hypot(*xy[0]) < 0.05
     r = np.hypot(xy[:, 0], xy[:, 1] - 4.0)
-    np.testing.assert_allclose(r, 4.0, atol=0.01)  # on the driven circle
+    # On the driven circle. Odometry is best effort: samples lost on a loaded host are bridged
+    # by the chord between the two either side (a CI run lost 0.8 m of them), and a chord of up
+    # to 1 m lies within 1 / (8 * 4) = 3.1 cm of a 4 m circle; nothing may lie outside it.
+    assert r.max() <= 4.0 + 0.005 and r.min() >= 4.0 - 0.032, r
     path = TaughtPath.from_csv(out)  # what pivot ros run --taught-path reads
     assert path.length == pytest.approx(summary["length_m"], rel=0.02)
 
