@@ -49,8 +49,8 @@ class TeachRecorder(Node):
         self._last: tuple[float, float] | None = None  # the last point recorded
         self._prev: tuple[float, float] | None = None  # the last odometry sample
         self._lock = threading.Lock()
-        # Best effort matches any publisher; a deep queue keeps 100 Hz odometry while the host is busy.
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        # Best effort matches any publisher; a deep queue (10 s of 100 Hz odometry) rides out a busy host.
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.create_subscription(Odometry, cfg.ros.odom_topic, self._on_odom, qos)
 
     def _on_odom(self, msg: Odometry) -> None:
