@@ -62,6 +62,10 @@ class MaterialTable:
         self.reflectivity = col("reflectivity")
         self.porosity = col("porosity")
         self.drag = col("drag")
+        #: (materials, 4) what the wheels feel, the columns footprint averages are taken of.
+        self.surface_props = np.ascontiguousarray(
+            np.stack([self.rolling_resistance, self.roughness, self.slip, self.friction], axis=1)
+        )
         # Optical depth per metre (Poisson stop rate) of porous materials; solid: inf.
         with np.errstate(divide="ignore"):
             self.stop_rate = np.where(

@@ -12,14 +12,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.config.robot import RobotConfig
 from pivot_nav.config.sim import ResponseConfig
-from pivot_nav.sim.materials import NO_MATERIAL
 from pivot_nav.sim.world import World
 from pivot_nav.transforms import wrap_angle
 
@@ -94,7 +92,6 @@ class Robot:
         self.voltage = self.response.battery_voltage
         self._surface_memo: tuple[tuple[float, ...], Surface] | None = None
         self._collides_memo: tuple[tuple[float, ...], bool] | None = None
-        self._props_memo: tuple[Any, NDArray[np.float64]] | None = None
 
     @staticmethod
     def _to_world(pts: NDArray[np.float64], x: float, y: float, yaw: float) -> NDArray[np.float64]:
@@ -117,16 +114,9 @@ class Robot:
         key = (id(world), x, y, yaw)
         if self._collides_memo is not None and self._collides_memo[0] == key:
             return self._collides_memo[1]  # at rest: the same pose is checked every step
-        from pivot_nav.sim._cells import footprint_blocked
-
-        hit = bool(
-            footprint_blocked(
-                self._contact_pts, float(x), float(y), float(yaw), float(world.origin[0]),
-                float(world.origin[1]), float(world.resolution), world.obj_mat, world.obj_top,
-                world.obj_bottom, world.ground_z, NO_MATERIAL, world.materials.traversable,
-                float(self.response.collision_height), float(self.robot.height),
-            )
-        )  # fmt: skip
+        hit = world.footprint_blocked(
+            self._contact_pts, x, y, yaw, clearance=self.response.collision_height, height=self.robot.height
+        )
         self._collides_memo = (key, hit)
         return hit
 
@@ -139,36 +129,21 @@ class Robot:
         st.pitch = -math.atan2(zf - zb, self.robot.length)
         st.roll = math.atan2(zl - zr, self.robot.width)
 
-    def _material_props(self, mats: Any) -> NDArray[np.float64]:
-        """(materials, 4) rolling resistance, roughness, slip and friction of ``mats`` (cached)."""
-        if self._props_memo is None or self._props_memo[0] is not mats:
-            cols = (mats.rolling_resistance, mats.roughness, mats.slip, mats.friction)
-            self._props_memo = (mats, np.ascontiguousarray(np.stack(cols, axis=1), dtype=np.float64))
-        return self._props_memo[1]
-
     def surface_at(self, world: World) -> Surface:
         """Footprint-averaged material parameters and the uphill grade along the heading."""
         st = self.state
         key = (id(world), st.x, st.y, st.yaw, st.pitch)
         if self._surface_memo is not None and self._surface_memo[0] == key:
             return self._surface_memo[1]  # at rest: the footprint has not moved
-        from pivot_nav.sim._cells import footprint_surface
-
-        mats = world.materials
-        props = self._material_props(mats)
-        material, means, veg_drag = footprint_surface(
-            self._surface_pts, float(st.x), float(st.y), float(st.yaw), float(world.origin[0]),
-            float(world.origin[1]), float(world.resolution), world.obj_mat, world.ground_mat,
-            int(world.default_material), NO_MATERIAL, mats.traversable, props, mats.drag,
-        )  # fmt: skip
+        material, means, veg_drag = world.footprint_surface(self._surface_pts, st.x, st.y, st.yaw)
         # Traversable objects (vegetation, curbs) are what the wheels and the body push through.
         surface = Surface(
-            material=int(material),
+            material=material,
             rolling_resistance=float(means[0]),
             roughness=float(means[1]),
             slip=float(means[2]),
             friction=float(means[3]),
-            drag=float(veg_drag),
+            drag=veg_drag,
             grade=-math.tan(st.pitch),
         )
         self._surface_memo = (key, surface)

@@ -241,6 +241,36 @@ class World:
         band = (self.obj_top[i, j] - g > clearance) & (self.obj_bottom[i, j] - g < height)
         return np.asarray(has & ~trav & band)
 
+    def footprint_blocked(
+        self, body: NDArray[np.float64], x: float, y: float, yaw: float, *, clearance: float, height: float
+    ) -> bool:
+        """:meth:`blocking_in` of body-frame points (N, 2) at the pose (x, y, yaw), any of them."""
+        from pivot_nav.sim._cells import footprint_blocked
+
+        return bool(
+            footprint_blocked(
+                body, float(x), float(y), float(yaw), float(self.origin[0]), float(self.origin[1]),
+                float(self.resolution), self.obj_mat, self.obj_top, self.obj_bottom, self.ground_z,
+                NO_MATERIAL, self.materials.traversable, float(clearance), float(height),
+            )
+        )  # fmt: skip
+
+    def footprint_surface(
+        self, body: NDArray[np.float64], x: float, y: float, yaw: float
+    ) -> tuple[int, NDArray[np.float64], float]:
+        """What the wheels touch under body-frame points at a pose: the most common material, the
+        means of ``materials.surface_props`` and the mean vegetation drag (see
+        :func:`~pivot_nav.sim._cells.footprint_surface`)."""
+        from pivot_nav.sim._cells import footprint_surface
+
+        mats = self.materials
+        material, means, drag = footprint_surface(
+            body, float(x), float(y), float(yaw), float(self.origin[0]), float(self.origin[1]),
+            float(self.resolution), self.obj_mat, self.ground_mat, int(self.default_material),
+            NO_MATERIAL, mats.traversable, mats.surface_props, mats.drag,
+        )  # fmt: skip
+        return int(material), means, float(drag)
+
     def traversable_at(self, xy: Any, *, clearance: float = 0.2, height: float = 0.83) -> NDArray[np.bool_]:
         """Ground truth (N,): can a robot of ``height`` with ``clearance`` drive over each point."""
         ground_ok = self.materials.traversable[self.ground_material_at(xy)]
