@@ -238,4 +238,3 @@ def test_the_navigator_hand_back_rule_lets_pivot_go_on_in_tall_grass_but_not_geo
     assert answers["geometry"][0] is False and answers["geometry"][2] == 0  # the geometric check alone
     ok, state, queries = answers["pivot"]
     assert ok is True and state in (NavState.WAITING, NavState.NOMINAL) and queries >= 1
-    assert PivotConfig().sim.operator.hand_back == "planner"  # the rule stays the default

@@ -475,6 +475,16 @@ def test_a_remembered_no_go_region_cutting_the_corridor_is_the_reason_of_a_faile
 
     assert navi.memory.stoppers_in(cm, cut(door).blocking_mask) == [a]
     assert navi.memory.stoppers_in(cm, cut(brush).blocking_mask) == []
+    # The search reports the brush it met first, not the door that closes the window behind it:
+    # the door, remembered no-go in the corridor ahead, is still the reason.
+    assert navi._stoppers(scene, cut(door)) == [a]
+    assert navi._stoppers(scene, cut(brush)) == [a]
+    # A no-go region beside the corridor, or behind the robot, or beyond the window, is not.
+    g = navi.geometry
+    beside, beyond = g.q_max + g.inflation_m + 1.0, g.window_m + g.inflation_m + 1.0
+    for name, cx, cy in (("beside", 8.3, beside), ("behind", -3.0, 0.0), ("beyond", beyond, 0.0)):
+        a.cells_xy = np.array([[cx, cy], [cx + 0.2, cy]])
+        assert navi._stoppers(scene, cut(brush)) == [], name
 
 
 def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> None:

@@ -258,12 +258,14 @@ class OperatorConfig(Section):
     )
     min_advance_m: float = Field(2.0, ge=0, description="The operator drives at least this far (m).")
     hand_back: Literal["planner", "navigator"] = Field(
-        "planner",
+        "navigator",
         description=(
             "What the operator asks before handing back: 'planner', whether the robot's nominal "
-            "planner plans on its geometric costmap (both methods); 'navigator', that or else "
+            "planner plans on its geometric costmap; 'navigator' (the default), that or else "
             "whether one tick of the robot's whole navigator goes on without asking for a human "
-            "(a PIVOT robot may plan on its revised map or hold while it asks the VLM)."
+            "(a PIVOT robot may plan on its revised map or hold while it asks the VLM). The two "
+            "are the same for geometry-only; for PIVOT, 'navigator' gives takeovers as long as "
+            "the paper's (README, 'The operator')."
         ),
     )
     past_block_m: float = Field(

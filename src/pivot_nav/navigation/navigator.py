@@ -309,9 +309,7 @@ class Navigator:
             if isinstance(retry, Plan):
                 return self._follow(step, scene.pose, retry, t)
             result = retry
-            # What still cuts the corridor may be a region remembered as no-go (a door ahead that
-            # was asked about earlier, not among this failure's fragments): that is the reason.
-            stoppers = self.memory.stoppers_in(scene.geometric, result.blocking_mask)
+            stoppers = self._stoppers(scene, result)
             involved += [r for r in stoppers if r not in involved]
             if any(r.failed for r in stoppers):
                 why = InterventionReason.ASSESSOR_FAILED
@@ -320,6 +318,23 @@ class Navigator:
             else:
                 why = InterventionReason.SEMANTIC_REPLAN_FAILED
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
+
+    def _stoppers(self, scene: Scene, result: Blocked) -> list[AssessmentRecord]:
+        """The remembered no-go (or failed) regions that explain a failed replan.
+
+        Every region of the failure reads traversable, so what still closes the way is a region
+        remembered as no-go: one holding a cell of the failure's cut, else one in the corridor
+        ahead within the planning window. A door answered no-go while looking ahead closes the
+        window end, but the search reports the cut it met first on the revised map (brush just
+        revised), not the door; the door is still why the robot stops.
+        """
+        cut = self.memory.stoppers_in(scene.geometric, result.blocking_mask)
+        if cut:
+            return cut
+        return [
+            r for r in self.memory
+            if (r.failed or r.cls == AssessClass.NO_GO) and self.geometry.in_corridor(scene.p, r.cells_xy)
+        ]  # fmt: skip
 
     def _revised(self, geometric: Costmap) -> Costmap:
         """The remembered regions applied to ``geometric``; sets this map's caution mask (slow

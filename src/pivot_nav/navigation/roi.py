@@ -203,6 +203,19 @@ class RoiGeometry:
         regions = [c + costmap.resolution * _SQUARE for c in cells]
         return Blocking(blocking_mask=mask, regions=regions, reason="corridor lethal cells")
 
+    def in_corridor(self, p0: float, xy: NDArray[np.float64], *, ahead_m: float | None = None) -> bool:
+        """Whether any point of ``xy`` (odom) lies in the corridor from ``p0`` to ``ahead_m``
+        (default: the window), within the footprint inflation of its sides and end."""
+        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if pts.shape[0] == 0:
+            return False
+        pq = self._pq(pts, p0)
+        reach = self.window_m if ahead_m is None else ahead_m
+        margin = self.inflation_m
+        along = (pq[:, 0] >= p0) & (pq[:, 0] <= p0 + reach + margin)
+        inside = along & (np.abs(pq[:, 1]) <= self.q_max + margin)
+        return bool(inside.any())
+
     def rois(self, p0: float, geometric: Costmap, result: Blocked) -> list[NDArray[np.float64]]:
         """Regions of interest of a blocking result: its fragments with the corridor's lethal cells
         near them (the whole visible obstacle is one query)."""

@@ -3,8 +3,9 @@
 On an intervention request the operator takes over after a reaction time and drives along the
 taught path until the robot's own nominal planner can plan again from its current scan (the
 check the trial passes as ``can_plan``: a scan, the geometric costmap and a fresh C-BIT* plan,
-see :func:`geometric_check`; with ``sim.operator.hand_back: navigator``, :class:`NavigatorCheck`
-asks the robot's whole navigator where that fails), then hands back: once past what the robot
+see :func:`geometric_check`; with ``sim.operator.hand_back: navigator``, the default,
+:class:`NavigatorCheck` asks the robot's whole navigator where that fails, so a PIVOT robot that
+would go on by asking the VLM is handed back), then hands back: once past what the robot
 reported blocked, every ``check_every_m`` metres the robot is asked, and ``handback_successes``
 consecutive successes (footprint clear of obstacles) after at least ``min_advance_m`` end the
 takeover. A takeover through a long stretch of tall grass is therefore one long intervention.
