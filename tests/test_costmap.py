@@ -129,6 +129,30 @@ def test_region_cost_and_polygon_mask() -> None:
         cm.region_cost(square)
 
 
+def test_polygon_mask_tests_every_cell_it_must_and_only_its_bounding_box() -> None:
+    """The mask, computed on the polygon's bounding box only, equals the test of every cell
+    centre of the map: polygons inside, across the edges, wholly outside, concave, tiny."""
+    cm = Costmap.empty(size_x=6.0, size_y=4.0, resolution=0.2, center=(1.0, -2.0))
+    X, Y = cm.cell_centers()
+    every = np.stack([X.ravel(), Y.ravel()], axis=1)
+    rng = np.random.default_rng(11)
+    polys = [rng.uniform([-4.0, -6.0], [6.0, 2.0], size=(int(rng.integers(3, 9)), 2)) for _ in range(60)]
+    polys += [
+        np.array([[-9.0, -9.0], [-8.0, -9.0], [-8.0, -8.0]]),  # wholly outside
+        np.array([[0.0, -2.0], [0.05, -2.0], [0.05, -1.95]]),  # inside one cell, no centre in it
+        np.array([[-5.0, -5.0], [7.0, -5.0], [7.0, 1.0], [-5.0, 1.0]]),  # the whole map
+        np.array([[0, -3], [3, -3], [3, 0], [1.5, -2], [0, 0]], dtype=float),  # concave
+    ]
+    inside = 0
+    for poly in polys:
+        brute = points_in_polygon(every, poly).reshape(cm.shape)
+        np.testing.assert_array_equal(cm.polygon_mask(poly), brute)
+        inside += int(brute.sum())
+    assert inside > 1000  # the random polygons do cover cells
+    with pytest.raises(CostmapError, match="three"):
+        cm.polygon_mask([[0.0, 0.0], [1.0, 1.0]])
+
+
 def test_points_in_polygon_even_odd() -> None:
     concave = [[0, 0], [4, 0], [4, 4], [2, 1], [0, 4]]
     inside = points_in_polygon(np.array([[1.0, 0.5], [2.0, 3.0], [3.5, 3.0], [5.0, 1.0]]), concave)

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from pivot_nav.costmap.polygon import points_in_polygon
+from pivot_nav.costmap.polygon import as_polygon, points_in_polygon
 from pivot_nav.errors import CostmapError
 
 __all__ = ["FEATURE_LAYERS", "Costmap"]
@@ -196,10 +196,25 @@ class Costmap:
         return {"cost": cost, "lethal": lethal, "unknown": unknown}
 
     def polygon_mask(self, polygon: Any) -> NDArray[np.bool_]:
-        """(H, W) mask of the cells whose centres lie inside a world-frame polygon."""
-        X, Y = self.cell_centers()
-        inside = points_in_polygon(np.stack([X.ravel(), Y.ravel()], axis=1), polygon)
-        return inside.reshape(self.shape)
+        """(H, W) mask of the cells whose centres lie inside a world-frame polygon.
+
+        Only the cells of the polygon's bounding box are tested (a ROI is a few metres across,
+        the map tens of metres).
+        """
+        poly = as_polygon(polygon)
+        h, w = self.shape
+        mask = np.zeros((h, w), dtype=bool)
+        (i0, i1), (j0, j1) = self.world_to_cell(np.array([poly.min(axis=0), poly.max(axis=0)]))
+        i0, j0 = max(int(i0), 0), max(int(j0), 0)
+        i1, j1 = min(int(i1), h - 1), min(int(j1), w - 1)
+        if i0 > i1 or j0 > j1:
+            return mask
+        xs = self.origin[0] + (np.arange(j0, j1 + 1) + 0.5) * self.resolution
+        ys = self.origin[1] + (np.arange(i0, i1 + 1) + 0.5) * self.resolution
+        X, Y = np.meshgrid(xs, ys)
+        inside = points_in_polygon(np.stack([X.ravel(), Y.ravel()], axis=1), poly)
+        mask[i0 : i1 + 1, j0 : j1 + 1] = inside.reshape(X.shape)
+        return mask
 
     def region_cost(self, polygon: Any) -> float:
         """Mean cost of the known cells inside a world-frame polygon (lethal cells count 1).

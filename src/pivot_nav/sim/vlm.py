@@ -239,9 +239,15 @@ def _seen_materials(query: Any) -> NDArray[np.intp] | None:
 
     xyz = np.asarray(cloud.xyz, dtype=np.float64).reshape(-1, 3)
     mat = np.asarray(cloud.fields["material"]).reshape(-1)
-    ok = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] <= _SEEN_MAX_Z)
+    poly = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    with np.errstate(invalid="ignore"):
+        ok = (
+            np.isfinite(xyz).all(axis=1) & (xyz[:, 2] <= _SEEN_MAX_Z)
+            & (xyz[:, 0] >= lo[0]) & (xyz[:, 0] <= hi[0]) & (xyz[:, 1] >= lo[1]) & (xyz[:, 1] <= hi[1])
+        )  # fmt: skip
     inside = np.zeros(ok.shape, dtype=bool)
-    inside[ok] = points_in_polygon(xyz[ok, :2], np.asarray(poly, dtype=np.float64))
+    inside[ok] = points_in_polygon(xyz[ok, :2], poly)
     return mat[inside].astype(np.intp)
 
 
