@@ -73,3 +73,49 @@ def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Pa
         rc = stop(proc)
         bus.close()
     assert rc == 0, (tmp_path / "node.log").read_text(errors="replace")
+
+
+def test_under_sim_time_nothing_runs_before_the_first_clock(tmp_path: Path) -> None:
+    """With use_sim_time and scans and odometry flowing but no /clock yet, ROS time is 0: the
+    node neither releases the watchdog nor ticks the navigator, so no event is stamped 0 and the
+    robot is not moved (a CI run once saw the watchdog release stamped 0.0 when the first scans
+    beat the first /clock)."""
+    from geometry_msgs.msg import Twist
+
+    csv = tmp_path / "taught.csv"
+    csv.write_text("x,y\n" + "".join(f"{x:.2f},0.0\n" for x in np.arange(0.0, 40.01, 0.5)), encoding="utf-8")
+    domain = next_domain()
+    bus = Bus(domain)
+    cmd = bus.record(Twist, "cmd_vel")
+    proc = start_pivot(
+        ["ros", "run", "--geometry-only", "--taught-path", str(csv), "--out", str(tmp_path / "run"),
+         *NODE_SET,
+         "--ros-args", "-p", "use_sim_time:=true"],
+        domain,
+        tmp_path / "node.log",
+    )  # fmt: skip
+    feeder = Feeder(bus, _scene_scan(), threading.Event(), threading.Event())  # no /clock
+    feeder.scans_on.set()
+    thread = threading.Thread(target=feeder.run, daemon=True)
+    thread.start()
+    events = tmp_path / "run" / "events.jsonl"
+
+    def kinds() -> list[str]:
+        if not events.exists():
+            return []
+        return [json.loads(line)["kind"] for line in events.read_text().splitlines() if line.strip()]
+
+    try:
+        assert wait_until(lambda: "taught-path" in kinds(), 30.0), (tmp_path / "node.log").read_text()
+        assert wait_until(lambda: len(cmd.since(0.0)) >= 20, 10.0)  # the timer runs: zeros
+        time.sleep(2.0)  # 20 scans and 40 odometry messages more
+        assert kinds() == ["taught-path"], kinds()
+        assert not any(m.linear.x != 0.0 for _, m in cmd.since(0.0))
+        log = (tmp_path / "node.log").read_text(errors="replace")
+        assert "no /clock has arrived yet" in log
+    finally:
+        feeder.stop_ev.set()
+        thread.join(timeout=2.0)
+        rc = stop(proc)
+        bus.close()
+    assert rc == 0, (tmp_path / "node.log").read_text(errors="replace")

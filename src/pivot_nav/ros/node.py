@@ -14,8 +14,10 @@ Callbacks and their groups (one :class:`~rclpy.executors.MultiThreadedExecutor`)
 A slow tick therefore never delays the cmd_vel timer or the watchdog. The watchdog runs on the
 steady clock, so it also fires when ``/clock`` stops; it zeroes cmd_vel with an event when the
 last scan or odometry arrived more than ``stale_after_s`` ago or ROS time jumped back, and lets
-the robot go again when fresh data arrives. A malformed PointCloud2 is an event and a skipped
-tick. Every event (the navigator's and the node's) is one JSON object on ``~/events``.
+the robot go again when fresh data arrives. Under ``use_sim_time`` nothing runs before the first
+``/clock`` (ROS time 0): the watchdog holds and no tick is made, so every event carries simulated
+time. A malformed PointCloud2 is an event and a skipped tick. Every event (the navigator's and
+the node's) is one JSON object on ``~/events``.
 """
 
 from __future__ import annotations
@@ -292,6 +294,8 @@ class PivotNode(Node):
                 for name, at in (("scan", sh.scan_at), ("odom", sh.odom_at))
                 if at is None or now - at > self.stale_after_s
             ]
+            if ros_ns <= 0:
+                stale.append("clock")  # use_sim_time before the first /clock: no time to act at
             was_held = sh.held
             sh.held = bool(stale)
             plan, limit, state, paused, pose6 = sh.plan, sh.speed_limit, sh.state, sh.paused, sh.pose6
@@ -382,6 +386,12 @@ class PivotNode(Node):
         with self._lock:
             pose6, paused = self._sh.pose6, self._sh.paused
         nav = self.nav
+        if self._now_ns() <= 0:
+            # use_sim_time and no /clock yet: the navigator's events and answers need a time.
+            if "no-clock" not in self._said:
+                self._said.add("no-clock")
+                self.get_logger().info("use_sim_time is set and no /clock has arrived yet: waiting")
+            return
         if nav is None:
             self._say_once("no-path", "not-ready", reason="no taught path yet (topic or --taught-path)")
             return

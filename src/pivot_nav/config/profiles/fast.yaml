@@ -1,8 +1,8 @@
 # Closed-loop speed profile: what the simulator's studies run with unless told otherwise.
 # Speed, at the price of slightly dearer plans at times:
 # - 512 LiDAR columns instead of 1024 (the 0.2 m costmap cells still get several returns each),
-#   and a 30 m range: the 30 m x 30 m costmap keeps nothing beyond 21 m, and a ray that meets
-#   nothing is marched no further (trial bags' scans end there too);
+#   and a 30 m range: the 30 m x 30 m costmap keeps nothing beyond 21 m, so no ray is marched
+#   further (trial bags' scans end there too);
 # - a 30 ms planner budget (C-BIT* finds its first solution in a few ms), and a search that stops
 #   1024 edges after its last improvement of 0.1 % (planner.stall_edges). On seeds 0 and 3 this
 #   took planning from 19.4 to 16.0 ms per tick and a PIVOT trial from 82 to 74 s, with the same
