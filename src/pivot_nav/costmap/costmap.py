@@ -209,11 +209,9 @@ class Costmap:
         i1, j1 = min(int(i1), h - 1), min(int(j1), w - 1)
         if i0 > i1 or j0 > j1:
             return mask
-        xs = self.origin[0] + (np.arange(j0, j1 + 1) + 0.5) * self.resolution
-        ys = self.origin[1] + (np.arange(i0, i1 + 1) + 0.5) * self.resolution
-        X, Y = np.meshgrid(xs, ys)
-        inside = points_in_polygon(np.stack([X.ravel(), Y.ravel()], axis=1), poly)
-        mask[i0 : i1 + 1, j0 : j1 + 1] = inside.reshape(X.shape)
+        ii, jj = np.mgrid[i0 : i1 + 1, j0 : j1 + 1]
+        inside = points_in_polygon(self.cell_to_world(ii, jj), poly)
+        mask[i0 : i1 + 1, j0 : j1 + 1] = inside.reshape(ii.shape)
         return mask
 
     def region_cost(self, polygon: Any) -> float:

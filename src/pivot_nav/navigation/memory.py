@@ -69,15 +69,16 @@ class SemanticMemory:
             out |= mask_of(costmap, rec.cells_xy)
         return out
 
+    def stoppers(self) -> list[AssessmentRecord]:
+        """Regions remembered as no-go, or whose assessment failed (never clear)."""
+        return [r for r in self.records if r.failed or r.cls == AssessClass.NO_GO]
+
     def stoppers_in(self, costmap: Costmap, mask: NDArray[np.bool_]) -> list[AssessmentRecord]:
-        """Regions remembered as no-go (or whose assessment failed) holding a cell of ``mask``."""
+        """:meth:`stoppers` holding a cell of ``mask``."""
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != costmap.shape or not mask.any():
             return []
-        return [
-            r for r in self.records
-            if (r.failed or r.cls == AssessClass.NO_GO) and (mask_of(costmap, r.cells_xy) & mask).any()
-        ]  # fmt: skip
+        return [r for r in self.stoppers() if (mask_of(costmap, r.cells_xy) & mask).any()]
 
     @staticmethod
     def extend(rec: AssessmentRecord, new_xy: NDArray[np.float64]) -> None:

@@ -331,10 +331,7 @@ class Navigator:
         cut = self.memory.stoppers_in(scene.geometric, result.blocking_mask)
         if cut:
             return cut
-        return [
-            r for r in self.memory
-            if (r.failed or r.cls == AssessClass.NO_GO) and self.geometry.in_corridor(scene.p, r.cells_xy)
-        ]  # fmt: skip
+        return [r for r in self.memory.stoppers() if self.geometry.in_corridor(scene.p, r.cells_xy)]
 
     def _revised(self, geometric: Costmap) -> Costmap:
         """The remembered regions applied to ``geometric``; sets this map's caution mask (slow

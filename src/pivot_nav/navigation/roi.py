@@ -187,13 +187,7 @@ class RoiGeometry:
             return None
         xy = costmap.cell_to_world(i, j)
         pq = self._pq(xy, p0)
-        # Cells within the footprint inflation of the corridor close it too: beside it and just
-        # beyond the window end (they can block the whole end segment).
-        reach = self.window_m if ahead_m is None else ahead_m
-        margin = self.inflation_m
-        keep = (
-            (pq[:, 0] >= p0) & (pq[:, 0] <= p0 + reach + margin) & (np.abs(pq[:, 1]) <= self.q_max + margin)
-        )
+        keep = self._corridor_keep(pq, p0, ahead_m)
         if not keep.any():
             return None
         mask = np.zeros(costmap.shape, dtype=bool)
@@ -203,18 +197,22 @@ class RoiGeometry:
         regions = [c + costmap.resolution * _SQUARE for c in cells]
         return Blocking(blocking_mask=mask, regions=regions, reason="corridor lethal cells")
 
+    def _corridor_keep(self, pq: NDArray[np.float64], p0: float, ahead_m: float | None) -> NDArray[np.bool_]:
+        """Which (p, q) points lie in the corridor from ``p0`` to ``ahead_m`` (default: the window).
+
+        Points within the footprint inflation of the corridor close it too: beside it and just
+        beyond the window end (they can block the whole end segment).
+        """
+        reach = self.window_m if ahead_m is None else ahead_m
+        margin = self.inflation_m
+        along = (pq[:, 0] >= p0) & (pq[:, 0] <= p0 + reach + margin)
+        return np.asarray(along & (np.abs(pq[:, 1]) <= self.q_max + margin))
+
     def in_corridor(self, p0: float, xy: NDArray[np.float64], *, ahead_m: float | None = None) -> bool:
         """Whether any point of ``xy`` (odom) lies in the corridor from ``p0`` to ``ahead_m``
         (default: the window), within the footprint inflation of its sides and end."""
         pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        if pts.shape[0] == 0:
-            return False
-        pq = self._pq(pts, p0)
-        reach = self.window_m if ahead_m is None else ahead_m
-        margin = self.inflation_m
-        along = (pq[:, 0] >= p0) & (pq[:, 0] <= p0 + reach + margin)
-        inside = along & (np.abs(pq[:, 1]) <= self.q_max + margin)
-        return bool(inside.any())
+        return bool(pts.shape[0]) and bool(self._corridor_keep(self._pq(pts, p0), p0, ahead_m).any())
 
     def rois(self, p0: float, geometric: Costmap, result: Blocked) -> list[NDArray[np.float64]]:
         """Regions of interest of a blocking result: its fragments with the corridor's lethal cells

@@ -235,20 +235,10 @@ def _seen_materials(query: Any) -> NDArray[np.intp] | None:
     poly = getattr(query, "roi_polygon", None)
     if cloud is None or poly is None or "material" not in cloud.fields:
         return None
-    from pivot_nav.costmap.polygon import points_in_polygon
-
-    xyz = np.asarray(cloud.xyz, dtype=np.float64).reshape(-1, 3)
     mat = np.asarray(cloud.fields["material"]).reshape(-1)
-    poly = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
-    lo, hi = poly.min(axis=0), poly.max(axis=0)
-    with np.errstate(invalid="ignore"):
-        ok = (
-            np.isfinite(xyz).all(axis=1) & (xyz[:, 2] <= _SEEN_MAX_Z)
-            & (xyz[:, 0] >= lo[0]) & (xyz[:, 0] <= hi[0]) & (xyz[:, 1] >= lo[1]) & (xyz[:, 1] <= hi[1])
-        )  # fmt: skip
-    inside = np.zeros(ok.shape, dtype=bool)
-    inside[ok] = points_in_polygon(xyz[ok, :2], poly)
-    return mat[inside].astype(np.intp)
+    z = np.asarray(cloud.xyz, dtype=np.float64).reshape(-1, 3)[:, 2]
+    inside = np.asarray(query.roi_points_mask(), dtype=bool) & (z <= _SEEN_MAX_Z)
+    return np.asarray(mat[inside], dtype=np.intp)
 
 
 def draw_latency(cfg: SimVlmConfig, rng: np.random.Generator) -> float:
