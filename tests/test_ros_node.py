@@ -8,6 +8,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -50,6 +51,20 @@ class Feeder:
     sim_time: list[float] | None = None  # publish /clock from sim_time[0], advancing 0.05 s a step
     points_topic: str = "points"
     odom_topic: str = "odom"
+    thread: threading.Thread | None = None
+
+    def start(self) -> Feeder:
+        """Publish (scans on) from a daemon thread until :meth:`stop`."""
+        self.scans_on.set()
+        self.thread = threading.Thread(target=self.run, daemon=True)
+        self.thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop publishing and wait for the thread."""
+        self.stop_ev.set()
+        if self.thread is not None:
+            self.thread.join(timeout=2.0)
 
     def run(self) -> None:
         from nav_msgs.msg import Odometry
@@ -82,6 +97,14 @@ class Feeder:
                     self.last_scan_at = time.monotonic()
             k += 1
             time.sleep(0.05)
+
+
+def shut_down(feeder: Feeder, proc: Any, bus: Bus) -> int:
+    """Stop the feeder, SIGINT the node and close the bus; the node's exit code."""
+    feeder.stop()
+    rc = stop(proc)
+    bus.close()
+    return rc
 
 
 @dataclass
@@ -152,9 +175,7 @@ def node(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeUnderTest]:
     feeder = Feeder(
         bus, _scene_scan(), threading.Event(), threading.Event(), points_topic=POINTS, odom_topic=f"{NS}/odom"
     )
-    feeder.scans_on.set()
-    thread = threading.Thread(target=feeder.run, daemon=True)
-    thread.start()
+    feeder.start()
     nut = NodeUnderTest(proc, bus, feeder, cmd, costmap, events, tmp / "run")
     try:
         # The node advertises cmd_vel once its kernels are loaded (compiled on a first run: ~30 s).
@@ -163,10 +184,7 @@ def node(tmp_path_factory: pytest.TempPathFactory) -> Iterator[NodeUnderTest]:
         )
         yield nut
     finally:
-        feeder.stop_ev.set()
-        thread.join(timeout=2.0)
-        rc = stop(proc)  # type: ignore[arg-type]
-        bus.close()
+        rc = shut_down(feeder, proc, bus)
         assert rc == 0, (tmp / "node.log").read_text(errors="replace")
 
 

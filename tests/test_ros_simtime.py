@@ -6,17 +6,20 @@ import json
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
 
-from rosbus import Bus, next_domain, start_pivot, stop, wait_until
-from test_ros_node import NODE_SET, Feeder, _scene_scan
+from rosbus import Bus, next_domain, start_pivot, wait_until
+from test_ros_node import NODE_SET, Feeder, _scene_scan, shut_down
 
 
-def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Path) -> None:
+def _sim_time_node(tmp_path: Path) -> tuple[Bus, Any, Any, Any]:
+    """A geometry-only node on ``use_sim_time`` along a straight 40 m path: (bus, cmd_vel
+    recorder, events recorder, process)."""
     from geometry_msgs.msg import Twist
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
@@ -34,11 +37,13 @@ def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Pa
         domain,
         tmp_path / "node.log",
     )  # fmt: skip
+    return bus, cmd, events, proc
+
+
+def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Path) -> None:
+    bus, cmd, events, proc = _sim_time_node(tmp_path)
     sim_time = [1000.0]
-    feeder = Feeder(bus, _scene_scan(), threading.Event(), threading.Event(), sim_time=sim_time)
-    feeder.scans_on.set()
-    thread = threading.Thread(target=feeder.run, daemon=True)
-    thread.start()
+    feeder = Feeder(bus, _scene_scan(), threading.Event(), threading.Event(), sim_time=sim_time).start()
 
     def log() -> list[dict]:
         return [json.loads(m.data) for m in events.msgs]
@@ -68,10 +73,7 @@ def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Pa
         assert moving_since(zeros[0], 10.0)
         assert any(e["kind"] == "watchdog" and not e["hold"] and e["t_s"] >= 500.0 for e in log())
     finally:
-        feeder.stop_ev.set()
-        thread.join(timeout=2.0)
-        rc = stop(proc)
-        bus.close()
+        rc = shut_down(feeder, proc, bus)
     assert rc == 0, (tmp_path / "node.log").read_text(errors="replace")
 
 
@@ -80,24 +82,8 @@ def test_under_sim_time_nothing_runs_before_the_first_clock(tmp_path: Path) -> N
     node neither releases the watchdog nor ticks the navigator, so no event is stamped 0 and the
     robot is not moved (a CI run once saw the watchdog release stamped 0.0 when the first scans
     beat the first /clock)."""
-    from geometry_msgs.msg import Twist
-
-    csv = tmp_path / "taught.csv"
-    csv.write_text("x,y\n" + "".join(f"{x:.2f},0.0\n" for x in np.arange(0.0, 40.01, 0.5)), encoding="utf-8")
-    domain = next_domain()
-    bus = Bus(domain)
-    cmd = bus.record(Twist, "cmd_vel")
-    proc = start_pivot(
-        ["ros", "run", "--geometry-only", "--taught-path", str(csv), "--out", str(tmp_path / "run"),
-         *NODE_SET,
-         "--ros-args", "-p", "use_sim_time:=true"],
-        domain,
-        tmp_path / "node.log",
-    )  # fmt: skip
-    feeder = Feeder(bus, _scene_scan(), threading.Event(), threading.Event())  # no /clock
-    feeder.scans_on.set()
-    thread = threading.Thread(target=feeder.run, daemon=True)
-    thread.start()
+    bus, cmd, _, proc = _sim_time_node(tmp_path)
+    feeder = Feeder(bus, _scene_scan(), threading.Event(), threading.Event()).start()  # no /clock
     events = tmp_path / "run" / "events.jsonl"
 
     def kinds() -> list[str]:
@@ -114,8 +100,5 @@ def test_under_sim_time_nothing_runs_before_the_first_clock(tmp_path: Path) -> N
         log = (tmp_path / "node.log").read_text(errors="replace")
         assert "no /clock has arrived yet" in log
     finally:
-        feeder.stop_ev.set()
-        thread.join(timeout=2.0)
-        rc = stop(proc)
-        bus.close()
+        rc = shut_down(feeder, proc, bus)
     assert rc == 0, (tmp_path / "node.log").read_text(errors="replace")

@@ -21,8 +21,8 @@ pytest.importorskip("rclpy")
 from fakevlm import FakeVLM, Reply
 from pivot_nav.ros.convert import cloud_to_msg
 from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
-from rosbus import Bus, next_domain, start_pivot, stop, wait_until
-from test_ros_node import MOUNT_X, MOUNT_Z, NODE_SET, Feeder
+from rosbus import Bus, next_domain, start_pivot, wait_until
+from test_ros_node import MOUNT_X, MOUNT_Z, NODE_SET, Feeder, shut_down
 
 KEY = "sk-test-ros-node-key-never-logged"
 LATENCY_S = 5.0
@@ -72,9 +72,7 @@ def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear
         feeder = Feeder(
             bus, cloud_to_msg(cloud, t_ns=0, frame_id="os_sensor"), threading.Event(), threading.Event()
         )
-        feeder.scans_on.set()
-        thread = threading.Thread(target=feeder.run, daemon=True)
-        thread.start()
+        feeder.start()
 
         def arrival(kind: str, **match: str) -> float | None:
             for t, m in events.since(0.0):
@@ -89,10 +87,7 @@ def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear
             t_int = wait_until(lambda: arrival("intervention"), LATENCY_S + 15.0)
             assert t_int, "no intervention after the garbage answer"
         finally:
-            feeder.stop_ev.set()
-            thread.join(timeout=2.0)
-            rc = stop(proc)
-            bus.close()
+            rc = shut_down(feeder, proc, bus)
         assert rc == 0, (tmp_path / "node.log").read_text(errors="replace")
         assert len(vlm.requests) == 1
     assert t_int - t_sem >= LATENCY_S - 0.5  # the answer really was in flight for ~5 s
