@@ -212,3 +212,27 @@ def test_looking_ahead_holds_less_than_stop_and_ask_on_the_same_grass(cfg: Pivot
         waits[ahead] = sum(r.vlm_wait_s for r in runs)
     assert waits[0] > 30.0  # stop-and-ask holds for every answer (median latency 10 s)
     assert waits[15] < 0.5 * waits[0]
+
+
+def test_a_work_budget_makes_a_trial_the_same_on_a_slow_machine(
+    cfg: PivotConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # planner.budget_edges_per_ms counts the planner's budgets in edges: a PIVOT trial through
+    # tall grass (queries, replans) is the same run when every look at the clock takes 20 ms,
+    # where a wall-clock planner would get one chunk of edges per search.
+    import time as time_mod
+
+    work = apply_overrides(cfg, ["planner.budget_edges_per_ms=300"])
+    first = run_trial(make_test_scenario("tall-grass", 0), "pivot", 0, cfg=work)
+    real = time_mod.perf_counter
+    start = real()
+    calls = iter(range(10**9))
+    monkeypatch.setattr(time_mod, "perf_counter", lambda: start + 0.02 * next(calls))
+    slow = run_trial(make_test_scenario("tall-grass", 0), "pivot", 0, cfg=work)
+    monkeypatch.setattr(time_mod, "perf_counter", real)
+    assert first.queries and first.completed and slow.completed
+    assert [q["region_id"] for q in slow.queries] == [q["region_id"] for q in first.queries]
+    assert [q["tau"] for q in slow.queries] == [q["tau"] for q in first.queries]
+    assert slow.ticks == first.ticks and slow.sim_time_s == first.sim_time_s
+    np.testing.assert_array_equal(slow.track.p_m, first.track.p_m)
+    assert [iv.start_m for iv in slow.interventions] == [iv.start_m for iv in first.interventions]

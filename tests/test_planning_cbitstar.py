@@ -444,3 +444,28 @@ def test_edge_count_stall_ends_the_search_on_work_not_on_the_clock() -> None:
     assert isinstance(ref, Plan)
     assert ref.edge_evaluations > 3 * a.edge_evaluations
     assert a.cost <= ref.cost * 1.02
+
+
+def test_a_work_budget_ends_the_search_on_edges_not_on_the_clock(monkeypatch: pytest.MonkeyPatch) -> None:
+    # budget_edges_per_ms: the search stops after budget_ms x rate edges, however slow the
+    # machine. A clock that runs 1 s per look would end a wall-clock search at once; the work
+    # budget gives the very same plan as on a normal clock, with the edges it was allowed.
+    import time as time_mod
+
+    cm = _map()
+    _box(cm, 7.4, 8.6, -0.6, 0.6)
+    cfg = PlannerConfig(budget_ms=10.0, budget_edges_per_ms=200.0, stall_batches=0, stall_edges=0)
+    normal = CBitStar(STRAIGHT, cfg).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(normal, Plan)
+    # All 2000 edges of the budget, less what the batches after the first were charged.
+    assert 2000 - normal.batches * cfg.batch_size <= normal.iterations <= 2000
+
+    ticks = iter(range(10**9))
+    monkeypatch.setattr(time_mod, "perf_counter", lambda: float(next(ticks)))
+    slow = CBitStar(STRAIGHT, cfg).plan((2.0, 0.0, 0.0), cm)
+    assert isinstance(slow, Plan)
+    assert slow.iterations == normal.iterations and slow.cost == normal.cost
+    np.testing.assert_array_equal(slow.xy, normal.xy)
+    # The wall-clock budget under that clock: over after the first look.
+    wall = CBitStar(STRAIGHT, cfg.model_copy(update={"budget_edges_per_ms": None})).plan((2.0, 0.0, 0.0), cm)
+    assert wall.iterations < normal.iterations // 2

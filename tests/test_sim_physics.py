@@ -203,7 +203,7 @@ def test_footprint_kernels_match_the_world_lookups_on_a_woods_trail() -> None:
     robot = Robot(cfg.robot, cfg.sim.response)
     rng = np.random.default_rng(7)
     path = np.asarray(sc.taught_path, dtype=float)[:, :2]
-    kinds, hits = set(), 0
+    kinds, hits, relief = set(), 0, 0.0
     for k in range(400):
         x, y = path[rng.integers(len(path))] + rng.normal(0.0, 1.5, 2)
         if k % 50 == 0:
@@ -223,4 +223,9 @@ def test_footprint_kernels_match_the_world_lookups_on_a_woods_trail() -> None:
         ref = bool(world.blocking_in(*cells, **band).any())
         assert robot.collides(world, st.x, st.y, st.yaw) == ref
         hits += ref
+        heights = world.posed_ground_heights(robot._slope_pts, st.x, st.y, st.yaw)
+        ref_z = world.ground_height_in(*world.posed_cells(robot._slope_pts, st.x, st.y, st.yaw))
+        np.testing.assert_array_equal(heights, ref_z)
+        relief += float(np.ptp(ref_z))
     assert len(kinds) >= 3 and 0 < hits < 400  # several materials under the wheels, some contact
+    assert relief > 1.0  # the ground under the four settle points is not flat everywhere

@@ -36,6 +36,15 @@ class PlannerConfig(Section):
         "along p,q; every chord is checked cell by cell (exact grid traversal).",
     )
     budget_ms: float = Field(200.0, gt=0, description="Time budget of one plan/update (ms).")
+    budget_edges_per_ms: float | None = Field(
+        None,
+        gt=0,
+        description="Count every budget in work instead of wall-clock time: a search ends after "
+        "budget_ms x this many edges taken from the queue (each new batch of samples counts as "
+        "batch_size edges). Where a search ends then depends on the problem only, not on the "
+        "machine's speed or load, so a simulated run is the same on any machine and with any "
+        "number of workers. None: the wall clock (what a robot needs).",
+    )
     unknown_is_lethal: bool = Field(False, description="Treat unknown cells (and outside the map) as lethal.")
     unknown_cost: float = Field(0.5, ge=0, le=1, description="Cost of unknown cells when not lethal.")
     seed: int = Field(0, description="Seed of the planner's random generator.")

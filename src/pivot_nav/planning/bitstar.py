@@ -255,13 +255,17 @@ class BitStar:
 
         The batch loop (samples, stall test, budget) runs here; the queues run in
         :func:`~pivot_nav.planning._search_kernels.search_edges`, ``_CHUNK_EDGES`` edges per call
-        between two looks at the clock.
+        between two looks at the clock. With ``budget_edges_per_ms`` the budget is work, not
+        time: ``budget_s * 1000 * budget_edges_per_ms`` edges, each new batch counting as
+        ``batch_size`` of them.
         """
         from pivot_nav.planning._search_kernels import search_edges
 
         cfg = self.cfg
         t = self.tree
         deadline = stats.t0 + budget_s
+        rate = cfg.budget_edges_per_ms
+        work_left = budget_s * 1000.0 * rate if rate is not None else math.inf
         if not self.batch_started:
             self.start_batch(stats, sample=True)
         path_arr = self.path.array
@@ -276,7 +280,8 @@ class BitStar:
         # Edges popped (and batches begun) since the best cost last fell by more than stall_tolerance.
         mark_cost, since_mark, batches_since = self.best_cost, 0, 0
         while True:
-            if clock() > deadline:
+            spent = work_left <= 0.0 if rate is not None else clock() > deadline
+            if spent:
                 break
             if self.queues_empty():
                 if math.isfinite(self.best_cost) and math.isfinite(batch_start_cost):
@@ -288,19 +293,22 @@ class BitStar:
                 batch_start_cost = self.best_cost
                 batches_since += 1
                 self.start_batch(stats, sample=True)
+                work_left -= cfg.batch_size
                 if self._sizes[0] == 0:
                     if math.isfinite(self.best_cost):
                         continue
                     break
             best[0] = self.best_cost
+            chunk = _CHUNK_EDGES if rate is None else max(1, min(_CHUNK_EDGES, math.ceil(work_left)))
             pops, evals, first = search_edges(
-                _CHUNK_EDGES, path_arr, blocked, cost, prm, t.n, t.state, t.xy, t.pq,
+                chunk, path_arr, blocked, cost, prm, t.n, t.state, t.xy, t.pq,
                 t.cost_from_root, t.lb_from_root, t.lb_to_robot, t.order_to_robot, t.parent,
                 t.parent_edge_cost, t.rewired, self.neighbour_start, self.neighbours,
                 self._vk, self._vi, self._ek, self._ei, self._pool_k, self._pool_x, self._lists,
                 self._sizes, best, t.robot, cfg.alpha,
             )  # fmt: skip
             t.invalidate_children()
+            work_left -= max(int(pops), 1)
             stats.iterations += int(pops)
             if first >= 0 and not math.isfinite(stats.first_ms):
                 stats.first_ms = stats.elapsed_ms()

@@ -8,7 +8,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["footprint_blocked", "footprint_surface", "posed_cells", "raster_cells"]
+__all__ = ["footprint_blocked", "footprint_surface", "posed_cells", "posed_ground_heights", "raster_cells"]
 
 
 @numba.njit(cache=True)
@@ -39,6 +39,23 @@ def posed_cells(
         p[k, 0] = x + c * body[k, 0] - s * body[k, 1]
         p[k, 1] = y + s * body[k, 0] + c * body[k, 1]
     return raster_cells(p, ox, oy, res, h, w)
+
+
+@numba.njit(cache=True)
+def posed_ground_heights(
+    body: Any, x: float, y: float, yaw: float, ox: float, oy: float, res: float, ground_z: Any
+) -> Any:
+    """Ground height (N,) under body-frame points (N, 2) placed at the pose; 0 outside the raster."""
+    h, w = ground_z.shape
+    c, s = math.cos(yaw), math.sin(yaw)
+    n = body.shape[0]
+    out = np.zeros(n)
+    for k in range(n):
+        j = math.floor((x + c * body[k, 0] - s * body[k, 1] - ox) / res)
+        i = math.floor((y + s * body[k, 0] + c * body[k, 1] - oy) / res)
+        if 0 <= i < h and 0 <= j < w:
+            out[k] = ground_z[i, j]
+    return out
 
 
 @numba.njit(cache=True)

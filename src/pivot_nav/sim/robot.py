@@ -123,8 +123,7 @@ class Robot:
     def settle(self, world: World) -> None:
         """Set z, roll and pitch from the ground under the footprint."""
         st = self.state
-        z = world.ground_height_in(*world.posed_cells(self._slope_pts, st.x, st.y, st.yaw))
-        zf, zb, zl, zr = (float(v) for v in z)
+        zf, zb, zl, zr = world.posed_ground_heights(self._slope_pts, st.x, st.y, st.yaw).tolist()
         st.z = 0.5 * (zf + zb)
         st.pitch = -math.atan2(zf - zb, self.robot.length)
         st.roll = math.atan2(zl - zr, self.robot.width)

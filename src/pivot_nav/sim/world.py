@@ -181,6 +181,17 @@ class World:
             float(self.resolution), h, w,
         )  # fmt: skip
 
+    def posed_ground_heights(
+        self, body: NDArray[np.float64], x: float, y: float, yaw: float
+    ) -> NDArray[np.float64]:
+        """Ground height (N,) under body-frame points (N, 2) at the pose (x, y, yaw); 0 outside the raster."""
+        from pivot_nav.sim._cells import posed_ground_heights
+
+        return posed_ground_heights(  # type: ignore[no-any-return]
+            body, float(x), float(y), float(yaw), float(self.origin[0]), float(self.origin[1]),
+            float(self.resolution), self.ground_z,
+        )  # fmt: skip
+
     def ground_height_at(self, xy: Any) -> NDArray[np.float64]:
         """Ground height (N,) at points; 0 outside the raster."""
         return self.ground_height_in(*self.cells(xy))

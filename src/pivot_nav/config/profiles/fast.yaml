@@ -1,26 +1,33 @@
 # Closed-loop speed profile: what the simulator's studies run with unless told otherwise.
 # Speed, at the price of slightly dearer plans at times:
 # - 512 LiDAR columns instead of 1024 (the 0.2 m costmap cells still get several returns each),
-#   and a 30 m range: the 30 m x 30 m costmap keeps nothing beyond 21 m, so no ray is marched
-#   further (trial bags' scans end there too);
-# - a 30 ms planner budget (C-BIT* finds its first solution in a few ms), and a search that stops
-#   1024 edges after its last improvement of 0.1 % (planner.stall_edges). On seeds 0 and 3 this
-#   took planning from 19.4 to 16.0 ms per tick and a PIVOT trial from 82 to 74 s, with the same
-#   interventions and autonomy within 0.5 points (README, "Where the time goes");
+#   and a 22 m range: the 30 m x 30 m costmap, centred on the sensor, keeps nothing beyond its
+#   corners at 21.2 m, so no ray is marched further (the costmaps of 40 scans along the route are
+#   identical to those of a 30 m range; trial bags' scans end there too);
+# - a planner budget counted in work, not time (planner.budget_edges_per_ms): 20 ms x 330
+#   edges, 6600 edges taken from the queue, about 20 ms of search on one core of the machine
+#   the figures in the README come from. C-BIT* finds its first solution in about 7 ms (90 %
+#   within 12 ms), and the search stops 1024 edges after its last improvement of 0.1 %
+#   (planner.stall_edges). Where a search ends then depends on the problem only: a run is the
+#   same on any machine, under any load and with any number of workers (a wall-clock budget
+#   made two runs of one world differ, and a loaded machine plan worse). A 20 ms wall-clock
+#   budget took planning from 16.1 to 14.4 ms per tick against 30 ms on seeds 0-3, with the
+#   same true stops (README, "Where the time goes");
 # - a 30 m x 30 m costmap (the 12 m planning window and the 15 m look-ahead fit with margin);
 # - 1 Hz recording rates: trial bags keep odometry, battery and commands at 1 s and no IMU,
 #   so the simulator need not synthesise them at 50-200 Hz (use `pivot teach` for grounding data).
 sim:
   lidar_columns: 512
   lidar:
-    max_range: 30
+    max_range: 22
   rates:
     imu_hz: 1
     odom_hz: 1
     cmd_hz: 1
     battery_hz: 1
 planner:
-  budget_ms: 30
+  budget_ms: 20
+  budget_edges_per_ms: 330
   stall_edges: 1024
 geometry:
   size_x: 30
