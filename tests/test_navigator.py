@@ -487,6 +487,47 @@ def test_a_remembered_no_go_region_cutting_the_corridor_is_the_reason_of_a_faile
         assert navi._stoppers(scene, cut(brush)) == [], name
 
 
+def test_a_failed_replan_waits_for_an_answer_in_flight_about_the_corridor_ahead(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Every region of this failure reads traversable and still no path, but an answer about
+    cells in the corridor ahead is in flight: the robot holds for it, and a human is asked
+    only once it is in (a brush stretch that kept revealing new cells ended in a human called
+    while the answer that would have opened the way was 30 s from coming)."""
+    from pivot_nav.navigation.records import NavStep
+    from pivot_nav.navigation.semantic_level import Scene
+
+    navi, _ = make(query_ahead_m=15.0)
+    level, cm = navi.level, fake_costmapper(SCAN, pose6(0.0))
+    assert level is not None
+    X, Y = cm.cell_centers()
+    near = (X >= 4.0) & (X <= 4.6) & (np.abs(Y) <= 2.0)
+    further = (X >= 7.0) & (X <= 7.6) & (np.abs(Y) <= 2.0)
+    scene = Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
+    box = np.array([[3.9, -2.1], [7.7, -2.1], [7.7, 2.1], [3.9, 2.1]])
+    answered = level.ask(scene, box, near, NavStep.start(navi.state, cm), purpose="stop")
+    in_flight = level.ask(scene, box, further, NavStep.start(navi.state, cm), purpose="stop")
+    answered.cls, answered.tau = "clear", 0.3
+    cut = NoPath(near & cm.lethal, np.zeros((0, 2), np.int64), [], elapsed_ms=1.0, reason="cut")
+    monkeypatch.setattr(navi.nominal, "run", lambda *a, **k: cut)
+    monkeypatch.setattr(level, "blocking", lambda *a, **k: ([answered], False))
+
+    step = navi._semantic(NavStep.start(navi.state, cm), scene, cut)
+    assert step.state is NavState.WAITING and step.intervention is None
+    assert step.waiting_for == (in_flight.region_id,) and step.v == 0.0
+    assert navi._in_flight_ahead(scene) == [in_flight]
+    # Beside the corridor or behind the robot an answer in flight is no reason to wait.
+    g = navi.geometry
+    for cx, cy in ((5.0, g.q_max + g.inflation_m + 1.0), (-3.0, 0.0)):
+        in_flight.cells_xy = np.array([[cx, cy], [cx + 0.2, cy]])
+        assert navi._in_flight_ahead(scene) == []
+    # Once it is in (traversable too) and there is still no path, a human is asked.
+    in_flight.cls, in_flight.tau = "clear", 0.3
+    step = navi._semantic(NavStep.start(navi.state, cm), scene, cut)
+    assert step.state is NavState.INTERVENTION and step.intervention is not None
+    assert step.intervention.reason == "semantic-replan-failed"
+
+
 def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> None:
     fake = FakeAssessor(scores=(0.95, 0.9, 0.9), latency_s=20.0)
     navi, _ = make(assessor=fake, window=6.0, query_ahead_m=15.0, hold_distance_m=4.0)

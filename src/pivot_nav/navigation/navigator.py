@@ -316,8 +316,18 @@ class Navigator:
             elif stoppers:
                 why = InterventionReason.NO_GO
             else:
+                waiting = tuple(r.region_id for r in self._in_flight_ahead(scene))
+                if waiting:
+                    # An answer still in flight about the corridor ahead may open the way: a
+                    # human is asked once it is in (or its deadline has passed), not before.
+                    why_hold = f"no path yet: waiting for the answer about {', '.join(waiting)}"
+                    return self._hold(step, scene.pose, t, waiting, why_hold)
                 why = InterventionReason.SEMANTIC_REPLAN_FAILED
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
+
+    def _in_flight_ahead(self, scene: Scene) -> list[AssessmentRecord]:
+        """Regions whose answers are still in flight, lying in the corridor ahead (the window)."""
+        return [r for r in self.memory if r.pending and self.geometry.in_corridor(scene.p, r.cells_xy)]
 
     def _stoppers(self, scene: Scene, result: Blocked) -> list[AssessmentRecord]:
         """The remembered no-go (or failed) regions that explain a failed replan.
