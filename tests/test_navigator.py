@@ -528,6 +528,30 @@ def test_a_failed_replan_waits_for_an_answer_in_flight_about_the_corridor_ahead(
     assert step.intervention.reason == "semantic-replan-failed"
 
 
+def test_a_takeover_ends_the_event_so_its_query_cap_does_not_carry_over() -> None:
+    """max_queries_per_event caps the queries of one planning failure. A human takeover ends
+    that failure: after resume the next one may ask again (it once carried over, and every
+    hand-back check in 61 m of brush failed without a query)."""
+    from pivot_nav.navigation.records import NavStep
+    from pivot_nav.navigation.semantic_level import Scene
+
+    navi, _ = make(max_queries_per_event=1)
+    level, cm = navi.level, fake_costmapper(SCAN, pose6(0.0))
+    assert level is not None
+    X, Y = cm.cell_centers()
+    brush = (X >= 8.0) & (X <= 8.6) & (np.abs(Y) <= 2.0)
+    assert (brush & cm.lethal).any()
+    scene = Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
+    box = np.array([[7.9, -2.1], [8.7, -2.1], [8.7, 2.1], [7.9, 2.1]])
+    cut = NoPath(brush & cm.lethal, np.zeros((0, 2), np.int64), [box], elapsed_ms=1.0, reason="cut")
+    level.event_queries = 1  # this failure has had its query
+    involved, _ = level.blocking(scene, cut, NavStep.start(navi.state, cm))
+    assert involved == [] and navi.queries == 0
+    navi.resume((0.0, 0.0, 0.0), 30.0, why="hand-back check", p_m=0.0)
+    involved, _ = level.blocking(scene, cut, NavStep.start(navi.state, cm))
+    assert len(involved) == 1 and involved[0].pending and navi.queries == 1
+
+
 def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> None:
     fake = FakeAssessor(scores=(0.95, 0.9, 0.9), latency_s=20.0)
     navi, _ = make(assessor=fake, window=6.0, query_ahead_m=15.0, hold_distance_m=4.0)

@@ -253,6 +253,8 @@ class Navigator:
         self.progress(pose)
         self.nominal.reset()
         self.near.reset()
+        if self.level is not None:
+            self.level.event_queries = 0  # a takeover ends the planning failure it was asked for
         self.poll(t_s)
         self._log(t_s, EventKind.RESUME, pose=list(map(float, pose)), p_m=self.p_m, why=why)
         self._goto(NavState.NOMINAL, t_s, why)
