@@ -191,6 +191,15 @@ def pose6(x: float, y: float = 0.0) -> np.ndarray:
     return np.array([x, y, 0.95, 0.0, 0.0, 0.0])
 
 
+def _at_origin(navi: Navigator) -> tuple[Any, Costmap, Any]:
+    """The semantic level, the fake costmap and the scene of one tick of a robot at the origin."""
+    from pivot_nav.navigation.semantic_level import Scene
+
+    cm = fake_costmapper(SCAN, pose6(0.0))
+    assert navi.level is not None
+    return navi.level, cm, Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
+
+
 def test_open_terrain_plans_without_a_query() -> None:
     navi, planner = make(assessor=FakeAssessor())
     step = navi.tick(SCAN, (-20.0, 0.0, 0.0), pose6(-20.0), t_s=0.0)
@@ -419,16 +428,13 @@ def test_cells_no_answer_covers_are_asked_about_even_beyond_a_region_asked_twice
     from dataclasses import replace as dc_replace
 
     from pivot_nav.navigation.records import NavStep
-    from pivot_nav.navigation.semantic_level import Scene
 
     navi, _ = make()
-    level, cm = navi.level, fake_costmapper(SCAN, pose6(0.0))
-    assert level is not None
+    level, cm, scene = _at_origin(navi)
     X, Y = cm.cell_centers()
     near = (X >= 8.0) & (X <= 8.6) & (np.abs(Y) <= 1.0)
     far = (X >= 9.2) & (X <= 9.8) & (np.abs(Y) <= 1.0)  # beyond what the first ROI showed
     poly = np.array([[7.9, -1.1], [8.7, -1.1], [8.7, 1.1], [7.9, 1.1]])
-    scene = Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
     first = level.ask(scene, poly, near, NavStep.start(navi.state, cm), purpose="stop")
     first.cls, first.tau, first.asked_again = "clear", 0.3, True
     grown_poly = np.array([[7.9, -1.1], [9.9, -1.1], [9.9, 1.1], [7.9, 1.1]])
@@ -456,15 +462,12 @@ def test_a_remembered_no_go_region_cutting_the_corridor_is_the_reason_of_a_faile
     """Every region of this failure reads traversable, but what still cuts the corridor is a door
     asked about earlier: the intervention is a no-go stop there, not a failed replan."""
     from pivot_nav.navigation.records import NavStep
-    from pivot_nav.navigation.semantic_level import Scene
 
     navi, _ = make()
-    level, cm = navi.level, fake_costmapper(SCAN, pose6(0.0))
-    assert level is not None
+    level, cm, scene = _at_origin(navi)
     X, Y = cm.cell_centers()
     door = (X >= 9.4) & (X <= 9.8) & (np.abs(Y) <= 2.0)
     brush = (X >= 8.0) & (X <= 8.6) & (np.abs(Y) <= 2.0)
-    scene = Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
     box = np.array([[7.9, -2.1], [9.9, -2.1], [9.9, 2.1], [7.9, 2.1]])
     a = level.ask(scene, box, door, NavStep.start(navi.state, cm), purpose="ahead")
     b = level.ask(scene, box, brush, NavStep.start(navi.state, cm), purpose="stop")
@@ -493,17 +496,14 @@ def test_a_failed_replan_waits_for_an_answer_in_flight_about_the_corridor_ahead(
     """Every region of this failure reads traversable and still no path, but an answer about
     cells in the corridor ahead is in flight: the robot holds for it, and a human is asked
     only once it is in (a brush stretch that kept revealing new cells ended in a human called
-    while the answer that would have opened the way was 30 s from coming)."""
+    while the next answer about the cells ahead was 5 s from coming)."""
     from pivot_nav.navigation.records import NavStep
-    from pivot_nav.navigation.semantic_level import Scene
 
     navi, _ = make(query_ahead_m=15.0)
-    level, cm = navi.level, fake_costmapper(SCAN, pose6(0.0))
-    assert level is not None
+    level, cm, scene = _at_origin(navi)
     X, Y = cm.cell_centers()
     near = (X >= 4.0) & (X <= 4.6) & (np.abs(Y) <= 2.0)
     further = (X >= 7.0) & (X <= 7.6) & (np.abs(Y) <= 2.0)
-    scene = Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
     box = np.array([[3.9, -2.1], [7.7, -2.1], [7.7, 2.1], [3.9, 2.1]])
     answered = level.ask(scene, box, near, NavStep.start(navi.state, cm), purpose="stop")
     in_flight = level.ask(scene, box, further, NavStep.start(navi.state, cm), purpose="stop")
@@ -533,15 +533,12 @@ def test_a_takeover_ends_the_event_so_its_query_cap_does_not_carry_over() -> Non
     that failure: after resume the next one may ask again (it once carried over, and every
     hand-back check in 61 m of brush failed without a query)."""
     from pivot_nav.navigation.records import NavStep
-    from pivot_nav.navigation.semantic_level import Scene
 
     navi, _ = make(max_queries_per_event=1)
-    level, cm = navi.level, fake_costmapper(SCAN, pose6(0.0))
-    assert level is not None
+    level, cm, scene = _at_origin(navi)
     X, Y = cm.cell_centers()
     brush = (X >= 8.0) & (X <= 8.6) & (np.abs(Y) <= 2.0)
     assert (brush & cm.lethal).any()
-    scene = Scene(SCAN, (0.0, 0.0, 0.0), pose6(0.0), 0.0, cm, 0.0)
     box = np.array([[7.9, -2.1], [8.7, -2.1], [8.7, 2.1], [7.9, 2.1]])
     cut = NoPath(brush & cm.lethal, np.zeros((0, 2), np.int64), [box], elapsed_ms=1.0, reason="cut")
     level.event_queries = 1  # this failure has had its query
