@@ -329,7 +329,11 @@ class Navigator:
 
     def _in_flight_ahead(self, scene: Scene) -> list[AssessmentRecord]:
         """Regions whose answers are still in flight, lying in the corridor ahead (the window)."""
-        return [r for r in self.memory if r.pending and self.geometry.in_corridor(scene.p, r.cells_xy)]
+        return self._in_corridor(scene, [r for r in self.memory if r.pending])
+
+    def _in_corridor(self, scene: Scene, records: list[AssessmentRecord]) -> list[AssessmentRecord]:
+        """The ``records`` with a cell in the corridor ahead of the robot (the planning window)."""
+        return [r for r in records if self.geometry.in_corridor(scene.p, r.cells_xy)]
 
     def _stoppers(self, scene: Scene, result: Blocked) -> list[AssessmentRecord]:
         """The remembered no-go (or failed) regions that explain a failed replan.
@@ -343,7 +347,7 @@ class Navigator:
         cut = self.memory.stoppers_in(scene.geometric, result.blocking_mask)
         if cut:
             return cut
-        return [r for r in self.memory.stoppers() if self.geometry.in_corridor(scene.p, r.cells_xy)]
+        return self._in_corridor(scene, self.memory.stoppers())
 
     def _revised(self, geometric: Costmap) -> Costmap:
         """The remembered regions applied to ``geometric``; sets this map's caution mask (slow

@@ -47,14 +47,11 @@ def posed_ground_heights(
 ) -> Any:
     """Ground height (N,) under body-frame points (N, 2) placed at the pose; 0 outside the raster."""
     h, w = ground_z.shape
-    c, s = math.cos(yaw), math.sin(yaw)
-    n = body.shape[0]
-    out = np.zeros(n)
-    for k in range(n):
-        j = math.floor((x + c * body[k, 0] - s * body[k, 1] - ox) / res)
-        i = math.floor((y + s * body[k, 0] + c * body[k, 1] - oy) / res)
-        if 0 <= i < h and 0 <= j < w:
-            out[k] = ground_z[i, j]
+    ii, jj, inside = posed_cells(body, x, y, yaw, ox, oy, res, h, w)
+    out = np.zeros(body.shape[0])
+    for k in range(body.shape[0]):
+        if inside[k]:
+            out[k] = ground_z[ii[k], jj[k]]
     return out
 
 
