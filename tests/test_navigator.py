@@ -549,6 +549,25 @@ def test_a_takeover_ends_the_event_so_its_query_cap_does_not_carry_over() -> Non
     assert len(involved) == 1 and involved[0].pending and navi.queries == 1
 
 
+def test_a_no_go_region_the_human_drove_past_is_forgotten_at_hand_back() -> None:
+    """The margin of a no-go region reaches past the obstacle. A human who hands back just past
+    it leaves the robot's start inside that margin, and keeping it closed the next plan at once
+    (a new intervention, named after the region behind the robot). Regions with no cell ahead
+    of the footprint's front are forgotten at hand-back; a region ahead is kept."""
+    navi, _ = make(assessor=FakeAssessor(scores=(0.9, 0.8, 0.7)))
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=8.0)
+    assert step.state is NavState.INTERVENTION and navi.memory.get("r1").cls == "no-go"
+    assert navi.memory.get("r1").cells_xy[:, 0].max() > 10.1  # the margin beyond the patch
+    navi.resume((9.0, 0.0, 0.0), 20.0, why="hand-back check", p_m=9.0)  # front still on it
+    assert navi.memory.get("r1") is not None
+    navi.resume((10.2, 0.0, 0.0), 30.0, why="hand-back check", p_m=10.2)
+    assert navi.memory.get("r1") is None
+    assert [e.data["passed"] for e in navi.events if e.kind == "resume"] == [[], ["r1"]]
+    step = navi.tick(SCAN, (10.2, 0.0, 0.0), pose6(10.2), t_s=31.0)
+    assert step.state is NavState.NOMINAL and step.intervention is None and step.v > 0
+
+
 def test_looking_ahead_a_no_go_answer_stops_the_robot_before_the_region() -> None:
     fake = FakeAssessor(scores=(0.95, 0.9, 0.9), latency_s=20.0)
     navi, _ = make(assessor=fake, window=6.0, query_ahead_m=15.0, hold_distance_m=4.0)
@@ -843,3 +862,31 @@ def test_near_field_memory_keeps_a_low_obstacle_the_lidar_loses_close_by() -> No
     off = NearFieldMemory(0.0)
     off.merge(scan_map(0.0, (3.0,)), pose6(0.0))
     assert not off.merge(scan_map(1.6, ()), pose6(1.6)).lethal.any()
+
+
+def test_the_walls_of_a_narrow_passage_are_two_regions_not_one_across_the_way() -> None:
+    """A cut through the walls either side of a narrow passage (their inflation closes it) has
+    no lethal cell on the path. Its hull covered the way between them: the VLM was shown two
+    walls, answered no-go, and the region closed the passage (a hedge passage was stopped at
+    its walls). Each side is its own region now; the way between them is in neither."""
+    from pivot_nav.navigation.roi import RoiGeometry
+
+    cfg = PivotConfig()
+    geometry = RoiGeometry.from_config(FakePath(30.0), cfg)
+    cm = Costmap.empty(size_x=20.0, size_y=20.0, resolution=0.2, center=(5.0, 0.0), cost=0.1)
+    X, Y = cm.cell_centers()
+    walls = (X >= 10.0) & (X <= 14.0) & (np.abs(Y) >= 1.7) & (np.abs(Y) <= 2.0)
+    cm.lethal[walls] = True
+    cut = walls & (X <= 10.2)
+    box = np.array([[9.9, -2.1], [10.3, -2.1], [10.3, 2.1], [9.9, 2.1]])
+    result = NoPath(cut, np.zeros((0, 2), np.int64), [box], elapsed_ms=1.0, reason="cut")
+    rois = geometry.rois(0.0, cm, result)
+    assert len(rois) == 2
+    assert sorted(np.sign(r[:, 1]).mean() for r in rois) == [-1.0, 1.0]  # one per side
+    way = np.array([[10.1, 0.0], [10.1, 1.0], [10.1, -1.0]])
+    assert not any(cm.polygon_mask(r)[cm.world_to_cell(way)].any() for r in rois)
+    # one wall beside the path keeps its whole region (as far as the corridor reaches)
+    cm.lethal[walls & (Y < 0)] = False
+    side = np.array([[9.9, 1.6], [10.3, 1.6], [10.3, 2.1], [9.9, 2.1]])
+    one = geometry.rois(0.0, cm, NoPath(cut & (Y > 0), np.zeros((0, 2), np.int64), [side], 1.0, "cut"))
+    assert len(one) == 1 and one[0][:, 1].min() >= 1.5 and one[0][:, 0].max() >= 12.5

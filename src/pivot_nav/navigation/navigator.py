@@ -256,7 +256,15 @@ class Navigator:
         if self.level is not None:
             self.level.event_queries = 0  # a takeover ends the planning failure it was asked for
         self.poll(t_s)
-        self._log(t_s, EventKind.RESUME, pose=list(map(float, pose)), p_m=self.p_m, why=why)
+        # Stoppers the human drove past (no cell ahead of the footprint's front) are behind the
+        # robot: their margins must not close the start of its next plan.
+        front = self.p_m + 0.5 * self.cfg.robot.length
+        passed = [r for r in self.memory.stoppers() if self.geometry.behind(front, r.cells_xy)]
+        self.memory.drop(passed)
+        self._log(
+            t_s, EventKind.RESUME, pose=list(map(float, pose)), p_m=self.p_m, why=why,
+            passed=[r.region_id for r in passed],
+        )  # fmt: skip
         self._goto(NavState.NOMINAL, t_s, why)
 
     def close(self) -> None:

@@ -214,6 +214,11 @@ class RoiGeometry:
         pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         return bool(pts.shape[0]) and bool(self._corridor_keep(self._pq(pts, p0), p0, ahead_m).any())
 
+    def behind(self, p0: float, xy: NDArray[np.float64], *, lead_m: float = 0.0) -> bool:
+        """Whether no point of ``xy`` (odom) lies further along the taught path than ``p0 + lead_m``."""
+        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return not pts.shape[0] or bool((self._pq(pts, p0)[:, 0] <= p0 + lead_m).all())
+
     def rois(self, p0: float, geometric: Costmap, result: Blocked) -> list[NDArray[np.float64]]:
         """Regions of interest of a blocking result: its fragments with the corridor's lethal cells
         near them (the whole visible obstacle is one query)."""
@@ -222,23 +227,33 @@ class RoiGeometry:
         more = list(extra.regions) if extra is not None else []
         groups = group_regions([*own, *more], gap_m=self.cluster_m, pad=0.0, members=True)
         polys = [poly for poly, idx in groups if any(k < len(own) for k in idx)]
-        return [self.on_path(p0, geometric, poly, result) for poly in polys]
+        return [part for poly in polys for part in self.on_path(p0, geometric, poly, result)]
 
     def on_path(
         self, p0: float, costmap: Costmap, poly: NDArray[np.float64], result: Blocked
-    ) -> NDArray[np.float64]:
-        """The part of a region where the robot traverses next: its lethal cells within ``strip_m``
-        of the taught path; a region with no cell on the path is kept whole."""
+    ) -> list[NDArray[np.float64]]:
+        """The parts of a region where the robot traverses next.
+
+        Its lethal cells within ``strip_m`` of the taught path, when it has any. A region with
+        none on the path closes the corridor from beside it (with its inflation): it is kept
+        whole when it lies on one side of the path, and split into one region per side when it
+        lies on both (the walls of a narrow passage): the hull of both would cover the way
+        between them, which neither is on, and a no-go answer about the walls would close it.
+        """
         mask = self.region_cells(costmap, poly, np.asarray(result.blocking_mask, dtype=bool))
         mask &= costmap.lethal & ~costmap.inscribed
         i, j = np.nonzero(mask)
         if i.size == 0:
-            return poly
+            return [poly]
         xy = costmap.cell_to_world(i, j)
-        on = np.abs(self._pq(xy, p0)[:, 1]) <= self.strip_m
-        if not on.any():
-            return poly
-        return hull(_cell_squares(xy[on], costmap.resolution))
+        q = self._pq(xy, p0)[:, 1]
+        on = np.abs(q) <= self.strip_m
+        if on.any():
+            return [hull(_cell_squares(xy[on], costmap.resolution))]
+        sides = [side for side in (q > 0.0, q < 0.0) if side.any()]
+        if len(sides) < 2:
+            return [poly]
+        return [hull(_cell_squares(xy[side], costmap.resolution)) for side in sides]
 
     @staticmethod
     def region_cells(
