@@ -170,3 +170,22 @@ def test_workers_share_a_built_world_through_the_runs_private_directory(tmp_path
         d = shared[0]["share_dir"]
         assert all(j["share_dir"] == d for j in shared) and Path(d).is_dir()
     assert not Path(d).exists()
+
+
+def test_route_map_labels_the_queries_that_matter_and_keeps_labels_apart() -> None:
+    """A drive through brush asks every metre or two: every label would cover the others. The
+    failed and no-go answers are labelled first, then caution and clear, each only where no
+    label is within the gap; queries outside the panel get none."""
+    from pivot_nav.sim.routemap import query_labels
+
+    clear = [{"centroid": [float(x), 0.0], "class": "clear", "tau": 0.3} for x in range(0, 40, 1)]
+    nogo = {"centroid": [20.5, 0.5], "class": "no-go", "tau": 0.9}
+    failed = {"centroid": [30.2, 0.0], "class": "no-go", "failed": True}
+    caution = {"centroid": [11.0, 0.0], "class": "caution", "tau": 0.6}
+    far = {"centroid": [200.0, 0.0], "class": "no-go", "tau": 0.95}
+    labels = query_labels([*clear, nogo, caution, failed, far], (0.0, 40.0, -5.0, 5.0), gap_m=6.0)
+    assert labels[:3] == [failed, nogo, caution] and far not in labels
+    xy = np.array([q["centroid"] for q in labels])
+    d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    assert d[np.triu_indices(len(xy), 1)].min() >= 6.0
+    assert 5 <= len(labels) <= 8  # about one per 6 m of the 40 m stretch

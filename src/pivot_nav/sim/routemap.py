@@ -7,6 +7,7 @@ with their returned difficulty score (tau) beside them.
 
 from __future__ import annotations
 
+import math
 import zlib
 from collections.abc import Sequence
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CLASS_COLOURS", "MATERIAL_COLOURS", "material_image", "render_route_map"]
+__all__ = ["CLASS_COLOURS", "MATERIAL_COLOURS", "material_image", "query_labels", "render_route_map"]
 
 CLASS_COLOURS = {"clear": "#2ca02c", "caution": "#ffbf00", "no-go": "#d62728"}
 COLLISION_COLOUR = "#000000"
@@ -87,6 +88,52 @@ def _segment_boxes(
     return out
 
 
+_LABEL_GAP = 0.07
+"""Least distance between two query labels in a segment panel, as a share of its width."""
+
+
+def query_labels(
+    queries: Sequence[dict[str, Any]], box: tuple[float, float, float, float], *, gap_m: float
+) -> list[dict[str, Any]]:
+    """The queries inside ``box`` (x0, x1, y0, y1) that get a label on the map.
+
+    The ones that matter most first (failed, no-go, caution, clear; in order of asking within a
+    class), each only where no chosen label is within ``gap_m``: a drive through brush asks
+    every few metres, and every label would cover the others.
+    """
+    rank = {"no-go": 1, "caution": 2}
+
+    def key(q: dict[str, Any]) -> int:
+        return 0 if q.get("failed") else rank.get(str(q.get("class")), 3)
+
+    out: list[dict[str, Any]] = []
+    taken: list[tuple[float, float]] = []
+    for q in sorted(queries, key=key):
+        c = q.get("centroid")
+        if c is None:
+            continue
+        x, y = float(c[0]), float(c[1])
+        inside = box[0] <= x <= box[1] and box[2] <= y <= box[3]
+        if inside and all(math.hypot(x - a, y - b) >= gap_m for a, b in taken):
+            taken.append((x, y))
+            out.append(q)
+    return out
+
+
+def _crop(
+    img: NDArray[np.uint8], extent: tuple[float, float, float, float], box: tuple[float, float, float, float]
+) -> tuple[NDArray[np.uint8], tuple[float, float, float, float]]:
+    """The pixels of ``img`` (rows from the bottom) covering ``box``, and their extent."""
+    x0, x1, y0, y1 = extent
+    h, w = img.shape[:2]
+    sx, sy = (x1 - x0) / w, (y1 - y0) / h
+    j0 = int(np.clip(np.floor((box[0] - x0) / sx), 0, w - 1))
+    j1 = int(np.clip(np.ceil((box[1] - x0) / sx), j0 + 1, w))
+    i0 = int(np.clip(np.floor((box[2] - y0) / sy), 0, h - 1))
+    i1 = int(np.clip(np.ceil((box[3] - y0) / sy), i0 + 1, h))
+    return img[i0:i1, j0:j1], (x0 + j0 * sx, x0 + j1 * sx, y0 + i0 * sy, y0 + i1 * sy)
+
+
 def _draw(
     ax: Any,
     img: NDArray[np.uint8],
@@ -96,12 +143,23 @@ def _draw(
     *,
     annotate: bool,
     marker_scale: float,
+    box: tuple[float, float, float, float] | None = None,
 ) -> None:
-    """Material map, taught path, trajectories, interventions and query stars on one axes."""
+    """Material map, taught path, trajectories, interventions and query stars on one axes.
+
+    ``box`` (x0, x1, y0, y1): the part of the map the axes show; labels outside it are not
+    written (they would not be seen, and laying them out is most of the drawing time).
+    """
+    if box is not None:
+        img, extent = _crop(img, extent, box)
     ax.imshow(img, origin="lower", extent=extent, interpolation="nearest", alpha=0.85)
     if taught_path is not None:
         tp = np.asarray(taught_path, dtype=np.float64).reshape(-1, 2)
         ax.plot(tp[:, 0], tp[:, 1], ls="--", lw=0.8, color="white", alpha=0.9, zorder=2)
+
+    def shown(x: float, y: float) -> bool:
+        return box is None or (box[0] <= x <= box[1] and box[2] <= y <= box[3])
+
     for trial in trials:
         method = str(trial.method)
         colour = METHOD_COLOURS.get(method, "#9467bd")
@@ -116,37 +174,42 @@ def _draw(
                 mfc=COLLISION_COLOUR if crash else ("#d62728" if iv.true_positive else "#ff9896"),
                 ls="none", zorder=5,
             )  # fmt: skip
-            if annotate:
+            if annotate and shown(iv.x, iv.y):
                 label = {"geometry": "geo", "pivot": "PIVOT"}.get(method, method)
                 kind = "COLLISION" if crash else ("TP" if iv.true_positive else "FP")
                 ax.annotate(
                     f"{label} {kind}", (iv.x, iv.y), xytext=(4, -11),
                     textcoords="offset points", fontsize=7, color="black",
                 )  # fmt: skip
+        stars: dict[str, list[tuple[float, float]]] = {}
         for q in trial.queries:
             c = q.get("centroid")
-            if c is None:
-                continue
-            cls = str(q.get("class", "no-go"))
+            if c is not None:
+                stars.setdefault(str(q.get("class", "no-go")), []).append((float(c[0]), float(c[1])))
+        for cls, pts in stars.items():
+            a = np.asarray(pts)
             ax.plot(
-                [c[0]], [c[1]], marker="*", ms=15 * marker_scale, mec="black",
+                a[:, 0], a[:, 1], marker="*", ms=15 * marker_scale, mec="black",
                 mfc=CLASS_COLOURS.get(cls, "#7f7f7f"), ls="none", zorder=6,
             )  # fmt: skip
-            if annotate:
-                sc = q.get("scores") or {}
-                if q.get("failed"):
-                    text = "failed"
-                else:
-                    text = f"τ={float(q.get('tau', 1.0)):.2f}"
-                    if sc:
-                        text += (
-                            f"\nP {float(sc.get('power', 0)):.2f} V {float(sc.get('vibration', 0)):.2f} "
-                            f"S {float(sc.get('slip', 0)):.2f}"
-                        )
-                ax.annotate(
-                    text, (c[0], c[1]), xytext=(7, 5), textcoords="offset points", fontsize=7,
-                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "alpha": 0.75, "lw": 0},
-                )  # fmt: skip
+        if not annotate:
+            continue
+        view = box if box is not None else extent
+        for q in query_labels(trial.queries, view, gap_m=_LABEL_GAP * (view[1] - view[0])):
+            c, sc = q["centroid"], q.get("scores") or {}
+            if q.get("failed"):
+                text = "failed"
+            else:
+                text = f"τ={float(q.get('tau', 1.0)):.2f}"
+                if sc:
+                    text += (
+                        f"\nP {float(sc.get('power', 0)):.2f} V {float(sc.get('vibration', 0)):.2f} "
+                        f"S {float(sc.get('slip', 0)):.2f}"
+                    )
+            ax.annotate(
+                text, (float(c[0]), float(c[1])), xytext=(7, 5), textcoords="offset points", fontsize=7,
+                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "alpha": 0.75, "lw": 0},
+            )  # fmt: skip
     ax.set_aspect("equal")
 
 
@@ -196,7 +259,7 @@ def render_route_map(
     overview.set_ylabel("y (m, odom)")
     for k, (name, (x0, x1, y0, y1)) in enumerate(boxes):
         ax = fig.add_subplot(grid[1 + k, 0])
-        _draw(ax, img, extent, trials, taught_path, annotate=annotate, marker_scale=1.0)
+        _draw(ax, img, extent, trials, taught_path, annotate=annotate, marker_scale=1.0, box=(x0, x1, y0, y1))
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_title(name.replace("-", " "), fontsize=10)
