@@ -15,12 +15,10 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
+from pivot_nav.navigation._kernels import box_clusters
 from pivot_nav.navigation.records import Pose2
 from pivot_nav.transforms import pose_to_matrix
 
@@ -194,7 +192,7 @@ class RoiGeometry:
         mask[i[keep], j[keep]] = True
         order = np.argsort(pq[keep, 0])
         cells = xy[keep][order]
-        regions = [c + costmap.resolution * _SQUARE for c in cells]
+        regions = list(cells[:, None, :] + costmap.resolution * _SQUARE[None, :, :])
         return Blocking(blocking_mask=mask, regions=regions, reason="corridor lethal cells")
 
     def _corridor_keep(self, pq: NDArray[np.float64], p0: float, ahead_m: float | None) -> NDArray[np.bool_]:
@@ -331,18 +329,8 @@ def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: 
     allpts = np.concatenate(polys)
     lo = np.minimum.reduceat(allpts, starts, axis=0)
     hi = np.maximum.reduceat(allpts, starts, axis=0)
-    # Candidate pairs by box centre (within the gap plus both half-diagonals), then the exact box gap.
-    a, b = _candidate_pairs(0.5 * (lo + hi), 0.5 * (hi - lo), gap_m)
-    gap = np.maximum(0.0, np.maximum(lo[a] - hi[b], lo[b] - hi[a]))
-    keep = np.hypot(gap[:, 0], gap[:, 1]) <= gap_m
-    graph = csr_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
-    n_labels, labels = connected_components(graph, directed=False)
     # Clusters in the order of their first fragment; fragments of a cluster in index order.
-    first = np.full(n_labels, n, dtype=np.intp)
-    np.minimum.at(first, labels, np.arange(n))
-    rank = np.empty(n_labels, dtype=np.intp)
-    rank[np.argsort(first, kind="stable")] = np.arange(n_labels)
-    cluster = rank[labels]  # of each fragment
+    cluster = box_clusters(np.ascontiguousarray(lo), np.ascontiguousarray(hi), float(gap_m))
     order = np.argsort(cluster, kind="stable")
     bounds = np.flatnonzero(np.diff(cluster[order])) + 1
     pt_cluster = cluster[np.repeat(np.arange(n), counts)]  # of each vertex
@@ -354,32 +342,6 @@ def group_regions(regions: Sequence[Any], *, gap_m: float, pad: float, members: 
         poly = hull(_cell_squares(pts, pad) if pad > 0 else pts)
         out.append((poly, [index[k] for k in group]) if members else poly)
     return out
-
-
-def _candidate_pairs(
-    centre: NDArray[np.float64], half: NDArray[np.float64], gap_m: float
-) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Index pairs (a, b) of boxes whose centres are within ``gap_m`` plus both half-diagonals.
-
-    A superset of the boxes closer than ``gap_m``. The fragments are mostly cell squares with a
-    few large pieces; one search radius sized for the largest would pair everything with
-    everything, so the boxes of the common size are paired among themselves, and each larger one
-    with every box within its own reach (pairs may repeat).
-    """
-    hd = np.hypot(half[:, 0], half[:, 1])
-    r0 = float(np.median(hd))
-    small = np.flatnonzero(hd <= r0)
-    big = np.flatnonzero(hd > r0)
-    pairs = cKDTree(centre[small]).query_pairs(gap_m + 2.0 * r0, output_type="ndarray")
-    a_parts, b_parts = [small[pairs[:, 0]]], [small[pairs[:, 1]]]
-    if big.size:
-        near = cKDTree(centre).query_ball_point(centre[big], gap_m + hd[big] + float(hd.max()))
-        for k, js in zip(big, near, strict=True):
-            js = np.asarray(js, dtype=np.intp)
-            js = js[js != k]
-            a_parts.append(np.full(js.size, k, dtype=np.intp))
-            b_parts.append(js)
-    return np.concatenate(a_parts).astype(np.intp), np.concatenate(b_parts).astype(np.intp)
 
 
 def hull(pts: NDArray[np.float64]) -> NDArray[np.float64]:

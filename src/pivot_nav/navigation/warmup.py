@@ -27,6 +27,7 @@ def warm_up_kernels(cfg: PivotConfig) -> float:
         Wall time taken (s): about a second with the kernels cached, tens of seconds the first
         time after an install.
     """
+    from pivot_nav.navigation._kernels import box_clusters
     from pivot_nav.navigation.clock import ManualClock
     from pivot_nav.navigation.navigator import Navigator
     from pivot_nav.planning import TaughtPath
@@ -41,4 +42,6 @@ def warm_up_kernels(cfg: PivotConfig) -> float:
         nav.tick(cloud, (0.0, 0.0, 0.0), scene.sensor_pose, t_s=0.0)
     finally:
         nav.close()
+    box = np.zeros((1, 2))
+    box_clusters(box, box + 1.0, 1.0)  # the semantic level's region grouping
     return time.perf_counter() - t0

@@ -15,6 +15,7 @@ corridor when it is not connected come from :mod:`pivot_nav.planning.blocking`.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,16 +88,20 @@ def _disk(radius: float, res: float) -> NDArray[np.bool_] | None:
     return np.asarray((xx**2 + yy**2) <= (radius / res) ** 2 + 1e-9)
 
 
+@functools.lru_cache(maxsize=64)
 def disk_widths(radius: float, res: float) -> NDArray[np.int64]:
     """Half-widths per row of the disk of ``radius`` (m) on cells of ``res`` (a cell is in it when
     its centre offset is within the radius), for ``_grid_kernels.dilate_rows``; empty when the
-    disk is a single cell."""
+    disk is a single cell. Read-only and cached: every planning call asks for the same few."""
     disk = _disk(radius, res)
     if disk is None:
-        return np.zeros(0, np.int64)
-    cols = np.abs(np.arange(disk.shape[1]) - disk.shape[1] // 2)
-    widths = np.where(disk.any(axis=1), np.where(disk, cols[None, :], -1).max(axis=1), -1)
-    return np.asarray(widths, dtype=np.int64)
+        widths = np.zeros(0, np.int64)
+    else:
+        cols = np.abs(np.arange(disk.shape[1]) - disk.shape[1] // 2)
+        widths = np.where(disk.any(axis=1), np.where(disk, cols[None, :], -1).max(axis=1), -1)
+    out = np.asarray(widths, dtype=np.int64)
+    out.flags.writeable = False
+    return out
 
 
 def dilate_disk(mask: NDArray[np.bool_], radius: float, res: float) -> NDArray[np.bool_]:
