@@ -152,13 +152,26 @@ class Lidar:
             float(world.resolution),
             mats.stop_rate,
             float(self.max_range),
-            float(world.z_max) + 0.01,
+            self._ceiling(world, m[:3, 3]),
             int(world.default_material),
             _POROUS_COS,
             rng_out,
             mat_out,
             cos_out,
         )
+
+    def _ceiling(self, world: World, origin: NDArray[np.float64]) -> float:
+        """Height above which no ray within ``max_range`` of ``origin`` can hit anything: the
+        highest surface of the world blocks in reach (a rising ray ends there, not at the range;
+        the world's tallest object may stand far away)."""
+        res = float(world.resolution) * BLOCK
+        bh, bw = world.block_zmax.shape
+        j0 = max(int((origin[0] - self.max_range - world.origin[0]) // res), 0)
+        i0 = max(int((origin[1] - self.max_range - world.origin[1]) // res), 0)
+        j1 = min(int((origin[0] + self.max_range - world.origin[0]) // res) + 1, bw)
+        i1 = min(int((origin[1] + self.max_range - world.origin[1]) // res) + 1, bh)
+        near = world.block_zmax[i0:i1, j0:j1] if i1 > i0 and j1 > j0 else world.block_zmax[:0, :0]
+        return float(near.max() if near.size else world.z_max) + 0.01
 
     def scan(
         self, world: World, sensor_pose: Any, rng: np.random.Generator, *, stamp_ns: int | None = None
