@@ -229,3 +229,32 @@ def test_footprint_kernels_match_the_world_lookups_on_a_woods_trail() -> None:
         relief += float(np.ptp(ref_z))
     assert len(kinds) >= 3 and 0 < hits < 400  # several materials under the wheels, some contact
     assert relief > 1.0  # the ground under the four settle points is not flat everywhere
+
+
+def test_sub_steps_in_one_kernel_call_equal_one_call_each() -> None:
+    """The simulator advances a control period's sub-steps in one kernel call; the state, the
+    outputs and the random draws are those of one step at a time (through brush, into a door)."""
+    from pivot_nav.sim._physics import N_PRM, OUT_FIELDS
+    from pivot_nav.sim.robot import Robot, RobotState
+
+    cfg = PivotConfig()
+    for kind in ("brush", "door"):
+        sc = make_test_scenario(kind, 0, cfg=cfg)
+        x, y, yaw = sc.pose_at(18.5)
+        one, many = (Robot(cfg.robot, cfg.sim.response, RobotState(x=x, y=y, yaw=yaw)) for _ in range(2))
+        assert one._prm.shape == (N_PRM,)
+        rng_one, rng_many = np.random.default_rng(5), np.random.default_rng(5)
+        hits = 0
+        for v, w in [(1.0, 0.0)] * 6 + [(0.8, 0.4), (0.0, 0.0), (-0.5, -0.2)]:
+            rows = []
+            for _ in range(5):
+                hits += one.step(sc.world, v, w, 0.05, rng_one)
+                rows.append((one.state.x, one.state.y, one.state.yaw, one.slip, one.power_w, one.collided))
+            out = many.advance(sc.world, v, w, 0.05, 5, rng_many)
+            many.load(out[-1])
+            col = {name: out[:, i] for i, name in enumerate(OUT_FIELDS)}
+            names = ("x", "y", "yaw", "slip", "power_w")
+            got = list(zip(*(col[k] for k in names), col["collided"] != 0, strict=True))
+            assert got == rows
+            assert vars(many.state) == vars(one.state) and many.surface == one.surface
+        assert (hits > 0) == (kind == "door")

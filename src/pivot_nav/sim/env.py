@@ -209,19 +209,23 @@ class SimEnvironment:
         self._cmd = (float(v_cmd), float(omega_cmd))
         n = max(1, math.ceil(dt / _MAX_SUBSTEP - 1e-9))
         h = dt / n
-        collided = False
-        for _ in range(n):
-            st = self.robot.state
-            x0, y0 = st.x, st.y
-            hit = self.robot.step(self.world, v_cmd, omega_cmd, h, self._rng_robot)
-            if hit:
+        robot = self.robot
+        x0, y0 = robot.state.x, robot.state.y
+        rows = robot.advance(self.world, v_cmd, omega_cmd, h, n, self._rng_robot)
+        xs, ys, hits = rows[:, 0].tolist(), rows[:, 1].tolist(), rows[:, 14].tolist()
+        step_ns = round(h * _NS)
+        for k in range(n):
+            if hits[k]:
                 self.collisions += 1
-                collided = True
-            self.distance_m += math.hypot(self.robot.state.x - x0, self.robot.state.y - y0)
-            t1 = self._t_ns + round(h * _NS)
-            self._emit(self._t_ns, t1)
+            self.distance_m += math.hypot(xs[k] - x0, ys[k] - y0)
+            x0, y0 = xs[k], ys[k]
+            t1 = self._t_ns + step_ns
+            if min(self._next.values()) <= t1:  # a measurement is due: emit it from this sub-step
+                robot.load(rows[k])
+                self._emit(self._t_ns, t1)
             self._t_ns = t1
-        return self._result(collided)
+        robot.load(rows[-1])
+        return self._result(any(hits))
 
     def teleport(
         self, pose: tuple[float, float, float], *, count_distance: bool = True, speed: float | None = None

@@ -18,8 +18,8 @@ from numpy.typing import NDArray
 
 from pivot_nav.config.robot import RobotConfig
 from pivot_nav.config.sim import ResponseConfig
+from pivot_nav.sim.materials import NO_MATERIAL
 from pivot_nav.sim.world import World
-from pivot_nav.transforms import wrap_angle
 
 __all__ = ["GRAVITY", "Robot", "RobotState", "Surface"]
 
@@ -90,6 +90,16 @@ class Robot:
         self._contact_pts = np.concatenate([*edge, inner], axis=0)
         self._slope_pts = np.array([[L / 2, 0.0], [-L / 2, 0.0], [0.0, W / 2], [0.0, -W / 2]])
         self.voltage = self.response.battery_voltage
+        rc, rsp = self.robot, self.response
+        self._prm = np.array(
+            [
+                rsp.accel_time_constant, rsp.max_accel, rsp.slope_slip_gain, rsp.slip_noise, rc.mass,
+                rc.width, rc.length, rsp.idle_power, rsp.drivetrain_efficiency, rsp.battery_voltage,
+                rsp.internal_resistance, rsp.current_noise, rsp.voltage_noise, rsp.collision_height,
+                rc.height, _REST_SPEED, GRAVITY,
+            ],
+            dtype=np.float64,
+        )  # fmt: skip
         self._surface_memo: tuple[tuple[float, ...], Surface] | None = None
         self._collides_memo: tuple[tuple[float, ...], bool] | None = None
 
@@ -150,72 +160,50 @@ class Robot:
 
     def step(self, world: World, v_cmd: float, omega_cmd: float, dt: float, rng: np.random.Generator) -> bool:
         """Advance by ``dt`` under a velocity command; returns True when the move collided."""
-        rc, rsp, st = self.robot, self.response, self.state
+        self.load(self.advance(world, v_cmd, omega_cmd, dt, 1, rng)[-1])
+        return self.collided
+
+    def advance(
+        self, world: World, v_cmd: float, omega_cmd: float, dt: float, n: int, rng: np.random.Generator
+    ) -> NDArray[np.float64]:
+        """``n`` steps of ``dt`` under one velocity command, in one kernel call.
+
+        The state (:attr:`state`) ends at the last step; the other outputs (slip, power,
+        surface, collided) are in the returned rows (n, ``N_OUT``), one per step, columns as
+        ``sim._physics.OUT_FIELDS`` (:meth:`load` sets them from a row). The random draws are
+        those of ``n`` calls of :meth:`step`, in the same order.
+
+        Each step: the wheel speed follows the command with a first-order lag and an
+        acceleration limit (and stops when told to stop); slip from the surface, the uphill
+        grade and noise; the body moves at the wheel speed times (1 - slip) unless the
+        footprint would touch a non-traversable object in its height band (then it stops);
+        z, roll and pitch from the ground; power as in the module docstring.
+        """
+        from pivot_nav.sim._physics import advance
+
+        rc, st, mats = self.robot, self.state, world.materials
         v_cmd = _clamp(float(v_cmd), -rc.max_speed, rc.max_speed)
         omega_cmd = _clamp(float(omega_cmd), -rc.max_yaw_rate, rc.max_yaw_rate)
-        surf = self.surface_at(world)
-        self.surface = surf
-        # Wheel speed: first-order lag with an acceleration limit.
-        dv = (v_cmd - st.v_wheel) * (1.0 - math.exp(-dt / rsp.accel_time_constant))
-        dv = _clamp(dv, -rsp.max_accel * dt, rsp.max_accel * dt)
-        v_wheel = st.v_wheel + dv
-        if v_cmd == 0.0 and abs(v_wheel) < _REST_SPEED:
-            # The wheels stop (the lag would only approach zero): the robot comes to rest.
-            dv, v_wheel = -st.v_wheel, 0.0
-        slip = (
-            surf.slip
-            + rsp.slope_slip_gain * max(surf.grade, 0.0)
-            + rsp.slip_noise * float(rng.standard_normal())
-        )
-        slip = _clamp(slip, 0.0, 0.95)
-        v = v_wheel * (1.0 - slip)
-        omega = omega_cmd * (1.0 - 0.5 * slip)
-        moved = v != 0.0 or omega != 0.0
-        if moved:
-            yaw_mid = st.yaw + 0.5 * omega * dt
-            nx = st.x + v * math.cos(yaw_mid) * dt
-            ny = st.y + v * math.sin(yaw_mid) * dt
-            nyaw = float(wrap_angle(st.yaw + omega * dt))
-        else:
-            nx, ny, nyaw = st.x, st.y, st.yaw  # at rest: the pose (and its checks) stay as they are
-        collided = self.collides(world, nx, ny, nyaw)
-        accel = (v - st.v) / dt
-        wheel_accel = dv / dt
-        if collided:
-            v_wheel, v, omega, accel, wheel_accel = 0.0, 0.0, 0.0, -st.v / dt, 0.0
-        elif moved:
-            st.x, st.y, st.yaw = nx, ny, nyaw
-            self.settle(world)
-        st.accel = accel
-        st.v, st.omega, st.v_wheel = v, omega, v_wheel
-        self.slip = slip
-        self.collided = collided
-        self._update_power(surf, v_wheel, omega, wheel_accel, rng)
-        return collided
+        noise = rng.standard_normal((n, 3))
+        state = np.array([st.x, st.y, st.yaw, st.z, st.roll, st.pitch, st.v, st.omega, st.v_wheel, st.accel])
+        rows = advance(
+            int(n), float(dt), v_cmd, omega_cmd, state, noise, self._prm, self._surface_pts,
+            self._contact_pts, self._slope_pts, float(world.origin[0]), float(world.origin[1]),
+            float(world.resolution), world.obj_mat, world.obj_top, world.obj_bottom, world.ground_z,
+            world.ground_mat, int(world.default_material), NO_MATERIAL, mats.traversable,
+            mats.surface_props, mats.drag,
+        )  # fmt: skip
+        (st.x, st.y, st.yaw, st.z, st.roll, st.pitch, st.v, st.omega, st.v_wheel, st.accel) = state.tolist()
+        return np.asarray(rows, dtype=np.float64)
 
-    def _update_power(
-        self, surf: Surface, v_wheel: float, omega: float, wheel_accel: float, rng: np.random.Generator
-    ) -> None:
-        rc, rsp = self.robot, self.response
-        mg = rc.mass * GRAVITY
-        cos_t = 1.0 / math.sqrt(1.0 + surf.grade**2)
-        force = (
-            mg * surf.rolling_resistance * cos_t
-            + mg * surf.grade * cos_t
-            + surf.drag * abs(v_wheel)
-            + rc.mass * wheel_accel
-        )
-        p_drive = max(force * abs(v_wheel), 0.0)
-        # Skid-steer turning scrubs the tyres sideways.
-        p_turn = 0.25 * mg * surf.friction * (rc.width / 2) * abs(omega)
-        p = rsp.idle_power + (p_drive + p_turn) / rsp.drivetrain_efficiency
-        v_oc, r_int = rsp.battery_voltage, rsp.internal_resistance
-        disc = max(v_oc * v_oc - 4.0 * r_int * p, 0.0)
-        current = (v_oc - math.sqrt(disc)) / (2.0 * r_int) if r_int > 0 else p / v_oc
-        voltage = v_oc - r_int * current
-        self.current = current + rsp.current_noise * float(rng.standard_normal())
-        self.voltage = voltage + rsp.voltage_noise * float(rng.standard_normal())
-        self.power_w = self.voltage * self.current
+    def load(self, row: NDArray[np.float64]) -> None:
+        """Set the state and outputs to those after one step of :meth:`advance` (a row of it)."""
+        r = row.tolist()
+        st = self.state
+        st.x, st.y, st.yaw, st.z, st.roll, st.pitch, st.v, st.omega, st.v_wheel, st.accel = r[:10]
+        self.slip, self.voltage, self.current, self.power_w = r[10], r[11], r[12], r[13]
+        self.collided = r[14] != 0.0
+        self.surface = Surface(int(r[15]), r[16], r[17], r[18], r[19], r[20], r[21])
 
     def vibration_rms(self) -> float:
         """RMS of the terrain-induced vertical acceleration at the current speed (m/s^2)."""
