@@ -890,3 +890,37 @@ def test_the_walls_of_a_narrow_passage_are_two_regions_not_one_across_the_way() 
     side = np.array([[9.9, 1.6], [10.3, 1.6], [10.3, 2.1], [9.9, 2.1]])
     one = geometry.rois(0.0, cm, NoPath(cut & (Y > 0), np.zeros((0, 2), np.int64), [side], 1.0, "cut"))
     assert len(one) == 1 and one[0][:, 1].min() >= 1.5 and one[0][:, 0].max() >= 12.5
+
+
+def test_a_failed_replan_asks_about_the_corridor_before_calling_a_human(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Every region of the failure reads traversable and still no path: what else closes the way
+    (a closed door at the window's end, beyond the brush cut the search reported) is asked about
+    before a human is called, and the stop is then named after it. A human was called on the
+    brush, and the door not yet asked about made it a false positive."""
+    from pivot_nav.navigation.records import NavStep
+
+    for answer in ("no-go", "clear"):
+        navi, _ = make()
+        level, cm, scene = _at_origin(navi)
+        X, Y = cm.cell_centers()
+        brush = (X >= 4.0) & (X <= 4.6) & (np.abs(Y) <= 2.0)
+        cm.lethal[brush] = True
+        box = np.array([[3.9, -2.1], [4.7, -2.1], [4.7, 2.1], [3.9, 2.1]])
+        answered = level.ask(scene, box, brush, NavStep.start(navi.state, cm), purpose="stop")
+        answered.cls, answered.tau = "clear", 0.3
+        cut = NoPath(brush, np.zeros((0, 2), np.int64), [box], elapsed_ms=1.0, reason="cut")
+        monkeypatch.setattr(navi.nominal, "run", lambda *a, cut=cut, **k: cut)
+
+        step = navi._semantic(NavStep.start(navi.state, cm), scene, cut)
+        assert step.state is NavState.WAITING and step.intervention is None and step.v == 0.0
+        (door,) = [navi.memory.get(r) for r in step.waiting_for]
+        assert door.pending and door.cells_xy[:, 0].min() >= 7.5  # the patch at x 8-10, not the brush
+        door.cls, door.tau = answer, 0.95 if answer == "no-go" else 0.3
+        step = navi._semantic(NavStep.start(navi.state, cm), scene, cut)
+        assert step.intervention is not None and navi.queries == 2
+        if answer == "no-go":
+            assert step.intervention.reason == "no-go" and door.region_id in step.intervention.region_ids
+        else:  # nothing is left to ask: a human is called
+            assert step.intervention.reason == "semantic-replan-failed"

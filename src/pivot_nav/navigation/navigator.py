@@ -332,8 +332,24 @@ class Navigator:
                     # human is asked once it is in (or its deadline has passed), not before.
                     why_hold = f"no path yet: waiting for the answer about {', '.join(waiting)}"
                     return self._hold(step, scene.pose, t, waiting, why_hold)
+                asked = self._ask_corridor(scene, step)
+                if asked:
+                    # What else closes the way has not been asked about (a door at the window's
+                    # end, beyond the cut the search reported): ask before calling a human.
+                    why_hold = f"no path yet: asking about {', '.join(asked)} in the corridor ahead"
+                    return self._hold(step, scene.pose, t, asked, why_hold)
                 why = InterventionReason.SEMANTIC_REPLAN_FAILED
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
+
+    def _ask_corridor(self, scene: Scene, step: NavStep) -> tuple[str, ...]:
+        """Ask about the corridor's lethal regions (within the window) that no answer covers yet,
+        within the event's query cap; the ids of the regions now in flight."""
+        assert self.level is not None
+        cut = self.geometry.corridor_blocking(scene.p, scene.geometric)
+        if cut is None:
+            return ()
+        involved, _ = self.level.blocking(scene, cut, step)
+        return tuple(r.region_id for r in involved if r.pending)
 
     def _in_flight_ahead(self, scene: Scene) -> list[AssessmentRecord]:
         """Regions whose answers are still in flight, lying in the corridor ahead (the window)."""
