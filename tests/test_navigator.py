@@ -897,8 +897,9 @@ def test_a_failed_replan_asks_about_the_corridor_before_calling_a_human(
 ) -> None:
     """Every region of the failure reads traversable and still no path: what else closes the way
     (a closed door at the window's end, beyond the brush cut the search reported) is asked about
-    before a human is called, and the stop is then named after it. A human was called on the
-    brush, and the door not yet asked about made it a false positive."""
+    before a human is called, once per failure and past its query cap (the brush had taken it),
+    and the stop is then named after it. A human was called on the brush, and the door not yet
+    asked about made it a false positive."""
     from pivot_nav.navigation.records import NavStep
 
     for answer in ("no-go", "clear"):
@@ -912,6 +913,7 @@ def test_a_failed_replan_asks_about_the_corridor_before_calling_a_human(
         answered.cls, answered.tau = "clear", 0.3
         cut = NoPath(brush, np.zeros((0, 2), np.int64), [box], elapsed_ms=1.0, reason="cut")
         monkeypatch.setattr(navi.nominal, "run", lambda *a, cut=cut, **k: cut)
+        level.event_queries = navi.nav.max_queries_per_event  # the brush took this failure's queries
 
         step = navi._semantic(NavStep.start(navi.state, cm), scene, cut)
         assert step.state is NavState.WAITING and step.intervention is None and step.v == 0.0

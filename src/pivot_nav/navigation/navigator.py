@@ -254,7 +254,7 @@ class Navigator:
         self.nominal.reset()
         self.near.reset()
         if self.level is not None:
-            self.level.event_queries = 0  # a takeover ends the planning failure it was asked for
+            self.level.end_event()  # a takeover ends the planning failure it was asked for
         self.poll(t_s)
         # Stoppers the human drove past (no cell ahead of the footprint's front) are behind the
         # robot: their margins must not close the start of its next plan.
@@ -342,13 +342,21 @@ class Navigator:
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
 
     def _ask_corridor(self, scene: Scene, step: NavStep) -> tuple[str, ...]:
-        """Ask about the corridor's lethal regions (within the window) that no answer covers yet,
-        within the event's query cap; the ids of the regions now in flight."""
+        """Ask about the corridor's lethal regions (within the window) that no answer covers yet;
+        the ids of the regions now in flight.
+
+        Once per planning failure, past its query cap: the cap bounds the queries about what the
+        search reports; this last look along the corridor is what stands between the robot and
+        a human call (a query costs seconds, a takeover minutes).
+        """
         assert self.level is not None
+        if self.level.corridor_asked:
+            return ()
         cut = self.geometry.corridor_blocking(scene.p, scene.geometric)
         if cut is None:
             return ()
-        involved, _ = self.level.blocking(scene, cut, step)
+        self.level.corridor_asked = True
+        involved, _ = self.level.blocking(scene, cut, step, capped=False)
         return tuple(r.region_id for r in involved if r.pending)
 
     def _in_flight_ahead(self, scene: Scene) -> list[AssessmentRecord]:
@@ -396,7 +404,7 @@ class Navigator:
         if self.state in (NavState.SEMANTIC, NavState.WAITING):
             self._log(t, EventKind.REPLAN, ok=True, regions=[r.region_id for r in self.memory.answered()])
         if self.level is not None:
-            self.level.event_queries = 0
+            self.level.end_event()
         if self.pending_mask is not None and step.costmap is not None:
             near = plan_prefix(plan.xy, self.nav.hold_distance_m, from_xy=pose[:2])
             if self.footprint.touches(step.costmap, near, self.pending_mask):

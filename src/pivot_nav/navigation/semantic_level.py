@@ -76,16 +76,26 @@ class SemanticLevel:
         self._log = log
         self._ids = itertools.count(1)
         self.event_queries = 0
+        self.corridor_asked = False
         self._asked_beside: set[str] = set()
 
-    def blocking(self, scene: Scene, result: Blocked, step: NavStep) -> tuple[list[AssessmentRecord], bool]:
-        """The regions of a NoPath, asked about when new; returns (records involved, map changed)."""
+    def end_event(self) -> None:
+        """A planning failure is over (a plan was found, or a human took over): the next one gets
+        its own query cap and its own look along the corridor."""
+        self.event_queries = 0
+        self.corridor_asked = False
+
+    def blocking(
+        self, scene: Scene, result: Blocked, step: NavStep, *, capped: bool = True
+    ) -> tuple[list[AssessmentRecord], bool]:
+        """The regions of a NoPath, asked about when new (``capped``: within the event's query
+        cap, ``navigation.max_queries_per_event``); returns (records involved, map changed)."""
         involved: list[AssessmentRecord] = []
         changed = False
         for poly, mask in self._regions(scene, result):
             rec = self.memory.match(scene.geometric, mask)
             if rec is None:
-                if self.event_queries >= self.nav.max_queries_per_event:
+                if capped and self.event_queries >= self.nav.max_queries_per_event:
                     continue
                 rec = self.ask(scene, poly, mask, step, purpose="stop")
             else:
