@@ -38,6 +38,10 @@ def test_operator_door_is_a_true_positive_and_corridor_without_regions() -> None
     op = _operator("door")  # closed door x in [19.96, 20.04], |y| <= 1.15
     door = [_box(19.8, 20.2, -1.0, 1.0)]
     assert op.necessary(door, p_m=15.0, block_end_m=20.2) is True
+    # A region of costmap cells ends up to a cell short of the face it outlines: that stop at
+    # the door is still true; one that ends half a metre short is not about the door.
+    assert op.necessary([_box(18.0, 19.85, -1.0, 1.0)], p_m=15.0, block_end_m=19.85) is True
+    assert op.necessary([_box(18.0, 19.4, -1.0, 1.0)], p_m=15.0, block_end_m=19.4) is False
     assert op.obstacle_end(door, p_m=15.0, block_end_m=20.2) == pytest.approx(20.2)
     # A stuck robot reports no regions: the corridor ahead up to block_end is asked.
     assert op.necessary([], p_m=18.5, block_end_m=20.5) is True

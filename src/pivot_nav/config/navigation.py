@@ -63,7 +63,12 @@ class NavigationConfig(Section):
         description="Fraction of a new blocking region inside a remembered one that reuses its assessment.",
     )
     max_queries_per_event: int = Field(
-        3, ge=1, description="Assessor queries allowed for one planning failure before a human is asked."
+        3,
+        ge=1,
+        description=(
+            "Assessor queries about what the search reports, for one planning failure; before a human "
+            "is asked, the corridor's regions no answer covers yet are asked about once more, past it."
+        ),
     )
     replan_budget_ms: float | None = Field(
         None, gt=0, description="Planner budget of the semantic replan (ms); None: the planner's own."

@@ -69,6 +69,9 @@ class Operator:
         swept_half_width_m: half-width of the strip along the taught path the robot sweeps
             (half the Warthog's 1.38 m plus a margin); the ground truth of a blockage is asked
             there, so walls beside a narrow passage do not make a hedge in it a true positive.
+        extent_tolerance_m: the navigator's regions are made of costmap cells, so what one
+            outlines may lie up to a cell beyond its edge (a door's face at the far edge of the
+            ROI that named it); the strip asked reaches this far past each end (m).
     """
 
     scenario: Any
@@ -83,6 +86,7 @@ class Operator:
     check_every_m: float = 1.0
     handback_successes: int = 2
     past_block_m: float = 1.0
+    extent_tolerance_m: float = 0.2
 
     @classmethod
     def from_config(cls, scenario: Any, path: Any, cfg: Any) -> Operator:
@@ -98,6 +102,7 @@ class Operator:
             check_every_m=float(oc.check_every_m),
             handback_successes=int(oc.handback_successes),
             past_block_m=float(oc.past_block_m),
+            extent_tolerance_m=float(cfg.geometry.resolution),
         )
 
     def necessary(self, regions: list[NDArray[np.float64]], *, p_m: float, block_end_m: float) -> bool:
@@ -105,8 +110,8 @@ class Operator:
 
         The question is whether the robot could have driven on along the taught path: for each
         blocking polygon, the strip the robot sweeps along the path (``swept_half_width_m``)
-        over the polygon's extent in p is asked. Without polygons the strip ahead of the robot
-        up to the blocking end is asked.
+        over the polygon's extent in p (plus ``extent_tolerance_m`` at each end) is asked.
+        Without polygons the strip ahead of the robot up to the blocking end is asked.
         """
         polys = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in regions]
         polys = [r for r in polys if r.shape[0] >= 3]
@@ -118,8 +123,9 @@ class Operator:
             strips = []
             for poly in polys:
                 pq = np.asarray(self.path.to_pq(poly, p_hint=hint, window=window), dtype=np.float64)
-                p0 = max(float(pq[:, 0].min()), p_m - 1.0)
-                p1 = max(float(pq[:, 0].max()), p0 + 0.2)  # at least one world cell long
+                tol = self.extent_tolerance_m
+                p0 = max(float(pq[:, 0].min()) - tol, p_m - 1.0)
+                p1 = max(float(pq[:, 0].max()) + tol, p0 + 0.2)  # at least one world cell long
                 strips.append(self._corridor(p0, p1, half))
         return any(not bool(self.scenario.is_traversable_region(strip)) for strip in strips)
 
