@@ -8,7 +8,7 @@ the robot saw then); a region whose answer is still in flight is kept until the 
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,11 +79,6 @@ class SemanticMemory:
         if mask.shape != costmap.shape or not mask.any():
             return []
         return [r for r in self.stoppers() if (mask_of(costmap, r.cells_xy) & mask).any()]
-
-    def drop(self, records: Sequence[AssessmentRecord]) -> None:
-        """Forget ``records``."""
-        gone = {id(r) for r in records}
-        self.records = [r for r in self.records if id(r) not in gone]
 
     @staticmethod
     def extend(rec: AssessmentRecord, new_xy: NDArray[np.float64]) -> None:

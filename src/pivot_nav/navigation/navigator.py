@@ -259,12 +259,10 @@ class Navigator:
         # Stoppers the human drove past (no cell ahead of the footprint's front) are behind the
         # robot: their margins must not close the start of its next plan.
         front = self.p_m + 0.5 * self.cfg.robot.length
-        passed = [r for r in self.memory.stoppers() if self.geometry.behind(front, r.cells_xy)]
-        self.memory.drop(passed)
-        self._log(
-            t_s, EventKind.RESUME, pose=list(map(float, pose)), p_m=self.p_m, why=why,
-            passed=[r.region_id for r in passed],
-        )  # fmt: skip
+        passed = [r.region_id for r in self.memory.stoppers() if self.geometry.behind(front, r.cells_xy)]
+        for rid in passed:
+            self.memory.remove(rid)
+        self._log(t_s, EventKind.RESUME, pose=list(map(float, pose)), p_m=self.p_m, why=why, passed=passed)
         self._goto(NavState.NOMINAL, t_s, why)
 
     def close(self) -> None:
@@ -332,7 +330,7 @@ class Navigator:
                     # human is asked once it is in (or its deadline has passed), not before.
                     why_hold = f"no path yet: waiting for the answer about {', '.join(waiting)}"
                     return self._hold(step, scene.pose, t, waiting, why_hold)
-                asked = self._ask_corridor(scene, step)
+                asked = tuple(r.region_id for r in self.level.last_look(scene, step) if r.pending)
                 if asked:
                     # What else closes the way has not been asked about (a door at the window's
                     # end, beyond the cut the search reported): ask before calling a human.
@@ -340,24 +338,6 @@ class Navigator:
                     return self._hold(step, scene.pose, t, asked, why_hold)
                 why = InterventionReason.SEMANTIC_REPLAN_FAILED
         return self._intervene(step, scene.pose, scene.p, result, why, involved)
-
-    def _ask_corridor(self, scene: Scene, step: NavStep) -> tuple[str, ...]:
-        """Ask about the corridor's lethal regions (within the window) that no answer covers yet;
-        the ids of the regions now in flight.
-
-        Once per planning failure, past its query cap: the cap bounds the queries about what the
-        search reports; this last look along the corridor is what stands between the robot and
-        a human call (a query costs seconds, a takeover minutes).
-        """
-        assert self.level is not None
-        if self.level.corridor_asked:
-            return ()
-        cut = self.geometry.corridor_blocking(scene.p, scene.geometric)
-        if cut is None:
-            return ()
-        self.level.corridor_asked = True
-        involved, _ = self.level.blocking(scene, cut, step, capped=False)
-        return tuple(r.region_id for r in involved if r.pending)
 
     def _in_flight_ahead(self, scene: Scene) -> list[AssessmentRecord]:
         """Regions whose answers are still in flight, lying in the corridor ahead (the window)."""

@@ -85,6 +85,22 @@ class SemanticLevel:
         self.event_queries = 0
         self.corridor_asked = False
 
+    def last_look(self, scene: Scene, step: NavStep) -> list[AssessmentRecord]:
+        """The corridor's lethal regions (within the window) as :meth:`blocking` takes them, past
+        the event's query cap, once per planning failure (empty after that).
+
+        The cap bounds the queries about what the search reports; this last look along the
+        corridor, before a human is called, is what stands between the robot and a takeover (a
+        query costs seconds, a takeover minutes).
+        """
+        if self.corridor_asked:
+            return []
+        cut = self.geometry.corridor_blocking(scene.p, scene.geometric)
+        if cut is None:
+            return []
+        self.corridor_asked = True
+        return self.blocking(scene, cut, step, capped=False)[0]
+
     def blocking(
         self, scene: Scene, result: Blocked, step: NavStep, *, capped: bool = True
     ) -> tuple[list[AssessmentRecord], bool]:

@@ -19,7 +19,7 @@ import numpy as np
 
 from pivot_nav.sim._cells import footprint_blocked, footprint_surface, posed_ground_heights
 
-__all__ = ["N_OUT", "N_PRM", "OUT_FIELDS", "PRM_FIELDS", "advance"]
+__all__ = ["N_OUT", "N_PRM", "OUT_FIELDS", "PRM_FIELDS", "advance", "settle"]
 
 PRM_FIELDS = (
     "accel_time_constant", "max_accel", "slope_slip_gain", "slip_noise", "mass", "width", "length",
@@ -38,6 +38,25 @@ N_OUT = len(OUT_FIELDS)
 @numba.njit(cache=True, inline="always")
 def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
+
+
+@numba.njit(cache=True)
+def settle(
+    slope_pts: Any,
+    x: float,
+    y: float,
+    yaw: float,
+    ox: float,
+    oy: float,
+    res: float,
+    ground_z: Any,
+    length: float,
+    width: float,
+) -> tuple[float, float, float]:
+    """(z, pitch, roll) of the body on the ground under its front, back, left and right points
+    (``slope_pts``, body frame) at the pose (x, y, yaw)."""
+    zs = posed_ground_heights(slope_pts, x, y, yaw, ox, oy, res, ground_z)
+    return 0.5 * (zs[0] + zs[1]), -math.atan2(zs[0] - zs[1], length), math.atan2(zs[2] - zs[3], width)
 
 
 @numba.njit(cache=True)
@@ -119,10 +138,7 @@ def advance(
             v_wheel, v, omega, accel, wheel_accel = 0.0, 0.0, 0.0, -v_old / dt, 0.0
         elif moved:
             x, y, yaw = nx, ny, nyaw
-            zs = posed_ground_heights(slope_pts, x, y, yaw, ox, oy, res, ground_z)
-            z = 0.5 * (zs[0] + zs[1])
-            pitch = -math.atan2(zs[0] - zs[1], length)
-            roll = math.atan2(zs[2] - zs[3], width)
+            z, pitch, roll = settle(slope_pts, x, y, yaw, ox, oy, res, ground_z, length, width)
         # Electrical power: idle + (rolling + grade + drag + inertia) x wheel speed + turning loss.
         mg = mass * gravity
         cos_t = 1.0 / math.sqrt(1.0 + grade**2)

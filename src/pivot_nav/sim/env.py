@@ -220,8 +220,8 @@ class SimEnvironment:
             self.distance_m += math.hypot(xs[k] - x0, ys[k] - y0)
             x0, y0 = xs[k], ys[k]
             t1 = self._t_ns + step_ns
-            if min(self._next.values()) <= t1:  # a measurement is due: emit it from this sub-step
-                robot.load(rows[k])
+            if min(self._next.values()) <= t1:  # a measurement is due (1 Hz recording: few steps)
+                robot.load(rows[k])  # emitted from this sub-step's state
                 self._emit(self._t_ns, t1)
             self._t_ns = t1
         robot.load(rows[-1])
@@ -285,8 +285,7 @@ class SimEnvironment:
         return times
 
     def _emit(self, t0: int, t1: int) -> None:
-        if min(self._next.values()) > t1:
-            return  # nothing due in this step (1 Hz recording: most steps)
+        """The measurements due up to ``t1`` (``step`` calls it only when one is)."""
         rec, st, rsp = self.recorder, self.robot.state, self.cfg.sim.response
         q = quaternion_rpy(st.roll, st.pitch, st.yaw)
         for t in self._due("battery", t1):

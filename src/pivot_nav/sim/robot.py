@@ -100,8 +100,6 @@ class Robot:
             ],
             dtype=np.float64,
         )  # fmt: skip
-        self._surface_memo: tuple[tuple[float, ...], Surface] | None = None
-        self._collides_memo: tuple[tuple[float, ...], bool] | None = None
 
     @staticmethod
     def _to_world(pts: NDArray[np.float64], x: float, y: float, yaw: float) -> NDArray[np.float64]:
@@ -121,32 +119,26 @@ class Robot:
 
     def collides(self, world: World, x: float, y: float, yaw: float) -> bool:
         """True when the footprint at (x, y, yaw) touches a non-traversable object in its height band."""
-        key = (id(world), x, y, yaw)
-        if self._collides_memo is not None and self._collides_memo[0] == key:
-            return self._collides_memo[1]  # at rest: the same pose is checked every step
-        hit = world.footprint_blocked(
+        return world.footprint_blocked(
             self._contact_pts, x, y, yaw, clearance=self.response.collision_height, height=self.robot.height
         )
-        self._collides_memo = (key, hit)
-        return hit
 
     def settle(self, world: World) -> None:
         """Set z, roll and pitch from the ground under the footprint."""
+        from pivot_nav.sim._physics import settle
+
         st = self.state
-        zf, zb, zl, zr = world.posed_ground_heights(self._slope_pts, st.x, st.y, st.yaw).tolist()
-        st.z = 0.5 * (zf + zb)
-        st.pitch = -math.atan2(zf - zb, self.robot.length)
-        st.roll = math.atan2(zl - zr, self.robot.width)
+        st.z, st.pitch, st.roll = settle(
+            self._slope_pts, st.x, st.y, st.yaw, float(world.origin[0]), float(world.origin[1]),
+            float(world.resolution), world.ground_z, self.robot.length, self.robot.width,
+        )  # fmt: skip
 
     def surface_at(self, world: World) -> Surface:
         """Footprint-averaged material parameters and the uphill grade along the heading."""
         st = self.state
-        key = (id(world), st.x, st.y, st.yaw, st.pitch)
-        if self._surface_memo is not None and self._surface_memo[0] == key:
-            return self._surface_memo[1]  # at rest: the footprint has not moved
         material, means, veg_drag = world.footprint_surface(self._surface_pts, st.x, st.y, st.yaw)
         # Traversable objects (vegetation, curbs) are what the wheels and the body push through.
-        surface = Surface(
+        return Surface(
             material=material,
             rolling_resistance=float(means[0]),
             roughness=float(means[1]),
@@ -155,8 +147,6 @@ class Robot:
             drag=veg_drag,
             grade=-math.tan(st.pitch),
         )
-        self._surface_memo = (key, surface)
-        return surface
 
     def step(self, world: World, v_cmd: float, omega_cmd: float, dt: float, rng: np.random.Generator) -> bool:
         """Advance by ``dt`` under a velocity command; returns True when the move collided."""

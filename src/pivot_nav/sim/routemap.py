@@ -113,11 +113,14 @@ def query_labels(
         if c is None:
             continue
         x, y = float(c[0]), float(c[1])
-        inside = box[0] <= x <= box[1] and box[2] <= y <= box[3]
-        if inside and all(math.hypot(x - a, y - b) >= gap_m for a, b in taken):
+        if _inside(box, x, y) and all(math.hypot(x - a, y - b) >= gap_m for a, b in taken):
             taken.append((x, y))
             out.append(q)
     return out
+
+
+def _inside(box: tuple[float, float, float, float], x: float, y: float) -> bool:
+    return box[0] <= x <= box[1] and box[2] <= y <= box[3]
 
 
 def _crop(
@@ -158,7 +161,7 @@ def _draw(
         ax.plot(tp[:, 0], tp[:, 1], ls="--", lw=0.8, color="white", alpha=0.9, zorder=2)
 
     def shown(x: float, y: float) -> bool:
-        return box is None or (box[0] <= x <= box[1] and box[2] <= y <= box[3])
+        return box is None or _inside(box, x, y)
 
     for trial in trials:
         method = str(trial.method)
