@@ -6,13 +6,16 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from pivot_nav.config import PivotConfig, apply_overrides
 from pivot_nav.config.profiles import profile_overrides
-from pivot_nav.sim.experiment import ExperimentError, parse_seeds
+from pivot_nav.sim.experiment import ExperimentError, build_scenario, parse_seeds
 from pivot_nav.sim.study import parse_vary, run_study, write_study
+from pivot_nav.sim.trial import run_trial
+from pivot_nav.sim.vlm import draws_agree
 
 pytest.importorskip("pivot_nav.semantic")
 
@@ -84,3 +87,83 @@ def test_cli_study_rejects_bad_input_with_exit_2(tmp_path: Path) -> None:
     ):
         r = runner.invoke(app, ["study", *args, "--out", str(tmp_path / "run"), "--workers", "1"])
         assert r.exit_code == 2, (args, r.output)
+
+
+def _door_cfg() -> PivotConfig:
+    return apply_overrides(
+        PivotConfig(),
+        [*profile_overrides("fast"), "navigation.cruise_speed=0.46", "navigation.caution_speed=0.25"],
+    )
+
+
+def test_draws_agree_compares_every_decision_under_both_rates() -> None:
+    rates = {"stopper_miss_rate": 0.0, "false_stop_rate": 0.0, "confusion_rate": 0.05}
+    draws = [("stopper_miss_rate", 0.3), ("confusion_rate", 0.5)]
+    assert draws_agree(draws, rates, {**rates, "stopper_miss_rate": 0.2})
+    assert not draws_agree(draws, rates, {**rates, "stopper_miss_rate": 0.31})
+    assert not draws_agree(draws, rates, {**rates, "confusion_rate": 0.6})
+    # A rate no decision was taken on changes nothing; no decisions at all: always the same run.
+    assert draws_agree(draws, rates, {**rates, "false_stop_rate": 1.0})
+    assert draws_agree([], rates, {**rates, "stopper_miss_rate": 1.0})
+
+
+def test_a_run_stands_in_for_a_grid_point_only_when_it_is_the_same_run(tmp_path: Path) -> None:
+    cfg = _door_cfg()
+    scenarios = [
+        build_scenario(seed=s, segment="all", cfg_json=cfg.model_dump_json(), test_kind="door")
+        for s in (0, 1)
+    ]
+    lowest = []
+    for s, scenario in enumerate(scenarios):
+        u = [
+            v
+            for name, v in run_trial(scenario, "pivot", s, cfg=cfg).vlm_draws or []
+            if name == "stopper_miss_rate"
+        ]
+        assert u, "the door must be asked about"
+        lowest.append(min(u))
+    # Below every draw of both worlds: no miss, the same runs; above one draw of each: a miss.
+    same, missed = min(lowest) / 2.0, (max(lowest) + 1.0) / 2.0
+    res = run_study(
+        cfg,
+        [("sim.vlm.stopper_miss_rate", [0.0, same, missed])],
+        seeds=[0, 1],
+        methods=["pivot"],
+        workers=2,
+        test_kind="door",
+    )
+    assert (res.computed, res.reused) == (4, 2)
+    for w in range(2):
+        base, reused, other = (res.runs[(pi, "pivot")][w][1] for pi in range(3))
+        assert reused is base and other is not base
+        # Above the door's draw the VLM overlooks it: that point ran, and the robot hit the door.
+        assert other.metrics.segments["complete"].collisions == 1
+        assert base.metrics.segments["complete"].tp == 1 and base.metrics.segments["complete"].collisions == 0
+    # The stand-in is exact: running that grid point gives the same run.
+    reused = res.runs[(1, "pivot")][0][1]
+    direct = run_trial(
+        scenarios[0], "pivot", 0, cfg=apply_overrides(cfg, [f"sim.vlm.stopper_miss_rate={same}"])
+    )
+    assert direct.metrics.to_dict() == reused.metrics.to_dict()
+    assert np.array_equal(direct.track.xy, reused.track.xy) and direct.queries == reused.queries
+    paths = write_study(tmp_path, res)
+    with paths["runs"].open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["segment"] == "complete"]
+    by_rate = {(float(r["sim.vlm.stopper_miss_rate"]), r["seed"]): r["same_as"] for r in rows}
+    for seed in ("0", "1"):
+        assert by_rate[(0.0, seed)] == by_rate[(missed, seed)] == ""
+        assert by_rate[(same, seed)] == "sim.vlm.stopper_miss_rate=0.0"
+    doc = json.loads(paths["json"].read_text())
+    assert (doc["runs_computed"], doc["runs_reused"]) == (4, 2)
+    # Without reuse every point runs, and the results are the same.
+    full = run_study(
+        cfg,
+        [("sim.vlm.stopper_miss_rate", [0.0, same])],
+        seeds=[0],
+        methods=["pivot"],
+        workers=1,
+        test_kind="door",
+        reuse=False,
+    )
+    assert (full.computed, full.reused) == (2, 0)
+    assert full.runs[(1, "pivot")][0][1].metrics.to_dict() == reused.metrics.to_dict()

@@ -8,8 +8,10 @@ Examples::
 Every grid point runs each method on each world seed (``--trials`` times); the run directory gets
 ``study.csv`` (mean and std per grid point, method and segment), ``runs.csv`` (every run),
 ``study.json``, ``study.png`` (autonomy, interventions TP/FP, collisions and time against each
-varied parameter, one line per method) and the config used. Closed-loop speed settings default
-to the ``fast`` profile (``--profile``); ``--config`` and ``--set`` win.
+varied parameter, one line per method) and the config used. A PIVOT run is reused for a grid
+point whose simulated-VLM rates would take every one of its answers the same way (the same
+deterministic run; ``runs.csv`` column ``same_as``); ``--no-reuse`` runs every point. Closed-loop
+speed settings default to the ``fast`` profile (``--profile``); ``--config`` and ``--set`` win.
 """
 
 from __future__ import annotations
@@ -46,6 +48,15 @@ def study(
     workers: Annotated[
         int | None, typer.Option(help="Parallel worker processes (default: the available cores).")
     ] = None,
+    reuse: Annotated[
+        bool,
+        typer.Option(
+            help=(
+                "Reuse a run for a grid point whose VLM rates would decide every answer of it the "
+                "same way (it is the same run); --no-reuse runs every point."
+            )
+        ),
+    ] = True,
     out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>-study).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print study.json on stdout.")] = False,
     config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
@@ -105,6 +116,7 @@ def study(
                 segment=segment,
                 workers=n_workers,
                 progress=on_progress,
+                reuse=reuse,
             )
     paths = write_study(run.path, res)
     if json_out:
@@ -114,6 +126,10 @@ def study(
     console.print(
         f"study: {points} grid point(s) x {len(worlds)} world(s) x {trials} trial(s), methods "
         f"{', '.join(methods)} — VLM: {res.vlm}; wall time {res.wall_s:.1f} s on {n_workers} worker(s)"
+    )
+    console.print(
+        f"runs: {res.computed} ran, {res.reused} reused (the same run: every VLM rate decision of it "
+        "comes out the same at that grid point)"
     )
     console.print(f"run directory: {run.path}   csv: {paths['csv'].name}   figure: {paths['figure'].name}")
 

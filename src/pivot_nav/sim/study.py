@@ -4,7 +4,11 @@ Each ``--vary key=v1,v2,...`` is one axis of the grid; every grid point runs eve
 world seed (``trials`` times), all as plain-dict jobs of :func:`~pivot_nav.sim.experiment.run_job`
 on one pool of worker processes. A geometry-only run does not depend on settings of the simulated
 VLM (``sim.vlm.*``), so when every varied key is one of those, geometry runs once per seed and
-trial and stands for every grid point. ``study.csv`` has one row per grid point, method and
+trial and stands for every grid point. The simulated VLM's rates (stopper misses, false stops,
+confusions) decide answers only through ``u < rate`` with ``u`` drawn whatever the rate, so a
+PIVOT run whose every such decision comes out the same under another grid point's rates is that
+point's run too: it is reused, not run again (``runs.csv`` says from where; ``--no-reuse`` runs
+every point). ``study.csv`` has one row per grid point, method and
 segment (mean and std over the runs), ``runs.csv`` one per run and segment, and ``study.png``
 plots autonomy, interventions (TP and FP), collisions and time against each varied parameter
 (averaged over the other axes), one line per method.
@@ -18,6 +22,7 @@ import itertools
 import json
 import os
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +41,7 @@ from pivot_nav.sim.experiment import (
     vlm_label,
 )
 from pivot_nav.sim.trial import METHODS, TrialResult
+from pivot_nav.sim.vlm import RATE_FIELDS, draws_agree
 
 __all__ = [
     "STUDY_CSV_COLUMNS",
@@ -80,6 +86,7 @@ _RUN_COLUMNS = (
     "time_min",
     "vlm_queries",
     "completed",
+    "same_as",
 )
 
 
@@ -111,6 +118,8 @@ class StudyResult:
     wall_s: float = 0.0
     vlm: str = "simulated"
     segment_names: list[str] = field(default_factory=list)
+    computed: int = 0
+    reused: int = 0
 
     def rows(self) -> list[dict[str, Any]]:
         """The ``study.csv`` rows: one per grid point, method and segment."""
@@ -185,6 +194,7 @@ def run_study(
     options: dict[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
     test_kind: str | None = None,
+    reuse: bool = True,
 ) -> StudyResult:
     """Run every method on every seed at every grid point of ``vary``.
 
@@ -200,6 +210,10 @@ def run_study(
         options: :class:`~pivot_nav.sim.trial.TrialOptions` fields for every trial.
         progress: called with (jobs done, jobs total).
         test_kind: run on ``make_test_scenario(test_kind, seed)`` instead of the route.
+        reuse: let a finished run stand in for a job that differs from it only in the simulated
+            VLM's rates (``sim.vlm.stopper_miss_rate``, ``false_stop_rate``, ``confusion_rate``)
+            when every rate decision of that run comes out the same under the job's rates (common
+            random numbers: it is the same run). ``runs.csv`` names the grid point it came from.
 
     Raises:
         ExperimentError: invalid arguments, or a varied value the config rejects.
@@ -218,7 +232,10 @@ def run_study(
     shared_geometry = all(k.startswith(_VLM_PREFIX) for k in keys)
     jobs: list[dict[str, Any]] = []
     owners: list[list[int]] = []  # grid points each job stands for
+    groups: list[tuple[Any, ...]] = []  # jobs of one group differ in the VLM's rates at most
+    rates: list[dict[str, float]] = []
     cfg_jsons = [pcfg.model_dump_json() for pcfg in cfgs]
+    rate_keys = {_VLM_PREFIX + f for f in RATE_FIELDS}
     # World by world: consecutive jobs share the cached world (it depends on the seed only).
     for s in seeds:
         for pi, cfg_json in enumerate(cfg_jsons):
@@ -243,8 +260,11 @@ def run_study(
                     )
                     shared = method == "geometry" and shared_geometry
                     owners.append(list(range(len(points))) if shared else [pi])
+                    others = tuple((key, v) for key, v in points[pi].values if key not in rate_keys)
+                    groups.append((int(s), k, method, others))
+                    rates.append({f: float(getattr(cfgs[pi].sim.vlm, f)) for f in RATE_FIELDS})
     t0 = time.perf_counter()
-    results = _run_all(jobs, workers, progress)
+    results, same_as = _run_all(jobs, groups, rates, workers, progress, reuse=reuse)
     out = StudyResult(
         keys=keys,
         points=points,
@@ -253,8 +273,11 @@ def run_study(
         trials=int(trials),
         wall_s=time.perf_counter() - t0,
         vlm=vlm_label(cfg, assessor, methods),
+        computed=sum(src is None for src in same_as),
+        reused=sum(src is not None for src in same_as),
     )
-    for job, res, own in zip(jobs, results, owners, strict=True):
+    for job, res, own, src in zip(jobs, results, owners, same_as, strict=True):
+        job["same_as"] = None if src is None else points[owners[src][0]].overrides()
         for pi in own:
             out.runs.setdefault((pi, job["method"]), []).append((job, res))
     sc = build_scenario(
@@ -264,37 +287,114 @@ def run_study(
     return out
 
 
-def _run_all(
-    jobs: list[dict[str, Any]], workers: int, progress: Callable[[int, int], None] | None
-) -> list[TrialResult]:
-    total = len(jobs)
-    if workers == 1 or total == 1:
-        results = []
-        for n, job in enumerate(jobs):
-            results.append(run_job(job))
-            if progress is not None:
-                progress(n + 1, total)
-        return results
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+class _Scheduler:
+    """Hands out a study's jobs and stands a finished run in for the jobs it provably equals.
 
-    ctx = mp.get_context("spawn")
-    # Jobs of the same world next to each other: each worker builds few worlds (cached per process).
-    by_id: dict[int, TrialResult] = {}
-    n_workers = min(workers, total)
-    threads = max(1, (os.cpu_count() or 1) // n_workers)
-    with (
-        contextlib.ExitStack() as stack,
-        ProcessPoolExecutor(
-            max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(threads,)
-        ) as pool,
-    ):
-        futures = {pool.submit(run_job, job): job["id"] for job in share_worlds(jobs, stack)}
-        for n, fut in enumerate(as_completed(futures)):
-            by_id[futures[fut]] = fut.result()
-            if progress is not None:
-                progress(n + 1, total)
-    return [by_id[j["id"]] for j in jobs]
+    Jobs of one group differ at most in the simulated VLM's rates. When a group's next job comes
+    up and a finished run of the group took every rate decision the same way under the job's
+    rates (:func:`~pivot_nav.sim.vlm.draws_agree`), that run is the job's result: the trial is
+    deterministic, so running it would give the same run. Otherwise the job runs. Groups run in
+    job order, one job in flight per group while other groups have work; an idle worker takes a
+    busy group's next job rather than wait.
+    """
+
+    def __init__(
+        self,
+        groups: list[tuple[Any, ...]],
+        rates: list[dict[str, float]],
+        progress: Callable[[int, int], None] | None,
+        reuse: bool,
+    ) -> None:
+        self.rates = rates
+        self.group = groups
+        self.queue: dict[tuple[Any, ...], deque[int]] = {}
+        for i, g in enumerate(groups):
+            self.queue.setdefault(g, deque()).append(i)
+        self.busy: dict[tuple[Any, ...], int] = dict.fromkeys(self.queue, 0)
+        self.ran: dict[tuple[Any, ...], list[int]] = {g: [] for g in self.queue}
+        self.results: dict[int, TrialResult] = {}
+        self.same_as: dict[int, int | None] = {}
+        self.progress = progress
+        self.reuse = reuse
+        self.total = len(groups)
+
+    def _report(self) -> None:
+        if self.progress is not None:
+            self.progress(len(self.results), self.total)
+
+    def _stand_in(self, i: int) -> bool:
+        if not self.reuse:
+            return False
+        for j in self.ran[self.group[i]]:
+            draws = self.results[j].vlm_draws
+            if draws is not None and draws_agree(draws, self.rates[j], self.rates[i]):
+                self.results[i], self.same_as[i] = self.results[j], j
+                self._report()
+                return True
+        return False
+
+    def next(self) -> int | None:
+        """The next job to run (None: nothing left to hand out now), standing in runs on the way."""
+        for g, q in self.queue.items():
+            while q and self.busy[g] == 0 and self._stand_in(q[0]):
+                q.popleft()
+        for idle_only in (True, False):
+            for g, q in self.queue.items():
+                if q and (self.busy[g] == 0 or not idle_only):
+                    self.busy[g] += 1
+                    return q.popleft()
+        return None
+
+    def done(self, i: int, result: TrialResult) -> None:
+        """Record job ``i``'s run."""
+        g = self.group[i]
+        self.busy[g] -= 1
+        self.ran[g].append(i)
+        self.results[i], self.same_as[i] = result, None
+        self._report()
+
+
+def _run_all(
+    jobs: list[dict[str, Any]],
+    groups: list[tuple[Any, ...]],
+    rates: list[dict[str, float]],
+    workers: int,
+    progress: Callable[[int, int], None] | None,
+    *,
+    reuse: bool = True,
+) -> tuple[list[TrialResult], list[int | None]]:
+    """Every job's run, and for each the job whose run stands in for it (None: it ran)."""
+    sched = _Scheduler(groups, rates, progress, reuse)
+    # PIVOT groups first (their trials are the longest): the last worker finishes sooner.
+    order = sorted(range(len(jobs)), key=lambda i: jobs[i]["method"] != "pivot")
+    sched.queue = {g: sched.queue[g] for g in dict.fromkeys(groups[i] for i in order)}
+    if workers == 1 or len(jobs) == 1:
+        while (i := sched.next()) is not None:
+            sched.done(i, run_job(jobs[i]))
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+
+        ctx = mp.get_context("spawn")
+        n_workers = min(workers, len(jobs))
+        threads = max(1, (os.cpu_count() or 1) // n_workers)
+        with contextlib.ExitStack() as stack:
+            shared = share_worlds(jobs, stack)
+            pool = stack.enter_context(
+                ProcessPoolExecutor(
+                    max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(threads,)
+                )
+            )
+            running: dict[Future[TrialResult], int] = {}
+            while True:
+                while len(running) < n_workers and (i := sched.next()) is not None:
+                    running[pool.submit(run_job, shared[i])] = i
+                if not running:
+                    break
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    sched.done(running.pop(fut), fut.result())
+    return [sched.results[i] for i in range(len(jobs))], [sched.same_as[i] for i in range(len(jobs))]
 
 
 def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
@@ -335,6 +435,7 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
                             f"{m.time_min:.3f}",
                             res.metrics.vlm_queries,
                             int(bool(res.completed)),
+                            " ".join(job.get("same_as") or []),
                         ]
                     )
     doc = {
@@ -344,6 +445,8 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
         "trials_per_seed": study.trials,
         "methods": study.methods,
         "wall_s": study.wall_s,
+        "runs_computed": study.computed,
+        "runs_reused": study.reused,
         "rows": rows,
     }
     paths["json"].write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")

@@ -84,7 +84,11 @@ class TrialOptions:
 
 @dataclass
 class TrialResult:
-    """Everything one trial produced (picklable: crosses process boundaries)."""
+    """Everything one trial produced (picklable: crosses process boundaries).
+
+    ``vlm_draws``: the simulated VLM's rate decisions, ``(rate field, u)`` per decision (see
+    :func:`~pivot_nav.sim.vlm.draws_agree`); ``[]`` for geometry, None for a VLM that is not simulated.
+    """
 
     method: str
     seed: int
@@ -109,6 +113,7 @@ class TrialResult:
     vlm_wait_s: float = 0.0
     tick_ms: tuple[float, float] = (0.0, 0.0)
     scans: int = 0
+    vlm_draws: list[tuple[str, float]] | None = None
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (no track arrays)."""
@@ -340,4 +345,16 @@ def run_trial(
             else (0.0, 0.0)
         ),
         cpu_s=time.process_time() - cpu0,
+        vlm_draws=_rate_draws(assessor) if pivot else [],
     )
+
+
+def _rate_draws(assessor: Any) -> list[tuple[str, float]] | None:
+    """The simulated VLM's rate decisions (``SimAssessor.draws``) under its wrappers; None: not simulated."""
+    seen = 0
+    while assessor is not None and seen < 8:
+        draws = getattr(assessor, "draws", None)
+        if isinstance(draws, list):
+            return list(draws)
+        assessor, seen = getattr(assessor, "inner", None), seen + 1
+    return None

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -34,9 +35,11 @@ from pivot_nav.sim.robot import GRAVITY
 from pivot_nav.sim.world import World
 
 __all__ = [
+    "RATE_FIELDS",
     "ErrorField",
     "SimAssessor",
     "draw_latency",
+    "draws_agree",
     "error_field",
     "material_scores",
     "region_scores",
@@ -150,6 +153,7 @@ def region_scores(
     slope_slip_gain: float = 0.5,
     seen: NDArray[np.intp] | None = None,
     field: ErrorField | None = None,
+    draws: list[tuple[str, float]] | None = None,
 ) -> tuple[float, float, float, str]:
     """Noisy (power, vibration, slip) for a world polygon, and the material it answered for.
 
@@ -170,6 +174,9 @@ def region_scores(
     resistance) and slip (``slope_slip_gain`` per unit grade), as the robot model has it.
     With ``field`` the score noise and the confusion come from the error field at the ROI's
     centre instead of ``rng`` (misses and false stops stay per query).
+
+    ``draws``, when given, gets one ``(rate field, u)`` per rate the answer was decided on
+    (``u < cfg.<field>`` took the branch): see :func:`draws_agree`.
     """
     cfg = cfg or SimVlmConfig()
     poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
@@ -194,6 +201,11 @@ def region_scores(
     if field is not None and pts.shape[0]:
         z = field.at(pts.mean(axis=0))
         score_z, u_conf, u_which = z[:3], field.uniform(float(z[3])), field.uniform(float(z[4]))
+    if draws is not None:
+        if stopper and trav.any():
+            draws.append(("stopper_miss_rate", float(u_miss)))
+        elif not stopper:
+            draws.append(("false_stop_rate", float(u_false)))
     if stopper and (u_miss >= cfg.stopper_miss_rate or not trav.any()):
         sid, scount = ids[~trav], counts[~trav]
         dominant = int(sid[np.argmax(scount)])
@@ -209,6 +221,8 @@ def region_scores(
         ids, counts = ids[trav], counts[trav]
     dominant = int(ids[np.argmax(counts)])
     scores = (table[ids] * counts[:, None]).sum(axis=0) / counts.sum()
+    if draws is not None:
+        draws.append(("confusion_rate", float(u_conf)))
     if u_conf < cfg.confusion_rate:
         others = [m.id for m in world.materials.materials if m.traversable and m.id != dominant]
         if others:
@@ -227,6 +241,32 @@ def region_scores(
 #: Returns higher than this above the ground under the robot are not what it drives into
 #: (canopy, the top of a wall seen from afar); a Warthog is 0.83 m tall.
 _SEEN_MAX_Z = 1.2
+
+
+#: The error model's rates: each answer's branch is ``u < rate`` for a uniform ``u`` drawn
+#: whatever the rate, so the rate changes nothing else.
+RATE_FIELDS = ("stopper_miss_rate", "false_stop_rate", "confusion_rate")
+
+
+def draws_agree(
+    draws: Sequence[tuple[str, float]], rates_a: Mapping[str, float], rates_b: Mapping[str, float]
+) -> bool:
+    """Whether every recorded decision ``u < rate`` comes out the same under both sets of rates.
+
+    ``draws`` are the ``(rate field, u)`` of a deterministic run at ``rates_a`` (see
+    :attr:`SimAssessor.draws`). Answers are decided only through these comparisons, and the
+    draws are made whatever the branch, so a run at ``rates_b`` that differs from it in no other
+    setting asks the same questions, gets the same answers and is the same run, up to the first
+    decision that comes out differently; when none does, it is the same run throughout.
+    Both mappings need every field the draws name.
+    """
+    for name, u in draws:
+        a, b = float(rates_a[name]), float(rates_b[name])
+        if a == b:
+            continue
+        if (u < a) != (u < b):
+            return False
+    return True
 
 
 def _seen_materials(query: Any) -> NDArray[np.intp] | None:
@@ -251,7 +291,8 @@ class SimAssessor:
     """The ``sim`` assessor of the semantic registry (see :mod:`pivot_nav.semantic`).
 
     ``last_latency_s`` is the latency drawn for the latest answer (also its
-    ``Assessment.latency_s``).
+    ``Assessment.latency_s``); ``draws`` the ``(rate field, u)`` of every decision its answers
+    were taken on (:func:`draws_agree`).
     """
 
     simulated = True
@@ -278,6 +319,7 @@ class SimAssessor:
         self.seed = int(seed)
         self.field = error_field(self.cfg, self.seed)
         self.last_latency_s = 0.0
+        self.draws: list[tuple[str, float]] = []
         self._count = 0
 
     def assess(self, query: Any) -> Any:
@@ -297,6 +339,7 @@ class SimAssessor:
             slope_slip_gain=self.slope_slip_gain,
             seen=_seen_materials(query),
             field=self.field,
+            draws=self.draws,
         )
         latency = draw_latency(self.cfg, self._latency_rng)
         self.last_latency_s = latency
