@@ -153,6 +153,8 @@ def test_a_run_stands_in_for_a_grid_point_only_when_it_is_the_same_run(tmp_path:
     for seed in ("0", "1"):
         assert by_rate[(0.0, seed)] == by_rate[(missed, seed)] == ""
         assert by_rate[(same, seed)] == "sim.vlm.stopper_miss_rate=0.0"
+    draws = {(float(r["sim.vlm.stopper_miss_rate"]), r["seed"]): r["stopper_draws"] for r in rows}
+    assert float(draws[(0.0, "0")].split(";")[0]) == pytest.approx(lowest[0], abs=5e-4)
     doc = json.loads(paths["json"].read_text())
     assert (doc["runs_computed"], doc["runs_reused"]) == (4, 2)
     # Without reuse every point runs, and the results are the same.

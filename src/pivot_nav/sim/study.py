@@ -9,7 +9,8 @@ confusions) decide answers only through ``u < rate`` with ``u`` drawn whatever t
 PIVOT run whose every such decision comes out the same under another grid point's rates is that
 point's run too: it is reused, not run again (``runs.csv`` says from where; ``--no-reuse`` runs
 every point). ``study.csv`` has one row per grid point, method and
-segment (mean and std over the runs), ``runs.csv`` one per run and segment, and ``study.png``
+segment (mean and std over the runs), ``runs.csv`` one per run and segment (with the run's
+stopper draws: at miss rate r each draw below r is a stopper overlooked), and ``study.png``
 plots autonomy, interventions (TP and FP), collisions and time against each varied parameter
 (averaged over the other axes), one line per method.
 """
@@ -87,6 +88,7 @@ _RUN_COLUMNS = (
     "vlm_queries",
     "completed",
     "same_as",
+    "stopper_draws",
 )
 
 
@@ -436,6 +438,7 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
                             res.metrics.vlm_queries,
                             int(bool(res.completed)),
                             " ".join(job.get("same_as") or []),
+                            _stopper_draws(res),
                         ]
                     )
     doc = {
@@ -452,6 +455,13 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
     paths["json"].write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     plot_study(study, paths["figure"], rows=rows)
     return paths
+
+
+def _stopper_draws(res: TrialResult) -> str:
+    """The run's stopper draws, sorted (``;``-separated): at miss rate r each one below r is overlooked."""
+    if not res.vlm_draws:
+        return ""
+    return ";".join(f"{u:.3f}" for u in sorted(u for name, u in res.vlm_draws if name == "stopper_miss_rate"))
 
 
 _PANELS = (
