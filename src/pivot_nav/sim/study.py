@@ -306,12 +306,13 @@ class _Scheduler:
         rates: list[dict[str, float]],
         progress: Callable[[int, int], None] | None,
         reuse: bool,
+        order: Sequence[int],
     ) -> None:
         self.rates = rates
         self.group = groups
         self.queue: dict[tuple[Any, ...], deque[int]] = {}
-        for i, g in enumerate(groups):
-            self.queue.setdefault(g, deque()).append(i)
+        for i in order:
+            self.queue.setdefault(groups[i], deque()).append(i)
         self.busy: dict[tuple[Any, ...], int] = dict.fromkeys(self.queue, 0)
         self.ran: dict[tuple[Any, ...], list[int]] = {g: [] for g in self.queue}
         self.results: dict[int, TrialResult] = {}
@@ -366,10 +367,9 @@ def _run_all(
     reuse: bool = True,
 ) -> tuple[list[TrialResult], list[int | None]]:
     """Every job's run, and for each the job whose run stands in for it (None: it ran)."""
-    sched = _Scheduler(groups, rates, progress, reuse)
     # PIVOT groups first (their trials are the longest): the last worker finishes sooner.
     order = sorted(range(len(jobs)), key=lambda i: jobs[i]["method"] != "pivot")
-    sched.queue = {g: sched.queue[g] for g in dict.fromkeys(groups[i] for i in order)}
+    sched = _Scheduler(groups, rates, progress, reuse, order)
     if workers == 1 or len(jobs) == 1:
         while (i := sched.next()) is not None:
             sched.done(i, run_job(jobs[i]))
