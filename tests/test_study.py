@@ -169,3 +169,13 @@ def test_a_run_stands_in_for_a_grid_point_only_when_it_is_the_same_run(tmp_path:
     )
     assert (full.computed, full.reused) == (2, 0)
     assert full.runs[(1, "pivot")][0][1].metrics.to_dict() == reused.metrics.to_dict()
+    # With the planner's budget on the wall clock a run is not deterministic: nothing is reused.
+    clocked = run_study(
+        apply_overrides(cfg, ["planner.budget_edges_per_ms=null"]),
+        [("sim.vlm.stopper_miss_rate", [0.0, same])],
+        seeds=[0],
+        methods=["pivot"],
+        workers=1,
+        test_kind="door",
+    )
+    assert (clocked.computed, clocked.reused) == (2, 0)

@@ -216,6 +216,8 @@ def run_study(
             VLM's rates (``sim.vlm.stopper_miss_rate``, ``false_stop_rate``, ``confusion_rate``)
             when every rate decision of that run comes out the same under the job's rates (common
             random numbers: it is the same run). ``runs.csv`` names the grid point it came from.
+            Off whenever the planner's budget is on the wall clock (``planner.budget_edges_per_ms``
+            unset): such runs are not deterministic.
 
     Raises:
         ExperimentError: invalid arguments, or a varied value the config rejects.
@@ -265,6 +267,9 @@ def run_study(
                     others = tuple((key, v) for key, v in points[pi].values if key not in rate_keys)
                     groups.append((int(s), k, method, others))
                     rates.append({f: float(getattr(cfgs[pi].sim.vlm, f)) for f in RATE_FIELDS})
+    # Only a deterministic run is the same run again: with the planner's budget on the wall clock
+    # (budget_edges_per_ms unset) a rerun can differ, so every point runs.
+    reuse = reuse and all(pcfg.planner.budget_edges_per_ms is not None for pcfg in cfgs)
     t0 = time.perf_counter()
     results, same_as = _run_all(jobs, groups, rates, workers, progress, reuse=reuse)
     out = StudyResult(
