@@ -179,3 +179,49 @@ def test_a_run_stands_in_for_a_grid_point_only_when_it_is_the_same_run(tmp_path:
         test_kind="door",
     )
     assert (clocked.computed, clocked.reused) == (2, 0)
+
+
+def test_the_figure_bands_pool_every_run_at_a_value_over_the_other_keys(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from pivot_nav.sim.evaluation import SegmentMetrics
+    from pivot_nav.sim.study import GridPoint, StudyResult, plot_study, pooled_spread
+
+    def run(auto_m: float, minutes: float) -> tuple[dict[str, int], SimpleNamespace]:
+        seg = SegmentMetrics("complete", 100.0, auto_m, 1, 1, 0, minutes * 60.0)
+        return {}, SimpleNamespace(metrics=SimpleNamespace(segments={"complete": seg}))
+
+    points = [GridPoint((("a", a), ("b", b))) for a in (1, 2) for b in ("x", "y")]
+    study = StudyResult(keys=["a", "b"], points=points, methods=["pivot"], seeds=[0, 1], trials=1)
+    # a=1: autonomy 90, 94 (b=x) and 96, 100 (b=y); a=2: one run per point.
+    study.runs = {
+        (0, "pivot"): [run(90.0, 60.0), run(94.0, 62.0)],
+        (1, "pivot"): [run(96.0, 64.0), run(100.0, 66.0)],
+        (2, "pivot"): [run(80.0, 50.0)],
+        (3, "pivot"): [run(80.0, 50.0)],
+    }
+    band = pooled_spread(study, "pivot", "a", [1, 2], "autonomy")
+    assert band is not None
+    mean, std = band
+    assert mean.tolist() == pytest.approx([95.0, 80.0])
+    assert std.tolist() == pytest.approx([float(np.std([90, 94, 96, 100], ddof=1)), 0.0])
+    by_b = pooled_spread(study, "pivot", "b", ["x", "y"], "time_min")
+    assert by_b is not None and by_b[0].tolist() == pytest.approx([(60 + 62 + 50) / 3, (64 + 66 + 50) / 3])
+    # A value without runs (a study read back from its CSV) has no band.
+    assert pooled_spread(study, "pivot", "a", [1, 3], "autonomy") is None
+    rows = [
+        {
+            "a": p.as_dict()["a"],
+            "b": p.as_dict()["b"],
+            "method": "pivot",
+            "segment": "complete",
+            "autonomy_mean": 90.0,
+            "tp": 1.0,
+            "fp": 0.0,
+            "collisions": 0.0,
+            "time_min_mean": 60.0,
+        }
+        for p in points
+    ]
+    png = plot_study(study, tmp_path / "study.png", rows=rows)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -12,7 +12,8 @@ every point). ``study.csv`` has one row per grid point, method and
 segment (mean and std over the runs), ``runs.csv`` one per run and segment (with the run's
 stopper draws: at miss rate r each draw below r is a stopper overlooked), and ``study.png``
 plots autonomy, interventions (TP and FP), collisions and time against each varied parameter
-(averaged over the other axes), one line per method.
+(averaged over the other axes), one line per method, with a band of ± 1 std over the runs
+(the other axes pooled) for autonomy and time.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from pivot_nav.sim.evaluation import TrialMetrics, summarize
 from pivot_nav.sim.experiment import (
@@ -50,6 +52,7 @@ __all__ = [
     "StudyResult",
     "parse_vary",
     "plot_study",
+    "pooled_spread",
     "run_study",
     "write_study",
 ]
@@ -470,11 +473,14 @@ def _stopper_draws(res: TrialResult) -> str:
 
 
 _PANELS = (
-    ("autonomy_mean", "autonomy (%)"),
+    ("autonomy_mean", "autonomy (%), band: ± 1 std"),
     ("interventions", "interventions / run (TP solid, FP dashed)"),
     ("collisions", "collisions / run"),
-    ("time_min_mean", "time (min)"),
+    ("time_min_mean", "time (min), band: ± 1 std"),
 )
+_BANDS = {"autonomy_mean": ("autonomy", 100.0), "time_min_mean": ("time_min", np.inf)}
+"""Panels drawn with the spread of the runs: panel metric -> (``SegmentMetrics`` attribute, the
+highest value it can take; a band is clipped to [0, that])."""
 
 
 def plot_study(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | None = None) -> Path:
@@ -507,6 +513,12 @@ def plot_study(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | No
                     ax.plot(xs, _means(mine, key, values, "fp"), "--s", color=colour, label=f"{label} FP")
                 else:
                     ax.plot(xs, _means(mine, key, values, metric), "-o", color=colour, label=label)
+                    attr, top = _BANDS.get(metric, ("", 0.0))
+                    band = pooled_spread(study, method, key, values, attr) if attr else None
+                    if band is not None:
+                        mean, std = band
+                        low, high = np.clip(mean - std, 0.0, top), np.clip(mean + std, 0.0, top)
+                        ax.fill_between(xs, low, high, color=colour, alpha=0.15, linewidth=0)
         for row_i, (_, title) in enumerate(_PANELS):
             ax = axes[row_i][col]
             ax.set_ylabel(title, fontsize=8)
@@ -525,6 +537,30 @@ def plot_study(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | No
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def pooled_spread(
+    study: StudyResult, method: str, key: str, values: Sequence[Any], attr: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Mean and sample std, per value of ``key``, of the complete route's ``attr`` over every run
+    of ``method`` at that value (the other varied keys pooled), as the figure's bands show them.
+
+    ``attr`` names a :class:`~pivot_nav.sim.evaluation.SegmentMetrics` field (``autonomy``,
+    ``time_min``). ``None`` when a value has no runs (a study rebuilt from its CSV rows).
+    """
+    means, stds = [], []
+    for v in values:
+        samples = [
+            float(getattr(res.metrics.segments["complete"], attr))
+            for pi, point in enumerate(study.points)
+            if point.as_dict().get(key) == v
+            for _, res in study.runs.get((pi, method), [])
+        ]
+        if not samples:
+            return None
+        means.append(float(np.mean(samples)))
+        stds.append(float(np.std(samples, ddof=1)) if len(samples) > 1 else 0.0)
+    return np.asarray(means), np.asarray(stds)
 
 
 def _means(rows: list[dict[str, Any]], key: str, values: list[Any], metric: str) -> list[float]:
