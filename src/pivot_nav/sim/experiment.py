@@ -16,7 +16,7 @@ import json
 import os
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,6 +35,7 @@ __all__ = [
     "parse_seeds",
     "run_experiment",
     "run_job",
+    "trial_pool",
     "vlm_label",
     "write_outputs",
     "write_runs_csv",
@@ -396,32 +397,51 @@ def share_worlds(jobs: list[dict[str, Any]], stack: contextlib.ExitStack) -> lis
     return [dict(j, share_dir=share) for j in jobs]
 
 
+@contextlib.contextmanager
+def trial_pool(jobs: list[dict[str, Any]], workers: int) -> Iterator[tuple[Any, list[dict[str, Any]], int]]:
+    """A pool of spawned worker processes for trial ``jobs``: ``(pool, shared_jobs, n_workers)``.
+
+    The jobs' worlds go to shared memory once (``shared_jobs`` carry their handles, see
+    :func:`share_worlds`) and are freed on exit; each worker gets an equal share of the cores
+    for numba's parallel ray marcher, so that workers do not oversubscribe them.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    n = max(1, min(workers, len(jobs)))
+    threads = max(1, (os.cpu_count() or 1) // n)
+    with contextlib.ExitStack() as stack:
+        shared = share_worlds(jobs, stack)
+        pool = stack.enter_context(
+            ProcessPoolExecutor(
+                max_workers=n,
+                mp_context=mp.get_context("spawn"),
+                initializer=_worker_init,
+                initargs=(threads,),
+            )
+        )
+        yield pool, shared, n
+
+
 def _run_parallel(jobs: list[dict[str, Any]], workers: int, progress: ProgressFn | None) -> list[TrialResult]:
     import multiprocessing as mp
     import queue as queue_mod
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
 
-    ctx = mp.get_context("spawn")
-    n = min(workers, len(jobs))
-    threads = max(1, (os.cpu_count() or 1) // n)  # numba's parallel ray marcher: no oversubscription
-    with contextlib.ExitStack() as stack, ctx.Manager() as manager:
-        jobs = share_worlds(jobs, stack)
+    with mp.get_context("spawn").Manager() as manager, trial_pool(jobs, workers) as (pool, shared, _n):
         q = manager.Queue() if progress is not None else None
-        with ProcessPoolExecutor(
-            max_workers=n, mp_context=ctx, initializer=_worker_init, initargs=(threads,)
-        ) as pool:
-            # Longest first (PIVOT trials hold for answers and ask): the last worker finishes sooner.
-            order = sorted(jobs, key=lambda j: j["method"] != "pivot")
-            futures = {pool.submit(run_job, job, q): job["id"] for job in order}
-            pending = set(futures)
-            while pending:
-                _done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                while q is not None and progress is not None:
-                    try:
-                        progress(*q.get_nowait())
-                    except queue_mod.Empty:
-                        break
-            by_id = {futures[f]: f.result() for f in futures}
+        # Longest first (PIVOT trials hold for answers and ask): the last worker finishes sooner.
+        order = sorted(shared, key=lambda j: j["method"] != "pivot")
+        futures = {pool.submit(run_job, job, q): job["id"] for job in order}
+        pending = set(futures)
+        while pending:
+            _done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            while q is not None and progress is not None:
+                try:
+                    progress(*q.get_nowait())
+                except queue_mod.Empty:
+                    break
+        by_id = {futures[f]: f.result() for f in futures}
     return [by_id[j["id"]] for j in jobs]
 
 

@@ -18,11 +18,9 @@ plots autonomy, interventions (TP and FP), collisions and time against each vari
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import itertools
 import json
-import os
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -37,10 +35,9 @@ from pivot_nav.sim.evaluation import TrialMetrics, summarize
 from pivot_nav.sim.experiment import (
     ExperimentError,
     _validate,
-    _worker_init,
     build_scenario,
     run_job,
-    share_worlds,
+    trial_pool,
     vlm_label,
 )
 from pivot_nav.sim.trial import METHODS, TrialResult
@@ -382,19 +379,9 @@ def _run_all(
         while (i := sched.next()) is not None:
             sched.done(i, run_job(jobs[i]))
     else:
-        import multiprocessing as mp
-        from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+        from concurrent.futures import FIRST_COMPLETED, Future, wait
 
-        ctx = mp.get_context("spawn")
-        n_workers = min(workers, len(jobs))
-        threads = max(1, (os.cpu_count() or 1) // n_workers)
-        with contextlib.ExitStack() as stack:
-            shared = share_worlds(jobs, stack)
-            pool = stack.enter_context(
-                ProcessPoolExecutor(
-                    max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(threads,)
-                )
-            )
+        with trial_pool(jobs, workers) as (pool, shared, n_workers):
             running: dict[Future[TrialResult], int] = {}
             while True:
                 while len(running) < n_workers and (i := sched.next()) is not None:
