@@ -134,6 +134,21 @@ def test_husky_bag(sample_data) -> None:
     np.testing.assert_allclose(res.tau_ref, res.normalised[:, 1])
 
 
+def test_cli_ground_reports_the_husky_bag_in_plain_text(sample_data, tmp_path, monkeypatch) -> None:
+    from pivot_nav.cli.main import build_app
+
+    bag = sample_data / "husky-bag" / "test1.bag"
+    if not bag.is_file():
+        pytest.skip("husky-bag/test1.bag not in the sample data")
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(build_app(), ["ground", str(bag), "--no-plots"], env={"COLUMNS": "200"})
+    assert r.exit_code == 0, r.output
+    assert "178 windows over 358.8 m, 1 skipped (stationary: 1)" in r.output
+    assert "imu: /imu/data (11865 samples" in r.output and "odom: /husky_velocity_controller/odom" in r.output
+    assert "missing: signals battery, cmd; cannot compute power, slip" in r.output
+    assert f"inputs: {bag}" in r.output
+
+
 def _odom(t: np.ndarray) -> Series:
     return Series.from_columns(t, x=t - t[0], y=0 * t, u_odo=np.ones(len(t)))
 
@@ -223,3 +238,12 @@ def test_cli_ground_writes_outputs_and_json(tmp_path, monkeypatch, drive: Signal
     assert r2.exit_code == 2 and "/odom [nav_msgs/msg/Odometry" in json.loads(r2.stdout)["error"]["message"]
     r3 = runner.invoke(build_app(), ["ground", str(path), "--predictions", "missing.csv"])
     assert r3.exit_code == 2
+    # The plain report (no --json) names every signal's topic, the inputs and the table.
+    r4 = runner.invoke(
+        build_app(),
+        ["ground", str(path), "--predictions", "preds.csv", "--no-plots", "--topics", "imu=/imu/data"],
+        env={"COLUMNS": "200"},
+    )
+    assert r4.exit_code == 0, r4.output
+    assert f"{s['windows']} windows" in r4.output and "imu: /imu/data" in r4.output
+    assert f"inputs: {path}" in r4.output and "grounding" in r4.output and "weights: " in r4.output

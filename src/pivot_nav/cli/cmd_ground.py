@@ -259,9 +259,17 @@ def _print_report(s: dict[str, Any]) -> None:
         + (f" ({', '.join(f'{k}: {n}' for k, n in s['skipped_reasons'].items())})" if s["skipped"] else "")
     )
     for name, src in s["sources"].items():
-        if not name.startswith("_"):
+        # Signals are dicts (topic or files, count, decode); "inputs" lists what was read, and
+        # underscored entries (clock, bag topics) are reported elsewhere.
+        if name.startswith("_"):
+            continue
+        if isinstance(src, dict):
             where = src.get("topic") or ", ".join(src.get("files", []))
             console.print(f"  {name}: {where} ({src.get('count')} samples, decode: {src.get('decode')})")
+        elif isinstance(src, (list, tuple)):
+            console.print(f"  {name}: {', '.join(str(x) for x in src)}")
+        else:
+            console.print(f"  {name}: {src}")
     missing = s["missing"]
     if missing["metrics"]:
         console.print(
