@@ -98,3 +98,27 @@ def test_costmap_on_rellis_scan(tmp_path: Path, sample_data: Path, monkeypatch: 
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["points_in"] + out["dropped_nonfinite"] == 131072
     assert 0.02 < out["lethal_fraction"] < 0.08  # measured 0.042
+
+
+def test_a_cloud_out_of_reach_gives_an_unknown_map_and_says_why(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A scan whose points all lie 70-80 m away (a cloud in another frame, or no --pose).
+    rng = np.random.default_rng(3)
+    pts = np.concatenate([rng.uniform(70.0, 80.0, (500, 2)), rng.uniform(-1.0, 1.0, (500, 1))], axis=1)
+    path = tmp_path / "far.npy"
+    np.save(path, np.concatenate([pts, np.zeros((500, 1))], axis=1).astype(np.float32))
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(build_app(), ["costmap", str(path), "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["points_used"] == 0 and out["unknown_fraction"] == 1.0
+    assert out["mean_cost"] is None  # JSON null, never NaN
+    (warning,) = out["warnings"]
+    assert "no point was used" in warning and "geometry.max_range 60 m" in warning and "--pose" in warning
+    plain = CliRunner().invoke(build_app(), ["costmap", str(path)], env={"COLUMNS": "300"})
+    assert plain.exit_code == 0 and "mean cost -" in plain.output and "warning:" in plain.output
+    # In reach, no warning.
+    wide = ["--set", "geometry.max_range=150", "--set", "geometry.size_x=200", "--set", "geometry.size_y=200"]
+    near = CliRunner().invoke(build_app(), ["costmap", str(path), "--json", *wide])
+    assert json.loads(near.stdout.strip().splitlines()[-1])["warnings"] == []

@@ -14,6 +14,7 @@ from pivot_nav.cli.common import (
     JsonOption,
     SetOption,
     console,
+    err_console,
     exit_on_error,
     load_cli_config,
     make_run,
@@ -60,6 +61,8 @@ def costmap(
 
         pivot costmap scan.pcd --set geometry.resolution=0.1 --set geometry.max_slope_deg=25
     """
+    import numpy as np
+
     from pivot_nav.cloud import read_cloud
     from pivot_nav.costmap import render_costmap
     from pivot_nav.terrain import assess_geometry
@@ -82,6 +85,7 @@ def costmap(
             title=f"geometric costmap: {cloud_path.name}",
             robot_xy=_sensor_xy(cmap),
         )
+    warnings = _coverage_warnings(cloud, cmap, cfg.geometry)
     summary: dict[str, Any] = {
         **cmap.summary(),
         "points_in": cmap.meta["points_in"],
@@ -94,22 +98,51 @@ def costmap(
         "npz": str(npz),
         "png": str(png_path),
         "run_dir": str(run.path),
+        "warnings": warnings,
     }
+    if not np.isfinite(summary["mean_cost"]):
+        summary["mean_cost"] = None  # no known cell: JSON null, not NaN
     run.write_json("summary.json", summary)
     if json_out:
         print_json(summary)
         return
+    mean_cost = summary["mean_cost"]
     console.print(
         f"[bold]costmap[/] {summary['shape'][0]}x{summary['shape'][1]} cells at {summary['resolution']} m: "
         f"lethal {100 * summary['lethal_fraction']:.1f} %, "
         f"unknown {100 * summary['unknown_fraction']:.1f} %, "
-        f"mean cost {summary['mean_cost']:.3f}"
+        f"mean cost {'-' if mean_cost is None else format(mean_cost, '.3f')}"
     )
+    for w in warnings:
+        err_console.print(f"[yellow]warning:[/] {w}")
     console.print(
         f"points {summary['points_in']} in, {summary['points_used']} used "
         f"({summary['dropped_nonfinite']} non-finite) in {summary['elapsed_ms']:.1f} ms"
     )
     console.print(f"wrote {npz} and {png_path}")
+
+
+def _coverage_warnings(cloud: Any, cmap: Costmap, cfg: Any) -> list[str]:
+    """Why a costmap came out empty, in terms the user can act on (empty list when it did not)."""
+    import numpy as np
+
+    if cmap.meta["points_used"] > 0:
+        return []
+    xyz = np.asarray(cloud.xyz, dtype=np.float64)
+    xyz = xyz[np.isfinite(xyz).all(axis=1)]
+    if not xyz.shape[0]:
+        return ["the cloud has no finite point: every cell is unknown"]
+    r = np.linalg.norm(xyz, axis=1)
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    return [
+        f"no point was used: the cloud's {xyz.shape[0]} finite points lie {r.min():.1f}-{r.max():.1f} m "
+        f"from the sensor (median {np.median(r):.1f} m; x {lo[0]:.1f}..{hi[0]:.1f}, "
+        f"y {lo[1]:.1f}..{hi[1]:.1f} in the cloud's frame), and points are used between "
+        f"geometry.min_range {cfg.min_range:g} m and geometry.max_range {cfg.max_range:g} m inside "
+        f"the {cfg.size_x:g} x {cfg.size_y:g} m grid centred on the sensor; every cell is unknown. "
+        "Give the sensor pose (--pose) or widen those settings "
+        "(--set geometry.max_range=..., geometry.size_x=..., geometry.size_y=...)"
+    ]
 
 
 def _sensor_xy(cmap: Costmap) -> tuple[float, float]:
