@@ -61,8 +61,6 @@ def costmap(
 
         pivot costmap scan.pcd --set geometry.resolution=0.1 --set geometry.max_slope_deg=25
     """
-    import numpy as np
-
     from pivot_nav.cloud import read_cloud
     from pivot_nav.costmap import render_costmap
     from pivot_nav.terrain import assess_geometry
@@ -100,8 +98,6 @@ def costmap(
         "run_dir": str(run.path),
         "warnings": warnings,
     }
-    if not np.isfinite(summary["mean_cost"]):
-        summary["mean_cost"] = None  # no known cell: JSON null, not NaN
     run.write_json("summary.json", summary)
     if json_out:
         print_json(summary)

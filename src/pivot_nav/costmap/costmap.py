@@ -323,7 +323,8 @@ class Costmap:
 
     # ------------------------------------------------------------------ summary
     def summary(self) -> dict[str, Any]:
-        """Shape, resolution, fractions and mean cost as plain numbers."""
+        """Shape, resolution, fractions and mean cost as plain numbers (JSON-ready: the mean cost
+        is None when no cell is known)."""
         known = ~self.unknown
         return {
             "shape": list(self.shape),
@@ -331,7 +332,7 @@ class Costmap:
             "origin": list(self.origin),
             "lethal_fraction": float(self.lethal.mean()),
             "unknown_fraction": float(self.unknown.mean()),
-            "mean_cost": float(self.cost[known].mean()) if known.any() else float("nan"),
+            "mean_cost": float(self.cost[known].mean()) if known.any() else None,
         }
 
 
