@@ -89,7 +89,8 @@ def test_tall_grass_is_partly_penetrated_and_looks_occupied_but_is_traversable()
 
 
 def test_geometric_costmap_marks_tall_grass_high_cost() -> None:
-    terrain = pytest.importorskip("pivot_nav.terrain")
+    from pivot_nav import terrain
+
     cfg = PivotConfig()
     sc = make_test_scenario("tall-grass", 0)
     grass = sc.obstacles[0]

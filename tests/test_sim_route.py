@@ -149,7 +149,8 @@ def test_scans_in_the_bag_decode_with_material(tmp_path: Path) -> None:
 
 
 def test_teach_bag_with_sim_predictions_gives_positive_r(tmp_path: Path) -> None:
-    grounding = pytest.importorskip("pivot_nav.grounding")
+    from pivot_nav import grounding
+
     cfg = PivotConfig()
     sc = make_test_scenario("mixed", 1, length=180.0)
     res = run_teach(
@@ -176,8 +177,8 @@ def test_teach_bag_with_sim_predictions_gives_positive_r(tmp_path: Path) -> None
 
 
 def test_sim_assessor_is_registered_and_reads_ground_truth() -> None:
-    semantic = pytest.importorskip("pivot_nav.semantic")
     import pivot_nav.sim  # noqa: F401  (registers "sim")
+    from pivot_nav import semantic
     from pivot_nav.cloud import PointCloud
 
     assert "sim" in semantic.available_assessors()

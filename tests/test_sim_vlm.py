@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pivot_nav import semantic
 from pivot_nav.config import PivotConfig
 from pivot_nav.sim.scenario import make_test_scenario
 from pivot_nav.sim.vlm import material_scores, region_scores
-
-semantic = pytest.importorskip("pivot_nav.semantic")
 
 # Robot 3 m before the feature (at s = 20 m on a straight path along +x from the origin);
 # ROI 1.5..4.5 m ahead, 3 m wide: 9 m^2, the feature covers a few per cent of it.

@@ -9,8 +9,6 @@ from pivot_nav.config.profiles import profile_overrides
 from pivot_nav.sim.scenario import make_test_scenario
 from pivot_nav.sim.trial import make_trial_assessor, run_trial
 
-pytest.importorskip("pivot_nav.semantic")
-
 _SPEED = ["navigation.cruise_speed=0.46", "navigation.caution_speed=0.25"]
 
 

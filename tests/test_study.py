@@ -17,8 +17,6 @@ from pivot_nav.sim.study import parse_vary, run_study, write_study
 from pivot_nav.sim.trial import run_trial
 from pivot_nav.sim.vlm import draws_agree
 
-pytest.importorskip("pivot_nav.semantic")
-
 
 def test_parse_vary_and_seeds() -> None:
     assert parse_vary(["sim.vlm.latency_s=2,4,8", "sim.vlm.model=a,b"]) == [
