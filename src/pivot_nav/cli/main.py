@@ -42,6 +42,7 @@ _COMMANDS = (
     "ground",
     "calibrate",
     "teach",
+    "vlm_noise",
     "sim",
     "study",
     "bench",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from pivot_nav.config.base import Section
 from pivot_nav.config.trial import TrialConfig
@@ -137,25 +137,40 @@ class RatesConfig(Section):
     scan_hz: float = Field(10.0, gt=0, description="Scan rate when scans are timed, not spaced.")
 
 
+#: Score noise (power, vibration, slip) whose window predictions over the taught paths of the
+#: route's worlds 0-9 have the paper's R^2 (0.74, 0.67, 0.57) against the noise-free scores,
+#: confusions and clipping included: ``pivot vlm-noise --seeds 0-9`` (0.7400 / 0.6699 / 0.5700
+#: there; 0.739 / 0.639 / 0.592 over worlds 10-19).
+DEFAULT_SCORE_NOISE = (0.121, 0.134, 0.079)
+
+#: The paper's R^2 of GPT-5's (power, vibration, slip) predictions against its measurements.
+PAPER_SCORE_R2 = (0.74, 0.67, 0.57)
+
+
 class SimVlmConfig(Section):
     """The simulated VLM's error model: it sees the ground truth under the ROI, then errs.
 
-    Defaults and where they come from are in the README ("The simulated VLM"). Score noise by
-    default follows from the paper's R^2 (``score_r2``); stopper misses and false stops are
-    rates per query; the latency is log-normal.
+    Defaults and where they come from are in the README ("The simulated VLM"). The default
+    score noise gives the paper's R^2 (``score_r2``) over the windows of drives of the
+    simulated route (:mod:`pivot_nav.sim.vlm_noise`, ``pivot vlm-noise``); stopper misses and
+    false stops are rates per query; the latency is log-normal.
     """
 
     score_r2: tuple[float, float, float] = Field(
-        (0.74, 0.67, 0.57),
+        PAPER_SCORE_R2,
         description=(
-            "R^2 of (power, vibration, slip) predictions against measurements (the paper's); with "
-            "noise unset the score noise is sd(true scores) * sqrt(1/R^2 - 1)."
+            "R^2 of (power, vibration, slip) window predictions against measurements (the "
+            "paper's): what the default noise gives over the simulated route. With noise null the "
+            "noise is sd(true scores over the materials) * sqrt(1/R^2 - 1) instead; otherwise "
+            "`pivot vlm-noise --r2` gives the noise for other R^2."
         ),
     )
     noise: float | tuple[float, float, float] | None = Field(
-        None,
+        DEFAULT_SCORE_NOISE,
         description=(
-            "Score noise standard deviation: one for all, or (power, vibration, slip); None: from score_r2."
+            "Score noise standard deviation: one for all, or (power, vibration, slip). Default: "
+            "the noise whose window predictions over the route of seeds 0-9 have R^2 score_r2 "
+            "(`pivot vlm-noise --seeds 0-9`); null: from score_r2 and the spread over the materials."
         ),
     )
     noise_relative: tuple[float, float, float] = Field(
@@ -221,6 +236,19 @@ class SimVlmConfig(Section):
         if any(x < 0 for x in vals):
             raise ValueError("noise standard deviations must be >= 0")
         return v
+
+    @model_validator(mode="after")
+    def _r2_alone_changes_nothing(self) -> SimVlmConfig:
+        # The default noise belongs to the paper's R^2; another R^2 with it would be a label
+        # that says something the answers do not do.
+        if tuple(self.score_r2) != PAPER_SCORE_R2 and self.noise == DEFAULT_SCORE_NOISE:
+            raise ValueError(
+                f"sim.vlm.score_r2 {tuple(self.score_r2)} with the default sim.vlm.noise "
+                f"{DEFAULT_SCORE_NOISE} (derived for the paper's R^2 {PAPER_SCORE_R2}): the noise "
+                "would not follow; set sim.vlm.noise too, to what `pivot vlm-noise --r2 P,V,S` "
+                "prints, or to null for sd(material scores) * sqrt(1/R^2 - 1)"
+            )
+        return self
 
     @field_validator("score_r2")
     @classmethod

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,14 @@ from pivot_nav.sim.recorder import BagRecorder, MemoryRecorder, Recorder
 from pivot_nav.sim.scenario import Scenario
 from pivot_nav.sim.vlm import error_field, region_scores
 
-__all__ = ["TeachResult", "follow_path", "run_teach", "teach_predictions", "write_predictions"]
+__all__ = [
+    "TeachResult",
+    "follow_path",
+    "run_teach",
+    "teach_predictions",
+    "window_polygons",
+    "write_predictions",
+]
 
 
 @dataclass
@@ -113,21 +121,20 @@ def follow_path(
     return np.asarray(traj), odom_d, scans
 
 
-def teach_predictions(
-    scenario_world: Any,
+def window_polygons(
     trajectory: NDArray[np.float64],
     odom_distance: NDArray[np.float64],
     cfg: PivotConfig,
-    *,
-    seed: int,
-) -> list[tuple[float, float, float, float]]:
-    """Simulated-VLM (d, power, vibration, slip) for each distance window of a drive."""
+) -> Iterator[tuple[float, NDArray[np.float64], float]]:
+    """(centre distance, footprint polygon, heading) of each distance window of a drive.
+
+    Windows of ``cfg.sim.predictions_window_m`` every ``cfg.grounding.stride_m`` along the
+    odometry distance; the polygon is the strip the robot's width swept over the window's
+    trajectory points. Windows with fewer than two points or under 0.2 m of travel are skipped.
+    """
     w = cfg.sim.predictions_window_m
     stride = cfg.grounding.stride_m
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7117]))
-    field = error_field(cfg.sim.vlm, int(seed))  # the closed loop's and `pivot calibrate`'s VLM errs alike
     half_w = 0.5 * cfg.robot.width
-    out = []
     total = float(odom_distance[-1]) if odom_distance.size else 0.0
     d = w / 2
     while d + w / 2 <= total:
@@ -137,18 +144,34 @@ def teach_predictions(
             heading = pts[-1] - pts[0]
             n = np.array([-heading[1], heading[0]]) / np.hypot(*heading)
             poly = np.concatenate([pts + half_w * n, (pts - half_w * n)[::-1]], axis=0)
-            p, v, s, _ = region_scores(
-                scenario_world,
-                poly,
-                rng,
-                cfg.sim.vlm,
-                mass=cfg.robot.mass,
-                heading=math.atan2(float(heading[1]), float(heading[0])),
-                slope_slip_gain=cfg.sim.response.slope_slip_gain,
-                field=field,
-            )
-            out.append((round(d, 3), p, v, s))
+            yield round(d, 3), poly, math.atan2(float(heading[1]), float(heading[0]))
         d += stride
+
+
+def teach_predictions(
+    scenario_world: Any,
+    trajectory: NDArray[np.float64],
+    odom_distance: NDArray[np.float64],
+    cfg: PivotConfig,
+    *,
+    seed: int,
+) -> list[tuple[float, float, float, float]]:
+    """Simulated-VLM (d, power, vibration, slip) for each distance window of a drive."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7117]))
+    field = error_field(cfg.sim.vlm, int(seed))  # the closed loop's and `pivot calibrate`'s VLM errs alike
+    out = []
+    for d, poly, heading in window_polygons(trajectory, odom_distance, cfg):
+        p, v, s, _ = region_scores(
+            scenario_world,
+            poly,
+            rng,
+            cfg.sim.vlm,
+            mass=cfg.robot.mass,
+            heading=heading,
+            slope_slip_gain=cfg.sim.response.slope_slip_gain,
+            field=field,
+        )
+        out.append((d, p, v, s))
     return out
 
 

@@ -7,9 +7,10 @@ the ROI is then answered as its traversable surroundings). A ROI without a stopp
 with its area-weighted physical scores (power from rolling resistance, vegetation drag and
 grade, vibration from roughness, slip from slip tendency and grade), with probability
 ``confusion_rate`` those of another traversable material, with probability ``false_stop_rate``
-as no-go (a stopper that is not there), plus Gaussian score noise. The noise defaults to what
-the paper's R^2 imply: ``sd(true scores) * sqrt(1/R^2 - 1)`` per score, the spread taken over
-the traversable materials of the table. Score noise and confusion are properties of the terrain
+as no-go (a stopper that is not there), plus Gaussian score noise. The default noise gives
+the paper's R^2 to the window predictions over drives of the simulated route
+(:mod:`pivot_nav.sim.vlm_noise`); with ``noise`` null it is ``sd(true scores) * sqrt(1/R^2 - 1)``
+per score, the spread taken over the traversable materials of the table. Score noise and confusion are properties of the terrain
 shown, not of the draw (:class:`ErrorField`, correlation length ``noise_length_m``): a VLM shown
 the same ground twice errs the same way, and two drives past it see the same error. The latency
 of each answer is drawn from a log-normal (median ``latency_s``, shape ``latency_sigma``, at
@@ -91,10 +92,13 @@ def _grade(world: World, pts: NDArray[np.float64], heading: float) -> float:
 def score_noise(cfg: SimVlmConfig, materials: MaterialTable, *, mass: float = 280.0) -> NDArray[np.float64]:
     """Score noise standard deviation (3,) of (power, vibration, slip).
 
-    ``cfg.noise`` when set; otherwise from the R^2 of ``cfg.score_r2``: a prediction that is
-    the true score plus independent noise has R^2 = var(true) / (var(true) + sigma^2), so
-    sigma = sd(true) sqrt(1/R^2 - 1), with sd(true) the spread of the noise-free scores over
-    the traversable materials of the table.
+    ``cfg.noise`` when set (the default: solved for the paper's R^2 over the route by
+    :func:`pivot_nav.sim.vlm_noise.noise_for_r2`); when null, from the R^2 of ``cfg.score_r2``
+    by the closed form for unclipped scores: a prediction that is the true score plus
+    independent noise has R^2 = var(true) / (var(true) + sigma^2), so sigma = sd(true)
+    sqrt(1/R^2 - 1), with sd(true) the spread of the noise-free scores over the traversable
+    materials of the table. Over the route this is much noisier than the R^2 says for
+    vibration and slip (most windows are benign and clip at 0).
     """
     given = cfg.noise_per_score
     if given is not None:
@@ -154,6 +158,7 @@ def region_scores(
     seen: NDArray[np.intp] | None = None,
     field: ErrorField | None = None,
     draws: list[tuple[str, float]] | None = None,
+    parts: dict[str, NDArray[np.float64]] | None = None,
 ) -> tuple[float, float, float, str]:
     """Noisy (power, vibration, slip) for a world polygon, and the material it answered for.
 
@@ -177,6 +182,11 @@ def region_scores(
 
     ``draws``, when given, gets one ``(rate field, u)`` per rate the answer was decided on
     (``u < cfg.<field>`` took the branch): see :func:`draws_agree`.
+
+    ``parts``, when given, gets the pieces of a traversable answer (nothing for a stopper or
+    a false stop): ``"truth"`` the noise-free scores (3,), ``"base"`` the scores the noise is
+    added to (another material's when confused), ``"z"`` the unit noise drawn. The answer is
+    ``clip(base + sigma * z)`` with sigma as :func:`score_noise` and ``cfg.noise_relative`` say.
     """
     cfg = cfg or SimVlmConfig()
     poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
@@ -220,7 +230,8 @@ def region_scores(
     else:
         ids, counts = ids[trav], counts[trav]
     dominant = int(ids[np.argmax(counts)])
-    scores = (table[ids] * counts[:, None]).sum(axis=0) / counts.sum()
+    truth = (table[ids] * counts[:, None]).sum(axis=0) / counts.sum()
+    scores = truth
     if draws is not None:
         draws.append(("confusion_rate", float(u_conf)))
     if u_conf < cfg.confusion_rate:
@@ -230,7 +241,12 @@ def region_scores(
             scores = table[dominant].copy()
     if heading is not None:
         grade = _grade(world, pts, heading)
-        scores = scores + np.array([grade / _POWER_FULL, 0.0, slope_slip_gain * max(grade, 0.0) / _SLIP_FULL])
+        slope = np.array([grade / _POWER_FULL, 0.0, slope_slip_gain * max(grade, 0.0) / _SLIP_FULL])
+        truth, scores = truth + slope, scores + slope
+    if parts is not None:
+        parts.update(
+            truth=np.clip(truth, 0.0, 1.0), base=scores.copy(), z=np.asarray(score_z, dtype=np.float64)
+        )
     sigma = score_noise(cfg, world.materials, mass=mass) + np.asarray(cfg.noise_relative) * np.clip(
         scores, 0.0, 1.0
     )
