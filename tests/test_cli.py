@@ -6,7 +6,7 @@ from typer.testing import CliRunner
 
 from pivot_nav.cli.main import build_app
 
-COMMANDS = ("demo", "costmap", "plan", "assess", "ground", "teach", "sim", "bench")
+COMMANDS = ("demo", "costmap", "plan", "assess", "ground", "teach", "sim", "bench", "vlm-noise")
 
 
 def test_every_subcommand_is_registered_with_help() -> None:
