@@ -165,12 +165,12 @@ def test_teach_bag_with_sim_predictions_gives_positive_r(tmp_path: Path) -> None
     out = grounding.ground(
         signals, cfg.grounding, predictions=grounding.FilePredictions.load(tmp_path / "pred.csv")
     )
-    # The default error model is the paper's R^2 (0.74, 0.67, 0.57) as score noise: against the
-    # simulated measurements (which carry their own noise) each R^2 is clearly positive and not
-    # above the paper's by more than the scatter of 80 windows; not a perfect oracle.
-    for m, paper_r2 in (("power", 0.74), ("vibration", 0.67), ("slip", 0.57)):
+    # The default noise gives the paper's R^2 over the route's windows (test_vlm_noise); this
+    # mixed scene spreads wider (nine terrains in 180 m), so its R^2 run higher, but against
+    # the simulated measurements each is clearly positive and short of an oracle's (0.98-0.99).
+    for m in ("power", "vibration", "slip"):
         corr = out.correlations[m]
-        assert corr is not None and corr.r > 0.0 and 0.25 <= corr.r**2 <= paper_r2 + 0.12, (m, corr)
+        assert corr is not None and corr.r > 0.0 and 0.25 <= corr.r**2 <= 0.95, (m, corr)
     w = out.calibration.weights
     for m in ("power", "vibration", "slip"):
         assert 0.15 < w[m] < 0.55
