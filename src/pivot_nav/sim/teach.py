@@ -30,6 +30,7 @@ __all__ = [
     "follow_path",
     "run_teach",
     "teach_predictions",
+    "window_answers",
     "window_polygons",
     "write_predictions",
 ]
@@ -148,19 +149,22 @@ def window_polygons(
         d += stride
 
 
-def teach_predictions(
+def window_answers(
     scenario_world: Any,
     trajectory: NDArray[np.float64],
     odom_distance: NDArray[np.float64],
     cfg: PivotConfig,
     *,
     seed: int,
-) -> list[tuple[float, float, float, float]]:
-    """Simulated-VLM (d, power, vibration, slip) for each distance window of a drive."""
+) -> Iterator[tuple[float, tuple[float, float, float], dict[str, NDArray[np.float64]]]]:
+    """The simulated VLM's answer about each window of a drive: (d, scores, parts).
+
+    ``parts`` is what :func:`~pivot_nav.sim.vlm.region_scores` fills in (empty for a stopper).
+    """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7117]))
     field = error_field(cfg.sim.vlm, int(seed))  # the closed loop's and `pivot calibrate`'s VLM errs alike
-    out = []
     for d, poly, heading in window_polygons(trajectory, odom_distance, cfg):
+        parts: dict[str, NDArray[np.float64]] = {}
         p, v, s, _ = region_scores(
             scenario_world,
             poly,
@@ -170,9 +174,24 @@ def teach_predictions(
             heading=heading,
             slope_slip_gain=cfg.sim.response.slope_slip_gain,
             field=field,
+            parts=parts,
         )
-        out.append((d, p, v, s))
-    return out
+        yield d, (p, v, s), parts
+
+
+def teach_predictions(
+    scenario_world: Any,
+    trajectory: NDArray[np.float64],
+    odom_distance: NDArray[np.float64],
+    cfg: PivotConfig,
+    *,
+    seed: int,
+) -> list[tuple[float, float, float, float]]:
+    """Simulated-VLM (d, power, vibration, slip) for each distance window of a drive."""
+    return [
+        (d, *scores)
+        for d, scores, _ in window_answers(scenario_world, trajectory, odom_distance, cfg, seed=seed)
+    ]
 
 
 def write_predictions(path: str | Path, rows: list[tuple[float, float, float, float]]) -> Path:

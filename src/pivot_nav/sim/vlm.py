@@ -10,9 +10,10 @@ grade, vibration from roughness, slip from slip tendency and grade), with probab
 as no-go (a stopper that is not there), plus Gaussian score noise. The default noise gives
 the paper's R^2 to the window predictions over drives of the simulated route
 (:mod:`pivot_nav.sim.vlm_noise`); with ``noise`` null it is ``sd(true scores) * sqrt(1/R^2 - 1)``
-per score, the spread taken over the traversable materials of the table. Score noise and confusion are properties of the terrain
-shown, not of the draw (:class:`ErrorField`, correlation length ``noise_length_m``): a VLM shown
-the same ground twice errs the same way, and two drives past it see the same error. The latency
+per score, the spread taken over the traversable materials of the table. Score noise and
+confusion are properties of the terrain shown, not of the draw (:class:`ErrorField`,
+correlation length ``noise_length_m``): a VLM shown the same ground twice errs the same way,
+and two drives past it see the same error. The latency
 of each answer is drawn from a log-normal (median ``latency_s``, shape ``latency_sigma``, at
 least ``latency_min_s``), reported in ``Assessment.latency_s`` and, unless ``sleep`` is set, not
 waited for here: the caller resolves the answer after that latency on its own clock. Every

@@ -28,8 +28,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.config import PivotConfig
 from pivot_nav.sim.scenario import Scenario
-from pivot_nav.sim.teach import window_polygons
-from pivot_nav.sim.vlm import error_field, region_scores
+from pivot_nav.sim.teach import window_answers
 
 __all__ = ["RouteParts", "noise_for_r2", "route_parts", "route_predictions", "route_r2"]
 
@@ -82,29 +81,14 @@ def _resampled(path: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[
 def route_parts(scenario: Scenario, cfg: PivotConfig, *, seed: int) -> RouteParts:
     """Ask the simulated VLM about every window along ``scenario``'s taught path (teach world).
 
-    The windows are the teach drive's (:func:`~pivot_nav.sim.teach.window_polygons`, the path
-    standing in for the driven trajectory), the error field the one trials and teach drives of
-    world ``seed`` see.
+    The windows and answers are the teach drive's (:func:`~pivot_nav.sim.teach.window_answers`,
+    the path standing in for the driven trajectory), the error field the one trials and teach
+    drives of world ``seed`` see.
     """
-    world = scenario.teach_world()
     traj, dist = _resampled(np.asarray(scenario.taught_path, dtype=np.float64))
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7117]))
-    field = error_field(cfg.sim.vlm, int(seed))
     truth, base, z = [], [], []
     skipped = 0
-    for _, poly, heading in window_polygons(traj, dist, cfg):
-        parts: dict[str, NDArray[np.float64]] = {}
-        region_scores(
-            world,
-            poly,
-            rng,
-            cfg.sim.vlm,
-            mass=cfg.robot.mass,
-            heading=heading,
-            slope_slip_gain=cfg.sim.response.slope_slip_gain,
-            field=field,
-            parts=parts,
-        )
+    for _, _, parts in window_answers(scenario.teach_world(), traj, dist, cfg, seed=seed):
         if not parts:
             skipped += 1
             continue
