@@ -245,3 +245,33 @@ def test_climbable_curb_is_not_lethal_but_a_steep_ramp_is() -> None:
     sel = _annulus(ramp, 3.0, 8.0) & np.isfinite(ramp.slope)
     assert sel.sum() > 200
     assert ramp.lethal[sel].mean() > 0.9
+
+
+def test_self_crop_drops_the_robots_own_returns_in_the_sensor_frame() -> None:
+    # A post 2.5 m ahead of the sensor, as a robot's own arm or payload would be.
+    mast = SceneBox(center=(2.5, 0.0), size=(0.4, 0.4, 0.6))
+    scene = SyntheticScene(boxes=(mast,))
+    cloud = synthetic_scan(scene, rng=np.random.default_rng(1))
+    # One NaN return, inside the box: non-finite, not self.
+    xyz = np.vstack([cloud.xyz, np.array([[2.5, 0.0, np.nan]], np.float32)])
+    cloud = PointCloud(xyz=xyz)
+    plain = assess_geometry(cloud, scene.sensor_pose, CFG)
+    box = (2.2, 2.8, -0.3, 0.3, -5.0, 5.0)  # sensor frame: x forward, y left, z up
+    cropped = assess_geometry(cloud, scene.sensor_pose, CFG.model_copy(update={"self_crop": box}))
+    under = _rect(plain, 2.3, 2.7, -0.2, 0.2)
+    assert plain.lethal[under].mean() > 0.9 and plain.meta["dropped_self"] == 0
+    assert not cropped.lethal[under].any() and cropped.unknown[under].all()
+    p = cloud.xyz
+    expected = int(((p[:, 0] > 2.2) & (p[:, 0] < 2.8) & (np.abs(p[:, 1]) < 0.3) & np.isfinite(p[:, 2])).sum())
+    assert cropped.meta["dropped_self"] == expected > 50
+    assert cropped.meta["dropped_nonfinite"] == plain.meta["dropped_nonfinite"] >= 1
+    assert cropped.meta["points_used"] == plain.meta["points_used"] - expected
+    # Away from the box nothing changes.
+    far = ~_rect(plain, 1.5, 3.5, -1.0, 1.0)
+    assert np.array_equal(plain.cost[far], cropped.cost[far])
+
+
+@pytest.mark.parametrize("box", [(1.0, 0.5, -1, 1, -1, 1), (0, 1, 1, 1, -1, 1), (0, 1, -1, 1, 2, 1)])
+def test_config_rejects_a_self_crop_box_out_of_order(box: tuple[float, ...]) -> None:
+    with pytest.raises(ValueError, match="self_crop"):
+        GeometryConfig(self_crop=box)

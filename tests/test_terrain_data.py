@@ -100,3 +100,43 @@ def test_monoforce_forest_scan_gives_a_sane_map(sample_data: Path) -> None:
     near = known & (np.hypot(X, Y) < 4.0) & ~m.lethal
     assert near.sum() > 50
     assert np.nanmedian(np.degrees(m.slope[near])) < 15.0
+
+
+#: The RELLIS-3D Warthog's own body in scan 000104: unlabelled ("void") returns 0.6-1.8 m ahead
+#: and to the right of the sensor, which min_range (a 1 m sphere) does not remove.
+RELLIS_SELF_BOX = (0.5, 1.9, -1.95, 0.6, -0.75, 0.6)
+
+
+def test_rellis_self_crop_removes_the_vehicles_own_returns(sample_data: Path) -> None:
+    pts, labels, names = _rellis(sample_data)
+    ids = {v: k for k, v in names.items()}
+    x0, x1, y0, y1, z0, z1 = RELLIS_SELF_BOX
+    p = pts[:, :3]
+    inside = (
+        (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1) & (p[:, 2] > z0) & (p[:, 2] < z1)
+    )
+    # Only unlabelled points are in the box (the person 2.4 m away stays out of it).
+    assert inside.sum() > 14000 and set(np.unique(labels[inside])) == {ids["void"]}
+
+    plain = assess_geometry(PointCloud(xyz=p), None, GeometryConfig())
+    cropped = assess_geometry(PointCloud(xyz=p), None, GeometryConfig(self_crop=RELLIS_SELF_BOX))
+    assert plain.meta["dropped_self"] == 0
+    assert cropped.meta["dropped_self"] == int(inside.sum())
+    assert cropped.meta["points_in"] == plain.meta["points_in"] == 131072
+
+    i, j = plain.world_to_cell(p[:, :2])
+    keep = plain.in_bounds(i, j)
+    person_cells = np.unique((i * plain.shape[1] + j)[keep & (labels == ids["person"])])
+    ii, jj = np.indices(plain.shape)
+    cx = (plain.origin[0] + (jj + 0.5) * plain.resolution).ravel()
+    cy = (plain.origin[1] + (ii + 0.5) * plain.resolution).ravel()
+    # Cells wholly under the box: the body made a lethal blob there (measured 33 cells); the
+    # box removes all of it.
+    half = 0.5 * plain.resolution
+    under = (cx - half >= x0) & (cx + half <= x1) & (cy - half >= y0) & (cy + half <= y1)
+    assert int(plain.lethal.ravel()[under].sum()) >= 20
+    assert int(cropped.lethal.ravel()[under].sum()) == 0
+    # The person beside the vehicle stays an obstacle, and the rest of the map is unchanged.
+    assert cropped.lethal.ravel()[person_cells].sum() >= plain.lethal.ravel()[person_cells].sum() >= 8
+    far = ~(np.hypot(cx, cy) < 4.0)
+    assert np.array_equal(plain.lethal.ravel()[far], cropped.lethal.ravel()[far])

@@ -89,6 +89,7 @@ def costmap(
         "points_in": cmap.meta["points_in"],
         "points_used": cmap.meta["points_used"],
         "dropped_nonfinite": cmap.meta["dropped_nonfinite"],
+        "dropped_self": cmap.meta["dropped_self"],
         "elapsed_ms": round(float(cmap.meta["elapsed_ms"]), 3),
         # Per stage; in a fresh process the first call also loads the compiled kernels.
         "stages_ms": {k: round(float(v), 3) for k, v in cmap.meta.get("stages_ms", {}).items()},
@@ -113,7 +114,9 @@ def costmap(
         err_console.print(f"[yellow]warning:[/] {w}")
     console.print(
         f"points {summary['points_in']} in, {summary['points_used']} used "
-        f"({summary['dropped_nonfinite']} non-finite) in {summary['elapsed_ms']:.1f} ms"
+        f"({summary['dropped_nonfinite']} non-finite"
+        + (f", {summary['dropped_self']} inside geometry.self_crop" if summary["dropped_self"] else "")
+        + f") in {summary['elapsed_ms']:.1f} ms"
     )
     console.print(f"wrote {npz} and {png_path}")
 

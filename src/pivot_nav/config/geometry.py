@@ -25,6 +25,14 @@ class GeometryConfig(Section):
         1.0, ge=0, description="Points closer to the sensor are ignored (m): Warthog body hits, zero returns."
     )
     max_range: float = Field(60.0, gt=0, description="Points farther from the sensor are ignored (m).")
+    self_crop: tuple[float, float, float, float, float, float] | None = Field(
+        None,
+        description=(
+            "Box (x_min, x_max, y_min, y_max, z_min, z_max) in the cloud's own (sensor) frame, m: "
+            "points inside are the robot's own body (mast, roll cage, payload) and are dropped "
+            "before anything else; None: no box. min_range removes only a sphere."
+        ),
+    )
     ground_window: int = Field(
         7,
         ge=1,
@@ -83,6 +91,18 @@ class GeometryConfig(Section):
     unknown_cost: float = Field(
         0.5, ge=0, le=1, description="Cost written into unknown cells (the unknown layer flags them)."
     )
+
+    @field_validator("self_crop")
+    @classmethod
+    def _box_ordered(
+        cls, v: tuple[float, float, float, float, float, float] | None
+    ) -> tuple[float, float, float, float, float, float] | None:
+        if v is not None and not all(v[k] < v[k + 1] for k in (0, 2, 4)):
+            raise ValueError(
+                "self_crop must be (x_min, x_max, y_min, y_max, z_min, z_max) with each min below "
+                f"its max, got {v}"
+            )
+        return v
 
     @field_validator("ground_window", "plane_window")
     @classmethod

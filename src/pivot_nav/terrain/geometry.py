@@ -104,7 +104,8 @@ def assess_geometry(
     Returns:
         A :class:`Costmap` in odom, ``cfg.size_x`` x ``cfg.size_y`` centred on the sensor's
         (x, y), with cost, lethal (not inflated), unknown and the feature layers; ``meta`` holds
-        ``points_in``, ``points_used``, ``dropped_nonfinite``, the ground / band / overhang
+        ``points_in``, ``points_used``, ``dropped_nonfinite``, ``dropped_self`` (inside
+        ``cfg.self_crop``), the ground / band / overhang
         point counts, ``cells_observed``, ``elapsed_ms`` and ``stages_ms`` (wall time of each
         stage: setup, bin, ground, classify, planes, fuse, costmap).
 
@@ -120,6 +121,16 @@ def assess_geometry(
     grid = Grid.centred(matrix[:2, 3], cfg)
     sensor = np.ascontiguousarray(matrix[:3, 3])
     xyz = np.ascontiguousarray(cloud.xyz, dtype=np.float32)
+    n_self = 0
+    if cfg.self_crop is not None:
+        x0, x1, y0, y1, z0, z1 = cfg.self_crop
+        inside = (
+            (xyz[:, 0] > x0) & (xyz[:, 0] < x1) & (xyz[:, 1] > y0) & (xyz[:, 1] < y1)
+            & (xyz[:, 2] > z0) & (xyz[:, 2] < z1)
+        )  # fmt: skip
+        n_self = int(inside.sum())
+        if n_self:
+            xyz = np.ascontiguousarray(xyz[~inside])
     t1 = clock()
     if cfg.voxel_size > 0.0:
         odom_pts, n_nonfinite = kernels.transform_finite(xyz, matrix)
@@ -181,6 +192,7 @@ def assess_geometry(
         points_in=len(cloud),
         points_used=int(pts.shape[0]),
         dropped_nonfinite=int(dropped),
+        dropped_self=n_self,
         points_ground=int(n_ground.sum()),
         points_band=int(band.sum()),
         points_overhang=int(over.sum()),
