@@ -27,6 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.config import PivotConfig
+from pivot_nav.grounding.correlation import MODALITIES, pearson
+from pivot_nav.grounding.errors import CalibrationError
 from pivot_nav.sim.scenario import Scenario
 from pivot_nav.sim.teach import window_answers
 
@@ -95,11 +97,10 @@ def route_parts(scenario: Scenario, cfg: PivotConfig, *, seed: int) -> RoutePart
         truth.append(parts["truth"])
         base.append(parts["base"])
         z.append(parts["z"])
-    empty = np.zeros((0, 3))
     return RouteParts(
-        truth=np.asarray(truth, dtype=np.float64).reshape(-1, 3) if truth else empty,
-        base=np.asarray(base, dtype=np.float64).reshape(-1, 3) if base else empty,
-        z=np.asarray(z, dtype=np.float64).reshape(-1, 3) if z else empty,
+        truth=np.asarray(truth, dtype=np.float64).reshape(-1, 3),
+        base=np.asarray(base, dtype=np.float64).reshape(-1, 3),
+        z=np.asarray(z, dtype=np.float64).reshape(-1, 3),
         skipped=skipped,
     )
 
@@ -117,11 +118,14 @@ def route_predictions(
 
 
 def _r2(pred: NDArray[np.float64], truth: NDArray[np.float64]) -> NDArray[np.float64]:
+    """R^2 per score as the grounding computes it (:func:`~pivot_nav.grounding.correlation.pearson`);
+    0 where the answers or the scores are constant (no correlation to speak of)."""
     out = np.zeros(3)
-    for k in range(3):
-        a, b = pred[:, k], truth[:, k]
-        if a.std() > 0 and b.std() > 0:
-            out[k] = float(np.corrcoef(a, b)[0, 1]) ** 2
+    for k, name in enumerate(MODALITIES):
+        try:
+            out[k] = pearson(pred[:, k], truth[:, k], what=name).r2
+        except CalibrationError:
+            out[k] = 0.0
     return out
 
 
