@@ -89,7 +89,7 @@ def costmap(
         "points_in": cmap.meta["points_in"],
         "points_used": cmap.meta["points_used"],
         "dropped_nonfinite": cmap.meta["dropped_nonfinite"],
-        "dropped_self": int(cmap.meta.get("dropped_self", 0)),
+        "dropped_self": cmap.meta["dropped_self"],
         "elapsed_ms": round(float(cmap.meta["elapsed_ms"]), 3),
         # Per stage; in a fresh process the first call also loads the compiled kernels.
         "stages_ms": {k: round(float(v), 3) for k, v in cmap.meta.get("stages_ms", {}).items()},
