@@ -72,6 +72,7 @@ def vlm_noise(
     import numpy as np
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from pivot_nav.grounding.correlation import MODALITIES
     from pivot_nav.sim.errors import SimError
     from pivot_nav.sim.experiment import parse_seeds
     from pivot_nav.sim.scenario import make_route
@@ -110,7 +111,7 @@ def vlm_noise(
             )
     rel = cfg.sim.vlm.noise_relative
     sigma = noise_for_r2(pool, target, relative=rel)
-    materials = scenarios[derive[0]].teach_world().materials
+    materials = scenarios[derive[0]].world.materials  # the table only: no teach world to build
     configured = score_noise(cfg.sim.vlm, materials, mass=cfg.robot.mass)
     weights = np.asarray(cfg.semantic.weights, dtype=np.float64)
     weights = weights / weights.sum()
@@ -129,9 +130,7 @@ def vlm_noise(
         "notes": [
             f"{name}: R^2 {result_r2:.3f} is at or below the target without noise (the confusions, "
             "sim.vlm.confusion_rate, alone), so its noise is 0"
-            for name, sig, result_r2 in zip(
-                ("power", "vibration", "slip"), sigma, route_r2(pool, np.zeros(3), rel), strict=True
-            )
+            for name, sig, result_r2 in zip(MODALITIES, sigma, route_r2(pool, np.zeros(3), rel), strict=True)
             if sig == 0.0
         ],
         "run_dir": str(run.path),
