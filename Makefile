@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: demo test lint bench install ouster lock clean
+.PHONY: demo test lint bench docs docs-serve install ouster lock clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,14 @@ bench: $(STAMP)
 	$(BIN)/pip install --quiet -c constraints.txt -e '.[bench]'
 	$(BIN)/python benchmarks/run_all.py
 
+## The user's guide as a site (site/); fails on a broken link or a bad docstring reference.
+docs: $(STAMP)
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[docs]'
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+docs-serve: docs
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
+
 ## Optional Ouster pcap/osf reader: ouster-sdk without its stale rosbags/psutil pins.
 ouster: $(VENV)/.installed-ouster
 $(VENV)/.installed-ouster: $(STAMP)
@@ -44,4 +52,4 @@ lock:
 	$(BIN)/python -m pip freeze --exclude-editable | grep -v -i '^ouster-sdk' > constraints.txt
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) site .pytest_cache .mypy_cache .ruff_cache

@@ -74,6 +74,9 @@ def make_run(cfg: PivotConfig, name: str, out: Path | None = None) -> RunDir:
 
         save_config(cfg, out / "config.yaml")
         (out / "command.txt").write_text(command + "\n", encoding="utf-8")
+        from pivot_nav.io.rundir import write_provenance
+
+        write_provenance(out, command)
         return RunDir(out)
     return RunDir.create("runs", name=name, config=cfg, command=command)
 

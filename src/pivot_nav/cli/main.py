@@ -45,6 +45,7 @@ _COMMANDS = (
     "vlm_noise",
     "sim",
     "study",
+    "report",
     "bench",
     "ros",
 )

@@ -11,7 +11,7 @@ from pivot_nav.io.bags import (
     list_topics,
     open_bag,
 )
-from pivot_nav.io.rundir import RunDir
+from pivot_nav.io.rundir import RunDir, provenance, write_provenance
 
 __all__ = [
     "BagWriter",
@@ -22,4 +22,6 @@ __all__ = [
     "is_bag",
     "list_topics",
     "open_bag",
+    "provenance",
+    "write_provenance",
 ]

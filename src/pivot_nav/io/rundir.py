@@ -1,4 +1,5 @@
-"""Run directories: ``runs/<timestamp>/`` with the config used and a ``runs/latest`` link."""
+"""Run directories: ``runs/<timestamp>/`` with the config used, the command, its provenance
+(``provenance.json``: package version, source commit, Python, time) and a ``runs/latest`` link."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from typing import Any
 
 from pivot_nav.config import PivotConfig, save_config
 
-__all__ = ["RunDir"]
+__all__ = ["RunDir", "provenance", "write_provenance"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,7 @@ class RunDir:
             save_config(config, path / "config.yaml")
         if command is not None:
             (path / "command.txt").write_text(command + "\n", encoding="utf-8")
+        write_provenance(path, command)
         latest = base / "latest"
         try:
             if latest.is_symlink() or latest.exists():
@@ -67,3 +69,55 @@ class RunDir:
         p = self.file(name)
         p.write_text(json.dumps(obj, indent=2, default=float) + "\n", encoding="utf-8")
         return p
+
+
+def _source_commit() -> tuple[str | None, bool | None]:
+    """(commit, dirty) of the git checkout the package runs from; (None, None) when not one."""
+    import subprocess
+
+    src = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(src), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no", "--", "."],
+            capture_output=True, text=True, timeout=5, check=True,
+        ).stdout  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None, None
+    return (head or None), bool(status.strip())
+
+
+def provenance(command: str | None = None) -> dict[str, Any]:
+    """What produced a run: package version, source commit (and whether it had local changes),
+    Python version, UTC time and the command line."""
+    import platform
+    from importlib import metadata
+
+    try:
+        version: str | None = metadata.version("pivot-nav")
+    except metadata.PackageNotFoundError:
+        version = None
+    commit, dirty = _source_commit()
+    return {
+        "pivot_nav_version": version,
+        "commit": commit,
+        "dirty": dirty,
+        "python": platform.python_version(),
+        "created_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "command": command,
+    }
+
+
+def write_provenance(path: str | Path, command: str | None = None) -> Path:
+    """Write ``provenance.json`` (see :func:`provenance`) into the run directory ``path``."""
+    import json
+
+    out = Path(path) / "provenance.json"
+    out.write_text(json.dumps(provenance(command), indent=2) + "\n", encoding="utf-8")
+    return out

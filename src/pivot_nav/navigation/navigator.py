@@ -85,8 +85,9 @@ class Navigator:
         cfg: the configuration tree (geometry, planner, semantic, navigation, robot sections).
         assessor: the semantic assessor, blocking (``Assessor``, run on a thread pool) or
             asynchronous (``AsyncAssessor``); required when semantic is on.
-        planner, tracker, costmapper: collaborators (defaults: C-BIT*, pure pursuit,
-            ``assess_geometry``).
+        planner: the local planner (default: C-BIT* along ``path``).
+        tracker: the path tracker (default: pure pursuit).
+        costmapper: scan and sensor pose to geometric costmap (default: ``assess_geometry``).
         semantic: overrides ``cfg.navigation.semantic``.
         clock: where time comes from (default: the wall clock); ``tick`` reads it.
         views_dir: directory for the five views of each query (with ``navigation.save_views``).
