@@ -1,4 +1,5 @@
-"""``pivot costmap``: the geometric traversability costmap of one LiDAR scan."""
+"""``pivot costmap``: the geometric traversability costmap of one LiDAR scan, or of the last
+scans of a bag fused over its odometry (the local map the navigator plans on)."""
 
 from __future__ import annotations
 
@@ -30,14 +31,30 @@ __all__ = ["costmap", "register"]
 
 def costmap(
     cloud_path: Annotated[
-        Path, typer.Argument(metavar="CLOUD", help="Point cloud file (any format `read_cloud` reads).")
+        Path,
+        typer.Argument(
+            metavar="CLOUD",
+            help="Point cloud file (any format `read_cloud` reads), or a ROS 2 bag directory / bag file.",
+        ),
     ],
     pose: Annotated[
         str | None,
         typer.Option(help="Sensor pose in odom: x,y,z,roll,pitch,yaw or x,y,yaw (m, rad); default identity."),
     ] = None,
     topic: Annotated[str | None, typer.Option(help="PointCloud2 topic (bag files).")] = None,
-    index: Annotated[int | None, typer.Option(help="Message index (bag files).")] = None,
+    index: Annotated[
+        int | None, typer.Option(help="Message index (bags; negative counts from the end; default the last).")
+    ] = None,
+    accumulate: Annotated[
+        int | None,
+        typer.Option(
+            help="Fuse this many scans up to --index with the bag's odometry (the navigator's local map); "
+            "a bag directory defaults to 1."
+        ),
+    ] = None,
+    odom_topic: Annotated[
+        str | None, typer.Option("--odom-topic", help="Odometry topic (bags; default: the only one).")
+    ] = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
     out: Annotated[
@@ -60,27 +77,46 @@ def costmap(
         pivot costmap drive.mcap --topic /ouster/points --index 10 --pose 0,0,0.95,0,0,0
 
         pivot costmap scan.pcd --set geometry.resolution=0.1 --set geometry.max_slope_deg=25
+
+        pivot costmap teach/bag --topic /points --index 40 --accumulate 10
     """
     from pivot_nav.cloud import read_cloud
-    from pivot_nav.costmap import render_costmap
-    from pivot_nav.terrain import assess_geometry
+    from pivot_nav.costmap import render_costmap, render_solid_factor
+    from pivot_nav.terrain import single_scan_map
 
     pose_vals = parse_floats(pose, (3, 6), "--pose") if pose is not None else None
+    fused: dict[str, Any] = {}
     with exit_on_error(json_out, EXIT_BAD_INPUT):
         cfg = load_cli_config(config, overrides)
-        if not cloud_path.is_file():
-            from pivot_nav.errors import CloudError
+        if accumulate is not None or cloud_path.is_dir():
+            if pose_vals is not None:
+                from pivot_nav.errors import CloudError
 
-            raise CloudError(f"point cloud file {cloud_path} does not exist")
-        cloud = read_cloud(cloud_path, topic=topic, index=index)
-        cmap = assess_geometry(cloud, pose_vals, cfg.geometry, robot=cfg.robot)
+                raise CloudError("--pose cannot be given with a bag's scans: their poses come from its odometry")
+            cloud, cmap, fused = _fused(cloud_path, cfg, topic, index, accumulate or 1, odom_topic)
+        else:
+            if not cloud_path.is_file():
+                from pivot_nav.errors import CloudError
+
+                raise CloudError(
+                    f"point cloud file {cloud_path} does not exist (a cloud file, a bag file or a bag directory)"
+                )
+            cloud = read_cloud(cloud_path, topic=topic, index=index)
+            cmap = single_scan_map(cloud, pose_vals, cfg.geometry, robot=cfg.robot)
     with exit_on_error(json_out, EXIT_FAILED):
         run = make_run(cfg, "costmap", run_dir)
         npz = cmap.save(out if out is not None else run.file("costmap.npz"))
+        what = f"{fused['scans']} scans fused" if fused else "geometric costmap"
         png_path = render_costmap(
             cmap,
             png if png is not None else run.file("costmap.png"),
-            title=f"geometric costmap: {cloud_path.name}",
+            title=f"{what}: {cloud_path.name}",
+            robot_xy=_sensor_xy(cmap),
+        )
+        solid_png = render_solid_factor(
+            cmap,
+            Path(png_path).with_name(Path(png_path).stem + "_solid.png"),
+            title=f"solid factor: {cloud_path.name}",
             robot_xy=_sensor_xy(cmap),
         )
     warnings = _coverage_warnings(cloud, cmap, cfg.geometry)
@@ -90,12 +126,14 @@ def costmap(
         "points_used": cmap.meta["points_used"],
         "dropped_nonfinite": cmap.meta["dropped_nonfinite"],
         "dropped_self": cmap.meta["dropped_self"],
+        **fused,
         "elapsed_ms": round(float(cmap.meta["elapsed_ms"]), 3),
         # Per stage; in a fresh process the first call also loads the compiled kernels.
         "stages_ms": {k: round(float(v), 3) for k, v in cmap.meta.get("stages_ms", {}).items()},
         "cloud": str(cloud_path),
         "npz": str(npz),
         "png": str(png_path),
+        "solid_png": str(solid_png),
         "run_dir": str(run.path),
         "warnings": warnings,
     }
@@ -110,6 +148,12 @@ def costmap(
         f"unknown {100 * summary['unknown_fraction']:.1f} %, "
         f"mean cost {'-' if mean_cost is None else format(mean_cost, '.3f')}"
     )
+    solid = summary["median_solid_factor"]
+    console.print(
+        f"rays reached {100 * summary['observed_fraction']:.1f} % of the cells' clearance band, median solid "
+        f"factor {'-' if solid is None else format(solid, '.2f')}"
+        + (f"; {fused['scans']} scans fused ({fused['keyframes']} keyframes)" if fused else "")
+    )
     for w in warnings:
         err_console.print(f"[yellow]warning:[/] {w}")
     console.print(
@@ -118,7 +162,64 @@ def costmap(
         + (f", {summary['dropped_self']} inside geometry.self_crop" if summary["dropped_self"] else "")
         + f") in {summary['elapsed_ms']:.1f} ms"
     )
-    console.print(f"wrote {npz} and {png_path}")
+    console.print(f"wrote {npz}, {png_path} and {solid_png}")
+
+
+def _fused(
+    bag: Path, cfg: Any, topic: str | None, index: int | None, count: int, odom_topic: str | None
+) -> tuple[Any, Costmap, dict[str, Any]]:
+    """The local map of the ``count`` scans up to ``index`` of a bag, posed by its odometry
+    (interpolated at each scan's stamp) and the configured sensor mount (``ros.sensor_xyz``,
+    ``ros.sensor_rpy``)."""
+    import numpy as np
+
+    from pivot_nav.cloud.bag import read_bag_scans
+    from pivot_nav.errors import CloudError
+    from pivot_nav.terrain import LocalMap
+    from pivot_nav.transforms import pose_to_matrix
+
+    if not bag.exists():
+        raise CloudError(f"bag {bag} does not exist (a ROS 2 bag directory or a bag file)")
+    clouds, t_odom, poses = read_bag_scans(bag, topic=topic, index=-1 if index is None else index,
+                                           count=count, odom_topic=odom_topic)  # fmt: skip
+    mount = pose_to_matrix(np.array([*cfg.ros.sensor_xyz, *cfg.ros.sensor_rpy], dtype=np.float64))
+    stamps = [c.stamp_ns * 1e-9 if c.stamp_ns else None for c in clouds]
+    if any(s is None for s in stamps):
+        raise CloudError(f"{bag}: a scan has no header stamp, so no odometry pose can be found for it")
+    times = np.asarray(stamps, dtype=np.float64)
+    slack = 0.5
+    outside = (times < t_odom[0] - slack) | (times > t_odom[-1] + slack)
+    if outside.any():
+        raise CloudError(
+            f"{bag}: scans at t = {times[outside].round(3).tolist()} s lie outside the odometry's span "
+            f"{t_odom[0]:.3f}..{t_odom[-1]:.3f} s (accepted: within {slack} s of it)"
+        )
+    angles = np.unwrap(poses[:, 3:], axis=0)
+    geometry = cfg.geometry
+    span = float(times[-1] - times[0])
+    if count > 1:
+        # The window must hold every scan asked for: as long and as many as they are, at least.
+        geometry = geometry.model_copy(
+            update={
+                "accumulate_s": max(geometry.accumulate_s, span + 1.0),
+                "accumulate_scans": max(geometry.accumulate_scans, count),
+            }
+        )
+    local = LocalMap(geometry, robot=cfg.robot, near_m=float(cfg.navigation.near_memory_m))
+    cmap = None
+    for cloud, ts in zip(clouds, times, strict=True):
+        base = np.array([np.interp(ts, t_odom, poses[:, k]) for k in range(3)]
+                        + [np.interp(ts, t_odom, angles[:, k]) for k in range(3)])  # fmt: skip
+        cmap = local.update(cloud, pose_to_matrix(base) @ mount, t_s=float(ts))
+    assert cmap is not None  # read_bag_scans returns at least one scan
+    fused = {
+        "scans": len(clouds),
+        "span_s": round(span, 3),
+        "keyframes": int(cmap.meta["keyframes"]),
+        "points_remembered": int(cmap.meta["points_remembered"]),
+        "points_cleared": int(cmap.meta["points_cleared"]),
+    }
+    return clouds[-1], cmap, fused
 
 
 def _coverage_warnings(cloud: Any, cmap: Costmap, cfg: Any) -> list[str]:

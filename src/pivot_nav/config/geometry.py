@@ -92,6 +92,50 @@ class GeometryConfig(Section):
         0.5, ge=0, le=1, description="Cost written into unknown cells (the unknown layer flags them)."
     )
 
+    accumulate_s: float = Field(
+        10.0,
+        ge=0,
+        description=(
+            "Local map window (s): scans kept as keyframes are fused with the newest one until "
+            "they are this old; 0 switches accumulation off (every costmap from one scan, as "
+            "assess_geometry, with the near-field memory of lethal cells)."
+        ),
+    )
+    accumulate_scans: int = Field(
+        10,
+        ge=1,
+        description=(
+            "Most keyframes the local map keeps (the newest scan included): with keyframe_m, "
+            "the stretch of travel the map remembers; also the ray counters' memory (each scan "
+            "weighs 1 - 1/accumulate_scans of the one before)."
+        ),
+    )
+    keyframe_m: float = Field(
+        0.5,
+        ge=0,
+        description=(
+            "A scan becomes a keyframe when the sensor has moved this far (m) or turned "
+            "keyframe_deg since the last keyframe; a robot standing still keeps its keyframes."
+        ),
+    )
+    keyframe_deg: float = Field(10.0, ge=0, description="... or turned this much (deg).")
+    keyframe_voxel: float = Field(
+        0.1,
+        ge=0,
+        description=(
+            "Voxel edge (m) of a keyframe's stored points (centroid per voxel; the newest scan is "
+            "used at full density): bounds the map's memory; 0 keeps every point."
+        ),
+    )
+    ray_voxel: float = Field(
+        0.1,
+        ge=0,
+        description=(
+            "Returns within one voxel of this edge (m) are traced as one ray weighted by their "
+            "count (they cross the same cells); 0 traces every return."
+        ),
+    )
+
     @field_validator("self_crop")
     @classmethod
     def _box_ordered(

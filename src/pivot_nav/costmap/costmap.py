@@ -19,10 +19,12 @@ from scipy import ndimage
 from pivot_nav.costmap.polygon import as_polygon, points_in_polygon
 from pivot_nav.errors import CostmapError
 
-__all__ = ["FEATURE_LAYERS", "Costmap"]
+__all__ = ["FEATURE_LAYERS", "RAY_LAYERS", "Costmap"]
 
 FEATURE_LAYERS = ("slope", "roughness", "density", "height", "step")
-_NPZ_KEYS = ("cost", "lethal", "unknown", *FEATURE_LAYERS, "origin", "resolution")
+# Layers of the local map's ray tracing (NaN on a map that has none; observations 0 there).
+RAY_LAYERS = ("solid_factor", "observations", "age_s")
+_NPZ_KEYS = ("cost", "lethal", "unknown", *FEATURE_LAYERS, *RAY_LAYERS, "origin", "resolution")
 
 
 def _nan_layer(shape: tuple[int, int]) -> NDArray[np.float32]:
@@ -40,6 +42,10 @@ class Costmap:
         origin: world (x, y) of the lower-left corner of cell (0, 0) (m).
         resolution: cell edge (m).
         slope, roughness, density, height, step: (H, W) float32 feature layers (NaN unknown).
+        solid_factor: (H, W) float32 hits / (hits + pass-throughs) of LiDAR rays in the
+            clearance band (NaN where no ray reached the cell's band).
+        observations: (H, W) float32 rays that reached the cell's band (decayed count).
+        age_s: (H, W) float32 seconds since the cell was last observed (NaN: never).
         inscribed: (H, W) bool, cells made lethal only by footprint inflation.
         frame_id: frame of ``origin`` (normally the odometry frame).
         meta: facts about how the map was made (points in/used, timings); not saved.
@@ -55,6 +61,9 @@ class Costmap:
     density: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     height: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     step: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    solid_factor: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    observations: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    age_s: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     inscribed: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), bool))
     frame_id: str = "odom"
     meta: dict[str, Any] = field(default_factory=dict)
@@ -68,10 +77,10 @@ class Costmap:
         self.lethal = self._bool_layer("lethal", self.lethal, shape)
         self.unknown = self._bool_layer("unknown", self.unknown, shape)
         self.inscribed = self._bool_layer("inscribed", self.inscribed, shape, allow_empty=True)
-        for name in FEATURE_LAYERS:
+        for name in (*FEATURE_LAYERS, *RAY_LAYERS):
             layer = np.asarray(getattr(self, name), dtype=np.float32)
             if layer.size == 0:
-                layer = _nan_layer(shape)
+                layer = np.zeros(shape, np.float32) if name == "observations" else _nan_layer(shape)
             if layer.shape != shape:
                 raise CostmapError(f"layer {name!r} has shape {layer.shape}, expected {shape}")
             setattr(self, name, layer)
@@ -132,6 +141,9 @@ class Costmap:
             density=self.density.copy(),
             height=self.height.copy(),
             step=self.step.copy(),
+            solid_factor=self.solid_factor.copy(),
+            observations=self.observations.copy(),
+            age_s=self.age_s.copy(),
             inscribed=self.inscribed.copy(),
             meta=dict(self.meta),
         )
@@ -281,6 +293,9 @@ class Costmap:
             density=self.density,
             height=self.height,
             step=self.step,
+            solid_factor=self.solid_factor,
+            observations=self.observations,
+            age_s=self.age_s,
             inscribed=self.inscribed,
             origin=np.asarray(self.origin, dtype=np.float64),
             resolution=np.float64(self.resolution),
@@ -306,7 +321,7 @@ class Costmap:
             missing = [k for k in ("cost", "lethal", "unknown", "origin", "resolution") if k not in data]
             if missing:
                 raise CostmapError(f"costmap file {p} lacks keys {missing}; expected keys {list(_NPZ_KEYS)}")
-            layers = {k: data[k] for k in FEATURE_LAYERS if k in data}
+            layers = {k: data[k] for k in (*FEATURE_LAYERS, *RAY_LAYERS) if k in data}
             origin = np.asarray(data["origin"], dtype=np.float64).reshape(-1)
             if origin.shape[0] < 2:
                 raise CostmapError(f"costmap file {p}: origin must hold (x, y)")
@@ -323,9 +338,11 @@ class Costmap:
 
     # ------------------------------------------------------------------ summary
     def summary(self) -> dict[str, Any]:
-        """Shape, resolution, fractions and mean cost as plain numbers (JSON-ready: the mean cost
-        is None when no cell is known)."""
+        """Shape, resolution, fractions, mean cost and the rays' median solid factor as plain numbers
+        (JSON-ready: the mean cost is None when no cell is known, the median solid factor when no
+        ray reached a cell's band; ``observed_fraction``: cells a ray reached)."""
         known = ~self.unknown
+        rayed = np.isfinite(self.solid_factor)
         return {
             "shape": list(self.shape),
             "resolution": self.resolution,
@@ -333,6 +350,8 @@ class Costmap:
             "lethal_fraction": float(self.lethal.mean()),
             "unknown_fraction": float(self.unknown.mean()),
             "mean_cost": float(self.cost[known].mean()) if known.any() else None,
+            "observed_fraction": float(rayed.mean()),
+            "median_solid_factor": float(np.median(self.solid_factor[rayed])) if rayed.any() else None,
         }
 
 

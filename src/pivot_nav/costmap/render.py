@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.costmap.costmap import Costmap
 
-__all__ = ["render_costmap"]
+__all__ = ["render_costmap", "render_solid_factor"]
 
 
 def render_costmap(
@@ -69,6 +69,51 @@ def render_costmap(
             handles.append(Patch(facecolor="none", edgecolor="cyan", label="blocking region"))
         if robot_xy is not None:
             (dot,) = ax.plot([robot_xy[0]], [robot_xy[1]], "o", color="tab:blue", ms=7, label="robot")
+            handles.append(dot)
+        ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
+        ax.set_xlabel(f"x [m] ({costmap.frame_id})")
+        ax.set_ylabel(f"y [m] ({costmap.frame_id})")
+        ax.set_aspect("equal")
+        if title:
+            ax.set_title(title)
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.tight_layout()
+        fig.savefig(out)
+    finally:
+        plt.close(fig)
+    return out
+
+
+def render_solid_factor(
+    costmap: Costmap,
+    path: str | Path,
+    *,
+    title: str | None = None,
+    robot_xy: Sequence[float] | None = None,
+    dpi: int = 120,
+) -> Path:
+    """Write a PNG of the ray layers: the solid factor (hits / (hits + pass-throughs) in the
+    clearance band) where a ray reached the cell, light grey where none did."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    sf = costmap.solid_factor
+    rgba = plt.get_cmap("viridis")(np.clip(np.nan_to_num(sf), 0, 1))
+    rgba[~np.isfinite(sf)] = (0.85, 0.85, 0.85, 1.0)
+    x0, x1, y0, y1 = costmap.extent
+    fig, ax = plt.subplots(figsize=(7.5, 6.5), dpi=dpi)
+    try:
+        ax.imshow(rgba, origin="lower", extent=(x0, x1, y0, y1), interpolation="nearest")
+        sm = plt.cm.ScalarMappable(cmap=plt.get_cmap("viridis"))
+        sm.set_clim(0.0, 1.0)
+        fig.colorbar(sm, ax=ax, fraction=0.046, pad=0.04, label="solid factor (1 = every ray stopped)")
+        handles: list[Any] = [Patch(color=(0.85, 0.85, 0.85), label="no ray in the band")]
+        if robot_xy is not None:
+            (dot,) = ax.plot([robot_xy[0]], [robot_xy[1]], "o", color="tab:red", ms=7, label="robot")
             handles.append(dot)
         ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
         ax.set_xlabel(f"x [m] ({costmap.frame_id})")

@@ -139,7 +139,9 @@ class Navigator:
         self.speed_limit: float | None = None
         self.p_m = self.t_s = self.held_s = 0.0
         self.pacer = HoldPacer(self.nav.hold_replan_s)
-        self.near = NearFieldMemory(self.nav.near_memory_m)
+        # A local map that accumulates scans keeps its own near field (the memory is a case of it).
+        accumulates = bool(getattr(self.costmapper, "accumulates", False))
+        self.near = NearFieldMemory(0.0 if accumulates else self.nav.near_memory_m)
         self.waiting_for: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ public API
@@ -253,6 +255,9 @@ class Navigator:
         self.progress(pose)
         self.nominal.reset()
         self.near.reset()
+        forget = getattr(self.costmapper, "reset", None)
+        if callable(forget):
+            forget()  # no scan reached the map while the human drove: what it holds is stale
         if self.level is not None:
             self.level.end_event()  # a takeover ends the planning failure it was asked for
         self.poll(t_s)

@@ -165,10 +165,14 @@ def default_tracker(cfg: PivotConfig) -> TrackerLike:
 
 
 def default_costmapper(cfg: PivotConfig) -> CostmapFn:
-    """``assess_geometry`` with the config's geometry and robot sections."""
-    from pivot_nav.terrain import assess_geometry
+    """The rolling local map (``terrain.LocalMap``: scans fused over odometry, the near field
+    of ``navigation.near_memory_m`` kept); with ``geometry.accumulate_s = 0`` one scan at a time
+    (``assess_geometry``; the navigator then keeps its near-field memory of lethal cells)."""
+    from pivot_nav.terrain import LocalMap, assess_geometry
 
     geometry, robot = cfg.geometry, cfg.robot
+    if geometry.accumulate_s > 0:
+        return LocalMap(geometry, robot=robot, near_m=float(cfg.navigation.near_memory_m))
 
     def costmapper(scan: PointCloud, sensor_pose: Any) -> Costmap:
         return assess_geometry(scan, sensor_pose, geometry, robot=robot)

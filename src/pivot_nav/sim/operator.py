@@ -256,10 +256,11 @@ def geometric_check(env: Any, path: Any, cfg: Any) -> GeometricCheck:
 class GeometricCheck:
     """The robot's own hand-back check: can its nominal planner plan from where it stands?
 
-    Each call takes a scan (not recorded), builds the geometric costmap (``cfg.geometry``) with
-    the navigator's near-field memory of lethal cells (``cfg.navigation.near_memory_m``: a low
-    obstacle the LiDAR loses close by stays lethal, so the robot is not handed back right in
-    front of it) and runs a fresh C-BIT* plan (``cfg.planner``, no tree kept) from the robot's
+    Each call takes a scan (not recorded), builds the geometric costmap as the navigator does
+    (``cfg.geometry``: the robot's own local map, fed every scan of the takeover, or with
+    accumulation off one scan with the near-field memory of lethal cells,
+    ``cfg.navigation.near_memory_m``: a low obstacle the LiDAR loses close by stays lethal,
+    so the robot is not handed back right in front of it) and runs a fresh C-BIT* plan (``cfg.planner``, no tree kept) from the robot's
     estimated pose; a search that runs out of time without a cut is retried once with
     ``cfg.navigation.retry_budget_ms``, as the navigator does. :meth:`observe` feeds a scan to
     the memory without planning (the operator's steps before the first check); :meth:`reset`
@@ -271,20 +272,25 @@ class GeometricCheck:
         from pivot_nav.planning import CBitStar
 
         self.env, self.cfg = env, cfg
+        from pivot_nav.navigation.nominal import default_costmapper
+
         self.planner = CBitStar(path, cfg.planner, robot=cfg.robot)
-        self.memory = NearFieldMemory(float(cfg.navigation.near_memory_m))
+        self.costmapper = default_costmapper(cfg)
+        accumulates = bool(getattr(self.costmapper, "accumulates", False))
+        self.memory = NearFieldMemory(0.0 if accumulates else float(cfg.navigation.near_memory_m))
 
     def reset(self) -> None:
-        """Forget the near-field memory."""
+        """Forget the map (a new takeover)."""
         self.memory.reset()
+        forget = getattr(self.costmapper, "reset", None)
+        if callable(forget):
+            forget()
 
     def observe(self) -> Any:
-        """One scan into the memory; returns the merged geometric costmap."""
-        from pivot_nav.terrain import assess_geometry
-
-        env, cfg = self.env, self.cfg
+        """One scan into the map; returns the geometric costmap."""
+        env = self.env
         scan = env.scan(record=False)
-        costmap = assess_geometry(scan, env.sensor_pose(), cfg.geometry, robot=cfg.robot)
+        costmap = self.costmapper(scan, env.sensor_pose())
         return self.memory.merge(costmap, env.sensor_pose())
 
     def __call__(self) -> bool:

@@ -1,0 +1,419 @@
+"""The rolling local map: recent scans fused over odometry, with a ray-traced solid factor.
+
+One scan leaves most of a 40 m grid unknown and the ring round the robot that the LiDAR cannot
+see blind. :class:`LocalMap` is fed one scan and its sensor pose (odom) at a time and keeps:
+
+- **keyframes**: a scan becomes one when the sensor has moved ``geometry.keyframe_m`` or turned
+  ``keyframe_deg`` since the last; its odom-frame points are stored voxel-downsampled
+  (``keyframe_voxel``). At most ``accumulate_scans`` are kept, none older than
+  ``accumulate_s``; a robot standing still takes no new keyframe, so it keeps what it saw on
+  the way in.
+- **the near field**: points of an expiring keyframe that lie within ``near_m`` of the sensor
+  are kept (voxel-downsampled) while they stay that close. The LiDAR sees no ground there, so
+  this is what lets a low obstacle in the blind ring stay an obstacle (the navigator's former
+  near-field memory of lethal cells, as a case of this map).
+- **ray counters** per cell, in a robot-centred grid aligned to the resolution's lattice that
+  scrolls with the sensor: the returns that end in a cell's clearance band (hits) and the rays
+  that cross it there (pass-throughs, counted only below the cell's obstacle top: a 2.5-D cell
+  is a column, and a ray over a low obstacle says nothing about it), both decayed by
+  ``1 - 1/accumulate_scans`` per scan. ``solid_factor = hits / (hits + passes)``.
+
+Each update bins the newest scan (full density) with the remembered points and runs the very
+kernels of :func:`~pivot_nav.terrain.geometry.assess_geometry` on the union (ground opening,
+band split, plane fits, cost fusion), so the cost rules are the same. Then rays clear: a
+remembered point in a band slice of its cell (``resolution / 2`` high) that a ray of the newest
+scan crossed, with no return of that scan in the slice, is dropped, so an obstacle that moved
+away is not lethal any more. Memory is bounded: a fixed grid, at most ``accumulate_scans``
+keyframes of voxelised points, a near field of a few metres.
+
+``accumulate_s = 0`` switches accumulation off: each update is exactly the single-scan map of
+``assess_geometry`` (same grid, same layers, cell for cell) plus the new layers from that scan's
+rays alone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pivot_nav.cloud import PointCloud
+from pivot_nav.config.geometry import GeometryConfig
+from pivot_nav.config.robot import RobotConfig
+from pivot_nav.costmap import Costmap
+from pivot_nav.terrain.geometry import Grid, pose_matrix, voxel_downsample
+
+__all__ = ["LocalMap", "single_scan_map"]
+
+# Time step assumed between scans that carry no stamp and come without a time (a 10 Hz LiDAR).
+_NOMINAL_DT_S = 0.1
+# Counters decayed below this are zero (no ray reached the cell within the memory).
+_COUNT_FLOOR = 1e-3
+
+
+@dataclass
+class _Keyframe:
+    pts: NDArray[np.float32]
+    t_s: float
+
+
+class LocalMap:
+    """A rolling, robot-centred local map in odom, fed scan by scan (see the module doc).
+
+    Args:
+        cfg: grid, ground, cost and accumulation parameters (``geometry``).
+        robot: platform whose height tops the clearance band (default: a Warthog).
+        near_m: the near field kept beyond the window (m, ``navigation.near_memory_m``); 0: none.
+
+    Calling the map (``local_map(scan, sensor_pose)``) is :meth:`update` with the scan's own
+    stamp as the time: the navigator's costmapper.
+    """
+
+    def __init__(self, cfg: GeometryConfig, *, robot: RobotConfig | None = None, near_m: float = 2.5) -> None:
+        self.cfg = cfg
+        self.robot_height = float((robot or RobotConfig()).height)
+        self.near_m = float(near_m)
+        self.accumulates = cfg.accumulate_s > 0
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget everything (the next scan starts a fresh map)."""
+        self._keyframes: list[_Keyframe] = []
+        self._near = np.zeros((0, 3), np.float32)
+        self._grid: Grid | None = None
+        self._moved = False
+        self._hits = np.zeros(0, np.float32)
+        self._passes = np.zeros(0, np.float32)
+        self._seen_t = np.zeros(0)
+        self._top = np.zeros(0)
+        self._t: float | None = None
+        self._kf_pose: tuple[float, float, float] | None = None
+        self.updates = 0
+
+    @property
+    def remembered_points(self) -> int:
+        """Points held in keyframes and the near field (the map's memory, besides its grids)."""
+        return int(sum(k.pts.shape[0] for k in self._keyframes) + self._near.shape[0])
+
+    @property
+    def keyframes(self) -> int:
+        """Keyframes held."""
+        return len(self._keyframes)
+
+    def __call__(self, scan: PointCloud, sensor_pose: Any) -> Costmap:
+        """:meth:`update` with the scan's stamp as its time (the navigator's costmapper)."""
+        return self.update(scan, sensor_pose)
+
+    # ------------------------------------------------------------------ update
+    def update(self, cloud: PointCloud, pose: Any, t_s: float | None = None) -> Costmap:
+        """Fuse one scan and return the costmap of the map as it now stands.
+
+        Args:
+            cloud: the scan in its sensor frame (organised clouds may hold NaN no-returns).
+            pose: pose of the sensor in odom (as :func:`~pivot_nav.terrain.assess_geometry`).
+            t_s: the scan's time (s); default its stamp, else 0.1 s after the previous scan.
+
+        Returns:
+            A :class:`Costmap` in odom (``geometry.size_x`` x ``size_y`` around the sensor) with
+            the layers and cost rules of ``assess_geometry`` plus ``solid_factor``,
+            ``observations`` and ``age_s``; ``meta`` holds what ``assess_geometry``'s does plus
+            ``keyframes``, ``points_remembered``, ``points_cleared``, ``rays`` and the stages
+            ``rays`` and ``clear``.
+
+        Raises:
+            TerrainError: the pose is malformed or not finite.
+        """
+        from pivot_nav.terrain import kernels, raykernels
+
+        cfg = self.cfg
+        clock = time.perf_counter
+        t0 = clock()
+        matrix = pose_matrix(pose)
+        sensor = np.ascontiguousarray(matrix[:3, 3])
+        t = self._time(cloud, t_s)
+        dt = 0.0 if self._t is None else max(0.0, t - self._t)
+        self._t = t
+        grid = self._lattice(sensor) if self.accumulates else Grid.centred(sensor[:2], cfg)
+        self._scroll(grid)
+        ncell = grid.height * grid.width
+        xyz, n_self = _self_crop(cloud, cfg)
+        args = (grid.origin_x, grid.origin_y, grid.resolution, grid.height, grid.width)
+        rays, n_nonfinite = raykernels.prefilter(xyz, matrix, sensor, cfg.min_range, cfg.max_range, *args)
+        if cfg.voxel_size > 0.0:
+            # As assess_geometry: downsample the whole scan, then the range and grid filter.
+            odom_pts, n_nonfinite = kernels.transform_finite(xyz, matrix)
+            live, _ = raykernels.prefilter(
+                voxel_downsample(odom_pts, cfg.voxel_size), _IDENTITY, sensor, cfg.min_range, cfg.max_range, *args
+            )
+        else:
+            live = rays
+        self._expire(t, sensor)
+        old = self._remembered()
+        if old.shape[0] and self._moved:
+            inside = raykernels.in_grid(old, *args)
+            if not inside.all():
+                self._drop(inside)
+                old = old[inside]
+        union = np.concatenate([live, old]) if old.shape[0] else live
+        t1 = clock()
+        pts, slot, slot_of, cells, zmin, _ = kernels.bin_scan(
+            union, _IDENTITY, sensor, 0.0, np.inf, *args
+        )  # every point is inside the grid and in range already: pts rows are union rows
+        t2 = clock()
+        ground = kernels.grey_opening(zmin.reshape(grid.shape), max(1, cfg.ground_window)).reshape(-1)
+        t3 = clock()
+        band_lo, band_hi = float(cfg.min_obstacle_height), self.robot_height + cfg.overhang_margin
+        bin_h = 0.5 * grid.resolution
+        decay = 1.0 - 1.0 / cfg.accumulate_scans if self.accumulates else 0.0
+        self._hits *= np.float32(decay)
+        self._passes *= np.float32(decay)
+        # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
+        ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
+        pass_bits, hit_bits, seen = raykernels.trace_rays(
+            ray_pts, sensor, ground, self._top, *args, band_lo, band_hi, bin_h, self._hits, self._passes, ray_w
+        )
+        t4 = clock()
+        n_cleared = 0
+        if old.shape[0]:
+            free = pass_bits & ~hit_bits
+            keep_old = raykernels.clear_mask(old, ground, free, *args, band_lo, band_hi, bin_h)
+            n_cleared = int(old.shape[0] - keep_old.sum())
+            if n_cleared:
+                keep = np.concatenate([np.ones(live.shape[0], bool), keep_old])
+                pts, slot = pts[keep], slot[keep]
+                self._drop(keep_old)
+        t5 = clock()
+        mom, band, over, top = kernels.classify_points(pts, slot, cells, ground, sensor, band_lo, band_hi)
+        t6 = clock()
+        slope, rough, surf, valid = kernels.fit_planes(
+            mom, cells, slot_of, grid.height, grid.width, cfg.plane_window // 2,
+            grid.origin_x - sensor[0], grid.origin_y - sensor[1], grid.resolution,
+            cfg.min_plane_points, cfg.min_plane_spread,
+        )  # fmt: skip
+        t7 = clock()
+        params = np.array(
+            [
+                cfg.min_obstacle_height, cfg.min_band_points, np.deg2rad(cfg.max_slope_deg), cfg.max_step,
+                cfg.max_roughness, cfg.slope_weight, cfg.roughness_weight, cfg.step_weight,
+                cfg.sparse_penalty, cfg.unknown_cost, grid.resolution**2, sensor[2],
+                cfg.slope_support,
+            ]
+        )  # fmt: skip
+        n_ground = np.ascontiguousarray(mom[:, 0])
+        cost, lethal, unknown, density, height, slope_l, rough_l, step_l = kernels.fuse_cells(
+            n_ground, band, top, cells, ground, surf, slope, rough, valid, grid.height, grid.width, params
+        )
+        t8 = clock()
+        # The obstacle tops the next scan's pass-throughs are judged against.
+        self._top = np.full(ncell, -np.inf)
+        has_band = band > 0
+        self._top[cells[has_band]] = top[has_band]
+        live_cells = cells[slot[: live.shape[0]]] if live.shape[0] else np.zeros(0, np.int64)
+        self._seen_t[seen] = t
+        self._seen_t[live_cells] = t
+        obs = self._hits + self._passes
+        low = obs < _COUNT_FLOOR
+        self._hits[low] = 0.0
+        self._passes[low] = 0.0
+        obs[low] = 0.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            solid = np.where(low, np.nan, self._hits / obs).astype(np.float32)
+        shape = grid.shape
+        costmap = Costmap(
+            cost=cost,
+            lethal=lethal,
+            unknown=unknown,
+            origin=(grid.origin_x, grid.origin_y),
+            resolution=grid.resolution,
+            slope=slope_l,
+            roughness=rough_l,
+            density=density,
+            height=height,
+            step=step_l,
+            solid_factor=solid.reshape(shape),
+            observations=obs.reshape(shape).copy(),
+            age_s=(t - self._seen_t).astype(np.float32).reshape(shape),
+            frame_id="odom",
+        )
+        self._keep(live, t, matrix)
+        self.updates += 1
+        dropped = (
+            max(cloud.dropped_nonfinite, n_nonfinite)
+            if cloud.is_organised
+            else cloud.dropped_nonfinite + n_nonfinite
+        )
+        t9 = clock()
+        costmap.meta.update(
+            points_in=len(cloud),
+            points_used=int(live.shape[0]),
+            points_remembered=int(old.shape[0] - n_cleared),
+            points_cleared=n_cleared,
+            keyframes=len(self._keyframes),
+            rays=int(rays.shape[0]),
+            rays_traced=int(ray_pts.shape[0]),
+            dt_s=dt,
+            dropped_nonfinite=int(dropped),
+            dropped_self=n_self,
+            points_ground=int(n_ground.sum()),
+            points_band=int(band.sum()),
+            points_overhang=int(over.sum()),
+            cells_observed=int(cells.shape[0]),
+            stages_ms={
+                "setup": 1e3 * (t1 - t0),
+                "bin": 1e3 * (t2 - t1),
+                "ground": 1e3 * (t3 - t2),
+                "rays": 1e3 * (t4 - t3),
+                "clear": 1e3 * (t5 - t4),
+                "classify": 1e3 * (t6 - t5),
+                "planes": 1e3 * (t7 - t6),
+                "fuse": 1e3 * (t8 - t7),
+                "costmap": 1e3 * (t9 - t8),
+            },
+            elapsed_ms=1e3 * (clock() - t0),
+        )
+        return costmap
+
+    # ------------------------------------------------------------------ internals
+    def _time(self, cloud: PointCloud, t_s: float | None) -> float:
+        if t_s is not None:
+            return float(t_s)
+        if cloud.stamp_ns:
+            return float(cloud.stamp_ns) * 1e-9
+        return 0.0 if self._t is None else self._t + _NOMINAL_DT_S
+
+    def _lattice(self, sensor: NDArray[np.float64]) -> Grid:
+        """The grid around the sensor with its origin on the resolution's lattice (so it scrolls
+        by whole cells)."""
+        g = Grid.centred(sensor[:2], self.cfg)
+        r = g.resolution
+        return Grid(round(g.origin_x / r) * r, round(g.origin_y / r) * r, r, g.height, g.width)
+
+    def _scroll(self, grid: Grid) -> None:
+        """Move the per-cell state onto ``grid`` (whole cells; what falls off is forgotten)."""
+        old = self._grid
+        self._grid = grid
+        self._moved = old is None or old != grid
+        ncell = grid.height * grid.width
+        if old is None or old.shape != grid.shape or not self.accumulates:
+            self._hits = np.zeros(ncell, np.float32)
+            self._passes = np.zeros(ncell, np.float32)
+            self._seen_t = np.full(ncell, np.nan)
+            self._top = np.full(ncell, -np.inf)
+            return
+        dj = round((grid.origin_x - old.origin_x) / grid.resolution)
+        di = round((grid.origin_y - old.origin_y) / grid.resolution)
+        if di == 0 and dj == 0:
+            return
+        shape = grid.shape
+        self._hits = _shift(self._hits.reshape(shape), di, dj, 0.0).reshape(-1)
+        self._passes = _shift(self._passes.reshape(shape), di, dj, 0.0).reshape(-1)
+        self._seen_t = _shift(self._seen_t.reshape(shape), di, dj, np.nan).reshape(-1)
+        self._top = _shift(self._top.reshape(shape), di, dj, -np.inf).reshape(-1)
+
+    def _expire(self, t: float, sensor: NDArray[np.float64]) -> None:
+        """Drop keyframes past the window; keep their near-field points; drop far near-field ones."""
+        from pivot_nav.terrain import raykernels
+
+        if not self.accumulates:
+            return
+        cfg = self.cfg
+        gone = [k.pts for k in self._keyframes if t - k.t_s > cfg.accumulate_s]
+        keep = [k for k in self._keyframes if t - k.t_s <= cfg.accumulate_s]
+        # The newest scan may become the newest keyframe: room for accumulate_scans - 1 old ones.
+        excess = len(keep) - (cfg.accumulate_scans - 1)
+        if excess > 0:
+            gone.extend(k.pts for k in keep[:excess])
+            keep = keep[excess:]
+        self._keyframes = keep
+        near = self._near
+        if self.near_m > 0 and gone:
+            near = np.concatenate([near, *gone])
+            near, _ = raykernels.voxel_centroids(near, max(self.cfg.keyframe_voxel, 0.5 * self.cfg.resolution))
+        if near.shape[0]:
+            d2 = (near[:, 0] - sensor[0]) ** 2 + (near[:, 1] - sensor[1]) ** 2
+            near = np.ascontiguousarray(near[d2 <= self.near_m**2])
+        self._near = near
+
+    def _remembered(self) -> NDArray[np.float32]:
+        parts = [k.pts for k in self._keyframes]
+        if self._near.shape[0]:
+            parts.append(self._near)
+        if not parts:
+            return np.zeros((0, 3), np.float32)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def _drop(self, keep: NDArray[np.bool_]) -> None:
+        """Apply the keep mask of :meth:`_remembered`'s points to the keyframes and the near field."""
+        at = 0
+        for kf in self._keyframes:
+            n = kf.pts.shape[0]
+            kf.pts = np.ascontiguousarray(kf.pts[keep[at : at + n]])
+            at += n
+        if self._near.shape[0]:
+            self._near = np.ascontiguousarray(self._near[keep[at:]])
+
+    def _keep(self, live: NDArray[np.float32], t: float, matrix: NDArray[np.float64]) -> None:
+        """Make the newest scan a keyframe when the sensor has moved or turned enough."""
+        from pivot_nav.terrain import raykernels
+
+        if not self.accumulates:
+            return
+        x, y = float(matrix[0, 3]), float(matrix[1, 3])
+        yaw = math.atan2(float(matrix[1, 0]), float(matrix[0, 0]))
+        last = self._kf_pose
+        if last is not None and self._keyframes:
+            turned = abs(math.remainder(yaw - last[2], 2 * math.pi))
+            if math.hypot(x - last[0], y - last[1]) < self.cfg.keyframe_m and turned < math.radians(
+                self.cfg.keyframe_deg
+            ):
+                return
+        pts = raykernels.voxel_centroids(live, self.cfg.keyframe_voxel)[0] if self.cfg.keyframe_voxel > 0 else live
+        self._keyframes.append(_Keyframe(np.ascontiguousarray(pts), t))
+        self._kf_pose = (x, y, yaw)
+        while len(self._keyframes) > self.cfg.accumulate_scans:
+            self._keyframes.pop(0)
+
+
+def single_scan_map(
+    cloud: PointCloud, pose: Any, cfg: GeometryConfig, *, robot: RobotConfig | None = None
+) -> Costmap:
+    """The costmap of one scan with the ray layers: ``assess_geometry``'s map, cell for cell,
+    plus ``solid_factor``, ``observations`` and ``age_s`` from that scan's rays."""
+    one = cfg.model_copy(update={"accumulate_s": 0.0})
+    return LocalMap(one, robot=robot, near_m=0.0).update(cloud, pose, t_s=0.0)
+
+
+_IDENTITY = np.eye(4)
+
+
+def _self_crop(cloud: PointCloud, cfg: GeometryConfig) -> tuple[NDArray[np.float32], int]:
+    """The cloud's points without those inside ``cfg.self_crop`` (sensor frame) and their count."""
+    xyz = np.ascontiguousarray(cloud.xyz, dtype=np.float32)
+    if cfg.self_crop is None:
+        return xyz, 0
+    x0, x1, y0, y1, z0, z1 = cfg.self_crop
+    inside = (
+        (xyz[:, 0] > x0) & (xyz[:, 0] < x1) & (xyz[:, 1] > y0) & (xyz[:, 1] < y1)
+        & (xyz[:, 2] > z0) & (xyz[:, 2] < z1)
+    )  # fmt: skip
+    n = int(inside.sum())
+    return (np.ascontiguousarray(xyz[~inside]), n) if n else (xyz, 0)
+
+
+def _shift(a: NDArray[Any], di: int, dj: int, fill: float) -> NDArray[Any]:
+    """``out[i, j] = a[i + di, j + dj]`` (``fill`` where that falls outside ``a``)."""
+    h, w = a.shape
+    out = np.full_like(a, fill)
+    if abs(di) >= h or abs(dj) >= w:
+        return out
+    src_i = slice(max(di, 0), h + min(di, 0))
+    dst_i = slice(max(-di, 0), h + min(-di, 0))
+    src_j = slice(max(dj, 0), w + min(dj, 0))
+    dst_j = slice(max(-dj, 0), w + min(-dj, 0))
+    out[dst_i, dst_j] = a[src_i, src_j]
+    return out

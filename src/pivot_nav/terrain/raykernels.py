@@ -1,0 +1,344 @@
+"""Numba kernels of the rolling local map (compiled on first call, cached on disk).
+
+:mod:`pivot_nav.terrain.localmap` calls them on each scan: :func:`prefilter` (odom transform,
+range and grid filter), :func:`voxel_centroids` (a keyframe's bounded copy),
+:func:`trace_rays` (hits and pass-throughs in the clearance band, cell-exact) and
+:func:`clear_mask` (remembered points a ray has since passed through). Grids are flattened
+row-major (cell = i * width + j, row i along y, column j along x), as in
+:mod:`pivot_nav.terrain.kernels`.
+
+Pass bits: the clearance band of a cell (``ground + band_lo`` .. ``ground + band_hi``) is cut
+into at most 32 slices of ``bin_h`` metres; a ray that crosses the cell sets the bits of the
+slices its chord spans, a return that ends in the band sets the bit of its slice. A cell is a
+2.5-D column, not a voxel: what a ray says is free is the slices it crossed, not the column.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+__all__ = ["clear_mask", "in_grid", "prefilter", "trace_rays", "voxel_centroids"]
+
+MAX_BITS = 32
+
+
+@njit(cache=True)
+def prefilter(
+    xyz: NDArray[np.float32],
+    matrix: NDArray[np.float64],
+    sensor: NDArray[np.float64],
+    min_range: float,
+    max_range: float,
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    height: int,
+    width: int,
+) -> tuple[NDArray[np.float32], int]:
+    """``R p + t`` of the finite points within [min_range, max_range] of ``sensor`` (odom) that
+    fall inside the grid; returns (M, 3) float32 odom points and the
+    non-finite count. Rounding as :func:`pivot_nav.terrain.kernels.bin_scan`."""
+    n = xyz.shape[0]
+    out = np.empty((n, 3), dtype=np.float32)
+    r00, r01, r02, tx = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
+    r10, r11, r12, ty = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
+    r20, r21, r22, tz = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
+    r2_lo = min_range * min_range
+    r2_hi = max_range * max_range
+    inv = 1.0 / resolution
+    m = 0
+    nonfinite = 0
+    for k in range(n):
+        px = np.float64(xyz[k, 0])
+        py = np.float64(xyz[k, 1])
+        pz = np.float64(xyz[k, 2])
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+            nonfinite += 1
+            continue
+        xf = np.float32(r00 * px + r01 * py + r02 * pz + tx)
+        yf = np.float32(r10 * px + r11 * py + r12 * pz + ty)
+        zf = np.float32(r20 * px + r21 * py + r22 * pz + tz)
+        dx = np.float64(xf) - sensor[0]
+        dy = np.float64(yf) - sensor[1]
+        dz = np.float64(zf) - sensor[2]
+        r2 = dx * dx + dy * dy + dz * dz
+        if r2 < r2_lo or r2 > r2_hi:
+            continue
+        fj = math.floor((np.float64(xf) - origin_x) * inv)
+        fi = math.floor((np.float64(yf) - origin_y) * inv)
+        if fi < 0 or fj < 0 or fi >= height or fj >= width:
+            continue
+        out[m, 0] = xf
+        out[m, 1] = yf
+        out[m, 2] = zf
+        m += 1
+    return out[:m], nonfinite
+
+
+@njit(cache=True)
+def voxel_centroids(pts: NDArray[np.float32], voxel: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Centroid of the points in each ``voxel``-edged cube (an open-addressing hash, O(N)) and
+    how many points each merged.
+
+    The same centroids as :func:`pivot_nav.terrain.geometry.voxel_downsample` up to their
+    order, without a sort."""
+    n = pts.shape[0]
+    if n == 0 or voxel <= 0.0:
+        return pts.copy(), np.ones(n, dtype=np.float32)
+    size = 1
+    while size < 2 * n:
+        size *= 2
+    mask = size - 1
+    keys = np.full(size, -1, dtype=np.int64)
+    idx = np.empty(size, dtype=np.int64)
+    sums = np.zeros((n, 3))
+    counts = np.zeros(n, dtype=np.int64)
+    inv = 1.0 / voxel
+    used = 0
+    off = 1 << 20
+    for k in range(n):
+        ix = np.int64(math.floor(np.float64(pts[k, 0]) * inv)) + off
+        iy = np.int64(math.floor(np.float64(pts[k, 1]) * inv)) + off
+        iz = np.int64(math.floor(np.float64(pts[k, 2]) * inv)) + off
+        key = (ix << 42) | (iy << 21) | iz
+        h = (key * np.int64(-7046029254386353131)) >> np.int64(20)
+        h = h & mask
+        while True:
+            if keys[h] == key:
+                slot = idx[h]
+                break
+            if keys[h] < 0:
+                keys[h] = key
+                idx[h] = used
+                slot = used
+                used += 1
+                break
+            h = (h + 1) & mask
+        sums[slot, 0] += pts[k, 0]
+        sums[slot, 1] += pts[k, 1]
+        sums[slot, 2] += pts[k, 2]
+        counts[slot] += 1
+    out = np.empty((used, 3), dtype=np.float32)
+    w = np.empty(used, dtype=np.float32)
+    for s in range(used):
+        c = 1.0 / counts[s]
+        out[s, 0] = sums[s, 0] * c
+        out[s, 1] = sums[s, 1] * c
+        out[s, 2] = sums[s, 2] * c
+        w[s] = counts[s]
+    return out, w
+
+
+@njit(cache=True)
+def _slice_bits(zl: float, zh: float, lo: float, bin_h: float, nbits: int) -> np.uint32:
+    """Bits of the band slices that [zl, zh] (already clipped to the band) spans."""
+    b0 = min(max(int(math.floor((zl - lo) / bin_h)), 0), nbits - 1)
+    b1 = min(max(int(math.floor((zh - lo) / bin_h)), 0), nbits - 1)
+    upto = (np.uint64(1) << np.uint64(b1 + 1)) - np.uint64(1)
+    below = (np.uint64(1) << np.uint64(b0)) - np.uint64(1)
+    return np.uint32(upto & ~below)
+
+
+@njit(cache=True)
+def trace_rays(
+    pts: NDArray[np.float32],
+    sensor: NDArray[np.float64],
+    ground: NDArray[np.float64],
+    top: NDArray[np.float64],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    height: int,
+    width: int,
+    band_lo: float,
+    band_hi: float,
+    bin_h: float,
+    hits: NDArray[np.float32],
+    passes: NDArray[np.float32],
+    weight: NDArray[np.float32],
+) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_]]:
+    """Trace every return from the sensor through the grid (Amanatides-Woo, cell-exact).
+
+    A return whose height above its cell's ground lies in (band_lo, band_hi] is a *hit* of
+    its cell. Along the way, each cell the ray's chord crosses inside that cell's band is a
+    *pass-through*; it counts in ``passes`` only where it runs below the cell's obstacle top
+    (``top``: absolute z of the highest band point the map holds, or of this scan's hits; -inf
+    where none, then the whole band counts): a ray over a low obstacle says nothing about it.
+    The ray stops where it leaves the band (below it while descending, above it while rising)
+    or the grid; cells without a ground estimate take the last one met along the ray (the
+    return's own cell's first), and a ray with none at all is skipped.
+
+    Each return stands for ``weight[k]`` rays (the returns a voxel centroid merged; the rays
+    of one voxel cross the same cells). ``hits`` and ``passes`` (H*W,) are incremented in place. Returns (pass bits, hit bits,
+    observed mask), each (H*W,): the band slices crossed by rays / holding this scan's hits,
+    and the cells any ray reached in their band.
+    """
+    ncell = height * width
+    nbits = max(1, min(MAX_BITS, int(math.ceil((band_hi - band_lo) / bin_h - 1e-9))))
+    pass_bits = np.zeros(ncell, dtype=np.uint32)
+    hit_bits = np.zeros(ncell, dtype=np.uint32)
+    seen = np.zeros(ncell, dtype=np.bool_)
+    ref_top = top.copy()
+    inv = 1.0 / resolution
+    sx, sy, sz = sensor[0], sensor[1], sensor[2]
+    ci0 = int(math.floor((sy - origin_y) * inv))
+    cj0 = int(math.floor((sx - origin_x) * inv))
+    if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
+        return pass_bits, hit_bits, seen
+    n = pts.shape[0]
+    end_cell = np.empty(n, dtype=np.int64)
+    # First pass: the hits, and this scan's obstacle tops (an obstacle first seen now counts).
+    for k in range(n):
+        px = np.float64(pts[k, 0])
+        py = np.float64(pts[k, 1])
+        pz = np.float64(pts[k, 2])
+        ei = int(math.floor((py - origin_y) * inv))
+        ej = int(math.floor((px - origin_x) * inv))
+        if ei < 0 or ej < 0 or ei >= height or ej >= width:
+            end_cell[k] = -1
+            continue
+        c = ei * width + ej
+        end_cell[k] = c
+        g = ground[c]
+        if not math.isfinite(g):
+            continue
+        h = pz - g
+        if h > band_lo and h <= band_hi:
+            hits[c] += weight[k]
+            hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, bin_h, nbits)
+            seen[c] = True
+            if pz > ref_top[c]:
+                ref_top[c] = pz
+    for k in range(n):
+        ce = end_cell[k]
+        if ce < 0:
+            continue
+        px = np.float64(pts[k, 0])
+        py = np.float64(pts[k, 1])
+        pz = np.float64(pts[k, 2])
+        g_last = ground[ce]
+        wk = weight[k]
+        dx = px - sx
+        dy = py - sy
+        dz = pz - sz
+        ci, cj = ci0, cj0
+        step_j = 1 if dx > 0 else -1
+        step_i = 1 if dy > 0 else -1
+        if dx != 0.0:
+            t_dx = resolution / abs(dx)
+            edge_x = origin_x + (cj + (1 if dx > 0 else 0)) * resolution
+            t_mx = (edge_x - sx) / dx
+        else:
+            t_dx = np.inf
+            t_mx = np.inf
+        if dy != 0.0:
+            t_dy = resolution / abs(dy)
+            edge_y = origin_y + (ci + (1 if dy > 0 else 0)) * resolution
+            t_my = (edge_y - sy) / dy
+        else:
+            t_dy = np.inf
+            t_my = np.inf
+        t0 = 0.0
+        while True:
+            c = ci * width + cj
+            if c == ce:
+                break  # the return's own cell: a hit (counted above) or ground, never a pass
+            t1 = min(t_mx, t_my, 1.0)
+            g = ground[c]
+            if math.isfinite(g):
+                g_last = g
+            else:
+                g = g_last
+            if math.isfinite(g):
+                za = sz + t0 * dz
+                zb = sz + t1 * dz
+                zl = za if za < zb else zb
+                zh = zb if za < zb else za
+                lo = g + band_lo
+                hi = g + band_hi
+                if zh <= lo and dz <= 0.0:
+                    break  # under the band, descending: the ray meets the ground
+                if zl > hi and dz >= 0.0:
+                    break  # over the band, rising: it never comes back
+                if zh > lo and zl < hi:
+                    pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, bin_h, nbits)
+                    seen[c] = True
+                    tc = ref_top[c]
+                    if not (tc > -np.inf) or zl < tc:
+                        passes[c] += wk
+            if t1 >= 1.0:
+                break
+            if t_mx < t_my:
+                cj += step_j
+                t0 = t_mx
+                t_mx += t_dx
+            else:
+                ci += step_i
+                t0 = t_my
+                t_my += t_dy
+            if ci < 0 or cj < 0 or ci >= height or cj >= width:
+                break
+    return pass_bits, hit_bits, seen
+
+
+@njit(cache=True)
+def clear_mask(
+    pts: NDArray[np.float32],
+    ground: NDArray[np.float64],
+    free_bits: NDArray[np.uint32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    height: int,
+    width: int,
+    band_lo: float,
+    band_hi: float,
+    bin_h: float,
+) -> NDArray[np.bool_]:
+    """Which remembered points to keep: inside the grid, and not in a band slice of their cell
+    that a ray of this scan crossed without a hit there (``free_bits`` = pass bits and not
+    hit bits). Ground-band points and overhangs are kept (a ray over the ground clears no
+    ground)."""
+    n = pts.shape[0]
+    keep = np.ones(n, dtype=np.bool_)
+    nbits = max(1, min(MAX_BITS, int(math.ceil((band_hi - band_lo) / bin_h - 1e-9))))
+    inv = 1.0 / resolution
+    for k in range(n):
+        i = int(math.floor((np.float64(pts[k, 1]) - origin_y) * inv))
+        j = int(math.floor((np.float64(pts[k, 0]) - origin_x) * inv))
+        if i < 0 or j < 0 or i >= height or j >= width:
+            keep[k] = False
+            continue
+        c = i * width + j
+        fb = free_bits[c]
+        if fb == 0:
+            continue
+        g = ground[c]
+        if not math.isfinite(g):
+            continue
+        h = np.float64(pts[k, 2]) - g
+        if h <= band_lo or h > band_hi:
+            continue
+        b = min(max(int(math.floor((h - band_lo) / bin_h)), 0), nbits - 1)
+        if (fb >> np.uint32(b)) & np.uint32(1):
+            keep[k] = False
+    return keep
+
+
+@njit(cache=True)
+def in_grid(
+    pts: NDArray[np.float32], origin_x: float, origin_y: float, resolution: float, height: int, width: int
+) -> NDArray[np.bool_]:
+    """Which points fall inside the grid (binned as :func:`pivot_nav.terrain.kernels.bin_scan` does)."""
+    n = pts.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    inv = 1.0 / resolution
+    for k in range(n):
+        fi = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
+        fj = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
+        out[k] = fi >= 0 and fj >= 0 and fi < height and fj < width
+    return out
