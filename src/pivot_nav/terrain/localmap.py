@@ -22,8 +22,10 @@ Each update bins the newest scan (full density) with the remembered points and r
 kernels of :func:`~pivot_nav.terrain.geometry.assess_geometry` on the union (ground opening,
 band split, plane fits, cost fusion), so the cost rules are the same. Then rays clear: a
 remembered point in a band slice of its cell (``resolution / 2`` high) that a ray of the newest
-scan crossed, with no return of that scan in the slice, is dropped, so an obstacle that moved
-away is not lethal any more. Memory is bounded: a fixed grid, at most ``accumulate_scans``
+scan crossed, with no return of that scan in the slice, is dropped, and so is every band point
+of a cell whose lowest slice a ray crossed with no return of the scan anywhere in its band (the
+ray ran under what was remembered there), so an obstacle that moved away is not lethal any
+more. A ray passing over a low obstacle clears nothing below it. Memory is bounded: a fixed grid, at most ``accumulate_scans``
 keyframes of voxelised points, a near field of a few metres.
 
 ``accumulate_s = 0`` switches accumulation off: each update is exactly the single-scan map of
@@ -143,15 +145,21 @@ class LocalMap:
         ncell = grid.height * grid.width
         xyz, n_self = _self_crop(cloud, cfg)
         args = (grid.origin_x, grid.origin_y, grid.resolution, grid.height, grid.width)
-        rays, n_nonfinite = raykernels.prefilter(xyz, matrix, sensor, cfg.min_range, cfg.max_range, *args)
+        # Rays: every return in range (one beyond the grid is traced to its edge); the points
+        # binned: those inside the grid.
+        rays, n_nonfinite = raykernels.prefilter(
+            xyz, matrix, sensor, cfg.min_range, cfg.max_range, *args, False
+        )
         if cfg.voxel_size > 0.0:
             # As assess_geometry: downsample the whole scan, then the range and grid filter.
             odom_pts, n_nonfinite = kernels.transform_finite(xyz, matrix)
             live, _ = raykernels.prefilter(
-                voxel_downsample(odom_pts, cfg.voxel_size), _IDENTITY, sensor, cfg.min_range, cfg.max_range, *args
-            )
+                voxel_downsample(odom_pts, cfg.voxel_size), _IDENTITY, sensor, cfg.min_range,
+                cfg.max_range, *args, True,
+            )  # fmt: skip
         else:
-            live = rays
+            inside = raykernels.in_grid(rays, *args)
+            live = rays if inside.all() else np.ascontiguousarray(rays[inside])
         self._expire(t, sensor)
         old = self._remembered()
         if old.shape[0] and self._moved:
@@ -180,8 +188,7 @@ class LocalMap:
         t4 = clock()
         n_cleared = 0
         if old.shape[0]:
-            free = pass_bits & ~hit_bits
-            keep_old = raykernels.clear_mask(old, ground, free, *args, band_lo, band_hi, bin_h)
+            keep_old = raykernels.clear_mask(old, ground, pass_bits, hit_bits, *args, band_lo, band_hi, bin_h)
             n_cleared = int(old.shape[0] - keep_old.sum())
             if n_cleared:
                 keep = np.concatenate([np.ones(live.shape[0], bool), keep_old])

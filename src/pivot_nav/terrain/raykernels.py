@@ -38,9 +38,10 @@ def prefilter(
     resolution: float,
     height: int,
     width: int,
+    grid_only: bool,
 ) -> tuple[NDArray[np.float32], int]:
     """``R p + t`` of the finite points within [min_range, max_range] of ``sensor`` (odom) that
-    fall inside the grid; returns (M, 3) float32 odom points and the
+    fall inside the grid (any, without ``grid_only``); returns (M, 3) float32 odom points and the
     non-finite count. Rounding as :func:`pivot_nav.terrain.kernels.bin_scan`."""
     n = xyz.shape[0]
     out = np.empty((n, 3), dtype=np.float32)
@@ -70,7 +71,7 @@ def prefilter(
             continue
         fj = math.floor((np.float64(xf) - origin_x) * inv)
         fi = math.floor((np.float64(yf) - origin_y) * inv)
-        if fi < 0 or fj < 0 or fi >= height or fj >= width:
+        if grid_only and (fi < 0 or fj < 0 or fi >= height or fj >= width):
             continue
         out[m, 0] = xf
         out[m, 1] = yf
@@ -168,8 +169,9 @@ def trace_rays(
     *pass-through*; it counts in ``passes`` only where it runs below the cell's obstacle top
     (``top``: absolute z of the highest band point the map holds, or of this scan's hits; -inf
     where none, then the whole band counts): a ray over a low obstacle says nothing about it.
-    The ray stops where it leaves the band (below it while descending, above it while rising)
-    or the grid; cells without a ground estimate take the last one met along the ray (the
+    A ground return's own cell counts a pass-through when the ray came down through its band
+    there. The ray stops where it leaves the band (below it while descending, above it while rising)
+    or the grid (a return beyond the grid is traced to its edge); cells without a ground estimate take the last one met along the ray (the
     return's own cell's first), and a ray with none at all is skipped.
 
     Each return stands for ``weight[k]`` rays (the returns a voxel centroid merged; the rays
@@ -215,12 +217,10 @@ def trace_rays(
                 ref_top[c] = pz
     for k in range(n):
         ce = end_cell[k]
-        if ce < 0:
-            continue
         px = np.float64(pts[k, 0])
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
-        g_last = ground[ce]
+        g_last = ground[ce] if ce >= 0 else ground[ci0 * width + cj0]
         wk = weight[k]
         dx = px - sx
         dy = py - sy
@@ -246,7 +246,20 @@ def trace_rays(
         while True:
             c = ci * width + cj
             if c == ce:
-                break  # the return's own cell: a hit (counted above) or ground, never a pass
+                # The return's own cell: a hit (counted above); or a ground return whose ray came
+                # down through the cell's band (through grass, say) and passed there.
+                g = ground[c]
+                if math.isfinite(g) and pz - g <= band_lo:
+                    za = sz + t0 * dz
+                    lo = g + band_lo
+                    hi = g + band_hi
+                    if za > lo:
+                        pass_bits[c] |= _slice_bits(lo, min(za, hi), lo, bin_h, nbits)
+                        seen[c] = True
+                        tc = ref_top[c]
+                        if not (tc > -np.inf) or lo < tc:
+                            passes[c] += wk
+                break
             t1 = min(t_mx, t_my, 1.0)
             g = ground[c]
             if math.isfinite(g):
@@ -289,7 +302,8 @@ def trace_rays(
 def clear_mask(
     pts: NDArray[np.float32],
     ground: NDArray[np.float64],
-    free_bits: NDArray[np.uint32],
+    pass_bits: NDArray[np.uint32],
+    hit_bits: NDArray[np.uint32],
     origin_x: float,
     origin_y: float,
     resolution: float,
@@ -300,9 +314,11 @@ def clear_mask(
     bin_h: float,
 ) -> NDArray[np.bool_]:
     """Which remembered points to keep: inside the grid, and not in a band slice of their cell
-    that a ray of this scan crossed without a hit there (``free_bits`` = pass bits and not
-    hit bits). Ground-band points and overhangs are kept (a ray over the ground clears no
-    ground)."""
+    that a ray of this scan crossed without a hit there. A cell whose lowest slice a ray crossed,
+    with no return of this scan anywhere in its band, loses all its band points: the ray ran
+    under whatever was remembered there, and nothing answered (a LiDAR rarely gets a ray
+    through the slices at its own height, which only far returns cross). Ground-band points
+    and overhangs are kept (a ray over the ground clears no ground)."""
     n = pts.shape[0]
     keep = np.ones(n, dtype=np.bool_)
     nbits = max(1, min(MAX_BITS, int(math.ceil((band_hi - band_lo) / bin_h - 1e-9))))
@@ -314,9 +330,11 @@ def clear_mask(
             keep[k] = False
             continue
         c = i * width + j
-        fb = free_bits[c]
+        fb = pass_bits[c] & ~hit_bits[c]
         if fb == 0:
             continue
+        if hit_bits[c] == 0 and (pass_bits[c] & np.uint32(1)):
+            fb = np.uint32(0xFFFFFFFF)
         g = ground[c]
         if not math.isfinite(g):
             continue
