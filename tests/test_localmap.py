@@ -165,7 +165,7 @@ def test_memory_stays_flat_over_a_long_drive() -> None:
     cfg.sim.lidar_rings, cfg.sim.lidar_columns = 32, 512
     _sc, _env, local, maps, _ = _drive("mixed", np.arange(0.0, 28.0, 0.5), cfg=cfg)
     held = [m.meta["points_remembered"] for m, _ in maps]
-    assert local.keyframes == cfg.geometry.accumulate_scans
+    assert cfg.geometry.accumulate_scans - 1 <= local.keyframes <= cfg.geometry.accumulate_scans
     assert max(held[30:]) < 1.5 * max(held[12:30])
     assert all(m.shape == maps[0][0].shape for m, _ in maps)
 

@@ -102,7 +102,7 @@ class GeometryConfig(Section):
         ),
     )
     accumulate_scans: int = Field(
-        10,
+        6,
         ge=1,
         description=(
             "Most keyframes the local map keeps (the newest scan included): with keyframe_m, "
@@ -111,7 +111,7 @@ class GeometryConfig(Section):
         ),
     )
     keyframe_m: float = Field(
-        0.5,
+        1.0,
         ge=0,
         description=(
             "A scan becomes a keyframe when the sensor has moved this far (m) or turned "
