@@ -1,4 +1,4 @@
-"""Benchmark: ``assess_geometry`` on organised Ouster-like scans, single thread.
+"""Benchmark: ``assess_geometry`` and the local map on organised Ouster-like scans, single thread.
 
 Cases: the monoforce forest scan (128 x 1024, when the sample data is present) and a
 synthetic scan of the same size on the default 40 m x 40 m grid at 0.2 m; and the closed-loop
@@ -10,6 +10,12 @@ idle ray-marching worker threads). Printed beside a floor measured in the same r
 ``np.bincount`` over the same points' cell keys) and the ratio, the median time of each
 stage (``Costmap.meta["stages_ms"]``) and the peak extra memory of one call (tracemalloc, numba allocations
 included). Target: median <= 10 ms, memory < 100 MB. Nothing is asserted.
+
+The local map (``terrain.LocalMap``): the same scans through ``single_scan_map`` (one scan
+with its rays traced), and the fused update on a drive of simulated woods scans, 64 x 1024 and
+128 x 1024 on the default 40 m x 40 m grid, 0.5 m apart (a keyframe every other scan): each
+update timed after the window has filled, beside the single-scan ``assess_geometry`` of the
+same scans and the floor. Targets: 10 ms (64 x 1024), 20 ms (128 x 1024).
 
 Run: ``python benchmarks/bench_costmap.py [--runs N]``
 """
@@ -157,10 +163,80 @@ def _bench(name: str, cloud: Any, pose: Any, grid: dict[str, float], runs: int) 
     return {"median_ms": w, "cpu_ms": c, "floor_ms": fw, "floor_cpu_ms": fc, "peak_mb": peak_mb}
 
 
+def _drive_scans(rings: int, n: int) -> list[tuple[Any, Any]] | None:
+    """``n`` woods scans 0.5 m apart along the route (64 or 128 rings x 1024), or None."""
+    try:
+        from pivot_nav.config import PivotConfig
+        from pivot_nav.sim.env import SimEnvironment
+        from pivot_nav.sim.scenario import make_route
+    except ImportError:
+        return None
+    cfg = PivotConfig.model_validate({"sim": {"lidar_rings": rings, "lidar_columns": 1024}})
+    env = SimEnvironment(make_route(0, "woods", cfg), cfg, seed=0)
+    env.reset()
+    out = []
+    for k in range(n):
+        env.teleport_along_path(5.0 + 0.5 * k)
+        out.append((env.scan(record=False), env.sensor_pose()))
+    return out
+
+
+def _bench_fused(name: str, scans: list[tuple[Any, Any]], runs: int, target_ms: float) -> dict[str, float]:
+    from pivot_nav.config import GeometryConfig
+    from pivot_nav.terrain import LocalMap, assess_geometry, single_scan_map
+
+    cfg = GeometryConfig()
+    warm = 2 * cfg.accumulate_scans  # keyframes every other scan: the window is full after this
+    for cloud, pose in scans[:3]:
+        assess_geometry(cloud, pose, cfg)
+        single_scan_map(cloud, pose, cfg)
+    local = LocalMap(cfg)
+    fused, fused_cpu, single, rays1, floor, remembered = [], [], [], [], [], []
+    stages: dict[str, list[float]] = {}
+    for k, (cloud, pose) in enumerate(scans):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        m = local.update(cloud, pose, t_s=0.5 * k)
+        t1, c1 = time.perf_counter(), time.thread_time()
+        if k < warm:
+            continue
+        assess_geometry(cloud, pose, cfg)
+        t2 = time.perf_counter()
+        single_scan_map(cloud, pose, cfg)
+        t3 = time.perf_counter()
+        keys, ncell = _floor_keys(cloud, pose, cfg)
+        t4 = time.perf_counter()
+        np.bincount(keys, minlength=ncell)
+        t5 = time.perf_counter()
+        fused.append(1e3 * (t1 - t0))
+        fused_cpu.append(1e3 * (c1 - c0))
+        single.append(1e3 * (t2 - t1))
+        rays1.append(1e3 * (t3 - t2))
+        floor.append(1e3 * (t5 - t4))
+        remembered.append(m.meta["points_remembered"])
+        for stage, ms in m.meta["stages_ms"].items():
+            stages.setdefault(stage, []).append(ms)
+        if len(fused) >= runs:
+            break
+    med = statistics.median
+    w = med(fused)
+    met = "met" if w <= target_ms else "NOT met"
+    print(
+        f"{name:16s} fused update (n={len(fused)}, {local.keyframes} keyframes, "
+        f"{med(remembered):.0f} points remembered)\n"
+        f"    wall median {w:6.2f} ms  min {min(fused):5.2f}  max {max(fused):6.2f}  cpu median "
+        f"{med(fused_cpu):6.2f} ms  [target <= {target_ms:.0f} ms: {met}]\n"
+        f"    single scan: assess_geometry {med(single):6.2f} ms, with rays (single_scan_map) "
+        f"{med(rays1):6.2f} ms; floor {med(floor):5.3f} ms"
+    )
+    print("    stages (wall median ms): " + "  ".join(f"{k} {med(v):.2f}" for k, v in stages.items()))
+    return {"fused_ms": w, "single_ms": med(single), "rays_single_ms": med(rays1), "floor_ms": med(floor)}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Time the geometric costmap on the sample, synthetic and simulated scans; print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=30, help="timed runs per scan (>= 20)")
+    parser.add_argument("--no-fused", action="store_true", help="skip the local map's fused update")
     args = parser.parse_args(argv)
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # the kernels are serial; keep numba to one core
     default = {"size_x": 40.0, "size_y": 40.0}
@@ -175,6 +251,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"assess_geometry at 0.2 m, single thread, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
     for name, cloud, pose, grid in scans:
         _bench(name, cloud, pose, grid, max(20, args.runs))
+    if args.no_fused:
+        return 0
+    print("local map (terrain.LocalMap) on the default 40 m x 40 m grid at 0.2 m, single thread")
+    runs = max(20, args.runs)
+    for rings, target in ((64, 10.0), (128, 20.0)):
+        drive = _drive_scans(rings, 12 + runs)
+        if drive is None:
+            print("simulator not importable: fused update skipped")
+            break
+        _bench_fused(f"sim {rings}x1024", drive, runs, target)
     return 0
 
 

@@ -108,7 +108,8 @@ def test_low_obstacle_in_the_blind_ring_stays_lethal() -> None:
     # The fallen branch lies across the path at 15 m; the LiDAR (0.25 m ahead of base_link)
     # ends 1.5 m short of it, inside the ~2.3 m ring where it sees no ground.
     stops = np.concatenate([np.arange(8.0, 13.0, 0.5), [13.25]])
-    sc, env, _local, maps, singles = _drive("branch", stops)
+    _sc, env, _local, maps, singles = _drive("branch", stops)
+
     def lethal_near(m, sp) -> float:
         X, Y = m.cell_centers()
         near = _object_cells(m, env.world) & (np.hypot(X - sp[0], Y - sp[1]) <= 2.3)
@@ -120,7 +121,7 @@ def test_low_obstacle_in_the_blind_ring_stays_lethal() -> None:
     print(f"branch cells within 2.3 m lethal: fused {fused:.2f}, single scan {one:.2f}")
     assert fused > 0.6 and fused > one + 0.2
     # And it still blocks: every cell row of the path's corridor across the branch holds a lethal cell.
-    X, Y = m.cell_centers()
+    _X, Y = m.cell_centers()
     obj = _object_cells(m, env.world) & (np.abs(Y - sp[1]) <= 0.7)
     rows = np.unique(np.nonzero(obj)[0])
     assert all(m.lethal[r][obj[r]].any() for r in rows)
@@ -129,7 +130,7 @@ def test_low_obstacle_in_the_blind_ring_stays_lethal() -> None:
 def test_an_obstacle_removed_from_the_world_is_cleared_by_rays() -> None:
     # The wall (3 m high) across the path at 15 m, seen from 9 to 6.5 m away, then gone.
     stops = np.arange(6.0, 14.1, 0.5)
-    sc, env, local, maps, _ = _drive("wall", stops, world_after=6)
+    sc, _env, local, maps, _ = _drive("wall", stops, world_after=6)
     before = maps[5][0]
     li, lj = np.nonzero(before.lethal & _object_cells(before, sc.world))
     assert li.size >= 20  # the wall's face: seen and lethal
@@ -140,8 +141,10 @@ def test_an_obstacle_removed_from_the_world_is_cleared_by_rays() -> None:
         return float(m.lethal[i, j].mean())
 
     soon, later = still(maps[8][0]), still(maps[-1][0])
-    print(f"wall cells lethal before removal: {li.size}; still lethal 3 scans after: {soon:.2f}, "
-          f"{len(maps) - 7} scans after: {later:.2f}")
+    print(
+        f"wall cells lethal before removal: {li.size}; still lethal 3 scans after: {soon:.2f}, "
+        f"{len(maps) - 7} scans after: {later:.2f}"
+    )
     assert soon < 0.5  # rays under what was remembered cleared most of it at once (measured 0.28)
     assert later == 0.0  # and the window let go of the rest (points at the sensor's height)
     assert sum(m.meta["points_cleared"] for m, _ in maps[6:]) > 1000
@@ -151,12 +154,17 @@ def test_an_obstacle_removed_from_the_world_is_cleared_by_rays() -> None:
 def test_vegetation_has_a_lower_solid_factor_than_solid_stoppers() -> None:
     medians = {}
     for kind in ("tall-grass", "brush", "door", "branch", "wall"):
-        sc, env, _l, maps, _s = _drive(kind, np.arange(6.0, 11.1, 1.0))
+        _sc, env, _l, maps, _s = _drive(kind, np.arange(6.0, 11.1, 1.0))
         m = maps[-1][0]
         cells = _object_cells(m, env.world) & (m.observations >= 3)
-        medians[kind] = float(np.median(m.solid_factor[cells]))
+        sf = m.solid_factor[cells]
+        medians[kind] = float(np.median(sf))
+        q = np.percentile(sf, [10, 25, 50, 75, 90])
+        print(f"{kind}: {sf.size} cells, solid factor p10/25/50/75/90 " + " ".join(f"{v:.2f}" for v in q))
     # measured: tall grass 0.14, brush 0.18 against door 0.53, branch 0.95, wall 0.92
-    assert max(medians["tall-grass"], medians["brush"]) < min(medians["door"], medians["branch"], medians["wall"])
+    assert max(medians["tall-grass"], medians["brush"]) < min(
+        medians["door"], medians["branch"], medians["wall"]
+    )
     assert max(medians["tall-grass"], medians["brush"]) < 0.35
 
 
@@ -213,8 +221,10 @@ def test_rellis_solid_factor_separates_person_and_fence_from_grass_and_bush(samp
     assert pos.sum() >= 10 and neg.sum() >= 100
     auroc = _auroc(sf[pos], sf[neg])
     tree_auroc = _auroc(sf[trees], sf[neg])
-    print(f"AUROC person+fence vs grass+bush {auroc:.3f}; trees vs grass+bush {tree_auroc:.3f}; "
-          f"medians pos {np.median(sf[pos]):.2f} neg {np.median(sf[neg]):.2f} trees {np.median(sf[trees]):.2f}")
+    print(
+        f"AUROC person+fence vs grass+bush {auroc:.3f}; trees vs grass+bush {tree_auroc:.3f}; "
+        f"medians pos {np.median(sf[pos]):.2f} neg {np.median(sf[neg]):.2f} trees {np.median(sf[trees]):.2f}"
+    )
     # Measured 0.786 (trees 0.755): below the 0.85 the issue asks for; see docs/localmap.md.
     assert auroc >= 0.75
     assert np.median(sf[pos]) > np.median(sf[neg])

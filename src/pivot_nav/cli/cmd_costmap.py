@@ -92,14 +92,17 @@ def costmap(
             if pose_vals is not None:
                 from pivot_nav.errors import CloudError
 
-                raise CloudError("--pose cannot be given with a bag's scans: their poses come from its odometry")
+                raise CloudError(
+                    "--pose cannot be given with a bag's scans: their poses come from its odometry"
+                )
             cloud, cmap, fused = _fused(cloud_path, cfg, topic, index, accumulate or 1, odom_topic)
         else:
             if not cloud_path.is_file():
                 from pivot_nav.errors import CloudError
 
                 raise CloudError(
-                    f"point cloud file {cloud_path} does not exist (a cloud file, a bag file or a bag directory)"
+                    f"point cloud file {cloud_path} does not exist "
+                    "(a cloud file, a bag file or a bag directory)"
                 )
             cloud = read_cloud(cloud_path, topic=topic, index=index)
             cmap = single_scan_map(cloud, pose_vals, cfg.geometry, robot=cfg.robot)

@@ -147,7 +147,9 @@ def read_bag_scans(
                 try:
                     msg = reader.deserialize(raw, conn.msgtype)
                 except Exception as exc:
-                    raise CloudError(f"{p}: cannot decode a {conn.msgtype} message on {name!r}: {exc}") from None
+                    raise CloudError(
+                        f"{p}: cannot decode a {conn.msgtype} message on {name!r}: {exc}"
+                    ) from None
                 clouds.append(decode_pointcloud2(msg, source=f"{p}:{name}"))
             times: list[float] = []
             poses: list[list[float]] = []

@@ -260,19 +260,19 @@ class GeometricCheck:
     (``cfg.geometry``: the robot's own local map, fed every scan of the takeover, or with
     accumulation off one scan with the near-field memory of lethal cells,
     ``cfg.navigation.near_memory_m``: a low obstacle the LiDAR loses close by stays lethal,
-    so the robot is not handed back right in front of it) and runs a fresh C-BIT* plan (``cfg.planner``, no tree kept) from the robot's
-    estimated pose; a search that runs out of time without a cut is retried once with
-    ``cfg.navigation.retry_budget_ms``, as the navigator does. :meth:`observe` feeds a scan to
-    the memory without planning (the operator's steps before the first check); :meth:`reset`
-    forgets it (a new takeover).
+    so the robot is not handed back right in front of it) and runs a fresh C-BIT* plan
+    (``cfg.planner``, no tree kept) from the robot's estimated pose; a search that runs out of
+    time without a cut is retried once with ``cfg.navigation.retry_budget_ms``, as the
+    navigator does. :meth:`observe` feeds a scan to the map without planning (the operator's
+    steps before the first check); :meth:`reset` forgets it (a new takeover).
     """
 
     def __init__(self, env: Any, path: Any, cfg: Any) -> None:
+        from pivot_nav.navigation.nominal import default_costmapper
         from pivot_nav.navigation.revision import NearFieldMemory
         from pivot_nav.planning import CBitStar
 
         self.env, self.cfg = env, cfg
-        from pivot_nav.navigation.nominal import default_costmapper
 
         self.planner = CBitStar(path, cfg.planner, robot=cfg.robot)
         self.costmapper = default_costmapper(cfg)

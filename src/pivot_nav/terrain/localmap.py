@@ -25,8 +25,8 @@ remembered point in a band slice of its cell (``resolution / 2`` high) that a ra
 scan crossed, with no return of that scan in the slice, is dropped, and so is every band point
 of a cell whose lowest slice a ray crossed with no return of the scan anywhere in its band (the
 ray ran under what was remembered there), so an obstacle that moved away is not lethal any
-more. A ray passing over a low obstacle clears nothing below it. Memory is bounded: a fixed grid, at most ``accumulate_scans``
-keyframes of voxelised points, a near field of a few metres.
+more. A ray passing over a low obstacle clears nothing below it. Memory is bounded: a fixed
+grid, at most ``accumulate_scans`` keyframes of voxelised points, a near field of a few metres.
 
 ``accumulate_s = 0`` switches accumulation off: each update is exactly the single-scan map of
 ``assess_geometry`` (same grid, same layers, cell for cell) plus the new layers from that scan's
@@ -183,7 +183,17 @@ class LocalMap:
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
         pass_bits, hit_bits, seen = raykernels.trace_rays(
-            ray_pts, sensor, ground, self._top, *args, band_lo, band_hi, bin_h, self._hits, self._passes, ray_w
+            ray_pts,
+            sensor,
+            ground,
+            self._top,
+            *args,
+            band_lo,
+            band_hi,
+            bin_h,
+            self._hits,
+            self._passes,
+            ray_w,
         )
         t4 = clock()
         n_cleared = 0
@@ -340,7 +350,9 @@ class LocalMap:
         near = self._near
         if self.near_m > 0 and gone:
             near = np.concatenate([near, *gone])
-            near, _ = raykernels.voxel_centroids(near, max(self.cfg.keyframe_voxel, 0.5 * self.cfg.resolution))
+            near, _ = raykernels.voxel_centroids(
+                near, max(self.cfg.keyframe_voxel, 0.5 * self.cfg.resolution)
+            )
         if near.shape[0]:
             d2 = (near[:, 0] - sensor[0]) ** 2 + (near[:, 1] - sensor[1]) ** 2
             near = np.ascontiguousarray(near[d2 <= self.near_m**2])
@@ -379,7 +391,11 @@ class LocalMap:
                 self.cfg.keyframe_deg
             ):
                 return
-        pts = raykernels.voxel_centroids(live, self.cfg.keyframe_voxel)[0] if self.cfg.keyframe_voxel > 0 else live
+        pts = (
+            raykernels.voxel_centroids(live, self.cfg.keyframe_voxel)[0]
+            if self.cfg.keyframe_voxel > 0
+            else live
+        )
         self._keyframes.append(_Keyframe(np.ascontiguousarray(pts), t))
         self._kf_pose = (x, y, yaw)
         while len(self._keyframes) > self.cfg.accumulate_scans:

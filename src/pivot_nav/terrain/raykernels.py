@@ -81,7 +81,9 @@ def prefilter(
 
 
 @njit(cache=True)
-def voxel_centroids(pts: NDArray[np.float32], voxel: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+def voxel_centroids(
+    pts: NDArray[np.float32], voxel: float
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Centroid of the points in each ``voxel``-edged cube (an open-addressing hash, O(N)) and
     how many points each merged.
 
@@ -137,8 +139,8 @@ def voxel_centroids(pts: NDArray[np.float32], voxel: float) -> tuple[NDArray[np.
 @njit(cache=True)
 def _slice_bits(zl: float, zh: float, lo: float, bin_h: float, nbits: int) -> np.uint32:
     """Bits of the band slices that [zl, zh] (already clipped to the band) spans."""
-    b0 = min(max(int(math.floor((zl - lo) / bin_h)), 0), nbits - 1)
-    b1 = min(max(int(math.floor((zh - lo) / bin_h)), 0), nbits - 1)
+    b0 = min(max(math.floor((zl - lo) / bin_h), 0), nbits - 1)
+    b1 = min(max(math.floor((zh - lo) / bin_h), 0), nbits - 1)
     upto = (np.uint64(1) << np.uint64(b1 + 1)) - np.uint64(1)
     below = (np.uint64(1) << np.uint64(b0)) - np.uint64(1)
     return np.uint32(upto & ~below)
@@ -170,25 +172,26 @@ def trace_rays(
     (``top``: absolute z of the highest band point the map holds, or of this scan's hits; -inf
     where none, then the whole band counts): a ray over a low obstacle says nothing about it.
     A ground return's own cell counts a pass-through when the ray came down through its band
-    there. The ray stops where it leaves the band (below it while descending, above it while rising)
-    or the grid (a return beyond the grid is traced to its edge); cells without a ground estimate take the last one met along the ray (the
-    return's own cell's first), and a ray with none at all is skipped.
+    there. The ray stops where it leaves the band (below it while descending, above it while
+    rising) or the grid (a return beyond the grid is traced to its edge); cells without a
+    ground estimate take the last one met along the ray (the return's own cell's first), and
+    a ray with none at all is skipped.
 
     Each return stands for ``weight[k]`` rays (the returns a voxel centroid merged; the rays
-    of one voxel cross the same cells). ``hits`` and ``passes`` (H*W,) are incremented in place. Returns (pass bits, hit bits,
-    observed mask), each (H*W,): the band slices crossed by rays / holding this scan's hits,
-    and the cells any ray reached in their band.
+    of one voxel cross the same cells). ``hits`` and ``passes`` (H*W,) are incremented in
+    place. Returns (pass bits, hit bits, observed mask), each (H*W,): the band slices crossed
+    by rays / holding this scan's hits, and the cells any ray reached in their band.
     """
     ncell = height * width
-    nbits = max(1, min(MAX_BITS, int(math.ceil((band_hi - band_lo) / bin_h - 1e-9))))
+    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
     pass_bits = np.zeros(ncell, dtype=np.uint32)
     hit_bits = np.zeros(ncell, dtype=np.uint32)
     seen = np.zeros(ncell, dtype=np.bool_)
     ref_top = top.copy()
     inv = 1.0 / resolution
     sx, sy, sz = sensor[0], sensor[1], sensor[2]
-    ci0 = int(math.floor((sy - origin_y) * inv))
-    cj0 = int(math.floor((sx - origin_x) * inv))
+    ci0 = math.floor((sy - origin_y) * inv)
+    cj0 = math.floor((sx - origin_x) * inv)
     if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
         return pass_bits, hit_bits, seen
     n = pts.shape[0]
@@ -198,8 +201,8 @@ def trace_rays(
         px = np.float64(pts[k, 0])
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
-        ei = int(math.floor((py - origin_y) * inv))
-        ej = int(math.floor((px - origin_x) * inv))
+        ei = math.floor((py - origin_y) * inv)
+        ej = math.floor((px - origin_x) * inv)
         if ei < 0 or ej < 0 or ei >= height or ej >= width:
             end_cell[k] = -1
             continue
@@ -321,11 +324,11 @@ def clear_mask(
     and overhangs are kept (a ray over the ground clears no ground)."""
     n = pts.shape[0]
     keep = np.ones(n, dtype=np.bool_)
-    nbits = max(1, min(MAX_BITS, int(math.ceil((band_hi - band_lo) / bin_h - 1e-9))))
+    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
     inv = 1.0 / resolution
     for k in range(n):
-        i = int(math.floor((np.float64(pts[k, 1]) - origin_y) * inv))
-        j = int(math.floor((np.float64(pts[k, 0]) - origin_x) * inv))
+        i = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
+        j = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
         if i < 0 or j < 0 or i >= height or j >= width:
             keep[k] = False
             continue
@@ -341,7 +344,7 @@ def clear_mask(
         h = np.float64(pts[k, 2]) - g
         if h <= band_lo or h > band_hi:
             continue
-        b = min(max(int(math.floor((h - band_lo) / bin_h)), 0), nbits - 1)
+        b = min(max(math.floor((h - band_lo) / bin_h), 0), nbits - 1)
         if (fb >> np.uint32(b)) & np.uint32(1):
             keep[k] = False
     return keep
