@@ -39,7 +39,7 @@ def test_costmap_json_and_outputs(tmp_path: Path, scan_file: Path, monkeypatch: 
     assert 0.5 < out["unknown_fraction"] < 1.0
     assert 0 < out["mean_cost"] < 0.2
     assert out["elapsed_ms"] > 0
-    assert set(out["stages_ms"]) == {"setup", "bin", "ground", "classify", "planes", "fuse", "costmap"}
+    assert set(out["stages_ms"]) == {"setup", "bin", "ground", "rays", "clear", "classify", "planes", "fuse", "costmap"}
     run = Path(out["run_dir"])
     assert run.parent == Path("runs") and (Path("runs") / "latest").exists()
     assert "resolution: 0.25" in (run / "config.yaml").read_text()
@@ -122,3 +122,79 @@ def test_a_cloud_out_of_reach_gives_an_unknown_map_and_says_why(
     wide = ["--set", "geometry.max_range=150", "--set", "geometry.size_x=200", "--set", "geometry.size_y=200"]
     near = CliRunner().invoke(build_app(), ["costmap", str(path), "--json", *wide])
     assert json.loads(near.stdout.strip().splitlines()[-1])["warnings"] == []
+
+
+@pytest.fixture(scope="module")
+def teach_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A short simulated teach drive (32 x 512 LiDAR, a scan every 1 m) as a ROS 2 bag directory."""
+    from pivot_nav.config import PivotConfig
+    from pivot_nav.sim.scenario.scenes import make_test_scenario
+    from pivot_nav.sim.teach import run_teach
+
+    cfg = PivotConfig()
+    cfg.sim.lidar_rings, cfg.sim.lidar_columns = 32, 512
+    bag = tmp_path_factory.mktemp("teach") / "bag"
+    run_teach(make_test_scenario("brush", 0, length=14.0, feature_at=9.0), cfg, seed=1, bag=bag, scan_spacing_m=1.0)
+    return bag
+
+
+def test_costmap_fuses_a_bags_scans_over_its_odometry(
+    tmp_path: Path, teach_bag: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    app = build_app()
+    one = CliRunner().invoke(app, ["costmap", str(teach_bag), "--index", "8", "--json", "--run-dir", "one"])
+    assert one.exit_code == 0, one.output
+    single = json.loads(one.stdout.strip().splitlines()[-1])
+    args = ["costmap", str(teach_bag), "--topic", "/ouster/points", "--index", "8", "--accumulate", "6"]
+    res = CliRunner().invoke(app, [*args, "--json", "--run-dir", "fused"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["scans"] == 6 and single["scans"] == 1
+    assert out["keyframes"] == 6 and out["points_remembered"] > 0
+    # Six scans a metre apart see far more of the grid than the last alone.
+    assert out["unknown_fraction"] < single["unknown_fraction"] - 0.1
+    assert 0 < out["observed_fraction"] <= 1 and 0 <= out["median_solid_factor"] <= 1
+    m = Costmap.load(out["npz"])
+    assert np.isfinite(m.solid_factor).mean() == pytest.approx(out["observed_fraction"])
+    assert (m.observations[np.isfinite(m.solid_factor)] > 0).all()
+    assert Path(out["png"]).is_file() and Path(out["solid_png"]).is_file()
+    assert json.loads(Path("fused/summary.json").read_text())["scans"] == 6
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--topic", "/nope"], "'/nope' not found"),
+        (["--index", "99"], "accepted: -14..13"),
+        (["--accumulate", "0"], "at least 1"),
+        (["--odom-topic", "/imu/data"], "nav_msgs/msg/Odometry"),
+    ],
+)
+def test_costmap_bag_bad_input_exits_2_with_what_is_accepted(
+    tmp_path: Path, teach_bag: Path, monkeypatch: pytest.MonkeyPatch, extra: list[str], needle: str
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(build_app(), ["costmap", str(teach_bag), "--accumulate", "3", *extra, "--json"])
+    assert res.exit_code == 2, res.output
+    err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
+    assert err["type"] == "CloudTopicError" and needle in err["message"], err
+
+
+def test_costmap_bag_without_odometry_exits_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from pivot_nav.config import PivotConfig
+    from pivot_nav.sim.env import SimEnvironment
+    from pivot_nav.sim.recorder import BagRecorder
+    from pivot_nav.sim.scenario.scenes import make_test_scenario
+
+    cfg = PivotConfig()
+    cfg.sim.lidar_rings, cfg.sim.lidar_columns = 32, 512
+    cloud = SimEnvironment(make_test_scenario("wall", 0), cfg, seed=0).scan(record=False)
+    rec = BagRecorder(tmp_path / "scans")
+    rec.scan(100_000_000, cloud)
+    rec.close()
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(build_app(), ["costmap", "scans", "--accumulate", "1", "--json"])
+    assert res.exit_code == 2, res.output
+    err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
+    assert "odometry" in err["message"] and "nav_msgs/msg/Odometry" in err["message"], err

@@ -201,11 +201,13 @@ def _fused(
     geometry = cfg.geometry
     span = float(times[-1] - times[0])
     if count > 1:
-        # The window must hold every scan asked for: as long and as many as they are, at least.
+        # The window holds every scan asked for, each a keyframe, however close together.
         geometry = geometry.model_copy(
             update={
                 "accumulate_s": max(geometry.accumulate_s, span + 1.0),
                 "accumulate_scans": max(geometry.accumulate_scans, count),
+                "keyframe_m": 0.0,
+                "keyframe_deg": 0.0,
             }
         )
     local = LocalMap(geometry, robot=cfg.robot, near_m=float(cfg.navigation.near_memory_m))
