@@ -202,11 +202,20 @@ def test_the_hand_back_check_keeps_perceiving_from_the_takeover_start() -> None:
     op.take_over(env, _request(env, 10.0, []), p_m=10.0, can_plan=Check())
     assert [k for k, _ in log] == ["reset", "observe", "observe", "observe", "ask"]
     assert [p for _, p in log[1:]] == pytest.approx([11.0, 12.0, 13.0, 14.0], abs=1e-6)
-    # The real check remembers with the navigator's near field (navigation.near_memory_m).
+    # The real check perceives as the navigator does: its local map, whose near field is the
+    # navigator's (navigation.near_memory_m); with accumulation off, one scan and the memory of
+    # lethal cells.
     from pivot_nav.sim.operator import geometric_check
+    from pivot_nav.terrain import LocalMap
 
     check = geometric_check(env, path, cfg)
-    assert check.memory.radius_m == cfg.navigation.near_memory_m == 2.5
+    assert isinstance(check.costmapper, LocalMap)
+    assert check.costmapper.near_m == cfg.navigation.near_memory_m == 2.5
+    assert check.memory.radius_m == 0.0
+    single = cfg.model_copy(deep=True)
+    single.geometry.accumulate_s = 0.0
+    check = geometric_check(env, path, single)
+    assert not isinstance(check.costmapper, LocalMap) and check.memory.radius_m == 2.5
 
 
 def test_the_navigator_hand_back_rule_lets_pivot_go_on_in_tall_grass_but_not_geometry() -> None:

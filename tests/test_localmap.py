@@ -246,3 +246,22 @@ def test_monoforce_and_kitti_scans_give_the_ray_layers(sample_data: Path) -> Non
         assert rayed.mean() > 0.02
         assert ((m.solid_factor[rayed] >= 0) & (m.solid_factor[rayed] <= 1)).all()
         assert np.isfinite(m.age_s[~m.unknown]).all()
+
+
+def test_the_navigator_plans_on_the_local_map_and_forgets_it_after_a_takeover() -> None:
+    from pivot_nav.navigation import Navigator
+    from pivot_nav.planning import TaughtPath
+
+    cfg = PivotConfig()
+    cfg.navigation.semantic = False
+    path = TaughtPath.from_points(np.array([[0.0, 0.0], [30.0, 0.0]]))
+    nav = Navigator(path, cfg, semantic=False)
+    assert isinstance(nav.costmapper, LocalMap) and nav.near.radius_m == 0.0
+    cloud, pose = _scene()
+    nav.costmapper(cloud, pose)
+    assert nav.costmapper.updates == 1 and nav.costmapper.keyframes == 1
+    nav.resume((0.0, 0.0, 0.0), 1.0)
+    assert nav.costmapper.updates == 0 and nav.costmapper.remembered_points == 0
+    cfg.geometry.accumulate_s = 0.0
+    off = Navigator(path, cfg, semantic=False)
+    assert not isinstance(off.costmapper, LocalMap) and off.near.radius_m == cfg.navigation.near_memory_m
