@@ -101,7 +101,8 @@ def test_fusion_cuts_the_unknown_near_the_robot_by_over_40_percent() -> None:
 
     fused = np.mean([unknown_near(m, sp) for m, sp in maps[4:]])
     one = np.mean([unknown_near(s, sp) for s, (_m, sp) in zip(singles[4:], maps[4:], strict=True)])
-    assert fused < 0.6 * one  # measured 0.23 against 0.73 (-68 %)
+    print(f"unknown within 15 m: fused {fused:.3f}, single scans {one:.3f} ({100 * (fused / one - 1):.0f} %)")
+    assert fused < 0.6 * one
 
 
 def test_low_obstacle_in_the_blind_ring_stays_lethal() -> None:
