@@ -39,7 +39,8 @@ def test_costmap_json_and_outputs(tmp_path: Path, scan_file: Path, monkeypatch: 
     assert 0.5 < out["unknown_fraction"] < 1.0
     assert 0 < out["mean_cost"] < 0.2
     assert out["elapsed_ms"] > 0
-    assert set(out["stages_ms"]) == {"setup", "bin", "ground", "rays", "clear", "classify", "planes", "fuse", "costmap"}
+    stages = {"setup", "bin", "ground", "rays", "clear", "classify", "planes", "fuse", "costmap"}
+    assert set(out["stages_ms"]) == stages
     run = Path(out["run_dir"])
     assert run.parent == Path("runs") and (Path("runs") / "latest").exists()
     assert "resolution: 0.25" in (run / "config.yaml").read_text()
@@ -134,7 +135,8 @@ def teach_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     cfg = PivotConfig()
     cfg.sim.lidar_rings, cfg.sim.lidar_columns = 32, 512
     bag = tmp_path_factory.mktemp("teach") / "bag"
-    run_teach(make_test_scenario("brush", 0, length=14.0, feature_at=9.0), cfg, seed=1, bag=bag, scan_spacing_m=1.0)
+    scenario = make_test_scenario("brush", 0, length=14.0, feature_at=9.0)
+    run_teach(scenario, cfg, seed=1, bag=bag, scan_spacing_m=1.0)
     return bag
 
 

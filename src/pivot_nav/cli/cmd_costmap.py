@@ -95,7 +95,9 @@ def costmap(
                 raise CloudError(
                     "--pose cannot be given with a bag's scans: their poses come from its odometry"
                 )
-            cloud, cmap, fused = _fused(cloud_path, cfg, topic, index, 1 if accumulate is None else accumulate, odom_topic)
+            cloud, cmap, fused = _fused(
+                cloud_path, cfg, topic, index, 1 if accumulate is None else accumulate, odom_topic
+            )
         else:
             if not cloud_path.is_file():
                 from pivot_nav.errors import CloudError
