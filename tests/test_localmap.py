@@ -266,3 +266,14 @@ def test_the_navigator_plans_on_the_local_map_and_forgets_it_after_a_takeover() 
     cfg.geometry.accumulate_s = 0.0
     off = Navigator(path, cfg, semantic=False)
     assert not isinstance(off.costmapper, LocalMap) and off.near.radius_m == cfg.navigation.near_memory_m
+
+
+def test_time_jumping_back_starts_the_map_afresh() -> None:
+    cloud, pose = _scene()
+    local = LocalMap(GeometryConfig())
+    local.update(cloud, pose, t_s=100.0)
+    local.update(cloud, (1.5, 0.0, 1.0, 0.0, 0.0, 0.0), t_s=100.5)
+    assert local.keyframes == 2
+    m = local.update(cloud, pose, t_s=3.0)  # a replayed bag or a reset clock
+    assert local.keyframes == 1 and m.meta["points_remembered"] == 0
+    assert np.nanmax(m.age_s) == 0.0

@@ -85,8 +85,8 @@ class Navigator:
         cfg: the configuration tree (geometry, planner, semantic, navigation, robot sections).
         assessor: the semantic assessor, blocking (``Assessor``, run on a thread pool) or
             asynchronous (``AsyncAssessor``); required when semantic is on.
-        planner, tracker, costmapper: collaborators (defaults: C-BIT*, pure pursuit,
-            ``assess_geometry``).
+        planner, tracker, costmapper: collaborators (defaults: C-BIT*, pure pursuit, the
+            local map ``terrain.LocalMap``, or ``assess_geometry`` with accumulation off).
         semantic: overrides ``cfg.navigation.semantic``.
         clock: where time comes from (default: the wall clock); ``tick`` reads it.
         views_dir: directory for the five views of each query (with ``navigation.save_views``).

@@ -53,6 +53,8 @@ __all__ = ["LocalMap", "single_scan_map"]
 
 # Time step assumed between scans that carry no stamp and come without a time (a 10 Hz LiDAR).
 _NOMINAL_DT_S = 0.1
+# A scan this much older than the previous one means the clock jumped back: the map starts afresh.
+_BACKWARDS_S = 1.0
 # Counters decayed below this are zero (no ray reached the cell within the memory).
 _COUNT_FLOOR = 1e-3
 
@@ -138,6 +140,8 @@ class LocalMap:
         matrix = pose_matrix(pose)
         sensor = np.ascontiguousarray(matrix[:3, 3])
         t = self._time(cloud, t_s)
+        if self._t is not None and t < self._t - _BACKWARDS_S:
+            self.reset()  # time jumped back (a replayed bag, a reset clock): the map's ages are void
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
         grid = self._lattice(sensor) if self.accumulates else Grid.centred(sensor[:2], cfg)
