@@ -205,8 +205,7 @@ class LocalMap:
             keep_old = raykernels.clear_mask(old, ground, pass_bits, hit_bits, *args, band_lo, band_hi, bin_h)
             n_cleared = int(old.shape[0] - keep_old.sum())
             if n_cleared:
-                keep = np.concatenate([np.ones(live.shape[0], bool), keep_old])
-                pts, slot = pts[keep], slot[keep]
+                pts, slot = raykernels.compact(pts, slot, keep_old, live.shape[0])
                 self._drop(keep_old)
         t5 = clock()
         mom, band, over, top = kernels.classify_points(pts, slot, cells, ground, sensor, band_lo, band_hi)

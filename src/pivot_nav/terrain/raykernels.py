@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["clear_mask", "in_grid", "prefilter", "trace_rays", "voxel_centroids"]
+__all__ = ["clear_mask", "compact", "in_grid", "prefilter", "trace_rays", "voxel_centroids"]
 
 MAX_BITS = 32
 
@@ -363,3 +363,26 @@ def in_grid(
         fj = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
         out[k] = fi >= 0 and fj >= 0 and fi < height and fj < width
     return out
+
+
+@njit(cache=True)
+def compact(
+    pts: NDArray[np.float32], slot: NDArray[np.int32], keep_old: NDArray[np.bool_], n_live: int
+) -> tuple[NDArray[np.float32], NDArray[np.int32]]:
+    """The rows of (``pts``, ``slot``) to keep: the first ``n_live`` all, then those of ``keep_old``."""
+    n = pts.shape[0]
+    m = n_live
+    for k in range(keep_old.shape[0]):
+        if keep_old[k]:
+            m += 1
+    out = np.empty((m, 3), dtype=np.float32)
+    out_slot = np.empty(m, dtype=np.int32)
+    at = 0
+    for k in range(n):
+        if k < n_live or keep_old[k - n_live]:
+            out[at, 0] = pts[k, 0]
+            out[at, 1] = pts[k, 1]
+            out[at, 2] = pts[k, 2]
+            out_slot[at] = slot[k]
+            at += 1
+    return out, out_slot
