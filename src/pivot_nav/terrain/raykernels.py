@@ -136,11 +136,11 @@ def voxel_centroids(
     return out, w
 
 
-@njit(cache=True)
-def _slice_bits(zl: float, zh: float, lo: float, bin_h: float, nbits: int) -> np.uint32:
-    """Bits of the band slices that [zl, zh] (already clipped to the band) spans."""
-    b0 = min(max(math.floor((zl - lo) / bin_h), 0), nbits - 1)
-    b1 = min(max(math.floor((zh - lo) / bin_h), 0), nbits - 1)
+@njit(cache=True, inline="always")
+def _slice_bits(zl: float, zh: float, lo: float, inv_bin: float, nbits: int) -> np.uint32:
+    """Bits of the band slices (``1 / inv_bin`` high) that [zl, zh] (clipped to the band) spans."""
+    b0 = min(max(int((zl - lo) * inv_bin), 0), nbits - 1)
+    b1 = min(max(int((zh - lo) * inv_bin), 0), nbits - 1)
     upto = (np.uint64(1) << np.uint64(b1 + 1)) - np.uint64(1)
     below = (np.uint64(1) << np.uint64(b0)) - np.uint64(1)
     return np.uint32(upto & ~below)
@@ -189,6 +189,7 @@ def trace_rays(
     seen = np.zeros(ncell, dtype=np.bool_)
     ref_top = top.copy()
     inv = 1.0 / resolution
+    inv_bin = 1.0 / bin_h
     sx, sy, sz = sensor[0], sensor[1], sensor[2]
     ci0 = math.floor((sy - origin_y) * inv)
     cj0 = math.floor((sx - origin_x) * inv)
@@ -214,8 +215,7 @@ def trace_rays(
         h = pz - g
         if h > band_lo and h <= band_hi:
             hits[c] += weight[k]
-            hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, bin_h, nbits)
-            seen[c] = True
+            hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, inv_bin, nbits)
             if pz > ref_top[c]:
                 ref_top[c] = pz
     for k in range(n):
@@ -257,8 +257,7 @@ def trace_rays(
                     lo = g + band_lo
                     hi = g + band_hi
                     if za > lo:
-                        pass_bits[c] |= _slice_bits(lo, min(za, hi), lo, bin_h, nbits)
-                        seen[c] = True
+                        pass_bits[c] |= _slice_bits(lo, min(za, hi), lo, inv_bin, nbits)
                         tc = ref_top[c]
                         if not (tc > -np.inf) or lo < tc:
                             passes[c] += wk
@@ -281,8 +280,7 @@ def trace_rays(
                 if zl > hi and dz >= 0.0:
                     break  # over the band, rising: it never comes back
                 if zh > lo and zl < hi:
-                    pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, bin_h, nbits)
-                    seen[c] = True
+                    pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
                     tc = ref_top[c]
                     if not (tc > -np.inf) or zl < tc:
                         passes[c] += wk
@@ -298,6 +296,8 @@ def trace_rays(
                 t_my += t_dy
             if ci < 0 or cj < 0 or ci >= height or cj >= width:
                 break
+    for c in range(ncell):
+        seen[c] = (pass_bits[c] | hit_bits[c]) != 0
     return pass_bits, hit_bits, seen
 
 
@@ -324,6 +324,7 @@ def clear_mask(
     and overhangs are kept (a ray over the ground clears no ground)."""
     n = pts.shape[0]
     keep = np.ones(n, dtype=np.bool_)
+    inv_bin = 1.0 / bin_h
     nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
     inv = 1.0 / resolution
     for k in range(n):
@@ -344,7 +345,7 @@ def clear_mask(
         h = np.float64(pts[k, 2]) - g
         if h <= band_lo or h > band_hi:
             continue
-        b = min(max(math.floor((h - band_lo) / bin_h), 0), nbits - 1)
+        b = min(max(int((h - band_lo) * inv_bin), 0), nbits - 1)
         if (fb >> np.uint32(b)) & np.uint32(1):
             keep[k] = False
     return keep
