@@ -350,15 +350,18 @@ class LocalMap:
             gone.extend(k.pts for k in keep[:excess])
             keep = keep[excess:]
         self._keyframes = keep
-        near = self._near
+        r2 = self.near_m**2
+
+        def close(p: NDArray[np.float32]) -> NDArray[np.float32]:
+            d2 = (p[:, 0] - sensor[0]) ** 2 + (p[:, 1] - sensor[1]) ** 2
+            return np.ascontiguousarray(p[d2 <= r2])
+
+        near = close(self._near) if self._near.shape[0] else self._near
         if self.near_m > 0 and gone:
-            near = np.concatenate([near, *gone])
+            near = np.concatenate([near, *(close(p) for p in gone)])
             near, _ = raykernels.voxel_centroids(
                 near, max(self.cfg.keyframe_voxel, 0.5 * self.cfg.resolution)
             )
-        if near.shape[0]:
-            d2 = (near[:, 0] - sensor[0]) ** 2 + (near[:, 1] - sensor[1]) ** 2
-            near = np.ascontiguousarray(near[d2 <= self.near_m**2])
         self._near = near
 
     def _remembered(self) -> NDArray[np.float32]:
