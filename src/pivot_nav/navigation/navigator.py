@@ -87,7 +87,8 @@ class Navigator:
             asynchronous (``AsyncAssessor``); required when semantic is on.
         planner: the local planner (default: C-BIT* along ``path``).
         tracker: the path tracker (default: pure pursuit).
-        costmapper: scan and sensor pose to geometric costmap (default: ``assess_geometry``).
+        costmapper: scan and sensor pose to geometric costmap (default: the local map
+            ``terrain.LocalMap``, or ``assess_geometry`` with accumulation off).
         semantic: overrides ``cfg.navigation.semantic``.
         clock: where time comes from (default: the wall clock); ``tick`` reads it.
         views_dir: directory for the five views of each query (with ``navigation.save_views``).
@@ -140,7 +141,9 @@ class Navigator:
         self.speed_limit: float | None = None
         self.p_m = self.t_s = self.held_s = 0.0
         self.pacer = HoldPacer(self.nav.hold_replan_s)
-        self.near = NearFieldMemory(self.nav.near_memory_m)
+        # A local map that accumulates scans keeps its own near field (the memory is a case of it).
+        accumulates = bool(getattr(self.costmapper, "accumulates", False))
+        self.near = NearFieldMemory(0.0 if accumulates else self.nav.near_memory_m)
         self.waiting_for: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ public API
@@ -254,6 +257,9 @@ class Navigator:
         self.progress(pose)
         self.nominal.reset()
         self.near.reset()
+        forget = getattr(self.costmapper, "reset", None)
+        if callable(forget):
+            forget()  # no scan reached the map while the human drove: what it holds is stale
         if self.level is not None:
             self.level.end_event()  # a takeover ends the planning failure it was asked for
         self.poll(t_s)
