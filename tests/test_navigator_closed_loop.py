@@ -48,10 +48,11 @@ def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfi
     assert (g.interventions, g.tp, g.fp) == (1, 0, 1)
     assert geo.interventions[0].reason == "no-path"
     assert geo.queries == [] and geo.completed
-    # PIVOT asks about the grass ahead while driving, hears "clear", drives through on its own
-    assert piv.queries and all(q["class"] == "clear" and q["simulated"] for q in piv.queries)
+    # PIVOT asks about the grass ahead while driving, hears "traversable" (tall grass, tau about
+    # 0.25: caution under the default clear threshold 0.221), drives through on its own
+    assert piv.queries and all(q["class"] in ("clear", "caution") and q["simulated"] for q in piv.queries)
     first = piv.queries[0]
-    assert first["purpose"] == "ahead" and first["tau"] <= cfg.semantic.clear_max_tau
+    assert first["purpose"] == "ahead" and first["tau"] <= cfg.semantic.caution_max_tau
     # ... and kept driving while that first answer was in flight
     held = [e["t_s"] for e in piv.events if e["kind"] == "transition" and e["dst"] == "waiting"]
     assert not held or min(held) >= first["answered_s"]
@@ -69,7 +70,9 @@ def test_tall_grass_stop_and_ask_holds_for_the_answer(cfg: PivotConfig) -> None:
     stop_and_ask = apply_overrides(cfg, ["navigation.query_ahead_m=0"])
     piv = run_trial(make_test_scenario("tall-grass", 0), "pivot", 0, cfg=stop_and_ask)
     p = piv.metrics.segments["complete"]
-    assert piv.queries and all(q["class"] == "clear" and q["purpose"] == "stop" for q in piv.queries)
+    assert piv.queries and all(
+        q["class"] in ("clear", "caution") and q["purpose"] == "stop" for q in piv.queries
+    )
     assert p.interventions == 0 and piv.completed and piv.collisions == []
     # the robot held (zero command, state waiting) for the answers, on the sim clock: at least
     # the whole latency of the first, at most the sum of all (a later region may clear first)
@@ -184,7 +187,7 @@ def test_trial_bag_has_navigation_topics(cfg: PivotConfig, tmp_path) -> None:
         records = [json.loads(reader.deserialize(raw, conns[0].msgtype).data)
                    for _, _, raw in reader.messages(connections=conns)]  # fmt: skip
         assert records[0]["kind"] == "submit"
-        assert next(r["class"] for r in records if r["kind"] == "query") == "clear"
+        assert next(r["class"] for r in records if r["kind"] == "query") in ("clear", "caution")
         conns = [c for c in reader.connections if c.topic == "/navigation/costmap"]
         _, _, raw = next(iter(reader.messages(connections=conns)))
         grid = reader.deserialize(raw, conns[0].msgtype)

@@ -34,11 +34,13 @@ from pivot_nav.cli.common import (
     load_cli_config,
     make_run,
     print_json,
+    print_thresholds,
 )
 from pivot_nav.config import PivotConfig
 from pivot_nav.errors import ConfigError
+from pivot_nav.io.rundir import RunDir
 
-__all__ = ["RegistryAssessor", "TeachSimAssessor", "calibrate_cmd", "register"]
+__all__ = ["RegistryAssessor", "TeachSimAssessor", "calibrate_cmd", "register", "report", "write_calibration"]
 
 
 class RegistryAssessor:
@@ -165,53 +167,50 @@ def calibrate_cmd(
         run_dir = make_run(cfg, "calibrate", out)
     with exit_on_error(json_out, EXIT_BAD_INPUT):  # unreadable bags, no scans, too few windows
         run = _run(calibrate, bags, source, cfg, workers, scheduler, dry_run, json_out)
-        run.write_predictions(run_dir.file("predictions.csv"))
-        summary: dict[str, Any] = {
-            "dry_run": dry_run,
-            "assessor": assessor,
-            "simulated": assessor == "sim",
-            **run.counts(),
-            "failures": {f.bag: f"{f.error}: {f.message}" for f in run.failures},
-            "notes": [n for b in run.bags for n in b.notes],
-            "out": str(run_dir.path),
-        }
-        if run.result is not None:
-            res = run.result
-            res.write_csv(run_dir.file("windows.csv"))
-            res.calibration.sources["inputs"] = [str(b) for b in bags]
-            res.calibration.sources["predictions"] = f"pivot calibrate --assessor {assessor}"
-            res.calibration.save(run_dir.file("calibration.yaml"))
-            figures: dict[str, Path] = {}
-            if plots:
-                from pivot_nav.grounding.plots import plot_all
-
-                figures = plot_all(res, run_dir.path)
-            grounding = res.summary()
-            summary.update(
-                {
-                    k: grounding[k]
-                    for k in (
-                        "r",
-                        "r2",
-                        "p_value",
-                        "n",
-                        "weights",
-                        "weights_source",
-                        "tau_ref_corr",
-                        "missing",
-                        "clock",
-                        "distance_m",
-                        "skipped",
-                    )
-                }
-            )
-            summary["notes"] = grounding["notes"]
-            summary["figures"] = {k: str(v) for k, v in figures.items()}
-        run_dir.write_json("summary.json", summary)
+        summary = write_calibration(run_dir, run, bags, assessor=assessor, dry_run=dry_run, plots=plots)
     if json_out:
         print_json(summary)
         return
-    _report(summary)
+    report(summary)
+
+
+def write_calibration(
+    run_dir: RunDir, run: Any, bags: list[Path], *, assessor: str, dry_run: bool = False, plots: bool = True
+) -> dict[str, Any]:
+    """Write a calibration run's outputs into ``run_dir`` and return its summary.
+
+    ``predictions.csv``, and when the grounding ran ``windows.csv``, ``calibration.yaml`` (weights,
+    scalers and the recommended thresholds) and the figures; ``summary.json`` always.
+    """
+    run.write_predictions(run_dir.file("predictions.csv"))
+    summary: dict[str, Any] = {
+        "dry_run": dry_run,
+        "assessor": assessor,
+        "simulated": assessor == "sim",
+        **run.counts(),
+        "failures": {f.bag: f"{f.error}: {f.message}" for f in run.failures},
+        "notes": [n for b in run.bags for n in b.notes],
+        "out": str(run_dir.path),
+    }
+    if run.result is not None:
+        res = run.result
+        res.write_csv(run_dir.file("windows.csv"))
+        res.calibration.sources["inputs"] = [str(b) for b in bags]
+        res.calibration.sources["predictions"] = f"pivot calibrate --assessor {assessor}"
+        res.calibration.save(run_dir.file("calibration.yaml"))
+        figures: dict[str, Path] = {}
+        if plots:
+            from pivot_nav.grounding.plots import plot_all
+
+            figures = plot_all(res, run_dir.path)
+        grounding = res.summary()
+        keys = ["r", "r2", "p_value", "n", "weights", "weights_source", "tau_ref_corr", "thresholds"]
+        keys += ["missing", "clock", "distance_m", "skipped"]
+        summary.update({k: grounding[k] for k in keys})
+        summary["notes"] = grounding["notes"]
+        summary["figures"] = {k: str(v) for k, v in figures.items()}
+    run_dir.write_json("summary.json", summary)
+    return summary
 
 
 def _run(
@@ -247,7 +246,8 @@ def _run(
         )
 
 
-def _report(s: dict[str, Any]) -> None:
+def report(s: dict[str, Any]) -> None:
+    """Print a calibration summary (:func:`write_calibration`) for a person."""
     verb = "would ask" if s["dry_run"] else "asked"
     console.print(
         f"[bold]{s['queries']}[/] queries over {s['windows']} windows of {s['bags']} bag(s): "
@@ -260,6 +260,8 @@ def _report(s: dict[str, Any]) -> None:
         for m in ("power", "vibration", "slip"):
             r2 = s["r2"][m]
             console.print(f"  {m:<10} R^2 {'-' if r2 is None else f'{r2:.3f}'}  weight {s['weights'][m]:.3f}")
+    if "thresholds" in s:
+        print_thresholds(s["thresholds"], Path(s["out"]) / "calibration.yaml")
     for note in s.get("notes", []):
         console.print(f"[dim]note: {note}[/]")
     console.print(f"outputs: {s['out']}")

@@ -29,6 +29,7 @@ from pivot_nav.cli.common import (
     make_run,
     parse_floats,
     print_json,
+    print_thresholds,
 )
 
 __all__ = ["register"]
@@ -294,6 +295,8 @@ def _print_report(s: dict[str, Any]) -> None:
     if s["tau_ref_corr"]:
         c = s["tau_ref_corr"]
         console.print(f"tau vs tau_ref: R = {c['r']:.3f}, R^2 = {c['r2']:.3f}, n = {c['n']}")
+    if s["predictions"]:
+        print_thresholds(s["thresholds"], Path(s["out"]) / "calibration.yaml")
     for bag, why in s.get("failures", {}).items():
         console.print(f"[red]bag failed:[/] {bag}: {why}")
     for note in s["notes"]:

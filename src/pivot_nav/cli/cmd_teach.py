@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -20,6 +20,7 @@ from pivot_nav.cli.common import (
     make_run,
     print_json,
 )
+from pivot_nav.config import PivotConfig
 
 __all__ = ["register", "teach"]
 
@@ -36,6 +37,14 @@ def teach(
         float | None,
         typer.Option("--scan-spacing", help="Metres between LiDAR scans (default sim.scan_spacing_m)."),
     ] = None,
+    calibrate: Annotated[
+        bool,
+        typer.Option(
+            "--calibrate",
+            help="Then run `pivot calibrate BAG --assessor sim` on the drive into calibration/ "
+            "(weights and the recommended clear / no-go thresholds in calibration/calibration.yaml).",
+        ),
+    ] = False,
     config: ConfigOption = None,
     overrides: SetOption = None,
     json_out: JsonOption = False,
@@ -44,7 +53,10 @@ def teach(
 
     Writes bag/ (ROS 2, mcap: /battery, /imu/data, /cmd_vel, /odom, /ouster/points, /tf),
     taught_path.csv, predictions.csv (the simulated VLM's window scores, labelled simulated)
-    and summary.json.
+    and summary.json. With --calibrate, also calibration/ as `pivot calibrate --assessor sim`
+    writes it: the simulated VLM asked about every window from the scan taken before it, the
+    grounding, and the thresholds of tau by the rule of docs/calibration.md (the simulator's
+    defaults are this on world 90).
 
     Examples:
 
@@ -53,6 +65,8 @@ def teach(
         pivot teach --segment all --json --set sim.lidar_rings=32 --set sim.lidar_columns=512
 
         pivot ground teach/bag --predictions teach/predictions.csv
+
+        pivot teach --segment all --seed 90 --calibrate --out runs/thresholds-90
     """
     import json
 
@@ -100,6 +114,10 @@ def teach(
             **result.summary(),
         }
         run.file("summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    if calibrate:
+        with exit_on_error(json_out, EXIT_BAD_INPUT):
+            summary["calibration"] = _calibrate(cfg, bag, run.path / "calibration", json_out)
+        run.file("summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     if json_out:
         print_json(summary)
         return
@@ -110,6 +128,22 @@ def teach(
     for topic, n in sorted(result.counts.items()):
         console.print(f"  {topic:<16} {n:>7} messages")
     console.print(f"  predictions (simulated VLM): {result.predictions_path}")
+    if calibrate:
+        from pivot_nav.cli.cmd_calibrate import report
+
+        console.print("[bold]calibration[/] (pivot calibrate --assessor sim)")
+        report(summary["calibration"])
+
+
+def _calibrate(cfg: PivotConfig, bag: Path, out: Path, quiet: bool) -> dict[str, Any]:
+    """`pivot calibrate BAG --assessor sim --out OUT` on the drive just recorded; its summary."""
+    from pivot_nav.calibration import calibrate
+    from pivot_nav.cli.cmd_calibrate import TeachSimAssessor, _run, _sim_defaults, write_calibration
+
+    cal_cfg = _sim_defaults(cfg.model_copy(deep=True), [bag])
+    cal_dir = make_run(cal_cfg, "calibrate", out)
+    run = _run(calibrate, [bag], TeachSimAssessor(), cal_cfg, 0, None, False, quiet)
+    return write_calibration(cal_dir, run, [bag], assessor="sim")
 
 
 def register(app: typer.Typer) -> None:

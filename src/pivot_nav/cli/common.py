@@ -31,6 +31,7 @@ __all__ = [
     "make_run",
     "parse_floats",
     "print_json",
+    "print_thresholds",
 ]
 
 EXIT_BAD_INPUT = 2
@@ -82,6 +83,24 @@ def print_json(obj: Any) -> None:
     """Print one JSON object on stdout (no rich markup)."""
     sys.stdout.write(json.dumps(obj, default=_json_default) + "\n")
     sys.stdout.flush()
+
+
+def print_thresholds(thr: dict[str, Any] | None, calibration: Path | None = None) -> None:
+    """Print the recommended thresholds of a calibration (``Thresholds.to_dict()``; None: none)."""
+    if thr is None:
+        console.print("thresholds: none (see the note below)")
+        return
+    console.print(
+        f"thresholds: clear tau <= {thr['clear']:.3f}, no-go tau > {thr['no_go']:.3f}  (from {thr['n']} "
+        f"windows: Q{thr['q_clear']:g} tau {thr['tau_q_clear']:.3f}, Q{thr['q_no_go']:g} tau "
+        f"{thr['tau_q_no_go']:.3f}, + {thr['margin_sd']:g} x residual sd {thr['residual_sd']:.3f})"
+    )
+    if calibration is not None:
+        console.print(f"  use: --set semantic.thresholds_from={calibration}")
+    console.print(
+        f"  or:  --set semantic.clear_max_tau={thr['clear']:.3f} "
+        f"--set semantic.caution_max_tau={thr['no_go']:.3f}"
+    )
 
 
 def _json_default(o: Any) -> Any:

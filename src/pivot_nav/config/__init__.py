@@ -4,6 +4,12 @@
 ``grounding``, ``navigation``, ``sim``). ``load_config`` reads YAML, ``apply_overrides``
 takes ``section.field=value`` strings from the command line, ``save_config`` writes what a
 run actually used.
+
+``semantic.thresholds_from`` names a calibration file whose recommended thresholds become
+``semantic.clear_max_tau`` and ``caution_max_tau`` here, when the config is loaded: layered
+shipped profile < config file < ``thresholds_from`` < ``--set`` (a threshold given by
+``--set``, or a study's ``--vary``, wins over the file). The thresholds a run used are
+therefore always the two fields of its saved ``config.yaml``.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from pivot_nav.config.navigation import NavigationConfig
 from pivot_nav.config.planner import PlannerConfig
 from pivot_nav.config.robot import RobotConfig
 from pivot_nav.config.ros import RosConfig
-from pivot_nav.config.semantic import SemanticConfig
+from pivot_nav.config.semantic import SemanticConfig, read_thresholds
 from pivot_nav.config.sim import SimConfig
 from pivot_nav.errors import ConfigError
 
@@ -39,9 +45,13 @@ __all__ = [
     "SimConfig",
     "apply_overrides",
     "load_config",
+    "read_thresholds",
     "read_yaml",
+    "resolve_thresholds",
     "save_config",
 ]
+
+_THRESHOLD_KEYS = {"semantic.clear_max_tau": "clear_max_tau", "semantic.caution_max_tau": "caution_max_tau"}
 
 
 class PivotConfig(Section):
@@ -110,8 +120,8 @@ def load_config(
         source = f"{source} over profile {profile!r}"
     cfg = _validate(data, source)
     if overrides:
-        cfg = apply_overrides(cfg, overrides)
-    return cfg
+        cfg = _apply(cfg, overrides)
+    return resolve_thresholds(cfg, keep=_threshold_overrides(overrides or []))
 
 
 def _deep_merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
@@ -125,9 +135,51 @@ def _deep_merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
 def apply_overrides(cfg: PivotConfig, overrides: list[str]) -> PivotConfig:
     """Return a copy of ``cfg`` with ``section.field=value`` overrides applied.
 
+    An override of ``semantic.thresholds_from`` reads that file's thresholds (see
+    :func:`resolve_thresholds`); thresholds given in the same overrides win over it.
+
     Raises:
-        ConfigError: an override is malformed, names an unknown key or fails validation.
+        ConfigError: an override is malformed, names an unknown key or fails validation, or
+            ``semantic.thresholds_from`` names a file without valid thresholds.
     """
+    out = _apply(cfg, overrides)
+    if any(item.partition("=")[0].strip() == "semantic.thresholds_from" for item in overrides):
+        out = resolve_thresholds(out, keep=_threshold_overrides(overrides))
+    return out
+
+
+def resolve_thresholds(cfg: PivotConfig, *, keep: set[str] | frozenset[str] = frozenset()) -> PivotConfig:
+    """``cfg`` with ``semantic.clear_max_tau`` / ``caution_max_tau`` from ``semantic.thresholds_from``.
+
+    The file's ``thresholds.clear`` and ``thresholds.no_go`` replace the two fields, except those
+    named in ``keep`` (field names, e.g. ``{"caution_max_tau"}``: set on the command line). ``cfg``
+    itself when ``thresholds_from`` is None. :func:`load_config` calls this.
+
+    Raises:
+        ConfigError: the file is missing, not YAML or has no valid thresholds, or the result
+            has clear_max_tau above caution_max_tau.
+    """
+    src = cfg.semantic.thresholds_from
+    if src is None:
+        return cfg
+    clear, no_go = read_thresholds(src)
+    data = cfg.model_dump(mode="python")
+    if "clear_max_tau" not in keep:
+        data["semantic"]["clear_max_tau"] = clear
+    if "caution_max_tau" not in keep:
+        data["semantic"]["caution_max_tau"] = no_go
+    return _validate(data, f"semantic.thresholds_from {src} (clear {clear:.4g}, no_go {no_go:.4g})")
+
+
+def _threshold_overrides(overrides: list[str]) -> set[str]:
+    """The threshold fields that ``overrides`` set."""
+    return {
+        _THRESHOLD_KEYS[k] for item in overrides if (k := item.partition("=")[0].strip()) in _THRESHOLD_KEYS
+    }
+
+
+def _apply(cfg: PivotConfig, overrides: list[str]) -> PivotConfig:
+    """``cfg`` with ``overrides`` applied (thresholds_from not read: see :func:`apply_overrides`)."""
     data = cfg.model_dump(mode="python")
     for item in overrides:
         key, sep, raw = item.partition("=")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from pivot_nav.config.base import Section
 
@@ -93,6 +93,34 @@ class GroundingConfig(Section):
         default_factory=dict, description="Topic per signal: keys battery, imu, cmd, odom."
     )
 
+    # Thresholds of tau from the drive (pivot_nav.grounding.thresholds; docs/calibration.md).
+    thresholds_clear_quantile: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="clear = this quantile of the drive's tau + thresholds_margin_sd residual sd: the "
+        "drive's typical terrain, within the VLM's scatter, is clear.",
+    )
+    thresholds_no_go_quantile: float = Field(
+        0.99,
+        ge=0,
+        le=1,
+        description="no_go = this quantile of the drive's tau + thresholds_margin_sd residual sd: only an "
+        "answer harder than the terrain the robot drove (short of its top 1 %), by its scatter, is no-go.",
+    )
+    thresholds_margin_sd: float = Field(
+        1.0,
+        ge=0,
+        description="Standard deviations of the residual of tau about its line on tau_ref added to both "
+        "quantiles (the VLM's scatter against what the robot measured).",
+    )
+    thresholds_min_windows: int = Field(
+        100,
+        ge=3,
+        description="Fewest windows with both tau and tau_ref the threshold rule accepts (fewer: no "
+        "thresholds in calibration.yaml, with the reason); 100 puts one window in the top 1 %.",
+    )
+
     @field_validator("band_hz")
     @classmethod
     def _band(cls, v: tuple[float, float]) -> tuple[float, float]:
@@ -114,6 +142,12 @@ class GroundingConfig(Section):
         if bad:
             raise ValueError(f"unknown signal(s) {sorted(bad)} in topics; accepted: battery, imu, cmd, odom")
         return v
+
+    @model_validator(mode="after")
+    def _quantiles(self) -> GroundingConfig:
+        if self.thresholds_clear_quantile > self.thresholds_no_go_quantile:
+            raise ValueError("thresholds_clear_quantile must not exceed thresholds_no_go_quantile")
+        return self
 
 
 class CalibrationConfig(Section):

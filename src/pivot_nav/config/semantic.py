@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
 from typing import Literal
 
 from pydantic import Field, model_validator
 
 from pivot_nav.config.base import Section
+from pivot_nav.errors import ConfigError
 
-__all__ = ["SemanticConfig"]
+__all__ = ["SemanticConfig", "read_thresholds"]
 
 
 class SemanticConfig(Section):
@@ -95,9 +98,31 @@ class SemanticConfig(Section):
     weights: tuple[float, float, float] = Field(
         (0.37, 0.34, 0.29), description="Fusion weights (power, vibration, slip); the paper's."
     )
-    clear_max_tau: float = Field(0.45, ge=0, le=1, description="tau at or below: clear.")
+    # The defaults are the threshold rule (pivot_nav.grounding.thresholds, docs/calibration.md)
+    # applied to the simulated teach drive of world 90, outside every study set:
+    #   pivot teach --segment all --seed 90 --calibrate
+    # (636 windows: median tau 0.143, 99th percentile 0.659, residual sd 0.078).
+    clear_max_tau: float = Field(
+        0.221,
+        ge=0,
+        le=1,
+        description="tau at or below: clear. Default: the calibration rule (median tau of the drive + one "
+        "residual sd) on the simulated teach drive of world 90 (`pivot teach --segment all --seed 90 "
+        "--calibrate`); on a robot, calibrate and use thresholds_from.",
+    )
     caution_max_tau: float = Field(
-        0.75, ge=0, le=1, description="tau at or below: caution; above: no-go (clear stoppers score ~0.95)."
+        0.737,
+        ge=0,
+        le=1,
+        description="tau at or below: caution; above: no-go. Default: the calibration rule (99th "
+        "percentile of the drive's tau + one residual sd) on the simulated teach drive of world 90 "
+        "(`pivot teach --segment all --seed 90 --calibrate`); on a robot, calibrate and use thresholds_from.",
+    )
+    thresholds_from: str | None = Field(
+        None,
+        description="A calibration.yaml (pivot calibrate, or pivot ground with predictions) whose thresholds "
+        "(clear, no_go) set clear_max_tau and caution_max_tau when the config is loaded, over the config "
+        "file's; a --set of either threshold (or a study's --vary) still wins. None: the two fields.",
     )
 
     @model_validator(mode="after")
@@ -110,3 +135,40 @@ class SemanticConfig(Section):
         if any(w < 0 for w in self.weights) or sum(self.weights) <= 0:
             raise ValueError("weights must be non-negative with a positive sum")
         return self
+
+
+def read_thresholds(path: str | Path) -> tuple[float, float]:
+    """``(clear, no_go)`` from the ``thresholds`` block of a calibration YAML (semantic.thresholds_from).
+
+    Raises:
+        ConfigError: the file is missing or not YAML, or has no ``thresholds`` with numbers
+            ``clear <= no_go`` in [0, 1] (a file written before thresholds existed, or from a
+            drive the rule could not use: its ``thresholds_note`` says why).
+    """
+    from pivot_nav.config import read_yaml
+
+    p = Path(path)
+    data = read_yaml(p, what="semantic.thresholds_from: calibration file")
+    block = data.get("thresholds") if isinstance(data, dict) else None
+    if not isinstance(block, dict):
+        why = data.get("thresholds_note") if isinstance(data, dict) else None
+        raise ConfigError(
+            f"semantic.thresholds_from: calibration file {p} has no 'thresholds' with clear and no_go"
+            + (f" ({why})" if why else " (written before thresholds existed, or not a calibration file)")
+            + "; run pivot calibrate (or pivot ground --predictions) on a drive to get them, or set "
+            "semantic.thresholds_from=null and semantic.clear_max_tau / caution_max_tau by hand"
+        )
+    where = f"semantic.thresholds_from: calibration file {p}"
+    out = []
+    for key in ("clear", "no_go"):
+        v = block.get(key)
+        try:
+            f = float(v)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise ConfigError(f"{where}: thresholds.{key} must be a number, got {v!r}") from None
+        if not (math.isfinite(f) and 0.0 <= f <= 1.0):
+            raise ConfigError(f"{where}: thresholds.{key} must lie in [0, 1], got {f}")
+        out.append(f)
+    if out[0] > out[1]:
+        raise ConfigError(f"{where}: thresholds.clear {out[0]} exceeds no_go {out[1]}")
+    return out[0], out[1]

@@ -6,6 +6,7 @@ Outline::
     signals = read_signals(["drive.bag"])                 # bags or CSV/Parquet logs
     result = ground(signals, cfg, predictions=FilePredictions.load("preds.csv"))
     result.calibration.save("calibration.yaml")            # read by semantic fusion
+    result.calibration.thresholds                          # clear / no-go thresholds of tau
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ from pivot_nav.grounding.predictions import (
 )
 from pivot_nav.grounding.scaling import Scaler
 from pivot_nav.grounding.signals import Series, Signals, signals_from_logs
+from pivot_nav.grounding.thresholds import THRESHOLD_RULE, ThresholdError, Thresholds, thresholds_from_drive
 from pivot_nav.grounding.windows import SkippedWindow, Windows, make_windows, travelled_distance
 
 __all__ = [
@@ -67,6 +69,7 @@ __all__ = [
     "PAPER_R2",
     "PAPER_WEIGHTS",
     "SIGNAL_MSGTYPES",
+    "THRESHOLD_RULE",
     "ArrayPredictions",
     "AssessorPredictions",
     "BagClock",
@@ -91,6 +94,8 @@ __all__ = [
     "SignalError",
     "Signals",
     "SkippedWindow",
+    "ThresholdError",
+    "Thresholds",
     "Windows",
     "attach",
     "compensate_gravity",
@@ -109,6 +114,7 @@ __all__ = [
     "read_signals",
     "signals_from_logs",
     "slip_metric",
+    "thresholds_from_drive",
     "travelled_distance",
     "vibration_metric",
     "weights_from_r",

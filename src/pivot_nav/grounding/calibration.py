@@ -14,7 +14,14 @@ Top-level keys (fixed by the team contract; ``pivot_nav.semantic.load_weights`` 
     sources: {...}                                         # the data it came from
     weights_source: fitted | paper | <file>
     tau_ref_corr: {r, r2, p_value, n} | null
+    thresholds: {clear, no_go, rule, n, q_clear, q_no_go, tau_q_clear, tau_q_no_go,
+                 margin_sd, residual_sd, fit: {intercept, slope}} | null
+    thresholds_note: why there are no thresholds (absent when there are)
     stride_m, created, version, notes
+
+``thresholds`` are the recommended clear and no-go thresholds of tau from the drive itself
+(:mod:`pivot_nav.grounding.thresholds`); ``semantic.thresholds_from`` points the navigator at
+them. Files written before they existed load with ``thresholds: None``.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ from pivot_nav.config import read_yaml
 from pivot_nav.grounding.correlation import MODALITIES, PAPER_R2, PAPER_WEIGHTS, Correlation
 from pivot_nav.grounding.errors import CalibrationError
 from pivot_nav.grounding.scaling import Scaler
+from pivot_nav.grounding.thresholds import Thresholds
 
 __all__ = ["CALIBRATION_VERSION", "Calibration"]
 
@@ -64,6 +72,8 @@ class Calibration:
     sources: dict[str, Any] = field(default_factory=dict)
     weights_source: str = "fitted"
     tau_ref_corr: Correlation | None = None
+    thresholds: Thresholds | None = None
+    thresholds_note: str = ""
     created: str = ""
     notes: list[str] = field(default_factory=list)
 
@@ -136,9 +146,14 @@ class Calibration:
                     "n": self.tau_ref_corr.n,
                 }
             ),
+            "thresholds": None if self.thresholds is None else self.thresholds.to_dict(),
+            **({"thresholds_note": self.thresholds_note} if self._why_no_thresholds() else {}),
             "created": self.created,
             "notes": list(self.notes),
         }
+
+    def _why_no_thresholds(self) -> bool:
+        return self.thresholds is None and bool(self.thresholds_note)
 
     def save(self, path: str | Path) -> Path:
         """Write the YAML file and return its path."""
@@ -195,6 +210,8 @@ class Calibration:
         if isinstance(trc, dict):
             corr = Correlation(float(trc["r"]), float(trc["r2"]), float(trc["p_value"]), int(trc["n"]))
         n_block = per("n")
+        thr = data.get("thresholds")
+        thresholds = None if thr is None else Thresholds.from_dict(thr, where=f"{where}: thresholds")
         return cls(
             weights=weights,
             r=per("r"),
@@ -208,6 +225,8 @@ class Calibration:
             sources=dict(data.get("sources") or {}),
             weights_source=str(data.get("weights_source", "fitted")),
             tau_ref_corr=corr,
+            thresholds=thresholds,
+            thresholds_note=str(data.get("thresholds_note", "")),
             created=str(data.get("created", "")),
             notes=[str(x) for x in data.get("notes") or []],
         )

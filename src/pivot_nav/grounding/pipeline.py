@@ -1,4 +1,5 @@
-"""The grounding pipeline: signals -> windows -> metrics -> normalisation -> correlation -> weights.
+"""The grounding pipeline: signals -> windows -> metrics -> normalisation -> correlation -> weights
+(-> with predictions, the clear and no-go thresholds of tau: :mod:`pivot_nav.grounding.thresholds`).
 
 ``ground(signals, cfg, predictions=...)`` is the whole of paper section III-C in one call; its
 body is the outline. ``read_signals`` reads bags and logs alike.
@@ -25,6 +26,7 @@ from pivot_nav.grounding.metrics import Metrics, VibrationInfo, power_metric, sl
 from pivot_nav.grounding.predictions import PredictionSource, check_predictions
 from pivot_nav.grounding.scaling import Scaler
 from pivot_nav.grounding.signals import Series, Signals, signals_from_logs
+from pivot_nav.grounding.thresholds import ThresholdError, thresholds_from_drive
 from pivot_nav.grounding.windows import Windows, make_windows, travelled_distance
 from pivot_nav.io.logs import is_log
 
@@ -163,6 +165,7 @@ class GroundingResult:
             "weights": dict(cal.weights),
             "weights_source": cal.weights_source,
             "tau_ref_corr": corr(self.tau_ref_corr),
+            "thresholds": None if cal.thresholds is None else cal.thresholds.to_dict(),
             "missing": {"signals": self.missing_signals, "metrics": self.missing_metrics},
             "predictions": self.predictions is not None,
             "vibration": None
@@ -521,6 +524,14 @@ def fit(
         except CalibrationError as exc:
             notes.append(str(exc))
         cal.tau_ref_corr = tau_ref_corr
+        try:
+            cal.thresholds = thresholds_from_drive(
+                tau, tau_ref, q_clear=cfg.thresholds_clear_quantile, q_no_go=cfg.thresholds_no_go_quantile,
+                margin_sd=cfg.thresholds_margin_sd, min_windows=cfg.thresholds_min_windows,
+            )  # fmt: skip
+        except ThresholdError as exc:
+            cal.thresholds_note = f"no thresholds: {exc}"
+            notes.append(cal.thresholds_note)
     geom = None
     if any(m.geometry is not None for m in measured):
         geom = np.concatenate(
