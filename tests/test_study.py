@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from pivot_nav.config import PivotConfig, apply_overrides
 from pivot_nav.config.profiles import profile_overrides
 from pivot_nav.sim.experiment import ExperimentError, build_scenario, parse_seeds
-from pivot_nav.sim.study import parse_vary, run_study, write_study
+from pivot_nav.sim.study import parse_vary, run_study, stopper_answers, write_study
 from pivot_nav.sim.trial import run_trial
 from pivot_nav.sim.vlm import draws_agree
 
@@ -223,3 +223,39 @@ def test_the_figure_bands_pool_every_run_at_a_value_over_the_other_keys(tmp_path
     ]
     png = plot_study(study, tmp_path / "study.png", rows=rows)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_threshold_sweep_counts_missed_stoppers_and_draws_the_tradeoff(tmp_path: Path) -> None:
+    """A branch across the path: answered no-go under the default no-go threshold, caution (let
+    through, a missed stopper) when the threshold is 1; tradeoff.png is written."""
+    cfg = apply_overrides(
+        PivotConfig(),
+        [*profile_overrides("fast"), "sim.vlm.stopper_miss_rate=0", "sim.vlm.false_stop_rate=0"],
+    )
+    res = run_study(
+        cfg,
+        parse_vary(["semantic.caution_max_tau=0.737,1.0"]),
+        seeds=[0],
+        methods=["pivot"],
+        workers=1,
+        test_kind="branch",
+    )
+    paths = write_study(tmp_path, res)
+    with paths["csv"].open() as fh:
+        rows = {r["semantic.caution_max_tau"]: r for r in csv.DictReader(fh) if r["segment"] == "complete"}
+    assert set(rows) == {"0.737", "1.0"}
+    low, high = rows["0.737"], rows["1.0"]
+    assert float(low["stopper_queries"]) >= 1 and float(low["missed_stoppers"]) == 0
+    assert float(high["stopper_queries"]) >= 1 and float(high["missed_stoppers"]) >= 1
+    # The per-run counts are the ones the queries give against the scenario's stoppers.
+    for job, run in (res.runs[(pi, "pivot")][0] for pi in range(2)):
+        sc = build_scenario(seed=0, segment="all", cfg_json=job["cfg"], test_kind="branch")
+        missed = sum(
+            1 for q in run.queries if q["class"] in ("clear", "caution") and q["tau"] > 0.9
+        )  # a stopper's answer scores near 1; nothing else on this stretch does
+        assert res.stopper_counts(job, "complete")[1] == missed
+        assert res.stoppers[job["id"]] == stopper_answers(sc, run.queries)
+    assert paths["tradeoff"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with paths["runs"].open() as fh:
+        runs = list(csv.DictReader(fh))
+    assert {r["missed_stoppers"] for r in runs if r["semantic.caution_max_tau"] == "0.737"} == {"0"}

@@ -4,14 +4,18 @@ Examples::
 
     pivot study --vary sim.vlm.stopper_miss_rate=0,0.05,0.1,0.2 --vary sim.vlm.latency_s=2,4,8 --seeds 0-4
     pivot study --vary sim.vlm.false_stop_rate=0,0.1 --segment woods --seeds 0-2 --workers 2
+    pivot study --vary semantic.caution_max_tau=0.55,0.65,0.75,0.85 --method pivot --seeds 0-9
 
 Every grid point runs each method on each world seed (``--trials`` times); the run directory gets
 ``study.csv`` (mean and std per grid point, method and segment), ``runs.csv`` (every run),
 ``study.json``, ``study.png`` (autonomy, interventions TP/FP, collisions and time against each
-varied parameter, one line per method) and the config used. A PIVOT run is reused for a grid
-point whose simulated-VLM rates would take every one of its answers the same way (the same
-deterministic run; ``runs.csv`` column ``same_as``); ``--no-reuse`` runs every point. Closed-loop
-speed settings default to the ``fast`` profile (``--profile``); ``--config`` and ``--set`` win.
+varied parameter, one line per method), ``tradeoff.png`` (false stops per run against missed
+stoppers and collisions per run, one point per value: the trade-off a no-go threshold chooses;
+a missed stopper is a query about a stopper answered clear or caution) and the config used.
+A PIVOT run is reused for a grid point whose simulated-VLM rates would take every one of its
+answers the same way (the same deterministic run; ``runs.csv`` column ``same_as``); ``--no-reuse``
+runs every point. Closed-loop speed settings default to the ``fast`` profile (``--profile``);
+``--config`` and ``--set`` win.
 """
 
 from __future__ import annotations
@@ -131,7 +135,10 @@ def study(
         f"runs: {res.computed} ran, {res.reused} reused (the same run: every VLM rate decision of it "
         "comes out the same at that grid point)"
     )
-    console.print(f"run directory: {run.path}   csv: {paths['csv'].name}   figure: {paths['figure'].name}")
+    console.print(
+        f"run directory: {run.path}   csv: {paths['csv'].name}   figures: {paths['figure'].name}, "
+        f"{paths['tradeoff'].name}"
+    )
 
 
 def register(app: typer.Typer) -> None:

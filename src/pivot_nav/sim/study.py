@@ -13,7 +13,10 @@ segment (mean and std over the runs), ``runs.csv`` one per run and segment (with
 stopper draws: at miss rate r each draw below r is a stopper overlooked), and ``study.png``
 plots autonomy, interventions (TP and FP), collisions and time against each varied parameter
 (averaged over the other axes), one line per method, with a band of ± 1 std over the runs
-(the other axes pooled) for autonomy and time.
+(the other axes pooled) for autonomy and time. ``tradeoff.png`` plots false stops per run against
+missed stoppers (queries about a stopper answered clear or caution, :func:`stopper_answers`) and
+collisions per run, one point per value of each varied key: for ``semantic.caution_max_tau`` the
+trade-off a no-go threshold chooses.
 """
 
 from __future__ import annotations
@@ -49,8 +52,10 @@ __all__ = [
     "StudyResult",
     "parse_vary",
     "plot_study",
+    "plot_tradeoff",
     "pooled_spread",
     "run_study",
+    "stopper_answers",
     "write_study",
 ]
 
@@ -68,6 +73,8 @@ STUDY_CSV_COLUMNS = (
     "time_min_std",
     "vlm_queries",
     "vlm",
+    "stopper_queries",
+    "missed_stoppers",
 )
 """Columns of ``study.csv`` after one column per varied key."""
 
@@ -89,6 +96,8 @@ _RUN_COLUMNS = (
     "completed",
     "same_as",
     "stopper_draws",
+    "stopper_queries",
+    "missed_stoppers",
 )
 
 
@@ -122,6 +131,13 @@ class StudyResult:
     segment_names: list[str] = field(default_factory=list)
     computed: int = 0
     reused: int = 0
+    stoppers: dict[int, dict[str, tuple[int, int]]] = field(default_factory=dict)
+    """Per job id: segment (and ``"complete"``) -> (queries about a stopper, those answered clear
+    or caution), from :func:`stopper_answers`; absent for a study rebuilt without its worlds."""
+
+    def stopper_counts(self, job: dict[str, Any], segment: str) -> tuple[int, int]:
+        """(queries about a stopper, missed: answered clear or caution) of one run on ``segment``."""
+        return self.stoppers.get(int(job["id"]), {}).get(segment, (0, 0))
 
     def rows(self) -> list[dict[str, Any]]:
         """The ``study.csv`` rows: one per grid point, method and segment."""
@@ -133,6 +149,7 @@ class StudyResult:
                     continue
                 metrics: list[TrialMetrics] = [t.metrics for _, t in runs]
                 for name in [*self.segment_names, "complete"]:
+                    counts = np.asarray([self.stopper_counts(job, name) for job, _ in runs], dtype=np.float64)
                     s = summarize([m.segments[name] for m in metrics])
                     row: dict[str, Any] = point.as_dict()
                     row.update(
@@ -149,6 +166,8 @@ class StudyResult:
                         time_min_std=s.time_min_std,
                         vlm_queries=float(np.mean([m.vlm_queries for m in metrics])),
                         vlm=self.vlm if method == "pivot" else "none",
+                        stopper_queries=float(counts[:, 0].mean()),
+                        missed_stoppers=float(counts[:, 1].mean()),
                     )
                     out.append(row)
         return out
@@ -291,7 +310,50 @@ def run_study(
         seed=int(seeds[0]), segment=segment, cfg_json=cfgs[0].model_dump_json(), test_kind=test_kind
     )
     out.segment_names = [sg.name for sg in sc.segments]
+    # The scenario shapes its world from cfg.sim only: grid points that vary other sections share one.
+    from pivot_nav.config import PivotConfig
+
+    sim_only = {
+        c: PivotConfig(sim=PivotConfig.model_validate_json(c).sim).model_dump_json() for c in cfg_jsons
+    }
+    for job, res in zip(jobs, results, strict=True):
+        scenario = build_scenario(
+            seed=int(job["scenario_seed"]),
+            segment=segment,
+            cfg_json=sim_only[job["cfg"]],
+            test_kind=test_kind,
+        )
+        out.stoppers[int(job["id"])] = stopper_answers(scenario, res.queries)
     return out
+
+
+def stopper_answers(scenario: Any, queries: Sequence[dict[str, Any]]) -> dict[str, tuple[int, int]]:
+    """Per segment (and ``"complete"``): (queries about a stopper, those answered clear or caution).
+
+    A query is about a stopper when a cell of one of the scenario's stoppers (its ground truth:
+    door, branch, manikin, ...) lies inside the query's region; it is missed when its answer let
+    the planner through (clear or caution). The simulator knows the world; nothing the robot runs
+    sees this count. A stopper's segment is the one its obstacle record names.
+    """
+    from pivot_nav.costmap.polygon import points_in_polygon
+
+    stoppers = [o for o in scenario.obstacles if o.kind == "stopper" and not o.traversable]
+    cells = [scenario.world.cell_centers_in(o.polygon) for o in stoppers]
+    out: dict[str, list[int]] = {"complete": [0, 0]}
+    for q in queries:
+        poly = np.asarray(q.get("polygon") or [], dtype=np.float64).reshape(-1, 2)
+        if poly.shape[0] < 3:
+            continue
+        inside = [o for o, c in zip(stoppers, cells, strict=True) if points_in_polygon(c, poly).any()]
+        hit = inside[0] if inside else None
+        if hit is None:
+            continue
+        missed = int(q.get("class") in ("clear", "caution"))
+        for name in ("complete", hit.segment) if hit.segment else ("complete",):
+            counts = out.setdefault(name, [0, 0])
+            counts[0] += 1
+            counts[1] += missed
+    return {k: (v[0], v[1]) for k, v in out.items()}
 
 
 class _Scheduler:
@@ -403,6 +465,7 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
         "runs": run_dir / "runs.csv",
         "json": run_dir / "study.json",
         "figure": run_dir / "study.png",
+        "tradeoff": run_dir / "tradeoff.png",
     }
     rows = study.rows()
     with paths["csv"].open("w", newline="", encoding="utf-8") as fh:
@@ -434,6 +497,7 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
                             int(bool(res.completed)),
                             " ".join(job.get("same_as") or []),
                             _stopper_draws(res),
+                            *study.stopper_counts(job, name),
                         ]
                     )
     doc = {
@@ -449,6 +513,7 @@ def write_study(run_dir: Path, study: StudyResult) -> dict[str, Path]:
     }
     paths["json"].write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     plot_study(study, paths["figure"], rows=rows)
+    plot_tradeoff(study, paths["tradeoff"], rows=rows)
     return paths
 
 
@@ -556,3 +621,56 @@ def _means(rows: list[dict[str, Any]], key: str, values: list[Any], metric: str)
 
 def _sort_key(v: Any) -> tuple[int, Any]:
     return (0, float(v)) if isinstance(v, (int, float)) and not isinstance(v, bool) else (1, str(v))
+
+
+def plot_tradeoff(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | None = None) -> Path:
+    """False stops against missed stoppers and collisions, one point per value of each varied key.
+
+    One panel per varied key (the other axes averaged), complete route (or the one segment run):
+    x is false stops per run (FP interventions), y missed stoppers per run (queries about a
+    stopper answered clear or caution, solid) and collisions per run (dashed), each point
+    labelled with its value, one colour per method. For ``--vary semantic.caution_max_tau=...``
+    this is the trade-off a no-go threshold chooses.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pivot_nav.sim.routemap import METHOD_COLOURS
+
+    rows = [r for r in (rows if rows is not None else study.rows()) if r["segment"] == "complete"]
+    n = len(study.keys)
+    fig, axes = plt.subplots(1, n, figsize=(max(6.5, 5.5 * n), 4.8), squeeze=False)
+    for col, key in enumerate(study.keys):
+        ax = axes[0][col]
+        values = sorted({r[key] for r in rows}, key=_sort_key)
+        for method in study.methods:
+            mine = [r for r in rows if r["method"] == method]
+            if not mine:
+                continue
+            colour = METHOD_COLOURS.get(method, "#9467bd")
+            label = {"geometry": "Geometry", "pivot": "PIVOT"}.get(method, method)
+            fp = _means(mine, key, values, "fp")
+            missed = _means(mine, key, values, "missed_stoppers")
+            hits = _means(mine, key, values, "collisions")
+            ax.plot(fp, missed, "-o", color=colour, label=f"{label}: missed stoppers")
+            ax.plot(fp, hits, "--x", color=colour, label=f"{label}: collisions")
+            if method == "pivot" or len(study.methods) == 1:
+                for x, y, v in zip(fp, missed, values, strict=True):
+                    ax.annotate(f"{v:g}" if isinstance(v, float) else str(v), (x, y), fontsize=7,
+                                textcoords="offset points", xytext=(4, 4))  # fmt: skip
+        ax.set_xlabel("false stops / run (FP interventions)")
+        ax.set_ylabel("missed stoppers / run (solid), collisions / run (dashed)", fontsize=8)
+        ax.set_title(f"points: {key}", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    seeds = ",".join(str(s) for s in study.seeds)
+    title = f"Trade-off — VLM: {study.vlm}; world seeds {seeds}; {study.trials} trial(s) each"
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    out = Path(png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
