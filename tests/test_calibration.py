@@ -177,16 +177,29 @@ def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -
     """
     import csv
 
+    from pivot_nav.grounding import Calibration, thresholds_from_drive
+
     small = ["--set", "sim.lidar_rings=16", "--set", "sim.lidar_columns=256"]
     teach_dir = tmp_path / "teach"
     args = ["--segment", "grass", "--seed", "1", "--scan-spacing", "1.0", "--out", str(teach_dir), "--json"]
-    teach = _cli(["teach", *args, *small])
+    # --calibrate: pivot calibrate BAG --assessor sim on the drive, into teach/calibration/.
+    teach = _cli(["teach", *args, *small, "--calibrate"])
     bag = teach["bag"]
-    calib = _cli(
-        ["calibrate", bag, "--assessor", "sim", "--json", "--no-plots", "--out", str(tmp_path / "c")]
-    )
+    calib = teach["calibration"]
+    c_dir = teach_dir / "calibration"
+    assert calib["out"] == str(c_dir) and (c_dir / "config.yaml").is_file()
     assert calib["simulated"] is True and calib["queries"] >= 100 and calib["failed"] == 0
-    rows = list(csv.DictReader((tmp_path / "c" / "predictions.csv").open()))
+    # The thresholds in calibration.yaml are the rule's on the windows it lists.
+    cal = Calibration.load(c_dir / "calibration.yaml")
+    assert cal.thresholds is not None and calib["thresholds"] == cal.thresholds.to_dict()
+    win = list(csv.DictReader((c_dir / "windows.csv").open()))
+    tau = np.array([float(r["tau"]) if r["tau"] else np.nan for r in win])
+    tau_ref = np.array([float(r["tau_ref"]) for r in win])
+    want = thresholds_from_drive(tau, tau_ref)
+    assert cal.thresholds.n == want.n == calib["queries"]
+    assert cal.thresholds.clear == pytest.approx(want.clear, abs=1e-6)
+    assert cal.thresholds.no_go == pytest.approx(want.no_go, abs=1e-6)
+    rows = list(csv.DictReader((c_dir / "predictions.csv").open()))
     assert len(rows) == calib["queries"] and all(r["simulated"] == "1" for r in rows)
     taught = {round(float(r["d"]), 3): r for r in csv.DictReader((teach_dir / "predictions.csv").open())}
     # Window by window, the same terrain under the same swept strip (odometry vs true track aside).
