@@ -60,6 +60,10 @@ def plot_prediction_scatter(result: GroundingResult, modality: str, path: str | 
         xs = np.linspace(0, 1, 50)
         ax.plot(xs, a * xs + b, color="black", lw=1.2, label=f"fit  $R^2$ = {r2:.2f}")
         ax.legend(loc="upper left", frameon=False)
+    if (thr := result.calibration.thresholds) is not None:  # the recommended thresholds of tau
+        for level, name, colour in ((thr.clear, "clear", "#2ca02c"), (thr.no_go, "no-go", "#d62728")):
+            ax.axhline(level, color=colour, lw=0.9, ls=":", zorder=1)
+            ax.text(1.02, level, f"{name} {level:.2f}", color=colour, fontsize=7, ha="right", va="bottom")
     ax.set_xlim(-0.03, 1.03)
     ax.set_ylim(-0.03, 1.03)
     ax.set_xlabel(f"predicted {_LABEL[modality]} score")
@@ -74,7 +78,8 @@ def plot_prediction_scatter(result: GroundingResult, modality: str, path: str | 
 
 
 def plot_tau_compare(result: GroundingResult, path: str | Path) -> Path | None:
-    """tau against tau_ref, coloured by the geometry score when known; None without predictions."""
+    """tau against tau_ref, coloured by the geometry score when known, with the recommended clear
+    and no-go thresholds when the drive gave them; None without predictions."""
     if result.tau is None:
         return None
     x, y = result.tau_ref, result.tau
@@ -104,6 +109,10 @@ def plot_tau_compare(result: GroundingResult, path: str | Path) -> Path | None:
         xs = np.linspace(0, 1, 50)
         ax.plot(xs, a * xs + b, color="black", lw=1.2, label=f"fit  $R^2$ = {r2:.2f}")
         ax.legend(loc="upper left", frameon=False)
+    if (thr := result.calibration.thresholds) is not None:  # the recommended thresholds of tau
+        for level, name, colour in ((thr.clear, "clear", "#2ca02c"), (thr.no_go, "no-go", "#d62728")):
+            ax.axhline(level, color=colour, lw=0.9, ls=":", zorder=1)
+            ax.text(1.02, level, f"{name} {level:.2f}", color=colour, fontsize=7, ha="right", va="bottom")
     ax.set_xlim(-0.03, 1.03)
     ax.set_ylim(-0.03, 1.03)
     ax.set_xlabel(r"reference score $\tau^{\mathrm{ref}}$")
