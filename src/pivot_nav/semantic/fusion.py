@@ -52,7 +52,8 @@ def fuse(assessment: Scored, weights: tuple[float, float, float] | None = None) 
 def classify(tau: float, cfg: SemanticConfig | None = None) -> TerrainClass:
     """``"clear"`` when tau <= clear_max_tau, ``"caution"`` when <= caution_max_tau, else ``"no-go"``.
 
-    A non-finite tau is ``"no-go"``.
+    A non-finite tau is ``"no-go"``. The thresholds are ``cfg``'s fields; ``semantic.thresholds_from``
+    sets them from a calibration file when the config is loaded (``pivot_nav.config.load_config``).
     """
     cfg = cfg or SemanticConfig()
     if not math.isfinite(tau):
