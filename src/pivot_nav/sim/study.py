@@ -645,6 +645,7 @@ def plot_tradeoff(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] |
     for col, key in enumerate(study.keys):
         ax = axes[0][col]
         values = sorted({r[key] for r in rows}, key=_sort_key)
+        top, right = 1.0, 1.0
         for method in study.methods:
             mine = [r for r in rows if r["method"] == method]
             if not mine:
@@ -657,9 +658,15 @@ def plot_tradeoff(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] |
             ax.plot(fp, missed, "-o", color=colour, label=f"{label}: missed stoppers")
             ax.plot(fp, hits, "--x", color=colour, label=f"{label}: collisions")
             if method == "pivot" or len(study.methods) == 1:
+                labels: dict[tuple[float, float], list[str]] = {}
                 for x, y, v in zip(fp, missed, values, strict=True):
-                    ax.annotate(f"{v:g}" if isinstance(v, float) else str(v), (x, y), fontsize=7,
-                                textcoords="offset points", xytext=(4, 4))  # fmt: skip
+                    labels.setdefault((x, y), []).append(f"{v:g}" if isinstance(v, float) else str(v))
+                for (x, y), names in labels.items():  # values that land on one point share a label
+                    ax.annotate(", ".join(names), (x, y), fontsize=7, textcoords="offset points",
+                                xytext=(4, 4))  # fmt: skip
+            top, right = max([top, *missed, *hits]), max([right, *fp])
+        ax.set_ylim(-0.05 * top, 1.15 * top)  # counts: from zero, whatever the values
+        ax.set_xlim(-0.05 * right, 1.15 * right)
         ax.set_xlabel("false stops / run (FP interventions)")
         ax.set_ylabel("missed stoppers / run (solid), collisions / run (dashed)", fontsize=8)
         ax.set_title(f"points: {key}", fontsize=9)
