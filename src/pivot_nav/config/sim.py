@@ -16,6 +16,7 @@ __all__ = [
     "OperatorConfig",
     "RatesConfig",
     "ResponseConfig",
+    "ScenarioConfig",
     "SimConfig",
     "SimVlmConfig",
 ]
@@ -79,6 +80,8 @@ DEFAULT_MATERIALS: dict[str, dict[str, float | bool]] = {
     "fallen-branch": dict(traversable=False, roughness=0.0, reflectivity=0.30),
     "manikin": dict(traversable=False, roughness=0.0, reflectivity=0.30),
     "car": dict(traversable=False, roughness=0.0, reflectivity=0.40),
+    # A rock or stump in the meadow (sim.scenario.grass.rocks_per_100m): solid, too high to drive over.
+    "rock": dict(traversable=False, roughness=0.0, reflectivity=0.25),
 }
 
 
@@ -315,6 +318,50 @@ class OperatorConfig(Section):
     )
 
 
+class BuildingScenarioConfig(Section):
+    """Stoppers of the building segment."""
+
+    manikin_p: float = Field(
+        0.7, ge=0, le=1, description="Probability that a person (manikin) stands on the path."
+    )
+
+
+class WoodsScenarioConfig(Section):
+    """Stoppers of the woods segment."""
+
+    door_p: float = Field(
+        0.7, ge=0, le=1, description="Probability that a fence with a closed door crosses the trail."
+    )
+    branch_mean: float = Field(
+        1.0, ge=0, description="Mean number of fallen branches across the trail (Poisson)."
+    )
+
+
+class GrassScenarioConfig(Section):
+    """Stoppers of the grass segment."""
+
+    rocks_per_100m: float = Field(
+        0.0,
+        ge=0,
+        description=(
+            "Mean number of rocks or stumps (0.3-0.5 m high, solid) per 100 m of the meadow's path, "
+            "placed at random on it, inside tall grass or not (Poisson); 0, as the paper's meadow had none."
+        ),
+    )
+
+
+class ScenarioConfig(Section):
+    """The stopper draws of the route's segments (the worlds' other content is designed in code).
+
+    The defaults give the worlds of every earlier study (the same draws): changing one changes
+    only the stoppers it names (rocks come from a generator of their own).
+    """
+
+    building: BuildingScenarioConfig = Field(default_factory=BuildingScenarioConfig)
+    woods: WoodsScenarioConfig = Field(default_factory=WoodsScenarioConfig)
+    grass: GrassScenarioConfig = Field(default_factory=GrassScenarioConfig)
+
+
 class SimConfig(Section):
     """World, LiDAR and robot-response settings of the field simulator."""
 
@@ -333,4 +380,7 @@ class SimConfig(Section):
     vlm: SimVlmConfig = Field(default_factory=SimVlmConfig)
     trial: TrialConfig = Field(default_factory=TrialConfig, description="Closed-loop trial settings.")
     operator: OperatorConfig = Field(default_factory=OperatorConfig)
+    scenario: ScenarioConfig = Field(
+        default_factory=ScenarioConfig, description="Stopper draws of the route's segments."
+    )
     materials: dict[str, MaterialSpec] = Field(default_factory=_default_materials)

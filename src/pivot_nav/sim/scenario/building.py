@@ -4,7 +4,7 @@ Designed: a concrete path with building walls beside its straights (and their co
 narrow open passage between two walls, bushes beside the path, and service passages
 (Poisson with mean :data:`PASSAGE_RATE`), each overgrown by a hedge with probability
 :data:`HEDGE_PROBABILITY` (brush: porous and traversable, but a wall to geometry). A person
-(the manikin, a stopper) stands on the path with probability :data:`MANIKIN_PROBABILITY`, in a
+(the manikin, a stopper) stands on the path with probability ``sim.scenario.building.manikin_p``, in a
 passage when there is one left, else on the open path.
 """
 
@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from pivot_nav.config.sim import ScenarioConfig
 from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario.base import Content, Frame, clear_of_path, fit, scatter
 from pivot_nav.sim.scenario.builders import manikin, passage, wall
@@ -23,7 +24,6 @@ __all__ = [
     "GROUND",
     "HEDGE_PROBABILITY",
     "LENGTH",
-    "MANIKIN_PROBABILITY",
     "PASSAGE_RATE",
     "RELIEF",
     "build",
@@ -40,8 +40,6 @@ PASSAGE_RATE = 2.5
 """Mean number of service passages on the path (Poisson; as many as fit 25 m apart)."""
 HEDGE_PROBABILITY = 0.6
 """Probability that a passage is overgrown by a hedge."""
-MANIKIN_PROBABILITY = 0.7
-"""Probability that a person stands on the path."""
 
 
 def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
@@ -53,7 +51,14 @@ def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
     return fit(cmds, LENGTH)
 
 
-def build(f: Frame, rng: np.random.Generator, c: Content, mats: MaterialTable) -> None:
+def build(
+    f: Frame,
+    rng: np.random.Generator,
+    c: Content,
+    mats: MaterialTable,
+    sc: ScenarioConfig,
+    extra: np.random.Generator,
+) -> None:
     """Fill the segment: path, walls, the open passage, bushes, service passages, maybe the manikin."""
     s0, s1 = float(f.s[0]), float(f.s[-1])
     seg = "building"
@@ -109,7 +114,7 @@ def build(f: Frame, rng: np.random.Generator, c: Content, mats: MaterialTable) -
             places.append(s)
     places.sort()
     hedged = [bool(rng.uniform() < HEDGE_PROBABILITY) for _ in places]
-    person = bool(rng.uniform() < MANIKIN_PROBABILITY)
+    person = bool(rng.uniform() < sc.building.manikin_p)
     free = [n for n, h in enumerate(hedged) if not h]
     in_passage = int(free[int(rng.integers(len(free)))]) if person and free else -1
     for n, sp in enumerate(places):

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from pivot_nav.config.sim import ScenarioConfig
 from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario.base import Content, Frame, fit
 from pivot_nav.sim.world import WorldObject
@@ -34,7 +35,14 @@ def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
     return fit(cmds, LENGTH)
 
 
-def build(f: Frame, rng: np.random.Generator, c: Content, mats: MaterialTable) -> None:
+def build(
+    f: Frame,
+    rng: np.random.Generator,
+    c: Content,
+    mats: MaterialTable,
+    sc: ScenarioConfig,
+    extra: np.random.Generator,
+) -> None:
     """Fill the segment: entry curb, edge curbs, parked cars."""
     s0, s1 = float(f.s[0]), float(f.s[-1])
     seg = "parking-lot"

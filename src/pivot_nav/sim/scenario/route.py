@@ -65,7 +65,8 @@ def make_route(seed: int, segment: str = "all", cfg: PivotConfig | None = None) 
         local = turtle(_MODULES[name].layout(rng))
         local[:, :2] += origin
         f = Frame(local, s_start)
-        _MODULES[name].build(f, rng, content, mats)
+        extra = _segment_seed(seed, 100 + names.index(name))  # stoppers added by config, own stream
+        _MODULES[name].build(f, rng, content, mats, cfg.sim.scenario, extra)
         segments.append(Segment(name, s_start, float(f.s[-1])))
         frames.append((name, f))
         poses_all.append(local if not poses_all else local[1:])

@@ -4,14 +4,15 @@ Designed: trees stand off a 2 m corridor along the trail; the trail runs over le
 gravel stretch, root-laced stretches (rough, slippery, below the clearance band) and mud
 patches; undergrowth (brush: porous, 0.4-1.1 m high, density 0.4-1.0, varying along the path)
 covers stretches of 8-40 m with gaps of 5-30 m. Stoppers appear with a probability: a fence
-across the trail with a closed door (probability :data:`DOOR_PROBABILITY`) and fallen branches
-(Poisson with mean :data:`BRANCH_RATE`), each anywhere along the trail.
+across the trail with a closed door (probability ``sim.scenario.woods.door_p``) and fallen branches
+(Poisson with mean ``sim.scenario.woods.branch_mean``), each anywhere along the trail.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from pivot_nav.config.sim import ScenarioConfig
 from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario.base import PATH_STEP, Content, Frame, clear_of_path, fit, scatter, spots
 from pivot_nav.sim.scenario.builders import (
@@ -23,7 +24,7 @@ from pivot_nav.sim.scenario.builders import (
 )
 from pivot_nav.sim.world import WorldObject
 
-__all__ = ["BRANCH_RATE", "DOOR_PROBABILITY", "GROUND", "LENGTH", "RELIEF", "build", "layout"]
+__all__ = ["GROUND", "LENGTH", "RELIEF", "build", "layout"]
 
 LENGTH = 356.0
 """Segment length (m, paper section IV-C)."""
@@ -31,10 +32,6 @@ GROUND = "leaf-litter"
 """Ground material of the segment."""
 RELIEF = 1.0
 """Amplitude factor of the rolling ground."""
-DOOR_PROBABILITY = 0.7
-"""Probability that a fence with a closed door crosses the trail."""
-BRANCH_RATE = 1.0
-"""Mean number of fallen branches across the trail (Poisson)."""
 
 
 def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
@@ -47,7 +44,14 @@ def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
     return fit(cmds, LENGTH)
 
 
-def build(f: Frame, rng: np.random.Generator, c: Content, mats: MaterialTable) -> None:
+def build(
+    f: Frame,
+    rng: np.random.Generator,
+    c: Content,
+    mats: MaterialTable,
+    sc: ScenarioConfig,
+    extra: np.random.Generator,
+) -> None:
     """Fill the segment: trees, ground patches, undergrowth, then the stoppers drawn for this seed."""
     s0, s1 = float(f.s[0]), float(f.s[-1])
     seg = "woods"
@@ -117,8 +121,8 @@ def build(f: Frame, rng: np.random.Generator, c: Content, mats: MaterialTable) -
             patch_q=2.0,
         )
     # Stoppers: drawn per seed, at least 25 m apart.
-    n_door = int(rng.uniform() < DOOR_PROBABILITY)
-    n_branch = int(rng.poisson(BRANCH_RATE))
+    n_door = int(rng.uniform() < sc.woods.door_p)
+    n_branch = int(rng.poisson(sc.woods.branch_mean))
     where = spots(rng, s0 + 30, s1 - 20, n_door + n_branch, 25.0)
     rng.shuffle(where)
     keep_clear: list[tuple[np.ndarray, float]] = []
