@@ -143,6 +143,20 @@ class NavigationConfig(Section):
         description="A query not answered this long after it was sent is no-go (never clear); the "
         "robot asks a human when it reaches the region (s).",
     )
+    reexamine_cleared: bool = Field(
+        True,
+        description="A region answered clear or caution does not lift lethal cells that a later scan "
+        "shows inside it and that were not lethal on the map it was asked from (unknown or free "
+        "then): they stay lethal, are asked about as new evidence, and the robot holds short of "
+        "them until the answer is in (docs/navigation.md, 'Re-examination of cleared regions').",
+    )
+    reexamine_min_cells: int = Field(
+        3,
+        ge=1,
+        description="New lethal cells inside a cleared region are re-examined from this many on "
+        "(fewer are within the cell alignment of two robot-centred maps): a 0.3 m stopper covers "
+        "at least 2 x 2 cells of 0.2 m.",
+    )
     reask_growth: float = Field(
         0.5,
         gt=0,

@@ -142,16 +142,17 @@ class RatesConfig(Section):
 
 #: Score noise (power, vibration, slip) whose window predictions over the taught paths of the
 #: route's worlds 0-9 have the paper's R^2 (0.74, 0.67, 0.57) against the noise-free scores,
-#: confusions and clipping included: ``pivot vlm-noise --seeds 0-9`` (0.7400 / 0.6699 / 0.5700
-#: there; 0.739 / 0.639 / 0.592 over worlds 10-19).
-DEFAULT_SCORE_NOISE = (0.121, 0.134, 0.079)
+#: confusions and clipping included, each window answered from the returns of the scan taken
+#: ``calibration.lookahead_m`` before it: ``pivot vlm-noise --seeds 0-9 --check 10-19``
+#: (0.7401 / 0.6701 / 0.5701 there; 0.733 / 0.637 / 0.592 over worlds 10-19).
+DEFAULT_SCORE_NOISE = (0.113, 0.134, 0.078)
 
 #: The paper's R^2 of GPT-5's (power, vibration, slip) predictions against its measurements.
 PAPER_SCORE_R2 = (0.74, 0.67, 0.57)
 
 
 class SimVlmConfig(Section):
-    """The simulated VLM's error model: it sees the ground truth under the ROI, then errs.
+    """The simulated VLM's error model: it sees the query's LiDAR returns in the ROI, then errs.
 
     Defaults and where they come from are in the README ("The simulated VLM"). The default
     score noise gives the paper's R^2 (``score_r2``) over the windows of drives of the
@@ -194,14 +195,23 @@ class SimVlmConfig(Section):
         le=1,
         description="Probability of answering another traversable material (traversable ROIs only).",
     )
-    stopper_fraction: float = Field(
-        0.02,
-        ge=0,
-        le=1,
-        description="Non-traversable share of the ROI cells above which a stopper is seen.",
+    stopper_evidence_points: float = Field(
+        10.0,
+        gt=0,
+        description=(
+            "A non-traversable material with n LiDAR returns in the ROI (below the views' height "
+            "cut) is recognised with probability 1 - exp(-n / this); never at n = 0. Default 10: "
+            "the returns a 0.3 m object at 8-10 m gives an OS1-64 (two rings of five columns) "
+            "make a shape two times in three; a stray return or two, about one time in ten."
+        ),
     )
-    stopper_min_cells: int = Field(
-        4, ge=1, description="Non-traversable ROI cells at or above which a stopper is seen."
+    min_roi_returns: int = Field(
+        3,
+        ge=1,
+        description=(
+            "A ROI with fewer LiDAR returns than this is answered no-go ('no-evidence'): the VLM "
+            "was shown no shape to clear it on (three points are the fewest that span an area)."
+        ),
     )
     stopper_noise: float = Field(0.03, ge=0, description="Noise of the scores of a no-go answer.")
     stopper_miss_rate: float = Field(

@@ -367,6 +367,8 @@ class Navigator:
         out, self.caution_mask, self.pending_mask = semantic_costmap(
             geometric, self.memory.records, look_ahead=self.nav.query_ahead_m > 0,
             clear_cost_scale=self.nav.clear_cost_scale, caution_cost=self.nav.caution_cost,
+            reexamine=self.semantic and self.nav.reexamine_cleared,
+            reexamine_min_cells=self.nav.reexamine_min_cells,
         )  # fmt: skip
         return out
 

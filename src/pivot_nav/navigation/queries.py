@@ -159,6 +159,7 @@ class QueryDesk:
             return
         rec.cls, rec.tau, rec.scores = cls, tau, scores
         rec.model, rec.reasoning = str(answer.model), str(answer.reasoning)
+        rec.evidence = getattr(answer, "evidence", None)  # opaque: passed through, never read
         rec.simulated = bool(self.assessor.simulated)
         rec.answered_s, rec.latency_s = now_s, now_s - rec.t_s
 

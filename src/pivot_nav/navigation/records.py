@@ -126,6 +126,13 @@ class AssessmentRecord:
         purpose: "stop" (asked because the planner failed) or "ahead" (look-ahead, while driving).
         reasked: this query asks again about a region that grew beyond what it was shown.
         asked_again: this region has been asked about again (at most once per region).
+        lethal_then_xy: (L, 2) odom centres of the region's cells that were lethal on the
+            geometric map the query was asked from (what its answer saw as obstacles); None for
+            a record made elsewhere. A later lethal cell of a clear or caution region not among
+            them is new evidence (``navigation.reexamine_cleared``).
+        reexamines: region id of the cleared region whose new evidence this query asks about.
+        evidence: the answer's ``Assessment.evidence`` (a simulated assessor's account of what it
+            was shown), passed through unread; None for a real model.
     """
 
     region_id: str
@@ -149,6 +156,9 @@ class AssessmentRecord:
     purpose: str = "stop"
     reasked: bool = False
     asked_again: bool = False
+    lethal_then_xy: NDArray[np.float64] | None = None
+    reexamines: str | None = None
+    evidence: dict[str, Any] | None = None
 
     @property
     def pending(self) -> bool:
@@ -180,11 +190,13 @@ class AssessmentRecord:
             "reasoning": self.reasoning,
             "purpose": self.purpose,
             "reasked": self.reasked,
+            "reexamines": self.reexamines,
             "centroid": list(self.centroid),
             "polygon": self.polygon.tolist(),
             "robot_pose": list(self.robot_pose),
             "views_dir": self.views_dir,
             "reused": self.reused,
+            "evidence": self.evidence,
         }
 
 

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from pivot_nav.costmap import Costmap
 from pivot_nav.navigation.records import SEVERITY, AssessClass, AssessmentRecord
@@ -18,10 +19,30 @@ __all__ = [
     "FootprintCheck",
     "NearFieldMemory",
     "caution_ahead",
+    "fresh_lethal",
+    "near_mask",
     "plan_prefix",
     "revise_costmap",
     "semantic_costmap",
 ]
+
+
+def near_mask(costmap: Costmap, xy: NDArray[np.float64] | None) -> NDArray[np.bool_]:
+    """Cells of ``costmap`` within one cell of the points ``xy`` (two robot-centred maps do not
+    share cell boundaries: the same obstacle falls one cell over)."""
+    mask = mask_of(costmap, np.zeros((0, 2)) if xy is None else xy)
+    return np.asarray(ndimage.binary_dilation(mask, structure=np.ones((3, 3), bool)), dtype=bool)
+
+
+def fresh_lethal(geometric: Costmap, rec: AssessmentRecord, *, min_cells: int = 1) -> NDArray[np.bool_]:
+    """Lethal cells of ``geometric`` inside a clear or caution region that were not lethal (within
+    one cell) on the map its query was asked from: evidence its answer did not see. Empty for
+    other classes, for a record without that snapshot, and below ``min_cells`` cells."""
+    out = np.zeros(geometric.shape, dtype=bool)
+    if rec.cls not in (AssessClass.CLEAR, AssessClass.CAUTION) or rec.lethal_then_xy is None or rec.failed:
+        return out
+    out = mask_of(geometric, rec.cells_xy) & geometric.lethal & ~near_mask(geometric, rec.lethal_then_xy)
+    return out if int(out.sum()) >= min_cells else np.zeros(geometric.shape, dtype=bool)
 
 
 def revise_costmap(
@@ -30,6 +51,8 @@ def revise_costmap(
     *,
     clear_cost_scale: float = 1.0,
     caution_cost: float = 0.85,
+    reexamine: bool = False,
+    reexamine_min_cells: int = 1,
 ) -> tuple[Costmap, NDArray[np.bool_]]:
     """Apply remembered assessments to a geometric costmap (semantic costmap of III-D).
 
@@ -37,7 +60,9 @@ def revise_costmap(
     geometric cost of a non-lethal cell); caution -> lethal off, cost ``max(tau, caution_cost)``
     (never below the geometric cost); no-go -> the geometric lethal cells stay lethal even where
     a milder overlapping assessment would lift them; pending (answer in flight) -> unchanged.
-    Unknown cells stay unknown.
+    Unknown cells stay unknown. With ``reexamine``, a clear or caution region leaves alone the
+    lethal cells its answer did not see (:func:`fresh_lethal`): they stay lethal unless another
+    answer, one that saw them, lifts them.
 
     Returns:
         (revised costmap, caution mask of the grid).
@@ -53,6 +78,8 @@ def revise_costmap(
         if not mask.any():
             continue
         touched = True
+        if reexamine and rec.cls in ("clear", "caution"):
+            mask = mask & ~fresh_lethal(geometric, rec, min_cells=reexamine_min_cells)
         if rec.cls in ("clear", "caution"):
             clear = rec.cls == "clear"
             c = np.float32(
@@ -84,6 +111,8 @@ def semantic_costmap(
     look_ahead: bool,
     clear_cost_scale: float = 1.0,
     caution_cost: float = 0.85,
+    reexamine: bool = False,
+    reexamine_min_cells: int = 1,
 ) -> tuple[Costmap, NDArray[np.bool_] | None, NDArray[np.bool_] | None]:
     """The costmap the navigator plans on: :func:`revise_costmap` of the remembered regions.
 
@@ -91,8 +120,9 @@ def semantic_costmap(
     flight is planned through at caution cost; the navigator holds ``hold_distance_m`` before
     it until the answer is in (the pending mask: its lethal cells that no traversable answer
     covers, i.e. only what the answer is needed for; a region asked again as it grew is
-    driven through as its first answer said up to where that answer's ROI ended). Without
-    look-ahead a pending region changes nothing.
+    driven through as its first answer said up to where that answer's ROI ended; with
+    ``reexamine``, not over lethal cells that answer did not see). Without look-ahead a pending
+    region changes nothing.
 
     Returns:
         (revised costmap, or ``geometric`` itself when nothing is remembered; caution mask,
@@ -112,13 +142,17 @@ def semantic_costmap(
         answered = np.zeros(geometric.shape, dtype=bool)
         for r in records:
             if not r.pending and not r.failed and r.cls != AssessClass.NO_GO:
-                answered |= mask_of(geometric, r.cells_xy)
+                seen = mask_of(geometric, r.cells_xy)
+                if reexamine:
+                    seen &= ~fresh_lethal(geometric, r, min_cells=reexamine_min_cells)
+                answered |= seen
         pending_mask = pending & geometric.lethal & ~answered
         caution = AssessClass.CAUTION.value
         records = [replace(r, cls=caution, tau=caution_cost) if r.pending else r for r in records]
     out, caution_mask = revise_costmap(
-        geometric, records, clear_cost_scale=clear_cost_scale, caution_cost=caution_cost
-    )
+        geometric, records, clear_cost_scale=clear_cost_scale, caution_cost=caution_cost,
+        reexamine=reexamine, reexamine_min_cells=reexamine_min_cells,
+    )  # fmt: skip
     if pending_mask is not None:
         caution_mask |= pending_mask
     return out, (caution_mask if caution_mask.any() else None), pending_mask

@@ -5,7 +5,9 @@ while driving, a region that would cut the corridor within ``query_ahead_m`` is 
 early (at most ``max_inflight`` in flight). A remembered region that grew as the robot came
 closer is asked again, once (the cells its answer was not shown are never cleared by it);
 looking ahead, cells that block beside or behind a region still in flight are asked about at
-once, once per such region, rather than after its answer.
+once, once per such region, rather than after its answer. Lethal cells that appear inside a
+region answered clear or caution, not lethal when it was asked, are asked about as new
+evidence (``navigation.reexamine_cleared``; the old answer does not lift them).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from pivot_nav.costmap import Costmap
 from pivot_nav.navigation.memory import SemanticMemory
 from pivot_nav.navigation.queries import QueryDesk
 from pivot_nav.navigation.records import AssessClass, AssessmentRecord, EventKind, NavStep, Pose2
+from pivot_nav.navigation.revision import fresh_lethal, near_mask
 from pivot_nav.navigation.roi import Blocked, RoiGeometry, has_blocking, mask_of, robot_frame_cloud
 
 if TYPE_CHECKING:
@@ -161,21 +164,29 @@ class SemanticLevel:
         *,
         purpose: str,
         reasked: bool = False,
+        reexamines: str | None = None,
     ) -> AssessmentRecord:
-        """Submit a query about one region; it is remembered as pending until the answer is in."""
+        """Submit a query about one region; it is remembered as pending until the answer is in.
+
+        The region's cells that are lethal on this map are kept with it (``lethal_then_xy``):
+        what its answer saw as obstacles, against which a later scan's are new evidence.
+        """
         g = scene.geometric
+        grown = self.geometry.grown(g, mask)
+        li, lj = np.nonzero(grown & g.lethal)
         rec = AssessmentRecord(
             region_id=f"r{next(self._ids)}", cls=AssessClass.PENDING.value, tau=1.0,
             cells_xy=self.geometry.dilated_xy(g, mask), resolution=g.resolution,
             polygon=np.asarray(poly, dtype=np.float64), t_s=scene.t, robot_pose=scene.pose,
-            purpose=purpose, reasked=reasked,
+            purpose=purpose, reasked=reasked, lethal_then_xy=g.cell_to_world(li, lj),
+            reexamines=reexamines,
         )  # fmt: skip
         step.timings_ms["views"] += self.desk.submit(rec, scene.cloud(self.cfg.robot.lidar_height), scene.t)
         self.memory.add(rec)
         self.event_queries += purpose == "stop"
         step.submitted.append(rec.region_id)
         self._log(scene.t, EventKind.SUBMIT, region_id=rec.region_id, purpose=purpose, reasked=reasked,
-                  polygon=rec.polygon.tolist(), robot_pose=list(scene.pose))  # fmt: skip
+                  reexamines=reexamines, polygon=rec.polygon.tolist(), robot_pose=list(scene.pose))  # fmt: skip
         return rec
 
     def grow(
@@ -207,6 +218,11 @@ class SemanticLevel:
         new = mask & ~known
         rec.reused += 1
         self._log(scene.t, EventKind.REUSE, region_id=rec.region_id, cls=rec.cls, tau=rec.tau)
+        fresh = self.fresh_evidence(g, rec, mask)
+        if fresh is not None:
+            # Lethal cells its answer did not see: they stay lethal and are asked about now.
+            return False, self.ask(scene, poly, fresh, step, purpose=purpose, reasked=True,
+                                   reexamines=rec.region_id)  # fmt: skip
         if not new.any():
             return False, None
         if rec.pending:
@@ -241,6 +257,24 @@ class SemanticLevel:
             return changed, None  # not in the way yet and still small: ask when it matters
         rec.asked_again = True
         return changed, self.ask(scene, poly, mask | known, step, purpose=purpose, reasked=True)
+
+    def fresh_evidence(
+        self, g: Costmap, rec: AssessmentRecord, mask: NDArray[np.bool_]
+    ) -> NDArray[np.bool_] | None:
+        """Cells of ``mask`` that are new evidence inside the clear or caution region ``rec``
+        (``navigation.reexamine_cleared``): lethal now, not lethal when it was asked, and not seen
+        lethal by any other query since (a re-examination already asked); None when there are
+        fewer than ``navigation.reexamine_min_cells``."""
+        if not self.nav.reexamine_cleared:
+            return None
+        n_min = self.nav.reexamine_min_cells
+        fresh = fresh_lethal(g, rec, min_cells=n_min) & mask
+        if int(fresh.sum()) < n_min:
+            return None
+        for other in self.memory:
+            if other is not rec and other.lethal_then_xy is not None and other.t_s >= rec.t_s:
+                fresh &= ~near_mask(g, other.lethal_then_xy)
+        return fresh if int(fresh.sum()) >= n_min else None
 
     def _regions(self, scene: Scene, result: Blocked) -> list[tuple[NDArray[np.float64], NDArray[np.bool_]]]:
         blocking = np.asarray(result.blocking_mask, dtype=bool)

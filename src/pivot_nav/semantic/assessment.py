@@ -32,6 +32,8 @@ class Assessment:
         simulated: True when no real model produced it (the simulator's assessor).
         request_hash: content hash of the request (model, prompt, images, options).
         attempts: HTTP attempts made for this answer (0 when cached or replayed).
+        evidence: what a simulated assessor drew the answer from (JSON-ready; None for a real
+            model). Opaque here: the navigator passes it through to its records unread.
     """
 
     power: float
@@ -47,6 +49,7 @@ class Assessment:
     simulated: bool = False
     request_hash: str | None = None
     attempts: int = 0
+    evidence: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         for name in ("power", "vibration", "slip"):

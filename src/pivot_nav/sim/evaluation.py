@@ -173,6 +173,7 @@ class SegmentMetrics:
     vlm_wait_s: float = 0.0
     caution_s: float = 0.0
     vlm_queries: int = 0
+    hidden_stopper_queries: int = 0
 
     @property
     def autonomy(self) -> float:
@@ -206,6 +207,7 @@ class SegmentMetrics:
             "vlm_wait_s": self.vlm_wait_s,
             "caution_s": self.caution_s,
             "vlm_queries": self.vlm_queries,
+            "hidden_stopper_queries": self.hidden_stopper_queries,
         }
 
 
@@ -217,6 +219,7 @@ class TrialMetrics:
     seed: int
     segments: dict[str, SegmentMetrics] = field(default_factory=dict)
     vlm_queries: int = 0
+    hidden_stopper_queries: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""
@@ -224,6 +227,7 @@ class TrialMetrics:
             "method": self.method,
             "seed": self.seed,
             "vlm_queries": self.vlm_queries,
+            "hidden_stopper_queries": self.hidden_stopper_queries,
             "segments": {k: v.to_dict() for k, v in self.segments.items()},
         }
 
@@ -242,6 +246,7 @@ def trial_metrics(
     collisions: Sequence[float] = (),
     vlm_queries: int = 0,
     query_p_m: Sequence[float] = (),
+    hidden_p_m: Sequence[float] = (),
 ) -> TrialMetrics:
     """Per-segment and complete-route metrics of one trial.
 
@@ -260,6 +265,8 @@ def trial_metrics(
         collisions: route positions (m) of collisions.
         vlm_queries: number of assessor queries in the trial.
         query_p_m: route position (m) of the robot at each query, to count them per segment.
+        hidden_p_m: the same for each query about a region holding a stopper with no LiDAR
+            return on it (``hidden_stopper_queries``; the simulator's evaluation knows this).
 
     Raises:
         EvaluationError: no segment, or a segment with end before start.
@@ -275,7 +282,9 @@ def trial_metrics(
     dt = np.diff(track.t_s)
     assert track.held is not None and track.caution is not None
     held, caution = track.held[:-1], track.caution[:-1]
-    out = TrialMetrics(method=method, seed=seed, vlm_queries=int(vlm_queries))
+    out = TrialMetrics(
+        method=method, seed=seed, vlm_queries=int(vlm_queries), hidden_stopper_queries=len(hidden_p_m)
+    )
     route0 = float(segments[0][1])
     route1 = float(segments[-1][2])
     bounds = [(str(n), float(s0), float(s1)) for n, s0, s1 in segments]
@@ -297,6 +306,7 @@ def trial_metrics(
         ]
         n_col = sum(1 for c in collisions if s0 <= c and (c <= s1 if last else c < s1))
         n_q = sum(1 for q in query_p_m if s0 <= q and (q <= s1 if last else q < s1))
+        n_h = sum(1 for q in hidden_p_m if s0 <= q and (q <= s1 if last else q < s1))
         tp = sum(1 for iv in ivs if iv.true_positive)
         out.segments[name] = SegmentMetrics(
             name=name,
@@ -310,6 +320,7 @@ def trial_metrics(
             vlm_wait_s=float(dt[in_seg & held].sum()),
             caution_s=float((dt * share * caution).sum()),
             vlm_queries=n_q,
+            hidden_stopper_queries=n_h,
         )
     return out
 
@@ -335,6 +346,7 @@ class MethodSummary:
     vlm_wait_s: float = 0.0
     caution_s: float = 0.0
     vlm_queries: float = 0.0
+    hidden_stopper_queries: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The method object of ``results.json``."""
@@ -351,6 +363,7 @@ class MethodSummary:
             "vlm_wait_s": self.vlm_wait_s,
             "caution_s": self.caution_s,
             "vlm_queries": _intish(self.vlm_queries),
+            "hidden_stopper_queries": _intish(self.hidden_stopper_queries),
         }
 
 
@@ -392,6 +405,7 @@ def summarize(rows: Sequence[SegmentMetrics]) -> MethodSummary:
         vlm_wait_s=float(np.mean([r.vlm_wait_s for r in rows])),
         caution_s=float(np.mean([r.caution_s for r in rows])),
         vlm_queries=float(np.mean([r.vlm_queries for r in rows])),
+        hidden_stopper_queries=float(np.mean([r.hidden_stopper_queries for r in rows])),
     )
 
 
@@ -408,7 +422,7 @@ def results_document(
     Shape: ``{"route_m", "trials", "vlm", "seeds", "vlm_queries", "wall_s", "segments": {NAME:
     {"distance_m",
     METHOD: {autonomy_mean, autonomy_std, interventions, tp, fp, mdbi_m, time_min_mean,
-    time_min_std, collisions, vlm_wait_s, caution_s, vlm_queries}}}}`` (per run) with NAME the
+    time_min_std, collisions, vlm_wait_s, caution_s, vlm_queries, hidden_stopper_queries}}}}`` (per run) with NAME the
     segments driven plus ``"complete"`` and METHOD each method that ran. ``trials`` is the number
     of runs per method (over every world seed); ``vlm`` names the VLM that answered
     (``"simulated"`` or the model; None: not given); ``seeds`` the world seeds; ``vlm_queries``
@@ -468,6 +482,7 @@ TABLE_HEADER = (
     "VLM wait (s)",
     "Caution (s)",
     "Queries",
+    "Hidden-stopper queries",
 )
 
 
@@ -500,6 +515,7 @@ def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
                     f"{s.get('vlm_wait_s', 0.0):.0f}",
                     f"{s.get('caution_s', 0.0):.0f}",
                     _fmt_count(s.get("vlm_queries", 0)),
+                    _fmt_count(s.get("hidden_stopper_queries", 0)),
                 ]
             )
     return rows

@@ -58,6 +58,7 @@ RUNS_CSV_COLUMNS = (
     "mdbi_m",
     "time_min",
     "vlm_queries",
+    "hidden_stopper_queries",
     "completed",
 )
 """Columns of ``runs.csv``: one row per run (world seed, trial, method) and segment."""
@@ -518,6 +519,7 @@ def write_runs_csv(path: Path, exp: ExperimentResult) -> Path:
                         "" if m.mdbi_m is None else f"{m.mdbi_m:.2f}",
                         f"{m.time_min:.3f}",
                         t.metrics.vlm_queries,
+                        m.hidden_stopper_queries,
                         int(bool(t.completed)),
                     ]
                 )

@@ -99,16 +99,23 @@ class Lidar:
         """Unit beam directions (rings * columns, 3) in the sensor frame, row-major."""
         return self._dirs
 
+    def sector_rays(self, columns: Any) -> NDArray[np.intp]:
+        """Ray indices (row-major) of the given column indices, every ring."""
+        cols = np.asarray(columns, dtype=np.intp).reshape(-1)
+        return np.asarray((np.arange(self.rings)[:, None] * self.columns + cols[None, :]).reshape(-1))
+
     def march(
-        self, world: World, sensor_pose: Any, rng: np.random.Generator
+        self, world: World, sensor_pose: Any, rng: np.random.Generator, *, rays: Any = None
     ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]:
-        """Noise-free range (NaN: none), material id and incidence cosine of every beam."""
+        """Noise-free range (NaN: none), material id and incidence cosine of every beam (of the
+        beams ``rays`` only, when given: indices into :attr:`directions`)."""
         import numba
 
         from pivot_nav.sim._raymarch import march_rays
 
         m = pose_to_matrix(sensor_pose)
-        n = self._dirs.shape[0]
+        dirs = self._dirs if rays is None else np.ascontiguousarray(self._dirs[np.asarray(rays, dtype=np.intp)])
+        n = dirs.shape[0]
         tau = np.asarray(rng.standard_exponential(n), dtype=np.float64)
         rng_out = np.empty(n, dtype=np.float64)
         mat_out = np.empty(n, dtype=np.uint8)
@@ -118,7 +125,7 @@ class Lidar:
         # the threads take them in small chunks so that the work stays balanced.
         previous_chunk = numba.set_parallel_chunksize(_CHUNK)
         try:
-            self._march(march_rays, m, tau, world, mats, rng_out, mat_out, cos_out)
+            self._march(march_rays, m, dirs, tau, world, mats, rng_out, mat_out, cos_out)
         finally:
             numba.set_parallel_chunksize(previous_chunk)
         return rng_out, mat_out, cos_out
@@ -127,6 +134,7 @@ class Lidar:
         self,
         march_rays: Any,
         m: NDArray[np.float64],
+        dirs: NDArray[np.float64],
         tau: NDArray[np.float64],
         world: World,
         mats: Any,
@@ -137,7 +145,7 @@ class Lidar:
         march_rays(
             np.ascontiguousarray(m[:3, 3]),
             np.ascontiguousarray(m[:3, :3]),
-            self._dirs,
+            dirs,
             tau,
             world.ground_z,
             world.ground_mat,
@@ -174,12 +182,26 @@ class Lidar:
         return float(near.max() if near.size else world.z_max) + 0.01
 
     def scan(
-        self, world: World, sensor_pose: Any, rng: np.random.Generator, *, stamp_ns: int | None = None
+        self,
+        world: World,
+        sensor_pose: Any,
+        rng: np.random.Generator,
+        *,
+        stamp_ns: int | None = None,
+        columns: Any = None,
     ) -> PointCloud:
-        """One revolution from ``sensor_pose`` (x, y, z, roll, pitch, yaw in the world), organised."""
+        """One revolution from ``sensor_pose`` (x, y, z, roll, pitch, yaw in the world), organised.
+
+        ``columns``: only these column indices (a sector, e.g. the part of the revolution a
+        region lies in), organised as (rings, len(columns)).
+        """
         from pivot_nav.sim._raymarch import finish_scan
 
-        r, mat, cos = self.march(world, sensor_pose, rng)
+        rays = None if columns is None else self.sector_rays(columns)
+        dirs = self._dirs if rays is None else np.ascontiguousarray(self._dirs[rays])
+        ring = self._ring if rays is None else self._ring[rays]
+        width = self.columns if rays is None else int(np.asarray(columns).size)
+        r, mat, cos = self.march(world, sensor_pose, rng, rays=rays)
         n = r.shape[0]
         noise = rng.standard_normal((2, n))
         noise[0] *= self.range_noise
@@ -190,7 +212,7 @@ class Lidar:
             r,
             mat,
             cos,
-            self._dirs,
+            dirs,
             world.materials.reflectivity,
             noise[0],
             noise[1],
@@ -204,8 +226,8 @@ class Lidar:
         return PointCloud(
             xyz=xyz,
             intensity=inten,
-            ring=self._ring,
-            shape=(self.rings, self.columns),
+            ring=ring,
+            shape=(self.rings, width),
             fields={"material": mat},
             frame_id=self.frame_id,
             stamp_ns=stamp_ns,

@@ -23,10 +23,12 @@ from pivot_nav.config import PivotConfig
 from pivot_nav.sim.env import SimEnvironment
 from pivot_nav.sim.recorder import BagRecorder, MemoryRecorder, Recorder
 from pivot_nav.sim.scenario import Scenario
-from pivot_nav.sim.vlm import error_field, region_scores
+from pivot_nav.sim.vlm import error_field, evidence_scores
+from pivot_nav.transforms import pose_to_matrix, to_frame2d
 
 __all__ = [
     "TeachResult",
+    "WindowScans",
     "follow_path",
     "run_teach",
     "teach_predictions",
@@ -149,6 +151,87 @@ def window_polygons(
         d += stride
 
 
+class WindowScans:
+    """Scans along a drive for the queries about its windows: the simulated VLM sees only them.
+
+    A window centred at odometry distance ``d`` is asked about from the scan of the drive
+    taken ``cfg.calibration.lookahead_m`` before its start, as ``pivot calibrate`` shows the VLM
+    a recorded drive (scans every ``cfg.sim.scan_spacing_m`` from the drive's start, level,
+    the LiDAR mounted as in the closed loop; the first windows get the first scan), with the
+    window's strip as the ROI: a :class:`~pivot_nav.semantic.Query` as the navigator sends.
+    """
+
+    def __init__(
+        self,
+        world: Any,
+        trajectory: NDArray[np.float64],
+        odom_distance: NDArray[np.float64],
+        cfg: PivotConfig,
+        *,
+        seed: int,
+    ) -> None:
+        from pivot_nav.sim.lidar import Lidar
+
+        self.world, self.cfg = world, cfg
+        self.traj = np.asarray(trajectory, dtype=np.float64).reshape(-1, 2)
+        self.dist = np.asarray(odom_distance, dtype=np.float64).reshape(-1)
+        sim = cfg.sim
+        self.lidar = Lidar.from_config(sim.lidar, rings=sim.lidar_rings, columns=sim.lidar_columns)
+        mount = np.array([*sim.lidar.mount_xyz, *sim.lidar.mount_rpy], dtype=np.float64)
+        mount[2] += cfg.robot.lidar_height
+        self._mount = pose_to_matrix(mount)
+        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7118]))
+        self.lookback = float(cfg.calibration.lookahead_m)
+        self.spacing = float(sim.scan_spacing_m)
+
+    def pose_at(self, d: float) -> tuple[float, float, float]:
+        """(x, y, yaw) of the drive at odometry distance ``d`` (yaw along the motion there)."""
+        d = float(np.clip(d, self.dist[0], self.dist[-1]))
+        x, y = float(np.interp(d, self.dist, self.traj[:, 0])), float(np.interp(d, self.dist, self.traj[:, 1]))
+        ahead = min(d + 0.5, float(self.dist[-1]))
+        behind = max(ahead - 1.0, float(self.dist[0]))
+        dx = float(np.interp(ahead, self.dist, self.traj[:, 0]) - np.interp(behind, self.dist, self.traj[:, 0]))
+        dy = float(np.interp(ahead, self.dist, self.traj[:, 1]) - np.interp(behind, self.dist, self.traj[:, 1]))
+        return x, y, math.atan2(dy, dx) if dx or dy else 0.0
+
+    def query(self, d: float, polygon: NDArray[np.float64]) -> Any:
+        """The query about the window centred at ``d`` (world ``polygon``): only the columns of
+        the revolution the window lies in are rendered (the ROI's returns are the same)."""
+        from pivot_nav.navigation.roi import robot_frame_cloud
+        from pivot_nav.semantic import Query
+
+        k = max(0, int(math.floor((d - 0.5 * self.cfg.sim.predictions_window_m - self.lookback) / self.spacing)))
+        pose = self.pose_at(k * self.spacing)
+        ground = float(self.world.ground_height_at(np.array([pose[:2]]))[0])
+        sensor = pose_to_matrix(np.array([pose[0], pose[1], ground, 0.0, 0.0, pose[2]])) @ self._mount
+        scan = self.lidar.scan(self.world, _matrix_to_pose6(sensor), self.rng, columns=self._columns(sensor, polygon))
+        cloud = robot_frame_cloud(scan, sensor, pose, lidar_height=self.cfg.robot.lidar_height)
+        return Query(cloud=cloud, roi_polygon=to_frame2d(polygon, pose), pose=pose)
+
+    def _columns(self, sensor: NDArray[np.float64], polygon: NDArray[np.float64]) -> NDArray[np.intp]:
+        """Column indices whose azimuths span ``polygon`` seen from the sensor (2 columns margin)."""
+        n = self.lidar.columns
+        local = (np.asarray(polygon, dtype=np.float64).reshape(-1, 2) - sensor[:2, 3]) @ sensor[:2, :2]
+        az = np.arctan2(local[:, 1], local[:, 0])
+        ref = float(np.arctan2(np.sin(az).mean(), np.cos(az).mean()))
+        rel = (az - ref + np.pi) % (2.0 * np.pi) - np.pi
+        if np.ptp(rel) > np.pi or np.hypot(local[:, 0], local[:, 1]).min() < 1.0:
+            return np.arange(n, dtype=np.intp)
+        # Column c looks along azimuth pi - 2 pi (c + 0.5) / n.
+        c_of = lambda a: (np.pi - a) * n / (2.0 * np.pi) - 0.5  # noqa: E731
+        c0, c1 = c_of(ref + rel.max()), c_of(ref + rel.min())
+        cols = np.arange(int(np.floor(c0)) - 2, int(np.ceil(c1)) + 3)
+        return np.asarray(np.unique(cols % n), dtype=np.intp)
+
+
+def _matrix_to_pose6(m: NDArray[np.float64]) -> NDArray[np.float64]:
+    r = m[:3, :3]
+    pitch = math.asin(-float(np.clip(r[2, 0], -1.0, 1.0)))
+    roll = math.atan2(r[2, 1], r[2, 2])
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    return np.array([m[0, 3], m[1, 3], m[2, 3], roll, pitch, yaw])
+
+
 def window_answers(
     scenario_world: Any,
     trajectory: NDArray[np.float64],
@@ -159,20 +242,29 @@ def window_answers(
 ) -> Iterator[tuple[float, tuple[float, float, float], dict[str, NDArray[np.float64]]]]:
     """The simulated VLM's answer about each window of a drive: (d, scores, parts).
 
-    ``parts`` is what :func:`~pivot_nav.sim.vlm.region_scores` fills in (empty for a stopper).
+    Each window is asked about with the returns of a scan taken before it (:class:`WindowScans`),
+    as the closed loop's VLM is: the answer comes from those returns only
+    (:func:`~pivot_nav.sim.vlm.evidence_scores`). ``parts`` is what that fills in (empty for a
+    stopper or a no-evidence answer).
     """
+    from pivot_nav.sim.vlm import RoiReturns
+
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7117]))
     field = error_field(cfg.sim.vlm, int(seed))  # the closed loop's and `pivot calibrate`'s VLM errs alike
+    scans = WindowScans(scenario_world, trajectory, odom_distance, cfg, seed=seed)
     for d, poly, heading in window_polygons(trajectory, odom_distance, cfg):
+        query = scans.query(d, poly)
+        cells = scenario_world.cell_centers_in(poly)
         parts: dict[str, NDArray[np.float64]] = {}
-        p, v, s, _ = region_scores(
+        p, v, s, _ = evidence_scores(
             scenario_world,
-            poly,
+            RoiReturns.of(query),
             rng,
             cfg.sim.vlm,
             mass=cfg.robot.mass,
-            heading=heading,
+            heading=heading - query.pose[2],
             slope_slip_gain=cfg.sim.response.slope_slip_gain,
+            centre_xy=cells.mean(axis=0) if cells.shape[0] else None,
             field=field,
             parts=parts,
         )

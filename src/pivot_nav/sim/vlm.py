@@ -1,23 +1,28 @@
-"""The simulated VLM: it sees the ground truth under the ROI, then errs as its error model says.
+"""The simulated VLM: it sees the query's LiDAR returns inside the ROI, then errs as its error model says.
 
-A ROI with a stopper in it (door, branch, person, wall, fence, car, trunk: any non-traversable
-material over more than a small share of its cells, or a few cells of it) is answered no-go,
-like a VLM looking at the views would, unless the stopper is overlooked (``stopper_miss_rate``:
-the ROI is then answered as its traversable surroundings). A ROI without a stopper is answered
-with its area-weighted physical scores (power from rolling resistance, vegetation drag and
-grade, vibration from roughness, slip from slip tendency and grade), with probability
-``confusion_rate`` those of another traversable material, with probability ``false_stop_rate``
-as no-go (a stopper that is not there), plus Gaussian score noise. The default noise gives
-the paper's R^2 to the window predictions over drives of the simulated route
-(:mod:`pivot_nav.sim.vlm_noise`); with ``noise`` null it is ``sd(true scores) * sqrt(1/R^2 - 1)``
-per score, the spread taken over the traversable materials of the table. Score noise and
-confusion are properties of the terrain shown, not of the draw (:class:`ErrorField`,
-correlation length ``noise_length_m``): a VLM shown the same ground twice errs the same way,
-and two drives past it see the same error. The latency
-of each answer is drawn from a log-normal (median ``latency_s``, shape ``latency_sigma``, at
-least ``latency_min_s``), reported in ``Assessment.latency_s`` and, unless ``sleep`` is set, not
-waited for here: the caller resolves the answer after that latency on its own clock. Every
-answer is marked ``simulated=True`` and carries the model label ``cfg.model``.
+The answer is drawn from the returns the views show in cyan (:class:`RoiReturns`: the ROI's
+returns below :data:`SEEN_MAX_Z`, each with the material the simulated scan hit), never from
+world cells the scan did not reach. A non-traversable material (door, branch, person, rock,
+wall, fence, car, trunk) with ``n`` returns in the ROI is recognised with probability
+``1 - exp(-n / stopper_evidence_points)`` (never at ``n = 0``) and answered no-go, unless it is
+overlooked as well (``stopper_miss_rate``); a ROI with fewer than ``min_roi_returns`` returns
+is answered no-go ("no-evidence": nothing to clear it on). Otherwise the answer is the
+return-weighted physical scores of the traversable returns' materials (power from rolling
+resistance, vegetation drag and the grade of the ground returns, vibration from roughness,
+slip from slip tendency and grade), with probability ``confusion_rate`` those of another
+traversable material, with probability ``false_stop_rate`` a no-go (a stopper that is not
+there), plus Gaussian score noise. The default noise gives the paper's R^2 to the window
+predictions over drives of the simulated route (:mod:`pivot_nav.sim.vlm_noise`); with
+``noise`` null it is ``sd(true scores) * sqrt(1/R^2 - 1)`` per score, the spread taken over the
+traversable materials of the table. Score noise and confusion are properties of the terrain
+shown, not of the draw (:class:`ErrorField`, correlation length ``noise_length_m``): a VLM
+shown the same ground twice errs the same way, and two drives past it see the same error. The
+latency of each answer is drawn from a log-normal (median ``latency_s``, shape
+``latency_sigma``, at least ``latency_min_s``), reported in ``Assessment.latency_s`` and,
+unless ``sleep`` is set, not waited for here: the caller resolves the answer after that
+latency on its own clock. Every answer is marked ``simulated=True``, carries the model label
+``cfg.model`` and its evidence (``Assessment.evidence``: returns per material, the stopper
+recognised, and, for evaluation only, the stoppers under the ROI with no return on them).
 """
 
 from __future__ import annotations
@@ -26,25 +31,32 @@ import json
 import math
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.config.sim import SimVlmConfig
+from pivot_nav.costmap.polygon import points_in_polygon
 from pivot_nav.sim.materials import NO_MATERIAL, MaterialTable
 from pivot_nav.sim.robot import GRAVITY
 from pivot_nav.sim.world import World
+from pivot_nav.transforms import from_frame2d
 
 __all__ = [
     "RATE_FIELDS",
+    "SEEN_MAX_Z",
     "ErrorField",
+    "RoiReturns",
     "SimAssessor",
     "draw_latency",
     "draws_agree",
     "error_field",
+    "evidence_scores",
+    "hidden_stoppers",
     "material_scores",
-    "region_scores",
+    "recognition_probability",
     "score_noise",
     "sim_assessor_factory",
 ]
@@ -71,23 +83,6 @@ def material_scores(materials: MaterialTable, *, mass: float = 280.0) -> NDArray
     )
     out[~materials.traversable] = 1.0
     return out
-
-
-def _roi_materials(world: World, pts: NDArray[np.float64]) -> NDArray[np.intp]:
-    obj = world.object_material_at(pts)
-    return np.where(obj != NO_MATERIAL, obj, world.ground_material_at(pts))
-
-
-def _grade(world: World, pts: NDArray[np.float64], heading: float) -> float:
-    """Uphill grade along ``heading`` of the ground plane fitted to the ROI cells (0 if degenerate)."""
-    if pts.shape[0] < 3:
-        return 0.0
-    c = pts - pts.mean(axis=0)
-    a = np.column_stack([c, np.ones(len(c))])
-    if np.linalg.matrix_rank(a) < 3:
-        return 0.0
-    coef = np.linalg.lstsq(a, world.ground_height_at(pts), rcond=None)[0]
-    return float(coef[0] * np.cos(heading) + coef[1] * np.sin(heading))
 
 
 def score_noise(cfg: SimVlmConfig, materials: MaterialTable, *, mass: float = 280.0) -> NDArray[np.float64]:
@@ -147,117 +142,210 @@ def error_field(cfg: SimVlmConfig, seed: int) -> ErrorField | None:
     return ErrorField(seed=seed, length_m=cfg.noise_length_m) if cfg.noise_length_m > 0 else None
 
 
-def region_scores(
+#: Returns higher than this above the ground under the robot are not what it drives into
+#: (canopy, the top of a wall seen from afar); a Warthog is 0.83 m tall. The simulated VLM
+#: judges the ROI's returns below this cut.
+SEEN_MAX_Z = 1.2
+
+
+@dataclass(frozen=True)
+class RoiReturns:
+    """The LiDAR returns a query shows inside its ROI (the cyan points), below :data:`SEEN_MAX_Z`.
+
+    Attributes:
+        material: (n,) material id of each return (the simulated scan's ground truth).
+        xyz: (n, 3) the returns in the gravity-aligned robot frame of the query.
+    """
+
+    material: NDArray[np.intp]
+    xyz: NDArray[np.float64]
+
+    @staticmethod
+    def of(query: Any) -> RoiReturns:
+        """The returns of a :class:`~pivot_nav.semantic.Query` inside its ROI (none when its
+        cloud carries no ``material`` field: a real scan shows the simulated VLM nothing)."""
+        cloud = getattr(query, "cloud", None)
+        if cloud is None or "material" not in cloud.fields:
+            return RoiReturns(np.zeros(0, dtype=np.intp), np.zeros((0, 3)))
+        xyz = np.asarray(cloud.xyz, dtype=np.float64).reshape(-1, 3)
+        mat = np.asarray(cloud.fields["material"]).reshape(-1)
+        inside = np.asarray(query.roi_points_mask(), dtype=bool)
+        with np.errstate(invalid="ignore"):
+            inside &= xyz[:, 2] <= SEEN_MAX_Z
+        return RoiReturns(np.asarray(mat[inside], dtype=np.intp), xyz[inside])
+
+    def __len__(self) -> int:
+        return int(self.material.shape[0])
+
+
+def recognition_probability(n: int | NDArray[np.int64], evidence_points: float) -> NDArray[np.float64]:
+    """Probability that a stopper with ``n`` returns in the ROI is recognised: ``1 - exp(-n / k)``
+    with ``k = evidence_points`` (0 at ``n = 0``: nothing is named that the LiDAR did not hit)."""
+    n_arr = np.maximum(np.asarray(n, dtype=np.float64), 0.0)
+    return np.asarray(-np.expm1(-n_arr / float(evidence_points)), dtype=np.float64)
+
+
+def _returns_grade(materials: MaterialTable, returns: RoiReturns, heading: float) -> float:
+    """Uphill grade along ``heading`` (robot frame) of the plane fitted to the ROI's ground returns
+    (solid traversable surfaces: vegetation returns are not the ground); 0 if degenerate."""
+    mid = returns.material
+    ok = (mid >= 0) & (mid < len(materials))
+    ground = np.zeros(mid.shape[0], dtype=bool)
+    ground[ok] = materials.traversable[mid[ok]] & (materials.porosity[mid[ok]] >= 1.0)
+    pts = returns.xyz[ground]
+    if pts.shape[0] < 3:
+        return 0.0
+    c = pts[:, :2] - pts[:, :2].mean(axis=0)
+    a = np.column_stack([c, np.ones(len(c))])
+    if np.linalg.matrix_rank(a) < 3:
+        return 0.0
+    coef = np.linalg.lstsq(a, pts[:, 2], rcond=None)[0]
+    return float(coef[0] * np.cos(heading) + coef[1] * np.sin(heading))
+
+
+def evidence_scores(
     world: World,
-    polygon: Any,
+    returns: RoiReturns,
     rng: np.random.Generator,
     cfg: SimVlmConfig | None = None,
     *,
     mass: float = 280.0,
-    heading: float | None = None,
+    heading: float = 0.0,
     slope_slip_gain: float = 0.5,
-    seen: NDArray[np.intp] | None = None,
+    centre_xy: Any = None,
     field: ErrorField | None = None,
     draws: list[tuple[str, float]] | None = None,
     parts: dict[str, NDArray[np.float64]] | None = None,
+    evidence: dict[str, Any] | None = None,
 ) -> tuple[float, float, float, str]:
-    """Noisy (power, vibration, slip) for a world polygon, and the material it answered for.
+    """Noisy (power, vibration, slip) from the ROI's LiDAR returns, and the material answered for.
 
-    ``seen``: material ids of the LiDAR returns inside the ROI (the cyan points of the views),
-    counted with the cells under the polygon: a door whose face is all the scan shows of it is
-    still what the VLM looks at.
+    The answer is drawn from ``returns`` only (never from world cells the scan did not hit):
 
-    A VLM looking at the views calls a door, a branch across the path or a person no-go however
-    small a share of the ROI they cover: when non-traversable material covers more than
-    ``cfg.stopper_fraction`` of the ROI cells, or at least ``cfg.stopper_min_cells`` of them,
-    the answer is the stopper's (scores near 1 with ``cfg.stopper_noise``), unless the stopper
-    is overlooked (probability ``cfg.stopper_miss_rate``). Otherwise the answer is the
-    area-weighted scores of the traversable materials with the score noise
-    (:func:`score_noise` plus ``cfg.noise_relative`` per unit score), with probability
-    ``cfg.confusion_rate`` those of another traversable material, and with probability
-    ``cfg.false_stop_rate`` a no-go (material ``"false-stop"``). With the direction of travel
-    ``heading`` (rad, world frame) the uphill grade of the ROI's ground adds to power (grade
-    resistance) and slip (``slope_slip_gain`` per unit grade), as the robot model has it.
-    With ``field`` the score noise and the confusion come from the error field at the ROI's
-    centre instead of ``rng`` (misses and false stops stay per query).
+    - fewer than ``cfg.min_roi_returns`` returns: nothing to judge, answered no-go (material
+      ``"no-evidence"``): a region the VLM was shown no points of is never cleared;
+    - a non-traversable material with ``n`` returns (all such returns together) is recognised
+      with probability ``1 - exp(-n / cfg.stopper_evidence_points)`` (never at ``n = 0``), then
+      overlooked with probability ``cfg.stopper_miss_rate``; recognised, the answer is the
+      stopper's (scores near 1 with ``cfg.stopper_noise``);
+    - otherwise the return-weighted scores of the traversable returns' materials (ground returns
+      included), with probability ``cfg.confusion_rate`` those of another traversable material,
+      with probability ``cfg.false_stop_rate`` a no-go (``"false-stop"``), plus the score noise
+      (:func:`score_noise` plus ``cfg.noise_relative`` per unit score). A stopper that was not
+      recognised is answered as the traversable returns around it; with none, as "no-evidence".
 
-    ``draws``, when given, gets one ``(rate field, u)`` per rate the answer was decided on
-    (``u < cfg.<field>`` took the branch): see :func:`draws_agree`.
+    The uphill grade along ``heading`` (rad, robot frame: 0 is the robot's +x) of the plane
+    through the ground returns adds to power (grade resistance) and slip (``slope_slip_gain``
+    per unit grade), as the robot model has it. With ``field`` the score noise and the
+    confusion come from the error field at ``centre_xy`` (world) instead of ``rng``.
 
-    ``parts``, when given, gets the pieces of a traversable answer (nothing for a stopper or
-    a false stop): ``"truth"`` the noise-free scores (3,), ``"base"`` the scores the noise is
-    added to (another material's when confused), ``"z"`` the unit noise drawn. The answer is
-    ``clip(base + sigma * z)`` with sigma as :func:`score_noise` and ``cfg.noise_relative`` say.
+    ``draws`` gets one ``(rate field, u)`` per rate the answer was decided on (see
+    :func:`draws_agree`); ``parts`` the pieces of a traversable answer (``"truth"`` noise-free
+    scores, ``"base"`` the scores the noise is added to, ``"z"`` the unit noise); ``evidence``
+    what the answer was drawn from: ``returns`` (material name: count), ``stopper_returns``,
+    ``recognise_p``, ``stopper`` (the stopper recognised, or None) and ``answer`` (the material
+    answered for).
     """
     cfg = cfg or SimVlmConfig()
-    poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
-    table = material_scores(world.materials, mass=mass)
-    pts = world.cell_centers_in(poly)
-    mats = _roi_materials(world, pts)
-    if seen is not None and seen.size:
-        mats = np.concatenate([mats, np.asarray(seen, dtype=mats.dtype)])
-    ids, counts = np.unique(mats, return_counts=True)
-    known = ids != NO_MATERIAL
-    ids, counts = ids[known], counts[known]
-    trav = world.materials.traversable[ids]
+    mats = world.materials
+    table = material_scores(mats, mass=mass)
+    mid = returns.material
+    mid = mid[(mid >= 0) & (mid < len(mats)) & (mid != NO_MATERIAL)]
+    ids, counts = np.unique(mid, return_counts=True)
+    trav = mats.traversable[ids] if ids.size else np.zeros(0, dtype=bool)
     n_stop = int(counts[~trav].sum())
     n_all = int(counts.sum())
-    stopper = n_stop > 0 and (n_stop >= cfg.stopper_min_cells or n_stop > cfg.stopper_fraction * n_all)
     # Every draw is made whatever the branch, so one query's answer does not shift the random
     # stream of the next.
     u_miss, u_conf, u_false = rng.uniform(size=3)
     noise = rng.standard_normal(3)
     u_which = float(rng.uniform())
+    u_seen = float(rng.uniform())
     score_z = noise
-    if field is not None and pts.shape[0]:
-        z = field.at(pts.mean(axis=0))
+    if field is not None and centre_xy is not None:
+        z = field.at(centre_xy)
         score_z, u_conf, u_which = z[:3], field.uniform(float(z[3])), field.uniform(float(z[4]))
-    if draws is not None:
-        if stopper and trav.any():
-            draws.append(("stopper_miss_rate", float(u_miss)))
-        elif not stopper:
-            draws.append(("false_stop_rate", float(u_false)))
-    if stopper and (u_miss >= cfg.stopper_miss_rate or not trav.any()):
+    empty = n_all < cfg.min_roi_returns
+    p_seen = float(recognition_probability(n_stop, cfg.stopper_evidence_points))
+    recognised = not empty and n_stop > 0 and u_seen < p_seen
+    ev: dict[str, Any] = {
+        "returns": {mats.name(int(i)): int(c) for i, c in zip(ids, counts, strict=True)},
+        "stopper_returns": n_stop,
+        "recognise_p": round(p_seen, 4),
+        "stopper": None,
+    }
+    if evidence is not None:
+        evidence.update(ev)
+
+    def answered(name: str) -> str:
+        if evidence is not None:
+            evidence["answer"] = name
+        return name
+
+    if draws is not None and not empty:
+        draws.append(("stopper_miss_rate", float(u_miss)) if recognised else ("false_stop_rate", float(u_false)))
+    if recognised and u_miss >= cfg.stopper_miss_rate:
         sid, scount = ids[~trav], counts[~trav]
         dominant = int(sid[np.argmax(scount)])
         scores = np.clip(table[dominant] - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
-        return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
-    if not stopper and u_false < cfg.false_stop_rate:
+        if evidence is not None:
+            evidence["stopper"] = mats.name(dominant)
+        return float(scores[0]), float(scores[1]), float(scores[2]), answered(mats.name(dominant))
+    if empty or not trav.any():
         scores = np.clip(1.0 - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
-        return float(scores[0]), float(scores[1]), float(scores[2]), "false-stop"
-    if not trav.any():
-        # Nothing known under the ROI: answer the ground default.
-        ids, counts = np.array([world.default_material]), np.array([1])
-    else:
-        ids, counts = ids[trav], counts[trav]
+        return float(scores[0]), float(scores[1]), float(scores[2]), answered("no-evidence")
+    if not recognised and u_false < cfg.false_stop_rate:
+        scores = np.clip(1.0 - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
+        return float(scores[0]), float(scores[1]), float(scores[2]), answered("false-stop")
+    ids, counts = ids[trav], counts[trav]
     dominant = int(ids[np.argmax(counts)])
     truth = (table[ids] * counts[:, None]).sum(axis=0) / counts.sum()
     scores = truth
     if draws is not None:
         draws.append(("confusion_rate", float(u_conf)))
     if u_conf < cfg.confusion_rate:
-        others = [m.id for m in world.materials.materials if m.traversable and m.id != dominant]
+        others = [m.id for m in mats.materials if m.traversable and m.id != dominant]
         if others:
             dominant = int(others[min(int(u_which * len(others)), len(others) - 1)])
             scores = table[dominant].copy()
-    if heading is not None:
-        grade = _grade(world, pts, heading)
-        slope = np.array([grade / _POWER_FULL, 0.0, slope_slip_gain * max(grade, 0.0) / _SLIP_FULL])
-        truth, scores = truth + slope, scores + slope
+    grade = _returns_grade(mats, returns, heading)
+    slope = np.array([grade / _POWER_FULL, 0.0, slope_slip_gain * max(grade, 0.0) / _SLIP_FULL])
+    truth, scores = truth + slope, scores + slope
     if parts is not None:
         parts.update(
             truth=np.clip(truth, 0.0, 1.0), base=scores.copy(), z=np.asarray(score_z, dtype=np.float64)
         )
-    sigma = score_noise(cfg, world.materials, mass=mass) + np.asarray(cfg.noise_relative) * np.clip(
-        scores, 0.0, 1.0
-    )
+    sigma = score_noise(cfg, mats, mass=mass) + np.asarray(cfg.noise_relative) * np.clip(scores, 0.0, 1.0)
     scores = np.clip(scores + sigma * score_z, 0.0, 1.0)
-    return float(scores[0]), float(scores[1]), float(scores[2]), world.materials.name(dominant)
+    return float(scores[0]), float(scores[1]), float(scores[2]), answered(mats.name(dominant))
 
 
-#: Returns higher than this above the ground under the robot are not what it drives into
-#: (canopy, the top of a wall seen from afar); a Warthog is 0.83 m tall.
-_SEEN_MAX_Z = 1.2
+def hidden_stoppers(world: World, roi_world: Any, returns: RoiReturns, pose: Any) -> list[str]:
+    """Names of the world's stoppers (objects of kind ``"stopper"``) under the ROI with no return
+    on them (evaluation only: what the simulated VLM could not have seen)."""
+    poly = np.asarray(roi_world, dtype=np.float64).reshape(-1, 2)
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    out: list[str] = []
+    hits_xy: NDArray[np.float64] | None = None
+    for o in world.objects:
+        if o.kind != "stopper":
+            continue
+        olo, ohi = o.polygon.min(axis=0), o.polygon.max(axis=0)
+        if (olo > hi).any() or (ohi < lo).any():
+            continue
+        cells = world.cell_centers_in(poly)
+        if not cells.shape[0] or not points_in_polygon(cells, o.polygon).any():
+            continue
+        if hits_xy is None:
+            hits_xy = from_frame2d(returns.xyz[:, :2], pose) if len(returns) else np.zeros((0, 2))
+        mine = returns.material == world.materials.id(o.material)
+        near = hits_xy[mine]
+        # A return on the object lies on its surface (range noise 1.5 cm): within a cell of it.
+        pad = world.resolution
+        on = (near >= olo - pad).all(axis=1) & (near <= ohi + pad).all(axis=1) if near.size else []
+        if not np.any(on):
+            out.append(o.name)
+    return out
 
 
 #: The error model's rates: each answer's branch is ``u < rate`` for a uniform ``u`` drawn
@@ -284,18 +372,6 @@ def draws_agree(
         if (u < a) != (u < b):
             return False
     return True
-
-
-def _seen_materials(query: Any) -> NDArray[np.intp] | None:
-    """Material ids of the query's LiDAR returns inside its ROI, up to ``_SEEN_MAX_Z`` (robot frame)."""
-    cloud = getattr(query, "cloud", None)
-    poly = getattr(query, "roi_polygon", None)
-    if cloud is None or poly is None or "material" not in cloud.fields:
-        return None
-    mat = np.asarray(cloud.fields["material"]).reshape(-1)
-    z = np.asarray(cloud.xyz, dtype=np.float64).reshape(-1, 3)[:, 2]
-    inside = np.asarray(query.roi_points_mask(), dtype=bool) & (z <= _SEEN_MAX_Z)
-    return np.asarray(mat[inside], dtype=np.intp)
 
 
 def draw_latency(cfg: SimVlmConfig, rng: np.random.Generator) -> float:
@@ -344,26 +420,30 @@ class SimAssessor:
         from pivot_nav.semantic import Assessment
 
         roi = np.asarray(query.roi_world(), dtype=np.float64)
-        pose = getattr(query, "pose", None)
-        heading = None if pose is None else float(np.asarray(pose, dtype=np.float64).ravel()[-1])
-        p, v, s, material = region_scores(
+        pose = query.pose
+        returns = RoiReturns.of(query)
+        cells = self.world.cell_centers_in(roi)  # where the ROI lies (the error field), not what
+        evidence: dict[str, Any] = {}
+        p, v, s, material = evidence_scores(
             self.world,
-            roi,
+            returns,
             self._rng,
             self.cfg,
             mass=self.mass,
-            heading=heading,
             slope_slip_gain=self.slope_slip_gain,
-            seen=_seen_materials(query),
+            centre_xy=cells.mean(axis=0) if cells.shape[0] else None,
             field=self.field,
             draws=self.draws,
+            evidence=evidence,
         )
+        evidence["hidden_stoppers"] = hidden_stoppers(self.world, roi, returns, pose)
         latency = draw_latency(self.cfg, self._latency_rng)
         self.last_latency_s = latency
         if self.cfg.sleep:
             time.sleep(latency)
         self._count += 1
-        reasoning = f"simulated: ground truth under the ROI is mostly {material}"
+        seen = ", ".join(f"{k} {n}" for k, n in sorted(evidence["returns"].items(), key=lambda kv: -kv[1]))
+        reasoning = f"simulated: {len(returns)} returns in the ROI ({seen or 'none'}); answered {material}"
         raw = json.dumps(
             {
                 "vibration score": v,
@@ -384,6 +464,7 @@ class SimAssessor:
             request_id=f"sim-{self._count}",
             cached=False,
             simulated=True,
+            evidence=evidence,
         )
 
 

@@ -29,6 +29,7 @@ TEST_KINDS = (
     "leaf-litter",
     "concrete",
     "mixed",
+    "rock-in-grass",
 )
 """Kinds accepted by :func:`make_test_scenario`."""
 
@@ -47,7 +48,9 @@ def make_test_scenario(
     """A straight (or gently curved) ``length`` m stretch with one feature across the path at ``feature_at``.
 
     Kinds: "tall-grass", "brush" (traversable vegetation), "door", "branch", "wall", "manikin"
-    (stoppers), or a ground material name ("asphalt", "mud", "gravel", ...) for plain ground.
+    (stoppers), "rock-in-grass" (a 0.45 m rock on the path 3.5 m into a band of tall grass: a
+    stopper hidden in vegetation), or a ground material name ("asphalt", "mud", "gravel", ...)
+    for plain ground.
 
     Raises:
         ScenarioError: unknown kind.
@@ -64,6 +67,7 @@ def make_test_scenario(
     f = Frame(poses)
     ground = {
         "tall-grass": "short-grass",
+        "rock-in-grass": "short-grass",
         "brush": "leaf-litter",
         "door": "leaf-litter",
         "branch": "leaf-litter",
@@ -91,6 +95,11 @@ def make_test_scenario(
 
     if kind == "tall-grass":
         vegetation("tall-grass-0", "tall-grass", (4.0, 6.0), 5.0, (0.9, 1.1))
+    elif kind == "rock-in-grass":
+        vegetation("tall-grass-0", "tall-grass", (6.0, 7.0), 5.0, (0.9, 1.1))
+        xy = f.at(s + 3.5, 0.0)[0]
+        rock = WorldObject.circle("rock-0", "rock", tuple(xy), 0.3, top=0.45, kind="stopper", sides=10)
+        c.obj(rock, on_path=True, s_m=s + 3.2, seg=kind, mats=mats)
     elif kind == "brush":
         vegetation("undergrowth-0", "brush", (3.0, 5.0), 4.0, (0.7, 0.9))
     elif kind == "door":
