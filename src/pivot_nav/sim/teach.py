@@ -197,14 +197,19 @@ class WindowScans:
     def query(self, d: float, polygon: NDArray[np.float64]) -> Any:
         """The query about the window centred at ``d`` (world ``polygon``): only the columns of
         the revolution the window lies in are rendered (the ROI's returns are the same)."""
+        k = max(0, int(math.floor((d - 0.5 * self.cfg.sim.predictions_window_m - self.lookback) / self.spacing)))
+        return self.query_from(self.pose_at(k * self.spacing), polygon)
+
+    def query_from(self, pose: tuple[float, float, float], polygon: NDArray[np.float64]) -> Any:
+        """A query about the world ``polygon`` from a scan at ``pose`` (x, y, yaw), level on the
+        ground there, of the revolution's columns the polygon lies in."""
         from pivot_nav.navigation.roi import robot_frame_cloud
         from pivot_nav.semantic import Query
 
-        k = max(0, int(math.floor((d - 0.5 * self.cfg.sim.predictions_window_m - self.lookback) / self.spacing)))
-        pose = self.pose_at(k * self.spacing)
         ground = float(self.world.ground_height_at(np.array([pose[:2]]))[0])
         sensor = pose_to_matrix(np.array([pose[0], pose[1], ground, 0.0, 0.0, pose[2]])) @ self._mount
-        scan = self.lidar.scan(self.world, _matrix_to_pose6(sensor), self.rng, columns=self._columns(sensor, polygon))
+        cols = self._columns(sensor, polygon)
+        scan = self.lidar.scan(self.world, _matrix_to_pose6(sensor), self.rng, columns=cols)
         cloud = robot_frame_cloud(scan, sensor, pose, lidar_height=self.cfg.robot.lidar_height)
         return Query(cloud=cloud, roi_polygon=to_frame2d(polygon, pose), pose=pose)
 
