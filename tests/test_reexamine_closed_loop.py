@@ -43,3 +43,43 @@ def test_without_reexamination_the_cleared_grass_hides_the_rock() -> None:
     r = _run(2, "navigation.reexamine_cleared=false")
     assert r.collisions
     assert not any(q["reexamines"] for q in r.queries)
+
+
+def test_a_clear_answer_lifts_only_the_lethal_cells_it_saw() -> None:
+    import numpy as np
+
+    from pivot_nav.costmap import Costmap
+    from pivot_nav.navigation import AssessmentRecord, revise_costmap
+    from pivot_nav.navigation.revision import fresh_lethal
+
+    cm = Costmap.empty(size_x=10.0, size_y=2.0, resolution=0.2, center=(5.0, 0.0), cost=0.2)
+    then = [(0.1 + 0.2 * i, -0.1) for i in range(5)]  # lethal when asked: x 0-1 m
+    later = [(3.1 + 0.2 * i, 0.1) for i in range(4)]  # lethal only on the later scan: x 3-3.8 m
+    for x, y in then + later:
+        i, j = cm.world_to_cell(np.array([[x, y]]))
+        cm.lethal[i, j], cm.cost[i, j] = True, 1.0
+    ys, xs = np.mgrid[-0.9:1.0:0.2, 0.1:5.0:0.2]
+    rec = AssessmentRecord(
+        region_id="r1", cls="clear", tau=0.3, cells_xy=np.column_stack([xs.ravel(), ys.ravel()]),
+        resolution=0.2, polygon=np.array([[0.0, -1.0], [5.0, -1.0], [5.0, 1.0], [0.0, 1.0]]),
+        lethal_then_xy=np.array(then),
+    )  # fmt: skip
+    assert int(fresh_lethal(cm, rec).sum()) == 4
+    assert int(fresh_lethal(cm, rec, min_cells=5).sum()) == 0  # below the alignment tolerance
+    out, _ = revise_costmap(cm, [rec], reexamine=True, reexamine_min_cells=3)
+    lethal_xy = cm.cell_to_world(*np.nonzero(out.lethal))
+    assert len(lethal_xy) == 4 and (lethal_xy[:, 0] > 3.0).all()  # the new cells stay lethal
+    assert not revise_costmap(cm, [rec], reexamine=False)[0].lethal.any()  # the old rule lifts all
+    # A cell one over from one seen lethal is the same obstacle on a shifted grid: not new.
+    shifted = AssessmentRecord(
+        region_id="r2", cls="clear", tau=0.3, cells_xy=rec.cells_xy, resolution=0.2, polygon=rec.polygon,
+        lethal_then_xy=np.array(then + [(x + 0.2, y) for x, y in later]),
+    )  # fmt: skip
+    assert not revise_costmap(cm, [shifted], reexamine=True)[0].lethal.any()
+    # A no-go answer keeps every lethal cell, new or not; a record without the snapshot is as before.
+    nogo = AssessmentRecord(region_id="r3", cls="no-go", tau=0.9, cells_xy=rec.cells_xy, resolution=0.2,
+                            polygon=rec.polygon, lethal_then_xy=np.array(then))  # fmt: skip
+    assert revise_costmap(cm, [nogo], reexamine=True)[0].lethal.sum() == 9
+    old = AssessmentRecord(region_id="r4", cls="clear", tau=0.3, cells_xy=rec.cells_xy, resolution=0.2,
+                           polygon=rec.polygon)  # fmt: skip
+    assert not revise_costmap(cm, [old], reexamine=True)[0].lethal.any()

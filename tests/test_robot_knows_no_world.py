@@ -22,16 +22,25 @@ def violations(source: str, where: str = "<source>") -> list[str]:
     out = []
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
-            out += [f"{where}:{node.lineno} import {a.name}" for a in node.names if a.name.startswith("pivot_nav.sim")]
+            out += [
+                f"{where}:{node.lineno} import {a.name}"
+                for a in node.names
+                if a.name.startswith("pivot_nav.sim")
+            ]
         elif isinstance(node, ast.ImportFrom):
             mod = node.module or ""
-            if mod.startswith("pivot_nav.sim") or (mod == "pivot_nav" and any(a.name == "sim" for a in node.names)):
+            if mod.startswith("pivot_nav.sim") or (
+                mod == "pivot_nav" and any(a.name == "sim" for a in node.names)
+            ):
                 out.append(f"{where}:{node.lineno} from {mod} import ...")
         elif isinstance(node, ast.Attribute) and node.attr == "material":
             out.append(f"{where}:{node.lineno} .material")
-        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
-            if node.value == "material" or node.value.startswith("pivot_nav.sim"):
-                out.append(f"{where}:{node.lineno} {node.value!r}")
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and (node.value == "material" or node.value.startswith("pivot_nav.sim"))
+        ):
+            out.append(f"{where}:{node.lineno} {node.value!r}")
     return out
 
 

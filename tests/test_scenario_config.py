@@ -41,7 +41,9 @@ def test_stopper_config_reaches_the_scenario_and_the_saved_config(tmp_path) -> N
     # Poisson with mean 3 per 100 m over the meadow's ~200 m: a handful, all on the path there,
     # stoppers to the evaluation (not traversable), solid and 0.3-0.5 m high.
     assert 2 <= len(rocks) <= 14, len(rocks)
-    assert all(not r.traversable and r.kind == "stopper" and grass.start_m <= r.s_m <= grass.end_m for r in rocks)
+    assert all(
+        not r.traversable and r.kind == "stopper" and grass.start_m <= r.s_m <= grass.end_m for r in rocks
+    )
     solid = {o.name: o for o in changed.world.objects if o.name.startswith("rock")}
     assert all(0.3 <= o.top <= 0.5 and o.density == 1.0 for o in solid.values())
     assert not changed.world.materials.get("rock").traversable

@@ -3,6 +3,8 @@ vegetation is clear or caution, what it was shown no return of it cannot name.""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -80,7 +82,9 @@ def _returns(counts: dict[str, int], world) -> RoiReturns:
     ids = [np.full(n, world.materials.id(m), dtype=np.intp) for m, n in counts.items()]
     mid = np.concatenate(ids) if ids else np.zeros(0, dtype=np.intp)
     rng = np.random.default_rng(5)
-    xyz = np.column_stack([rng.uniform(2.0, 5.0, mid.size), rng.uniform(-1.0, 1.0, mid.size), np.zeros(mid.size)])
+    xyz = np.column_stack(
+        [rng.uniform(2.0, 5.0, mid.size), rng.uniform(-1.0, 1.0, mid.size), np.zeros(mid.size)]
+    )
     return RoiReturns(mid, xyz)
 
 
@@ -100,10 +104,9 @@ def test_a_stopper_with_no_return_in_the_roi_is_never_recognised() -> None:
     roi = np.array([[15.0, -2.0], [22.0, -2.0], [22.0, 2.0], [15.0, 2.0]])
     rock = sc.world.materials.id("rock")
     # Scans from 15-25 m before the grass: the first whose ROI returns hold none on the rock.
-    hidden = [
-        q for x in (-10.0, -7.5, -5.0, -2.5, 0.0)
-        if not ((q := _scan_query(sc, (x, 0.0, 0.0), roi - np.array([x, 0.0]))) and (RoiReturns.of(q).material == rock).any())
-    ]  # fmt: skip
+    starts = (-10.0, -7.5, -5.0, -2.5, 0.0)
+    queries = [_scan_query(sc, (x, 0.0, 0.0), roi - np.array([x, 0.0])) for x in starts]
+    hidden = [q for q in queries if not (RoiReturns.of(q).material == rock).any()]
     assert hidden, "the grass hid the rock from none of the scans"
     q = hidden[0]
     assert len(RoiReturns.of(q)) > 50
@@ -126,7 +129,7 @@ def test_recognition_rises_with_evidence() -> None:
         rate = names.count("fallen-branch") / len(names)
         rates.append(rate)
         assert abs(rate - (1.0 - np.exp(-n / k))) < 0.025, (n, rate)
-    assert rates[0] == 0.0 and all(b > a for a, b in zip(rates, rates[1:], strict=False))
+    assert rates[0] == 0.0 and all(b > a for a, b in itertools.pairwise(rates))
     assert float(recognition_probability(0, k)) == 0.0
     # stopper_miss_rate on top: half of what is recognised is overlooked.
     cfg.stopper_miss_rate = 0.5
@@ -145,7 +148,10 @@ def test_an_almost_empty_roi_is_no_go_never_clear() -> None:
         assert name == "no-evidence" and ev["answer"] == "no-evidence"
         a = semantic.Assessment(power=p, vibration=v, slip=s, reasoning="", raw="", model="m", latency_s=0.0)
         assert semantic.classify(semantic.fuse(a), cfg.semantic) == "no-go"
-    assert evidence_scores(sc.world, _returns({"short-grass": 3}, sc.world), rng, cfg.sim.vlm)[3] == "short-grass"
+    assert (
+        evidence_scores(sc.world, _returns({"short-grass": 3}, sc.world), rng, cfg.sim.vlm)[3]
+        == "short-grass"
+    )
 
 
 def test_traversable_answer_is_the_return_weighted_mix() -> None:
@@ -208,7 +214,6 @@ def test_error_field_has_unit_variance_and_a_correlation_length() -> None:
 def test_the_same_terrain_is_answered_with_the_same_error() -> None:
     """With the error field the noise belongs to the ground; with noise_length_m 0 to the draw."""
     import pivot_nav.sim  # noqa: F401  (registers "sim")
-    from pivot_nav.cloud import PointCloud
 
     sc = make_test_scenario("tall-grass", 0)
     answers = {}

@@ -68,14 +68,18 @@ def test_route_parts_take_the_teach_answers_apart_exactly() -> None:
     parts = route_parts(sc, cfg, seed=3)
     traj, dist = _resampled(np.asarray(sc.taught_path, dtype=np.float64))
     answers = np.array([row[1:] for row in teach_predictions(sc.teach_world(), traj, dist, cfg, seed=3)])
-    assert parts.windows == answers.shape[0] > 100 and parts.skipped == 0
-    assert np.allclose(route_predictions(parts, cfg.sim.vlm.noise_per_score), answers, atol=1e-12)
+    # Windows the scan before them shows (almost) nothing of are answered no-go (no evidence)
+    # and left out, as stoppers are: a few behind dense brush or a bend, never more.
+    blind = answers.min(axis=1) > 0.85
+    assert 0 <= parts.skipped == int(blind.sum()) <= 0.05 * answers.shape[0]
+    assert parts.windows == int((~blind).sum()) > 100
+    assert np.allclose(route_predictions(parts, cfg.sim.vlm.noise_per_score), answers[~blind], atol=1e-12)
     # Noise-free, unconfused answers are the truth.
     clean = cfg.model_copy(deep=True)
     clean.sim.vlm.noise = 0.0
     clean.sim.vlm.confusion_rate = 0.0
     truth = np.array([row[1:] for row in teach_predictions(sc.teach_world(), traj, dist, clean, seed=3)])
-    assert np.allclose(parts.truth, truth, atol=1e-12)
+    assert np.allclose(parts.truth, truth[~blind], atol=1e-12)
     # Some answers are confusions: their base is not the truth.
     assert 0 < int(np.any(parts.base != parts.truth, axis=1).sum()) < parts.windows // 4
 

@@ -9,6 +9,7 @@ Examples::
     pivot ground drive/ --window 2.0 --predictions preds.csv --out grounding/
     pivot teach --segment grass --seed 1 --out teach/
     pivot sim --method both --trials 5 --workers 2
+    pivot report runs/A runs/B
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ _COMMANDS = (
     "vlm_noise",
     "sim",
     "study",
+    "report",
     "bench",
     "ros",
 )

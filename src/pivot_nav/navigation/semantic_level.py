@@ -186,7 +186,8 @@ class SemanticLevel:
         self.event_queries += purpose == "stop"
         step.submitted.append(rec.region_id)
         self._log(scene.t, EventKind.SUBMIT, region_id=rec.region_id, purpose=purpose, reasked=reasked,
-                  reexamines=reexamines, polygon=rec.polygon.tolist(), robot_pose=list(scene.pose))  # fmt: skip
+                  reexamines=reexamines, polygon=rec.polygon.tolist(),
+                  robot_pose=list(scene.pose))  # fmt: skip
         return rec
 
     def grow(

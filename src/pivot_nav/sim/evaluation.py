@@ -32,6 +32,7 @@ from pivot_nav.errors import PivotError
 
 __all__ = [
     "COMPLETE",
+    "HANDBACK_HEADER",
     "METHODS",
     "SEGMENT_LABELS",
     "SEGMENT_NAMES",
@@ -41,6 +42,7 @@ __all__ = [
     "SegmentMetrics",
     "Track",
     "TrialMetrics",
+    "format_handback_table",
     "format_table_markdown",
     "format_table_rich",
     "mdbi",
@@ -422,9 +424,9 @@ def results_document(
     Shape: ``{"route_m", "trials", "vlm", "seeds", "vlm_queries", "wall_s", "segments": {NAME:
     {"distance_m",
     METHOD: {autonomy_mean, autonomy_std, interventions, tp, fp, mdbi_m, time_min_mean,
-    time_min_std, collisions, vlm_wait_s, caution_s, vlm_queries, hidden_stopper_queries}}}}`` (per run) with NAME the
-    segments driven plus ``"complete"`` and METHOD each method that ran. ``trials`` is the number
-    of runs per method (over every world seed); ``vlm`` names the VLM that answered
+    time_min_std, collisions, vlm_wait_s, caution_s, vlm_queries, hidden_stopper_queries}}}}``
+    (per run) with NAME the segments driven plus ``"complete"`` and METHOD each method that ran.
+    ``trials`` is the number of runs per method (over every world seed); ``vlm`` names the VLM that answered
     (``"simulated"`` or the model; None: not given); ``seeds`` the world seeds; ``vlm_queries``
     the assessor queries over all trials.
 
@@ -551,3 +553,67 @@ def format_table_rich(results: Mapping[str, Any], *, title: str | None = None) -
         end = k + 1 < len(rows) and rows[k + 1][0] != ""
         table.add_row(*r, style="bold" if r[2] == "PIVOT" else None, end_section=end)
     return table
+
+
+# ---------------------------------------------------------------------------- hand-back rules
+HANDBACK_HEADER = (
+    "Route",
+    "Method",
+    "Hand-back",
+    "Autonomy Mean (%)",
+    "Interventions (TP/FP)",
+    "Collisions",
+    "Hidden-stopper queries",
+    "Time Mean (min)",
+)
+
+
+def format_handback_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
+    """Several runs' results side by side, one row per segment, method and run (GitHub markdown).
+
+    ``runs`` are ``(label, results.json object)``, e.g. the same worlds under each operator
+    hand-back rule (``sim.operator.hand_back``: ``"navigator"`` and ``"planner"``). The columns
+    are per run (means over the runs of each): autonomy, interventions with TP/FP, collisions,
+    queries about a region holding a stopper with no LiDAR return on it, time.
+
+    Raises:
+        EvaluationError: no runs, or runs over different segments.
+    """
+    if not runs:
+        raise EvaluationError("format_handback_table needs at least one run's results")
+    names = list(runs[0][1]["segments"])
+    for label, res in runs[1:]:
+        if list(res["segments"]) != names:
+            raise EvaluationError(
+                f"run {label!r} has segments {list(res['segments'])}; the first has {names}"
+            )
+    lines = [
+        "| " + " | ".join(HANDBACK_HEADER) + " |",
+        "|" + "|".join([":---"] * 3 + [":---:"] * (len(HANDBACK_HEADER) - 3)) + "|",
+    ]
+    for name in names:
+        first = True
+        methods = [m for m in runs[0][1]["segments"][name] if m != "distance_m"]
+        for m in methods:
+            for label, res in runs:
+                s = res["segments"][name].get(m)
+                if s is None:
+                    continue
+                lines.append(
+                    "| "
+                    + " | ".join(
+                        [
+                            SEGMENT_LABELS.get(name, name) if first else "",
+                            METHOD_LABELS.get(m, m),
+                            label,
+                            f"{s['autonomy_mean']:.1f} ± {s['autonomy_std']:.1f}",
+                            f"{_fmt_count(s['interventions'])} ({_fmt_count(s['tp'])}/{_fmt_count(s['fp'])})",
+                            _fmt_count(s.get("collisions", 0)),
+                            _fmt_count(s.get("hidden_stopper_queries", 0)),
+                            f"{s['time_min_mean']:.1f}",
+                        ]
+                    )
+                    + " |"
+                )
+                first = False
+    return "\n".join(lines) + "\n"

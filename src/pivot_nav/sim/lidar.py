@@ -114,7 +114,9 @@ class Lidar:
         from pivot_nav.sim._raymarch import march_rays
 
         m = pose_to_matrix(sensor_pose)
-        dirs = self._dirs if rays is None else np.ascontiguousarray(self._dirs[np.asarray(rays, dtype=np.intp)])
+        dirs = (
+            self._dirs if rays is None else np.ascontiguousarray(self._dirs[np.asarray(rays, dtype=np.intp)])
+        )
         n = dirs.shape[0]
         tau = np.asarray(rng.standard_exponential(n), dtype=np.float64)
         rng_out = np.empty(n, dtype=np.float64)

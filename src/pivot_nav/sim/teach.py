@@ -187,17 +187,24 @@ class WindowScans:
     def pose_at(self, d: float) -> tuple[float, float, float]:
         """(x, y, yaw) of the drive at odometry distance ``d`` (yaw along the motion there)."""
         d = float(np.clip(d, self.dist[0], self.dist[-1]))
-        x, y = float(np.interp(d, self.dist, self.traj[:, 0])), float(np.interp(d, self.dist, self.traj[:, 1]))
+        x, y = (
+            float(np.interp(d, self.dist, self.traj[:, 0])),
+            float(np.interp(d, self.dist, self.traj[:, 1])),
+        )
         ahead = min(d + 0.5, float(self.dist[-1]))
         behind = max(ahead - 1.0, float(self.dist[0]))
-        dx = float(np.interp(ahead, self.dist, self.traj[:, 0]) - np.interp(behind, self.dist, self.traj[:, 0]))
-        dy = float(np.interp(ahead, self.dist, self.traj[:, 1]) - np.interp(behind, self.dist, self.traj[:, 1]))
+        dx = float(
+            np.interp(ahead, self.dist, self.traj[:, 0]) - np.interp(behind, self.dist, self.traj[:, 0])
+        )
+        dy = float(
+            np.interp(ahead, self.dist, self.traj[:, 1]) - np.interp(behind, self.dist, self.traj[:, 1])
+        )
         return x, y, math.atan2(dy, dx) if dx or dy else 0.0
 
     def query(self, d: float, polygon: NDArray[np.float64]) -> Any:
         """The query about the window centred at ``d`` (world ``polygon``): only the columns of
         the revolution the window lies in are rendered (the ROI's returns are the same)."""
-        k = max(0, int(math.floor((d - 0.5 * self.cfg.sim.predictions_window_m - self.lookback) / self.spacing)))
+        k = max(0, math.floor((d - 0.5 * self.cfg.sim.predictions_window_m - self.lookback) / self.spacing))
         return self.query_from(self.pose_at(k * self.spacing), polygon)
 
     def query_from(self, pose: tuple[float, float, float], polygon: NDArray[np.float64]) -> Any:

@@ -313,7 +313,9 @@ def run_trial(
     segments = [(s.name, float(s.start_m), float(s.end_m)) for s in scenario.segments]
     queries = [e.data for e in nav.events if str(e.kind) == "query"]
     query_p = [float(path.project(float(q["robot_pose"][0]), float(q["robot_pose"][1]))[0]) for q in queries]
-    hidden_p = [p for p, q in zip(query_p, queries, strict=True) if (q.get("evidence") or {}).get("hidden_stoppers")]
+    hidden_p = [
+        p for p, q in zip(query_p, queries, strict=True) if (q.get("evidence") or {}).get("hidden_stoppers")
+    ]
     metrics = trial_metrics(
         track, segments, loop.interventions, method=method, seed=seed,
         collisions=[c["p_m"] for c in loop.collisions], vlm_queries=len(queries), query_p_m=query_p,

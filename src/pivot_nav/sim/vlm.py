@@ -283,7 +283,9 @@ def evidence_scores(
         return name
 
     if draws is not None and not empty:
-        draws.append(("stopper_miss_rate", float(u_miss)) if recognised else ("false_stop_rate", float(u_false)))
+        draws.append(
+            ("stopper_miss_rate", float(u_miss)) if recognised else ("false_stop_rate", float(u_false))
+        )
     if recognised and u_miss >= cfg.stopper_miss_rate:
         sid, scount = ids[~trav], counts[~trav]
         dominant = int(sid[np.argmax(scount)])

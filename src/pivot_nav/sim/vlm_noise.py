@@ -9,7 +9,8 @@ what else the error model does (confusions, clipping to [0, 1]), so the noise is
 numerically here instead of taken from a formula:
 
 1. :func:`route_parts` asks the simulated VLM about every distance window along the taught
-   path of each world (the teach drive's windows, stoppers removed) and keeps the noise-free
+   path of each world (the teach drive's windows, stoppers removed), each from the returns of
+   the scan taken ``calibration.lookahead_m`` before it, and keeps the noise-free
    scores, the scores the noise is added to and the unit noise of each answer
    (:func:`~pivot_nav.sim.vlm.region_scores` ``parts``);
 2. :func:`route_r2` gives the R^2 of the answers a noise sigma would give;
@@ -46,7 +47,8 @@ class RouteParts:
         truth: noise-free (power, vibration, slip) of each window.
         base: the scores the noise is added to (another material's where confused).
         z: the unit score noise of each answer (the world's error field at the window).
-        skipped: windows answered as a stopper (not part of the R^2, as no robot drove them).
+        skipped: windows answered as a stopper, or no-go for want of returns in the scan before
+            them (not part of the R^2: the answer is not about the terrain's scores).
     """
 
     truth: NDArray[np.float64]

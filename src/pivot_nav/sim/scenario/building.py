@@ -56,7 +56,7 @@ def build(
     rng: np.random.Generator,
     c: Content,
     mats: MaterialTable,
-    sc: ScenarioConfig,
+    stoppers: ScenarioConfig,
     extra: np.random.Generator,
 ) -> None:
     """Fill the segment: path, walls, the open passage, bushes, service passages, maybe the manikin."""
@@ -114,7 +114,7 @@ def build(
             places.append(s)
     places.sort()
     hedged = [bool(rng.uniform() < HEDGE_PROBABILITY) for _ in places]
-    person = bool(rng.uniform() < sc.building.manikin_p)
+    person = bool(rng.uniform() < stoppers.building.manikin_p)
     free = [n for n, h in enumerate(hedged) if not h]
     in_passage = int(free[int(rng.integers(len(free)))]) if person and free else -1
     for n, sp in enumerate(places):

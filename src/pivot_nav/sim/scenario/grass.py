@@ -45,7 +45,7 @@ def build(
     rng: np.random.Generator,
     c: Content,
     mats: MaterialTable,
-    sc: ScenarioConfig,
+    stoppers: ScenarioConfig,
     extra: np.random.Generator,
 ) -> None:
     """Fill the segment: tall-grass stretches across the path, trees off it, rocks (``extra``) on it."""
@@ -87,7 +87,7 @@ def build(
                 ),
                 mats=mats,
             )
-    rocks(f, extra, c, mats, per_100m=sc.grass.rocks_per_100m, seg=seg)
+    rocks(f, extra, c, mats, per_100m=stoppers.grass.rocks_per_100m, seg=seg)
 
 
 def rocks(

@@ -40,7 +40,7 @@ def build(
     rng: np.random.Generator,
     c: Content,
     mats: MaterialTable,
-    sc: ScenarioConfig,
+    stoppers: ScenarioConfig,
     extra: np.random.Generator,
 ) -> None:
     """Fill the segment: entry curb, edge curbs, parked cars."""

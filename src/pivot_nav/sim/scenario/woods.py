@@ -49,7 +49,7 @@ def build(
     rng: np.random.Generator,
     c: Content,
     mats: MaterialTable,
-    sc: ScenarioConfig,
+    stoppers: ScenarioConfig,
     extra: np.random.Generator,
 ) -> None:
     """Fill the segment: trees, ground patches, undergrowth, then the stoppers drawn for this seed."""
@@ -121,8 +121,8 @@ def build(
             patch_q=2.0,
         )
     # Stoppers: drawn per seed, at least 25 m apart.
-    n_door = int(rng.uniform() < sc.woods.door_p)
-    n_branch = int(rng.poisson(sc.woods.branch_mean))
+    n_door = int(rng.uniform() < stoppers.woods.door_p)
+    n_branch = int(rng.poisson(stoppers.woods.branch_mean))
     where = spots(rng, s0 + 30, s1 - 20, n_door + n_branch, 25.0)
     rng.shuffle(where)
     keep_clear: list[tuple[np.ndarray, float]] = []
