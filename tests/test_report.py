@@ -1,0 +1,62 @@
+"""``pivot report``: two hand-back rules' runs side by side, from their run directories."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from pivot_nav.cli.main import build_app
+from pivot_nav.config import PivotConfig, save_config
+from pivot_nav.sim.evaluation import Track, results_document, trial_metrics
+
+
+def _run_dir(path, hand_back: str, *, hidden: int, collisions: list[float]):
+    cfg = PivotConfig()
+    cfg.sim.operator.hand_back = hand_back  # type: ignore[assignment]
+    path.mkdir()
+    save_config(cfg, path / "config.yaml")
+    t = np.linspace(0.0, 100.0, 11)
+    track = Track(
+        t_s=t, p_m=np.linspace(0.0, 50.0, 11), manual=np.zeros(11, bool),
+        held=np.zeros(11, bool), caution=np.zeros(11, bool),
+    )  # fmt: skip
+    trials = [
+        trial_metrics(
+            track,
+            [("grass", 0.0, 50.0)],
+            [],
+            method="pivot",
+            seed=0,
+            collisions=collisions,
+            vlm_queries=4,
+            query_p_m=[5.0, 10, 20, 30],
+            hidden_p_m=[10.0] * hidden,
+        )
+    ]
+    (path / "results.json").write_text(json.dumps(results_document(trials, wall_s=1.0)), encoding="utf-8")
+
+
+def test_report_puts_both_hand_back_rules_side_by_side(tmp_path) -> None:
+    _run_dir(tmp_path / "a", "navigator", hidden=2, collisions=[])
+    _run_dir(tmp_path / "b", "planner", hidden=3, collisions=[25.0])
+    out = tmp_path / "table.md"
+    res = CliRunner().invoke(
+        build_app(), ["report", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    rows = [r for r in out.read_text().splitlines() if r.startswith("| ") and "PIVOT" in r]
+    # grass and complete, each under both rules, labelled from each run's config.yaml
+    assert len(rows) == 4
+    cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
+    assert [c[2] for c in cells] == ["navigator", "planner", "navigator", "planner"]
+    assert [(c[5], c[6]) for c in cells[:2]] == [("0", "2"), ("1", "3")]  # collisions, hidden-stopper queries
+    assert "Hidden-stopper queries" in out.read_text()
+
+
+def test_report_names_a_directory_without_results(tmp_path) -> None:
+    (tmp_path / "empty").mkdir()
+    res = CliRunner().invoke(build_app(), ["report", str(tmp_path / "empty"), "--json"])
+    assert res.exit_code == 2
+    assert "no results.json" in json.loads(res.output)["error"]["message"]
