@@ -20,6 +20,7 @@ __all__ = [
     "NearFieldMemory",
     "caution_ahead",
     "fresh_lethal",
+    "groups_of_at_least",
     "near_mask",
     "plan_prefix",
     "revise_costmap",
@@ -36,13 +37,25 @@ def near_mask(costmap: Costmap, xy: NDArray[np.float64] | None) -> NDArray[np.bo
 
 def fresh_lethal(geometric: Costmap, rec: AssessmentRecord, *, min_cells: int = 1) -> NDArray[np.bool_]:
     """Lethal cells of ``geometric`` inside a clear or caution region that were not lethal (within
-    one cell) on the map its query was asked from: evidence its answer did not see. Empty for
-    other classes, for a record without that snapshot, and below ``min_cells`` cells."""
+    one cell) on the map its query was asked from: evidence its answer did not see. Only groups
+    of at least ``min_cells`` touching cells count (an object, not a stray cell); empty for other
+    classes and for a record without that snapshot."""
     out = np.zeros(geometric.shape, dtype=bool)
     if rec.cls not in (AssessClass.CLEAR, AssessClass.CAUTION) or rec.lethal_then_xy is None or rec.failed:
         return out
     out = mask_of(geometric, rec.cells_xy) & geometric.lethal & ~near_mask(geometric, rec.lethal_then_xy)
-    return out if int(out.sum()) >= min_cells else np.zeros(geometric.shape, dtype=bool)
+    return groups_of_at_least(out, min_cells)
+
+
+def groups_of_at_least(mask: NDArray[np.bool_], n: int) -> NDArray[np.bool_]:
+    """The cells of ``mask`` in 8-connected groups of at least ``n`` cells."""
+    if n <= 1 or not mask.any():
+        return mask
+    labels, count = ndimage.label(mask, structure=np.ones((3, 3), bool))
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)
+    keep = sizes >= n
+    keep[0] = False
+    return np.asarray(keep[labels], dtype=bool)
 
 
 def revise_costmap(

@@ -25,7 +25,7 @@ from pivot_nav.costmap import Costmap
 from pivot_nav.navigation.memory import SemanticMemory
 from pivot_nav.navigation.queries import QueryDesk
 from pivot_nav.navigation.records import AssessClass, AssessmentRecord, EventKind, NavStep, Pose2
-from pivot_nav.navigation.revision import fresh_lethal, near_mask
+from pivot_nav.navigation.revision import fresh_lethal, groups_of_at_least, near_mask
 from pivot_nav.navigation.roi import Blocked, RoiGeometry, has_blocking, mask_of, robot_frame_cloud
 
 if TYPE_CHECKING:
@@ -270,12 +270,13 @@ class SemanticLevel:
             return None
         n_min = self.nav.reexamine_min_cells
         fresh = fresh_lethal(g, rec, min_cells=n_min) & mask
-        if int(fresh.sum()) < n_min:
+        if not fresh.any():
             return None
         for other in self.memory:
             if other is not rec and other.lethal_then_xy is not None and other.t_s >= rec.t_s:
                 fresh &= ~near_mask(g, other.lethal_then_xy)
-        return fresh if int(fresh.sum()) >= n_min else None
+        fresh = groups_of_at_least(fresh, n_min)
+        return fresh if fresh.any() else None
 
     def _regions(self, scene: Scene, result: Blocked) -> list[tuple[NDArray[np.float64], NDArray[np.bool_]]]:
         blocking = np.asarray(result.blocking_mask, dtype=bool)
