@@ -219,10 +219,10 @@ class SemanticLevel:
         new = mask & ~known
         rec.reused += 1
         self._log(scene.t, EventKind.REUSE, region_id=rec.region_id, cls=rec.cls, tau=rec.tau)
-        fresh = self.fresh_evidence(g, rec, mask)
-        if fresh is not None:
-            # Lethal cells its answer did not see: they stay lethal and are asked about now.
-            return False, self.ask(scene, poly, fresh, step, purpose=purpose, reasked=True,
+        if self.fresh_evidence(g, rec, mask) is not None:
+            # Lethal cells its answer did not see: they stay lethal, and the region as it is now
+            # is asked about (one query covers the new cells and what blocks around them).
+            return False, self.ask(scene, poly, mask, step, purpose=purpose, reasked=True,
                                    reexamines=rec.region_id)  # fmt: skip
         if not new.any():
             return False, None
