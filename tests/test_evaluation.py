@@ -207,6 +207,7 @@ def test_results_document_shape_and_paper_table() -> None:
         "vlm_wait_s",
         "caution_s",
         "vlm_queries",
+        "hidden_stopper_queries",
     }
     assert round(piv["mdbi_m"], 1) == 412.9 and piv["interventions"] == 3 and piv["fp"] == 0
     assert doc["segments"]["grass"]["pivot"]["mdbi_m"] is None
@@ -217,7 +218,7 @@ def test_results_document_shape_and_paper_table() -> None:
     lines = md.strip().splitlines()[2:]
     assert len(lines) == 2 + 10
     header = [c.strip() for c in lines[0].split("|")[1:-1]]
-    assert header[-4:] == ["Collisions", "VLM wait (s)", "Caution (s)", "Queries"]
+    assert header[-5:] == ["Collisions", "VLM wait (s)", "Caution (s)", "Queries", "Hidden-stopper queries"]
     assert lines[2].split("|")[1:12] == [
         " Building Segment ",
         " 319 ",

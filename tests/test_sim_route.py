@@ -177,9 +177,11 @@ def test_teach_bag_with_sim_predictions_gives_positive_r(tmp_path: Path) -> None
 
 
 def test_sim_assessor_is_registered_and_reads_ground_truth() -> None:
+    """It answers from the materials the simulated scan's returns in the ROI carry."""
     import pivot_nav.sim  # noqa: F401  (registers "sim")
     from pivot_nav import semantic
-    from pivot_nav.cloud import PointCloud
+    from pivot_nav.sim.teach import WindowScans
+    from pivot_nav.transforms import from_frame2d
 
     assert "sim" in semantic.available_assessors()
     sc_g, sc_a = make_test_scenario("tall-grass", 0), make_test_scenario("asphalt", 0)
@@ -187,12 +189,16 @@ def test_sim_assessor_is_registered_and_reads_ground_truth() -> None:
     cfg.sim.vlm.noise = 0.0
     cfg.sim.vlm.noise_relative = (0.0, 0.0, 0.0)
     cfg.sim.vlm.confusion_rate = 0.0
-    cloud = PointCloud(xyz=np.zeros((10, 3), np.float32))
-    roi = np.array([[1.0, -1.0], [3.0, -1.0], [3.0, 1.0], [1.0, 1.0]])
+    roi = np.array([[3.0, -1.0], [5.0, -1.0], [5.0, 1.0], [3.0, 1.0]])
+    pose = (17.5, 0.0, 0.0)
     scores = {}
     for name, sc in (("grass", sc_g), ("asphalt", sc_a)):
+        path = np.asarray(sc.taught_path, dtype=np.float64)
+        scans = WindowScans(sc.world, path, np.arange(len(path), dtype=np.float64), cfg, seed=0)
+        query = scans.query_from(pose, from_frame2d(roi, pose))
         assessor = semantic.make_assessor("sim", cfg.semantic, world=sc.world, sim_cfg=cfg.sim, seed=0)
-        a = assessor.assess(semantic.Query(cloud=cloud, roi_polygon=roi, pose=(19.5, 0.0, 0.0)))
+        a = assessor.assess(query)
+        assert sum(a.evidence["returns"].values()) > 50
         assert a.simulated is True and "simulated" in a.model and assessor.simulated
         assert a.latency_s > 0.0
         scores[name] = (a.power, a.vibration, a.slip)
