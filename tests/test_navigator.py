@@ -688,7 +688,8 @@ def test_late_answer_after_a_takeover_is_ignored_and_logged() -> None:
 
 def test_region_grown_beyond_what_was_shown_is_asked_again_never_inherited() -> None:
     fake = FakeAssessor(scores=(0.1, 0.1, 0.1), latency_s=1.0)
-    navi, _ = make(assessor=fake)
+    # The growth rule alone (re-examination, which asks about the new cells at once, is below).
+    navi, _ = make(assessor=fake, reexamine_cleared=False)
     extra: list[float] = []
 
     def costmapper(scan: PointCloud, sensor_pose: Any) -> Costmap:
@@ -926,3 +927,38 @@ def test_a_failed_replan_asks_about_the_corridor_before_calling_a_human(
             assert step.intervention.reason == "no-go" and door.region_id in step.intervention.region_ids
         else:  # nothing is left to ask: a human is called
             assert step.intervention.reason == "semantic-replan-failed"
+
+
+def test_new_lethal_cells_inside_a_cleared_region_are_asked_about_not_lifted() -> None:
+    """Re-examination: cells lethal now, not when the region was asked, stay lethal until asked."""
+    fake = FakeAssessor(scores=(0.1, 0.1, 0.1), latency_s=1.0)
+    navi, _ = make(assessor=fake)
+    extra: list[float] = []
+
+    def costmapper(scan: PointCloud, sensor_pose: Any) -> Costmap:
+        cm = fake_costmapper(scan, sensor_pose)
+        X, Y = cm.cell_centers()
+        for x1 in extra:
+            grow = (X >= 10.0) & (x1 >= X) & (np.abs(Y) <= 4.0)
+            cm.lethal[grow], cm.cost[grow] = True, 1.0
+        return cm
+
+    navi.costmapper = costmapper
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=1.0)
+    assert navi.memory.get("r1").cls == "clear" and navi.queries == 1
+    extra.append(10.6)  # new lethal cells just beyond the old ones, inside r1's margin
+    step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=2.0)
+    assert navi.queries == 2 and step.submitted == ["r2"] and navi.memory.get("r2").reexamines == "r1"
+    assert step.state is NavState.WAITING  # held until the answer about the new cells is in
+    step = navi.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=3.0)
+    assert step.state is NavState.NOMINAL and navi.queries == 2  # answered clear: lifted, not asked again
+    # The same map with the rule off: r1's answer lifts the new cells at once, nothing is asked.
+    navi_off, _ = make(assessor=FakeAssessor(scores=(0.1, 0.1, 0.1), latency_s=1.0), reexamine_cleared=False)
+    navi_off.costmapper = costmapper
+    extra.clear()
+    navi_off.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
+    navi_off.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=1.0)
+    extra.append(10.6)
+    step = navi_off.tick(SCAN, (2.5, 0.0, 0.0), pose6(2.5), t_s=2.0)
+    assert navi_off.queries == 1 and step.state is NavState.NOMINAL

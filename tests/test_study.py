@@ -134,8 +134,15 @@ def test_a_run_stands_in_for_a_grid_point_only_when_it_is_the_same_run(tmp_path:
     for w in range(2):
         base, reused, other = (res.runs[(pi, "pivot")][w][1] for pi in range(3))
         assert reused is base and other is not base
-        # Above the door's draw the VLM overlooks it: that point ran, and the robot hit the door.
-        assert other.metrics.segments["complete"].collisions == 1
+        # Above the door's draw the VLM overlooks it: that point ran. Overlooked, the door is
+        # answered as the returns around it (no-go "no-evidence" when it shows nothing else),
+        # so the robot hits it or stops at it: never both.
+        ev = [q["evidence"] for q in other.queries]
+        assert any("closed-door" in e["returns"] and e["stopper"] is None for e in ev)
+        seg = other.metrics.segments["complete"]
+        assert seg.collisions + seg.tp >= 1 and not any(
+            iv.collision and iv.true_positive for iv in other.interventions
+        )
         assert base.metrics.segments["complete"].tp == 1 and base.metrics.segments["complete"].collisions == 0
     # The stand-in is exact: running that grid point gives the same run.
     reused = res.runs[(1, "pivot")][0][1]
