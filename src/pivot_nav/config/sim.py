@@ -144,8 +144,8 @@ class RatesConfig(Section):
 #: route's worlds 0-9 have the paper's R^2 (0.74, 0.67, 0.57) against the noise-free scores,
 #: confusions and clipping included, each window answered from the returns of the scan taken
 #: ``calibration.lookahead_m`` before it: ``pivot vlm-noise --seeds 0-9 --check 10-19``
-#: (0.7401 / 0.6701 / 0.5701 there; 0.733 / 0.637 / 0.592 over worlds 10-19).
-DEFAULT_SCORE_NOISE = (0.113, 0.134, 0.078)
+#: (0.7400 / 0.6701 / 0.5699 there; 0.736 / 0.637 / 0.594 over worlds 10-19).
+DEFAULT_SCORE_NOISE = (0.107, 0.1336, 0.0735)
 
 #: The paper's R^2 of GPT-5's (power, vibration, slip) predictions against its measurements.
 PAPER_SCORE_R2 = (0.74, 0.67, 0.57)

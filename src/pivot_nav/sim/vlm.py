@@ -185,15 +185,26 @@ def recognition_probability(n: int | NDArray[np.int64], evidence_points: float) 
     return np.asarray(-np.expm1(-n_arr / float(evidence_points)), dtype=np.float64)
 
 
+#: A grade is judged from at least this many ground returns spanning at least
+#: :data:`_GRADE_MIN_SPAN_M` along the heading; fewer show no slope (a plane through a few
+#: clustered points is noise, not a grade).
+_GRADE_MIN_POINTS = 10
+_GRADE_MIN_SPAN_M = 1.0
+
+
 def _returns_grade(materials: MaterialTable, returns: RoiReturns, heading: float) -> float:
     """Uphill grade along ``heading`` (robot frame) of the plane fitted to the ROI's ground returns
-    (solid traversable surfaces: vegetation returns are not the ground); 0 if degenerate."""
+    (solid traversable surfaces: vegetation returns are not the ground); 0 when they are fewer
+    than :data:`_GRADE_MIN_POINTS` or span less than :data:`_GRADE_MIN_SPAN_M` along the heading."""
     mid = returns.material
     ok = (mid >= 0) & (mid < len(materials))
     ground = np.zeros(mid.shape[0], dtype=bool)
     ground[ok] = materials.traversable[mid[ok]] & (materials.porosity[mid[ok]] >= 1.0)
     pts = returns.xyz[ground]
-    if pts.shape[0] < 3:
+    if pts.shape[0] < _GRADE_MIN_POINTS:
+        return 0.0
+    along = pts[:, 0] * np.cos(heading) + pts[:, 1] * np.sin(heading)
+    if float(np.ptp(along)) < _GRADE_MIN_SPAN_M:
         return 0.0
     c = pts[:, :2] - pts[:, :2].mean(axis=0)
     a = np.column_stack([c, np.ones(len(c))])
