@@ -3,8 +3,9 @@
 Stoppers are absent (door open, no branch, no manikin), the robot drives at the teach speed
 with a pure-pursuit controller, scans are taken every ``scan_spacing_m`` and everything is
 recorded into a ROS 2 bag: the calibration data set of ``pivot ground``. Alongside, the
-simulated VLM scores the terrain of each distance window, written as a predictions CSV
-(columns ``d, power, vibration, slip, simulated``; ``simulated`` is 1 on every row).
+simulated VLM scores each distance window from the returns of a scan taken before it
+(:class:`WindowScans`), written as a predictions CSV (columns ``d, power, vibration, slip,
+simulated``; ``simulated`` is 1 on every row).
 """
 
 from __future__ import annotations

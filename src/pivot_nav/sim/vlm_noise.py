@@ -12,7 +12,7 @@ numerically here instead of taken from a formula:
    path of each world (the teach drive's windows, stoppers removed), each from the returns of
    the scan taken ``calibration.lookahead_m`` before it, and keeps the noise-free
    scores, the scores the noise is added to and the unit noise of each answer
-   (:func:`~pivot_nav.sim.vlm.region_scores` ``parts``);
+   (:func:`~pivot_nav.sim.vlm.evidence_scores` ``parts``);
 2. :func:`route_r2` gives the R^2 of the answers a noise sigma would give;
 3. :func:`noise_for_r2` bisects sigma per score until that R^2 is the target.
 
