@@ -9,6 +9,8 @@ Examples::
     pivot ground drive/ --window 2.0 --predictions preds.csv --out grounding/
     pivot teach --segment grass --seed 1 --out teach/
     pivot sim --method both --trials 5 --workers 2
+    pivot compare runs/A runs/B --out runs/handback
+    pivot report runs/demo runs/handback --out docs
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ _COMMANDS = (
     "sim",
     "study",
     "report",
+    "compare",
     "bench",
     "ros",
 )

@@ -16,6 +16,7 @@ __all__ = [
     "OperatorConfig",
     "RatesConfig",
     "ResponseConfig",
+    "ScenarioConfig",
     "SimConfig",
     "SimVlmConfig",
 ]
@@ -79,6 +80,8 @@ DEFAULT_MATERIALS: dict[str, dict[str, float | bool]] = {
     "fallen-branch": dict(traversable=False, roughness=0.0, reflectivity=0.30),
     "manikin": dict(traversable=False, roughness=0.0, reflectivity=0.30),
     "car": dict(traversable=False, roughness=0.0, reflectivity=0.40),
+    # A rock or stump in the meadow (sim.scenario.grass.rocks_per_100m): solid, too high to drive over.
+    "rock": dict(traversable=False, roughness=0.0, reflectivity=0.25),
 }
 
 
@@ -139,16 +142,17 @@ class RatesConfig(Section):
 
 #: Score noise (power, vibration, slip) whose window predictions over the taught paths of the
 #: route's worlds 0-9 have the paper's R^2 (0.74, 0.67, 0.57) against the noise-free scores,
-#: confusions and clipping included: ``pivot vlm-noise --seeds 0-9`` (0.7400 / 0.6699 / 0.5700
-#: there; 0.739 / 0.639 / 0.592 over worlds 10-19).
-DEFAULT_SCORE_NOISE = (0.121, 0.134, 0.079)
+#: confusions and clipping included, each window answered from the returns of the scan taken
+#: ``calibration.lookahead_m`` before it: ``pivot vlm-noise --seeds 0-9 --check 10-19``
+#: (0.7400 / 0.6701 / 0.5699 there; 0.736 / 0.637 / 0.594 over worlds 10-19).
+DEFAULT_SCORE_NOISE = (0.107, 0.1336, 0.0735)
 
 #: The paper's R^2 of GPT-5's (power, vibration, slip) predictions against its measurements.
 PAPER_SCORE_R2 = (0.74, 0.67, 0.57)
 
 
 class SimVlmConfig(Section):
-    """The simulated VLM's error model: it sees the ground truth under the ROI, then errs.
+    """The simulated VLM's error model: it sees the query's LiDAR returns in the ROI, then errs.
 
     Defaults and where they come from are in the README ("The simulated VLM"). The default
     score noise gives the paper's R^2 (``score_r2``) over the windows of drives of the
@@ -191,14 +195,23 @@ class SimVlmConfig(Section):
         le=1,
         description="Probability of answering another traversable material (traversable ROIs only).",
     )
-    stopper_fraction: float = Field(
-        0.02,
-        ge=0,
-        le=1,
-        description="Non-traversable share of the ROI cells above which a stopper is seen.",
+    stopper_evidence_points: float = Field(
+        10.0,
+        gt=0,
+        description=(
+            "A non-traversable material with n LiDAR returns in the ROI (below the views' height "
+            "cut) is recognised with probability 1 - exp(-n / this); never at n = 0. Default 10: "
+            "the returns a 0.3 m object at 8-10 m gives an OS1-64 (two rings of five columns) "
+            "make a shape two times in three; a stray return or two, about one time in ten."
+        ),
     )
-    stopper_min_cells: int = Field(
-        4, ge=1, description="Non-traversable ROI cells at or above which a stopper is seen."
+    min_roi_returns: int = Field(
+        3,
+        ge=1,
+        description=(
+            "A ROI with fewer LiDAR returns than this is answered no-go ('no-evidence'): the VLM "
+            "was shown no shape to clear it on (three points are the fewest that span an area)."
+        ),
     )
     stopper_noise: float = Field(0.03, ge=0, description="Noise of the scores of a no-go answer.")
     stopper_miss_rate: float = Field(
@@ -315,6 +328,50 @@ class OperatorConfig(Section):
     )
 
 
+class BuildingScenarioConfig(Section):
+    """Stoppers of the building segment."""
+
+    manikin_p: float = Field(
+        0.7, ge=0, le=1, description="Probability that a person (manikin) stands on the path."
+    )
+
+
+class WoodsScenarioConfig(Section):
+    """Stoppers of the woods segment."""
+
+    door_p: float = Field(
+        0.7, ge=0, le=1, description="Probability that a fence with a closed door crosses the trail."
+    )
+    branch_mean: float = Field(
+        1.0, ge=0, description="Mean number of fallen branches across the trail (Poisson)."
+    )
+
+
+class GrassScenarioConfig(Section):
+    """Stoppers of the grass segment."""
+
+    rocks_per_100m: float = Field(
+        0.0,
+        ge=0,
+        description=(
+            "Mean number of rocks or stumps (0.3-0.5 m high, solid) per 100 m of the meadow's path, "
+            "placed at random on it, inside tall grass or not (Poisson); 0, as the paper's meadow had none."
+        ),
+    )
+
+
+class ScenarioConfig(Section):
+    """The stopper draws of the route's segments (the worlds' other content is designed in code).
+
+    The defaults give the worlds of every earlier study (the same draws): changing one changes
+    only the stoppers it names (rocks come from a generator of their own).
+    """
+
+    building: BuildingScenarioConfig = Field(default_factory=BuildingScenarioConfig)
+    woods: WoodsScenarioConfig = Field(default_factory=WoodsScenarioConfig)
+    grass: GrassScenarioConfig = Field(default_factory=GrassScenarioConfig)
+
+
 class SimConfig(Section):
     """World, LiDAR and robot-response settings of the field simulator."""
 
@@ -333,4 +390,7 @@ class SimConfig(Section):
     vlm: SimVlmConfig = Field(default_factory=SimVlmConfig)
     trial: TrialConfig = Field(default_factory=TrialConfig, description="Closed-loop trial settings.")
     operator: OperatorConfig = Field(default_factory=OperatorConfig)
+    scenario: ScenarioConfig = Field(
+        default_factory=ScenarioConfig, description="Stopper draws of the route's segments."
+    )
     materials: dict[str, MaterialSpec] = Field(default_factory=_default_materials)
