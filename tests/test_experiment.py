@@ -78,7 +78,7 @@ def test_openai_assessor_against_fake_server(cfg: PivotConfig, tmp_path) -> None
     # one request per query (a region seen much deeper is asked again once), five images each
     assert len(vlm.requests) == len(r.queries) >= 1 and all(len(q.images) == 5 for q in vlm.requests)
     q = r.queries[0]
-    # tau 0.308: above the default clear threshold (0.221), at or below the no-go one (0.737).
+    # tau 0.308: above the default clear threshold (0.246), at or below the no-go one (0.828).
     assert q["class"] == "caution" and not q["simulated"]
     assert q["tau"] == pytest.approx(0.37 * 0.4 + 0.34 * 0.3 + 0.29 * 0.2)
     assert r.completed and r.interventions == []

@@ -49,7 +49,7 @@ def test_tall_grass_geometry_false_positive_pivot_drives_through(cfg: PivotConfi
     assert geo.interventions[0].reason == "no-path"
     assert geo.queries == [] and geo.completed
     # PIVOT asks about the grass ahead while driving, hears "traversable" (tall grass, tau about
-    # 0.25: caution under the default clear threshold 0.221), drives through on its own
+    # 0.25: caution under the default clear threshold 0.246), drives through on its own
     assert piv.queries and all(q["class"] in ("clear", "caution") and q["simulated"] for q in piv.queries)
     first = piv.queries[0]
     assert first["purpose"] == "ahead" and first["tau"] <= cfg.semantic.caution_max_tau

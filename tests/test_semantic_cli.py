@@ -106,7 +106,7 @@ def test_assess_against_a_live_server_then_from_the_cache(
         a = json.loads(first.stdout)
         assert a["scores"] == {"power": 0.4, "vibration": 0.3, "slip": 0.2}
         assert a["tau"] == pytest.approx(0.37 * 0.4 + 0.34 * 0.3 + 0.29 * 0.2)
-        # tau 0.308: above the default clear threshold (0.221), at or below the no-go one (0.737).
+        # tau 0.308: above the default clear threshold (0.246), at or below the no-go one (0.828).
         assert a["class"] == "caution" and a["cached"] is False
         second = invoke(args)
         assert json.loads(second.stdout)["cached"] is True

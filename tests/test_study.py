@@ -241,7 +241,7 @@ def test_the_threshold_sweep_counts_missed_stoppers_and_draws_the_tradeoff(tmp_p
     )
     res = run_study(
         cfg,
-        parse_vary(["semantic.caution_max_tau=0.737,1.0"]),
+        parse_vary(["semantic.caution_max_tau=0.828,1.0"]),
         seeds=[0],
         methods=["pivot"],
         workers=1,
@@ -250,8 +250,8 @@ def test_the_threshold_sweep_counts_missed_stoppers_and_draws_the_tradeoff(tmp_p
     paths = write_study(tmp_path, res)
     with paths["csv"].open() as fh:
         rows = {r["semantic.caution_max_tau"]: r for r in csv.DictReader(fh) if r["segment"] == "complete"}
-    assert set(rows) == {"0.737", "1.0"}
-    low, high = rows["0.737"], rows["1.0"]
+    assert set(rows) == {"0.828", "1.0"}
+    low, high = rows["0.828"], rows["1.0"]
     assert float(low["stopper_queries"]) >= 1 and float(low["missed_stoppers"]) == 0
     assert float(high["stopper_queries"]) >= 1 and float(high["missed_stoppers"]) >= 1
     # The per-run counts are the ones the queries give against the scenario's stoppers.
@@ -265,4 +265,4 @@ def test_the_threshold_sweep_counts_missed_stoppers_and_draws_the_tradeoff(tmp_p
     assert paths["tradeoff"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with paths["runs"].open() as fh:
         runs = list(csv.DictReader(fh))
-    assert {r["missed_stoppers"] for r in runs if r["semantic.caution_max_tau"] == "0.737"} == {"0"}
+    assert {r["missed_stoppers"] for r in runs if r["semantic.caution_max_tau"] == "0.828"} == {"0"}

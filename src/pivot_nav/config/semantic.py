@@ -103,7 +103,7 @@ class SemanticConfig(Section):
     #   pivot teach --segment all --seed 90 --calibrate
     # (636 windows: median tau 0.143, 99th percentile 0.659, residual sd 0.078).
     clear_max_tau: float = Field(
-        0.221,
+        0.246,
         ge=0,
         le=1,
         description="tau at or below: clear. Default: the calibration rule (median tau of the drive + one "
@@ -111,7 +111,7 @@ class SemanticConfig(Section):
         "--calibrate`); on a robot, calibrate and use thresholds_from.",
     )
     caution_max_tau: float = Field(
-        0.737,
+        0.828,
         ge=0,
         le=1,
         description="tau at or below: caution; above: no-go. Default: the calibration rule (99th "
