@@ -170,7 +170,7 @@ class LocalMap:
             inside = raykernels.in_grid(old, *args)
             if not inside.all():
                 self._drop(inside)
-                old = old[inside]
+                old = raykernels.select_rows(old, inside, 0)
         union = np.concatenate([live, old]) if old.shape[0] else live
         t1 = clock()
         pts, slot, slot_of, cells, zmin, _ = kernels.bin_scan(
@@ -186,6 +186,8 @@ class LocalMap:
         self._passes *= np.float32(decay)
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
+        # The slices rays crossed matter only where a remembered point may be cleared.
+        need_bits = raykernels.band_cells(old, ground, *args, band_lo, band_hi)
         pass_bits, hit_bits, seen = raykernels.trace_rays(
             ray_pts,
             sensor,
@@ -198,6 +200,7 @@ class LocalMap:
             self._hits,
             self._passes,
             ray_w,
+            need_bits,
         )
         t4 = clock()
         n_cleared = 0
@@ -260,7 +263,14 @@ class LocalMap:
             age_s=(t - self._seen_t).astype(np.float32).reshape(shape),
             frame_id="odom",
         )
-        self._keep(live, t, matrix)
+        # The keyframe's voxels are the ray voxels inside the grid when both use one voxel edge
+        # that tiles the cells and the scan is not downsampled first: no second voxelisation.
+        same = (
+            cfg.voxel_size == 0.0
+            and cfg.ray_voxel == cfg.keyframe_voxel > 0.0
+            and abs(grid.resolution / cfg.ray_voxel - round(grid.resolution / cfg.ray_voxel)) < 1e-9
+        )
+        self._keep(live, t, matrix, ray_pts if same else None)
         self.updates += 1
         dropped = (
             max(cloud.dropped_nonfinite, n_nonfinite)
@@ -374,16 +384,25 @@ class LocalMap:
 
     def _drop(self, keep: NDArray[np.bool_]) -> None:
         """Apply the keep mask of :meth:`_remembered`'s points to the keyframes and the near field."""
+        from pivot_nav.terrain import raykernels
+
         at = 0
         for kf in self._keyframes:
             n = kf.pts.shape[0]
-            kf.pts = np.ascontiguousarray(kf.pts[keep[at : at + n]])
+            kf.pts = raykernels.select_rows(kf.pts, keep, at)
             at += n
         if self._near.shape[0]:
-            self._near = np.ascontiguousarray(self._near[keep[at:]])
+            self._near = raykernels.select_rows(self._near, keep, at)
 
-    def _keep(self, live: NDArray[np.float32], t: float, matrix: NDArray[np.float64]) -> None:
-        """Make the newest scan a keyframe when the sensor has moved or turned enough."""
+    def _keep(
+        self,
+        live: NDArray[np.float32],
+        t: float,
+        matrix: NDArray[np.float64],
+        voxels: NDArray[np.float32] | None = None,
+    ) -> None:
+        """Make the newest scan a keyframe when the sensor has moved or turned enough; ``voxels``:
+        the scan's voxel centroids at ``keyframe_voxel`` (any extent), where already made."""
         from pivot_nav.terrain import raykernels
 
         if not self.accumulates:
@@ -397,11 +416,14 @@ class LocalMap:
                 self.cfg.keyframe_deg
             ):
                 return
-        pts = (
-            raykernels.voxel_centroids(live, self.cfg.keyframe_voxel)[0]
-            if self.cfg.keyframe_voxel > 0
-            else live
-        )
+        if voxels is not None and self._grid is not None:
+            g = self._grid
+            inside = raykernels.in_grid(voxels, g.origin_x, g.origin_y, g.resolution, g.height, g.width)
+            pts = raykernels.select_rows(voxels, inside, 0)
+        elif self.cfg.keyframe_voxel > 0:
+            pts = raykernels.voxel_centroids(live, self.cfg.keyframe_voxel)[0]
+        else:
+            pts = live
         self._keyframes.append(_Keyframe(np.ascontiguousarray(pts), t))
         self._kf_pose = (x, y, yaw)
         while len(self._keyframes) > self.cfg.accumulate_scans:

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["clear_mask", "compact", "in_grid", "prefilter", "trace_rays", "voxel_centroids"]
+__all__ = ["band_cells", "clear_mask", "compact", "in_grid", "prefilter", "select_rows", "trace_rays", "voxel_centroids"]
 
 MAX_BITS = 32
 
@@ -146,7 +146,40 @@ def _slice_bits(zl: float, zh: float, lo: float, inv_bin: float, nbits: int) -> 
     return np.uint32(upto & ~below)
 
 
+# Fast-math flags for the tracer: reassociation and contraction only. NaN and inf stay meaningful
+# (a cell without ground is NaN, a cell without an obstacle top -inf), so no "nnan"/"ninf".
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
 @njit(cache=True)
+def band_cells(
+    pts: NDArray[np.float32],
+    ground: NDArray[np.float64],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    height: int,
+    width: int,
+    band_lo: float,
+    band_hi: float,
+) -> NDArray[np.bool_]:
+    """The cells holding one of ``pts`` in their clearance band (h in (band_lo, band_hi]): those
+    where :func:`clear_mask` may drop a point, so the only ones whose pass bits it reads."""
+    out = np.zeros(height * width, dtype=np.bool_)
+    inv = 1.0 / resolution
+    for k in range(pts.shape[0]):
+        i = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
+        j = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
+        if i < 0 or j < 0 or i >= height or j >= width:
+            continue
+        c = i * width + j
+        h = np.float64(pts[k, 2]) - ground[c]
+        if h > band_lo and h <= band_hi:
+            out[c] = True
+    return out
+
+
+@njit(cache=True, fastmath=_FAST)
 def trace_rays(
     pts: NDArray[np.float32],
     sensor: NDArray[np.float64],
@@ -163,6 +196,7 @@ def trace_rays(
     hits: NDArray[np.float32],
     passes: NDArray[np.float32],
     weight: NDArray[np.float32],
+    need_bits: NDArray[np.bool_],
 ) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_]]:
     """Trace every return from the sensor through the grid (Amanatides-Woo, cell-exact).
 
@@ -180,14 +214,14 @@ def trace_rays(
     Each return stands for ``weight[k]`` rays (the returns a voxel centroid merged; the rays
     of one voxel cross the same cells). ``hits`` and ``passes`` (H*W,) are incremented in
     place. Returns (pass bits, hit bits, observed mask), each (H*W,): the band slices crossed
-    by rays / holding this scan's hits, and the cells any ray reached in their band.
+    by rays (set only where ``need_bits``, the cells :func:`clear_mask` reads: see
+    :func:`band_cells`) / holding this scan's hits, and the cells any ray reached in their band.
     """
     ncell = height * width
     nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
     pass_bits = np.zeros(ncell, dtype=np.uint32)
     hit_bits = np.zeros(ncell, dtype=np.uint32)
     seen = np.zeros(ncell, dtype=np.bool_)
-    ref_top = top.copy()
     inv = 1.0 / resolution
     inv_bin = 1.0 / bin_h
     sx, sy, sz = sensor[0], sensor[1], sensor[2]
@@ -195,9 +229,16 @@ def trace_rays(
     cj0 = math.floor((sx - origin_x) * inv)
     if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
         return pass_bits, hit_bits, seen
+    # Per cell, packed for the walk: band bottom, band top (absolute z; NaN without ground), the
+    # obstacle top (raised below by this scan's hits: an obstacle first seen now counts).
+    cell = np.empty((ncell, 4))
+    for c in range(ncell):
+        g = ground[c]
+        cell[c, 0] = g + band_lo
+        cell[c, 1] = g + band_hi
+        cell[c, 2] = top[c]
     n = pts.shape[0]
     end_cell = np.empty(n, dtype=np.int64)
-    # First pass: the hits, and this scan's obstacle tops (an obstacle first seen now counts).
     for k in range(n):
         px = np.float64(pts[k, 0])
         py = np.float64(pts[k, 1])
@@ -216,88 +257,94 @@ def trace_rays(
         if h > band_lo and h <= band_hi:
             hits[c] += weight[k]
             hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, inv_bin, nbits)
-            if pz > ref_top[c]:
-                ref_top[c] = pz
+            seen[c] = True
+            if pz > cell[c, 2]:
+                cell[c, 2] = pz
+    c0 = ci0 * width + cj0
     for k in range(n):
         ce = end_cell[k]
         px = np.float64(pts[k, 0])
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
-        g_last = ground[ce] if ce >= 0 else ground[ci0 * width + cj0]
+        cg = ce if ce >= 0 else c0
+        lo_last = cell[cg, 0]
+        hi_last = cell[cg, 1]
         wk = weight[k]
         dx = px - sx
         dy = py - sy
         dz = pz - sz
-        ci, cj = ci0, cj0
+        ci, cj, c = ci0, cj0, c0
         step_j = 1 if dx > 0 else -1
         step_i = 1 if dy > 0 else -1
+        step_c = width if dy > 0 else -width
         if dx != 0.0:
             t_dx = resolution / abs(dx)
-            edge_x = origin_x + (cj + (1 if dx > 0 else 0)) * resolution
-            t_mx = (edge_x - sx) / dx
+            t_mx = (origin_x + (cj + (1 if dx > 0 else 0)) * resolution - sx) / dx
         else:
             t_dx = np.inf
             t_mx = np.inf
         if dy != 0.0:
             t_dy = resolution / abs(dy)
-            edge_y = origin_y + (ci + (1 if dy > 0 else 0)) * resolution
-            t_my = (edge_y - sy) / dy
+            t_my = (origin_y + (ci + (1 if dy > 0 else 0)) * resolution - sy) / dy
         else:
             t_dy = np.inf
             t_my = np.inf
-        t0 = 0.0
+        za = sz
+        down = dz <= 0.0
+        up = dz >= 0.0
         while True:
-            c = ci * width + cj
             if c == ce:
                 # The return's own cell: a hit (counted above); or a ground return whose ray came
                 # down through the cell's band (through grass, say) and passed there.
-                g = ground[c]
-                if math.isfinite(g) and pz - g <= band_lo:
-                    za = sz + t0 * dz
-                    lo = g + band_lo
-                    hi = g + band_hi
-                    if za > lo:
-                        pass_bits[c] |= _slice_bits(lo, min(za, hi), lo, inv_bin, nbits)
-                        tc = ref_top[c]
-                        if not (tc > -np.inf) or lo < tc:
-                            passes[c] += wk
+                lo = cell[c, 0]
+                if lo == lo and pz - ground[c] <= band_lo and za > lo:
+                    seen[c] = True
+                    if need_bits[c]:
+                        pass_bits[c] |= _slice_bits(lo, min(za, cell[c, 1]), lo, inv_bin, nbits)
+                    tc = cell[c, 2]
+                    if not (tc > -np.inf) or lo < tc:
+                        passes[c] += wk
                 break
             t1 = min(t_mx, t_my, 1.0)
-            g = ground[c]
-            if math.isfinite(g):
-                g_last = g
+            lo = cell[c, 0]
+            if lo == lo:
+                hi = cell[c, 1]
+                lo_last = lo
+                hi_last = hi
             else:
-                g = g_last
-            if math.isfinite(g):
-                za = sz + t0 * dz
-                zb = sz + t1 * dz
+                lo = lo_last
+                hi = hi_last
+            zb = sz + t1 * dz
+            if lo == lo:
                 zl = za if za < zb else zb
                 zh = zb if za < zb else za
-                lo = g + band_lo
-                hi = g + band_hi
-                if zh <= lo and dz <= 0.0:
+                if zh <= lo and down:
                     break  # under the band, descending: the ray meets the ground
-                if zl > hi and dz >= 0.0:
+                if zl > hi and up:
                     break  # over the band, rising: it never comes back
                 if zh > lo and zl < hi:
-                    pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
-                    tc = ref_top[c]
+                    seen[c] = True
+                    if need_bits[c]:
+                        pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
+                    tc = cell[c, 2]
                     if not (tc > -np.inf) or zl < tc:
                         passes[c] += wk
             if t1 >= 1.0:
                 break
             if t_mx < t_my:
                 cj += step_j
-                t0 = t_mx
+                if cj < 0 or cj >= width:
+                    break
+                c += step_j
+                za = sz + t_mx * dz
                 t_mx += t_dx
             else:
                 ci += step_i
-                t0 = t_my
+                if ci < 0 or ci >= height:
+                    break
+                c += step_c
+                za = sz + t_my * dz
                 t_my += t_dy
-            if ci < 0 or cj < 0 or ci >= height or cj >= width:
-                break
-    for c in range(ncell):
-        seen[c] = (pass_bits[c] | hit_bits[c]) != 0
     return pass_bits, hit_bits, seen
 
 
@@ -387,3 +434,23 @@ def compact(
             out_slot[at] = slot[k]
             at += 1
     return out, out_slot
+
+
+@njit(cache=True)
+def select_rows(pts: NDArray[np.float32], keep: NDArray[np.bool_], start: int) -> NDArray[np.float32]:
+    """The rows ``k`` of ``pts`` with ``keep[start + k]`` (``pts[keep[start:start + len(pts)]]``,
+    without numpy's index array)."""
+    n = pts.shape[0]
+    m = 0
+    for k in range(n):
+        if keep[start + k]:
+            m += 1
+    out = np.empty((m, 3), dtype=np.float32)
+    at = 0
+    for k in range(n):
+        if keep[start + k]:
+            out[at, 0] = pts[k, 0]
+            out[at, 1] = pts[k, 1]
+            out[at, 2] = pts[k, 2]
+            at += 1
+    return out
