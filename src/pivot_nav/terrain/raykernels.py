@@ -21,7 +21,16 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["band_cells", "clear_mask", "compact", "in_grid", "prefilter", "select_rows", "trace_rays", "voxel_centroids"]
+__all__ = [
+    "band_cells",
+    "clear_mask",
+    "compact",
+    "in_grid",
+    "prefilter",
+    "select_rows",
+    "trace_rays",
+    "voxel_centroids",
+]
 
 MAX_BITS = 32
 
