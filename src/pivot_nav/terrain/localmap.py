@@ -126,8 +126,9 @@ class LocalMap:
             A :class:`Costmap` in odom (``geometry.size_x`` x ``size_y`` around the sensor) with
             the layers and cost rules of ``assess_geometry`` plus ``solid_factor``,
             ``observations`` and ``age_s``; ``meta`` holds what ``assess_geometry``'s does plus
-            ``keyframes``, ``points_remembered``, ``points_cleared``, ``rays`` and the stages
-            ``rays`` and ``clear``.
+            ``keyframes``, ``points_remembered``, ``points_cleared``, ``rays``, the stages
+            ``rays`` and ``clear``, and ``stages_cpu_ms`` / ``cpu_ms``: the stages and the whole
+            update in CPU time of the calling thread (steadier than wall time on a busy machine).
 
         Raises:
             TerrainError: the pose is malformed or not finite.
@@ -135,7 +136,7 @@ class LocalMap:
         from pivot_nav.terrain import kernels, raykernels
 
         cfg = self.cfg
-        clock = time.perf_counter
+        clock = _clock
         t0 = clock()
         matrix = pose_matrix(pose)
         sensor = np.ascontiguousarray(matrix[:3, 3])
@@ -293,18 +294,10 @@ class LocalMap:
             points_band=int(band.sum()),
             points_overhang=int(over.sum()),
             cells_observed=int(cells.shape[0]),
-            stages_ms={
-                "setup": 1e3 * (t1 - t0),
-                "bin": 1e3 * (t2 - t1),
-                "ground": 1e3 * (t3 - t2),
-                "rays": 1e3 * (t4 - t3),
-                "clear": 1e3 * (t5 - t4),
-                "classify": 1e3 * (t6 - t5),
-                "planes": 1e3 * (t7 - t6),
-                "fuse": 1e3 * (t8 - t7),
-                "costmap": 1e3 * (t9 - t8),
-            },
-            elapsed_ms=1e3 * (clock() - t0),
+            stages_ms=_stages((t0, t1, t2, t3, t4, t5, t6, t7, t8, t9), 0),
+            stages_cpu_ms=_stages((t0, t1, t2, t3, t4, t5, t6, t7, t8, t9), 1),
+            elapsed_ms=1e3 * (clock()[0] - t0[0]),
+            cpu_ms=1e3 * (clock()[1] - t0[1]),
         )
         return costmap
 
@@ -440,6 +433,18 @@ def single_scan_map(
 
 
 _IDENTITY = np.eye(4)
+_STAGES = ("setup", "bin", "ground", "rays", "clear", "classify", "planes", "fuse", "costmap")
+
+
+def _clock() -> tuple[float, float]:
+    """Wall time and the calling thread's CPU time (s): the kernels are serial and run in it."""
+    return time.perf_counter(), time.thread_time()
+
+
+def _stages(marks: tuple[tuple[float, float], ...], which: int) -> dict[str, float]:
+    """Milliseconds between consecutive marks (``which`` 0: wall, 1: CPU), by stage name."""
+    pairs = zip(_STAGES, marks[:-1], marks[1:], strict=True)
+    return {name: 1e3 * (b[which] - a[which]) for name, a, b in pairs}
 
 
 def _self_crop(cloud: PointCloud, cfg: GeometryConfig) -> tuple[NDArray[np.float32], int]:
