@@ -226,7 +226,8 @@ def test_rellis_solid_factor_separates_person_and_fence_from_grass_and_bush(samp
         f"AUROC person+fence vs grass+bush {auroc:.3f}; trees vs grass+bush {tree_auroc:.3f}; "
         f"medians pos {np.median(sf[pos]):.2f} neg {np.median(sf[neg]):.2f} trees {np.median(sf[trees]):.2f}"
     )
-    # Measured 0.786 (trees 0.755): below the 0.85 the issue asks for; see docs/localmap.md.
+    # Measured 0.786 (trees 0.755), below the issue's 0.85: what is left is counting rays that
+    # pass over the vegetation, which the 2.5-D rule forbids (docs/localmap.md, the table of variants).
     assert auroc >= 0.75
     assert np.median(sf[pos]) > np.median(sf[neg])
 
