@@ -126,8 +126,9 @@ class LocalMap:
             A :class:`Costmap` in odom (``geometry.size_x`` x ``size_y`` around the sensor) with
             the layers and cost rules of ``assess_geometry`` plus ``solid_factor``,
             ``observations`` and ``age_s``; ``meta`` holds what ``assess_geometry``'s does plus
-            ``keyframes``, ``points_remembered``, ``points_cleared``, ``rays`` and the stages
-            ``rays`` and ``clear``.
+            ``keyframes``, ``points_remembered``, ``points_cleared``, ``rays``, the stages
+            ``rays`` and ``clear``, and ``stages_cpu_ms`` / ``cpu_ms``: the stages and the whole
+            update in CPU time of the calling thread (steadier than wall time on a busy machine).
 
         Raises:
             TerrainError: the pose is malformed or not finite.
@@ -135,7 +136,7 @@ class LocalMap:
         from pivot_nav.terrain import kernels, raykernels
 
         cfg = self.cfg
-        clock = time.perf_counter
+        clock = _clock
         t0 = clock()
         matrix = pose_matrix(pose)
         sensor = np.ascontiguousarray(matrix[:3, 3])
@@ -170,7 +171,7 @@ class LocalMap:
             inside = raykernels.in_grid(old, *args)
             if not inside.all():
                 self._drop(inside)
-                old = old[inside]
+                old = raykernels.select_rows(old, inside, 0)
         union = np.concatenate([live, old]) if old.shape[0] else live
         t1 = clock()
         pts, slot, slot_of, cells, zmin, _ = kernels.bin_scan(
@@ -186,6 +187,8 @@ class LocalMap:
         self._passes *= np.float32(decay)
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
+        # The slices rays crossed matter only where a remembered point may be cleared.
+        need_bits = raykernels.band_cells(old, ground, *args, band_lo, band_hi)
         pass_bits, hit_bits, seen = raykernels.trace_rays(
             ray_pts,
             sensor,
@@ -198,6 +201,7 @@ class LocalMap:
             self._hits,
             self._passes,
             ray_w,
+            need_bits,
         )
         t4 = clock()
         n_cleared = 0
@@ -260,7 +264,14 @@ class LocalMap:
             age_s=(t - self._seen_t).astype(np.float32).reshape(shape),
             frame_id="odom",
         )
-        self._keep(live, t, matrix)
+        # The keyframe's voxels are the ray voxels inside the grid when both use one voxel edge
+        # that tiles the cells and the scan is not downsampled first: no second voxelisation.
+        same = (
+            cfg.voxel_size == 0.0
+            and cfg.ray_voxel == cfg.keyframe_voxel > 0.0
+            and abs(grid.resolution / cfg.ray_voxel - round(grid.resolution / cfg.ray_voxel)) < 1e-9
+        )
+        self._keep(live, t, matrix, ray_pts if same else None)
         self.updates += 1
         dropped = (
             max(cloud.dropped_nonfinite, n_nonfinite)
@@ -283,18 +294,10 @@ class LocalMap:
             points_band=int(band.sum()),
             points_overhang=int(over.sum()),
             cells_observed=int(cells.shape[0]),
-            stages_ms={
-                "setup": 1e3 * (t1 - t0),
-                "bin": 1e3 * (t2 - t1),
-                "ground": 1e3 * (t3 - t2),
-                "rays": 1e3 * (t4 - t3),
-                "clear": 1e3 * (t5 - t4),
-                "classify": 1e3 * (t6 - t5),
-                "planes": 1e3 * (t7 - t6),
-                "fuse": 1e3 * (t8 - t7),
-                "costmap": 1e3 * (t9 - t8),
-            },
-            elapsed_ms=1e3 * (clock() - t0),
+            stages_ms=_stages((t0, t1, t2, t3, t4, t5, t6, t7, t8, t9), 0),
+            stages_cpu_ms=_stages((t0, t1, t2, t3, t4, t5, t6, t7, t8, t9), 1),
+            elapsed_ms=1e3 * (clock()[0] - t0[0]),
+            cpu_ms=1e3 * (clock()[1] - t0[1]),
         )
         return costmap
 
@@ -374,16 +377,25 @@ class LocalMap:
 
     def _drop(self, keep: NDArray[np.bool_]) -> None:
         """Apply the keep mask of :meth:`_remembered`'s points to the keyframes and the near field."""
+        from pivot_nav.terrain import raykernels
+
         at = 0
         for kf in self._keyframes:
             n = kf.pts.shape[0]
-            kf.pts = np.ascontiguousarray(kf.pts[keep[at : at + n]])
+            kf.pts = raykernels.select_rows(kf.pts, keep, at)
             at += n
         if self._near.shape[0]:
-            self._near = np.ascontiguousarray(self._near[keep[at:]])
+            self._near = raykernels.select_rows(self._near, keep, at)
 
-    def _keep(self, live: NDArray[np.float32], t: float, matrix: NDArray[np.float64]) -> None:
-        """Make the newest scan a keyframe when the sensor has moved or turned enough."""
+    def _keep(
+        self,
+        live: NDArray[np.float32],
+        t: float,
+        matrix: NDArray[np.float64],
+        voxels: NDArray[np.float32] | None = None,
+    ) -> None:
+        """Make the newest scan a keyframe when the sensor has moved or turned enough; ``voxels``:
+        the scan's voxel centroids at ``keyframe_voxel`` (any extent), where already made."""
         from pivot_nav.terrain import raykernels
 
         if not self.accumulates:
@@ -397,11 +409,14 @@ class LocalMap:
                 self.cfg.keyframe_deg
             ):
                 return
-        pts = (
-            raykernels.voxel_centroids(live, self.cfg.keyframe_voxel)[0]
-            if self.cfg.keyframe_voxel > 0
-            else live
-        )
+        if voxels is not None and self._grid is not None:
+            g = self._grid
+            inside = raykernels.in_grid(voxels, g.origin_x, g.origin_y, g.resolution, g.height, g.width)
+            pts = raykernels.select_rows(voxels, inside, 0)
+        elif self.cfg.keyframe_voxel > 0:
+            pts = raykernels.voxel_centroids(live, self.cfg.keyframe_voxel)[0]
+        else:
+            pts = live
         self._keyframes.append(_Keyframe(np.ascontiguousarray(pts), t))
         self._kf_pose = (x, y, yaw)
         while len(self._keyframes) > self.cfg.accumulate_scans:
@@ -418,6 +433,18 @@ def single_scan_map(
 
 
 _IDENTITY = np.eye(4)
+_STAGES = ("setup", "bin", "ground", "rays", "clear", "classify", "planes", "fuse", "costmap")
+
+
+def _clock() -> tuple[float, float]:
+    """Wall time and the calling thread's CPU time (s): the kernels are serial and run in it."""
+    return time.perf_counter(), time.thread_time()
+
+
+def _stages(marks: tuple[tuple[float, float], ...], which: int) -> dict[str, float]:
+    """Milliseconds between consecutive marks (``which`` 0: wall, 1: CPU), by stage name."""
+    pairs = zip(_STAGES, marks[:-1], marks[1:], strict=True)
+    return {name: 1e3 * (b[which] - a[which]) for name, a, b in pairs}
 
 
 def _self_crop(cloud: PointCloud, cfg: GeometryConfig) -> tuple[NDArray[np.float32], int]:
