@@ -190,16 +190,24 @@ def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -
     c_dir = teach_dir / "calibration"
     assert calib["out"] == str(c_dir) and (c_dir / "config.yaml").is_file()
     assert calib["simulated"] is True and calib["queries"] >= 100 and calib["failed"] == 0
-    # The thresholds in calibration.yaml are the rule's on the windows it lists.
+    # The thresholds in calibration.yaml are the rule's on the windows it lists; where the rule
+    # cannot give any (on this short meadow drive a few no-evidence answers near 1 put the no-go
+    # threshold above 1), the file says why, in the rule's own words.
+    from pivot_nav.grounding.thresholds import ThresholdError
+
     cal = Calibration.load(c_dir / "calibration.yaml")
-    assert cal.thresholds is not None and calib["thresholds"] == cal.thresholds.to_dict()
     win = list(csv.DictReader((c_dir / "windows.csv").open()))
     tau = np.array([float(r["tau"]) if r["tau"] else np.nan for r in win])
     tau_ref = np.array([float(r["tau_ref"]) for r in win])
-    want = thresholds_from_drive(tau, tau_ref)
-    assert cal.thresholds.n == want.n == calib["queries"]
-    assert cal.thresholds.clear == pytest.approx(want.clear, abs=1e-6)
-    assert cal.thresholds.no_go == pytest.approx(want.no_go, abs=1e-6)
+    try:
+        want = thresholds_from_drive(tau, tau_ref)
+    except ThresholdError as exc:
+        assert cal.thresholds is None and str(exc) in cal.thresholds_note
+    else:
+        assert cal.thresholds is not None and calib["thresholds"] == cal.thresholds.to_dict()
+        assert cal.thresholds.n == want.n == calib["queries"]
+        assert cal.thresholds.clear == pytest.approx(want.clear, abs=1e-6)
+        assert cal.thresholds.no_go == pytest.approx(want.no_go, abs=1e-6)
     rows = list(csv.DictReader((c_dir / "predictions.csv").open()))
     assert len(rows) == calib["queries"] and all(r["simulated"] == "1" for r in rows)
     taught = {round(float(r["d"]), 3): r for r in csv.DictReader((teach_dir / "predictions.csv").open())}

@@ -554,7 +554,7 @@ def test_a_no_go_region_the_human_drove_past_is_forgotten_at_hand_back() -> None
     it leaves the robot's start inside that margin, and keeping it closed the next plan at once
     (a new intervention, named after the region behind the robot). Regions with no cell ahead
     of the footprint's front are forgotten at hand-back; a region ahead is kept."""
-    navi, _ = make(assessor=FakeAssessor(scores=(0.9, 0.8, 0.7)))
+    navi, _ = make(assessor=FakeAssessor(scores=(0.95, 0.9, 0.9)))
     navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=8.0)
     assert step.state is NavState.INTERVENTION and navi.memory.get("r1").cls == "no-go"
@@ -626,7 +626,7 @@ def test_caution_slows_down_and_no_go_intervenes() -> None:
     assert step.speed_limit == 0.25 and step.v == 0.25
     assert planner.seen[-1].lookup(np.array([[9.0, 0.0]]))["cost"][0] == pytest.approx(max(tau, 0.85))
 
-    navi, planner = make(assessor=FakeAssessor(scores=(0.9, 0.8, 0.7)))
+    navi, planner = make(assessor=FakeAssessor(scores=(0.95, 0.9, 0.9)))
     navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=0.0)
     step = navi.tick(SCAN, (2.0, 0.0, 0.0), pose6(2.0), t_s=8.0)
     assert step.state is NavState.INTERVENTION

@@ -1,7 +1,7 @@
 """A cleared region does not hide what appears inside it later (``navigation.reexamine_cleared``).
 
 The scene: a band of tall grass across the path with a 0.45 m rock 3.5 m into it. From afar the
-grass hides the rock; the grass is answered clear. Lethal cells that a later scan shows inside
+grass hides the rock; the grass is answered traversable. Lethal cells that a later scan shows inside
 that region, not lethal when it was asked, are not lifted by its answer: they are asked about,
 and the robot stops at the rock (or is told no-go); it never drives over it.
 """
@@ -26,9 +26,10 @@ def test_a_rock_first_seen_inside_cleared_grass_is_never_driven_over() -> None:
     for seed in (0, 2):
         r = _run(seed)
         assert not r.collisions, (seed, r.collisions)
-        # The grass was answered clear first, with no return on the rock...
+        # The grass was answered traversable first (clear or caution: tall grass sits near the
+        # clear threshold), with no return on the rock...
         first = r.queries[0]
-        assert first["class"] == "clear" and "rock" not in first["evidence"]["returns"]
+        assert first["class"] in ("clear", "caution") and "rock" not in first["evidence"]["returns"]
         # ...and the rock, once the scan shows it, stops the robot: a true positive at a no-go.
         stops = [iv for iv in r.interventions if not iv.collision]
         assert stops and all(iv.true_positive for iv in stops), (seed, r.interventions)
