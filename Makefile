@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: demo test lint bench docs docs-serve install ouster lock clean
+.PHONY: demo test test-fast lint bench docs docs-serve install ouster lock clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ demo: $(STAMP)
 ## The whole test suite (sample-data tests skip when ../shared/data is absent).
 test: $(STAMP) ouster
 	$(BIN)/python -m pytest -q
+
+## The unit tier only (no simulator drives, no DDS, no sample data): a minute or so.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not closed_loop and not ros and not real_data and not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -39,11 +39,15 @@ plugins:
             show_signature_annotations: false
             merge_init_into_class: true
             warn_unknown_params: false
-not_in_nav: |
-  views/README.md
-nav:
+not_in_nav:
   - Home: index.md
   - Everyday use: usage.md
-  - Point-cloud formats: formats.md
+  - Navigation: navigation.md
+  - The local map: localmap.md
+  - Calibration: calibration.md
+  - The simulator: simulator.md
+  - Results: results.md
+  - Benchmarks: benchmarks.md
   - On a robot (ROS 2): ros.md
+  - Point-cloud formats: formats.md
   - API reference: api.md

@@ -1,4 +1,13 @@
-"""Shared fixtures: the public sample recordings (skipped when absent) and a seeded RNG."""
+"""Shared fixtures (the public sample recordings, skipped when absent; a seeded RNG) and the tiers.
+
+Tiers, as markers set here from where a test lives and what it uses (``make test-fast`` runs the
+unit tier: ``-m "not closed_loop and not ros and not real_data and not slow"``):
+
+- ``ros``: talks over real DDS or needs the ROS 2 messages (``test_ros_*``);
+- ``real_data``: reads the public sample recordings (the ``sample_data`` fixture or marker);
+- ``closed_loop``: drives the simulator (trials, teach drives, studies);
+- ``slow``: the longest of those (marked in the test itself).
+"""
 
 from __future__ import annotations
 
@@ -20,6 +29,36 @@ def sample_data_root() -> Path | None:
         if c.is_dir():
             return c
     return None
+
+
+_CLOSED_LOOP_MODULES = frozenset(
+    {
+        "test_calibration",
+        "test_evaluation_operator",
+        "test_experiment",
+        "test_localmap",
+        "test_navigator_closed_loop",
+        "test_reexamine_closed_loop",
+        "test_scenario_config",
+        "test_sim_route",
+        "test_sim_vlm",
+        "test_sim_vlm_closed_loop",
+        "test_study",
+        "test_vlm_noise",
+    }
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Put each test in its tier (see the module docstring)."""
+    for item in items:
+        module = item.module.__name__.rsplit(".", 1)[-1] if item.module is not None else ""
+        if module.startswith("test_ros_"):
+            item.add_marker(pytest.mark.ros)
+        if module in _CLOSED_LOOP_MODULES:
+            item.add_marker(pytest.mark.closed_loop)
+        if "sample_data" in getattr(item, "fixturenames", ()) or item.get_closest_marker("sample_data"):
+            item.add_marker(pytest.mark.real_data)
 
 
 @pytest.fixture
