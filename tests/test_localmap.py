@@ -278,3 +278,39 @@ def test_time_jumping_back_starts_the_map_afresh() -> None:
     m = local.update(cloud, pose, t_s=3.0)  # a replayed bag or a reset clock
     assert local.keyframes == 1 and m.meta["points_remembered"] == 0
     assert np.nanmax(m.age_s) == 0.0
+
+
+def test_the_fast_update_gives_the_maps_of_the_straightforward_one() -> None:
+    """A 24-scan 64 x 1024 drive (a wall removed from the world on the way, so rays clear points):
+    the update that bins the union without a copy and concatenates once gives every layer of
+    every costmap, bit for bit, and the same points remembered and cleared, as the straightforward
+    update that re-bins the union with ``bin_scan``."""
+    import dataclasses
+
+    from pivot_nav.costmap import Costmap
+    from pivot_nav.sim.env import SimEnvironment
+    from pivot_nav.sim.scenario.scenes import make_test_scenario
+
+    cfg = PivotConfig()
+    assert (cfg.sim.lidar_rings, cfg.sim.lidar_columns) == (64, 1024)
+    env = SimEnvironment(make_test_scenario("wall", 1, length=30.0, feature_at=15.0), cfg, seed=0)
+    fast = LocalMap(cfg.geometry, robot=cfg.robot, near_m=cfg.navigation.near_memory_m)
+    ref = LocalMap(cfg.geometry, robot=cfg.robot, near_m=cfg.navigation.near_memory_m)
+    ref._reference = True
+    scalars = ("origin", "resolution", "frame_id", "meta")
+    layers = [f.name for f in dataclasses.fields(Costmap) if f.name not in scalars]
+    cleared = 0
+    for k, s in enumerate(np.arange(2.0, 14.0, 0.5)):
+        if k == 16:
+            env.world = env.world.without([o.name for o in env.world.objects])
+        env.teleport_along_path(float(s))
+        scan, sp = env.scan(record=False), env.sensor_pose()
+        a, b = fast.update(scan, sp, t_s=0.5 * k), ref.update(scan, sp, t_s=0.5 * k)
+        assert a.origin == b.origin
+        for name in layers:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"scan {k}: {name}")
+        for key in ("points_used", "points_remembered", "points_cleared", "keyframes", "rays_traced"):
+            assert a.meta[key] == b.meta[key], (k, key)
+        cleared += a.meta["points_cleared"]
+    assert fast.remembered_points == ref.remembered_points > 0
+    assert cleared > 0 and fast.keyframes == ref.keyframes > 1

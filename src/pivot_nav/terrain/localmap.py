@@ -82,6 +82,8 @@ class LocalMap:
         self.robot_height = float((robot or RobotConfig()).height)
         self.near_m = float(near_m)
         self.accumulates = cfg.accumulate_s > 0
+        # The straightforward update (one union re-binned by bin_scan), kept to test against.
+        self._reference = False
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -164,19 +166,36 @@ class LocalMap:
             )  # fmt: skip
         else:
             inside = raykernels.in_grid(rays, *args)
-            live = rays if inside.all() else np.ascontiguousarray(rays[inside])
+            if inside.all():
+                live = rays
+            elif self._reference:
+                live = np.ascontiguousarray(rays[inside])
+            else:
+                live = raykernels.select_rows(rays, inside, 0)  # the same rows, without an index array
         self._expire(t, sensor)
-        old = self._remembered()
-        if old.shape[0] and self._moved:
-            inside = raykernels.in_grid(old, *args)
-            if not inside.all():
-                self._drop(inside)
-                old = raykernels.select_rows(old, inside, 0)
-        union = np.concatenate([live, old]) if old.shape[0] else live
-        t1 = clock()
-        pts, slot, slot_of, cells, zmin, _ = kernels.bin_scan(
-            union, _IDENTITY, sensor, 0.0, np.inf, *args
-        )  # every point is inside the grid and in range already: pts rows are union rows
+        if self._reference:
+            old = self._remembered()
+            if old.shape[0] and self._moved:
+                inside = raykernels.in_grid(old, *args)
+                if not inside.all():
+                    self._drop(inside)
+                    old = raykernels.select_rows(old, inside, 0)
+            union = np.concatenate([live, old]) if old.shape[0] else live
+            t1 = clock()
+            pts, slot, slot_of, cells, zmin, _ = kernels.bin_scan(
+                union, _IDENTITY, sensor, 0.0, np.inf, *args
+            )  # every point is inside the grid and in range already: pts rows are union rows
+        else:
+            if self._moved:
+                self._crop(*args)
+            # One concatenation; the remembered points are a view of its tail.
+            parts = self._parts()
+            union = np.concatenate([live, *parts]) if parts else live
+            old = union[live.shape[0] :] if parts else np.zeros((0, 3), np.float32)
+            t1 = clock()
+            # Every point is in odom, in range and inside the grid already: bin without a copy.
+            pts = union
+            slot, slot_of, cells, zmin = raykernels.bin_points(union, *args)
         t2 = clock()
         ground = kernels.grey_opening(zmin.reshape(grid.shape), max(1, cfg.ground_window)).reshape(-1)
         t3 = clock()
@@ -234,12 +253,15 @@ class LocalMap:
         )
         t8 = clock()
         # The obstacle tops the next scan's pass-throughs are judged against.
-        self._top = np.full(ncell, -np.inf)
-        has_band = band > 0
-        self._top[cells[has_band]] = top[has_band]
-        live_cells = cells[slot[: live.shape[0]]] if live.shape[0] else np.zeros(0, np.int64)
-        self._seen_t[seen] = t
-        self._seen_t[live_cells] = t
+        if self._reference:
+            self._top = np.full(ncell, -np.inf)
+            has_band = band > 0
+            self._top[cells[has_band]] = top[has_band]
+            live_cells = cells[slot[: live.shape[0]]] if live.shape[0] else np.zeros(0, np.int64)
+            self._seen_t[seen] = t
+            self._seen_t[live_cells] = t
+        else:
+            self._top = raykernels.mark_seen(cells, band, top, slot, live.shape[0], seen, self._seen_t, t)
         obs = self._hits + self._passes
         low = obs < _COUNT_FLOOR
         self._hits[low] = 0.0
@@ -367,6 +389,13 @@ class LocalMap:
             )
         self._near = near
 
+    def _parts(self) -> list[NDArray[np.float32]]:
+        """The remembered point sets, in :meth:`_remembered`'s order (empty ones left out)."""
+        parts = [k.pts for k in self._keyframes if k.pts.shape[0]]
+        if self._near.shape[0]:
+            parts.append(self._near)
+        return parts
+
     def _remembered(self) -> NDArray[np.float32]:
         parts = [k.pts for k in self._keyframes]
         if self._near.shape[0]:
@@ -374,6 +403,22 @@ class LocalMap:
         if not parts:
             return np.zeros((0, 3), np.float32)
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def _crop(self, origin_x: float, origin_y: float, resolution: float, height: int, width: int) -> None:
+        """Drop the remembered points outside the grid, set by set (what :meth:`_drop` does with
+        :func:`~pivot_nav.terrain.raykernels.in_grid` of :meth:`_remembered`, without it)."""
+        from pivot_nav.terrain import raykernels
+
+        args = (origin_x, origin_y, resolution, height, width)
+        for kf in self._keyframes:
+            if kf.pts.shape[0]:
+                inside = raykernels.in_grid(kf.pts, *args)
+                if not inside.all():
+                    kf.pts = raykernels.select_rows(kf.pts, inside, 0)
+        if self._near.shape[0]:
+            inside = raykernels.in_grid(self._near, *args)
+            if not inside.all():
+                self._near = raykernels.select_rows(self._near, inside, 0)
 
     def _drop(self, keep: NDArray[np.bool_]) -> None:
         """Apply the keep mask of :meth:`_remembered`'s points to the keyframes and the near field."""

@@ -23,9 +23,11 @@ from numpy.typing import NDArray
 
 __all__ = [
     "band_cells",
+    "bin_points",
     "clear_mask",
     "compact",
     "in_grid",
+    "mark_seen",
     "prefilter",
     "select_rows",
     "trace_rays",
@@ -462,4 +464,65 @@ def select_rows(pts: NDArray[np.float32], keep: NDArray[np.bool_], start: int) -
             out[at, 1] = pts[k, 1]
             out[at, 2] = pts[k, 2]
             at += 1
+    return out
+
+
+@njit(cache=True)
+def bin_points(
+    pts: NDArray[np.float32], origin_x: float, origin_y: float, resolution: float, height: int, width: int
+) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int32], NDArray[np.float32]]:
+    """:func:`pivot_nav.terrain.kernels.bin_scan` of points already in odom, finite, in range and
+    inside the grid (no transform, no filter, no copy): the same slots, cells and minima.
+
+    Returns (the slot of each point (N,) int32, the slot of each grid cell (H*W,) int32 with -1
+    where empty, the cell of each slot (K,) int32, lowest z per grid cell (H*W,) float32 with
+    +inf where empty)."""
+    n = pts.shape[0]
+    ncell = height * width
+    slot = np.empty(n, dtype=np.int32)
+    slot_of = np.full(ncell, -1, dtype=np.int32)
+    cells = np.empty(min(n, ncell), dtype=np.int32)
+    zmin = np.full(ncell, np.inf, dtype=np.float32)
+    inv = 1.0 / resolution
+    k_slots = 0
+    for k in range(n):
+        fj = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
+        fi = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
+        c = np.int32(fi) * width + np.int32(fj)
+        s = slot_of[c]
+        if s < 0:
+            s = k_slots
+            slot_of[c] = s
+            cells[s] = c
+            k_slots += 1
+        slot[k] = s
+        zf = pts[k, 2]
+        zc = zmin[c]
+        zmin[c] = zf if zf < zc else zc
+    return slot, slot_of, cells[:k_slots], zmin
+
+
+@njit(cache=True)
+def mark_seen(
+    cells: NDArray[np.int32],
+    band: NDArray[np.int32],
+    top: NDArray[np.float64],
+    slot: NDArray[np.int32],
+    n_live: int,
+    seen: NDArray[np.bool_],
+    seen_t: NDArray[np.float64],
+    t: float,
+) -> NDArray[np.float64]:
+    """The obstacle top of each grid cell (the slot's ``top`` where it holds band points, -inf
+    elsewhere), and ``seen_t`` set to ``t`` (in place) where a ray reached (``seen``) or one of
+    the first ``n_live`` points (the newest scan's) fell."""
+    out = np.full(seen.shape[0], -np.inf)
+    for s in range(cells.shape[0]):
+        if band[s] > 0:
+            out[cells[s]] = top[s]
+    for c in range(seen.shape[0]):
+        if seen[c]:
+            seen_t[c] = t
+    for k in range(n_live):
+        seen_t[cells[slot[k]]] = t
     return out
