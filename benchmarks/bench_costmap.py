@@ -15,9 +15,11 @@ The local map (``terrain.LocalMap``): the same scans through ``single_scan_map``
 with its rays traced), and the fused update on a drive of simulated woods scans, 64 x 1024 and
 128 x 1024 on the default 40 m x 40 m grid, 0.5 m apart (a keyframe every other scan): each
 update timed after the window has filled, beside the single-scan ``assess_geometry`` of the
-same scans and the floor. Targets: 10 ms (64 x 1024), 20 ms (128 x 1024).
+same scans and the floor. Targets: 10 ms (64 x 1024), 20 ms (128 x 1024). ``--reference`` also
+times the straightforward update (``LocalMap._reference``: the union re-binned by ``bin_scan``,
+numpy masks; the same maps) on the same drive.
 
-Run: ``python benchmarks/bench_costmap.py [--runs N]``
+Run: ``python benchmarks/bench_costmap.py [--runs N] [--no-fused] [--reference]``
 """
 
 from __future__ import annotations
@@ -181,7 +183,9 @@ def _drive_scans(rings: int, n: int) -> list[tuple[Any, Any]] | None:
     return out
 
 
-def _bench_fused(name: str, scans: list[tuple[Any, Any]], runs: int, target_ms: float) -> dict[str, float]:
+def _bench_fused(
+    name: str, scans: list[tuple[Any, Any]], runs: int, target_ms: float, reference: bool = False
+) -> dict[str, float]:
     from pivot_nav.config import GeometryConfig
     from pivot_nav.terrain import LocalMap, assess_geometry, single_scan_map
 
@@ -191,6 +195,7 @@ def _bench_fused(name: str, scans: list[tuple[Any, Any]], runs: int, target_ms: 
         assess_geometry(cloud, pose, cfg)
         single_scan_map(cloud, pose, cfg)
     local = LocalMap(cfg)
+    local._reference = reference  # the straightforward update (the same maps), to compare
     fused, fused_cpu, single, single_cpu, rays1, floor, remembered = [], [], [], [], [], [], []
     stages: dict[str, list[float]] = {}
     stages_cpu: dict[str, list[float]] = {}
@@ -250,6 +255,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=30, help="timed runs per scan (>= 20)")
     parser.add_argument("--no-fused", action="store_true", help="skip the local map's fused update")
+    parser.add_argument(
+        "--reference",
+        action="store_true",
+        help="time the local map's straightforward update (re-binning the union; the same maps) too",
+    )
     args = parser.parse_args(argv)
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # the kernels are serial; keep numba to one core
     default = {"size_x": 40.0, "size_y": 40.0}
@@ -274,6 +284,8 @@ def main(argv: list[str] | None = None) -> int:
             print("simulator not importable: fused update skipped")
             break
         _bench_fused(f"sim {rings}x1024", drive, runs, target)
+        if args.reference:
+            _bench_fused(f"sim {rings}x1024 reference", drive, runs, target, reference=True)
     return 0
 
 

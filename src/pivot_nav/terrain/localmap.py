@@ -186,16 +186,23 @@ class LocalMap:
                 union, _IDENTITY, sensor, 0.0, np.inf, *args
             )  # every point is inside the grid and in range already: pts rows are union rows
         else:
-            if self._moved:
-                self._crop(*args)
-            # One concatenation; the remembered points are a view of its tail.
-            parts = self._parts()
-            union = np.concatenate([live, *parts]) if parts else live
-            old = union[live.shape[0] :] if parts else np.zeros((0, 3), np.float32)
-            t1 = clock()
-            # Every point is in odom, in range and inside the grid already: bin without a copy.
-            pts = union
-            slot, slot_of, cells, zmin = raykernels.bin_points(union, *args)
+            crop = self._moved
+            while True:
+                if crop:
+                    self._crop(*args)
+                # One concatenation; the remembered points are a view of its tail.
+                parts = self._parts()
+                union = np.concatenate([live, *parts]) if parts else live
+                old = union[live.shape[0] :] if parts else np.zeros((0, 3), np.float32)
+                t1 = clock()
+                # Every point is in odom, in range and inside the grid already: bin without a copy
+                # (a remembered point found outside, which the grid's scrolling alone removes, is
+                # cropped and the union binned again).
+                pts = union
+                slot, slot_of, cells, zmin, inside_all = raykernels.bin_points(union, *args)
+                if inside_all or crop:
+                    break
+                crop = True
         t2 = clock()
         ground = kernels.grey_opening(zmin.reshape(grid.shape), max(1, cfg.ground_window)).reshape(-1)
         t3 = clock()
@@ -207,7 +214,10 @@ class LocalMap:
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
         # The slices rays crossed matter only where a remembered point may be cleared.
-        need_bits = raykernels.band_cells(old, ground, *args, band_lo, band_hi)
+        if self._reference:
+            need_bits = raykernels.band_cells(old, ground, *args, band_lo, band_hi)
+        else:
+            need_bits = raykernels.band_cells_binned(pts, slot, cells, live.shape[0], ground, band_lo, band_hi)
         pass_bits, hit_bits, seen = raykernels.trace_rays(
             ray_pts,
             sensor,
@@ -225,7 +235,12 @@ class LocalMap:
         t4 = clock()
         n_cleared = 0
         if old.shape[0]:
-            keep_old = raykernels.clear_mask(old, ground, pass_bits, hit_bits, *args, band_lo, band_hi, bin_h)
+            if self._reference:
+                keep_old = raykernels.clear_mask(old, ground, pass_bits, hit_bits, *args, band_lo, band_hi, bin_h)
+            else:
+                keep_old = raykernels.clear_mask_binned(
+                    pts, slot, cells, live.shape[0], ground, pass_bits, hit_bits, band_lo, band_hi, bin_h
+                )
             n_cleared = int(old.shape[0] - keep_old.sum())
             if n_cleared:
                 pts, slot = raykernels.compact(pts, slot, keep_old, live.shape[0])

@@ -23,8 +23,10 @@ from numpy.typing import NDArray
 
 __all__ = [
     "band_cells",
+    "band_cells_binned",
     "bin_points",
     "clear_mask",
+    "clear_mask_binned",
     "compact",
     "in_grid",
     "mark_seen",
@@ -114,24 +116,31 @@ def voxel_centroids(
     inv = 1.0 / voxel
     used = 0
     off = 1 << 20
+    last_key = np.int64(-1)
+    last_slot = np.int64(0)
     for k in range(n):
         ix = np.int64(math.floor(np.float64(pts[k, 0]) * inv)) + off
         iy = np.int64(math.floor(np.float64(pts[k, 1]) * inv)) + off
         iz = np.int64(math.floor(np.float64(pts[k, 2]) * inv)) + off
         key = (ix << 42) | (iy << 21) | iz
-        h = (key * np.int64(-7046029254386353131)) >> np.int64(20)
-        h = h & mask
-        while True:
-            if keys[h] == key:
-                slot = idx[h]
-                break
-            if keys[h] < 0:
-                keys[h] = key
-                idx[h] = used
-                slot = used
-                used += 1
-                break
-            h = (h + 1) & mask
+        if key == last_key:
+            slot = last_slot  # neighbours in a scan line often share a voxel: no probe
+        else:
+            h = (key * np.int64(-7046029254386353131)) >> np.int64(20)
+            h = h & mask
+            while True:
+                if keys[h] == key:
+                    slot = idx[h]
+                    break
+                if keys[h] < 0:
+                    keys[h] = key
+                    idx[h] = used
+                    slot = used
+                    used += 1
+                    break
+                h = (h + 1) & mask
+            last_key = key
+            last_slot = slot
         sums[slot, 0] += pts[k, 0]
         sums[slot, 1] += pts[k, 1]
         sums[slot, 2] += pts[k, 2]
@@ -470,13 +479,14 @@ def select_rows(pts: NDArray[np.float32], keep: NDArray[np.bool_], start: int) -
 @njit(cache=True)
 def bin_points(
     pts: NDArray[np.float32], origin_x: float, origin_y: float, resolution: float, height: int, width: int
-) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int32], NDArray[np.float32]]:
+) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int32], NDArray[np.float32], bool]:
     """:func:`pivot_nav.terrain.kernels.bin_scan` of points already in odom, finite, in range and
     inside the grid (no transform, no filter, no copy): the same slots, cells and minima.
 
     Returns (the slot of each point (N,) int32, the slot of each grid cell (H*W,) int32 with -1
     where empty, the cell of each slot (K,) int32, lowest z per grid cell (H*W,) float32 with
-    +inf where empty)."""
+    +inf where empty, whether every point was inside the grid: when not, the binning stopped at
+    the first one outside and the rest is void)."""
     n = pts.shape[0]
     ncell = height * width
     slot = np.empty(n, dtype=np.int32)
@@ -488,6 +498,8 @@ def bin_points(
     for k in range(n):
         fj = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
         fi = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
+        if fi < 0 or fj < 0 or fi >= height or fj >= width:
+            return slot, slot_of, cells[:k_slots], zmin, False
         c = np.int32(fi) * width + np.int32(fj)
         s = slot_of[c]
         if s < 0:
@@ -499,7 +511,7 @@ def bin_points(
         zf = pts[k, 2]
         zc = zmin[c]
         zmin[c] = zf if zf < zc else zc
-    return slot, slot_of, cells[:k_slots], zmin
+    return slot, slot_of, cells[:k_slots], zmin, True
 
 
 @njit(cache=True)
@@ -526,3 +538,63 @@ def mark_seen(
     for k in range(n_live):
         seen_t[cells[slot[k]]] = t
     return out
+
+
+@njit(cache=True)
+def band_cells_binned(
+    pts: NDArray[np.float32],
+    slot: NDArray[np.int32],
+    cells: NDArray[np.int32],
+    start: int,
+    ground: NDArray[np.float64],
+    band_lo: float,
+    band_hi: float,
+) -> NDArray[np.bool_]:
+    """:func:`band_cells` of the binned points ``pts[start:]`` (all inside the grid), their
+    cells read from the binning (``cells[slot[k]]``) instead of recomputed."""
+    out = np.zeros(ground.shape[0], dtype=np.bool_)
+    for k in range(start, pts.shape[0]):
+        c = cells[slot[k]]
+        h = np.float64(pts[k, 2]) - ground[c]
+        if h > band_lo and h <= band_hi:
+            out[c] = True
+    return out
+
+
+@njit(cache=True)
+def clear_mask_binned(
+    pts: NDArray[np.float32],
+    slot: NDArray[np.int32],
+    cells: NDArray[np.int32],
+    start: int,
+    ground: NDArray[np.float64],
+    pass_bits: NDArray[np.uint32],
+    hit_bits: NDArray[np.uint32],
+    band_lo: float,
+    band_hi: float,
+    bin_h: float,
+) -> NDArray[np.bool_]:
+    """:func:`clear_mask` of the binned points ``pts[start:]`` (all inside the grid), their
+    cells read from the binning (``cells[slot[k]]``) instead of recomputed; the mask is over
+    ``pts[start:]``."""
+    n = pts.shape[0] - start
+    keep = np.ones(n, dtype=np.bool_)
+    inv_bin = 1.0 / bin_h
+    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+    for k in range(n):
+        c = cells[slot[start + k]]
+        fb = pass_bits[c] & ~hit_bits[c]
+        if fb == 0:
+            continue
+        if hit_bits[c] == 0 and (pass_bits[c] & np.uint32(1)):
+            fb = np.uint32(0xFFFFFFFF)
+        g = ground[c]
+        if not math.isfinite(g):
+            continue
+        h = np.float64(pts[start + k, 2]) - g
+        if h <= band_lo or h > band_hi:
+            continue
+        b = min(max(int((h - band_lo) * inv_bin), 0), nbits - 1)
+        if (fb >> np.uint32(b)) & np.uint32(1):
+            keep[k] = False
+    return keep
