@@ -117,7 +117,7 @@ def voxel_centroids(
     used = 0
     off = 1 << 20
     last_key = np.int64(-1)
-    last_slot = np.int64(0)
+    last_slot = 0
     for k in range(n):
         ix = np.int64(math.floor(np.float64(pts[k, 0]) * inv)) + off
         iy = np.int64(math.floor(np.float64(pts[k, 1]) * inv)) + off
