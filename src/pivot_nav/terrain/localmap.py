@@ -217,7 +217,9 @@ class LocalMap:
         if self._reference:
             need_bits = raykernels.band_cells(old, ground, *args, band_lo, band_hi)
         else:
-            need_bits = raykernels.band_cells_binned(pts, slot, cells, live.shape[0], ground, band_lo, band_hi)
+            need_bits = raykernels.band_cells_binned(
+                pts, slot, cells, live.shape[0], ground, band_lo, band_hi
+            )
         pass_bits, hit_bits, seen = raykernels.trace_rays(
             ray_pts,
             sensor,
@@ -236,7 +238,9 @@ class LocalMap:
         n_cleared = 0
         if old.shape[0]:
             if self._reference:
-                keep_old = raykernels.clear_mask(old, ground, pass_bits, hit_bits, *args, band_lo, band_hi, bin_h)
+                keep_old = raykernels.clear_mask(
+                    old, ground, pass_bits, hit_bits, *args, band_lo, band_hi, bin_h
+                )
             else:
                 keep_old = raykernels.clear_mask_binned(
                     pts, slot, cells, live.shape[0], ground, pass_bits, hit_bits, band_lo, band_hi, bin_h
