@@ -39,7 +39,10 @@ plugins:
             show_signature_annotations: false
             merge_init_into_class: true
             warn_unknown_params: false
-not_in_nav:
+not_in_nav: |
+  views/README.md
+  results.intro.md
+nav:
   - Home: index.md
   - Everyday use: usage.md
   - Navigation: navigation.md

@@ -469,3 +469,19 @@ def test_a_work_budget_ends_the_search_on_edges_not_on_the_clock(monkeypatch: py
     # The wall-clock budget under that clock: over after the first look.
     wall = CBitStar(STRAIGHT, cfg.model_copy(update={"budget_edges_per_ms": None})).plan((2.0, 0.0, 0.0), cm)
     assert wall.iterations < normal.iterations // 2
+
+
+def test_a_kept_search_reporting_a_solution_without_nodes_is_not_an_empty_plan(monkeypatch) -> None:
+    """A rebind can leave the kept tree saying 'found' with a broken solution chain (no nodes).
+    That is no solution: the update falls back (guide or grid plan) or reports no path; it never
+    returns a plan without points (the tracker cannot follow one; a closed-loop run crashed so)."""
+    from pivot_nav.planning.bitstar import BitStar
+
+    planner = CBitStar(STRAIGHT, CFG)
+    cm = _map()
+    assert isinstance(planner.plan((2.0, 0.0, 0.0), cm), Plan)
+    monkeypatch.setattr(BitStar, "solution_pq", lambda self: np.zeros((0, 2)))
+    out = planner.update((3.0, 0.0, 0.0), cm)
+    assert isinstance(out, NoPath) or (isinstance(out, Plan) and len(out.xy) >= 2)
+    if isinstance(out, Plan):
+        assert out.source != "bitstar"  # a fallback's plan, not the broken tree's

@@ -336,8 +336,11 @@ class CBitStar:
         reused: bool,
     ) -> Plan | NoPath:
         vertices = len(search.tree.vertices())
-        if found:
-            pq, xy = densify(self.path, prob.field.prm, search.solution_pq())
+        nodes = search.solution_pq() if found else np.zeros((0, 2))
+        if len(nodes):
+            # A kept tree can report a solution whose chain a rebind broke (no nodes): that is
+            # no solution, and the fallbacks below decide, never an empty plan to track.
+            pq, xy = densify(self.path, prob.field.prm, nodes)
             return assemble_plan(
                 self.path, pq, xy, cost=search.best_cost, stats=stats, source=PlanSource.BITSTAR,
                 reused=reused, vertices=vertices,
