@@ -12,7 +12,7 @@ import importlib, json
 from numba.core.registry import CPUDispatcher
 from pivot_nav.config import load_config
 from pivot_nav.navigation.warmup import warm_up_kernels
-mods = ["pivot_nav.terrain.kernels", "pivot_nav.planning._kernels", "pivot_nav.planning._grid_kernels",
+mods = ["pivot_nav.terrain.kernels", "pivot_nav.terrain.raykernels", "pivot_nav.planning._kernels", "pivot_nav.planning._grid_kernels",
         "pivot_nav.planning._search_kernels", "pivot_nav.planning._raster_kernels"]
 def loaded():
     out = {}
@@ -26,10 +26,14 @@ took = warm_up_kernels(load_config())
 print(json.dumps({"before": before, "after": loaded(), "took": took}))
 """
 
-# Called by every nominal tick (geometry costmap, then planner); transform_finite only runs with
-# geometry.voxel_size > 0.
+# Called by every nominal tick (the local map's update, then the planner); transform_finite only
+# runs with geometry.voxel_size > 0, bin_scan only with accumulation off (geometry.accumulate_s=0).
 TICK_KERNELS = {
-    "pivot_nav.terrain.kernels.bin_scan",
+    "pivot_nav.terrain.raykernels.prefilter",
+    "pivot_nav.terrain.raykernels.voxel_centroids",
+    "pivot_nav.terrain.raykernels.bin_points",
+    "pivot_nav.terrain.raykernels.trace_rays",
+    "pivot_nav.terrain.raykernels.mark_seen",
     "pivot_nav.terrain.kernels.grey_opening",
     "pivot_nav.terrain.kernels.classify_points",
     "pivot_nav.terrain.kernels.fit_planes",
