@@ -51,9 +51,10 @@ def hedge_manikin(
 ) -> Any:
     """A straight ``length`` m path along +x: a brush hedge across it, a manikin on it further on.
 
-    The hedge starts at ``hedge_at``; the manikin stands at ``manikin_at`` in a 2.4 m wide
+    The hedge starts at ``hedge_at``; the manikin stands at ``manikin_at`` in a 3 m wide
     passage between building walls (as in the paper's building segment), so the only way on
-    is through it.
+    is through it. The passage is wide enough that its entrance, seen from 10 m with a sparse
+    scan, does not already read as closed: the blockage the robot reports is the manikin.
 
     The hedge's depth, height and density are drawn from ``seed`` (2.5-3.5 m deep, 0.7-0.9 m
     tall, density 0.85-1.0), the manikin is the test scenarios' (radius 0.25 m, 1.75 m tall).
@@ -87,7 +88,7 @@ def hedge_manikin(
     b.add(hedge)
     # The manikin stands in a passage between two walls (each with a return at the entrance
     # reaching past the planning corridor), so there is no way round it.
-    half, p0, p1 = 1.2, manikin_at - 4.0, manikin_at + 3.0
+    half, p0, p1 = 1.5, manikin_at - 4.0, manikin_at + 3.0
     for side in (-1.0, 1.0):
         y = side * (half + 0.15)
         b.add(
