@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.errors import PivotError
+from pivot_nav.sim.kinds import Method, Segment
 
 __all__ = [
     "COMPLETE",
@@ -51,9 +52,9 @@ __all__ = [
     "trial_metrics",
 ]
 
-SEGMENT_NAMES = ("building", "grass", "woods", "parking-lot")
+SEGMENT_NAMES = tuple(s.value for s in Segment)
 COMPLETE = "complete"
-METHODS = ("geometry", "pivot")
+METHODS = tuple(m.value for m in Method)
 SEGMENT_LABELS = {
     "building": "Building Segment",
     "grass": "Grass Segment",

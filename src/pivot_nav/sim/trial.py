@@ -23,6 +23,7 @@ import numpy as np
 from pivot_nav.config.trial import TrialConfig
 from pivot_nav.errors import PivotError
 from pivot_nav.sim.evaluation import InterventionRecord, Track, TrialMetrics, trial_metrics
+from pivot_nav.sim.kinds import Fault, Method
 from pivot_nav.sim.operator import NavigatorCheck, Operator, geometric_check
 from pivot_nav.sim.recorder import BagRecorder
 
@@ -37,8 +38,8 @@ __all__ = [
     "run_trial",
 ]
 
-METHODS = ("geometry", "pivot")
-FAULTS = ("vlm-timeout", "vlm-garbage")
+METHODS = tuple(m.value for m in Method)
+FAULTS = tuple(f.value for f in Fault)
 
 
 class TrialError(PivotError, ValueError):
