@@ -34,14 +34,20 @@ def test_a_rock_first_seen_inside_cleared_grass_is_never_driven_over() -> None:
         stops = [iv for iv in r.interventions if not iv.collision]
         assert stops and all(iv.true_positive for iv in stops), (seed, r.interventions)
         assert any(q["class"] == "no-go" and q["evidence"]["stopper"] == "rock" for q in r.queries)
-        # Every query record carries its evidence; the re-examinations name the region they re-ask.
+        # Every query record carries its evidence and why it was asked. The grass answers carried
+        # over to more of the grass (propagation), but not to the rock: the rock's cells were
+        # asked about, as new solid evidence or as cells beyond what an answer was shown.
         assert all(set(q["evidence"]) >= {"returns", "stopper", "hidden_stoppers"} for q in r.queries)
-        assert any(q["reexamines"] for q in r.queries)
+        assert r.metrics.segments["complete"].vlm_propagated >= 1
+        rock = [q for q in r.queries if q["evidence"]["stopper"] == "rock"]
+        assert all(q["reexamines"] or "solid" in q["why"] or "beyond" in q["why"] for q in rock), rock
 
 
 def test_without_reexamination_the_cleared_grass_hides_the_rock() -> None:
-    """The same scene and seed with the rule off: the old answer lifts the rock's cells."""
-    r = _run(2, "navigation.reexamine_cleared=false")
+    """The same scene and seed with the rule off (and propagation, which stands on it): the old
+    answer lifts the rock's cells."""
+    r = _run(2, "navigation.reexamine_cleared=false", "navigation.propagate.enabled=false",
+             "semantic.reuse.enabled=false")  # fmt: skip
     assert r.collisions
     assert not any(q["reexamines"] for q in r.queries)
 

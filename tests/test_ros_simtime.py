@@ -71,6 +71,7 @@ def test_sim_time_is_honoured_and_a_clock_jump_back_holds_the_robot(tmp_path: Pa
         # Seen from the bus, three times the 1 s specification (delivery between two processes
         # on a loaded host lags); the node's own records say it held on the jump itself.
         assert zeros and zeros[0] - t_jump <= 3.0
+
         def holds_on_jump() -> list[dict]:
             return [e for e in log() if e["kind"] == "watchdog" and e["hold"] and 500.0 <= e["t_s"] < 501.0]
 

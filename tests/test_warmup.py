@@ -12,8 +12,9 @@ import importlib, json
 from numba.core.registry import CPUDispatcher
 from pivot_nav.config import load_config
 from pivot_nav.navigation.warmup import warm_up_kernels
-mods = ["pivot_nav.terrain.kernels", "pivot_nav.terrain.raykernels", "pivot_nav.planning._kernels", "pivot_nav.planning._grid_kernels",
-        "pivot_nav.planning._search_kernels", "pivot_nav.planning._raster_kernels"]
+mods = ["pivot_nav.terrain.kernels", "pivot_nav.terrain.raykernels", "pivot_nav.planning._kernels",
+        "pivot_nav.planning._grid_kernels", "pivot_nav.planning._search_kernels",
+        "pivot_nav.planning._raster_kernels"]
 def loaded():
     out = {}
     for m in mods:

@@ -20,6 +20,41 @@ class TrackerConfig(Section):
     )
 
 
+class PropagateConfig(Section):
+    """Answer propagation: newly blocking cells that look like an answered region inherit its answer."""
+
+    enabled: bool = Field(
+        True,
+        description="Cells newly found blocking next to (or inside) a region answered clear or caution "
+        "inherit its answer when they touch it, look like it and show no solid evidence "
+        "(docs/navigation.md, 'Asking about a field once'); False: they are asked about.",
+    )
+    max_distance: float = Field(
+        1.0,
+        gt=0,
+        description="Descriptor distance (RMS of the features in units of the geometric thresholds) "
+        "within which new cells look like the answered region: 1, a difference as large as the "
+        "geometric level's own lethal thresholds, is a different terrain.",
+    )
+    max_m: float = Field(
+        10.0,
+        ge=0,
+        description="An answer carries over no farther than this from the cells its query was shown (m).",
+    )
+    solid_margin: float = Field(
+        0.25,
+        ge=0,
+        description="Solid evidence: new cells' 90th-percentile solid factor above the answered region's "
+        "by more than this.",
+    )
+    height_margin_m: float = Field(
+        0.25,
+        ge=0,
+        description="Solid evidence: new cells' 90th-percentile height above the answered region's by "
+        "more than this (m); a step the robot cannot climb (geometry.max_step).",
+    )
+
+
 class NavigationConfig(Section):
     """Navigator state machine, semantic costmap revision and tracker settings."""
 
@@ -156,6 +191,9 @@ class NavigationConfig(Section):
         description="New lethal cells inside a cleared region are re-examined from this many on "
         "(fewer are within the cell alignment of two robot-centred maps): a 0.3 m stopper covers "
         "at least 2 x 2 cells of 0.2 m.",
+    )
+    propagate: PropagateConfig = Field(
+        default_factory=PropagateConfig, description="Answer propagation to more of the same terrain."
     )
     reask_growth: float = Field(
         0.5,

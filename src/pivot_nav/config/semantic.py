@@ -14,6 +14,28 @@ from pivot_nav.errors import ConfigError
 __all__ = ["SemanticConfig", "read_thresholds"]
 
 
+class ReuseConfig(Section):
+    """The descriptor cache: a new region whose answered neighbours look like it reuses their answer."""
+
+    enabled: bool = Field(
+        True,
+        description="Reuse the answer of the k nearest answered regions when all are within "
+        "max_distance, clear or caution, of one class, and none is contradicted by solid evidence.",
+    )
+    k: int = Field(3, ge=1, description="Answered neighbours that must agree.")
+    max_distance: float = Field(
+        1.0,
+        gt=0,
+        description="Descriptor distance within which an answered region is a neighbour (the rule of "
+        "navigation.propagate.max_distance).",
+    )
+    across_runs: bool = Field(
+        False,
+        description="Also reuse answers of earlier runs of this robot (descriptors.jsonl in "
+        "semantic.cache_dir), and add this run's.",
+    )
+
+
 class SemanticConfig(Section):
     """Prompt, views, endpoint, cache and fusion settings of the semantic assessor."""
 
@@ -50,6 +72,7 @@ class SemanticConfig(Section):
     # Cache, recording, replay.
     cache: bool = Field(True, description="Content-addressed answer cache on disk.")
     cache_dir: str | None = Field(None, description="Cache directory (None: the user cache directory).")
+    reuse: ReuseConfig = Field(default_factory=ReuseConfig, description="The descriptor cache.")
     record_path: str | None = Field(None, description="Append every live answer to this JSONL (for replay).")
     replay_path: str | None = Field(
         None, description="JSONL of recorded answers read by the replay assessor."

@@ -337,7 +337,17 @@ class Navigator:
                     # human is asked once it is in (or its deadline has passed), not before.
                     why_hold = f"no path yet: waiting for the answer about {', '.join(waiting)}"
                     return self._hold(step, scene.pose, t, waiting, why_hold)
-                asked = tuple(r.region_id for r in self.level.last_look(scene, step) if r.pending)
+                looked, grew = self.level.last_look(scene, step)
+                if grew:
+                    # Cells along the corridor inherited an answer: the way may be open now.
+                    step.costmap = self._revised(scene.geometric)
+                    again = self.nominal.run(
+                        scene.pose, scene.p, step, fresh=True, budget=self.nav.replan_budget_ms
+                    )
+                    if isinstance(again, Plan):
+                        return self._follow(step, scene.pose, again, t)
+                    result = again
+                asked = tuple(r.region_id for r in looked if r.pending)
                 if asked:
                     # What else closes the way has not been asked about (a door at the window's
                     # end, beyond the cut the search reported): ask before calling a human.
@@ -407,6 +417,12 @@ class Navigator:
         if self.caution_mask is not None and step.costmap is not None:
             within = self.nav.caution_lookahead_m + self.nav.lookahead_m
             if caution_ahead(step.costmap, self.caution_mask, plan.xy, within_m=within, from_xy=pose[:2]):
+                self.speed_limit = float(self.nav.caution_speed)
+        if self.pending_mask is not None and step.costmap is not None and self.speed_limit is None:
+            # An answer in flight slows the robot only near the cells it must clear: within the
+            # hold distance plus the tracker's lookahead (what it commits to before it can stop).
+            within = self.nav.hold_distance_m + self.nav.lookahead_m
+            if caution_ahead(step.costmap, self.pending_mask, plan.xy, within_m=within, from_xy=pose[:2]):
                 self.speed_limit = float(self.nav.caution_speed)
         self._goto(NavState.NOMINAL, t, "plan found")
         cmd = self.tracker.command(pose, plan, speed_limit=self.speed_limit)

@@ -60,6 +60,8 @@ class EventKind(enum.StrEnum):
     QUERY = "query"
     LATE_ANSWER = "late-answer"
     REUSE = "reuse"
+    PROPAGATE = "propagate"
+    CACHE_HIT = "cache-hit"
     REPLAN = "replan"
     PLANNER_RETRY = "planner-retry"
     INTERVENTION = "intervention"
@@ -133,6 +135,16 @@ class AssessmentRecord:
         reexamines: region id of the cleared region whose new evidence this query asks about.
         evidence: the answer's ``Assessment.evidence`` (a simulated assessor's account of what it
             was shown), passed through unread; None for a real model.
+        descriptor: the region's :class:`~pivot_nav.navigation.descriptor.RegionDescriptor` on
+            the map it was asked from (what its answer was about, in the local map's terms).
+        asked_xy: (K, 2) odom centres of the cells the query was shown (an answer carries over
+            ``navigation.propagate.max_m`` from them at most).
+        reused_from: for an answer taken from the descriptor cache instead of asked, the regions
+            it came from (None for an asked answer).
+        inherited_xy: (N, 2) odom centres of the cells that inherited this answer by propagation.
+        propagated: how many times new cells inherited this answer.
+        why: why the query was asked (a new region, cells beyond what an answer was shown, new
+            solid evidence, ...).
     """
 
     region_id: str
@@ -159,6 +171,12 @@ class AssessmentRecord:
     lethal_then_xy: NDArray[np.float64] | None = None
     reexamines: str | None = None
     evidence: dict[str, Any] | None = None
+    descriptor: Any = None
+    asked_xy: NDArray[np.float64] | None = None
+    reused_from: list[str] | None = None
+    inherited_xy: NDArray[np.float64] | None = None
+    propagated: int = 0
+    why: str = ""
 
     @property
     def pending(self) -> bool:
@@ -197,6 +215,11 @@ class AssessmentRecord:
             "views_dir": self.views_dir,
             "reused": self.reused,
             "evidence": self.evidence,
+            "descriptor": None if self.descriptor is None else self.descriptor.to_dict(),
+            "reused_from": self.reused_from,
+            "why": self.why,
+            "propagated": self.propagated,
+            "inherited_cells": 0 if self.inherited_xy is None else int(self.inherited_xy.shape[0]),
         }
 
 

@@ -138,8 +138,8 @@ def semantic_costmap(
     region changes nothing.
 
     Returns:
-        (revised costmap, or ``geometric`` itself when nothing is remembered; caution mask,
-        pending cells included, None when empty; pending mask, None when nothing is pending or
+        (revised costmap, or ``geometric`` itself when nothing is remembered; caution mask of
+        the caution answers, None when empty; pending mask, None when nothing is pending or
         without look-ahead).
     """
     if not records:
@@ -166,8 +166,6 @@ def semantic_costmap(
         geometric, records, clear_cost_scale=clear_cost_scale, caution_cost=caution_cost,
         reexamine=reexamine, reexamine_min_cells=reexamine_min_cells,
     )  # fmt: skip
-    if pending_mask is not None:
-        caution_mask |= pending_mask
     return out, (caution_mask if caution_mask.any() else None), pending_mask
 
 

@@ -19,13 +19,23 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
+from pivot_nav.navigation.descriptor import (
+    AnswerIndex,
+    RegionDescriptor,
+    descriptor_distance,
+    descriptor_scales,
+    region_descriptor,
+    solid_cells,
+    solid_evidence,
+)
 from pivot_nav.navigation.memory import SemanticMemory
 from pivot_nav.navigation.queries import QueryDesk
 from pivot_nav.navigation.records import AssessClass, AssessmentRecord, EventKind, NavStep, Pose2
-from pivot_nav.navigation.revision import fresh_lethal, groups_of_at_least, near_mask
+from pivot_nav.navigation.revision import fresh_lethal, groups_of_at_least, near_mask, revise_costmap
 from pivot_nav.navigation.roi import Blocked, RoiGeometry, has_blocking, mask_of, robot_frame_cloud
 
 if TYPE_CHECKING:
@@ -81,6 +91,18 @@ class SemanticLevel:
         self.event_queries = 0
         self.corridor_asked = False
         self._asked_beside: set[str] = set()
+        self.prop = cfg.navigation.propagate
+        self.scales = descriptor_scales(cfg)
+        reuse = cfg.semantic.reuse
+        self.index: AnswerIndex | None = None
+        if reuse.enabled:
+            self.index = AnswerIndex(
+                self.scales, k=reuse.k, max_distance=reuse.max_distance,
+                solid_margin=self.prop.solid_margin, height_margin_m=self.prop.height_margin_m,
+                path=_index_path(cfg) if reuse.across_runs else None, run=f"run-{time.time_ns()}",
+            )  # fmt: skip
+        self.propagated = 0
+        self.reused = 0
 
     def end_event(self) -> None:
         """A planning failure is over (a plan was found, or a human took over): the next one gets
@@ -88,21 +110,22 @@ class SemanticLevel:
         self.event_queries = 0
         self.corridor_asked = False
 
-    def last_look(self, scene: Scene, step: NavStep) -> list[AssessmentRecord]:
+    def last_look(self, scene: Scene, step: NavStep) -> tuple[list[AssessmentRecord], bool]:
         """The corridor's lethal regions (within the window) as :meth:`blocking` takes them, past
-        the event's query cap, once per planning failure (empty after that).
+        the event's query cap, once per planning failure (empty after that); returns (records
+        involved, whether the revised map changed: cells inherited an answer).
 
         The cap bounds the queries about what the search reports; this last look along the
         corridor, before a human is called, is what stands between the robot and a takeover (a
         query costs seconds, a takeover minutes).
         """
         if self.corridor_asked:
-            return []
+            return [], False
         cut = self.geometry.corridor_blocking(scene.p, scene.geometric)
         if cut is None:
-            return []
+            return [], False
         self.corridor_asked = True
-        return self.blocking(scene, cut, step, capped=False)[0]
+        return self.blocking(scene, cut, step, capped=False)
 
     def blocking(
         self, scene: Scene, result: Blocked, step: NavStep, *, capped: bool = True
@@ -114,15 +137,57 @@ class SemanticLevel:
         for poly, mask in self._regions(scene, result):
             rec = self.memory.match(scene.geometric, mask)
             if rec is None:
+                settled = self.settle(scene, poly, mask, step, purpose="stop")
+                if settled is not None:
+                    involved.append(settled)
+                    changed = True
+                    continue
                 if capped and self.event_queries >= self.nav.max_queries_per_event:
                     continue
                 rec = self.ask(scene, poly, mask, step, purpose="stop")
             else:
                 grew, again = self.grow(rec, scene, poly, mask, step, purpose="stop")
+                if not grew and again is None:
+                    grew, again = self._recheck(scene, poly, mask, rec, step)
                 changed |= grew
                 rec = again or rec  # a re-asked region is waited for
             involved.append(rec)
         return involved, changed
+
+    def _recheck(
+        self,
+        scene: Scene,
+        poly: NDArray[np.float64],
+        mask: NDArray[np.bool_],
+        matched: AssessmentRecord,
+        step: NavStep,
+    ) -> tuple[bool, AssessmentRecord | None]:
+        """A region matched to ``matched`` that still blocks with nothing new about it: the other
+        answered regions it overlaps are looked at for new evidence, and blocking cells that no
+        answer lifts (at the seams of overlapping regions) are asked about."""
+        g = scene.geometric
+        for other in list(self.memory):
+            if other is matched or not self._answered_traversable(other):
+                continue
+            own = mask & mask_of(g, other.cells_xy)
+            if own.any():
+                grew, again = self.grow(other, scene, poly, own, step, purpose="stop")
+                if grew or again is not None:
+                    return grew, again
+        if matched.pending or matched.failed or matched.cls == AssessClass.NO_GO:
+            return False, None
+        if self.event_queries >= self.nav.max_queries_per_event:
+            return False, None
+        revised, _ = revise_costmap(
+            g, self.memory.records, clear_cost_scale=self.nav.clear_cost_scale,
+            caution_cost=self.nav.caution_cost, reexamine=self.nav.reexamine_cleared,
+            reexamine_min_cells=self.nav.reexamine_min_cells,
+        )  # fmt: skip
+        stuck = groups_of_at_least(mask & revised.lethal & g.lethal, self.nav.reexamine_min_cells)
+        if not stuck.any():
+            return False, None
+        return False, self.ask(scene, poly, mask, step, purpose="stop", reasked=True,
+                               why=f"blocking cells no answer lifts, in {matched.region_id}")  # fmt: skip
 
     def take_in(self, t_s: float) -> list[AssessmentRecord]:
         """Take in the answers that arrived by ``t_s`` (and log abandoned ones as ignored)."""
@@ -131,6 +196,8 @@ class SemanticLevel:
         done = self.desk.poll(t_s)
         for rec in done:
             self._log(t_s, EventKind.QUERY, **rec.to_dict())
+            if self.index is not None and not rec.failed and isinstance(rec.descriptor, RegionDescriptor):
+                self.index.add(rec.region_id, rec.cls, rec.tau, rec.descriptor)
         return done
 
     def look_ahead(self, planner: PlannerLike, scene: Scene, costmap: Costmap, step: NavStep) -> None:
@@ -151,7 +218,8 @@ class SemanticLevel:
                 break
             rec = self.memory.match(scene.geometric, mask)
             if rec is None:
-                self.ask(scene, poly, mask, step, purpose="ahead")
+                if self.settle(scene, poly, mask, step, purpose="ahead") is None:
+                    self.ask(scene, poly, mask, step, purpose="ahead")
             else:
                 self.grow(rec, scene, poly, mask, step, purpose="ahead")
 
@@ -165,6 +233,7 @@ class SemanticLevel:
         purpose: str,
         reasked: bool = False,
         reexamines: str | None = None,
+        why: str = "a new region",
     ) -> AssessmentRecord:
         """Submit a query about one region; it is remembered as pending until the answer is in.
 
@@ -174,12 +243,13 @@ class SemanticLevel:
         g = scene.geometric
         grown = self.geometry.grown(g, mask)
         li, lj = np.nonzero(grown & g.lethal)
+        cells_xy = self.geometry.dilated_xy(g, mask)
         rec = AssessmentRecord(
             region_id=f"r{next(self._ids)}", cls=AssessClass.PENDING.value, tau=1.0,
-            cells_xy=self.geometry.dilated_xy(g, mask), resolution=g.resolution,
+            cells_xy=cells_xy, resolution=g.resolution,
             polygon=np.asarray(poly, dtype=np.float64), t_s=scene.t, robot_pose=scene.pose,
             purpose=purpose, reasked=reasked, lethal_then_xy=g.cell_to_world(li, lj),
-            reexamines=reexamines,
+            reexamines=reexamines, descriptor=region_descriptor(g, grown), asked_xy=cells_xy, why=why,
         )  # fmt: skip
         step.timings_ms["views"] += self.desk.submit(rec, scene.cloud(self.cfg.robot.lidar_height), scene.t)
         self.memory.add(rec)
@@ -219,30 +289,46 @@ class SemanticLevel:
         new = mask & ~known
         rec.reused += 1
         self._log(scene.t, EventKind.REUSE, region_id=rec.region_id, cls=rec.cls, tau=rec.tau)
-        if self.fresh_evidence(g, rec, mask) is not None:
-            # Lethal cells its answer did not see: they stay lethal, and the region as it is now
-            # is asked about (one query covers the new cells and what blocks around them).
-            return False, self.ask(scene, poly, mask, step, purpose=purpose, reasked=True,
-                                   reexamines=rec.region_id)  # fmt: skip
+        fresh = self.fresh_evidence(g, rec, mask)
+        taken = False
+        if fresh is not None:
+            why = self._solid(g, rec, fresh)
+            if why is not None or not self.prop.enabled:
+                # Lethal cells its answer did not see, and solid: they stay lethal, and the
+                # region as it is now is asked about (one query covers the new cells and what
+                # blocks around them).
+                return False, self.ask(scene, poly, mask, step, purpose=purpose, reasked=True,
+                                       reexamines=rec.region_id, why=why or "new lethal cells")  # fmt: skip
+            # More of what the answer saw (no solid evidence): the answer covers them too.
+            self._inherit(scene, rec, fresh, why="re-examined: no solid evidence", inside=True)
+            taken = True
         if not new.any():
-            return False, None
+            return taken, None
         if rec.pending:
             if purpose != "stop" or self.nav.query_ahead_m <= 0 or rec.region_id in self._asked_beside:
                 return False, None
+            if self.prop.enabled:
+                return False, None  # its answer, when in, may carry over to them: wait for it
             # Looking ahead, cells that block beside or behind a region still in flight are
             # asked about at once (once per region in flight), not after its answer.
             self._asked_beside.add(rec.region_id)
-            return False, self.ask(scene, poly, new, step, purpose=purpose, reasked=True)
+            return False, self.ask(scene, poly, new, step, purpose=purpose, reasked=True,
+                                   why=f"cells beside {rec.region_id}, still in flight")  # fmt: skip
         if rec.cls == AssessClass.NO_GO:
             self.memory.extend(rec, self.geometry.dilated_xy(g, new))
             return False, None
         shown = self.geometry.shown(g, rec.polygon)
         inside, beyond = new & shown, new & ~shown
-        changed = bool(inside.any())
-        if changed:
+        changed = bool(inside.any()) or taken
+        if inside.any():
             self.memory.extend(rec, self.geometry.dilated_xy(g, inside))
         if not beyond.any():
             return changed, None
+        if self.inherits(g, rec, beyond):
+            self._inherit(scene, rec, beyond, why="more of the same terrain")
+            return True, None
+        if self.reuse(scene, poly, beyond, purpose=purpose) is not None:
+            return True, None
         if rec.asked_again:
             # Asked about once more already, and its new query is a region of its own. When the
             # planner is blocked by cells beyond what any answer covers, those are asked about
@@ -252,12 +338,133 @@ class SemanticLevel:
             uncovered = beyond & ~self.memory.covered(g)
             if not uncovered.any():
                 return changed, None
-            return changed, self.ask(scene, poly, uncovered, step, purpose=purpose, reasked=True)
+            return changed, self.ask(scene, poly, uncovered, step, purpose=purpose, reasked=True,
+                                     why=f"cells no answer covers, beyond {rec.region_id}")  # fmt: skip
         grown = beyond.sum() >= self.nav.reask_growth * max(int((known & mask).sum()), 1)
         if purpose != "stop" and not grown:
             return changed, None  # not in the way yet and still small: ask when it matters
         rec.asked_again = True
-        return changed, self.ask(scene, poly, mask | known, step, purpose=purpose, reasked=True)
+        return changed, self.ask(scene, poly, mask | known, step, purpose=purpose, reasked=True,
+                                 why=f"{rec.region_id} grew beyond what it was shown")  # fmt: skip
+
+    def settle(
+        self, scene: Scene, poly: NDArray[np.float64], mask: NDArray[np.bool_], step: NavStep, *, purpose: str
+    ) -> AssessmentRecord | None:
+        """A new region's answer without asking, or None (ask): inherited from an answered region
+        it touches and looks like (propagation), else reused from the descriptor cache."""
+        g = scene.geometric
+        best: tuple[float, AssessmentRecord] | None = None
+        if self.prop.enabled:
+            touch = np.asarray(ndimage.binary_dilation(mask, structure=np.ones((3, 3), bool)), dtype=bool)
+            for rec in self.memory:
+                if not self._answered_traversable(rec) or not (touch & mask_of(g, rec.cells_xy)).any():
+                    continue
+                if self.inherits(g, rec, mask):
+                    d = descriptor_distance(region_descriptor(g, mask), rec.descriptor, self.scales)
+                    if best is None or d < best[0]:
+                        best = (d, rec)
+        if best is not None:
+            self._inherit(scene, best[1], mask, why="more of the same terrain, next to it")
+            return best[1]
+        return self.reuse(scene, poly, mask, purpose=purpose)
+
+    def reuse(
+        self, scene: Scene, poly: NDArray[np.float64], mask: NDArray[np.bool_], *, purpose: str
+    ) -> AssessmentRecord | None:
+        """The region ``mask`` as a region of its own answered from the descriptor cache (None: a
+        cache miss, or solid evidence among its cells: ask)."""
+        if self.index is None:
+            return None
+        g = scene.geometric
+        blocking = mask & g.lethal if (mask & g.lethal).any() else mask
+        desc = region_descriptor(g, self.geometry.grown(g, mask))
+        hit = self.index.lookup(desc)
+        if hit is None:
+            return None
+        if solid_cells(g, blocking, desc, solid_margin=self.prop.solid_margin,
+                       height_margin_m=self.prop.height_margin_m,
+                       min_cells=self.nav.reexamine_min_cells).any():  # fmt: skip
+            return None  # a solid object among the cells: their neighbours never saw it
+        grown = self.geometry.grown(g, mask)
+        li, lj = np.nonzero(grown & g.lethal)
+        cells_xy = self.geometry.dilated_xy(g, mask)
+        rec = AssessmentRecord(
+            region_id=f"r{next(self._ids)}", cls=hit.cls, tau=hit.tau, cells_xy=cells_xy,
+            resolution=g.resolution, polygon=np.asarray(poly, dtype=np.float64), t_s=scene.t,
+            answered_s=scene.t, robot_pose=scene.pose, purpose=purpose,
+            lethal_then_xy=g.cell_to_world(li, lj), descriptor=desc, asked_xy=cells_xy,
+            reused_from=hit.reused_from, model="descriptor cache",
+            reasoning=f"reused from {', '.join(hit.reused_from)} (descriptor distances "
+            f"{', '.join(f'{d:.2f}' for d in hit.distances)})",
+        )  # fmt: skip
+        self.memory.add(rec)
+        self.reused += 1
+        self._log(scene.t, EventKind.CACHE_HIT, **rec.to_dict(), distances=hit.distances)
+        return rec
+
+    def inherits(self, g: Costmap, rec: AssessmentRecord, cells: NDArray[np.bool_]) -> bool:
+        """Whether the cells ``cells`` (new, blocking, next to the clear or caution region ``rec``)
+        inherit its answer: propagation on, every cell within ``propagate.max_m`` of the cells its
+        query was shown, their descriptor within ``propagate.max_distance`` of its, and no solid
+        evidence among them."""
+        if not self.prop.enabled or not self._answered_traversable(rec) or not cells.any():
+            return False
+        if rec.asked_xy is None or not isinstance(rec.descriptor, RegionDescriptor):
+            return False
+        i, j = np.nonzero(cells)
+        xy = g.cell_to_world(i, j)
+        asked = np.asarray(rec.asked_xy, dtype=np.float64).reshape(-1, 2)
+        if asked.shape[0] == 0:
+            return False
+        from scipy.spatial import cKDTree
+
+        far, _ = cKDTree(asked).query(xy, k=1)
+        if float(np.max(far)) > self.prop.max_m:
+            return False
+        desc = region_descriptor(g, cells)
+        if descriptor_distance(desc, rec.descriptor, self.scales) > self.prop.max_distance:
+            return False
+        return self._solid(g, rec, cells) is None
+
+    def _solid(self, g: Costmap, rec: AssessmentRecord, cells: NDArray[np.bool_]) -> str | None:
+        """Why ``cells`` hold solid evidence against ``rec``'s answer (None: none)."""
+        if not isinstance(rec.descriptor, RegionDescriptor):
+            return None if not self.nav.reexamine_cleared else "no descriptor of what the answer saw"
+        solid = solid_cells(g, cells, rec.descriptor, solid_margin=self.prop.solid_margin,
+                            height_margin_m=self.prop.height_margin_m,
+                            min_cells=self.nav.reexamine_min_cells)  # fmt: skip
+        if solid.any():
+            return f"{int(solid.sum())} cells of solid evidence"
+        # The cells taken together (a small rock is a cell or two of solid returns among them).
+        together = region_descriptor(g, cells)
+        return solid_evidence(together, rec.descriptor, solid_margin=self.prop.solid_margin,
+                              height_margin_m=self.prop.height_margin_m)  # fmt: skip
+
+    @staticmethod
+    def _answered_traversable(rec: AssessmentRecord) -> bool:
+        return not rec.pending and not rec.failed and rec.cls in (AssessClass.CLEAR, AssessClass.CAUTION)
+
+    def _inherit(
+        self, scene: Scene, rec: AssessmentRecord, cells: NDArray[np.bool_], *, why: str, inside: bool = False
+    ) -> None:
+        """``cells`` take ``rec``'s answer: they join its region, and its lethal cells count as seen."""
+        g = scene.geometric
+        i, j = np.nonzero(cells)
+        xy = g.cell_to_world(i, j)
+        if not inside:
+            self.memory.extend(rec, self.geometry.dilated_xy(g, cells))
+        li, lj = np.nonzero(self.geometry.grown(g, cells) & g.lethal)
+        lethal = g.cell_to_world(li, lj)
+        rec.lethal_then_xy = (
+            lethal if rec.lethal_then_xy is None else np.concatenate([rec.lethal_then_xy, lethal])
+        )
+        rec.inherited_xy = xy if rec.inherited_xy is None else np.concatenate([rec.inherited_xy, xy])
+        rec.propagated += 1
+        self.propagated += 1
+        self._log(scene.t, EventKind.PROPAGATE, region_id=rec.region_id, cls=rec.cls, tau=rec.tau,
+                  cells=int(cells.sum()), why=why, robot_pose=list(scene.pose),
+                  descriptor=region_descriptor(g, cells).to_dict(),
+                  centroid=xy.mean(axis=0).tolist())  # fmt: skip
 
     def fresh_evidence(
         self, g: Costmap, rec: AssessmentRecord, mask: NDArray[np.bool_]
@@ -284,3 +491,13 @@ class SemanticLevel:
         for poly in self.geometry.rois(scene.p, scene.geometric, result):
             out.append((poly, self.geometry.region_cells(scene.geometric, poly, blocking)))
         return out
+
+
+def _index_path(cfg: PivotConfig) -> Any:
+    """``descriptors.jsonl`` of the semantic cache directory (the user cache when unset)."""
+    from pathlib import Path
+
+    from pivot_nav.semantic.cache import default_cache_dir
+
+    root = Path(cfg.semantic.cache_dir) if cfg.semantic.cache_dir else default_cache_dir()
+    return root / "descriptors.jsonl"

@@ -53,6 +53,10 @@ __all__ = [
 ]
 
 SEGMENT_NAMES = tuple(s.value for s in Segment)
+#: Upload volume of one query (five PNG views and the prompt; ``bench_semantic`` measures
+#: 1.03 MB for a 131k-point scan), for the report's upload figure: simulated queries render
+#: no images.
+UPLOAD_MB_PER_QUERY = 1.03
 COMPLETE = "complete"
 METHODS = tuple(m.value for m in Method)
 SEGMENT_LABELS = {
@@ -177,6 +181,13 @@ class SegmentMetrics:
     caution_s: float = 0.0
     vlm_queries: int = 0
     hidden_stopper_queries: int = 0
+    vlm_propagated: int = 0
+    vlm_reused: int = 0
+
+    @property
+    def queries_per_100m(self) -> float:
+        """Queries asked per 100 m of the segment."""
+        return 100.0 * self.vlm_queries / self.distance_m if self.distance_m > 0 else 0.0
 
     @property
     def autonomy(self) -> float:
@@ -211,6 +222,10 @@ class SegmentMetrics:
             "caution_s": self.caution_s,
             "vlm_queries": self.vlm_queries,
             "hidden_stopper_queries": self.hidden_stopper_queries,
+            "vlm_propagated": self.vlm_propagated,
+            "vlm_reused": self.vlm_reused,
+            "queries_per_100m": self.queries_per_100m,
+            "upload_mb": self.vlm_queries * UPLOAD_MB_PER_QUERY,
         }
 
 
@@ -223,6 +238,8 @@ class TrialMetrics:
     segments: dict[str, SegmentMetrics] = field(default_factory=dict)
     vlm_queries: int = 0
     hidden_stopper_queries: int = 0
+    vlm_propagated: int = 0
+    vlm_reused: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""
@@ -231,6 +248,8 @@ class TrialMetrics:
             "seed": self.seed,
             "vlm_queries": self.vlm_queries,
             "hidden_stopper_queries": self.hidden_stopper_queries,
+            "vlm_propagated": self.vlm_propagated,
+            "vlm_reused": self.vlm_reused,
             "segments": {k: v.to_dict() for k, v in self.segments.items()},
         }
 
@@ -250,6 +269,8 @@ def trial_metrics(
     vlm_queries: int = 0,
     query_p_m: Sequence[float] = (),
     hidden_p_m: Sequence[float] = (),
+    propagated_p_m: Sequence[float] = (),
+    reused_p_m: Sequence[float] = (),
 ) -> TrialMetrics:
     """Per-segment and complete-route metrics of one trial.
 
@@ -270,6 +291,8 @@ def trial_metrics(
         query_p_m: route position (m) of the robot at each query, to count them per segment.
         hidden_p_m: the same for each query about a region holding a stopper with no LiDAR
             return on it (``hidden_stopper_queries``; the simulator's evaluation knows this).
+        propagated_p_m, reused_p_m: the same for each answer inherited by propagation and each
+            answer reused from the descriptor cache (no query asked).
 
     Raises:
         EvaluationError: no segment, or a segment with end before start.
@@ -286,7 +309,12 @@ def trial_metrics(
     assert track.held is not None and track.caution is not None
     held, caution = track.held[:-1], track.caution[:-1]
     out = TrialMetrics(
-        method=method, seed=seed, vlm_queries=int(vlm_queries), hidden_stopper_queries=len(hidden_p_m)
+        method=method,
+        seed=seed,
+        vlm_queries=int(vlm_queries),
+        hidden_stopper_queries=len(hidden_p_m),
+        vlm_propagated=len(propagated_p_m),
+        vlm_reused=len(reused_p_m),
     )
     route0 = float(segments[0][1])
     route1 = float(segments[-1][2])
@@ -310,6 +338,8 @@ def trial_metrics(
         n_col = sum(1 for c in collisions if s0 <= c and (c <= s1 if last else c < s1))
         n_q = sum(1 for q in query_p_m if s0 <= q and (q <= s1 if last else q < s1))
         n_h = sum(1 for q in hidden_p_m if s0 <= q and (q <= s1 if last else q < s1))
+        n_prop = sum(1 for q in propagated_p_m if s0 <= q and (q <= s1 if last else q < s1))
+        n_reuse = sum(1 for q in reused_p_m if s0 <= q and (q <= s1 if last else q < s1))
         tp = sum(1 for iv in ivs if iv.true_positive)
         out.segments[name] = SegmentMetrics(
             name=name,
@@ -324,6 +354,8 @@ def trial_metrics(
             caution_s=float((dt * share * caution).sum()),
             vlm_queries=n_q,
             hidden_stopper_queries=n_h,
+            vlm_propagated=n_prop,
+            vlm_reused=n_reuse,
         )
     return out
 
@@ -350,6 +382,9 @@ class MethodSummary:
     caution_s: float = 0.0
     vlm_queries: float = 0.0
     hidden_stopper_queries: float = 0.0
+    vlm_propagated: float = 0.0
+    vlm_reused: float = 0.0
+    queries_per_100m: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The method object of ``results.json``."""
@@ -367,6 +402,10 @@ class MethodSummary:
             "caution_s": self.caution_s,
             "vlm_queries": _intish(self.vlm_queries),
             "hidden_stopper_queries": _intish(self.hidden_stopper_queries),
+            "vlm_propagated": _intish(self.vlm_propagated),
+            "vlm_reused": _intish(self.vlm_reused),
+            "queries_per_100m": self.queries_per_100m,
+            "upload_mb": self.vlm_queries * UPLOAD_MB_PER_QUERY,
         }
 
 
@@ -409,6 +448,9 @@ def summarize(rows: Sequence[SegmentMetrics]) -> MethodSummary:
         caution_s=float(np.mean([r.caution_s for r in rows])),
         vlm_queries=float(np.mean([r.vlm_queries for r in rows])),
         hidden_stopper_queries=float(np.mean([r.hidden_stopper_queries for r in rows])),
+        vlm_propagated=float(np.mean([r.vlm_propagated for r in rows])),
+        vlm_reused=float(np.mean([r.vlm_reused for r in rows])),
+        queries_per_100m=float(np.mean([r.queries_per_100m for r in rows])),
     )
 
 

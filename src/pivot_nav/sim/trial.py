@@ -317,10 +317,15 @@ def run_trial(
     hidden_p = [
         p for p, q in zip(query_p, queries, strict=True) if (q.get("evidence") or {}).get("hidden_stoppers")
     ]
+
+    def _p_of(kind: str) -> list[float]:
+        poses = [e.data["robot_pose"] for e in nav.events if str(e.kind) == kind]
+        return [float(path.project(float(q[0]), float(q[1]))[0]) for q in poses]
+
     metrics = trial_metrics(
         track, segments, loop.interventions, method=method, seed=seed,
         collisions=[c["p_m"] for c in loop.collisions], vlm_queries=len(queries), query_p_m=query_p,
-        hidden_p_m=hidden_p,
+        hidden_p_m=hidden_p, propagated_p_m=_p_of("propagate"), reused_p_m=_p_of("cache-hit"),
     )  # fmt: skip
     return TrialResult(
         method=method,
