@@ -434,7 +434,9 @@ class SemanticLevel:
                             height_margin_m=self.prop.height_margin_m,
                             min_cells=self.nav.reexamine_min_cells)  # fmt: skip
         if solid.any():
-            return f"{int(solid.sum())} cells of solid evidence"
+            return (
+                f"{int(solid.sum())} cells of solid evidence (solid factor or height above {rec.region_id}'s)"
+            )
         # The cells taken together (a small rock is a cell or two of solid returns among them).
         together = region_descriptor(g, cells)
         return solid_evidence(together, rec.descriptor, solid_margin=self.prop.solid_margin,
