@@ -84,12 +84,22 @@ def test_route_parts_take_the_teach_answers_apart_exactly() -> None:
     assert 0 < int(np.any(parts.base != parts.truth, axis=1).sum()) < parts.windows // 4
 
 
+def _route_parts_of(seed: int) -> RouteParts:
+    cfg = PivotConfig()
+    return route_parts(make_route(seed, "all", cfg), cfg, seed=seed)
+
+
 def test_the_default_noise_gives_the_papers_r2_over_the_route() -> None:
     """The default is what `pivot vlm-noise --seeds 0-9` derives (re-derive it when this fails)."""
     cfg = PivotConfig()
     assert tuple(cfg.sim.vlm.score_r2) == PAPER_SCORE_R2
     assert cfg.sim.vlm.noise_per_score == DEFAULT_SCORE_NOISE
-    parts = RouteParts.concat([route_parts(make_route(s, "all", cfg), cfg, seed=s) for s in range(10)])
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # Ten worlds, each on its own: two processes halve the test's time on two cores.
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        parts = RouteParts.concat(list(pool.map(_route_parts_of, range(10))))
     assert parts.windows > 6000
     r2 = route_r2(parts, DEFAULT_SCORE_NOISE)
     assert np.allclose(r2, PAPER_SCORE_R2, atol=3e-3), r2
