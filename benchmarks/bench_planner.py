@@ -379,7 +379,7 @@ def cli_runs(suite: list[Problem], every: int) -> list[float]:
             ]
             cmd = [sys.executable, "-c", "from pivot_nav.cli.main import main; main()", "plan", str(npz),
                    "--path", str(d / "taught.csv"), "--start", ",".join(map(str, prob.start)),
-                   "--budget-ms", "200", "--run-dir", str(d / "run"), "--json"]  # fmt: skip
+                   "--budget-ms", "200", "--out", str(d / "run"), "--json"]  # fmt: skip
             for item in sets:
                 cmd += ["--set", item]
             res = subprocess.run(cmd, capture_output=True, text=True, check=True)

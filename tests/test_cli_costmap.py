@@ -50,18 +50,41 @@ def test_costmap_json_and_outputs(tmp_path: Path, scan_file: Path, monkeypatch: 
     assert m.lethal.mean() == pytest.approx(out["lethal_fraction"])
 
 
-def test_costmap_explicit_paths_and_rich_output(
+def test_costmap_out_is_the_run_directory_and_named_files_are_copies(
     tmp_path: Path, scan_file: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    res = CliRunner().invoke(
-        build_app(), ["costmap", str(scan_file), "--pose", "2,3,1", "--out", "m.npz", "--png", "m.png"]
-    )
+    argv = ["costmap", str(scan_file), "--pose", "2,3,1", "--out", "maps/a"]
+    argv += ["--npz", "m.npz", "--png", "m.png"]
+    res = CliRunner().invoke(build_app(), argv)
     assert res.exit_code == 0, res.output
     assert "lethal" in res.stdout and "m.npz" in res.stdout
+    run = tmp_path / "maps" / "a"
+    names = {p.name for p in run.iterdir()}
+    assert {"costmap.npz", "costmap.png", "costmap_solid.png", "summary.json", "config.yaml"} <= names
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["run_dir"] == "maps/a" and summary["npz"] == "maps/a/costmap.npz"
+    assert summary["copies"] == ["m.npz", "m.png"]
     m = Costmap.load(tmp_path / "m.npz")
     assert m.origin == pytest.approx((2.0 - 20.0, 3.0 - 20.0))
+    assert (tmp_path / "m.npz").read_bytes() == (run / "costmap.npz").read_bytes()
     assert (tmp_path / "m.png").stat().st_size > 1000
+    assert not (tmp_path / "runs").exists()  # --out given: no runs/<timestamp>-costmap
+
+
+def test_costmap_out_naming_a_file_or_npz_naming_a_directory_exits_2(
+    tmp_path: Path, scan_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "old.npz").write_bytes(b"x")
+    res = CliRunner().invoke(build_app(), ["costmap", str(scan_file), "--out", "old.npz", "--json"])
+    assert res.exit_code == 2
+    err = json.loads(res.stdout.strip().splitlines()[-1])["error"]
+    assert err["type"] == "ConfigError" and "names the run directory" in err["message"]
+    assert (tmp_path / "old.npz").read_bytes() == b"x"
+    (tmp_path / "d").mkdir()
+    res = CliRunner().invoke(build_app(), ["costmap", str(scan_file), "--npz", "d", "--json"])
+    assert res.exit_code == 2 and "--npz d is a directory" in res.stdout
 
 
 @pytest.mark.parametrize(
@@ -145,11 +168,11 @@ def test_costmap_fuses_a_bags_scans_over_its_odometry(
 ) -> None:
     monkeypatch.chdir(tmp_path)
     app = build_app()
-    one = CliRunner().invoke(app, ["costmap", str(teach_bag), "--index", "8", "--json", "--run-dir", "one"])
+    one = CliRunner().invoke(app, ["costmap", str(teach_bag), "--index", "8", "--json", "--out", "one"])
     assert one.exit_code == 0, one.output
     single = json.loads(one.stdout.strip().splitlines()[-1])
     args = ["costmap", str(teach_bag), "--topic", "/ouster/points", "--index", "8", "--accumulate", "6"]
-    res = CliRunner().invoke(app, [*args, "--json", "--run-dir", "fused"])
+    res = CliRunner().invoke(app, [*args, "--json", "--out", "fused"])
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["scans"] == 6 and single["scans"] == 1

@@ -38,6 +38,23 @@ def test_plan_ok_json_and_png(tmp_path, monkeypatch) -> None:
     assert (tmp_path / "runs" / "latest" / "plan.json").is_file()
 
 
+def test_plan_out_is_the_run_directory(tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    npz, csv = _setup(tmp_path)
+    args = ["plan", str(npz), "--path", str(csv), "--start", "2,0,0", "--json", "--out", "plans/one"]
+    res = CliRunner().invoke(build_app(), args)
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    run = tmp_path / "plans" / "one"
+    assert out["run_dir"] == "plans/one" and not (tmp_path / "runs").exists()
+    saved = json.loads((run / "plan.json").read_text())
+    assert saved["status"] == "ok" and saved["cost"] == out["cost"] == 12.0
+    assert (run / "config.yaml").is_file() and (run / "command.txt").read_text().startswith("pivot ")
+    (tmp_path / "f.txt").write_text("")
+    bad = CliRunner().invoke(build_app(), [*args[:-1], "f.txt"])
+    assert bad.exit_code == 2 and "names the run directory" in bad.stdout
+
+
 def test_plan_no_path_lists_blocking_cells(tmp_path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     npz, csv = _setup(tmp_path, wall=True)

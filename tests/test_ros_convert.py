@@ -39,7 +39,7 @@ def test_without_rclpy_import_is_a_typed_error_naming_the_extra() -> None:
     assert "pip install 'pivot-nav[ros]'" in r.stdout
 
 
-@pytest.mark.parametrize("cmd", ["run", "teach --out t.csv", "sim"])
+@pytest.mark.parametrize("cmd", ["run", "teach --path-csv t.csv", "sim"])
 def test_without_rclpy_pivot_ros_exits_2_with_the_install_hint(cmd: str) -> None:
     r = _no_rclpy(
         f"sys.argv = ['pivot', 'ros', *{cmd.split()!r}]\nfrom pivot_nav.cli.main import main\nmain()"

@@ -23,8 +23,11 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
     domain = next_domain()
     bus = Bus(domain)
     out = tmp_path / "taught.csv"
+    run_dir = tmp_path / "run"
     proc = start_pivot(
-        ["ros", "teach", "--out", str(out), "--step", "0.5", "--json"], domain, tmp_path / "teach.log"
+        ["ros", "teach", "--path-csv", str(out), "--out", str(run_dir), "--step", "0.5", "--json"],
+        domain,
+        tmp_path / "teach.log",
     )
     pub = bus.publisher(Odometry, "odom", 10)
     try:
@@ -56,6 +59,9 @@ def test_teach_records_a_point_every_step_metres(tmp_path: Path) -> None:
     summary = json.loads(next(ln for ln in reversed(lines) if ln.startswith("{")))
     xy = np.loadtxt(out, delimiter=",", skiprows=1)
     assert summary["points"] == len(xy) and summary["step_m"] == 0.5
+    assert summary["path_csv"] == str(out) and summary["run_dir"] == str(run_dir)
+    assert json.loads((run_dir / "summary.json").read_text()) == summary
+    assert (run_dir / "config.yaml").is_file()
     gaps = np.hypot(*np.diff(xy, axis=0).T)
     assert gaps.min() >= 0.5 - 1e-3 and gaps.max() <= 0.5 + 0.1  # every step, none skipped
     assert np.hypot(*xy[0]) < 0.05

@@ -145,8 +145,17 @@ def test_bad_input_exits_2(cloud_file: Path, tmp_path: Path, monkeypatch: pytest
     assert invoke(["assess", str(cloud_file), "--roi", "1,2;3,4", "--dry-run"]).exit_code == 2
     assert invoke(["assess", str(cloud_file), "--roi", "a,b;c,d;e,f", "--dry-run"]).exit_code == 2
     assert invoke(["assess", str(tmp_path / "none.npy"), "--roi", ROI, "--dry-run"]).exit_code == 2
-    res = invoke(["assess", str(cloud_file), "--roi", ROI, "--api", "soap", "--dry-run", "--json"])
+    argv = ["assess", str(cloud_file), "--roi", ROI, "--api", "soap", "--dry-run", "--json"]
+    res = CliRunner().invoke(build_app(), argv, env={"COLUMNS": "300"})
+    assert res.exit_code == 2 and "'soap' is not one of 'responses', 'chat'" in res.output  # the parser's
+    res = invoke(
+        ["assess", str(cloud_file), "--roi", ROI, "--set", "semantic.api=soap", "--dry-run", "--json"]
+    )
     assert res.exit_code == 2 and json.loads(res.stdout)["error"]["type"] == "ConfigError"
+    # The simulated VLM needs a simulated world; a recorded scan has none.
+    res = invoke(["assess", str(cloud_file), "--roi", ROI, "--assessor", "sim", "--json"])
+    err = json.loads(res.stdout)["error"]
+    assert res.exit_code == 2 and err["type"] == "ConfigError" and "openai or replay" in err["message"]
 
 
 # --- parsing, fusion, registry ----------------------------------------------------------

@@ -223,6 +223,6 @@ def test_cli_teach_writes_bag_path_and_summary(tmp_path: Path, monkeypatch: pyte
     assert out["predictions_source"] == "sim-vlm (simulated)"
     assert Path("teach/bag/metadata.yaml").is_file()
     assert Path("teach/taught_path.csv").read_text().startswith("x,y")
-    bad = CliRunner().invoke(build_app(), ["teach", "--segment", "lake", "--json"])
-    assert bad.exit_code == 2
-    assert "accepted" in json.loads(bad.stdout.strip().splitlines()[-1])["error"]["message"]
+    bad = CliRunner().invoke(build_app(), ["teach", "--segment", "lake", "--json"], env={"COLUMNS": "300"})
+    assert bad.exit_code == 2  # the parser's: segments are a choice
+    assert "'lake' is not one of 'all', 'building', 'grass', 'woods', 'parking-lot'" in bad.output

@@ -271,7 +271,7 @@ def calibrate(
     assessor: AssessorSource,
     cfg: PivotConfig | None = None,
     *,
-    workers: int = 0,
+    workers: int = 1,
     scheduler: str | None = None,
     dry_run: bool = False,
     progress: ProgressFn | None = None,
@@ -283,20 +283,23 @@ def calibrate(
         assessor: an assessor, or a picklable ``factory(bag) -> assessor`` (needed when each bag
             has its own, e.g. the simulated VLM of a simulated drive); None only with ``dry_run``.
         cfg: the whole configuration (``grounding``, ``calibration``, ``semantic``, ``robot``).
-        workers, scheduler: one Dask task per bag on a local cluster of ``workers`` processes or
-            on the scheduler at ``scheduler``; neither: in this process.
+        workers, scheduler: one Dask task per bag on a local cluster of ``workers`` (> 1)
+            processes or on the scheduler at ``scheduler``; ``workers=1`` and no scheduler: in
+            this process.
         dry_run: render and count the queries, send nothing, fit nothing.
         progress: ``progress(done, total)`` over the queries (in-process) or the bags (Dask).
 
     Raises:
-        CalibrateError: no bag could be used (every failure is named).
+        CalibrateError: no bag could be used (every failure is named), or ``workers`` < 1.
         CalibrationError: too few paired windows for correlations.
         SignalError, ScanError, BagError, ...: the only bag (in this process) cannot be used.
     """
     cfg = cfg or PivotConfig()
     if not bags:
         raise CalibrateError("no bag given")
-    if workers or scheduler:
+    if workers < 1:
+        raise CalibrateError(f"workers must be >= 1 (1 runs here), got {workers}")
+    if workers > 1 or scheduler:
         outcomes = map_bags(
             _BagTask(assessor, cfg, dry_run), bags, workers=workers, scheduler=scheduler, progress=progress
         )

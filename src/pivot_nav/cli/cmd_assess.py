@@ -1,12 +1,7 @@
 """``pivot assess``: ask the VLM about one region of interest of one scan.
 
-The cloud is taken to be in the robot frame (x forward, y left, z up). Examples::
-
-    pivot assess scan.bin --roi "4,-1;7,-1;7,1;4,1" --dry-run --views-dir views/
-    pivot assess scan.npz --roi "3,-1;6,-1;6,1;3,1" --json
-    pivot assess scan.pcd --roi "3,-1;6,-1;6,1;3,1" --base-url http://localhost:8000/v1 \\
-        --api chat --model qwen2.5-vl
-    pivot assess scan.bin --roi "4,-1;7,-1;7,1" --assessor replay --set semantic.replay_path=answers.jsonl
+The cloud is taken to be in the robot frame (x forward, y left, z up); the examples are in
+``EXAMPLES`` (the end of ``pivot assess --help``).
 """
 
 from __future__ import annotations
@@ -20,9 +15,6 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
-    ConfigOption,
-    JsonOption,
-    SetOption,
     console,
     err_console,
     exit_on_error,
@@ -30,6 +22,16 @@ from pivot_nav.cli.common import (
     make_run,
     parse_floats,
     print_json,
+)
+from pivot_nav.cli.options import (
+    ApiOption,
+    Assessor,
+    AssessorOption,
+    ConfigOption,
+    JsonOption,
+    OutOption,
+    SetOption,
+    examples,
 )
 from pivot_nav.config import SemanticConfig
 from pivot_nav.errors import ConfigError
@@ -60,12 +62,12 @@ def assess(
     roi: Annotated[
         str, typer.Option("--roi", help='ROI polygon "x1,y1;x2,y2;x3,y3;..." in metres, robot frame.')
     ],
-    assessor: Annotated[str | None, typer.Option(help="Assessor name: openai, replay, ...")] = None,
+    assessor: AssessorOption = None,
     model: Annotated[str | None, typer.Option(help="Model name (default gpt-5).")] = None,
     base_url: Annotated[
         str | None, typer.Option("--base-url", help="OpenAI-compatible endpoint URL.")
     ] = None,
-    api: Annotated[str | None, typer.Option(help="responses or chat.")] = None,
+    api: ApiOption = None,
     timeout: Annotated[float | None, typer.Option(help="Timeout of one request (s).")] = None,
     retries: Annotated[int | None, typer.Option(help="Retries on 429, 5xx and timeouts.")] = None,
     calibration: Annotated[
@@ -84,12 +86,12 @@ def assess(
     ] = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
-    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>-assess).")] = None,
+    out: OutOption = None,
     json_out: JsonOption = False,
 ) -> None:
     """Render the five LiDAR views of a region, ask the assessor, fuse the scores into tau.
 
-    Example: ``pivot assess scan.bin --roi "4,-1;7,-1;7,1;4,1" --dry-run --views-dir views/``
+    The run directory (--out) gets the five views, request.json and assessment.json.
     """
     import numpy as np
 
@@ -109,10 +111,10 @@ def assess(
         cfg = load_cli_config(config, overrides)
         sem = cfg.semantic
         changes: dict[str, Any] = {
-            "assessor": assessor,
+            "assessor": None if assessor is None else assessor.value,
             "model": model,
             "base_url": base_url,
-            "api": api,
+            "api": None if api is None else api.value,
             "timeout_s": timeout,
             "retries": retries,
             "cache_dir": str(cache_dir) if cache_dir is not None else None,
@@ -162,6 +164,11 @@ def assess(
             )
         return
     with exit_on_error(json_out, EXIT_BAD_INPUT):
+        if sem.assessor == Assessor.SIM:
+            raise ConfigError(
+                "the simulated VLM (assessor sim) answers about a simulated world, and pivot assess asks "
+                "about a recorded scan: use --assessor openai or replay"
+            )
         backend = make_assessor(sem.assessor, sem)
     with exit_on_error(json_out, EXIT_FAILED):
         prepared = getattr(backend, "assess_prepared", None)
@@ -207,6 +214,14 @@ def _with_options(sem: SemanticConfig, changes: dict[str, Any]) -> SemanticConfi
         raise ConfigError(f"invalid assess option: {problems}") from None
 
 
+EXAMPLES = examples(
+    'pivot assess scan.bin --roi "4,-1;7,-1;7,1;4,1" --dry-run --views-dir views/   # render, ask nothing',
+    'pivot assess scan.pcd --roi "3,-1;6,-1;6,1;3,1" --base-url http://localhost:8000/v1 --api chat '
+    "--model qwen2.5-vl --json",
+    'pivot assess scan.bin --roi "4,-1;7,-1;7,1" --assessor replay --set semantic.replay_path=answers.jsonl',
+)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``pivot assess`` to the app."""
-    app.command("assess")(assess)
+    app.command("assess", epilog=EXAMPLES)(assess)

@@ -3,14 +3,7 @@
 For every distance window, the scan taken ``--lookahead`` metres before it is shown to the
 assessor with the strip the robot later swept over the window as ROI (five views); the answers
 go to ``predictions.csv`` and the grounding writes ``calibration.yaml``, ``windows.csv`` and the
-figures. Examples::
-
-    pivot calibrate drive/ --assessor openai --out calib/
-    pivot calibrate drive/ --assessor openai --base-url http://localhost:8000/v1 --api chat --model qwen2.5-vl
-    pivot calibrate drive/ --dry-run                       # render and count, ask nothing
-    pivot calibrate teach/bag --assessor sim               # a `pivot teach` drive, simulated VLM
-    pivot calibrate day1/*.mcap --workers 2                # one Dask task per bag, merged
-    pivot calibrate day1/ day2/ --scheduler tcp://10.0.0.5:8786
+figures (examples: ``EXAMPLES``, the end of ``pivot calibrate --help``).
 
 An interrupted run continues where it stopped: answers already in the cache are not asked again.
 """
@@ -25,9 +18,6 @@ import typer
 
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
-    ConfigOption,
-    JsonOption,
-    SetOption,
     console,
     err_console,
     exit_on_error,
@@ -35,6 +25,19 @@ from pivot_nav.cli.common import (
     make_run,
     print_json,
     print_thresholds,
+)
+from pivot_nav.cli.options import (
+    ApiOption,
+    Assessor,
+    AssessorOption,
+    ConfigOption,
+    JsonOption,
+    OutOption,
+    SchedulerOption,
+    SetOption,
+    TimeSourceOption,
+    WorkersOption,
+    examples,
 )
 from pivot_nav.config import PivotConfig
 from pivot_nav.errors import ConfigError
@@ -104,40 +107,40 @@ def _sim_defaults(cfg: PivotConfig, bags: list[Path]) -> PivotConfig:
 
 def calibrate_cmd(
     bags: Annotated[list[Path], typer.Argument(help="Bags with scans, odometry and signals.")],
-    assessor: Annotated[str, typer.Option(help="openai, replay or sim (a `pivot teach` drive).")] = "openai",
+    assessor: AssessorOption = None,
     lookahead: Annotated[
         float | None, typer.Option(help="Scan taken this far before each window (m, default 6).")
     ] = None,
     window: Annotated[float | None, typer.Option("--window", help="Window length (m).")] = None,
     scan_topic: Annotated[str | None, typer.Option("--scan-topic", help="PointCloud2 topic.")] = None,
-    time_source: Annotated[
-        str | None, typer.Option("--time-source", help="header (one clock per bag) or bag (log time).")
-    ] = None,
+    time_source: TimeSourceOption = None,
     model: Annotated[str | None, typer.Option(help="Model name.")] = None,
     base_url: Annotated[str | None, typer.Option("--base-url", help="OpenAI-compatible endpoint.")] = None,
-    api: Annotated[str | None, typer.Option(help="responses or chat.")] = None,
+    api: ApiOption = None,
     concurrency: Annotated[int | None, typer.Option(help="Requests in flight at once.")] = None,
     retries: Annotated[int | None, typer.Option(help="Retries on 429, 5xx and timeouts.")] = None,
     cache_dir: Annotated[Path | None, typer.Option("--cache-dir", help="Answer cache directory.")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Render and count; send nothing.")] = False,
-    workers: Annotated[int, typer.Option(help="Local Dask cluster of N worker processes.")] = 0,
-    scheduler: Annotated[str | None, typer.Option(help="Existing Dask scheduler, tcp://HOST:PORT.")] = None,
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the PNG figures.")] = True,
-    out: Annotated[
-        Path | None, typer.Option(help="Output directory (default runs/<time>-calibrate).")
-    ] = None,
+    out: OutOption = None,
     config: ConfigOption = None,
     set_: SetOption = None,
     json_out: JsonOption = False,
 ) -> None:
-    """Ask the assessor about the terrain ahead of every window of the drives, then ground it."""
+    """Ask the assessor about the terrain ahead of every window of the drives, then ground it.
+
+    The assessor is openai or replay for a real robot's drives, sim for a drive `pivot teach`
+    recorded (its simulated VLM). With several bags and --workers N (or --scheduler) each bag
+    is one Dask task; the groundings are merged.
+    """
     from pivot_nav.calibration import calibrate
     from pivot_nav.cli.cmd_assess import _with_options
 
     with exit_on_error(json_out, EXIT_BAD_INPUT):
-        if assessor not in ("openai", "replay", "sim"):
-            raise ConfigError(f"--assessor must be openai, replay or sim, got {assessor!r}")
         cfg = load_cli_config(config, set_)
+        name = cfg.semantic.assessor if assessor is None else assessor.value
         if lookahead is not None:
             cfg.calibration.lookahead_m = lookahead
         if scan_topic is not None:
@@ -145,29 +148,27 @@ def calibrate_cmd(
         if window is not None:
             cfg.grounding.window_m = cfg.grounding.stride_m = window
         if time_source is not None:
-            if time_source not in ("header", "bag"):
-                raise ConfigError(f"--time-source must be header or bag, got {time_source!r}")
-            cfg.grounding.time_source = time_source
+            cfg.grounding.time_source = time_source.value
         changes = {
             "model": model,
             "base_url": base_url,
-            "api": api,
+            "api": None if api is None else api.value,
             "concurrency": concurrency,
             "retries": retries,
             "cache_dir": str(cache_dir) if cache_dir is not None else None,
         }
         cfg.semantic = _with_options(cfg.semantic, {k: v for k, v in changes.items() if v is not None})
-        if assessor == "sim":
+        if name == Assessor.SIM:
             cfg = _sim_defaults(cfg, bags)
         source: Any = None
         if not dry_run:
-            source = TeachSimAssessor() if assessor == "sim" else RegistryAssessor(assessor, cfg)
-            if not workers and not scheduler and assessor != "sim":
+            source = TeachSimAssessor() if name == Assessor.SIM else RegistryAssessor(name, cfg)
+            if workers == 1 and scheduler is None and name != Assessor.SIM:
                 source = source(bags[0])  # one assessor (and one HTTP client) for every bag
         run_dir = make_run(cfg, "calibrate", out)
     with exit_on_error(json_out, EXIT_BAD_INPUT):  # unreadable bags, no scans, too few windows
         run = _run(calibrate, bags, source, cfg, workers, scheduler, dry_run, json_out)
-        summary = write_calibration(run_dir, run, bags, assessor=assessor, dry_run=dry_run, plots=plots)
+        summary = write_calibration(run_dir, run, bags, assessor=name, dry_run=dry_run, plots=plots)
     if json_out:
         print_json(summary)
         return
@@ -227,7 +228,7 @@ def _run(
         return calibrate(bags, source, cfg, workers=workers, scheduler=scheduler, dry_run=dry_run)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    what = "bags" if workers or scheduler else ("rendering" if dry_run else "queries")
+    what = "bags" if workers > 1 or scheduler else ("rendering" if dry_run else "queries")
     with Progress(
         TextColumn(what),
         BarColumn(),
@@ -267,6 +268,14 @@ def report(s: dict[str, Any]) -> None:
     console.print(f"outputs: {s['out']}")
 
 
+EXAMPLES = examples(
+    "pivot calibrate drive/ --dry-run                  # render and count the queries, ask nothing",
+    "pivot calibrate drive/ --base-url http://localhost:8000/v1 --api chat --model qwen2.5-vl --out calib/",
+    "pivot calibrate teach/bag --assessor sim          # a `pivot teach` drive, its simulated VLM",
+    "pivot calibrate day1/*.mcap --workers 2           # one Dask task per bag, merged",
+)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``pivot calibrate`` to the app."""
-    app.command("calibrate")(calibrate_cmd)
+    app.command("calibrate", epilog=EXAMPLES)(calibrate_cmd)

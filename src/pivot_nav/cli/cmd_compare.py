@@ -1,8 +1,5 @@
 """``pivot compare``: the results of several ``pivot sim`` runs side by side, one table.
 
-    pivot compare runs/A runs/B                      # e.g. the same worlds, each hand-back rule
-    pivot compare runs/A runs/B --out runs/handback  # then: pivot report ... runs/handback
-
 Each run directory's ``results.json`` is read and labelled by the operator's hand-back rule in
 its ``config.yaml`` (``sim.operator.hand_back``; ``--label`` names them otherwise). The table has
 one row per segment, method and run: autonomy, interventions (TP/FP), collisions, queries about
@@ -19,7 +16,8 @@ from typing import Annotated, Any
 
 import typer
 
-from pivot_nav.cli.common import JsonOption, console, exit_on_error, print_json
+from pivot_nav.cli.common import console, exit_on_error, print_json
+from pivot_nav.cli.options import JsonOption, OutOption, examples
 
 __all__ = ["compare", "register"]
 
@@ -48,18 +46,12 @@ def compare(
         list[str] | None,
         typer.Option(help="Label of each run, in order (default: its sim.operator.hand_back)."),
     ] = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Run directory for table.md (default runs/<timestamp>-compare).")
-    ] = None,
+    out: OutOption = None,
     json_out: JsonOption = False,
 ) -> None:
     """Several runs' results side by side (e.g. the two operator hand-back rules).
 
-    Examples:
-
-        pivot compare runs/sim-navigator runs/sim-planner --out runs/handback
-
-        pivot compare runs/A runs/B --label before --label after --json
+    The run directory (--out) gets table.md, which `pivot report` puts on the results page.
     """
     from pivot_nav.sim.evaluation import EvaluationError, format_handback_table
 
@@ -92,16 +84,25 @@ def _run_dir(out: Path | None) -> Path:
     import sys
 
     from pivot_nav.io.rundir import RunDir, write_provenance
+    from pivot_nav.sim.evaluation import EvaluationError
 
     command = " ".join(shlex.quote(a) for a in ["pivot", *sys.argv[1:]])
     if out is None:
         return RunDir.create("runs", name="compare", command=command).path
+    if out.exists() and not out.is_dir():
+        raise EvaluationError(f"--out {out} is a file; --out names the run directory")
     out.mkdir(parents=True, exist_ok=True)
     (out / "command.txt").write_text(command + "\n", encoding="utf-8")
     write_provenance(out, command)
     return out
 
 
+EXAMPLES = examples(
+    "pivot compare runs/sim-navigator runs/sim-planner --out runs/handback   # then: pivot report ...",
+    "pivot compare runs/A runs/B --label before --label after --json",
+)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``pivot compare`` to the app."""
-    app.command("compare")(compare)
+    app.command("compare", epilog=EXAMPLES)(compare)

@@ -11,9 +11,6 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
-    ConfigOption,
-    JsonOption,
-    SetOption,
     console,
     err_console,
     exit_on_error,
@@ -22,6 +19,7 @@ from pivot_nav.cli.common import (
     parse_floats,
     print_json,
 )
+from pivot_nav.cli.options import ConfigOption, JsonOption, OutOption, SetOption, examples
 
 if TYPE_CHECKING:
     from pivot_nav.costmap import Costmap
@@ -57,28 +55,19 @@ def costmap(
     ] = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Costmap .npz (default: costmap.npz in the run directory).")
+    out: OutOption = None,
+    npz: Annotated[
+        Path | None, typer.Option("--npz", help="Also write the costmap .npz to this file.")
     ] = None,
     png: Annotated[
-        Path | None, typer.Option(help="PNG rendering (default: costmap.png in the run directory).")
-    ] = None,
-    run_dir: Annotated[
-        Path | None, typer.Option("--run-dir", help="Run directory (default runs/<timestamp>-costmap).")
+        Path | None, typer.Option("--png", help="Also write the costmap PNG to this file.")
     ] = None,
     json_out: JsonOption = False,
 ) -> None:
     """Build the geometric costmap (slope, roughness, step, clearance band) of one scan.
 
-    Examples:
-
-        pivot costmap scan.bin --png map.png --json
-
-        pivot costmap drive.mcap --topic /ouster/points --index 10 --pose 0,0,0.95,0,0,0
-
-        pivot costmap scan.pcd --set geometry.resolution=0.1 --set geometry.max_slope_deg=25
-
-        pivot costmap teach/bag --topic /points --index 40 --accumulate 10
+    The run directory (--out) gets costmap.npz, costmap.png, costmap_solid.png and
+    summary.json; --npz and --png copy the map and its picture to files of your naming.
     """
     from pivot_nav.cloud import read_cloud
     from pivot_nav.costmap import render_costmap, render_solid_factor
@@ -88,6 +77,13 @@ def costmap(
     fused: dict[str, Any] = {}
     with exit_on_error(json_out, EXIT_BAD_INPUT):
         cfg = load_cli_config(config, overrides)
+        for flag, dest in (("--npz", npz), ("--png", png)):
+            if dest is not None and dest.is_dir():
+                from pivot_nav.errors import CloudError
+
+                raise CloudError(
+                    f"{flag} {dest} is a directory; {flag} names a file (--out is the run directory)"
+                )
         if accumulate is not None or cloud_path.is_dir():
             if pose_vals is not None:
                 from pivot_nav.errors import CloudError
@@ -108,16 +104,14 @@ def costmap(
                 )
             cloud = read_cloud(cloud_path, topic=topic, index=index)
             cmap = single_scan_map(cloud, pose_vals, cfg.geometry, robot=cfg.robot)
+        run = make_run(cfg, "costmap", out)
     with exit_on_error(json_out, EXIT_FAILED):
-        run = make_run(cfg, "costmap", run_dir)
-        npz = cmap.save(out if out is not None else run.file("costmap.npz"))
+        npz_path = cmap.save(run.file("costmap.npz"))
         what = f"{fused['scans']} scans fused" if fused else "geometric costmap"
         png_path = render_costmap(
-            cmap,
-            png if png is not None else run.file("costmap.png"),
-            title=f"{what}: {cloud_path.name}",
-            robot_xy=_sensor_xy(cmap),
+            cmap, run.file("costmap.png"), title=f"{what}: {cloud_path.name}", robot_xy=_sensor_xy(cmap)
         )
+        copies = _copy_to([(npz_path, npz), (png_path, png)])
         solid_png = render_solid_factor(
             cmap,
             Path(png_path).with_name(Path(png_path).stem + "_solid.png"),
@@ -136,9 +130,10 @@ def costmap(
         # Per stage; in a fresh process the first call also loads the compiled kernels.
         "stages_ms": {k: round(float(v), 3) for k, v in cmap.meta.get("stages_ms", {}).items()},
         "cloud": str(cloud_path),
-        "npz": str(npz),
+        "npz": str(npz_path),
         "png": str(png_path),
         "solid_png": str(solid_png),
+        "copies": [str(c) for c in copies],
         "run_dir": str(run.path),
         "warnings": warnings,
     }
@@ -167,7 +162,20 @@ def costmap(
         + (f", {summary['dropped_self']} inside geometry.self_crop" if summary["dropped_self"] else "")
         + f") in {summary['elapsed_ms']:.1f} ms"
     )
-    console.print(f"wrote {npz}, {png_path} and {solid_png}")
+    console.print(f"wrote {npz_path}, {png_path} and {solid_png}" + "".join(f", {c}" for c in copies))
+
+
+def _copy_to(copies: list[tuple[Path, Path | None]]) -> list[Path]:
+    """Copy each written file to the path the user named for it (``--npz``, ``--png``)."""
+    import shutil
+
+    done = []
+    for src, dest in copies:
+        if dest is not None:
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dest)
+            done.append(dest)
+    return done
 
 
 def _fused(
@@ -258,6 +266,13 @@ def _sensor_xy(cmap: Costmap) -> tuple[float, float]:
     return (0.5 * (x0 + x1), 0.5 * (y0 + y1))
 
 
+EXAMPLES = examples(
+    "pivot costmap scan.pcd --json                      # one scan: npz, PNG, summary in runs/",
+    "pivot costmap drive.mcap --topic /ouster/points --index 10 --pose 0,0,0.95,0,0,0 --out runs/map",
+    "pivot costmap teach/bag --index 40 --accumulate 10 --npz map.npz   # a bag's last 10 scans fused",
+)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``pivot costmap`` to the app."""
-    app.command("costmap")(costmap)
+    app.command("costmap", epilog=EXAMPLES)(costmap)

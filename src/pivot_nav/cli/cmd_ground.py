@@ -1,14 +1,8 @@
 """``pivot ground``: physical metrics, correlations, weights and figures from robot logs.
 
-Examples::
-
-    pivot ground drive/                                  # ROS 2 bag, topics found automatically
-    pivot ground test1.bag --window 2.0 --band 1,15 --json
-    pivot ground drive/ --topics battery=/bms,cmd=/cmd_vel --predictions preds.csv --out grounding/
-    pivot ground new_drive/ --calibration grounding/calibration.yaml   # reuse scalers and weights
-    pivot ground imu.csv battery.csv odom.csv cmd.csv     # CSV/Parquet logs
-    pivot ground day1/*.mcap --workers 2                  # one Dask task per bag, merged
-    pivot ground sim_drive/ --time-source bag             # log time on every topic
+Inputs are ROS 1 / ROS 2 bags (topics found automatically, ``--topics`` to name them) or
+CSV/Parquet logs; ``--calibration`` reuses the scalers and weights of an earlier grounding.
+The examples are in ``EXAMPLES`` (the end of ``pivot ground --help``).
 """
 
 from __future__ import annotations
@@ -19,9 +13,6 @@ from typing import Annotated, Any
 import typer
 
 from pivot_nav.cli.common import (
-    ConfigOption,
-    JsonOption,
-    SetOption,
     console,
     err_console,
     exit_on_error,
@@ -30,6 +21,16 @@ from pivot_nav.cli.common import (
     parse_floats,
     print_json,
     print_thresholds,
+)
+from pivot_nav.cli.options import (
+    ConfigOption,
+    JsonOption,
+    OutOption,
+    SchedulerOption,
+    SetOption,
+    TimeSourceOption,
+    WorkersOption,
+    examples,
 )
 
 __all__ = ["register"]
@@ -71,22 +72,20 @@ def ground_cmd(
     costmap: Annotated[
         list[Path] | None, typer.Option("--costmap", help="Costmap .npz for geometry scores (repeatable).")
     ] = None,
-    time_source: Annotated[
-        str | None, typer.Option("--time-source", help="header (one clock per bag) or bag (log time).")
-    ] = None,
-    workers: Annotated[
-        int, typer.Option(help="Local Dask cluster of N worker processes (one task per bag).")
-    ] = 0,
-    scheduler: Annotated[str | None, typer.Option(help="Existing Dask scheduler, tcp://HOST:PORT.")] = None,
+    time_source: TimeSourceOption = None,
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the PNG figures.")] = True,
-    out: Annotated[
-        Path | None, typer.Option("--out", help="Output directory (default runs/<time>-ground).")
-    ] = None,
+    out: OutOption = None,
     config: ConfigOption = None,
     set_: SetOption = None,
     json_out: JsonOption = False,
 ) -> None:
-    """Power, vibration and slip per distance window; correlations and weights with predictions."""
+    """Power, vibration and slip per distance window; correlations and weights with predictions.
+
+    The run directory (--out) gets windows.csv, calibration.yaml, summary.json and the figures.
+    With several bags and --workers N (or --scheduler) each bag is one Dask task, merged.
+    """
     from pivot_nav.grounding import Calibration, FilePredictions
     from pivot_nav.grounding.geometry import geometry_from_costmaps
 
@@ -103,11 +102,7 @@ def ground_cmd(
             lo, hi = parse_floats(band, 2, "--band")
             g.band_hz = (lo, hi)
         if time_source is not None:
-            if time_source not in ("header", "bag"):
-                from pivot_nav.errors import ConfigError
-
-                raise ConfigError(f"--time-source must be header or bag, got {time_source!r}")
-            g.time_source = time_source
+            g.time_source = time_source.value
         topic_map = _parse_topics(topics)
         if topic_map:
             g.topics = {**g.topics, **topic_map}
@@ -167,7 +162,7 @@ def _ground(
             f"{len(inputs)} bags but the predictions file {preds.path} has no 'bag' column saying which "
             "drive each row belongs to (pivot calibrate writes one)"
         )
-    if workers or scheduler or len(inputs) > 1:
+    if workers > 1 or scheduler or len(inputs) > 1:
         outcomes = map_bags(MeasureBag(g), inputs, workers=workers, scheduler=scheduler)
     elif json_out:
         from pivot_nav.grounding.fanout import BagOutcome
@@ -304,6 +299,13 @@ def _print_report(s: dict[str, Any]) -> None:
     console.print(f"outputs: {s['out']}")
 
 
+EXAMPLES = examples(
+    "pivot ground drive/ --window 2.0 --band 1,15 --json        # a ROS 2 bag, topics found automatically",
+    "pivot ground drive/ --topics battery=/bms,cmd=/cmd_vel --predictions preds.csv --out grounding/",
+    "pivot ground day1/*.mcap --workers 2                        # one Dask task per bag, merged",
+)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``pivot ground`` to the app."""
-    app.command("ground")(ground_cmd)
+    app.command("ground", epilog=EXAMPLES)(ground_cmd)

@@ -10,9 +10,6 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
-    ConfigOption,
-    JsonOption,
-    SetOption,
     console,
     exit_on_error,
     load_cli_config,
@@ -20,6 +17,7 @@ from pivot_nav.cli.common import (
     parse_floats,
     print_json,
 )
+from pivot_nav.cli.options import ConfigOption, JsonOption, OutOption, SetOption, examples
 
 __all__ = ["plan", "register"]
 
@@ -35,11 +33,10 @@ def plan(
     ] = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
+    out: OutOption = None,
     png: Annotated[
-        Path | None, typer.Option(help="PNG of the costmap with the plan or blocking region.")
-    ] = None,
-    run_dir: Annotated[
-        Path | None, typer.Option("--run-dir", help="Run directory (default runs/<timestamp>-plan).")
+        Path | None,
+        typer.Option("--png", help="Draw the costmap with the plan or blocking region to this PNG."),
     ] = None,
     json_out: JsonOption = False,
 ) -> None:
@@ -48,15 +45,8 @@ def plan(
     The planner first plans the same problem once untimed (``warm_up_ms``), as a running
     navigator is warm, so ``first_solution_ms`` and ``elapsed_ms`` leave out process start-up
     and the loading of compiled kernels. ``source`` says whether BIT* or a fallback found the
-    path. Exit code 0 whether a path exists or not (``status`` says which); 2 for bad input.
-
-    Examples:
-
-        pivot plan map.npz --path taught.csv --start 0,0,0 --json
-
-        pivot plan map.npz --path taught.csv --start 2,0.5,0.1 --budget-ms 100 --png plan.png
-
-        pivot plan map.npz --path taught.csv --start 0,0,0 --set planner.q_max=2.0
+    path. The run directory (--out) gets plan.json. Exit code 0 whether a path exists or not
+    (``status`` says which); 2 for bad input.
     """
     from pivot_nav.costmap import Costmap, render_costmap
     from pivot_nav.planning import CBitStar, NoPath, TaughtPath
@@ -70,8 +60,8 @@ def plan(
         warm = planner.plan(pose, cmap, budget_ms=budget_ms)
         planner.reset()
         result = planner.plan(pose, cmap, budget_ms=budget_ms)
+        run = make_run(cfg, "plan", out)
     with exit_on_error(json_out, EXIT_FAILED):
-        run = make_run(cfg, "plan", run_dir)
         summary: dict[str, Any] = {
             "costmap": str(costmap_path),
             "path_file": str(path),
@@ -135,6 +125,13 @@ def plan(
     console.print(f"run directory {run.path}")
 
 
+EXAMPLES = examples(
+    "pivot plan runs/latest/costmap.npz --path taught.csv --start 0,0,0 --json",
+    "pivot plan map.npz --path taught.csv --start 2,0.5,0.1 --budget-ms 100 --png plan.png --out runs/plan",
+    "pivot plan map.npz --path taught.csv --start 0,0,0 --set planner.q_max=2.0",
+)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``pivot plan`` to the app."""
-    app.command("plan")(plan)
+    app.command("plan", epilog=EXAMPLES)(plan)

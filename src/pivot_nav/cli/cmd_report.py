@@ -1,9 +1,7 @@
 """``pivot report``: the results page, generated from run directories.
 
-    pivot report runs/demo runs/sim-0-9 runs/study-miss --out docs
-    pivot report runs/latest --out site-results --page latest.md --title "Last run"
-
-Each run directory (of ``pivot sim``, ``pivot demo`` or ``pivot study``) becomes a section: its
+Each run directory (of ``pivot sim``, ``pivot demo``, ``pivot study``, ``pivot compare`` or
+``make bench``) becomes a section: its
 title (``title.txt`` in the run directory, else its name), the command and commit it came from,
 its table as written (``table.md``, or ``study.csv``), its figures (copied beside the page) and
 its ``notes.md`` if it has one.
@@ -18,7 +16,8 @@ from typing import Annotated
 
 import typer
 
-from pivot_nav.cli.common import JsonOption, console, exit_on_error, print_json
+from pivot_nav.cli.common import console, exit_on_error, print_json
+from pivot_nav.cli.options import JsonOption, examples
 
 __all__ = ["register", "report"]
 
@@ -37,11 +36,7 @@ def report(
 ) -> None:
     """Write a Markdown results page from run directories: tables as the runs wrote them.
 
-    Examples:
-
-        pivot report runs/20261224-150000-sim --out docs
-
-        pivot report runs/demo runs/study --out docs --page results.md --intro docs/results.intro.md
+    --out is the directory the page goes to (docs/ for the user's guide), --page its file name.
     """
     from pivot_nav.io.report import ReportError, write_report
 
@@ -59,6 +54,14 @@ def report(
     console.print(f"results page: {path} ({len(runs)} run(s))")
 
 
+EXAMPLES = examples(
+    "pivot report runs/demo runs/sim-0-9 runs/sweep --out docs --intro docs/results.intro.md",
+    'pivot report runs/latest --out site-results --page latest.md --title "Last run"',
+    "pivot report runs/bench-20270101-120000 --out docs --page benchmarks.md --title Benchmarks "
+    "--intro docs/benchmarks.intro.md",
+)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``pivot report`` to the app."""
-    app.command("report")(report)
+    app.command("report", epilog=EXAMPLES)(report)

@@ -14,9 +14,6 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
-    ConfigOption,
-    JsonOption,
-    SetOption,
     console,
     err_console,
     exit_on_error,
@@ -24,13 +21,43 @@ from pivot_nav.cli.common import (
     make_run,
     print_json,
 )
+from pivot_nav.cli.options import (
+    AssessorOption,
+    ConfigOption,
+    JsonOption,
+    OutOption,
+    Scene,
+    SeedOption,
+    SetOption,
+    examples,
+    resolve_seed,
+)
 
 __all__ = ["register", "ros_app"]
+
+_RUN_EXAMPLES = examples(
+    "pivot ros run --config robot.yaml --taught-path taught.csv",
+    "pivot ros run --taught-path taught.csv --ros-args -r points:=/ouster/points -p use_sim_time:=true",
+    "pivot ros run --assessor sim --scene grass --seed 1 --ros-args -p use_sim_time:=true",
+)
+_TEACH_EXAMPLES = examples(
+    "pivot ros teach --out runs/teach        # writes runs/teach/taught_path.csv",
+    "pivot ros teach --path-csv taught.csv --step 0.5 --ros-args -r odom:=/warthog/odom",
+)
+_SIM_EXAMPLES = examples(
+    "pivot ros sim --scene grass --seed 1",
+    "pivot ros sim --scene hedge-manikin --set ros.sim_rate=2 --json",
+)
 
 ros_app = typer.Typer(
     name="ros",
     help="ROS 2: run PIVOT on a robot, record a taught path, or put the simulator on the bus.",
     no_args_is_help=True,
+    epilog=examples(
+        "pivot ros teach --path-csv taught.csv   # drive the route once",
+        "pivot ros run --taught-path taught.csv  # then let PIVOT repeat it",
+        "pivot ros sim --scene grass             # or put the simulator on the bus",
+    ),
 )
 
 _ROS_CONTEXT = {"allow_extra_args": True, "ignore_unknown_options": True}
@@ -67,7 +94,7 @@ def _ros_args(ctx: typer.Context, extra: list[str] | None) -> list[str]:
     return args
 
 
-@ros_app.command("run", context_settings=_ROS_CONTEXT)
+@ros_app.command("run", context_settings=_ROS_CONTEXT, epilog=_RUN_EXAMPLES)
 def run(
     ctx: typer.Context,
     taught_path: Annotated[
@@ -76,22 +103,17 @@ def run(
             "--taught-path", help="Taught path CSV (x,y); without it the latched taught_path topic."
         ),
     ] = None,
-    assessor: Annotated[
-        str | None, typer.Option(help="Assessor backend (default semantic.assessor): openai, replay, sim.")
-    ] = None,
+    assessor: AssessorOption = None,
     geometry_only: Annotated[bool, typer.Option("--geometry-only", help="No semantic level.")] = False,
     scene: Annotated[
-        str | None,
+        Scene | None,
         typer.Option(
-            help="With --assessor sim: the simulated scene whose ground truth it reads (see ros sim)."
+            "--scene",
+            help="With --assessor sim: the simulated scene whose ground truth it reads (see ros sim).",
         ),
     ] = None,
-    seed: Annotated[
-        int | None, typer.Option(help="With --assessor sim: scene seed (default sim.seed).")
-    ] = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Run directory (default runs/<timestamp>-ros-run).")
-    ] = None,
+    seed: SeedOption = None,
+    out: OutOption = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
     json_out: JsonOption = False,
@@ -99,13 +121,8 @@ def run(
 ) -> None:
     """Start node pivot_navigator: points + odom in; cmd_vel, ~/costmap, ~/plan, ~/regions, ~/events out.
 
-    Examples:
-
-        pivot ros run --config robot.yaml --taught-path taught.csv
-
-        pivot ros run --taught-path taught.csv --ros-args -r points:=/ouster/points -p use_sim_time:=true
-
-        pivot ros run --assessor sim --scene grass --seed 1 --ros-args -p use_sim_time:=true
+    The run directory (--out) gets the config and events.jsonl. With --assessor sim the
+    simulated VLM reads the ground truth of --scene (built from --seed, as `pivot ros sim` does).
     """
     _require_ros()
     args = _ros_args(ctx, ros_args)
@@ -118,7 +135,13 @@ def run(
             from pivot_nav.planning import TaughtPath
 
             path = TaughtPath.from_csv(taught_path)
-        engine = _make_assessor(cfg, assessor, geometry_only=geometry_only, scene=scene, seed=seed)
+        engine = _make_assessor(
+            cfg,
+            None if assessor is None else assessor.value,
+            geometry_only=geometry_only,
+            scene=None if scene is None else scene.value,
+            seed=resolve_seed(seed, cfg.sim.seed),
+        )
         run_dir = make_run(cfg, "ros-run", out)
     if json_out:
         print_json({"run_dir": str(run_dir.path), "node": cfg.ros.node_name, "assessor": _name(engine)})
@@ -146,9 +169,7 @@ def _name(engine: Any) -> str:
     return "none (geometry-only)" if engine is None else str(getattr(engine, "name", type(engine).__name__))
 
 
-def _make_assessor(
-    cfg: Any, name: str | None, *, geometry_only: bool, scene: str | None, seed: int | None
-) -> Any:
+def _make_assessor(cfg: Any, name: str | None, *, geometry_only: bool, scene: str | None, seed: int) -> Any:
     if geometry_only or not cfg.navigation.semantic:
         return None
     from pivot_nav.semantic import make_assessor
@@ -162,15 +183,19 @@ def _make_assessor(
             raise RosError(
                 "--assessor sim reads the ground truth of a simulated scene: give --scene (and --seed)"
             )
-        sc = make_scene(scene, cfg.sim.seed if seed is None else seed, cfg)
+        sc = make_scene(scene, seed, cfg)
         return make_assessor("sim", cfg.semantic, world=sc.world, sim_cfg=cfg.sim, seed=cfg.sim.seed)
     return make_assessor(name, cfg.semantic)
 
 
-@ros_app.command("teach", context_settings=_ROS_CONTEXT)
+@ros_app.command("teach", context_settings=_ROS_CONTEXT, epilog=_TEACH_EXAMPLES)
 def teach(
     ctx: typer.Context,
-    out: Annotated[Path, typer.Option("--out", help="Taught path CSV to write (x,y).")],
+    path_csv: Annotated[
+        Path | None,
+        typer.Option("--path-csv", help="Taught path CSV to write (x,y; default taught_path.csv in --out)."),
+    ] = None,
+    out: OutOption = None,
     step: Annotated[
         float | None, typer.Option(help="Metres between recorded points (default ros.teach_step_m).")
     ] = None,
@@ -181,11 +206,8 @@ def teach(
 ) -> None:
     """Record the taught path from odometry while a person drives; Ctrl-C ends the drive.
 
-    Examples:
-
-        pivot ros teach --out taught.csv
-
-        pivot ros teach --out taught.csv --step 0.5 --ros-args -r odom:=/warthog/odom
+    The run directory (--out) gets the config, taught_path.csv (unless --path-csv names
+    another file) and summary.json; `pivot ros run --taught-path` reads the CSV.
     """
     _require_ros()
     args = _ros_args(ctx, ros_args)
@@ -198,42 +220,49 @@ def teach(
             from pivot_nav.ros import RosError
 
             raise RosError(f"--step must be positive, got {spacing}")
+        if path_csv is not None and path_csv.is_dir():
+            from pivot_nav.ros import RosError
+
+            raise RosError(
+                f"--path-csv {path_csv} is a directory; it names the CSV file (--out is the run directory)"
+            )
+        run_dir = make_run(cfg, "ros-teach", out)
+        csv_path = run_dir.file("taught_path.csv") if path_csv is None else path_csv
     if not json_out:
-        console.print(f"recording odometry every {spacing} m to {out}; Ctrl-C to finish")
+        console.print(f"recording odometry every {spacing} m to {csv_path}; Ctrl-C to finish")
     with exit_on_error(json_out, EXIT_FAILED):
-        rec = run_teach_node(cfg, out=out, step=spacing, ros_args=args)
+        rec = run_teach_node(cfg, out=csv_path, step=spacing, ros_args=args)
     summary = {
-        "out": str(out),
+        "run_dir": str(run_dir.path),
+        "path_csv": str(csv_path),
         "points": len(rec.points),
         "length_m": round(rec.length_m, 3),
         "step_m": spacing,
     }
+    run_dir.write_json("summary.json", summary)
     if json_out:
         print_json(summary)
     else:
-        console.print(f"taught path: {summary['points']} points, {summary['length_m']} m -> {out}")
+        console.print(f"taught path: {summary['points']} points, {summary['length_m']} m -> {csv_path}")
 
 
-@ros_app.command("sim", context_settings=_ROS_CONTEXT)
+@ros_app.command("sim", context_settings=_ROS_CONTEXT, epilog=_SIM_EXAMPLES)
 def sim(
     ctx: typer.Context,
-    segment: Annotated[
-        str,
+    scene: Annotated[
+        Scene,
         typer.Option(
-            "--segment",
             "--scene",
-            help="Scene: a route segment (building, grass, woods, parking-lot, all), hedge-manikin, "
-            "or a test kind (tall-grass, manikin, door, ...).",
+            "--segment",
+            help="Scene: a route segment, hedge-manikin, or a one-feature test stretch.",
         ),
-    ] = "grass",
-    seed: Annotated[int | None, typer.Option(help="Scene and sensor seed (default sim.seed).")] = None,
+    ] = Scene.GRASS,
+    seed: SeedOption = None,
     wait: Annotated[float, typer.Option(help="Seconds to wait for the navigator on the bus.")] = 30.0,
     max_time: Annotated[
         float | None, typer.Option("--max-time", help="Stop after this much simulated time (s).")
     ] = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Run directory (default runs/<timestamp>-ros-sim).")
-    ] = None,
+    out: OutOption = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
     json_out: JsonOption = False,
@@ -241,13 +270,9 @@ def sim(
 ) -> None:
     """Run the simulator as a robot on the bus (points, odom, /clock, imu, battery; cmd_vel in).
 
-    Start the navigator with the same scene for the simulated VLM and simulated time:
-
-        pivot ros run --assessor sim --scene grass --ros-args -p use_sim_time:=true
-
-        pivot ros sim --segment grass
-
-        pivot ros sim --scene hedge-manikin --set ros.sim_rate=2 --json
+    Start the navigator with the same scene for the simulated VLM and simulated time
+    (`pivot ros run --assessor sim --scene grass --ros-args -p use_sim_time:=true`). The run
+    directory (--out) gets the config and summary.json.
     """
     _require_ros()
     args = _ros_args(ctx, ros_args)
@@ -256,8 +281,8 @@ def sim(
 
     with exit_on_error(json_out, EXIT_BAD_INPUT):
         cfg = load_cli_config(config, overrides)
-        s = cfg.sim.seed if seed is None else seed
-        scenario = make_scene(segment, s, cfg)
+        s = resolve_seed(seed, cfg.sim.seed)
+        scenario = make_scene(scene.value, s, cfg)
         run_dir = make_run(cfg, "ros-sim", out)
     with exit_on_error(json_out, EXIT_FAILED):
         outcome = run_sim_robot(scenario, cfg, seed=s, ros_args=args, wait_s=wait, max_time_s=max_time)
@@ -267,7 +292,7 @@ def sim(
         print_json(summary)
     else:
         console.print(
-            f"[bold]{segment}[/] (seed {s}): {'completed' if outcome.completed else outcome.reason}, "
+            f"[bold]{scene.value}[/] (seed {s}): {'completed' if outcome.completed else outcome.reason}, "
             f"{outcome.progress_m:.1f}/{outcome.route_m:.1f} m in {outcome.sim_time_s:.1f} s simulated "
             f"({outcome.wall_s:.1f} s wall), {len(outcome.interventions)} interventions, "
             f"{len(outcome.queries)} queries, {outcome.collisions} collisions"

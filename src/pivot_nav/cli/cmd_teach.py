@@ -11,14 +11,22 @@ import typer
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
-    ConfigOption,
-    JsonOption,
-    SetOption,
     console,
     exit_on_error,
     load_cli_config,
     make_run,
     print_json,
+)
+from pivot_nav.cli.options import (
+    ConfigOption,
+    JsonOption,
+    OutOption,
+    SeedOption,
+    SegmentChoice,
+    SegmentOption,
+    SetOption,
+    examples,
+    resolve_seed,
 )
 from pivot_nav.config import PivotConfig
 
@@ -26,13 +34,9 @@ __all__ = ["register", "teach"]
 
 
 def teach(
-    segment: Annotated[
-        str, typer.Option(help="Route segment: building, grass, woods, parking-lot or all.")
-    ] = "all",
-    seed: Annotated[int | None, typer.Option(help="Scenario seed (default sim.seed).")] = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Output directory (default runs/<timestamp>-teach).")
-    ] = None,
+    segment: SegmentOption = SegmentChoice.ALL,
+    seed: SeedOption = None,
+    out: OutOption = None,
     scan_spacing: Annotated[
         float | None,
         typer.Option("--scan-spacing", help="Metres between LiDAR scans (default sim.scan_spacing_m)."),
@@ -56,17 +60,8 @@ def teach(
     and summary.json. With --calibrate, also calibration/ as `pivot calibrate --assessor sim`
     writes it: the simulated VLM asked about every window from the scan taken before it, the
     grounding, and the thresholds of tau by the rule of docs/calibration.md (the simulator's
-    defaults are this on world 90).
-
-    Examples:
-
-        pivot teach --segment grass --seed 1 --out teach/
-
-        pivot teach --segment all --json --set sim.lidar_rings=32 --set sim.lidar_columns=512
-
-        pivot ground teach/bag --predictions teach/predictions.csv
-
-        pivot teach --segment all --seed 90 --calibrate --out runs/thresholds-90
+    defaults are this on world 90). The bag is what `pivot ground` and `pivot calibrate` read:
+    `pivot ground teach/bag --predictions teach/predictions.csv`.
     """
     import json
 
@@ -79,15 +74,15 @@ def teach(
             from pivot_nav.sim.errors import SimError
 
             raise SimError(f"--scan-spacing must be positive, got {scan_spacing}")
-        s = cfg.sim.seed if seed is None else seed
-        scenario = make_route(s, segment, cfg)
-    with exit_on_error(json_out, EXIT_FAILED):
+        s = resolve_seed(seed, cfg.sim.seed)
+        scenario = make_route(s, segment.value, cfg)
         run = make_run(cfg, "teach", out)
         bag = run.path / "bag"
         if bag.exists():
             from pivot_nav.sim.errors import SimError
 
             raise SimError(f"bag output {bag} already exists; choose a new --out")
+    with exit_on_error(json_out, EXIT_FAILED):
         result = run_teach(
             scenario,
             cfg,
@@ -102,7 +97,7 @@ def teach(
             wr.writerow(["x", "y"])
             wr.writerows([(f"{x:.3f}", f"{y:.3f}") for x, y in scenario.taught_path])
         summary = {
-            "segment": segment,
+            "segment": segment.value,
             "seed": s,
             "run_dir": str(run.path),
             "taught_path": str(path_csv),
@@ -121,7 +116,7 @@ def teach(
     if json_out:
         print_json(summary)
         return
-    console.print(f"[bold]teach drive[/] {segment} (seed {s}) -> {bag}")
+    console.print(f"[bold]teach drive[/] {segment.value} (seed {s}) -> {bag}")
     console.print(
         f"  distance {result.distance_m:.1f} m, duration {result.duration_s:.1f} s, scans {result.scans}"
     )
@@ -142,10 +137,17 @@ def _calibrate(cfg: PivotConfig, bag: Path, out: Path, quiet: bool) -> dict[str,
 
     cal_cfg = _sim_defaults(cfg.model_copy(deep=True), [bag])
     cal_dir = make_run(cal_cfg, "calibrate", out)
-    run = _run(calibrate, [bag], TeachSimAssessor(), cal_cfg, 0, None, False, quiet)
+    run = _run(calibrate, [bag], TeachSimAssessor(), cal_cfg, 1, None, False, quiet)
     return write_calibration(cal_dir, run, [bag], assessor="sim")
+
+
+EXAMPLES = examples(
+    "pivot teach --segment grass --seed 1 --out teach/",
+    "pivot teach --json --set sim.lidar_rings=32 --set sim.lidar_columns=512   # a lighter LiDAR",
+    "pivot teach --seed 90 --calibrate --out runs/thresholds-90   # then the thresholds of tau",
+)
 
 
 def register(app: typer.Typer) -> None:
     """Add ``pivot teach`` to the app."""
-    app.command("teach")(teach)
+    app.command("teach", epilog=EXAMPLES)(teach)

@@ -1,8 +1,5 @@
 """``pivot vlm-noise``: the simulated VLM's score noise for a given R^2 over the simulated route.
 
-    pivot vlm-noise                                  # the paper's R^2 over worlds 0-9
-    pivot vlm-noise --r2 0.6,0.5,0.4 --check 10-19   # your VLM's R^2 (from pivot ground)
-
 Asks the simulated VLM about every distance window along the taught path of each world
 (:mod:`pivot_nav.sim.vlm_noise`) and bisects the noise per score until the R^2 of its answers
 against the noise-free scores is the target. Prints the noise, the R^2 it gives on the
@@ -13,22 +10,27 @@ derivation worlds and on ``--check`` worlds, and the same for the configured noi
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from pivot_nav.cli.common import (
     EXIT_BAD_INPUT,
-    ConfigOption,
-    JsonOption,
-    SetOption,
     console,
     exit_on_error,
     load_cli_config,
     make_run,
     parse_floats,
     print_json,
+)
+from pivot_nav.cli.options import (
+    ConfigOption,
+    JsonOption,
+    OutOption,
+    SegmentChoice,
+    SegmentOption,
+    SetOption,
+    examples,
 )
 
 __all__ = ["register", "vlm_noise"]
@@ -43,16 +45,14 @@ def vlm_noise(
         str | None,
         typer.Option(help="Target R^2 of power,vibration,slip (default sim.vlm.score_r2, the paper's)."),
     ] = None,
-    seeds: Annotated[str, typer.Option(help="Worlds the noise is derived over, e.g. 0-9.")] = "0-9",
+    seeds: Annotated[
+        str, typer.Option("--seeds", help="Worlds the noise is derived over, e.g. 0-9 or 0,3,5.")
+    ] = "0-9",
     check: Annotated[
         str | None, typer.Option(help="Worlds to check the derived noise on (e.g. 10-19).")
     ] = None,
-    segment: Annotated[
-        str, typer.Option(help="Route segment: building, grass, woods, parking-lot or all.")
-    ] = "all",
-    out: Annotated[
-        Path | None, typer.Option(help="Output directory (default runs/<timestamp>-vlm-noise).")
-    ] = None,
+    segment: SegmentOption = SegmentChoice.ALL,
+    out: OutOption = None,
     config: ConfigOption = None,
     overrides: SetOption = None,
     json_out: JsonOption = False,
@@ -61,13 +61,9 @@ def vlm_noise(
 
     The R^2 is that of the answers about the route's distance windows (the teach drive's,
     confusions and clipping included) against the noise-free scores, which the simulator's
-    measurements follow closely; set the result as sim.vlm.noise.
-
-    Examples:
-
-        pivot vlm-noise --check 10-19
-
-        pivot vlm-noise --r2 0.6,0.5,0.4 --segment woods --json
+    measurements follow closely; set the result as sim.vlm.noise. The noise is a property of
+    the route's worlds, not of one: it is derived over --seeds (default worlds 0-9, the
+    shipped noise's), and the run directory (--out) gets noise.json.
     """
     import numpy as np
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -86,8 +82,8 @@ def vlm_noise(
             raise SimError(f"--r2 values must lie in (0, 1], got {r2!r}")
         derive = parse_seeds(seeds)
         held = parse_seeds(check) if check is not None else []
-        scenarios = {s: make_route(s, segment, cfg) for s in dict.fromkeys(derive + held)}
-    run = make_run(cfg, "vlm-noise", out)
+        scenarios = {s: make_route(s, segment.value, cfg) for s in dict.fromkeys(derive + held)}
+        run = make_run(cfg, "vlm-noise", out)
     parts: dict[int, RouteParts] = {}
     with Progress(
         TextColumn("[bold]windows[/]"),
@@ -107,7 +103,7 @@ def vlm_noise(
         pool = RouteParts.concat([parts[s] for s in derive])
         if pool.windows < 3:
             raise SimError(
-                f"segment {segment!r} of worlds {seeds} has {pool.windows} windows; need 3 or more"
+                f"segment {segment.value!r} of worlds {seeds} has {pool.windows} windows; need 3 or more"
             )
     rel = cfg.sim.vlm.noise_relative
     sigma = noise_for_r2(pool, target, relative=rel)
@@ -116,7 +112,7 @@ def vlm_noise(
     weights = np.asarray(cfg.semantic.weights, dtype=np.float64)
     weights = weights / weights.sum()
     result: dict[str, Any] = {
-        "segment": segment,
+        "segment": segment.value,
         "target_r2": _r(target),
         "seeds": derive,
         "windows": pool.windows,
@@ -149,7 +145,7 @@ def vlm_noise(
         print_json(result)
         return
     console.print(
-        f"[bold]simulated VLM noise[/] for R^2 {tuple(result['target_r2'])} over {segment} of worlds "
+        f"[bold]simulated VLM noise[/] for R^2 {tuple(result['target_r2'])} over {segment.value} of worlds "
         f"{seeds} ({pool.windows} windows)"
     )
     console.print(
@@ -168,6 +164,12 @@ def vlm_noise(
     console.print(f"  outputs: {run.path}")
 
 
+EXAMPLES = examples(
+    "pivot vlm-noise --check 10-19                   # the paper's R^2 over worlds 0-9, checked on 10-19",
+    "pivot vlm-noise --r2 0.6,0.5,0.4 --segment woods --json   # your VLM's R^2 (from pivot ground)",
+)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``pivot vlm-noise`` to the app."""
-    app.command("vlm-noise")(vlm_noise)
+    app.command("vlm-noise", epilog=EXAMPLES)(vlm_noise)

@@ -66,10 +66,20 @@ def load_cli_config(
 
 
 def make_run(cfg: PivotConfig, name: str, out: Path | None = None) -> RunDir:
-    """Create the run directory (``runs/<timestamp>-name`` or ``out``) with the config used."""
+    """Create the run directory (``runs/<timestamp>-name`` or ``out``) with the config used.
+
+    Raises:
+        ConfigError: ``out`` exists and is not a directory.
+    """
     command = " ".join(shlex.quote(a) for a in ["pivot", *sys.argv[1:]])
     if out is not None:
         out = Path(out)
+        if out.exists() and not out.is_dir():
+            from pivot_nav.errors import ConfigError
+
+            raise ConfigError(
+                f"--out {out} is a file; --out names the run directory (files have options of their own)"
+            )
         out.mkdir(parents=True, exist_ok=True)
         from pivot_nav.config import save_config
 

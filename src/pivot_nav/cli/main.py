@@ -1,16 +1,8 @@
 """The ``pivot`` command: one module per subcommand, registered here.
 
-Examples::
-
-    pivot demo
-    pivot costmap scan.pcd --png map.png --json
-    pivot plan map.npz --path taught.csv --start 0,0,0 --json
-    pivot assess scan.bin --roi "4,-1;7,-1;7,1;4,1" --dry-run --views-dir views/
-    pivot ground drive/ --window 2.0 --predictions preds.csv --out grounding/
-    pivot teach --segment grass --seed 1 --out teach/
-    pivot sim --method both --trials 5 --workers 2
-    pivot compare runs/A runs/B --out runs/handback
-    pivot report runs/demo runs/handback --out docs
+The options several commands share are defined once in :mod:`pivot_nav.cli.options`; every
+command's ``--help`` ends with examples. Benchmarks are not a command: they are a developer
+tool of the source checkout (``make bench``, ``benchmarks/run_all.py``).
 """
 
 from __future__ import annotations
@@ -18,6 +10,8 @@ from __future__ import annotations
 import importlib
 
 import typer
+
+from pivot_nav.cli.options import examples
 
 __all__ = ["app", "build_app", "main"]
 
@@ -27,6 +21,11 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    epilog=examples(
+        "pivot demo                                   # geometry-only vs PIVOT over the simulated route",
+        "pivot costmap scan.pcd --json                # the costmap of one scan",
+        "pivot costmap --help                         # any command: its options and examples",
+    ),
 )
 
 
@@ -49,7 +48,6 @@ _COMMANDS = (
     "study",
     "report",
     "compare",
-    "bench",
     "ros",
 )
 

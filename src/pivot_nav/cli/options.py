@@ -10,6 +10,8 @@ values). The shared meanings:
 - ``--scheduler tcp://HOST:PORT``: an existing Dask cluster instead of a local one.
 - ``--seed S``: one world, scene or trial seed; default ``sim.seed`` of the config.
 - ``--seeds A-B,C``: several world seeds; default: ``--seed`` alone.
+
+Every command's ``--help`` ends with real examples: ``epilog=examples(...)`` at registration.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from pivot_nav.cli.common import ConfigOption, JsonOption, SetOption
 from pivot_nav.sim.kinds import Fault, Method, MethodChoice, Segment, SegmentChoice
 
 __all__ = [
+    "Api",
+    "ApiOption",
     "Assessor",
     "AssessorOption",
     "ConfigOption",
@@ -34,6 +38,8 @@ __all__ = [
     "MethodChoice",
     "MethodOption",
     "OutOption",
+    "Scene",
+    "SceneOption",
     "SchedulerOption",
     "SeedOption",
     "SeedsOption",
@@ -41,7 +47,10 @@ __all__ = [
     "SegmentChoice",
     "SegmentOption",
     "SetOption",
+    "TimeSource",
+    "TimeSourceOption",
     "WorkersOption",
+    "examples",
     "resolve_seed",
 ]
 
@@ -52,6 +61,47 @@ class Assessor(StrEnum):
     OPENAI = "openai"
     REPLAY = "replay"
     SIM = "sim"
+
+
+class Api(StrEnum):
+    """The OpenAI-compatible API an assessor speaks (``semantic.api``)."""
+
+    RESPONSES = "responses"
+    CHAT = "chat"
+
+
+class TimeSource(StrEnum):
+    """Message time of a bag (``grounding.time_source``): header stamps, or log time everywhere."""
+
+    HEADER = "header"
+    BAG = "bag"
+
+
+class Scene(StrEnum):
+    """A simulated scene (``pivot_nav.ros.scene.make_scene``): a route segment, ``hedge-manikin``,
+    or a one-feature test stretch (``pivot_nav.sim.scenario.TEST_KINDS``)."""
+
+    ALL = "all"
+    BUILDING = "building"
+    GRASS = "grass"
+    WOODS = "woods"
+    PARKING_LOT = "parking-lot"
+    HEDGE_MANIKIN = "hedge-manikin"
+    TALL_GRASS = "tall-grass"
+    DOOR = "door"
+    BRANCH = "branch"
+    ASPHALT = "asphalt"
+    BRUSH = "brush"
+    WALL = "wall"
+    MANIKIN = "manikin"
+    MUD = "mud"
+    GRAVEL = "gravel"
+    SNOW = "snow"
+    SHORT_GRASS = "short-grass"
+    LEAF_LITTER = "leaf-litter"
+    CONCRETE = "concrete"
+    MIXED = "mixed"
+    ROCK_IN_GRASS = "rock-in-grass"
 
 
 OutOption = Annotated[
@@ -90,6 +140,33 @@ AssessorOption = Annotated[
 FaultOption = Annotated[
     Fault | None, typer.Option("--fault", help="Fault injected into the VLM endpoint (none by default).")
 ]
+ApiOption = Annotated[
+    Api | None, typer.Option("--api", help="API of the endpoint (default semantic.api of the config).")
+]
+TimeSourceOption = Annotated[
+    TimeSource | None,
+    typer.Option(
+        "--time-source",
+        help="Message time: header (one clock per bag) or bag (log time) (default grounding.time_source).",
+    ),
+]
+SceneOption = Annotated[
+    Scene | None,
+    typer.Option("--scene", help="Simulated scene: a route segment, hedge-manikin or a test stretch."),
+]
+
+
+def examples(*lines: str) -> str:
+    """The ``Examples`` block a command's ``--help`` ends with (typer's ``epilog``).
+
+    Each line is one command as a user types it; a ``# comment`` after it says what it does.
+    """
+    import re
+
+    from rich.markup import escape
+
+    body = "\n".join(escape(re.sub(r"\s+#", "   #", line.strip())) for line in lines)
+    return f"Examples:\n\n{body}"
 
 
 def resolve_seed(seed: int | None, config_seed: int) -> int:

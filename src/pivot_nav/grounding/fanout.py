@@ -1,8 +1,9 @@
 """One task per bag, in this process or on a Dask cluster; failures are named, the rest still count.
 
 ``map_bags(fn, bags)`` calls ``fn(bag)`` for every bag and returns, in input order, its result
-or a :class:`BagFailure` (the exception's type and message). With ``workers=N`` a local
-``dask.distributed`` cluster of N single-threaded worker processes on 127.0.0.1 runs the tasks;
+or a :class:`BagFailure` (the exception's type and message). ``workers=1`` (the default) runs
+them here, one by one; with ``workers=N > 1`` a local ``dask.distributed`` cluster of N
+single-threaded worker processes on 127.0.0.1 runs the tasks;
 with ``scheduler="tcp://HOST:PORT"`` an existing cluster does. ``fn`` must be picklable
 (a module-level function or an instance of a module-level class).
 """
@@ -76,7 +77,7 @@ def map_bags(
     fn: Callable[[Path], T],
     bags: Sequence[str | Path],
     *,
-    workers: int = 0,
+    workers: int = 1,
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[BagOutcome[T]]:
@@ -85,20 +86,22 @@ def map_bags(
     Args:
         fn: the per-bag task (picklable for Dask).
         bags: bag paths.
-        workers: size of a local Dask cluster (0 and no ``scheduler``: run here, one by one).
+        workers: worker processes: 1 (and no ``scheduler``) runs here, one by one; N > 1 a local
+            Dask cluster of N.
         scheduler: address of an existing Dask scheduler (``tcp://HOST:PORT``).
         progress: called as ``progress(done, total)`` as tasks finish.
 
     Raises:
-        ConfigError: Dask is asked for but not installed, or both ``workers`` and ``scheduler``.
+        ConfigError: ``workers`` < 1, Dask is asked for but not installed, or both ``workers`` > 1
+            and ``scheduler``.
     """
     names = [str(b) for b in bags]
     guarded = _Guarded(fn)
-    if workers < 0:
-        raise ConfigError(f"workers must be >= 0, got {workers}")
-    if workers and scheduler:
+    if workers < 1:
+        raise ConfigError(f"workers must be >= 1 (1 runs here), got {workers}")
+    if workers > 1 and scheduler:
         raise ConfigError("give --workers (a local cluster) or --scheduler (an existing one), not both")
-    if not workers and scheduler is None:
+    if workers == 1 and scheduler is None:
         out = []
         for k, b in enumerate(names):
             out.append(guarded(b))
