@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: demo test test-fast lint bench docs docs-serve install ouster lock clean
+.PHONY: demo test test-fast lint bench bench-docs docs docs-serve install ouster lock clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -30,10 +30,14 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
 
-## All benchmarks (numbers printed, nothing asserted).
+## All benchmarks (numbers printed, nothing asserted), into runs/bench-<timestamp>/.
 bench: $(STAMP)
 	$(BIN)/pip install --quiet -c constraints.txt -e '.[bench]'
 	$(BIN)/python benchmarks/run_all.py
+
+## docs/benchmarks.md from the newest runs/bench-*/ (RUN=runs/bench-... for another).
+bench-docs: $(STAMP)
+	$(BIN)/python benchmarks/run_all.py --report docs/benchmarks.md $(if $(RUN),--run $(RUN))
 
 ## The user's guide as a site (site/); fails on a broken link or a bad docstring reference.
 docs: $(STAMP)

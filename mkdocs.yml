@@ -42,6 +42,7 @@ plugins:
 not_in_nav: |
   views/README.md
   results.intro.md
+  benchmarks.intro.md
 nav:
   - Home: index.md
   - Everyday use: usage.md

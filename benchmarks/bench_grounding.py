@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from figures import figure
 from pivot_nav.config import GroundingConfig
 from pivot_nav.grounding import ground, iterate_raw, read_signals
 from pivot_nav.grounding.synthetic import Patch, synthetic_drive, write_signals_bag
@@ -75,6 +76,8 @@ def main() -> None:
             f"bulk read          : {n} msgs in {read_s:.2f} s = {n / read_s / 1e3:.0f} k msg/s, "
             f"{read_s / raw_s:.2f}x raw iteration (target <= 3x) {paths}"
         )
+        figure("bulk read of the hour (1.0 M messages), vs raw iteration", round(read_s / raw_s, 2), "x",
+               target="<= 3x", met=read_s / raw_s <= 3.0, note=f"{read_s:.2f} s")  # fmt: skip
         if not args.no_per_message:
             t = time.perf_counter()
             read_signals(bag, GroundingConfig(bulk_decode=False))
@@ -90,6 +93,8 @@ def main() -> None:
             f"windows + metrics  : {len(res.windows)} windows over {res.windows.total_distance_m:.0f} m "
             f"in {metrics_s:.2f} s (target <= 2 s)"
         )
+        figure(f"windows + metrics of the hour ({len(res.windows)} windows)", round(metrics_s, 2), "s",
+               target="<= 2 s", met=metrics_s <= 2.0)  # fmt: skip
     finally:
         if args.keep is None:
             shutil.rmtree(root, ignore_errors=True)

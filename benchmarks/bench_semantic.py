@@ -28,6 +28,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 
 from fakevlm import FakeVLM, Reply  # noqa: E402
+from figures import figure  # noqa: E402
 
 
 def scan_131k() -> tuple[PointCloud, str]:
@@ -69,10 +70,16 @@ def main() -> None:
         f"min {min(times):.1f} ms over {len(times)} runs, median CPU time {statistics.median(cpu):.1f} ms "
         f"(target median <= 150 ms; wall time grows when other processes share the cores)"
     )
+    med = statistics.median(times)
+    scan = "synthetic scan" if source == "synthetic" else "sample scan"
+    figure(f"five views of a {len(cloud)}-point scan (render + PNG), median", round(med, 1), "ms",
+           target="<= 150 ms", met=med <= 150.0, note=scan)  # fmt: skip
     shapes = [im.shape[:2] for im in req.views.images]
     print(f"image sizes {shapes}, encoded {[len(b) for b in req.views.encoded]} bytes")
     for api in ("responses", "chat"):
-        print(f"request payload ({api}): {req.payload_bytes(api) / 1e6:.3f} MB (target <= 2 MB)")
+        mb = req.payload_bytes(api) / 1e6
+        print(f"request payload ({api}): {mb:.3f} MB (target <= 2 MB)")
+        figure(f"request payload ({api})", round(mb, 3), "MB", target="<= 2 MB", met=mb <= 2.0)
 
     os.environ.setdefault("OPENAI_API_KEY", "sk-benchmark-not-a-real-key")
     small = SemanticConfig(render_width=384, intensity_min_height=128)
@@ -102,6 +109,8 @@ def main() -> None:
         out = assess_batch(assessor, prepared, requests_per_minute=None)
         t_send = time.perf_counter() - t0
         ok = sum(hasattr(r, "power") for r in out)
+        figure("64 queries at concurrency 16, server answering after 200 ms", round(t_send, 2), "s",
+               target="<= 2 s", met=t_send <= 2.0 and ok == 64, note=f"{ok}/64 ok")  # fmt: skip
         print(
             f"batch: 64 queries, concurrency 16, server delay 200 ms: sent and parsed in {t_send:.2f} s "
             f"(target <= 2 s), {ok}/64 ok, server saw {len(vlm.requests)} requests, "
