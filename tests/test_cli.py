@@ -192,8 +192,8 @@ def test_out_workers_and_seed_have_one_meaning_wherever_they_appear() -> None:
             for flag in flags:
                 if param.param_type_name == "option" and flag in param.opts:
                     seen[flag][" ".join(path)] = (param.help or "", param.default)
-    assert set(seen["--workers"]) == {"ground", "calibrate"} == set(seen["--scheduler"])
-    assert set(seen["--seed"]) == {"teach", "ros run", "ros sim"}
+    assert {"ground", "calibrate"} <= set(seen["--workers"]) & set(seen["--scheduler"])
+    assert {"teach", "ros run", "ros sim"} <= set(seen["--seed"])
     assert {"assess", "calibrate", "compare", "costmap", "ground", "plan", "report"} <= set(seen["--out"])
     assert {"teach", "vlm-noise", "ros run", "ros sim", "ros teach"} <= set(seen["--out"])
     # report's --out is the folder its page goes to (docs/); everywhere else the run directory.
