@@ -1,12 +1,14 @@
-"""What the VLM costs in time: geometry-only, PIVOT stop-and-ask and PIVOT with look-ahead queries.
+"""What the VLM costs in time: geometry-only, PIVOT stop-and-ask, look-ahead, and the query economy.
 
-Runs the closed loop over the route (or one segment) three ways on the same world and seeds:
-geometry-only, PIVOT with ``navigation.query_ahead_m=0`` (the paper's stop-and-ask: the robot
-holds for every answer) and PIVOT with the default look-ahead (regions ahead are asked about
-while driving). Prints traversal time, time held waiting for answers (``vlm_wait_s``), time at
-caution speed, queries (and per 100 m), autonomy, interventions (TP/FP), collisions and the
-navigator's tick time p50/p95. Issue target: look-ahead ``vlm_wait_s`` <= 20 % of stop-and-ask,
-autonomy within 2 points, PIVOT false positives unchanged.
+Runs the closed loop over the route (or one segment) four ways on the same world and seeds:
+geometry-only; PIVOT with ``navigation.query_ahead_m=0`` (the paper's stop-and-ask: the robot
+holds for every answer) and PIVOT with look-ahead (regions ahead are asked about while
+driving), both with answer propagation and the descriptor cache off; and PIVOT with the
+defaults (look-ahead, propagation and the cache on: docs/navigation.md, "Asking about a field
+once"). Prints traversal time, time held waiting for answers (``vlm_wait_s``), time at caution
+speed, queries asked (and per 100 m), propagated and reused answers, autonomy, interventions
+(TP/FP), collisions and the navigator's tick time p50/p95. Targets: look-ahead ``vlm_wait_s``
+<= 20 % of stop-and-ask; with propagation and the cache <= 10 % of stop-and-ask.
 
     python benchmarks/bench_vlm_time.py                    # full route, seed 0, 2 workers
     python benchmarks/bench_vlm_time.py --segment grass --trials 2
@@ -23,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from figures import figure  # benchmarks/ is on the path of a script run from it
 from pivot_nav.config import PivotConfig, apply_overrides
 from pivot_nav.config.profiles import profile_overrides
 from pivot_nav.sim.experiment import run_experiment
@@ -34,6 +37,8 @@ def _row(label: str, exp: Any, method: str) -> dict[str, Any]:
     route = comp[0].distance_m
     queries = float(np.mean([c.vlm_queries for c in comp]))
     return {
+        "propagated": float(np.mean([c.vlm_propagated for c in comp])),
+        "reused": float(np.mean([c.vlm_reused for c in comp])),
         "run": label,
         "trials": len(trials),
         "time_min": float(np.mean([c.time_min for c in comp])),
@@ -64,10 +69,12 @@ def main(argv: list[str] | None = None) -> int:
     base = [*profile_overrides("fast"), *args.overrides]
     t0 = time.perf_counter()
     rows = []
+    off = ["navigation.propagate.enabled=false", "semantic.reuse.enabled=false"]
     runs = [
         ("geometry", "geometry", []),
-        ("pivot stop-and-ask", "pivot", ["navigation.query_ahead_m=0"]),
-        ("pivot look-ahead", "pivot", ["navigation.query_ahead_m=15"]),
+        ("pivot stop-and-ask", "pivot", ["navigation.query_ahead_m=0", *off]),
+        ("pivot look-ahead", "pivot", ["navigation.query_ahead_m=15", *off]),
+        ("pivot economy", "pivot", ["navigation.query_ahead_m=15"]),
     ]
     for label, method, extra in runs:
         cfg = apply_overrides(PivotConfig(), [*base, *extra])
@@ -80,16 +87,24 @@ def main(argv: list[str] | None = None) -> int:
             workers=args.workers,
         )
         rows.append(_row(label, exp, method))
-    stop, ahead = rows[1], rows[2]
+    stop, ahead, economy = rows[1], rows[2], rows[3]
     ratio = ahead["vlm_wait_s"] / stop["vlm_wait_s"] if stop["vlm_wait_s"] > 0 else float("nan")
+    eco = economy["vlm_wait_s"] / stop["vlm_wait_s"] if stop["vlm_wait_s"] > 0 else float("nan")
     out = {
         "segment": args.segment,
         "seed": args.seed,
         "rows": rows,
         "wait_ratio": ratio,
+        "economy_wait_ratio": eco,
         "autonomy_delta": ahead["autonomy"] - stop["autonomy"],
         "wall_s": time.perf_counter() - t0,
     }
+    figure("look-ahead wait / stop-and-ask wait", round(ratio, 3), target="<= 0.20", met=ratio <= 0.20)
+    figure("propagation + cache wait / stop-and-ask wait", round(eco, 3), target="<= 0.10", met=eco <= 0.10)
+    for r in rows:
+        figure(f"{r['run']}: queries asked / propagated / reused",
+               f"{r['queries']:.0f} / {r['propagated']:.0f} / {r['reused']:.0f}")  # fmt: skip
+        figure(f"{r['run']}: time", round(r["time_min"], 1), "min")
     if args.json:
         print(json.dumps(out))
         return 0
@@ -98,17 +113,18 @@ def main(argv: list[str] | None = None) -> int:
         f"{out['wall_s']:.0f} s wall"
     )
     head = "run                  time min   wait s caution s  queries  q/100 m  auton %"
-    head += "    int     TP     FP   coll  tick p50 p95 ms"
+    head += "    int     TP     FP   coll  tick p50 p95 ms  propagated reused"
     print(head)
     cols = ("time_min", "vlm_wait_s", "caution_s", "queries", "queries_per_100m", "autonomy")
     cols2 = ("interventions", "tp", "fp", "collisions", "tick_ms_p50", "tick_ms_p95")
     for r in rows:
         first = " ".join(f"{r[k]:8.1f}" for k in cols)
         second = " ".join(f"{r[k]:6.1f}" for k in cols2)
-        print(f"{r['run']:20s} {first} {second}")
+        print(f"{r['run']:20s} {first} {second} {r['propagated']:10.0f} {r['reused']:6.0f}")
     print(
         f"look-ahead wait / stop-and-ask wait = {ratio:.2f} (target <= 0.20); "
-        f"autonomy delta {out['autonomy_delta']:+.1f} points (target within 2)"
+        f"autonomy delta {out['autonomy_delta']:+.1f} points (target within 2); "
+        f"propagation + cache wait / stop-and-ask wait = {eco:.2f} (target <= 0.10)"
     )
     return 0
 
