@@ -39,6 +39,12 @@ def test_a_rock_first_seen_inside_cleared_grass_is_never_driven_over() -> None:
         # asked about, as new solid evidence or as cells beyond what an answer was shown.
         assert all(set(q["evidence"]) >= {"returns", "stopper", "hidden_stoppers"} for q in r.queries)
         assert r.metrics.segments["complete"].vlm_propagated >= 1
+        carried = r.carried_over()  # the records (trials.json) and the route map show them
+        assert (
+            len([c for c in carried if c["kind"] == "propagate"])
+            == r.metrics.segments["complete"].vlm_propagated
+        )
+        assert all(c["class"] in ("clear", "caution") and len(c["centroid"]) == 2 for c in carried)
         rock = [q for q in r.queries if q["evidence"]["stopper"] == "rock"]
         assert all(q["reexamines"] or "solid" in q["why"] or "beyond" in q["why"] for q in rock), rock
 

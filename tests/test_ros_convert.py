@@ -174,6 +174,15 @@ def test_costmap_grid_markers_and_twist() -> None:
     assert clear_all.action == clear_all.DELETEALL
     assert len(line.points) == 4 and (line.color.r, line.color.g) == (1.0, 0.65)
     assert text.text == "r1 caution tau=0.61 P=0.50 V=0.70 S=0.40"
+    # Cells that inherited the answer by propagation, and an answer reused from the cache.
+    Rec.inherited_xy, Rec.resolution = np.array([[2.1, 0.1], [2.3, 0.1], [2.5, 0.1]]), 0.2
+    Rec.reused_from = None
+    clear_all, line, text, cells = regions_to_markers([Rec()], t_ns=0, frame_id="odom").markers
+    assert cells.ns == "pivot_regions_inherited" and len(cells.points) == 3 and cells.type == cells.POINTS
+    assert text.text.endswith("+3 cells inherited")
+    Rec.reused_from, Rec.inherited_xy = ["r4", "r7", "r9"], None
+    (_, _, text) = regions_to_markers([Rec()], t_ns=0, frame_id="odom").markers
+    assert text.text == "r1 caution tau=0.61 reused from r4, r7, r9"
     tw = twist_msg(0.8, -0.2, stamped=True, t_ns=2_000_000_000, frame_id="base_link")
     assert (tw.twist.linear.x, tw.twist.angular.z, tw.header.stamp.sec) == (0.8, -0.2, 2)
 

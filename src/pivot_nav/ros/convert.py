@@ -284,8 +284,10 @@ def regions_to_markers(
 ) -> MarkerArray:
     """One closed line strip per assessed region (coloured clear/caution/no-go) and one text label.
 
-    The label holds the class, tau and the three scores (power, vibration, slip). A DELETEALL
-    marker first clears regions that were forgotten.
+    The label holds the class, tau and the three scores (power, vibration, slip), or the
+    regions a reused answer came from; cells that inherited a region's answer by propagation
+    are a POINTS marker in namespace ``<ns>_inherited``. A DELETEALL marker first clears
+    regions that were forgotten.
     """
     out = MarkerArray()
     clear_all = Marker()
@@ -315,16 +317,34 @@ def regions_to_markers(
         text.color = colour
         text.text = region_label(rec)
         out.markers.append(text)
+        inherited = getattr(rec, "inherited_xy", None)
+        if inherited is not None and len(inherited):
+            # The cells that took this answer by propagation (docs/navigation.md), as squares.
+            cells = Marker()
+            cells.header = line.header
+            cells.ns, cells.id, cells.type, cells.action = f"{ns}_inherited", k, Marker.POINTS, Marker.ADD
+            cells.pose.orientation.w = 1.0
+            res = float(getattr(rec, "resolution", 0.2))
+            cells.scale.x = cells.scale.y = 0.5 * res
+            cells.color = ColorRGBA(r=r, g=g, b=b, a=0.5)
+            xy = np.asarray(inherited, dtype=np.float64).reshape(-1, 2)
+            cells.points = [Point(x=float(x), y=float(y), z=0.03) for x, y in xy]
+            out.markers.append(cells)
     return out
 
 
 def region_label(rec: Any) -> str:
     """The text shown over a region: id, class, tau and the three scores."""
     head = f"{rec.region_id} {rec.cls} tau={float(rec.tau):.2f}"
+    reused = getattr(rec, "reused_from", None)
+    inherited = getattr(rec, "inherited_xy", None)
+    tail = f" +{len(inherited)} cells inherited" if inherited is not None and len(inherited) else ""
+    if reused:
+        return f"{head} reused from {', '.join(reused)}{tail}"
     if rec.scores is None:
         return f"{head} (assessor failed)"
     p, v, s = rec.scores
-    return f"{head} P={p:.2f} V={v:.2f} S={s:.2f}"
+    return f"{head} P={p:.2f} V={v:.2f} S={s:.2f}{tail}"
 
 
 def event_json(obj: dict[str, Any]) -> str:

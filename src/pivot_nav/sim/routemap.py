@@ -195,6 +195,22 @@ def _draw(
                 a[:, 0], a[:, 1], marker="*", ms=15 * marker_scale, mec="black",
                 mfc=CLASS_COLOURS.get(cls, "#7f7f7f"), ls="none", zorder=6,
             )  # fmt: skip
+        # Answers given without a query: inherited by propagation (dots), reused from the
+        # descriptor cache (diamonds), in the colour of their class.
+        carried = trial.carried_over() if hasattr(trial, "carried_over") else []
+        for kind, marker, size in (("propagate", "o", 4), ("cache-hit", "D", 6)):
+            by_cls: dict[str, list[tuple[float, float]]] = {}
+            for c in carried:
+                if c["kind"] == kind and c.get("centroid") is not None:
+                    by_cls.setdefault(str(c["class"]), []).append(
+                        (float(c["centroid"][0]), float(c["centroid"][1]))
+                    )
+            for cls, pts in by_cls.items():
+                a = np.asarray(pts)
+                ax.plot(
+                    a[:, 0], a[:, 1], marker=marker, ms=size * marker_scale, mec="black", mew=0.4,
+                    mfc=CLASS_COLOURS.get(cls, "#7f7f7f"), ls="none", zorder=5, alpha=0.8,
+                )  # fmt: skip
         if not annotate:
             continue
         view = box if box is not None else extent
@@ -288,6 +304,8 @@ def render_route_map(
         Line2D([], [], marker="X", ms=9, ls="none", mec="black", mfc="#d62728", label="Intervention (TP)"),
         Line2D([], [], marker="X", ms=9, ls="none", mec="black", mfc="#ff9896", label="Intervention (FP)"),
         Line2D([], [], marker="P", ms=9, ls="none", mec="black", mfc=COLLISION_COLOUR, label="Collision"),
+        Line2D([], [], marker="o", ms=4, ls="none", mec="black", mfc="white", label="answer inherited"),
+        Line2D([], [], marker="D", ms=6, ls="none", mec="black", mfc="white", label="answer reused (cache)"),
         Line2D([], [], ls="--", color="white", lw=1, label="taught path"),
     ]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, framealpha=0.9)

@@ -139,9 +139,24 @@ class TrialResult:
             "metrics": self.metrics.to_dict(),
             "interventions": [iv.to_dict() for iv in self.interventions],
             "queries": self.queries,
+            "carried_over": self.carried_over(),
             "collisions": self.collisions,
             "bag": self.bag,
         }
+
+    def carried_over(self) -> list[dict[str, Any]]:
+        """Answers given without a query: cells that inherited an answer (``propagate``) and
+        regions answered from the descriptor cache (``cache-hit``), where and with what class."""
+        out = []
+        for e in self.events:
+            if e.get("kind") in ("propagate", "cache-hit"):
+                out.append({
+                    "kind": e["kind"], "t_s": e.get("t_s"), "region_id": e.get("region_id"),
+                    "class": e.get("cls", e.get("class")), "centroid": e.get("centroid"),
+                    "robot_pose": e.get("robot_pose"), "reused_from": e.get("reused_from"),
+                    "why": e.get("why"), "descriptor": e.get("descriptor"),
+                })  # fmt: skip
+        return out
 
 
 # ----------------------------------------------------------------------------- assessors
