@@ -150,23 +150,11 @@ def assess_geometry(
         pts, slot, cells, ground, sensor, cfg.min_obstacle_height, band_top
     )
     t4 = clock()
-    slope, rough, surf, valid = kernels.fit_planes(
-        mom, cells, slot_of, grid.height, grid.width, cfg.plane_window // 2,
-        grid.origin_x - sensor[0], grid.origin_y - sensor[1], grid.resolution,
-        cfg.min_plane_points, cfg.min_plane_spread,
-    )  # fmt: skip
+    planes = fit_cell_planes(mom, cells, slot_of, grid, sensor, cfg)
     t5 = clock()
-    params = np.array(
-        [
-            cfg.min_obstacle_height, cfg.min_band_points, np.deg2rad(cfg.max_slope_deg), cfg.max_step,
-            cfg.max_roughness, cfg.slope_weight, cfg.roughness_weight, cfg.step_weight,
-            cfg.sparse_penalty, cfg.unknown_cost, grid.resolution**2, sensor[2],
-            cfg.slope_support,
-        ]
-    )  # fmt: skip
     n_ground = np.ascontiguousarray(mom[:, 0])
-    cost, lethal, unknown, density, height, slope_l, rough_l, step_l = kernels.fuse_cells(
-        n_ground, band, top, cells, ground, surf, slope, rough, valid, grid.height, grid.width, params
+    cost, lethal, unknown, density, height, slope_l, rough_l, step_l = fuse_cell_layers(
+        n_ground, band, top, cells, ground, planes, grid, sensor, cfg
     )
     t6 = clock()
     costmap = Costmap(
@@ -212,6 +200,55 @@ def assess_geometry(
 
 
 _IDENTITY = np.eye(4)
+
+
+def fit_cell_planes(
+    mom: NDArray[Any],
+    cells: NDArray[Any],
+    slot_of: NDArray[Any],
+    grid: Grid,
+    sensor: NDArray[np.float64],
+    cfg: GeometryConfig,
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """Plane fits of the observed cells from their ground-band moments: (slope, roughness,
+    surface height, valid), as ``kernels.fit_planes`` returns them (the single scan's map and
+    the local map share this step)."""
+    from pivot_nav.terrain import kernels
+
+    return kernels.fit_planes(  # type: ignore[no-any-return]
+        mom, cells, slot_of, grid.height, grid.width, cfg.plane_window // 2,
+        grid.origin_x - sensor[0], grid.origin_y - sensor[1], grid.resolution,
+        cfg.min_plane_points, cfg.min_plane_spread,
+    )  # fmt: skip
+
+
+def fuse_cell_layers(
+    n_ground: NDArray[Any],
+    band: NDArray[Any],
+    top: NDArray[Any],
+    cells: NDArray[Any],
+    ground: NDArray[Any],
+    planes: tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]],
+    grid: Grid,
+    sensor: NDArray[np.float64],
+    cfg: GeometryConfig,
+) -> tuple[NDArray[Any], ...]:
+    """The cost rules: (cost, lethal, unknown, density, height, slope, roughness, step) layers of
+    the grid from the cells' point counts, obstacle tops, ground and plane fits."""
+    from pivot_nav.terrain import kernels
+
+    slope, rough, surf, valid = planes
+    params = np.array(
+        [
+            cfg.min_obstacle_height, cfg.min_band_points, np.deg2rad(cfg.max_slope_deg), cfg.max_step,
+            cfg.max_roughness, cfg.slope_weight, cfg.roughness_weight, cfg.step_weight,
+            cfg.sparse_penalty, cfg.unknown_cost, grid.resolution**2, sensor[2],
+            cfg.slope_support,
+        ]
+    )  # fmt: skip
+    return kernels.fuse_cells(  # type: ignore[no-any-return]
+        n_ground, band, top, cells, ground, surf, slope, rough, valid, grid.height, grid.width, params
+    )
 
 
 @lru_cache(maxsize=1)

@@ -47,7 +47,7 @@ from pivot_nav.cloud import PointCloud
 from pivot_nav.config.geometry import GeometryConfig
 from pivot_nav.config.robot import RobotConfig
 from pivot_nav.costmap import Costmap
-from pivot_nav.terrain.geometry import Grid, pose_matrix, voxel_downsample
+from pivot_nav.terrain.geometry import Grid, fit_cell_planes, fuse_cell_layers, pose_matrix, voxel_downsample
 
 __all__ = ["LocalMap", "single_scan_map"]
 
@@ -252,23 +252,11 @@ class LocalMap:
         t5 = clock()
         mom, band, over, top = kernels.classify_points(pts, slot, cells, ground, sensor, band_lo, band_hi)
         t6 = clock()
-        slope, rough, surf, valid = kernels.fit_planes(
-            mom, cells, slot_of, grid.height, grid.width, cfg.plane_window // 2,
-            grid.origin_x - sensor[0], grid.origin_y - sensor[1], grid.resolution,
-            cfg.min_plane_points, cfg.min_plane_spread,
-        )  # fmt: skip
+        planes = fit_cell_planes(mom, cells, slot_of, grid, sensor, cfg)
         t7 = clock()
-        params = np.array(
-            [
-                cfg.min_obstacle_height, cfg.min_band_points, np.deg2rad(cfg.max_slope_deg), cfg.max_step,
-                cfg.max_roughness, cfg.slope_weight, cfg.roughness_weight, cfg.step_weight,
-                cfg.sparse_penalty, cfg.unknown_cost, grid.resolution**2, sensor[2],
-                cfg.slope_support,
-            ]
-        )  # fmt: skip
         n_ground = np.ascontiguousarray(mom[:, 0])
-        cost, lethal, unknown, density, height, slope_l, rough_l, step_l = kernels.fuse_cells(
-            n_ground, band, top, cells, ground, surf, slope, rough, valid, grid.height, grid.width, params
+        cost, lethal, unknown, density, height, slope_l, rough_l, step_l = fuse_cell_layers(
+            n_ground, band, top, cells, ground, planes, grid, sensor, cfg
         )
         t8 = clock()
         # The obstacle tops the next scan's pass-throughs are judged against.
