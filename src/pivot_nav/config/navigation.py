@@ -53,6 +53,13 @@ class PropagateConfig(Section):
         description="Solid evidence: new cells' 90th-percentile height above the answered region's by "
         "more than this (m); a step the robot cannot climb (geometry.max_step).",
     )
+    relook_m: float | None = Field(
+        None,
+        ge=0,
+        description="Lethal cells an answer covers without having been shown them (inherited or "
+        "reused) are new evidence once the robot is this close (m): asked about with the scan "
+        "of then, as the calibration's answers were (None: calibration.lookahead_m, 6 m).",
+    )
 
 
 class NavigationConfig(Section):

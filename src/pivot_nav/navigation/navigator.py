@@ -195,6 +195,8 @@ class Navigator:
         geometric = self.near.merge(self.costmapper(scan, sensor_pose), sensor_pose)
         step.timings_ms["costmap"] = (time.perf_counter() - t0) * 1e3
         self.memory.forget_out_of_view(geometric)
+        if self.level is not None:
+            self.level.at(pose)
         step.costmap, step.geometric = self._revised(geometric), geometric
         scene = Scene(scan, pose, sensor_pose, p, geometric, t)
         result = self.nominal.next(pose, p, step, keep=self.state is NavState.NOMINAL)  # NOMINAL
@@ -386,6 +388,7 @@ class Navigator:
             clear_cost_scale=self.nav.clear_cost_scale, caution_cost=self.nav.caution_cost,
             reexamine=self.semantic and self.nav.reexamine_cleared,
             reexamine_min_cells=self.nav.reexamine_min_cells,
+            relook=None if self.level is None else self.level.relook,
         )  # fmt: skip
         return out
 

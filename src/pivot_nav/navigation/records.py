@@ -142,6 +142,10 @@ class AssessmentRecord:
         reused_from: for an answer taken from the descriptor cache instead of asked, the regions
             it came from (None for an asked answer).
         inherited_xy: (N, 2) odom centres of the cells that inherited this answer by propagation.
+        inherited_lethal_xy: (N, 2) odom centres of lethal cells this answer covers without its
+            query having shown them (inherited by propagation, or all of a reused answer's):
+            lifted while farther than ``navigation.propagate.relook_m`` from the robot, new
+            evidence once within it.
         propagated: how many times new cells inherited this answer.
         why: why the query was asked (a new region, cells beyond what an answer was shown, new
             solid evidence, ...).
@@ -175,6 +179,7 @@ class AssessmentRecord:
     asked_xy: NDArray[np.float64] | None = None
     reused_from: list[str] | None = None
     inherited_xy: NDArray[np.float64] | None = None
+    inherited_lethal_xy: NDArray[np.float64] | None = None
     propagated: int = 0
     why: str = ""
 

@@ -35,15 +35,32 @@ def near_mask(costmap: Costmap, xy: NDArray[np.float64] | None) -> NDArray[np.bo
     return np.asarray(ndimage.binary_dilation(mask, structure=np.ones((3, 3), bool)), dtype=bool)
 
 
-def fresh_lethal(geometric: Costmap, rec: AssessmentRecord, *, min_cells: int = 1) -> NDArray[np.bool_]:
+def fresh_lethal(
+    geometric: Costmap,
+    rec: AssessmentRecord,
+    *,
+    min_cells: int = 1,
+    relook: tuple[float, float, float] | None = None,
+) -> NDArray[np.bool_]:
     """Lethal cells of ``geometric`` inside a clear or caution region that were not lethal (within
     one cell) on the map its query was asked from: evidence its answer did not see. Only groups
     of at least ``min_cells`` touching cells count (an object, not a stray cell); empty for other
-    classes and for a record without that snapshot."""
+    classes and for a record without that snapshot.
+
+    Lethal cells the answer covers without having been shown them (``inherited_lethal_xy``:
+    propagated or reused) count as seen while farther than ``relook = (x, y, radius)`` from the
+    robot and as new evidence within it; without ``relook`` they count as seen."""
     out = np.zeros(geometric.shape, dtype=bool)
     if rec.cls not in (AssessClass.CLEAR, AssessClass.CAUTION) or rec.lethal_then_xy is None or rec.failed:
         return out
-    out = mask_of(geometric, rec.cells_xy) & geometric.lethal & ~near_mask(geometric, rec.lethal_then_xy)
+    seen = near_mask(geometric, rec.lethal_then_xy)
+    inherited = rec.inherited_lethal_xy
+    if inherited is not None and inherited.shape[0]:
+        if relook is not None:
+            x, y, r = relook
+            inherited = inherited[np.hypot(inherited[:, 0] - x, inherited[:, 1] - y) > r]
+        seen |= near_mask(geometric, inherited)
+    out = mask_of(geometric, rec.cells_xy) & geometric.lethal & ~seen
     return groups_of_at_least(out, min_cells)
 
 
@@ -66,6 +83,7 @@ def revise_costmap(
     caution_cost: float = 0.85,
     reexamine: bool = False,
     reexamine_min_cells: int = 1,
+    relook: tuple[float, float, float] | None = None,
 ) -> tuple[Costmap, NDArray[np.bool_]]:
     """Apply remembered assessments to a geometric costmap (semantic costmap of III-D).
 
@@ -74,8 +92,8 @@ def revise_costmap(
     (never below the geometric cost); no-go -> the geometric lethal cells stay lethal even where
     a milder overlapping assessment would lift them; pending (answer in flight) -> unchanged.
     Unknown cells stay unknown. With ``reexamine``, a clear or caution region leaves alone the
-    lethal cells its answer did not see (:func:`fresh_lethal`): they stay lethal unless another
-    answer, one that saw them, lifts them.
+    lethal cells its answer did not see (:func:`fresh_lethal`, with ``relook``): they stay lethal
+    unless another answer, one that saw them, lifts them.
 
     Returns:
         (revised costmap, caution mask of the grid).
@@ -92,7 +110,7 @@ def revise_costmap(
             continue
         touched = True
         if reexamine and rec.cls in ("clear", "caution"):
-            mask = mask & ~fresh_lethal(geometric, rec, min_cells=reexamine_min_cells)
+            mask = mask & ~fresh_lethal(geometric, rec, min_cells=reexamine_min_cells, relook=relook)
         if rec.cls in ("clear", "caution"):
             clear = rec.cls == "clear"
             c = np.float32(
@@ -126,6 +144,7 @@ def semantic_costmap(
     caution_cost: float = 0.85,
     reexamine: bool = False,
     reexamine_min_cells: int = 1,
+    relook: tuple[float, float, float] | None = None,
 ) -> tuple[Costmap, NDArray[np.bool_] | None, NDArray[np.bool_] | None]:
     """The costmap the navigator plans on: :func:`revise_costmap` of the remembered regions.
 
@@ -157,7 +176,7 @@ def semantic_costmap(
             if not r.pending and not r.failed and r.cls != AssessClass.NO_GO:
                 seen = mask_of(geometric, r.cells_xy)
                 if reexamine:
-                    seen &= ~fresh_lethal(geometric, r, min_cells=reexamine_min_cells)
+                    seen &= ~fresh_lethal(geometric, r, min_cells=reexamine_min_cells, relook=relook)
                 answered |= seen
         pending_mask = pending & geometric.lethal & ~answered
         caution = AssessClass.CAUTION.value

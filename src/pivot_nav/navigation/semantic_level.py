@@ -103,6 +103,14 @@ class SemanticLevel:
             )  # fmt: skip
         self.propagated = 0
         self.reused = 0
+        relook_m = self.prop.relook_m
+        self.relook_m = float(cfg.calibration.lookahead_m if relook_m is None else relook_m)
+        self.relook: tuple[float, float, float] | None = None
+
+    def at(self, pose: Pose2) -> None:
+        """The robot is at ``pose`` this tick: cells answered without being shown lie within
+        ``relook_m`` of it or not (:func:`~pivot_nav.navigation.revision.fresh_lethal`)."""
+        self.relook = (float(pose[0]), float(pose[1]), self.relook_m)
 
     def end_event(self) -> None:
         """A planning failure is over (a plan was found, or a human took over): the next one gets
@@ -293,6 +301,8 @@ class SemanticLevel:
         taken = False
         if fresh is not None:
             why = self._solid(g, rec, fresh)
+            if why is None and self._near_robot(g, fresh):
+                why = f"lethal cells within {self.relook_m:.0f} m that no query was shown"
             if why is not None or not self.prop.enabled:
                 # Lethal cells its answer did not see, and solid: they stay lethal, and the
                 # region as it is now is asked about (one query covers the new cells and what
@@ -392,7 +402,8 @@ class SemanticLevel:
             region_id=f"r{next(self._ids)}", cls=hit.cls, tau=hit.tau, cells_xy=cells_xy,
             resolution=g.resolution, polygon=np.asarray(poly, dtype=np.float64), t_s=scene.t,
             answered_s=scene.t, robot_pose=scene.pose, purpose=purpose,
-            lethal_then_xy=g.cell_to_world(li, lj), descriptor=desc, asked_xy=cells_xy,
+            lethal_then_xy=np.zeros((0, 2)), inherited_lethal_xy=g.cell_to_world(li, lj),
+            descriptor=desc, asked_xy=cells_xy,
             reused_from=hit.reused_from, model="descriptor cache",
             reasoning=f"reused from {', '.join(hit.reused_from)} (descriptor distances "
             f"{', '.join(f'{d:.2f}' for d in hit.distances)})",
@@ -442,6 +453,14 @@ class SemanticLevel:
         return solid_evidence(together, rec.descriptor, solid_margin=self.prop.solid_margin,
                               height_margin_m=self.prop.height_margin_m)  # fmt: skip
 
+    def _near_robot(self, g: Costmap, cells: NDArray[np.bool_]) -> bool:
+        """Whether any of ``cells`` lies within ``relook_m`` of the robot."""
+        if self.relook is None or not cells.any():
+            return False
+        x, y, r = self.relook
+        xy = g.cell_to_world(*np.nonzero(cells))
+        return bool((np.hypot(xy[:, 0] - x, xy[:, 1] - y) <= r).any())
+
     @staticmethod
     def _answered_traversable(rec: AssessmentRecord) -> bool:
         return not rec.pending and not rec.failed and rec.cls in (AssessClass.CLEAR, AssessClass.CAUTION)
@@ -457,9 +476,9 @@ class SemanticLevel:
             self.memory.extend(rec, self.geometry.dilated_xy(g, cells))
         li, lj = np.nonzero(self.geometry.grown(g, cells) & g.lethal)
         lethal = g.cell_to_world(li, lj)
-        rec.lethal_then_xy = (
-            lethal if rec.lethal_then_xy is None else np.concatenate([rec.lethal_then_xy, lethal])
-        )
+        # Lifted while far; new evidence once the robot is within relook_m (fresh_lethal).
+        held = rec.inherited_lethal_xy
+        rec.inherited_lethal_xy = lethal if held is None else np.concatenate([held, lethal])
         rec.inherited_xy = xy if rec.inherited_xy is None else np.concatenate([rec.inherited_xy, xy])
         rec.propagated += 1
         self.propagated += 1
@@ -478,7 +497,7 @@ class SemanticLevel:
         if not self.nav.reexamine_cleared:
             return None
         n_min = self.nav.reexamine_min_cells
-        fresh = fresh_lethal(g, rec, min_cells=n_min) & mask
+        fresh = fresh_lethal(g, rec, min_cells=n_min, relook=self.relook) & mask
         if not fresh.any():
             return None
         for other in self.memory:

@@ -319,6 +319,15 @@ def search_edges(
             continue
         # Connect x below v: a vertex is rewired (its descendants' costs follow), a sample joins.
         if state[x] == 2:
+            # Never below one of its own descendants: costs kept from an earlier map (a tree
+            # reused after the costmap changed) can make a descendant look cheaper, and the
+            # rewiring would close a cycle.
+            a, steps = v, 0
+            while a >= 0 and a != x and steps <= parent.shape[0]:
+                a = parent[a]
+                steps += 1
+            if a == x or steps > parent.shape[0]:
+                continue
             old = parent[x]
             if old >= 0:
                 if prv[x] >= 0:
