@@ -49,8 +49,13 @@ def _box(cm: Costmap, x0: float, x1: float, y0: float = -1.0, y1: float = 1.0) -
 
 
 def _level(*sets: str) -> SemanticLevel:
+    from pivot_nav.navigation.roi import RoiGeometry
+    from pivot_nav.planning import TaughtPath
+
     cfg = apply_overrides(PivotConfig(), list(sets))
-    return SemanticLevel(None, SemanticMemory(reuse_overlap=0.3), None, cfg, lambda *a, **k: None)  # type: ignore[arg-type]
+    path = TaughtPath.from_points(np.column_stack([np.linspace(0.0, 20.0, 81), np.zeros(81)]))
+    geometry = RoiGeometry.from_config(path, cfg)
+    return SemanticLevel(None, SemanticMemory(reuse_overlap=0.3), geometry, cfg, lambda *a, **k: None)  # type: ignore[arg-type]
 
 
 def _answered(cm: Costmap, mask: np.ndarray, cls: str = "caution", tau: float = 0.4) -> AssessmentRecord:
@@ -200,3 +205,32 @@ def test_cache_across_runs_reads_earlier_entries_and_survives_a_torn_line(tmp_pa
     hit = second.lookup(GRASS)
     assert hit is not None and hit.reused_from[0].startswith("day1:")
     assert len(second.entries) == 3
+
+
+def test_cells_answered_without_being_shown_are_new_evidence_within_relook_m() -> None:
+    from pivot_nav.navigation.revision import fresh_lethal, revise_costmap
+
+    cm = _map()
+    shown = _box(cm, 2.0, 6.0)
+    rec = _answered(cm, shown, cls="clear", tau=0.2)
+    inherited = _box(cm, 6.0, 9.0)
+    level = _level()
+    level._inherit(_Scene(cm), rec, inherited, why="test")
+    assert rec.inherited_lethal_xy is not None and len(rec.inherited_lethal_xy) >= int(inherited.sum())
+    # Far from the robot (at x = 0) the inherited cells count as seen and are lifted ...
+    far = (0.0, 0.0, 6.0)
+    assert not fresh_lethal(cm, rec, relook=far).any()
+    assert not revise_costmap(cm, [rec], reexamine=True, relook=far)[0].lethal[inherited].any()
+    # ... within 6 m of the robot (now at x = 4) they are new evidence: lethal until asked about.
+    near = (4.0, 0.0, 6.0)
+    fresh = fresh_lethal(cm, rec, relook=near)
+    xs = cm.cell_to_world(*np.nonzero(fresh))[:, 0]
+    assert fresh.any() and (xs >= 6.0).all() and (xs <= 10.0).all()
+    assert revise_costmap(cm, [rec], reexamine=True, relook=near)[0].lethal[fresh].all()
+    # The cells its own query was shown are never re-asked for being near.
+    assert not (fresh & shown).any()
+
+
+class _Scene:
+    def __init__(self, cm: Costmap) -> None:
+        self.geometric, self.t, self.pose = cm, 0.0, (0.0, 0.0, 0.0)
