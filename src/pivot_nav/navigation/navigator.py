@@ -389,6 +389,7 @@ class Navigator:
             reexamine=self.semantic and self.nav.reexamine_cleared,
             reexamine_min_cells=self.nav.reexamine_min_cells,
             relook=None if self.level is None else self.level.relook,
+            solid_guard=None if self.level is None else self.level.solid_guard,
         )  # fmt: skip
         return out
 

@@ -84,6 +84,7 @@ def revise_costmap(
     reexamine: bool = False,
     reexamine_min_cells: int = 1,
     relook: tuple[float, float, float] | None = None,
+    solid_guard: tuple[float, float] | None = None,
 ) -> tuple[Costmap, NDArray[np.bool_]]:
     """Apply remembered assessments to a geometric costmap (semantic costmap of III-D).
 
@@ -91,7 +92,10 @@ def revise_costmap(
     geometric cost of a non-lethal cell); caution -> lethal off, cost ``max(tau, caution_cost)``
     (never below the geometric cost); no-go -> the geometric lethal cells stay lethal even where
     a milder overlapping assessment would lift them; pending (answer in flight) -> unchanged.
-    Unknown cells stay unknown. With ``reexamine``, a clear or caution region leaves alone the
+    Unknown cells stay unknown. With ``solid_guard = (solid_margin, height_margin_m)`` a clear
+    or caution answer never lifts lethal cells that are solid evidence against its descriptor
+    (:func:`~pivot_nav.navigation.descriptor.solid_cells`). With ``reexamine``, a clear or
+    caution region leaves alone the
     lethal cells its answer did not see (:func:`fresh_lethal`, with ``relook``): they stay lethal
     unless another answer, one that saw them, lifts them.
 
@@ -111,6 +115,16 @@ def revise_costmap(
         touched = True
         if reexamine and rec.cls in ("clear", "caution"):
             mask = mask & ~fresh_lethal(geometric, rec, min_cells=reexamine_min_cells, relook=relook)
+        if solid_guard is not None and rec.cls in ("clear", "caution") and rec.descriptor is not None:
+            # Never lift what shows solid evidence against what the answer was about (a wall
+            # within the ROI margin of a hedge answered caution).
+            from pivot_nav.navigation.descriptor import solid_cells
+
+            margin, height_m = solid_guard
+            mask = mask & ~solid_cells(
+                geometric, mask & geometric.lethal, rec.descriptor, solid_margin=margin,
+                height_margin_m=height_m, min_cells=reexamine_min_cells,
+            )  # fmt: skip
         if rec.cls in ("clear", "caution"):
             clear = rec.cls == "clear"
             c = np.float32(
@@ -145,6 +159,7 @@ def semantic_costmap(
     reexamine: bool = False,
     reexamine_min_cells: int = 1,
     relook: tuple[float, float, float] | None = None,
+    solid_guard: tuple[float, float] | None = None,
 ) -> tuple[Costmap, NDArray[np.bool_] | None, NDArray[np.bool_] | None]:
     """The costmap the navigator plans on: :func:`revise_costmap` of the remembered regions.
 
@@ -183,7 +198,8 @@ def semantic_costmap(
         records = [replace(r, cls=caution, tau=caution_cost) if r.pending else r for r in records]
     out, caution_mask = revise_costmap(
         geometric, records, clear_cost_scale=clear_cost_scale, caution_cost=caution_cost,
-        reexamine=reexamine, reexamine_min_cells=reexamine_min_cells,
+        reexamine=reexamine, reexamine_min_cells=reexamine_min_cells, relook=relook,
+        solid_guard=solid_guard,
     )  # fmt: skip
     return out, (caution_mask if caution_mask.any() else None), pending_mask
 

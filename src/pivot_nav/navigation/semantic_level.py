@@ -106,6 +106,8 @@ class SemanticLevel:
         relook_m = self.prop.relook_m
         self.relook_m = float(cfg.calibration.lookahead_m if relook_m is None else relook_m)
         self.relook: tuple[float, float, float] | None = None
+        #: (solid_margin, height_margin_m): no answer lifts cells of solid evidence against it.
+        self.solid_guard = (self.prop.solid_margin, self.prop.height_margin_m)
 
     def at(self, pose: Pose2) -> None:
         """The robot is at ``pose`` this tick: cells answered without being shown lie within
@@ -189,7 +191,8 @@ class SemanticLevel:
         revised, _ = revise_costmap(
             g, self.memory.records, clear_cost_scale=self.nav.clear_cost_scale,
             caution_cost=self.nav.caution_cost, reexamine=self.nav.reexamine_cleared,
-            reexamine_min_cells=self.nav.reexamine_min_cells,
+            reexamine_min_cells=self.nav.reexamine_min_cells, relook=self.relook,
+            solid_guard=self.solid_guard,
         )  # fmt: skip
         stuck = groups_of_at_least(mask & revised.lethal & g.lethal, self.nav.reexamine_min_cells)
         if not stuck.any():
@@ -300,7 +303,8 @@ class SemanticLevel:
         fresh = self.fresh_evidence(g, rec, mask)
         taken = False
         if fresh is not None:
-            why = self._solid(g, rec, fresh)
+            # Judged over what the answer would lift: the cells and the ROI margin round them.
+            why = self._solid(g, rec, self.geometry.grown(g, fresh))
             if why is None and self._near_robot(g, fresh):
                 why = f"lethal cells within {self.relook_m:.0f} m that no query was shown"
             if why is not None or not self.prop.enabled:
@@ -386,7 +390,8 @@ class SemanticLevel:
         if self.index is None:
             return None
         g = scene.geometric
-        blocking = mask & g.lethal if (mask & g.lethal).any() else mask
+        grown_mask = self.geometry.grown(g, mask)  # what the reused answer would lift
+        blocking = grown_mask & g.lethal if (grown_mask & g.lethal).any() else grown_mask
         desc = region_descriptor(g, self.geometry.grown(g, mask))
         hit = self.index.lookup(desc)
         if hit is None:
@@ -435,7 +440,9 @@ class SemanticLevel:
         desc = region_descriptor(g, cells)
         if descriptor_distance(desc, rec.descriptor, self.scales) > self.prop.max_distance:
             return False
-        return self._solid(g, rec, cells) is None
+        # Solid evidence is judged over what the answer would lift: the cells and the ROI margin
+        # round them (a wall beside a hedge lies within it).
+        return self._solid(g, rec, self.geometry.grown(g, cells)) is None
 
     def _solid(self, g: Costmap, rec: AssessmentRecord, cells: NDArray[np.bool_]) -> str | None:
         """Why ``cells`` hold solid evidence against ``rec``'s answer (None: none)."""
