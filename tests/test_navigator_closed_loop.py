@@ -204,10 +204,12 @@ def test_unknown_method_and_fault(cfg: PivotConfig) -> None:
 
 
 def test_looking_ahead_holds_less_than_stop_and_ask_on_the_same_grass(cfg: PivotConfig) -> None:
-    """The look-ahead's purpose: the robot drives while answers are in flight, safely."""
+    """The look-ahead's purpose: the robot drives while answers are in flight, safely (the
+    look-ahead alone: answer propagation and the descriptor cache off in both runs)."""
     waits = {}
+    economy_off = ["navigation.propagate.enabled=false", "semantic.reuse.enabled=false"]
     for ahead in (0, 15):
-        c = apply_overrides(cfg, [f"navigation.query_ahead_m={ahead}"])
+        c = apply_overrides(cfg, [f"navigation.query_ahead_m={ahead}", *economy_off])
         runs = [run_trial(make_test_scenario("tall-grass", s), "pivot", s, cfg=c) for s in (0, 1)]
         for r in runs:
             m = r.metrics.segments["complete"]

@@ -307,6 +307,8 @@ class SemanticLevel:
             why = self._solid(g, rec, self.geometry.grown(g, fresh))
             if why is None and self._near_robot(g, fresh):
                 why = f"lethal cells within {self.relook_m:.0f} m that no query was shown"
+            if why is None and not self._alike(g, rec, fresh):
+                why = "new lethal cells unlike what the answer was about"
             if why is not None or not self.prop.enabled:
                 # Lethal cells its answer did not see, and solid: they stay lethal, and the
                 # region as it is now is asked about (one query covers the new cells and what
@@ -321,8 +323,8 @@ class SemanticLevel:
         if rec.pending:
             if purpose != "stop" or self.nav.query_ahead_m <= 0 or rec.region_id in self._asked_beside:
                 return False, None
-            if self.prop.enabled:
-                return False, None  # its answer, when in, may carry over to them: wait for it
+            if self.prop.enabled and self._alike(g, rec, new):
+                return False, None  # they look like it: its answer, when in, carries over
             # Looking ahead, cells that block beside or behind a region still in flight are
             # asked about at once (once per region in flight), not after its answer.
             self._asked_beside.add(rec.region_id)
@@ -437,11 +439,17 @@ class SemanticLevel:
         far, _ = cKDTree(asked).query(xy, k=1)
         if float(np.max(far)) > self.prop.max_m:
             return False
+        return self._alike(g, rec, cells)
+
+    def _alike(self, g: Costmap, rec: AssessmentRecord, cells: NDArray[np.bool_]) -> bool:
+        """Whether ``cells`` look like ``rec``'s region: descriptor within
+        ``propagate.max_distance`` and no solid evidence against it, judged over what its answer
+        would lift (the cells and the ROI margin round them: a wall beside a hedge lies within)."""
+        if not isinstance(rec.descriptor, RegionDescriptor) or not cells.any():
+            return False
         desc = region_descriptor(g, cells)
         if descriptor_distance(desc, rec.descriptor, self.scales) > self.prop.max_distance:
             return False
-        # Solid evidence is judged over what the answer would lift: the cells and the ROI margin
-        # round them (a wall beside a hedge lies within it).
         return self._solid(g, rec, self.geometry.grown(g, cells)) is None
 
     def _solid(self, g: Costmap, rec: AssessmentRecord, cells: NDArray[np.bool_]) -> str | None:
