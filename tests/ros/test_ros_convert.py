@@ -14,7 +14,7 @@ from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
 from pivot_nav.errors import CloudError
 
-REPO_SRC = str(__import__("pathlib").Path(__file__).resolve().parents[1] / "src")
+REPO_SRC = str(__import__("pathlib").Path(__file__).resolve().parents[2] / "src")
 
 
 def _no_rclpy(code: str) -> subprocess.CompletedProcess[str]:
