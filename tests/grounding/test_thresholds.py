@@ -238,9 +238,10 @@ def test_cli_ground_writes_thresholds_that_thresholds_from_reads(tmp_path: Path,
 
 def test_the_navigator_classifies_with_the_thresholds_of_the_file(tmp_path: Path) -> None:
     """tau 0.7: caution under the fields' defaults, no-go (a human is asked) under a file's 0.6."""
+    from test_navigator import SCAN, FakeAssessor, FakePath, FakePlanner, FakeTracker, fake_costmapper, pose6
+
     from pivot_nav.navigation import Navigator, NavState
     from pivot_nav.navigation.clock import ManualClock
-    from test_navigator import SCAN, FakeAssessor, FakePath, FakePlanner, FakeTracker, fake_costmapper, pose6
 
     path = _calibration_file(tmp_path, clear=0.3, no_go=0.6)
 

@@ -13,8 +13,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosbus import Bus, next_domain, start_pivot, wait_until
 from test_ros_node import NODE_SET, Feeder, _scene_scan, shut_down
+
+from rosbus import Bus, next_domain, start_pivot, wait_until
 
 
 def _sim_time_node(tmp_path: Path) -> tuple[Bus, Any, Any, Any]:

@@ -18,11 +18,12 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from test_ros_node import MOUNT_X, MOUNT_Z, NODE_SET, Feeder, shut_down
+
 from fakevlm import FakeVLM, Reply
 from pivot_nav.ros.convert import cloud_to_msg
 from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
 from rosbus import Bus, next_domain, start_pivot, wait_until
-from test_ros_node import MOUNT_X, MOUNT_Z, NODE_SET, Feeder, shut_down
 
 KEY = "sk-test-ros-node-key-never-logged"
 LATENCY_S = 5.0
