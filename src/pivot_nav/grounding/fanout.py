@@ -11,14 +11,15 @@ with ``scheduler="tcp://HOST:PORT"`` an existing cluster does. ``fn`` must be pi
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from pivot_nav.errors import ConfigError
 
-__all__ = ["BagFailure", "BagOutcome", "map_bags"]
+__all__ = ["BagFailure", "BagOutcome", "dask_client", "map_bags"]
 
 T = TypeVar("T")
 
@@ -57,7 +58,16 @@ class _Guarded(Generic[T]):
             return BagOutcome(bag, None, BagFailure(bag, type(exc).__name__, str(exc)))
 
 
-def _client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
+@contextmanager
+def dask_client(workers: int, scheduler: str | None) -> Iterator[Any]:
+    """A ``dask.distributed`` client: of an existing cluster (``scheduler``), else of a new local one.
+
+    The local cluster has ``workers`` single-threaded worker processes on 127.0.0.1 and no
+    dashboard; it is closed with the client on exit.
+
+    Raises:
+        ConfigError: dask.distributed is not installed, or no scheduler answers at ``scheduler``.
+    """
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
@@ -65,12 +75,25 @@ def _client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
             "--workers/--scheduler need dask.distributed: pip install 'dask[distributed]'"
         ) from None
     if scheduler is not None:
-        return Client(scheduler, timeout="20s"), None
-    cluster = LocalCluster(
-        n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-        dashboard_address=None, silence_logs=logging.ERROR,
-    )  # fmt: skip
-    return Client(cluster), cluster
+        try:
+            client, cluster = Client(scheduler, timeout="20s"), None
+        except (OSError, ValueError) as exc:
+            raise ConfigError(
+                f"no Dask scheduler answers at {scheduler!r} ({exc}); start one with `dask scheduler` "
+                "and give its address, e.g. tcp://10.0.0.5:8786"
+            ) from None
+    else:
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None, silence_logs=logging.ERROR,
+        )  # fmt: skip
+        client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def map_bags(
@@ -108,8 +131,7 @@ def map_bags(
             if progress is not None:
                 progress(k + 1, len(names))
         return out
-    client, cluster = _client(workers, scheduler)
-    try:
+    with dask_client(workers, scheduler) as client:
         from dask.distributed import as_completed
 
         futures = client.map(guarded, names, pure=False)
@@ -118,7 +140,3 @@ def map_bags(
                 progress(done, len(names))
         results: list[BagOutcome[T]] = client.gather(futures)
         return results
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
