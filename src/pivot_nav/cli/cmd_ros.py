@@ -177,7 +177,7 @@ def _make_assessor(cfg: Any, name: str | None, *, geometry_only: bool, scene: st
     name = name or cfg.semantic.assessor
     if name == "sim":
         from pivot_nav.ros import RosError
-        from pivot_nav.ros.scene import make_scene
+        from pivot_nav.sim.scenario import make_scene
 
         if scene is None:
             raise RosError(
@@ -276,8 +276,8 @@ def sim(
     """
     _require_ros()
     args = _ros_args(ctx, ros_args)
-    from pivot_nav.ros.scene import make_scene
     from pivot_nav.ros.simrobot import run_sim_robot
+    from pivot_nav.sim.scenario import make_scene
 
     with exit_on_error(json_out, EXIT_BAD_INPUT):
         cfg = load_cli_config(config, overrides)

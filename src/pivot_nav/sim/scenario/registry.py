@@ -1,44 +1,48 @@
-"""Simulated scenes for ``pivot ros sim`` and the sim assessor of ``pivot ros run``.
+"""The scene registry: every simulated scene by name, for ``pivot sim``/``study``, ``pivot ros sim``
+and the sim assessor of ``pivot ros run``.
 
-A scene is a route segment of the paper's route (``make_route``), a one-feature test stretch
-(``make_test_scenario``), or ``hedge-manikin``: a short straight stretch with a hedge across
-the path (traversable undergrowth that geometry reads as a wall) and, further on, a manikin on
-the path (a real stopper). Both processes build the same scene from the same name and seed.
+A scene is a route segment of the paper's route or ``all`` of it (:func:`make_route`), a
+one-feature test stretch (:func:`make_test_scenario`), or ``hedge-manikin``: a short straight
+stretch with a hedge across the path (traversable undergrowth that geometry reads as a wall)
+and, further on, a manikin on the path (a real stopper). Every process that names a scene and
+a seed (a Dask worker, the ROS simulator, the ROS node's assessor) builds the same world.
 """
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from pivot_nav.config import PivotConfig
-from pivot_nav.ros import RosError
+from pivot_nav.sim.errors import ScenarioError
+from pivot_nav.sim.kinds import SegmentChoice
+from pivot_nav.sim.materials import MaterialTable
+from pivot_nav.sim.scenario.base import Obstacle, Scenario, Segment
+from pivot_nav.sim.scenario.route import make_route
+from pivot_nav.sim.scenario.scenes import TEST_KINDS, make_test_scenario
+from pivot_nav.sim.world import WorldBuilder, WorldObject
 
-__all__ = ["SCENES", "make_scene"]
+__all__ = ["SCENES", "hedge_manikin", "make_scene"]
 
-#: Scene names besides the route segments and ``make_test_scenario`` kinds.
-SCENES = ("hedge-manikin",)
-_SEGMENTS = ("building", "grass", "woods", "parking-lot", "all")
+SCENES = (*(s.value for s in SegmentChoice), *TEST_KINDS, "hedge-manikin")
+"""Every scene name :func:`make_scene` accepts: the route (``all``) and its segments, the test
+stretches, ``hedge-manikin``."""
 
 
-def make_scene(name: str, seed: int, cfg: PivotConfig | None = None) -> Any:
-    """The ``Scenario`` called ``name`` (segment, test kind or ``hedge-manikin``) for ``seed``.
+def make_scene(name: str, seed: int, cfg: PivotConfig | None = None) -> Scenario:
+    """The scene called ``name`` (route segment, ``all``, test kind or ``hedge-manikin``) for ``seed``.
 
     Raises:
-        RosError: unknown scene name (the message lists the accepted ones).
+        ScenarioError: unknown scene name (the message lists the accepted ones).
     """
-    from pivot_nav.sim.scenario import TEST_KINDS, make_route, make_test_scenario
-
     cfg = cfg or PivotConfig()
-    if name in _SEGMENTS:
-        return make_route(int(seed), name, cfg)
+    name = str(name)
     if name in TEST_KINDS:
         return make_test_scenario(name, int(seed), cfg=cfg)
     if name == "hedge-manikin":
         return hedge_manikin(int(seed), cfg)
-    accepted = ", ".join([*_SEGMENTS, *SCENES, *TEST_KINDS])
-    raise RosError(f"unknown scene {name!r}; accepted: {accepted}")
+    if name in SCENES:
+        return make_route(int(seed), name, cfg)
+    raise ScenarioError(f"unknown scene {name!r}; accepted: {', '.join(SCENES)}")
 
 
 def hedge_manikin(
@@ -48,7 +52,7 @@ def hedge_manikin(
     length: float = 40.0,
     hedge_at: float = 6.0,
     manikin_at: float = 30.0,
-) -> Any:
+) -> Scenario:
     """A straight ``length`` m path along +x: a brush hedge across it, a manikin on it further on.
 
     The hedge starts at ``hedge_at``; the manikin stands at ``manikin_at`` in a 3 m wide
@@ -59,10 +63,6 @@ def hedge_manikin(
     The hedge's depth, height and density are drawn from ``seed`` (2.5-3.5 m deep, 0.7-0.9 m
     tall, density 0.85-1.0), the manikin is the test scenarios' (radius 0.25 m, 1.75 m tall).
     """
-    from pivot_nav.sim.materials import MaterialTable
-    from pivot_nav.sim.scenario import Obstacle, Scenario, Segment
-    from pivot_nav.sim.world import WorldBuilder, WorldObject
-
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1212]))
     mats = MaterialTable.from_config(cfg.sim.materials)
     depth = float(rng.uniform(2.5, 3.5))
