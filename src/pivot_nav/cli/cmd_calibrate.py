@@ -10,7 +10,6 @@ An interrupted run continues where it stopped: answers already in the cache are 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -43,7 +42,7 @@ from pivot_nav.config import PivotConfig
 from pivot_nav.errors import ConfigError
 from pivot_nav.io.rundir import RunDir
 
-__all__ = ["RegistryAssessor", "TeachSimAssessor", "calibrate_cmd", "register", "report", "write_calibration"]
+__all__ = ["RegistryAssessor", "calibrate_cmd", "register", "report", "write_calibration"]
 
 
 class RegistryAssessor:
@@ -57,37 +56,6 @@ class RegistryAssessor:
         from pivot_nav.semantic import make_assessor
 
         return make_assessor(self.name, self.cfg.semantic)
-
-
-class TeachSimAssessor:
-    """The simulated VLM of a drive written by ``pivot teach`` (picklable factory).
-
-    ``pivot teach`` writes ``summary.json`` (segment, seed) and ``config.yaml`` beside its bag;
-    they rebuild the drive's world, which the simulated VLM reads under each ROI.
-    """
-
-    def __call__(self, bag: Path) -> Any:
-        import pivot_nav.sim  # noqa: F401  (registers the "sim" assessor)
-        from pivot_nav.config import load_config
-        from pivot_nav.semantic import make_assessor
-        from pivot_nav.sim.scenario import make_route
-
-        run_dir = Path(bag).resolve().parent
-        summary = run_dir / "summary.json"
-        if not summary.is_file() or not (run_dir / "config.yaml").is_file():
-            raise ConfigError(
-                f"--assessor sim needs the world of the drive: {summary} and config.yaml beside the bag, "
-                "as `pivot teach` writes them; for a real robot's bag use --assessor openai or replay"
-            )
-        info = json.loads(summary.read_text(encoding="utf-8"))
-        if "segment" not in info or "seed" not in info:
-            raise ConfigError(f"{summary} lacks 'segment' and 'seed' (not written by `pivot teach`?)")
-        cfg = load_config(run_dir / "config.yaml")
-        seed = int(info["seed"])
-        world = make_route(seed, str(info["segment"]), cfg).teach_world()
-        return make_assessor(
-            "sim", cfg.semantic, world=world, sim_cfg=cfg.sim, seed=seed, mass=cfg.robot.mass
-        )
 
 
 def _sim_defaults(cfg: PivotConfig, bags: list[Path]) -> PivotConfig:
@@ -137,6 +105,7 @@ def calibrate_cmd(
     """
     from pivot_nav.calibration import calibrate
     from pivot_nav.cli.cmd_assess import _with_options
+    from pivot_nav.sim.teach import TeachSimAssessor
 
     with exit_on_error(json_out, EXIT_BAD_INPUT):
         cfg = load_cli_config(config, set_)

@@ -133,7 +133,8 @@ def teach(
 def _calibrate(cfg: PivotConfig, bag: Path, out: Path, quiet: bool) -> dict[str, Any]:
     """`pivot calibrate BAG --assessor sim --out OUT` on the drive just recorded; its summary."""
     from pivot_nav.calibration import calibrate
-    from pivot_nav.cli.cmd_calibrate import TeachSimAssessor, _run, _sim_defaults, write_calibration
+    from pivot_nav.cli.cmd_calibrate import _run, _sim_defaults, write_calibration
+    from pivot_nav.sim.teach import TeachSimAssessor
 
     cal_cfg = _sim_defaults(cfg.model_copy(deep=True), [bag])
     cal_dir = make_run(cal_cfg, "calibrate", out)

@@ -11,6 +11,7 @@ simulated``; ``simulated`` is 1 on every row).
 from __future__ import annotations
 
 import csv
+import json
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -21,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pivot_nav.config import PivotConfig
+from pivot_nav.errors import ConfigError
 from pivot_nav.sim.env import SimEnvironment
 from pivot_nav.sim.recorder import BagRecorder, MemoryRecorder, Recorder
 from pivot_nav.sim.scenario import Scenario
@@ -29,6 +31,7 @@ from pivot_nav.transforms import pose_to_matrix, to_frame2d
 
 __all__ = [
     "TeachResult",
+    "TeachSimAssessor",
     "WindowScans",
     "follow_path",
     "run_teach",
@@ -368,3 +371,34 @@ def run_teach(
         predictions=preds,
         predictions_path=pred_path,
     )
+
+
+class TeachSimAssessor:
+    """The simulated VLM of a drive written by ``pivot teach`` (picklable factory).
+
+    ``pivot teach`` writes ``summary.json`` (segment, seed) and ``config.yaml`` beside its bag;
+    they rebuild the drive's world, which the simulated VLM reads under each ROI.
+    """
+
+    def __call__(self, bag: Path) -> Any:
+        import pivot_nav.sim  # noqa: F401  (registers the "sim" assessor)
+        from pivot_nav.config import load_config
+        from pivot_nav.semantic import make_assessor
+        from pivot_nav.sim.scenario import make_scene
+
+        run_dir = Path(bag).resolve().parent
+        summary = run_dir / "summary.json"
+        if not summary.is_file() or not (run_dir / "config.yaml").is_file():
+            raise ConfigError(
+                f"--assessor sim needs the world of the drive: {summary} and config.yaml beside the bag, "
+                "as `pivot teach` writes them; for a real robot's bag use --assessor openai or replay"
+            )
+        info = json.loads(summary.read_text(encoding="utf-8"))
+        if "segment" not in info or "seed" not in info:
+            raise ConfigError(f"{summary} lacks 'segment' and 'seed' (not written by `pivot teach`?)")
+        cfg = load_config(run_dir / "config.yaml")
+        seed = int(info["seed"])
+        world = make_scene(str(info["segment"]), seed, cfg).teach_world()
+        return make_assessor(
+            "sim", cfg.semantic, world=world, sim_cfg=cfg.sim, seed=seed, mass=cfg.robot.mass
+        )
