@@ -21,7 +21,7 @@ import time
 
 from pivot_nav.config import PivotConfig, apply_overrides
 from pivot_nav.config.profiles import profile_overrides
-from pivot_nav.sim.experiment import run_experiment
+from pivot_nav.sim.study import StudySpec, run_study
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,11 +35,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     cfg = apply_overrides(PivotConfig(), [*profile_overrides("fast"), *args.overrides])
     cpu0 = time.process_time()
-    exp = run_experiment(cfg, trials=args.trials, seed=args.seed, segment=args.segment, workers=args.workers)
+    spec = StudySpec(seeds=(args.seed,), trials=args.trials, segment=args.segment)
+    res = run_study(cfg, spec, workers=args.workers)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_total = time.process_time() - cpu0 + children.ru_utime + children.ru_stime
     rows = []
-    for t in exp.trials:
+    for t in (r.result for r in res.finished()):
         per_tick = {k: v["total_ms"] / max(t.ticks, 1) for k, v in t.timings.items()}
         rows.append(
             {
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         "segment": args.segment,
         "trials_per_method": args.trials,
         "workers": args.workers,
-        "total_wall_s": round(exp.wall_s, 2),
+        "total_wall_s": round(res.wall_s, 2),
         "total_cpu_s": round(cpu_total, 2),
         "target_s": 60.0 if args.trials == 1 else 300.0,
         "trials": rows,
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(
             f"segment {args.segment}, {args.trials} trial(s) x 2 methods, {args.workers} workers: "
-            f"{exp.wall_s:.1f} s wall (target {out['target_s']:.0f} s), {cpu_total:.1f} s CPU"
+            f"{res.wall_s:.1f} s wall (target {out['target_s']:.0f} s), {cpu_total:.1f} s CPU"
         )
         for r in rows:
             tick = ", ".join(f"{k} {v:.1f}" for k, v in r["per_tick_ms"].items())

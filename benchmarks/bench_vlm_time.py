@@ -28,11 +28,11 @@ import numpy as np
 from figures import figure  # benchmarks/ is on the path of a script run from it
 from pivot_nav.config import PivotConfig, apply_overrides
 from pivot_nav.config.profiles import profile_overrides
-from pivot_nav.sim.experiment import run_experiment
+from pivot_nav.sim.study import StudySpec, run_study
 
 
-def _row(label: str, exp: Any, method: str) -> dict[str, Any]:
-    trials = [t for t in exp.trials if t.method == method]
+def _row(label: str, results: list[Any], method: str) -> dict[str, Any]:
+    trials = [t for t in results if t.method == method]
     comp = [t.metrics.segments["complete"] for t in trials]
     route = comp[0].distance_m
     queries = float(np.mean([c.vlm_queries for c in comp]))
@@ -78,15 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for label, method, extra in runs:
         cfg = apply_overrides(PivotConfig(), [*base, *extra])
-        exp = run_experiment(
-            cfg,
-            methods=[method],
-            trials=args.trials,
-            seed=args.seed,
-            segment=args.segment,
-            workers=args.workers,
-        )
-        rows.append(_row(label, exp, method))
+        spec = StudySpec(seeds=(args.seed,), methods=(method,), trials=args.trials, segment=args.segment)
+        res = run_study(cfg, spec, workers=args.workers)
+        rows.append(_row(label, [r.result for r in res.finished()], method))
     stop, ahead, economy = rows[1], rows[2], rows[3]
     ratio = ahead["vlm_wait_s"] / stop["vlm_wait_s"] if stop["vlm_wait_s"] > 0 else float("nan")
     eco = economy["vlm_wait_s"] / stop["vlm_wait_s"] if stop["vlm_wait_s"] > 0 else float("nan")

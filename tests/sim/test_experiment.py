@@ -1,4 +1,5 @@
-"""Experiments: results.json, table.md and the route map from real trials; the full route (slow)."""
+"""``pivot sim``'s outputs: results.json, table.md, runs.csv and the route map from real trials; the
+full route (slow)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ import pytest
 
 from pivot_nav.config import PivotConfig, apply_overrides
 from pivot_nav.config.profiles import profile_overrides
-from pivot_nav.sim.experiment import ExperimentError, build_scenario, run_experiment, write_outputs
+from pivot_nav.sim.report import write_outputs
+from pivot_nav.sim.runs import StudyError
+from pivot_nav.sim.study import StudySpec, run_study
 
 
 @pytest.fixture(scope="module")
@@ -18,11 +21,11 @@ def cfg() -> PivotConfig:
 
 
 def test_experiment_outputs_on_a_short_scenario(cfg: PivotConfig, tmp_path) -> None:
-    seen: list[tuple[int, float]] = []
-    exp = run_experiment(
-        cfg, trials=1, seed=0, workers=1, test_kind="tall-grass", progress=lambda j, p, n: seen.append((j, p))
+    seen: list[tuple[float, int]] = []
+    res = run_study(
+        cfg, StudySpec(seeds=(0,), segment="tall-grass"), progress=lambda d, n: seen.append((d, n))
     )
-    doc = exp.results
+    doc = res.results()
     assert doc["trials"] == 1 and doc["vlm_queries"] >= 1
     # The results.json shape the issue fixes.
     assert {"route_m", "trials", "vlm_queries", "wall_s", "segments"} <= set(doc)
@@ -41,22 +44,25 @@ def test_experiment_outputs_on_a_short_scenario(cfg: PivotConfig, tmp_path) -> N
         doc["segments"]["complete"]["pivot"]["autonomy_mean"]
         > doc["segments"]["complete"]["geometry"]["autonomy_mean"]
     )
-    assert {j for j, _ in seen} == {0, 1}
-    scenario = build_scenario(seed=0, segment="all", cfg_json=cfg.model_dump_json(), test_kind="tall-grass")
-    paths = write_outputs(tmp_path, exp, scenario)
-    assert json.loads(paths["results"].read_text()) == json.loads(json.dumps(doc))
+    # Runs done of runs in all, growing within a run too (in this process), ending at 2 of 2.
+    done = [d for d, _ in seen]
+    assert done == sorted(done) and seen[-1] == (2, 2) and any(0 < d < 1 for d in done)
+    paths = write_outputs(tmp_path, res)
+    assert json.loads(paths["results"].read_text())["segments"] == json.loads(json.dumps(doc))["segments"]
     table = paths["table"].read_text()
     assert "| tall-grass | 40 | Geometry |" in table and "| Complete Route | 40 | Geometry |" in table
     assert paths["map"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_experiment_rejects_bad_arguments(cfg: PivotConfig) -> None:
-    with pytest.raises(ExperimentError, match="unknown method"):
-        run_experiment(cfg, methods=["lidar"], trials=1)
-    with pytest.raises(ExperimentError, match="segment"):
-        run_experiment(cfg, trials=1, segment="desert")
-    with pytest.raises(ExperimentError, match="trials"):
-        run_experiment(cfg, trials=0)
+def test_experiment_rejects_bad_arguments() -> None:
+    with pytest.raises(StudyError, match="lidar"):
+        StudySpec(methods=("lidar",))
+    with pytest.raises(StudyError, match="segment"):
+        StudySpec(segment="desert")
+    with pytest.raises(StudyError, match="trials"):
+        StudySpec(trials=0)
+    with pytest.raises(StudyError, match="seed"):
+        StudySpec(seeds=())
 
 
 def test_openai_assessor_against_fake_server(cfg: PivotConfig, tmp_path) -> None:
@@ -86,18 +92,19 @@ def test_openai_assessor_against_fake_server(cfg: PivotConfig, tmp_path) -> None
 
 @pytest.mark.slow
 def test_full_route_one_trial_per_method(cfg: PivotConfig) -> None:
-    exp = run_experiment(cfg, trials=1, seed=0, workers=2)
-    seg = exp.results["segments"]
+    res = run_study(cfg, StudySpec(seeds=(0,)), workers=2)
+    doc = res.results()
+    seg = doc["segments"]
     geo, piv = seg["complete"]["geometry"], seg["complete"]["pivot"]
-    assert exp.results["vlm"] == "simulated"
+    assert doc["vlm"] == "simulated"
     assert piv["autonomy_mean"] > geo["autonomy_mean"]
     # Tall grass is traversable: every geometry-only stop in the meadow is a false positive.
     assert seg["grass"]["geometry"]["fp"] > 0 and seg["grass"]["geometry"]["tp"] == 0
     for block in seg.values():
         for m in ("geometry", "pivot"):
             assert block[m]["tp"] + block[m]["fp"] == block[m]["interventions"]
-    for t in exp.trials:
-        assert not any(iv.collision and iv.true_positive for iv in t.interventions)
+    for rec in res.records:
+        assert not any(iv.collision and iv.true_positive for iv in rec.result.interventions)
     # Nothing in the parking lot needs the VLM.
     assert (
         abs(seg["parking-lot"]["geometry"]["autonomy_mean"] - seg["parking-lot"]["pivot"]["autonomy_mean"])
@@ -108,69 +115,41 @@ def test_full_route_one_trial_per_method(cfg: PivotConfig) -> None:
 def test_many_seeds_one_world_each_with_a_csv_of_every_run(cfg: PivotConfig, tmp_path) -> None:
     import csv
 
-    exp = run_experiment(cfg, methods=["geometry"], trials=2, seeds=[3, 5], workers=1, test_kind="door")
-    doc = exp.results
+    res = run_study(cfg, StudySpec(seeds=(3, 5), methods=("geometry",), trials=2, segment="door"))
+    doc = res.results()
     assert doc["seeds"] == [3, 5] and doc["trials"] == 4 and doc["trials_per_seed"] == 2
     assert doc["vlm"] == "none (geometry only)"
     # Where the time went: per trial and per tick, averaged over the four geometry runs.
     comp = doc["compute"]["geometry"]
-    assert comp["trials"] == 4 and comp["ticks_mean"] == np.mean([t.ticks for t in exp.trials])
+    assert comp["trials"] == 4 and comp["ticks_mean"] == np.mean([r.result.ticks for r in res.records])
     assert set(comp["per_tick_ms"]) == {"scan", "costmap", "plan", "views", "assessor", "sim"}
     assert comp["per_tick_ms"]["scan"] > 0 and comp["per_tick_ms"]["views"] == 0
     assert comp["scans_mean"] > 0 and comp["wall_s_mean"] > 0
-    assert [(j["scenario_seed"], j["seed"]) for j in exp.jobs] == [(3, 3), (3, 1003), (5, 5), (5, 1005)]
-    scenario = build_scenario(seed=3, segment="all", cfg_json=cfg.model_dump_json(), test_kind="door")
-    paths = write_outputs(tmp_path, exp, scenario)
+    jobs = [(r.job.world_seed, r.job.env_seed) for r in res.records]
+    assert jobs == [(3, 3), (3, 1003), (5, 5), (5, 1005)]
+    assert [r.result.seed for r in res.records] == [e for _, e in jobs]
+    paths = write_outputs(tmp_path, res)
     with paths["runs"].open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 4 * 2  # four runs, one segment plus the complete route
     assert {(r["seed"], r["trial"]) for r in rows} == {("3", "0"), ("3", "1"), ("5", "0"), ("5", "1")}
     # A closed door is really non-traversable: every geometry takeover there is a TP.
-    assert all(r["tp"] == r["interventions"] and r["fp"] == "0" for r in rows)
+    assert all(r["tp"] == r["interventions"] and r["fp"] == "0" and r["error"] == "" for r in rows)
     assert paths["table"].read_text().startswith("VLM: none (geometry only); world seeds 3, 5;")
-    with pytest.raises(ExperimentError, match="seed"):
-        run_experiment(cfg, seeds=[], trials=1)
 
 
-def test_workers_share_a_built_world_through_the_runs_private_directory(tmp_path, monkeypatch) -> None:
-    import contextlib
-    from pathlib import Path
+def test_jobs_that_differ_only_in_the_vlm_share_a_world_and_two_are_kept(monkeypatch) -> None:
+    import pivot_nav.sim.runs as runs
 
-    import pivot_nav.sim.experiment as ex
-    import pivot_nav.sim.scenario as scenario_pkg
-    from pivot_nav.config import PivotConfig
-
-    cfg_json = PivotConfig().model_dump_json()
-    monkeypatch.setattr(ex, "_SCENARIOS", {})
-    built = ex.build_scenario(seed=4, segment="parking-lot", cfg_json=cfg_json, share_dir=str(tmp_path))
-    files = list(tmp_path.glob("world-*.pkl"))
-    assert len(files) == 1 and not list(tmp_path.glob("*.tmp*"))
-
-    def no_build(*_a, **_k):
-        raise AssertionError("the shared world should have been read, not built")
-
-    # Another worker: nothing cached in its process, the route builder unavailable.
-    monkeypatch.setattr(ex, "_SCENARIOS", {})
-    monkeypatch.setattr(scenario_pkg, "make_route", no_build)
-    read = ex.build_scenario(seed=4, segment="parking-lot", cfg_json=cfg_json, share_dir=str(tmp_path))
-    assert read is not built
-    for k in ("ground_z", "ground_mat", "obj_top", "obj_mat"):
-        np.testing.assert_array_equal(getattr(read.world, k), getattr(built.world, k))
-    assert read.stoppers == built.stoppers and np.array_equal(read.taught_path, built.taught_path)
-    # A damaged file is not trusted: the world is built again.
-    files[0].write_bytes(b"not a pickle")
-    monkeypatch.undo()  # the route builder back
-    monkeypatch.setattr(ex, "_SCENARIOS", {})
-    again = ex.build_scenario(seed=4, segment="parking-lot", cfg_json=cfg_json, share_dir=str(tmp_path))
-    np.testing.assert_array_equal(again.world.obj_mat, built.world.obj_mat)
-    # A run whose jobs each have their own world shares nothing.
-    jobs = [{"scenario_seed": s, "segment": "all"} for s in (0, 1)]
-    with contextlib.ExitStack() as stack:
-        assert ex.share_worlds(jobs, stack) is jobs
-        shared = ex.share_worlds([*jobs, {"scenario_seed": 0, "segment": "all"}], stack)
-        d = shared[0]["share_dir"]
-        assert all(j["share_dir"] == d for j in shared) and Path(d).is_dir()
-    assert not Path(d).exists()
+    monkeypatch.setattr(runs, "_SCENES", {})
+    base = PivotConfig()
+    door = runs.scene_of("door", 0, base)
+    assert runs.scene_of("door", 0, apply_overrides(base, ["sim.vlm.stopper_miss_rate=0.5"])) is door
+    assert runs.scene_of("door", 0, apply_overrides(base, ["semantic.caution_max_tau=0.9"])) is door
+    finer = runs.scene_of("door", 0, apply_overrides(base, ["sim.cell_size=0.2"]))
+    assert finer is not door and finer.world.resolution == pytest.approx(0.2)
+    runs.scene_of("wall", 0, base)  # a third world: the first one built goes
+    assert len(runs._SCENES) == 2 and runs.scene_of("door", 0, base) is not door
 
 
 def test_route_map_labels_the_queries_that_matter_and_keeps_labels_apart() -> None:

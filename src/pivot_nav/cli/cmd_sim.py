@@ -1,24 +1,20 @@
 """``pivot sim``: closed-loop trials of geometry-only vs PIVOT over the simulated route.
 
-Examples::
-
-    pivot sim --method both --trials 5 --workers 2
-    pivot sim --seeds 0-9 --trials 1 --workers 2
-    pivot sim --segment grass --seeds 0-2 --trials 1 --workers 1
-    pivot sim --segment grass --trials 1 --json
-    pivot sim --method pivot --fault vlm-timeout --segment woods
-    pivot sim --assessor openai --set semantic.base_url=http://localhost:8000/v1 --segment grass
-
-``--seeds`` builds one world per seed (``--trials`` repeats on each) and reports mean +- std
-over every run. The run directory gets ``results.json``, ``table.md``, ``runs.csv`` (every run),
-``route_map.png`` (the first world), ``trials.json``, one ROS 2 bag per trial under ``bags/`` and
-the config used; each names the VLM that answered. Closed-loop speed settings (LiDAR
-columns, planner budget, costmap size, recording rates) come from the ``fast`` profile
-(``--profile none`` for the plain defaults); ``--config`` and ``--set`` win.
+``pivot sim`` is ``pivot study`` with no axes: both build a study (:mod:`pivot_nav.sim.study`),
+run it here, on a local Dask cluster (``--workers N``) or on an existing one (``--scheduler``),
+and write its run directory (:mod:`pivot_nav.sim.report`). ``--seeds`` builds one world per seed
+(``--trials`` repeats on each) and reports mean +- std over every run. The run directory gets
+``results.json``, ``table.md``, ``runs.csv`` (every run), ``route_map.png`` (the first world),
+``trials.json``, one ROS 2 bag per trial under ``bags/``, one file per finished run under
+``runs/`` and the config used; each names the VLM that answered. An interrupted run finishes
+with ``--resume RUN_DIR``. Closed-loop speed settings (LiDAR columns, planner budget, costmap
+size, recording rates) come from the ``fast`` profile (``--profile none`` for the plain
+defaults); ``--config`` and ``--set`` win.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -34,13 +30,41 @@ from pivot_nav.cli.common import (
     make_run,
     print_json,
 )
+from pivot_nav.cli.options import (
+    Assessor,
+    ConfigOption,
+    FaultOption,
+    JsonOption,
+    MethodChoice,
+    MethodOption,
+    OutOption,
+    SchedulerOption,
+    SeedOption,
+    SeedsOption,
+    SegmentChoice,
+    SegmentOption,
+    SetOption,
+    WorkersOption,
+    resolve_seed,
+)
 
-__all__ = ["DEFAULT_PROFILE", "ProfileOption", "register", "run_sim_command", "sim"]
+__all__ = [
+    "DEFAULT_PROFILE",
+    "ProfileOption",
+    "ResumeOption",
+    "register",
+    "run_study_command",
+    "sim",
+    "worlds",
+]
 
 #: The profile the simulator's commands run with unless ``--profile`` names another (see
 #: ``pivot_nav/config/profiles/fast.yaml``: settings for speed; the footprint margin the closed
 #: loop needs is the planner's own default).
 DEFAULT_PROFILE = "fast"
+
+#: The study's plan in its run directory: what ``--resume`` runs again.
+PLAN_FILE = "plan.json"
 
 ProfileOption = Annotated[
     str,
@@ -48,160 +72,214 @@ ProfileOption = Annotated[
         "--profile", help="Shipped config profile under --config and --set: fast (for speed) or none."
     ),
 ]
+ResumeOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--resume",
+        help=(
+            "Finish the interrupted run in this run directory: only its missing runs run. Its "
+            "plan and config are read from there; only --workers, --scheduler and --json apply."
+        ),
+    ),
+]
+# The simulator's commands default to the simulated VLM (not the config's semantic.assessor).
+SimAssessorOption = Annotated[
+    Assessor,
+    typer.Option("--assessor", help="PIVOT's assessor backend: sim (the simulated VLM), openai or replay."),
+]
+
+_EPILOG = (
+    "Examples:\n\n"
+    "  pivot sim --segment building --seeds 0-3 --workers 2 --no-bags\n\n"
+    "  pivot sim --seeds 0-9 --scheduler tcp://10.0.0.5:8786 --no-bags\n\n"
+    "  pivot sim --resume runs/20270101-120000-sim --workers 2"
+)
 
 
-def _methods(method: str) -> list[str]:
-    if method == "both":
-        return ["geometry", "pivot"]
-    if method in ("geometry", "pivot"):
-        return [method]
-    err_console.print(f"[red]error:[/] --method must be geometry, pivot or both, got {method!r}")
-    raise typer.Exit(EXIT_BAD_INPUT)
+def worlds(seed: int | None, seeds: str | None, config_seed: int) -> list[int]:
+    """The world seeds of ``--seed`` / ``--seeds`` (default: the config's ``sim.seed``).
+
+    Raises:
+        StudyError: both given, or not a seed list.
+    """
+    from pivot_nav.sim.runs import StudyError
+    from pivot_nav.sim.study import parse_seeds
+
+    if seed is not None and seeds is not None:
+        raise StudyError("give --seed (one world) or --seeds (several), not both")
+    return parse_seeds(seeds) if seeds is not None else [resolve_seed(seed, config_seed)]
 
 
-def run_sim_command(
+def run_study_command(
     *,
     name: str,
-    method: str,
-    trials: int,
-    seed: int,
-    assessor: str,
-    segment: str,
+    spec: Any,
     workers: int,
-    fault: str | None,
+    scheduler: str | None,
     out: Path | None,
+    resume: Path | None,
     json_out: bool,
     config: Path | None,
     overrides: list[str] | None,
-    bags: bool = True,
-    title: str | None = None,
-    seeds: str | None = None,
     profile: str = DEFAULT_PROFILE,
+    title: str | None = None,
 ) -> dict[str, Any]:
-    """Shared body of ``pivot sim`` and ``pivot demo``: run, print, write; returns results.json."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    """The one body of ``pivot sim``, ``pivot study`` and ``pivot demo``: run, write, print.
 
-    from pivot_nav.sim.evaluation import format_table_rich
-    from pivot_nav.sim.experiment import (
-        build_scenario,
-        format_compute,
-        parse_seeds,
-        run_experiment,
-        write_outputs,
-    )
+    ``spec`` is a :class:`~pivot_nav.sim.study.StudySpec`, or a callable of the loaded config
+    that returns one (so that its seeds may default to the config's); ``title`` the table's
+    caption (``{seed}``: the first world seed). Returns what ``--json`` prints:
+    ``results.json`` without axes, ``study.json`` with them.
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    methods = _methods(method)
+    from pivot_nav.config import PivotConfig
+    from pivot_nav.io.rundir import RunDir
+    from pivot_nav.sim.report import write_outputs
+    from pivot_nav.sim.runs import RunStore, StudyError
+    from pivot_nav.sim.study import StudySpec, run_study
+
     with exit_on_error(json_out, code=EXIT_BAD_INPUT):
-        worlds = parse_seeds(seeds) if seeds is not None else [int(seed)]
-    with exit_on_error(json_out):
-        cfg = load_cli_config(config, overrides, profile=profile)
-    run = make_run(cfg, name, out)
-    total = trials * len(methods) * len(worlds)
-    with exit_on_error(json_out, code=EXIT_BAD_INPUT):
-        from pivot_nav.sim.experiment import _validate
-
-        _validate(methods, trials, segment, workers, fault)
+        if resume is not None:
+            if config is not None or overrides:
+                raise StudyError("--resume runs the plan and config of RUN_DIR: give no --config or --set")
+            plan_path = Path(resume) / PLAN_FILE
+            try:
+                plan = json.loads(plan_path.read_text(encoding="utf-8"))
+                cfg = PivotConfig.model_validate(plan["config"])
+                spec = StudySpec.from_dict(plan["spec"])
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise StudyError(
+                    f"{plan_path} is not the plan of a `pivot sim` or `pivot study` run directory ({exc})"
+                ) from None
+            run = RunDir(Path(resume))
+        else:
+            cfg = load_cli_config(config, overrides, profile=profile)
+            spec = spec(cfg) if callable(spec) else spec
+            run = make_run(cfg, name, out)
+            plan = {"command": name, "spec": spec.to_dict(), "config": cfg.model_dump(mode="json")}
+            run.write_json(PLAN_FILE, plan)
     progress = Progress(
-        TextColumn("[bold]{task.description}"),
+        TextColumn(f"[bold]{name}"),
         BarColumn(),
-        TextColumn("{task.completed:.0f}/{task.total:.0f} m"),
+        MofNCompleteColumn(),
+        TextColumn("runs"),
         TimeElapsedColumn(),
         console=err_console,
         disable=json_out,
-        transient=False,
     )
-    tasks: dict[int, Any] = {}
-    labels = [
-        f"{m} #{k}" if len(worlds) == 1 else f"seed {w} {m} #{k}"
-        for w in worlds
-        for k in range(trials)
-        for m in methods
-    ]
+    task = progress.add_task(name, total=None)
 
-    def on_progress(job: int, p: float, length: float) -> None:
-        if job not in tasks:
-            tasks[job] = progress.add_task(labels[job] if job < len(labels) else str(job), total=length)
-        progress.update(tasks[job], completed=min(p, length))
+    def on_progress(done: float, total: int) -> None:
+        progress.update(task, completed=done, total=total)
 
-    with progress, exit_on_error(json_out, code=EXIT_FAILED):
-        exp = run_experiment(
-            cfg,
-            methods=methods,
-            trials=trials,
-            seeds=worlds,
-            segment=segment,
-            assessor=assessor,
-            fault=fault,
-            workers=workers,
-            bag_dir=run.path / "bags" if bags else None,
-            progress=on_progress,
+    store = RunStore(run.path / "runs", cfg)
+    try:
+        with progress, exit_on_error(json_out, code=EXIT_BAD_INPUT):
+            res = run_study(
+                cfg, spec, workers=workers, scheduler=scheduler, progress=on_progress, store=store,
+                bag_dir=run.path / "bags",
+            )  # fmt: skip
+    except KeyboardInterrupt:
+        err_console.print(
+            f"interrupted: the finished runs are in {store.root}; finish with "
+            f"`pivot {name if name != 'demo' else 'sim'} --resume {run.path}`"
         )
-    if total and len(exp.trials) != total:  # pragma: no cover - defensive
-        raise typer.Exit(EXIT_FAILED)
-    scenario = build_scenario(seed=worlds[0], segment=segment, cfg_json=cfg.model_dump_json())
-    paths = write_outputs(run.path, exp, scenario)
+        raise typer.Exit(130) from None
+    with exit_on_error(json_out, code=EXIT_FAILED):
+        paths = write_outputs(run.path, res)
+    doc: dict[str, Any] = json.loads(paths["results" if not res.keys else "json"].read_text(encoding="utf-8"))
     if json_out:
-        print_json(exp.results)
+        print_json(doc)
+        return doc
+    for rec in res.failed:
+        err_console.print(f"[red]run {rec.job.label()} failed:[/] {rec.error}")
+    counts = (
+        f"runs: {res.count('ran')} ran, {res.count('file')} resumed from {store.root.name}/, "
+        f"{res.count('same')} reused, {len(res.failed)} failed"
+    )
+    if not res.keys:
+        _print_sim(res, doc, paths, title, counts, run.path)
     else:
-        where = f"seed {worlds[0]}" if len(worlds) == 1 else f"seeds {seeds} ({len(worlds)} worlds)"
-        caption = title or f"{segment} route, {trials} trial(s) per method and world, {where}"
-        caption += f" — VLM: {exp.vlm}"
-        console.print(format_table_rich(exp.results, title=caption))
-        queries = exp.results["vlm_queries"]
-        console.print(
-            f"VLM queries: {queries}   wall time: {exp.wall_s:.1f} s   "
-            f"run directory: {run.path}   map: {paths['map'].name}   runs: {paths['runs'].name}"
-        )
-        for line in format_compute(exp.results.get("compute", {})):
-            console.print(line)
-    return exp.results
+        _print_study(res, paths, counts, run.path, workers, scheduler)
+    return doc
+
+
+def _print_sim(
+    res: Any, doc: dict[str, Any], paths: dict[str, Path], title: str | None, counts: str, run: Path
+) -> None:
+    from pivot_nav.sim.evaluation import format_table_rich
+    from pivot_nav.sim.report import format_compute
+
+    seeds = res.seeds
+    where = f"seed {seeds[0]}" if len(seeds) == 1 else f"{len(seeds)} worlds (seeds {seeds[0]}-{seeds[-1]})"
+    caption = f"{res.spec.segment} route, {res.trials} trial(s) per method and world, {where}"
+    caption = title.format(seed=seeds[0]) if title else caption
+    console.print(format_table_rich(doc, title=f"{caption} — VLM: {res.vlm}"))
+    console.print(
+        f"VLM queries: {doc['vlm_queries']}   wall time: {res.wall_s:.1f} s   run directory: {run}   "
+        f"map: {paths['map'].name}   runs: {paths['runs'].name}"
+    )
+    console.print(counts)
+    for line in format_compute(doc.get("compute", {})):
+        console.print(line)
+
+
+def _print_study(
+    res: Any, paths: dict[str, Path], counts: str, run: Path, workers: int, scheduler: str | None
+) -> None:
+    where = scheduler if scheduler is not None else f"{workers} worker(s)"
+    console.print(
+        f"study: {len(res.points)} grid point(s) x {len(res.seeds)} world(s) x {res.trials} trial(s), "
+        f"methods {', '.join(res.methods)} — VLM: {res.vlm}; wall time {res.wall_s:.1f} s on {where}"
+    )
+    console.print(f"{counts} (reused: every VLM rate decision of the run comes out the same there)")
+    console.print(
+        f"run directory: {run}   csv: {paths['csv'].name}   figures: {paths['figure'].name}, "
+        f"{paths['tradeoff'].name}"
+    )
 
 
 def sim(
-    method: Annotated[str, typer.Option(help="geometry, pivot or both.")] = "both",
+    method: MethodOption = MethodChoice.BOTH,
     trials: Annotated[
-        int | None, typer.Option(help="Trials per method and world (default 5, or 1 with --seeds).")
+        int | None, typer.Option(min=1, help="Trials per method and world (default 5, or 1 with --seeds).")
     ] = None,
-    seed: Annotated[int, typer.Option(help="World seed (when --seeds is not given).")] = 0,
-    seeds: Annotated[
-        str | None,
-        typer.Option(help="World seeds, one world each: 0-9, 0,3,5-7; trial k on world s: env seed s+1000k."),
-    ] = None,
-    assessor: Annotated[str, typer.Option(help="PIVOT's assessor: sim, openai or replay.")] = "sim",
-    segment: Annotated[str, typer.Option(help="all, building, grass, woods or parking-lot.")] = "all",
-    workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
-    fault: Annotated[
-        str | None, typer.Option(help="Inject an assessor fault: vlm-timeout or vlm-garbage.")
-    ] = None,
-    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>-sim).")] = None,
+    seed: SeedOption = None,
+    seeds: SeedsOption = None,
+    assessor: SimAssessorOption = Assessor.SIM,
+    segment: SegmentOption = SegmentChoice.ALL,
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
+    fault: FaultOption = None,
+    out: OutOption = None,
+    resume: ResumeOption = None,
     no_bags: Annotated[bool, typer.Option("--no-bags", help="Do not write a bag per trial.")] = False,
-    json_out: Annotated[bool, typer.Option("--json", help="Print results.json on stdout.")] = False,
-    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
-    overrides: Annotated[
-        list[str] | None, typer.Option("--set", help="Override section.field=value (repeatable).")
-    ] = None,
+    json_out: JsonOption = False,
+    config: ConfigOption = None,
+    overrides: SetOption = None,
     profile: ProfileOption = DEFAULT_PROFILE,
 ) -> None:
     """Run closed-loop trials of geometry-only vs PIVOT; print the paper's table."""
-    run_sim_command(
-        name="sim",
-        method=method,
-        trials=trials if trials is not None else (5 if seeds is None else 1),
-        seed=seed,
-        assessor=assessor,
-        segment=segment,
-        workers=workers,
-        fault=fault,
-        out=out,
-        json_out=json_out,
-        config=config,
-        overrides=overrides,
-        profile=profile,
-        bags=not no_bags,
-        seeds=seeds,
-    )
+    from pivot_nav.sim.study import StudySpec
+
+    def spec(cfg: Any) -> StudySpec:
+        return StudySpec(
+            seeds=tuple(worlds(seed, seeds, cfg.sim.seed)),
+            methods=tuple(method.methods()),
+            trials=trials if trials is not None else (5 if seeds is None else 1),
+            segment=str(segment),
+            assessor=str(assessor),
+            fault=fault,
+            bags=not no_bags,
+        )
+
+    run_study_command(
+        name="sim", spec=spec, workers=workers, scheduler=scheduler, out=out, resume=resume,
+        json_out=json_out, config=config, overrides=overrides, profile=profile,
+    )  # fmt: skip
 
 
 def register(app: typer.Typer) -> None:
     """Add ``pivot sim``."""
-    app.command("sim")(sim)
+    app.command("sim", epilog=_EPILOG)(sim)

@@ -1,57 +1,66 @@
 """``pivot study``: a sensitivity study of the closed loop over a grid of configuration values.
 
-Examples::
-
-    pivot study --vary sim.vlm.stopper_miss_rate=0,0.05,0.1,0.2 --vary sim.vlm.latency_s=2,4,8 --seeds 0-4
-    pivot study --vary sim.vlm.false_stop_rate=0,0.1 --segment woods --seeds 0-2 --workers 2
-    pivot study --vary semantic.caution_max_tau=0.55,0.65,0.75,0.85 --method pivot --seeds 0-9
-
-Every grid point runs each method on each world seed (``--trials`` times); the run directory gets
-``study.csv`` (mean and std per grid point, method and segment), ``runs.csv`` (every run),
-``study.json``, ``study.png`` (autonomy, interventions TP/FP, collisions and time against each
-varied parameter, one line per method), ``tradeoff.png`` (false stops per run against missed
-stoppers and collisions per run, one point per value: the trade-off a no-go threshold chooses;
-a missed stopper is a query about a stopper answered clear or caution) and the config used.
-A PIVOT run is reused for a grid point whose simulated-VLM rates would take every one of its
-answers the same way (the same deterministic run; ``runs.csv`` column ``same_as``); ``--no-reuse``
-runs every point. Closed-loop speed settings default to the ``fast`` profile (``--profile``);
-``--config`` and ``--set`` win.
+Every grid point runs each method on each world seed (``--trials`` times), in this process, on a
+local Dask cluster (``--workers N``) or on an existing one (``--scheduler tcp://HOST:PORT``); the
+run directory gets ``study.csv`` (mean and std per grid point, method and segment), ``runs.csv``
+(every run), ``study.json``, ``study.png`` (autonomy, interventions TP/FP, collisions and time
+against each varied parameter, one line per method), ``tradeoff.png`` (false stops per run
+against missed stoppers and collisions per run, one point per value: the trade-off a no-go
+threshold chooses; a missed stopper is a query about a stopper answered clear or caution), one
+file per finished run under ``runs/`` and the config used. A PIVOT run is reused for a grid
+point whose simulated-VLM rates would take every one of its answers the same way (the same
+deterministic run; ``runs.csv`` column ``same_as``); ``--no-reuse`` runs every point. An
+interrupted study finishes with ``--resume RUN_DIR``. Closed-loop speed settings default to the
+``fast`` profile (``--profile``); ``--config`` and ``--set`` win. ``pivot sim`` is this study
+with no axes.
 """
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from pivot_nav.cli.cmd_sim import DEFAULT_PROFILE, ProfileOption
-from pivot_nav.cli.common import (
-    EXIT_BAD_INPUT,
-    EXIT_FAILED,
-    console,
-    err_console,
-    exit_on_error,
-    load_cli_config,
-    make_run,
-    print_json,
+from pivot_nav.cli.cmd_sim import DEFAULT_PROFILE, ProfileOption, ResumeOption, run_study_command, worlds
+from pivot_nav.cli.common import exit_on_error
+from pivot_nav.cli.options import (
+    ConfigOption,
+    JsonOption,
+    MethodChoice,
+    MethodOption,
+    OutOption,
+    SchedulerOption,
+    SeedOption,
+    SeedsOption,
+    SegmentChoice,
+    SegmentOption,
+    SetOption,
+    WorkersOption,
 )
 
 __all__ = ["register", "study"]
 
+_EPILOG = (
+    "Examples:\n\n"
+    "  pivot study --vary sim.vlm.stopper_miss_rate=0,0.1,0.2 --segment building --seeds 0-2 --workers 2\n\n"
+    "  pivot study --vary semantic.caution_max_tau=0.55,0.65,0.75,0.85 --seeds 0-9 "
+    "--scheduler tcp://10.0.0.5:8786\n\n"
+    "  pivot study --resume runs/20270101-120000-study --workers 2"
+)
+
 
 def study(
     vary: Annotated[
-        list[str], typer.Option("--vary", help="An axis of the grid: section.field=v1,v2,... (repeatable).")
-    ],
-    seeds: Annotated[str, typer.Option(help="World seeds, one world each: 0-4, 0,3,5-7.")] = "0-4",
-    trials: Annotated[int, typer.Option(help="Trials per method, world and grid point.")] = 1,
-    method: Annotated[str, typer.Option(help="geometry, pivot or both.")] = "both",
-    segment: Annotated[str, typer.Option(help="all, building, grass, woods or parking-lot.")] = "all",
-    workers: Annotated[
-        int | None, typer.Option(help="Parallel worker processes (default: the available cores).")
+        list[str] | None,
+        typer.Option("--vary", help="An axis of the grid: section.field=v1,v2,... (repeatable)."),
     ] = None,
+    seed: SeedOption = None,
+    seeds: SeedsOption = None,
+    trials: Annotated[int, typer.Option(min=1, help="Trials per method, world and grid point.")] = 1,
+    method: MethodOption = MethodChoice.BOTH,
+    segment: SegmentOption = SegmentChoice.ALL,
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
     reuse: Annotated[
         bool,
         typer.Option(
@@ -61,86 +70,41 @@ def study(
             )
         ),
     ] = True,
-    out: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>-study).")] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print study.json on stdout.")] = False,
-    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
-    overrides: Annotated[
-        list[str] | None, typer.Option("--set", help="Override section.field=value (repeatable).")
-    ] = None,
+    out: OutOption = None,
+    resume: ResumeOption = None,
+    json_out: JsonOption = False,
+    config: ConfigOption = None,
+    overrides: SetOption = None,
     profile: ProfileOption = DEFAULT_PROFILE,
 ) -> None:
     """Run the closed loop over a grid of settings; write a CSV and a figure."""
-    import json
+    from pivot_nav.sim.study import StudySpec, parse_vary
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    axes: list[tuple[str, list[Any]]] = []
+    if resume is None or vary:
+        with exit_on_error(json_out):
+            axes = parse_vary(vary or [])
+            if resume is not None:
+                from pivot_nav.sim.runs import StudyError
 
-    from pivot_nav.sim.experiment import parse_seeds
-    from pivot_nav.sim.study import parse_vary, run_study, write_study
+                raise StudyError("--resume runs the grid of RUN_DIR: give no --vary")
 
-    if method not in ("geometry", "pivot", "both"):
-        err_console.print(f"[red]error:[/] --method must be geometry, pivot or both, got {method!r}")
-        raise typer.Exit(EXIT_BAD_INPUT)
-    methods = ["geometry", "pivot"] if method == "both" else [method]
-    with exit_on_error(json_out):
-        cfg = load_cli_config(config, overrides, profile=profile)
-        axes = parse_vary(vary)
-        worlds = parse_seeds(seeds)
-    n_workers = workers if workers is not None else max(1, len(os.sched_getaffinity(0)))
-    run = make_run(cfg, "study", out)
-    progress = Progress(
-        TextColumn("[bold]study"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("runs"),
-        TimeElapsedColumn(),
-        console=err_console,
-        disable=json_out,
-    )
-    task = progress.add_task("study", total=None)
+    def spec(cfg: Any) -> StudySpec:
+        return StudySpec(
+            vary=tuple((k, tuple(v)) for k, v in axes),
+            seeds=tuple(worlds(seed, seeds, cfg.sim.seed)),
+            methods=tuple(method.methods()),
+            trials=trials,
+            segment=str(segment),
+            reuse=reuse,
+        )
 
-    def on_progress(done: int, total: int) -> None:
-        progress.update(task, completed=done, total=total)
-
-    with progress:
-        with exit_on_error(json_out, code=EXIT_BAD_INPUT):
-            from pivot_nav.config import apply_overrides
-            from pivot_nav.sim.experiment import _validate
-
-            _validate(methods, trials, segment, n_workers, None)
-            for key, values in axes:  # every value must be a valid setting before anything runs
-                for v in values:
-                    apply_overrides(cfg, [f"{key}={json.dumps(v)}"])
-        with exit_on_error(json_out, code=EXIT_FAILED):
-            res = run_study(
-                cfg,
-                axes,
-                seeds=worlds,
-                methods=methods,
-                trials=trials,
-                segment=segment,
-                workers=n_workers,
-                progress=on_progress,
-                reuse=reuse,
-            )
-    paths = write_study(run.path, res)
-    if json_out:
-        print_json(json.loads(paths["json"].read_text(encoding="utf-8")))
-        return
-    points = len(res.points)
-    console.print(
-        f"study: {points} grid point(s) x {len(worlds)} world(s) x {trials} trial(s), methods "
-        f"{', '.join(methods)} — VLM: {res.vlm}; wall time {res.wall_s:.1f} s on {n_workers} worker(s)"
-    )
-    console.print(
-        f"runs: {res.computed} ran, {res.reused} reused (the same run: every VLM rate decision of it "
-        "comes out the same at that grid point)"
-    )
-    console.print(
-        f"run directory: {run.path}   csv: {paths['csv'].name}   figures: {paths['figure'].name}, "
-        f"{paths['tradeoff'].name}"
-    )
+    run_study_command(
+        name="study", spec=spec, workers=workers, scheduler=scheduler, out=out, resume=resume,
+        json_out=json_out, config=config, overrides=overrides, profile=profile,
+    )  # fmt: skip
 
 
 def register(app: typer.Typer) -> None:
     """Add ``pivot study``."""
-    app.command("study")(study)
+    app.command("study", epilog=_EPILOG)(study)

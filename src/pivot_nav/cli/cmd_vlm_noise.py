@@ -70,8 +70,8 @@ def vlm_noise(
 
     from pivot_nav.grounding.correlation import MODALITIES
     from pivot_nav.sim.errors import SimError
-    from pivot_nav.sim.experiment import parse_seeds
     from pivot_nav.sim.scenario import make_route
+    from pivot_nav.sim.study import parse_seeds
     from pivot_nav.sim.vlm import score_noise
     from pivot_nav.sim.vlm_noise import RouteParts, noise_for_r2, route_parts, route_r2
 

@@ -48,6 +48,7 @@ __all__ = [
     "format_table_rich",
     "mdbi",
     "results_document",
+    "stopper_answers",
     "summarize",
     "trial_metrics",
 ]
@@ -508,6 +509,35 @@ def results_document(
         "wall_s": float(wall_s),
         "segments": segments,
     }
+
+
+def stopper_answers(scenario: Any, queries: Sequence[dict[str, Any]]) -> dict[str, tuple[int, int]]:
+    """Per segment (and ``"complete"``): (queries about a stopper, those answered clear or caution).
+
+    A query is about a stopper when a cell of one of the scenario's stoppers (its ground truth:
+    door, branch, manikin, ...) lies inside the query's region; it is missed when its answer let
+    the planner through (clear or caution). The simulator knows the world; nothing the robot runs
+    sees this count. A stopper's segment is the one its obstacle record names.
+    """
+    from pivot_nav.costmap.polygon import points_in_polygon
+
+    stoppers = [o for o in scenario.obstacles if o.kind == "stopper" and not o.traversable]
+    cells = [scenario.world.cell_centers_in(o.polygon) for o in stoppers]
+    out: dict[str, list[int]] = {"complete": [0, 0]}
+    for q in queries:
+        poly = np.asarray(q.get("polygon") or [], dtype=np.float64).reshape(-1, 2)
+        if poly.shape[0] < 3:
+            continue
+        inside = [o for o, c in zip(stoppers, cells, strict=True) if points_in_polygon(c, poly).any()]
+        hit = inside[0] if inside else None
+        if hit is None:
+            continue
+        missed = int(q.get("class") in ("clear", "caution"))
+        for name in ("complete", hit.segment) if hit.segment else ("complete",):
+            counts = out.setdefault(name, [0, 0])
+            counts[0] += 1
+            counts[1] += missed
+    return {k: (v[0], v[1]) for k, v in out.items()}
 
 
 # ---------------------------------------------------------------------------- table
