@@ -39,6 +39,7 @@ _CLOSED_LOOP_MODULES = frozenset(
         "test_localmap",
         "test_navigator_closed_loop",
         "test_reexamine_closed_loop",
+        "test_runs",
         "test_scenario_config",
         "test_sim_route",
         "test_sim_vlm",

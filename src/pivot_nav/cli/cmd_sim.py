@@ -136,7 +136,7 @@ def run_study_command(
     from pivot_nav.config import PivotConfig
     from pivot_nav.io.rundir import RunDir
     from pivot_nav.sim.report import write_outputs
-    from pivot_nav.sim.runs import RunStore, StudyError
+    from pivot_nav.sim.runs import RunStore, StudyError, check_workers
     from pivot_nav.sim.study import StudySpec, run_study
 
     with exit_on_error(json_out, code=EXIT_BAD_INPUT):
@@ -154,8 +154,10 @@ def run_study_command(
                 ) from None
             run = RunDir(Path(resume))
         else:
+            check_workers(workers, scheduler)
             cfg = load_cli_config(config, overrides, profile=profile)
             spec = spec(cfg) if callable(spec) else spec
+            spec.check(cfg)
             run = make_run(cfg, name, out)
             plan = {"command": name, "spec": spec.to_dict(), "config": cfg.model_dump(mode="json")}
             run.write_json(PLAN_FILE, plan)

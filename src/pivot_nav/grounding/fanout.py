@@ -86,6 +86,7 @@ def dask_client(workers: int, scheduler: str | None) -> Iterator[Any]:
         cluster = LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address=None, silence_logs=logging.ERROR,
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # its HTTP server: any free port
         )  # fmt: skip
         client = Client(cluster)
     try:

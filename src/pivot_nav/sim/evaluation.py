@@ -60,14 +60,14 @@ SEGMENT_NAMES = tuple(s.value for s in Segment)
 UPLOAD_MB_PER_QUERY = 1.03
 COMPLETE = "complete"
 METHODS = tuple(m.value for m in Method)
-SEGMENT_LABELS = {
-    "building": "Building Segment",
-    "grass": "Grass Segment",
-    "woods": "Woods Segment",
-    "parking-lot": "Parking Lot Segment",
+SEGMENT_LABELS: dict[str, str] = {
+    Segment.BUILDING: "Building Segment",
+    Segment.GRASS: "Grass Segment",
+    Segment.WOODS: "Woods Segment",
+    Segment.PARKING_LOT: "Parking Lot Segment",
     COMPLETE: "Complete Route",
 }
-METHOD_LABELS = {"geometry": "Geometry", "pivot": "PIVOT"}
+METHOD_LABELS: dict[str, str] = {Method.GEOMETRY: "Geometry", Method.PIVOT: "PIVOT"}
 
 
 class EvaluationError(PivotError, ValueError):

@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pivot_nav.sim.evaluation import format_table_markdown
+from pivot_nav.sim.evaluation import METHOD_LABELS, format_table_markdown
 from pivot_nav.sim.kinds import Method
-from pivot_nav.sim.runs import RunRecord, StudyError
+from pivot_nav.sim.runs import RunRecord, StudyError, json_default
 from pivot_nav.sim.study import StudyResult
 
 __all__ = [
@@ -180,9 +180,8 @@ def _write_sim(run_dir: Path, study: StudyResult) -> dict[str, Path]:
     paths["results"].write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     paths["table"].write_text(format_table_markdown(doc, caption=_caption(study)), encoding="utf-8")
     runs = study.finished()
-    paths["trials"].write_text(
-        json.dumps([r.result.summary() for r in runs], indent=2, default=_plain) + "\n", encoding="utf-8"
-    )
+    summaries = json.dumps([r.result.summary() for r in runs], indent=2, default=json_default)
+    paths["trials"].write_text(summaries + "\n", encoding="utf-8")
     seed = study.seeds[0]
     first: dict[str, Any] = {}
     for r in runs:
@@ -281,14 +280,6 @@ def format_compute(compute: dict[str, dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _plain(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
 _PANELS = (
     ("autonomy_mean", "autonomy (%), band: ± 1 std"),
     ("interventions", "interventions / run (TP solid, FP dashed)"),
@@ -319,7 +310,7 @@ def plot_study(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | No
         values = sorted({r[key] for r in rows}, key=_sort_key)
         for method in study.methods:
             colour = METHOD_COLOURS.get(method, "#9467bd")
-            label = {"geometry": "Geometry", "pivot": "PIVOT"}.get(method, method)
+            label = METHOD_LABELS.get(method, method)
             mine = [r for r in rows if r["method"] == method]
 
             xs = np.arange(len(values)) if not all(isinstance(v, (int, float)) for v in values) else values
@@ -418,13 +409,13 @@ def plot_tradeoff(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] |
             if not mine:
                 continue
             colour = METHOD_COLOURS.get(method, "#9467bd")
-            label = {"geometry": "Geometry", "pivot": "PIVOT"}.get(method, method)
+            label = METHOD_LABELS.get(method, method)
             fp = _means(mine, key, values, "fp")
             missed = _means(mine, key, values, "missed_stoppers")
             hits = _means(mine, key, values, "collisions")
             ax.plot(fp, missed, "-o", color=colour, label=f"{label}: missed stoppers")
             ax.plot(fp, hits, "--x", color=colour, label=f"{label}: collisions")
-            if method == "pivot" or len(study.methods) == 1:
+            if method == Method.PIVOT or len(study.methods) == 1:
                 labels: dict[tuple[float, float], list[str]] = {}
                 for x, y, v in zip(fp, missed, values, strict=True):
                     labels.setdefault((x, y), []).append(f"{v:g}" if isinstance(v, float) else str(v))

@@ -16,12 +16,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pivot_nav.sim.kinds import Method
+
 __all__ = ["CLASS_COLOURS", "MATERIAL_COLOURS", "material_image", "query_labels", "render_route_map"]
 
 CLASS_COLOURS = {"clear": "#2ca02c", "caution": "#ffbf00", "no-go": "#d62728"}
 COLLISION_COLOUR = "#000000"
 """Marker colour of a takeover after a collision (a safety failure)."""
-METHOD_COLOURS = {"geometry": "#ff7f0e", "pivot": "#1f77b4"}
+METHOD_COLOURS: dict[str, str] = {Method.GEOMETRY: "#ff7f0e", Method.PIVOT: "#1f77b4"}
+_SHORT_LABELS: dict[str, str] = {Method.GEOMETRY: "geo", Method.PIVOT: "PIVOT"}
+_TRACK_LABELS: dict[str, str] = {Method.GEOMETRY: "Geometry-only", Method.PIVOT: "PIVOT"}
 MATERIAL_COLOURS: dict[str, tuple[int, int, int]] = {
     "asphalt": (90, 90, 95),
     "concrete": (170, 170, 165),
@@ -178,7 +182,7 @@ def _draw(
                 ls="none", zorder=5,
             )  # fmt: skip
             if annotate and shown(iv.x, iv.y):
-                label = {"geometry": "geo", "pivot": "PIVOT"}.get(method, method)
+                label = _SHORT_LABELS.get(method, method)
                 kind = "COLLISION" if crash else ("TP" if iv.true_positive else "FP")
                 ax.annotate(
                     f"{label} {kind}", (iv.x, iv.y), xytext=(4, -11),
@@ -291,7 +295,7 @@ def render_route_map(
             methods.append(str(trial.method))
     handles: list[Any] = [
         Line2D([], [], color=METHOD_COLOURS.get(m, "#9467bd"), lw=2,
-               label={"geometry": "Geometry-only", "pivot": "PIVOT"}.get(m, m) + " trajectory")
+               label=_TRACK_LABELS.get(m, m) + " trajectory")
         for m in methods
     ]  # fmt: skip
     handles += [

@@ -51,7 +51,9 @@ __all__ = [
     "RunStore",
     "StudyError",
     "TrialJob",
+    "check_workers",
     "execute",
+    "json_default",
     "run_jobs",
     "scene_of",
 ]
@@ -268,7 +270,8 @@ def execute(
 
 
 # ----------------------------------------------------------------------------- the store
-def _plain(o: Any) -> Any:
+def json_default(o: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy scalars and arrays and paths."""
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -317,7 +320,7 @@ def _normalised(rec: RunRecord) -> RunRecord:
     """The record as it reads back from its file (lists for tuples and arrays in the queries)."""
     if not rec.ok:
         return rec
-    doc = json.loads(json.dumps(_record_doc(rec, ""), default=_plain))
+    doc = json.loads(json.dumps(_record_doc(rec, ""), default=json_default))
     out = _record_from_doc(doc, rec.source)
     out.job = rec.job
     return out
@@ -360,7 +363,7 @@ class RunStore:
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         try:
             with gzip.open(tmp, "wt", encoding="utf-8") as fh:
-                json.dump(_record_doc(rec, self.config_sha), fh, default=_plain)
+                json.dump(_record_doc(rec, self.config_sha), fh, default=json_default)
             os.replace(tmp, path)
         finally:
             tmp.unlink(missing_ok=True)
@@ -476,6 +479,18 @@ def _rates(cfg: Any, jobs: Sequence[TrialJob]) -> tuple[list[dict[str, float]], 
     return rates, deterministic
 
 
+def check_workers(workers: int, scheduler: str | None) -> None:
+    """Check how jobs are to run.
+
+    Raises:
+        StudyError: ``workers`` below 1, or several workers and a scheduler.
+    """
+    if workers < 1:
+        raise StudyError(f"workers must be >= 1, got {workers}")
+    if workers > 1 and scheduler is not None:
+        raise StudyError("give --workers N (a local cluster) or --scheduler (an existing one), not both")
+
+
 def run_jobs(
     jobs: Sequence[TrialJob],
     cfg: Any,
@@ -504,10 +519,7 @@ def run_jobs(
         StudyError: ``workers`` below 1, or several workers and a scheduler.
         ConfigError: Dask is not installed, or no scheduler answers at ``scheduler``.
     """
-    if workers < 1:
-        raise StudyError(f"workers must be >= 1, got {workers}")
-    if workers > 1 and scheduler is not None:
-        raise StudyError("give --workers N (a local cluster) or --scheduler (an existing one), not both")
+    check_workers(workers, scheduler)
     jobs = list(jobs)
     records: list[RunRecord | None] = [None] * len(jobs)
     if store is not None:

@@ -30,7 +30,7 @@ import numpy as np
 
 from pivot_nav.sim.evaluation import TrialMetrics, results_document, summarize
 from pivot_nav.sim.kinds import Fault, Method
-from pivot_nav.sim.runs import RunRecord, RunStore, StudyError, TrialJob, run_jobs
+from pivot_nav.sim.runs import RunRecord, RunStore, StudyError, TrialJob, check_workers, run_jobs
 
 __all__ = [
     "GridPoint",
@@ -143,6 +143,17 @@ class StudySpec:
         d["methods"] = tuple(d.get("methods", ()))
         d["options"] = tuple((k, v) for k, v in d.get("options", ()))
         return cls(**d)
+
+    def check(self, cfg: Any) -> None:
+        """Check that every grid point is a valid setting of ``cfg``.
+
+        Raises:
+            ConfigError: a varied key that is not in the config, or a value it rejects.
+        """
+        from pivot_nav.config import apply_overrides
+
+        for p in self.points():
+            apply_overrides(cfg, p.overrides())
 
     def points(self) -> list[GridPoint]:
         """The grid's points, the last axis varying fastest (one empty point without axes)."""
@@ -407,11 +418,9 @@ def run_study(
         StudyError: invalid workers, or several workers and a scheduler.
         ConfigError: a varied key or value the config rejects; Dask missing or unreachable.
     """
-    from pivot_nav.config import apply_overrides
-
+    check_workers(workers, scheduler)
+    spec.check(cfg)  # every value must be a valid setting before anything runs
     points, jobs, owners = plan_jobs(spec, bag_dir=bag_dir if spec.bags else None)
-    for p in points:  # every value must be a valid setting before anything runs
-        apply_overrides(cfg, p.overrides())
     t0 = time.perf_counter()
     records = run_jobs(
         jobs, cfg, workers=workers, scheduler=scheduler, progress=progress, store=store, reuse=spec.reuse

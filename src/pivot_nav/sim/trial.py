@@ -184,7 +184,7 @@ class FaultyAssessor:
         """Fail in the background: a timeout never answers; garbage arrives after the model's latency."""
         from pivot_nav.semantic import AnswerAt, AssessmentError
 
-        if self.fault == "vlm-timeout":
+        if self.fault == Fault.VLM_TIMEOUT:
             return AnswerAt(ready_s=float("inf"))
         latency = float(getattr(self.inner.assess(query), "latency_s", 0.0)) if self.simulated else 0.0
         try:
@@ -198,7 +198,7 @@ class FaultyAssessor:
         from pivot_nav.semantic import AssessorTimeout
         from pivot_nav.semantic.assessment import parse_answer
 
-        if self.fault == "vlm-timeout":
+        if self.fault == Fault.VLM_TIMEOUT:
             raise AssessorTimeout("simulated fault: the assessor did not answer before the timeout")
         parse_answer("Sure! The terrain looks fine, power 0.2, vibration 0.1 and slip 0.1.")
         raise AssertionError("unreachable: the garbage answer parsed")  # pragma: no cover
@@ -277,7 +277,7 @@ def run_trial(
     cfg = (cfg or PivotConfig()).model_copy(deep=True)
     opts = options or TrialOptions.from_config(cfg.sim.trial)
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    pivot = method == "pivot"
+    pivot = method == Method.PIVOT
     cfg.navigation.semantic = pivot
     if pivot and assessor is None:
         assessor = make_trial_assessor(scenario, cfg, name=assessor_name, fault=fault, seed=seed)

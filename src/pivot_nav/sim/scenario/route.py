@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.config import PivotConfig
 from pivot_nav.sim.errors import ScenarioError
+from pivot_nav.sim.kinds import Segment as RouteSegment
 from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario import building, grass, parking, woods
 from pivot_nav.sim.scenario.base import TAUGHT_STEP, Content, Frame, Scenario, Segment, resample, turtle
@@ -22,10 +23,10 @@ from pivot_nav.sim.world import WorldBuilder
 __all__ = ["SEGMENTS", "make_route"]
 
 _MODULES: dict[str, ModuleType] = {
-    "building": building,
-    "grass": grass,
-    "woods": woods,
-    "parking-lot": parking,
+    RouteSegment.BUILDING.value: building,
+    RouteSegment.GRASS.value: grass,
+    RouteSegment.WOODS.value: woods,
+    RouteSegment.PARKING_LOT.value: parking,
 }
 
 SEGMENTS: dict[str, float] = {name: float(m.LENGTH) for name, m in _MODULES.items()}
@@ -41,7 +42,7 @@ def make_route(seed: int, segment: str = "all", cfg: PivotConfig | None = None) 
 
     Args:
         seed: scenario seed; the same seed gives the same world for every method.
-        segment: "all" or one of "building", "grass", "woods", "parking-lot".
+        segment: "all" or one route segment (:class:`~pivot_nav.sim.kinds.Segment`).
         cfg: configuration (materials, cell size, margin); defaults when None.
 
     Raises:
