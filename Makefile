@@ -16,7 +16,7 @@ install: $(STAMP)
 
 ## Main job: one closed-loop trial of geometry-only and PIVOT over the paper's route.
 demo: $(STAMP)
-	$(BIN)/pivot demo
+	$(BIN)/pivot demo --workers 2
 
 ## The whole test suite (sample-data tests skip when ../shared/data is absent).
 test: $(STAMP) ouster

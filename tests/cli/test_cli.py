@@ -14,9 +14,6 @@ from typer.testing import CliRunner
 from pivot_nav.cli.main import build_app
 from pivot_nav.cli.options import Scene
 
-# Commands whose options are being moved onto cli/options.py in a change of their own; their
-# examples come with it (strict: this fails as soon as they have them, drop them from here then).
-_EXAMPLES_PENDING = frozenset({("sim",), ("study",), ("demo",)})
 # Wide enough that no help line or error box wraps a value.
 _WIDE = {"COLUMNS": "400", "TERMINAL_WIDTH": "400"}
 
@@ -66,11 +63,7 @@ def test_every_command_is_registered_and_bench_is_not_one() -> None:
 
 
 def _params(paths: list[tuple[str, ...]]) -> list[object]:
-    pending = [pytest.mark.xfail(strict=True, reason="examples pending")]
-    return [
-        pytest.param(p, id=" ".join(p) or "pivot", marks=pending if p in _EXAMPLES_PENDING else [])
-        for p in paths
-    ]
+    return [pytest.param(p, id=" ".join(p) or "pivot") for p in paths]
 
 
 @pytest.mark.parametrize("path", _params(ALL))
@@ -160,9 +153,8 @@ def test_a_bad_choice_is_rejected_by_the_parser_with_the_allowed_values(
 
 
 def test_scene_choices_are_the_scenes_make_scene_builds() -> None:
-    from pivot_nav.ros.scene import SCENES
     from pivot_nav.sim.kinds import SegmentChoice
-    from pivot_nav.sim.scenario import TEST_KINDS
+    from pivot_nav.sim.scenario import SCENES, TEST_KINDS
 
     assert {s.value for s in Scene} == {*(c.value for c in SegmentChoice), *SCENES, *TEST_KINDS}
 
@@ -186,8 +178,6 @@ def test_out_workers_and_seed_have_one_meaning_wherever_they_appear() -> None:
     flags = ("--out", "--workers", "--scheduler", "--seed")
     seen: dict[str, dict[str, tuple[str, object]]] = {f: {} for f in flags}
     for path, cmd in _walk(_root()):
-        if path in _EXAMPLES_PENDING:
-            continue  # moved onto the shared layer in a change of their own
         for param in cmd.params:
             for flag in flags:
                 if param.param_type_name == "option" and flag in param.opts:
@@ -233,10 +223,7 @@ def test_no_command_module_redefines_a_shared_option() -> None:
     import pivot_nav.cli as cli
 
     root = Path(cli.__file__).parent
-    pending = {f"cmd_{p[0]}.py" for p in _EXAMPLES_PENDING}
     for f in sorted(root.glob("cmd_*.py")):
-        if f.name in pending:
-            continue
         text = f.read_text(encoding="utf-8")
         for flag in ("--workers", "--scheduler", "--seed", "--config", "--set", "--json", "--out"):
             assert f'"{flag}"' not in text, (f.name, flag)

@@ -39,7 +39,6 @@ from pivot_nav.cli.options import (
     examples,
 )
 from pivot_nav.config import PivotConfig
-from pivot_nav.errors import ConfigError
 from pivot_nav.io.rundir import RunDir
 
 __all__ = ["RegistryAssessor", "calibrate_cmd", "register", "report", "write_calibration"]

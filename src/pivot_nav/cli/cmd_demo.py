@@ -1,7 +1,7 @@
 """``pivot demo``: one trial of geometry-only and of PIVOT over the whole simulated route.
 
-The simulated VLM answers (labelled "sim-vlm (simulated)"); the two trials run side by side on a
-local Dask cluster of two worker processes (``--workers 1``: one after the other, here). Prints
+The simulated VLM answers (labelled "sim-vlm (simulated)"); the two trials run one after the
+other here, or side by side on a local Dask cluster with ``--workers 2`` (``make demo``). Prints
 the paper-style table and writes the route map and a bag per trial; it is ``pivot sim`` with one
 trial per method.
 """
@@ -22,20 +22,23 @@ from pivot_nav.cli.options import (
     SegmentOption,
     SetOption,
     WorkersOption,
+    examples,
     resolve_seed,
 )
 
 __all__ = ["demo", "register"]
 
-_EPILOG = (
-    "Examples:\n\n  pivot demo\n\n  pivot demo --workers 1 --out demo/\n\n  pivot demo --segment grass --json"
+_EPILOG = examples(
+    "pivot demo --workers 2              # both trials side by side (make demo)",
+    "pivot demo --out demo/              # one after the other, into demo/",
+    "pivot demo --segment grass --json",
 )
 
 
 def demo(
     seed: SeedOption = None,
     segment: SegmentOption = SegmentChoice.ALL,
-    workers: WorkersOption = 2,
+    workers: WorkersOption = 1,
     out: OutOption = None,
     json_out: JsonOption = False,
     config: ConfigOption = None,
@@ -46,7 +49,8 @@ def demo(
     from pivot_nav.sim.study import StudySpec
 
     def spec(cfg: Any) -> StudySpec:
-        return StudySpec(seeds=(resolve_seed(seed, cfg.sim.seed),), trials=1, segment=str(segment), bags=True)
+        seeds = (resolve_seed(seed, cfg.sim.seed),)
+        return StudySpec(seeds=seeds, trials=1, segment=str(segment), assessor="sim", bags=True)
 
     run_study_command(
         name="demo", spec=spec, workers=workers, scheduler=None, out=out, resume=None,

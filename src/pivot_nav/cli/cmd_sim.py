@@ -9,7 +9,8 @@ and write its run directory (:mod:`pivot_nav.sim.report`). ``--seeds`` builds on
 ``runs/`` and the config used; each names the VLM that answered. An interrupted run finishes
 with ``--resume RUN_DIR``. Closed-loop speed settings (LiDAR columns, planner budget, costmap
 size, recording rates) come from the ``fast`` profile (``--profile none`` for the plain
-defaults); ``--config`` and ``--set`` win.
+defaults); ``--config`` and ``--set`` win. The profile also has the simulated VLM answer
+(``semantic.assessor: sim``); ``--assessor`` names another.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from pivot_nav.cli.common import (
     print_json,
 )
 from pivot_nav.cli.options import (
-    Assessor,
+    AssessorOption,
     ConfigOption,
     FaultOption,
     JsonOption,
@@ -45,6 +46,7 @@ from pivot_nav.cli.options import (
     SegmentOption,
     SetOption,
     WorkersOption,
+    examples,
     resolve_seed,
 )
 
@@ -69,7 +71,8 @@ PLAN_FILE = "plan.json"
 ProfileOption = Annotated[
     str,
     typer.Option(
-        "--profile", help="Shipped config profile under --config and --set: fast (for speed) or none."
+        "--profile",
+        help="Shipped config profile under --config and --set: fast (for speed, the simulated VLM) or none.",
     ),
 ]
 ResumeOption = Annotated[
@@ -82,17 +85,10 @@ ResumeOption = Annotated[
         ),
     ),
 ]
-# The simulator's commands default to the simulated VLM (not the config's semantic.assessor).
-SimAssessorOption = Annotated[
-    Assessor,
-    typer.Option("--assessor", help="PIVOT's assessor backend: sim (the simulated VLM), openai or replay."),
-]
-
-_EPILOG = (
-    "Examples:\n\n"
-    "  pivot sim --segment building --seeds 0-3 --workers 2 --no-bags\n\n"
-    "  pivot sim --seeds 0-9 --scheduler tcp://10.0.0.5:8786 --no-bags\n\n"
-    "  pivot sim --resume runs/20270101-120000-sim --workers 2"
+_EPILOG = examples(
+    "pivot sim --segment building --seeds 0-3 --workers 2 --no-bags   # four worlds, two processes",
+    "pivot sim --seeds 0-9 --scheduler tcp://10.0.0.5:8786 --no-bags  # ten worlds on a Dask cluster",
+    "pivot sim --resume runs/20270101-120000-sim --workers 2          # finish an interrupted run",
 )
 
 
@@ -249,7 +245,7 @@ def sim(
     ] = None,
     seed: SeedOption = None,
     seeds: SeedsOption = None,
-    assessor: SimAssessorOption = Assessor.SIM,
+    assessor: AssessorOption = None,
     segment: SegmentOption = SegmentChoice.ALL,
     workers: WorkersOption = 1,
     scheduler: SchedulerOption = None,
@@ -271,7 +267,7 @@ def sim(
             methods=tuple(method.methods()),
             trials=trials if trials is not None else (5 if seeds is None else 1),
             segment=str(segment),
-            assessor=str(assessor),
+            assessor=cfg.semantic.assessor if assessor is None else str(assessor),
             fault=fault,
             bags=not no_bags,
         )

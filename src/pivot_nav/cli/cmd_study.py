@@ -36,16 +36,15 @@ from pivot_nav.cli.options import (
     SegmentOption,
     SetOption,
     WorkersOption,
+    examples,
 )
 
 __all__ = ["register", "study"]
 
-_EPILOG = (
-    "Examples:\n\n"
-    "  pivot study --vary sim.vlm.stopper_miss_rate=0,0.1,0.2 --segment building --seeds 0-2 --workers 2\n\n"
-    "  pivot study --vary semantic.caution_max_tau=0.55,0.65,0.75,0.85 --seeds 0-9 "
-    "--scheduler tcp://10.0.0.5:8786\n\n"
-    "  pivot study --resume runs/20270101-120000-study --workers 2"
+_EPILOG = examples(
+    "pivot study --vary sim.vlm.stopper_miss_rate=0,0.1,0.2 --segment building --seeds 0-2 --workers 2",
+    "pivot study --vary semantic.caution_max_tau=0.55,0.65,0.75,0.85 --seeds 0-9 --scheduler tcp://10.0.0.5:8786",
+    "pivot study --resume runs/20270101-120000-study --workers 2   # finish an interrupted study",
 )
 
 
@@ -96,6 +95,7 @@ def study(
             methods=tuple(method.methods()),
             trials=trials,
             segment=str(segment),
+            assessor=cfg.semantic.assessor,
             reuse=reuse,
         )
 

@@ -78,7 +78,7 @@ class TimeSource(StrEnum):
 
 
 class Scene(StrEnum):
-    """A simulated scene (``pivot_nav.ros.scene.make_scene``): a route segment, ``hedge-manikin``,
+    """A simulated scene (``pivot_nav.sim.scenario.make_scene``): a route segment, ``hedge-manikin``,
     or a one-feature test stretch (``pivot_nav.sim.scenario.TEST_KINDS``)."""
 
     ALL = "all"

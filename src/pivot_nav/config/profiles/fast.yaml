@@ -13,6 +13,8 @@
 #   same on any machine, under any load and with any number of workers (with a wall-clock
 #   budget two runs of one world differed, and a loaded machine planned worse);
 # - a 30 m x 30 m costmap (the 12 m planning window and the 15 m look-ahead fit with margin);
+# - the simulated VLM answers PIVOT (semantic.assessor: sim): a study asks no endpoint unless
+#   told to (--assessor openai, or --set semantic.assessor=openai);
 # - 1 Hz recording rates: trial bags keep odometry, battery and commands at 1 s and no IMU,
 #   so the simulator need not synthesise them at 50-200 Hz (use `pivot teach` for grounding data).
 sim:
@@ -31,3 +33,5 @@ planner:
 geometry:
   size_x: 30
   size_y: 30
+semantic:
+  assessor: sim
