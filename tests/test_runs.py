@@ -30,7 +30,12 @@ CLI = [sys.executable, "-c", "from pivot_nav.cli.main import main; main()"]
 
 
 def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    # As docs/usage.md starts workers: Dask's task profiler off.
+    return {
+        **os.environ,
+        "PYTHONPATH": str(REPO / "src"),
+        "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
+    }
 
 
 def _outputs(run: Path) -> tuple[list[dict[str, str]], str]:
@@ -92,15 +97,10 @@ class _Cluster:
             client.wait_for_workers(alive, timeout=60)
 
     def close(self) -> None:
-        for p in reversed(self.procs):
+        for p in reversed(self.procs):  # the workers first: nothing left to hand their runs to
             if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
                 p.kill()
-                p.wait()
+            p.wait()
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from typing import Any, Generic, TypeVar
 
 from pivot_nav.errors import ConfigError
 
-__all__ = ["BagFailure", "BagOutcome", "dask_client", "map_bags"]
+__all__ = ["QUIET_WORKERS", "BagFailure", "BagOutcome", "dask_client", "map_bags"]
 
 T = TypeVar("T")
 
@@ -58,12 +58,28 @@ class _Guarded(Generic[T]):
             return BagOutcome(bag, None, BagFailure(bag, type(exc).__name__, str(exc)))
 
 
+QUIET_WORKERS = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings of a local cluster's workers, for tasks that compute rather than hold data.
+Dask starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which hands freed memory back to
+the system at once and turns off glibc's adaptive mmap threshold, so every large temporary
+array is mapped and faulted in afresh: a closed-loop trial took 30 times the page faults and a
+third more CPU than in a plain process. Dask's sampling profiler and event-loop watchdogs
+(every 10-500 ms) take the Python lock from the task; they run at 1-5 s here, the profiler not
+at all."""
+
+
 @contextmanager
 def dask_client(workers: int, scheduler: str | None) -> Iterator[Any]:
     """A ``dask.distributed`` client: of an existing cluster (``scheduler``), else of a new local one.
 
-    The local cluster has ``workers`` single-threaded worker processes on 127.0.0.1 and no
-    dashboard; it is closed with the client on exit.
+    The local cluster has ``workers`` single-threaded worker processes on 127.0.0.1, no
+    dashboard and :data:`QUIET_WORKERS`; it is closed with the client on exit.
 
     Raises:
         ConfigError: dask.distributed is not installed, or no scheduler answers at ``scheduler``.
@@ -83,11 +99,14 @@ def dask_client(workers: int, scheduler: str | None) -> Iterator[Any]:
                 "and give its address, e.g. tcp://10.0.0.5:8786"
             ) from None
     else:
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=None, silence_logs=logging.ERROR,
-            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # its HTTP server: any free port
-        )  # fmt: skip
+        import dask
+
+        with dask.config.set(QUIET_WORKERS):
+            cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None, silence_logs=logging.ERROR,
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # its HTTP server: any free port
+            )  # fmt: skip
         client = Client(cluster)
     try:
         yield client

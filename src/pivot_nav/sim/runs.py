@@ -36,7 +36,7 @@ import os
 import shutil
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -116,26 +116,14 @@ class TrialJob:
         return int(self.world_seed) + 1000 * int(self.trial)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict (the inverse of :meth:`from_dict`)."""
-        out = {f.name: getattr(self, f.name) for f in fields(self)}
-        out["method"] = str(self.method)
-        out["fault"] = None if self.fault is None else str(self.fault)
-        out["overrides"] = list(self.overrides)
-        out["options"] = [list(kv) for kv in self.options]
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrialJob:
-        """The job of :meth:`to_dict`."""
-        d = dict(data)
-        d["overrides"] = tuple(d.get("overrides", ()))
-        d["options"] = tuple((k, v) for k, v in d.get("options", ()))
-        return cls(**d)
+        """Plain JSON-ready dict (``TrialJob(**d)`` is the job again)."""
+        return asdict(self)
 
     def key(self) -> str:
         """What the run is, as 16 hex digits: every field but where its bag and views go."""
         d = self.to_dict()
-        d.pop("bag"), d.pop("views_dir")
+        for where in ("bag", "views_dir"):
+            d.pop(where)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
     def label(self) -> str:
@@ -312,7 +300,7 @@ def _record_doc(rec: RunRecord, config_sha: str) -> dict[str, Any]:
 
 def _record_from_doc(doc: dict[str, Any], source: str) -> RunRecord:
     stoppers = {k: (int(v[0]), int(v[1])) for k, v in doc["stoppers"].items()}
-    job = TrialJob.from_dict(doc["job"])
+    job = TrialJob(**doc["job"])
     return RunRecord(job, _result_from_dict(doc["result"]), stoppers=stoppers, source=source)
 
 
@@ -460,7 +448,8 @@ def _draws_agree(draws: Any, a: dict[str, float], b: dict[str, float]) -> bool:
 def _group(job: TrialJob) -> tuple[Any, ...]:
     d = job.to_dict()
     d["overrides"] = [o for o in job.overrides if o.partition("=")[0].strip() not in _RATE_KEYS]
-    d.pop("bag"), d.pop("views_dir")
+    for where in ("bag", "views_dir"):
+        d.pop(where)
     return tuple(sorted((k, json.dumps(v, sort_keys=True)) for k, v in d.items()))
 
 

@@ -22,7 +22,7 @@ import itertools
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -119,30 +119,19 @@ class StudySpec:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (the inverse of :meth:`from_dict`)."""
-        out = {f.name: getattr(self, f.name) for f in fields(self)}
-        out["vary"] = [[k, list(v)] for k, v in self.vary]
-        out["seeds"] = list(self.seeds)
-        out["methods"] = [str(m) for m in self.methods]
-        out["fault"] = None if self.fault is None else str(self.fault)
-        out["options"] = [list(kv) for kv in self.options]
-        return out
+        return asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> StudySpec:
-        """The spec of :meth:`to_dict`.
+        """The spec of :meth:`to_dict` (read back from JSON).
 
         Raises:
             StudyError: a field that is not a spec's, or an invalid value.
         """
-        d = dict(data)
-        unknown = set(d) - {f.name for f in fields(cls)}
+        unknown = set(data) - {f.name for f in fields(cls)}
         if unknown:
             raise StudyError(f"not a study plan: unknown field(s) {sorted(unknown)}")
-        d["vary"] = tuple((k, tuple(v)) for k, v in d.get("vary", ()))
-        d["seeds"] = tuple(d.get("seeds", (0,)))
-        d["methods"] = tuple(d.get("methods", ()))
-        d["options"] = tuple((k, v) for k, v in d.get("options", ()))
-        return cls(**d)
+        return cls(**data)
 
     def check(self, cfg: Any) -> None:
         """Check that every grid point is a valid setting of ``cfg``.
