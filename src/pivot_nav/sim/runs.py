@@ -165,22 +165,9 @@ class RunRecord:
 
 
 # ----------------------------------------------------------------------------- on a worker
-_CONFIGS: dict[tuple[str, tuple[str, ...]], Any] = {}
 _SCENES: dict[str, Any] = {}
 _SCENE_CACHE_SIZE = 2
 """Worlds kept per process (a full route is about 200 MB; jobs come world by world)."""
-
-
-def _job_config(cfg_json: str, overrides: tuple[str, ...]) -> Any:
-    from pivot_nav.config import PivotConfig, apply_overrides
-
-    key = (cfg_json, overrides)
-    if key not in _CONFIGS:
-        if len(_CONFIGS) >= 16:
-            _CONFIGS.pop(next(iter(_CONFIGS)))
-        base = PivotConfig.model_validate_json(cfg_json)
-        _CONFIGS[key] = apply_overrides(base, list(overrides)) if overrides else base
-    return _CONFIGS[key].model_copy(deep=True)
 
 
 def scene_of(segment: str, seed: int, cfg: Any) -> Any:
@@ -230,12 +217,13 @@ def execute(
     Raises:
         OSError, MemoryError: errors of the machine rather than of the run (retried by Dask).
     """
+    from pivot_nav.config import PivotConfig, apply_overrides
     from pivot_nav.sim.evaluation import stopper_answers
     from pivot_nav.sim.trial import TrialOptions, run_trial
 
     _set_threads(threads)
     try:
-        cfg = _job_config(cfg_json, job.overrides)
+        cfg = apply_overrides(PivotConfig.model_validate_json(cfg_json), list(job.overrides))
         scene = scene_of(job.segment, job.world_seed, cfg)
         opts = TrialOptions.from_config(cfg.sim.trial, **dict(job.options))
         if job.bag is not None:
@@ -399,12 +387,14 @@ class _Dispatcher:
             self.progress(self.done_count + partial, len(self.jobs))
 
     def _stand_in(self, i: int) -> bool:
+        from pivot_nav.sim.vlm import draws_agree
+
         if not self.reuse:
             return False
         for j in self.ran.get(self.groups[i], []):
             src = self.records[j]
             draws = None if src is None or not src.ok else src.result.vlm_draws
-            if draws is not None and _draws_agree(draws, self.rates[j], self.rates[i]):
+            if draws is not None and draws_agree(draws, self.rates[j], self.rates[i]):
                 assert src is not None
                 self.records[i] = RunRecord(
                     self.jobs[i], src.result, stoppers=src.stoppers, source="same", same_as=j
@@ -437,12 +427,6 @@ class _Dispatcher:
             self.store.save(rec)
         self.done_count += 1
         self.report(0.0)
-
-
-def _draws_agree(draws: Any, a: dict[str, float], b: dict[str, float]) -> bool:
-    from pivot_nav.sim.vlm import draws_agree
-
-    return draws_agree(draws, a, b)
 
 
 def _group(job: TrialJob) -> tuple[Any, ...]:
