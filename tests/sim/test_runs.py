@@ -22,7 +22,7 @@ from typer.testing import CliRunner
 
 from pivot_nav.cli.main import build_app
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 # A short study with real events: in the woods geometry stops within metres (an FP takeover) and
 # PIVOT asks the simulated VLM; 40 s of simulated time per run, about a second of CPU.
 ARGS = ["sim", "--segment", "woods", "--seeds", "0-1", "--no-bags", "--set", "sim.trial.max_time_s=40"]
