@@ -3,7 +3,9 @@
 The scene (``hedge-manikin``): a brush hedge across the path (geometry reads it as a wall, the
 simulated VLM's answer clears it, the robot drives through) and a manikin in a walled passage
 (no-go, intervention; the simulated operator drives past it and calls ``~/resume``; the robot
-completes the route). Simulated time (``/clock``, ``use_sim_time``) runs at 4x wall time.
+completes the route). Simulated time (``/clock``, ``use_sim_time``) runs at twice wall time (at
+4x a loaded machine fell behind the clock: the robot saw the passage late and was handed over
+twice).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ FAST = [
     "--set", "sim.rates.battery_hz=1",
     "--set", "navigation.cruise_speed=1.0",  # test speed: 40 m in well under a minute of wall time
 ]  # fmt: skip
-SIM = ["--set", "ros.sim_rate=4", "--set", "ros.sim_scan_hz=5", "--set", "ros.operator_reaction_s=2"]
+SIM = ["--set", "ros.sim_rate=2", "--set", "ros.sim_scan_hz=5", "--set", "ros.operator_reaction_s=2"]
 
 
 def test_hedge_is_cleared_and_manikin_is_handed_to_the_operator(tmp_path: Path) -> None:
