@@ -208,7 +208,12 @@ def test_results_document_shape_and_paper_table() -> None:
         "caution_s",
         "vlm_queries",
         "hidden_stopper_queries",
+        "vlm_propagated",
+        "vlm_reused",
+        "queries_per_100m",
+        "upload_mb",
     }
+    assert piv["upload_mb"] == pytest.approx(piv["vlm_queries"] * 1.03)
     assert round(piv["mdbi_m"], 1) == 412.9 and piv["interventions"] == 3 and piv["fp"] == 0
     assert doc["segments"]["grass"]["pivot"]["mdbi_m"] is None
     assert doc["segments"]["grass"]["geometry"]["fp"] == 3
