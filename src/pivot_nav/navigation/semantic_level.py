@@ -372,11 +372,12 @@ class SemanticLevel:
         best: tuple[float, AssessmentRecord] | None = None
         if self.prop.enabled:
             touch = np.asarray(ndimage.binary_dilation(mask, structure=np.ones((3, 3), bool)), dtype=bool)
+            desc = region_descriptor(g, mask)  # one descriptor of the region for every candidate
             for rec in self.memory:
                 if not self._answered_traversable(rec) or not (touch & mask_of(g, rec.cells_xy)).any():
                     continue
-                if self.inherits(g, rec, mask):
-                    d = descriptor_distance(region_descriptor(g, mask), rec.descriptor, self.scales)
+                if self.inherits(g, rec, mask, desc=desc):
+                    d = descriptor_distance(desc, rec.descriptor, self.scales)
                     if best is None or d < best[0]:
                         best = (d, rec)
         if best is not None:
@@ -420,7 +421,14 @@ class SemanticLevel:
         self._log(scene.t, EventKind.CACHE_HIT, **rec.to_dict(), distances=hit.distances)
         return rec
 
-    def inherits(self, g: Costmap, rec: AssessmentRecord, cells: NDArray[np.bool_]) -> bool:
+    def inherits(
+        self,
+        g: Costmap,
+        rec: AssessmentRecord,
+        cells: NDArray[np.bool_],
+        *,
+        desc: RegionDescriptor | None = None,
+    ) -> bool:
         """Whether the cells ``cells`` (new, blocking, next to the clear or caution region ``rec``)
         inherit its answer: propagation on, every cell within ``propagate.max_m`` of the cells its
         query was shown, their descriptor within ``propagate.max_distance`` of its, and no solid
@@ -439,15 +447,22 @@ class SemanticLevel:
         far, _ = cKDTree(asked).query(xy, k=1)
         if float(np.max(far)) > self.prop.max_m:
             return False
-        return self._alike(g, rec, cells)
+        return self._alike(g, rec, cells, desc=desc)
 
-    def _alike(self, g: Costmap, rec: AssessmentRecord, cells: NDArray[np.bool_]) -> bool:
+    def _alike(
+        self,
+        g: Costmap,
+        rec: AssessmentRecord,
+        cells: NDArray[np.bool_],
+        *,
+        desc: RegionDescriptor | None = None,
+    ) -> bool:
         """Whether ``cells`` look like ``rec``'s region: descriptor within
         ``propagate.max_distance`` and no solid evidence against it, judged over what its answer
         would lift (the cells and the ROI margin round them: a wall beside a hedge lies within)."""
         if not isinstance(rec.descriptor, RegionDescriptor) or not cells.any():
             return False
-        desc = region_descriptor(g, cells)
+        desc = region_descriptor(g, cells) if desc is None else desc  # ``desc``: of ``cells``
         if descriptor_distance(desc, rec.descriptor, self.scales) > self.prop.max_distance:
             return False
         return self._solid(g, rec, self.geometry.grown(g, cells)) is None

@@ -327,15 +327,17 @@ def run_trial(
     route_end = max(float(scenario.segments[-1].end_m), path.length)
     track = loop.track(route_end)
     segments = [(s.name, float(s.start_m), float(s.end_m)) for s in scenario.segments]
+
+    def _p_of(kind: str) -> list[float]:
+        """Route progress of the robot at each event of ``kind`` (queries, propagations, reuses)."""
+        poses = [e.data["robot_pose"] for e in nav.events if str(e.kind) == kind]
+        return [float(path.project(float(q[0]), float(q[1]))[0]) for q in poses]
+
     queries = [e.data for e in nav.events if str(e.kind) == "query"]
-    query_p = [float(path.project(float(q["robot_pose"][0]), float(q["robot_pose"][1]))[0]) for q in queries]
+    query_p = _p_of("query")
     hidden_p = [
         p for p, q in zip(query_p, queries, strict=True) if (q.get("evidence") or {}).get("hidden_stoppers")
     ]
-
-    def _p_of(kind: str) -> list[float]:
-        poses = [e.data["robot_pose"] for e in nav.events if str(e.kind) == kind]
-        return [float(path.project(float(q[0]), float(q[1]))[0]) for q in poses]
 
     metrics = trial_metrics(
         track, segments, loop.interventions, method=method, seed=seed,
