@@ -186,17 +186,25 @@ def solid_cells(
     """
     from pivot_nav.navigation.revision import groups_of_at_least
 
-    cells = np.asarray(cells, dtype=bool)
     out = np.zeros(costmap.shape, dtype=bool)
+    i, j = np.nonzero(np.asarray(cells, dtype=bool))
+    if i.size == 0:
+        return out
+    hit = np.zeros(i.size, dtype=bool)
     sf_ref = answered["solid_p90"]
     if costmap.solid_factor.shape == costmap.shape:
         ref = sf_ref if np.isfinite(sf_ref) else 0.0
-        with np.errstate(invalid="ignore"):
-            out |= cells & (np.nan_to_num(costmap.solid_factor, nan=-1.0) > ref + solid_margin)
+        hit |= _above(costmap.solid_factor[i, j], ref + solid_margin)
     h_ref = answered["height_p90"]
     if np.isfinite(h_ref) and costmap.height.shape == costmap.shape:
-        out |= cells & (np.nan_to_num(costmap.height, nan=-1.0) > h_ref + height_margin_m)
+        hit |= _above(costmap.height[i, j], h_ref + height_margin_m)
+    out[i[hit], j[hit]] = True
     return groups_of_at_least(out, int(min_cells))
+
+
+def _above(values: NDArray[np.floating[Any]], threshold: float) -> NDArray[np.bool_]:
+    """``values > threshold`` with NaN read as -1 (no evidence)."""
+    return np.asarray(np.nan_to_num(values, nan=-1.0) > threshold, dtype=bool)
 
 
 @dataclass

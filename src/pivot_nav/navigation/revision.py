@@ -53,26 +53,60 @@ def fresh_lethal(
     out = np.zeros(geometric.shape, dtype=bool)
     if rec.cls not in (AssessClass.CLEAR, AssessClass.CAUTION) or rec.lethal_then_xy is None or rec.failed:
         return out
-    seen = near_mask(geometric, rec.lethal_then_xy)
+    i, j = cells_of(geometric, rec.cells_xy)
+    hit = geometric.lethal[i, j]
+    if not hit.any():
+        return out
+    # Only the window round the region's lethal cells can change the answer (the map is
+    # called for every remembered region on every tick: a whole-grid pass each is the cost).
+    i, j = i[hit], j[hit]
+    win = (int(i.min()), int(i.max()) + 1, int(j.min()), int(j.max()) + 1)
+    seen = _near_window(geometric, rec.lethal_then_xy, win)
     inherited = rec.inherited_lethal_xy
     if inherited is not None and inherited.shape[0]:
         if relook is not None:
             x, y, r = relook
             inherited = inherited[np.hypot(inherited[:, 0] - x, inherited[:, 1] - y) > r]
-        seen |= near_mask(geometric, inherited)
-    out = mask_of(geometric, rec.cells_xy) & geometric.lethal & ~seen
+        seen |= _near_window(geometric, inherited, win)
+    keep = ~seen[i - win[0], j - win[2]]
+    out[i[keep], j[keep]] = True
     return groups_of_at_least(out, min_cells)
+
+
+def _near_window(
+    costmap: Costmap, xy: NDArray[np.float64], win: tuple[int, int, int, int]
+) -> NDArray[np.bool_]:
+    """:func:`near_mask` of ``xy`` on the window ``(i0, i1, j0, j1)`` of ``costmap``'s grid only."""
+    i0, i1, j0, j1 = win
+    h, w = i1 - i0, j1 - j0
+    if xy.shape[0] == 0:
+        return np.zeros((h, w), dtype=bool)
+    i, j = cells_of(costmap, xy)
+    # The points' cells on the window and a one-cell border round it, then the 3 x 3 dilation.
+    pad = np.zeros((h + 2, w + 2), dtype=bool)
+    near = (i >= i0 - 1) & (i <= i1) & (j >= j0 - 1) & (j <= j1)
+    pad[i[near] - i0 + 1, j[near] - j0 + 1] = True
+    out = np.zeros((h, w), dtype=bool)
+    for di in range(3):
+        for dj in range(3):
+            out |= pad[di : di + h, dj : dj + w]
+    return out
 
 
 def groups_of_at_least(mask: NDArray[np.bool_], n: int) -> NDArray[np.bool_]:
     """The cells of ``mask`` in 8-connected groups of at least ``n`` cells."""
     if n <= 1 or not mask.any():
         return mask
-    labels, count = ndimage.label(mask, structure=np.ones((3, 3), bool))
+    # Labelled within the bounding box of the cells (the same groups: nothing outside it).
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    i0, i1, j0, j1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    labels, count = ndimage.label(mask[i0:i1, j0:j1], structure=np.ones((3, 3), bool))
     sizes = np.bincount(labels.ravel(), minlength=count + 1)
     keep = sizes >= n
     keep[0] = False
-    return np.asarray(keep[labels], dtype=bool)
+    out = np.zeros(mask.shape, dtype=bool)
+    out[i0:i1, j0:j1] = keep[labels]
+    return out
 
 
 def revise_costmap(
