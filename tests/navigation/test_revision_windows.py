@@ -43,10 +43,9 @@ def _world(rng: np.random.Generator) -> Costmap:
     cm = Costmap.empty(size_x=12.0, size_y=8.0, resolution=0.2, center=(6.0, 0.0), cost=0.2)
     blobs = ndimage.binary_dilation(rng.random(cm.shape) < 0.03, structure=EIGHT, iterations=1)
     cm.lethal[:] = blobs & (rng.random(cm.shape) < 0.8)
-    cm.height = np.where(rng.random(cm.shape) < 0.1, np.nan, rng.uniform(0.0, 1.2, cm.shape)).astype(np.float32)
-    cm.solid_factor = np.where(rng.random(cm.shape) < 0.3, np.nan, rng.uniform(0.0, 0.8, cm.shape)).astype(
-        np.float32
-    )
+    height = np.where(rng.random(cm.shape) < 0.1, np.nan, rng.uniform(0.0, 1.2, cm.shape))
+    solid = np.where(rng.random(cm.shape) < 0.3, np.nan, rng.uniform(0.0, 0.8, cm.shape))
+    cm.height, cm.solid_factor = height.astype(np.float32), solid.astype(np.float32)
     return cm
 
 
