@@ -18,9 +18,13 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/pivot demo --workers 2
 
-## The whole test suite (sample-data tests skip when ../shared/data is absent).
+## The whole test suite (sample-data tests skip when ../shared/data is absent), in two passes:
+## everything but the ROS 2 tests on $(TEST_WORKERS) pytest workers, the longest first; then the
+## ROS 2 tests on their own, so that their nodes keep their real-time rates over DDS.
+TEST_WORKERS ?= 2
 test: $(STAMP) ouster
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not ros"
+	$(BIN)/python -m pytest -q -m ros
 
 ## The unit tier only (no simulator drives, no DDS, no sample data): a minute or so.
 test-fast: $(STAMP)

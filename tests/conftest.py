@@ -51,7 +51,9 @@ _CLOSED_LOOP_MODULES = frozenset(
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Put each test in its tier (see the module docstring)."""
+    """Put each test in its tier (see the module docstring); the ``slow`` ones run first, so that
+    with two pytest workers (``make test``) the longest start while the short ones fill the other."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1] if item.module is not None else ""
         if module.startswith("test_ros_"):

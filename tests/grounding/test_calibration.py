@@ -168,6 +168,7 @@ def test_openai_one_query_per_window_resumes_after_failures_and_dry_run_counts(b
         assert all(len(r.images) == 5 for r in vlm.requests)
 
 
+@pytest.mark.slow
 def test_sim_assessor_on_a_teach_drive_matches_the_teach_predictions(tmp_path) -> None:
     """The same drive, assessed from its own scans: the answers and R^2 of pivot teach's predictions.
 

@@ -246,4 +246,5 @@ def test_cli_ground_writes_outputs_and_json(tmp_path, monkeypatch, drive: Signal
     )
     assert r4.exit_code == 0, r4.output
     assert f"{s['windows']} windows" in r4.output and "imu: /imu/data" in r4.output
-    assert f"inputs: {path}" in r4.output and "grounding" in r4.output and "weights: " in r4.output
+    assert f"inputs: {path}" in r4.output, r4.output
+    assert "grounding" in r4.output and "weights: " in r4.output

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import shlex
+import sys
 
 import numpy as np
 from typer.testing import CliRunner
@@ -42,6 +44,7 @@ def test_plan_out_is_the_run_directory(tmp_path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     npz, csv = _setup(tmp_path)
     args = ["plan", str(npz), "--path", str(csv), "--start", "2,0,0", "--json", "--out", "plans/one"]
+    monkeypatch.setattr(sys, "argv", ["pivot", *args])  # the command line command.txt records
     res = CliRunner().invoke(build_app(), args)
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout.strip().splitlines()[-1])
@@ -49,7 +52,8 @@ def test_plan_out_is_the_run_directory(tmp_path, monkeypatch) -> None:
     assert out["run_dir"] == "plans/one" and not (tmp_path / "runs").exists()
     saved = json.loads((run / "plan.json").read_text())
     assert saved["status"] == "ok" and saved["cost"] == out["cost"] == 12.0
-    assert (run / "config.yaml").is_file() and (run / "command.txt").read_text().startswith("pivot ")
+    assert (run / "config.yaml").is_file()
+    assert (run / "command.txt").read_text() == shlex.join(["pivot", *args]) + "\n"
     (tmp_path / "f.txt").write_text("")
     bad = CliRunner().invoke(build_app(), [*args[:-1], "f.txt"])
     assert bad.exit_code == 2 and "names the run directory" in bad.stdout

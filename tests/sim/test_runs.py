@@ -113,6 +113,7 @@ def cluster() -> Iterator[_Cluster]:
         c.close()
 
 
+@pytest.mark.slow
 def test_the_same_rows_here_on_a_local_cluster_and_on_a_cluster_started_by_hand(
     reference: tuple[list[dict[str, str]], str], cluster: _Cluster, tmp_path: Path
 ) -> None:

@@ -102,6 +102,7 @@ def test_draws_agree_compares_every_decision_under_both_rates() -> None:
     assert draws_agree([], rates, {**rates, "stopper_miss_rate": 1.0})
 
 
+@pytest.mark.slow
 def test_a_run_stands_in_for_a_grid_point_only_when_it_is_the_same_run(tmp_path: Path) -> None:
     cfg = _door_cfg()
     scenarios = [make_scene("door", s, cfg) for s in (0, 1)]

@@ -89,6 +89,7 @@ def _route_parts_of(seed: int) -> RouteParts:
     return route_parts(make_route(seed, "all", cfg), cfg, seed=seed)
 
 
+@pytest.mark.slow
 def test_the_default_noise_gives_the_papers_r2_over_the_route() -> None:
     """The default is what `pivot vlm-noise --seeds 0-9` derives (re-derive it when this fails)."""
     cfg = PivotConfig()

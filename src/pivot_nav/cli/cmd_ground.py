@@ -259,13 +259,15 @@ def _print_report(s: dict[str, Any]) -> None:
         # underscored entries (clock, bag topics) are reported elsewhere.
         if name.startswith("_"):
             continue
+        # Paths stay on one line (soft wrap), so they can be copied whole.
         if isinstance(src, dict):
             where = src.get("topic") or ", ".join(src.get("files", []))
-            console.print(f"  {name}: {where} ({src.get('count')} samples, decode: {src.get('decode')})")
+            line = f"  {name}: {where} ({src.get('count')} samples, decode: {src.get('decode')})"
         elif isinstance(src, (list, tuple)):
-            console.print(f"  {name}: {', '.join(str(x) for x in src)}")
+            line = f"  {name}: {', '.join(str(x) for x in src)}"
         else:
-            console.print(f"  {name}: {src}")
+            line = f"  {name}: {src}"
+        console.print(line, soft_wrap=True, markup=False, highlight=False)
     missing = s["missing"]
     if missing["metrics"]:
         console.print(
