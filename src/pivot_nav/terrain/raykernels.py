@@ -249,14 +249,14 @@ def trace_rays(
     cj0 = math.floor((sx - origin_x) * inv)
     if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
         return pass_bits, hit_bits, seen
-    # Per cell, packed for the walk: band bottom, band top (absolute z; NaN without ground), the
-    # obstacle top (raised below by this scan's hits: an obstacle first seen now counts).
-    cell = np.empty((ncell, 4))
+    # Per cell, packed for the walk in 8 bytes (the table stays in a core's cache): the ground
+    # (NaN without one) and the obstacle top (raised below by this scan's hits: an obstacle
+    # first seen now counts), both float32 and exact: they are minima and maxima of float32
+    # points. The band limits are ground + band_lo and ground + band_hi in float64.
+    cell = np.empty((ncell, 2), dtype=np.float32)
     for c in range(ncell):
-        g = ground[c]
-        cell[c, 0] = g + band_lo
-        cell[c, 1] = g + band_hi
-        cell[c, 2] = top[c]
+        cell[c, 0] = np.float32(ground[c])
+        cell[c, 1] = np.float32(top[c])
     n = pts.shape[0]
     end_cell = np.empty(n, dtype=np.int64)
     for k in range(n):
@@ -278,8 +278,8 @@ def trace_rays(
             hits[c] += weight[k]
             hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, inv_bin, nbits)
             seen[c] = True
-            if pz > cell[c, 2]:
-                cell[c, 2] = pz
+            if pz > cell[c, 1]:
+                cell[c, 1] = np.float32(pz)
     c0 = ci0 * width + cj0
     for k in range(n):
         ce = end_cell[k]
@@ -287,8 +287,7 @@ def trace_rays(
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
         cg = ce if ce >= 0 else c0
-        lo_last = cell[cg, 0]
-        hi_last = cell[cg, 1]
+        g_last = np.float64(cell[cg, 0])
         wk = weight[k]
         dx = px - sx
         dy = py - sy
@@ -316,26 +315,26 @@ def trace_rays(
             if c == ce:
                 # The return's own cell: a hit (counted above); or a ground return whose ray came
                 # down through the cell's band (through grass, say) and passed there.
-                lo = cell[c, 0]
-                if lo == lo and pz - ground[c] <= band_lo and za > lo:
+                g = np.float64(cell[c, 0])
+                lo = g + band_lo
+                if g == g and pz - g <= band_lo and za > lo:
                     seen[c] = True
                     if need_bits[c]:
-                        pass_bits[c] |= _slice_bits(lo, min(za, cell[c, 1]), lo, inv_bin, nbits)
-                    tc = cell[c, 2]
+                        pass_bits[c] |= _slice_bits(lo, min(za, g + band_hi), lo, inv_bin, nbits)
+                    tc = np.float64(cell[c, 1])
                     if not (tc > -np.inf) or lo < tc:
                         passes[c] += wk
                 break
             t1 = min(t_mx, t_my, 1.0)
-            lo = cell[c, 0]
-            if lo == lo:
-                hi = cell[c, 1]
-                lo_last = lo
-                hi_last = hi
+            g = np.float64(cell[c, 0])
+            if g == g:
+                g_last = g
             else:
-                lo = lo_last
-                hi = hi_last
+                g = g_last
             zb = sz + t1 * dz
-            if lo == lo:
+            if g == g:
+                lo = g + band_lo
+                hi = g + band_hi
                 zl = za if za < zb else zb
                 zh = zb if za < zb else za
                 if zh <= lo and down:
@@ -346,7 +345,7 @@ def trace_rays(
                     seen[c] = True
                     if need_bits[c]:
                         pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
-                    tc = cell[c, 2]
+                    tc = np.float64(cell[c, 1])
                     if not (tc > -np.inf) or zl < tc:
                         passes[c] += wk
             if t1 >= 1.0:
