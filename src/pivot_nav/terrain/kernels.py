@@ -19,15 +19,60 @@ from numpy.typing import NDArray
 
 __all__ = [
     "bin_scan",
+    "cell_of",
     "classify_points",
     "fit_planes",
     "fuse_cells",
     "grey_opening",
+    "in_range",
+    "odom_point",
+    "pose_rows",
     "transform_finite",
 ]
 
 # Moment slots per cell: n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz.
 N_MOMENTS = 10
+
+
+@njit(cache=True, inline="always")
+def pose_rows(matrix: NDArray[np.float64]) -> tuple[float, ...]:
+    """The 12 numbers of a 4x4 pose's upper rows (R row-major, t after each row), for :func:`odom_point`."""
+    return (
+        matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3],
+        matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3],
+        matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3],
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def odom_point(rt: tuple[float, ...], px: float, py: float, pz: float) -> tuple[Any, Any, Any]:
+    """``R p + t`` (``rt`` from :func:`pose_rows`) rounded to float32, the cloud's precision."""
+    xf = np.float32(rt[0] * px + rt[1] * py + rt[2] * pz + rt[3])
+    yf = np.float32(rt[4] * px + rt[5] * py + rt[6] * pz + rt[7])
+    zf = np.float32(rt[8] * px + rt[9] * py + rt[10] * pz + rt[11])
+    return xf, yf, zf
+
+
+@njit(cache=True, inline="always")
+def in_range(
+    x: float, y: float, z: float, sx: float, sy: float, sz: float, r2_lo: float, r2_hi: float
+) -> bool:
+    """Whether the point's squared distance to the sensor at (sx, sy, sz) lies within [r2_lo, r2_hi]."""
+    dx = x - sx
+    dy = y - sy
+    dz = z - sz
+    r2 = dx * dx + dy * dy + dz * dz
+    return not (r2 < r2_lo or r2 > r2_hi)
+
+
+@njit(cache=True, inline="always")
+def cell_of(x: float, y: float, origin_x: float, origin_y: float, inv: float, height: int, width: int) -> int:
+    """Flat cell index ``i * width + j`` of the point (``inv`` = 1 / resolution), -1 outside the grid."""
+    fj = math.floor((x - origin_x) * inv)
+    fi = math.floor((y - origin_y) * inv)
+    if fi < 0 or fj < 0 or fi >= height or fj >= width:
+        return -1
+    return fi * width + fj
 
 
 @njit(cache=True)
@@ -38,18 +83,14 @@ def transform_finite(
     n = xyz.shape[0]
     out = np.empty((n, 3), dtype=np.float32)
     m = 0
-    r00, r01, r02, tx = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
-    r10, r11, r12, ty = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
-    r20, r21, r22, tz = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
+    rt = pose_rows(matrix)
     for k in range(n):
         x = np.float64(xyz[k, 0])
         y = np.float64(xyz[k, 1])
         z = np.float64(xyz[k, 2])
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             continue
-        out[m, 0] = r00 * x + r01 * y + r02 * z + tx
-        out[m, 1] = r10 * x + r11 * y + r12 * z + ty
-        out[m, 2] = r20 * x + r21 * y + r22 * z + tz
+        out[m, 0], out[m, 1], out[m, 2] = odom_point(rt, x, y, z)
         m += 1
     return out[:m], n - m
 
@@ -86,9 +127,7 @@ def bin_scan(
     slot_of = np.full(ncell, -1, dtype=np.int32)
     cells = np.empty(min(n, ncell), dtype=np.int32)
     zmin = np.full(ncell, np.inf, dtype=np.float32)
-    r00, r01, r02, tx = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
-    r10, r11, r12, ty = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
-    r20, r21, r22, tz = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
+    rt = pose_rows(matrix)
     sx, sy, sz = sensor[0], sensor[1], sensor[2]
     r2_lo = min_range * min_range
     r2_hi = max_range * max_range
@@ -103,23 +142,14 @@ def bin_scan(
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
             nonfinite += 1
             continue
-        xf = np.float32(r00 * px + r01 * py + r02 * pz + tx)
-        yf = np.float32(r10 * px + r11 * py + r12 * pz + ty)
-        zf = np.float32(r20 * px + r21 * py + r22 * pz + tz)
+        xf, yf, zf = odom_point(rt, px, py, pz)
         x = np.float64(xf)
         y = np.float64(yf)
-        z = np.float64(zf)
-        dx = x - sx
-        dy = y - sy
-        dz = z - sz
-        r2 = dx * dx + dy * dy + dz * dz
-        if r2 < r2_lo or r2 > r2_hi:
+        if not in_range(x, y, np.float64(zf), sx, sy, sz, r2_lo, r2_hi):
             continue
-        fj = math.floor((x - origin_x) * inv)
-        fi = math.floor((y - origin_y) * inv)
-        if fi < 0 or fj < 0 or fi >= height or fj >= width:
+        c = cell_of(x, y, origin_x, origin_y, inv, height, width)
+        if c < 0:
             continue
-        c = np.int32(fi) * width + np.int32(fj)
         s = slot_of[c]
         if s < 0:
             s = k_slots

@@ -21,6 +21,10 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+# Shared with kernels.bin_scan (numba inlines them). A change there does not invalidate this
+# module's on-disk cache: clear __pycache__ after editing them.
+from pivot_nav.terrain.kernels import cell_of, in_range, odom_point, pose_rows
+
 __all__ = [
     "band_cells",
     "band_cells_binned",
@@ -58,9 +62,8 @@ def prefilter(
     non-finite count. Rounding as :func:`pivot_nav.terrain.kernels.bin_scan`."""
     n = xyz.shape[0]
     out = np.empty((n, 3), dtype=np.float32)
-    r00, r01, r02, tx = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
-    r10, r11, r12, ty = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
-    r20, r21, r22, tz = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
+    rt = pose_rows(matrix)
+    sx, sy, sz = sensor[0], sensor[1], sensor[2]
     r2_lo = min_range * min_range
     r2_hi = max_range * max_range
     inv = 1.0 / resolution
@@ -73,18 +76,12 @@ def prefilter(
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
             nonfinite += 1
             continue
-        xf = np.float32(r00 * px + r01 * py + r02 * pz + tx)
-        yf = np.float32(r10 * px + r11 * py + r12 * pz + ty)
-        zf = np.float32(r20 * px + r21 * py + r22 * pz + tz)
-        dx = np.float64(xf) - sensor[0]
-        dy = np.float64(yf) - sensor[1]
-        dz = np.float64(zf) - sensor[2]
-        r2 = dx * dx + dy * dy + dz * dz
-        if r2 < r2_lo or r2 > r2_hi:
+        xf, yf, zf = odom_point(rt, px, py, pz)
+        x = np.float64(xf)
+        y = np.float64(yf)
+        if not in_range(x, y, np.float64(zf), sx, sy, sz, r2_lo, r2_hi):
             continue
-        fj = math.floor((np.float64(xf) - origin_x) * inv)
-        fi = math.floor((np.float64(yf) - origin_y) * inv)
-        if grid_only and (fi < 0 or fj < 0 or fi >= height or fj >= width):
+        if grid_only and cell_of(x, y, origin_x, origin_y, inv, height, width) < 0:
             continue
         out[m, 0] = xf
         out[m, 1] = yf
@@ -166,6 +163,47 @@ def _slice_bits(zl: float, zh: float, lo: float, inv_bin: float, nbits: int) -> 
     return np.uint32(upto & ~below)
 
 
+@njit(cache=True, inline="always")
+def _nbits(band_lo: float, band_hi: float, bin_h: float) -> int:
+    """How many ``bin_h`` slices the band (band_lo, band_hi] is cut into (1..MAX_BITS)."""
+    return max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+
+
+@njit(cache=True, inline="always")
+def _in_band(z: float, g: float, band_lo: float, band_hi: float) -> bool:
+    """Whether height ``z`` lies in the clearance band of a cell whose ground is ``g`` (False for NaN)."""
+    h = z - g
+    return h > band_lo and h <= band_hi
+
+
+@njit(cache=True, inline="always")
+def _cleared(
+    z: float,
+    g: float,
+    passed: np.uint32,
+    hit: np.uint32,
+    band_lo: float,
+    band_hi: float,
+    inv_bin: float,
+    nbits: int,
+) -> bool:
+    """The rule of :func:`clear_mask` for one remembered point at height ``z`` in a cell with
+    ground ``g``, pass bits ``passed`` and hit bits ``hit`` (scalars: an array argument would
+    cost a reference count per point)."""
+    fb = passed & ~hit
+    if fb == 0:
+        return False
+    if hit == 0 and (passed & np.uint32(1)):
+        fb = np.uint32(0xFFFFFFFF)
+    if not math.isfinite(g):
+        return False
+    h = z - g
+    if h <= band_lo or h > band_hi:
+        return False
+    b = min(max(int((h - band_lo) * inv_bin), 0), nbits - 1)
+    return bool((fb >> np.uint32(b)) & np.uint32(1))
+
+
 # Fast-math flags for the tracer: reassociation and contraction only. NaN and inf stay meaningful
 # (a cell without ground is NaN, a cell without an obstacle top -inf), so no "nnan"/"ninf".
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -188,13 +226,8 @@ def band_cells(
     out = np.zeros(height * width, dtype=np.bool_)
     inv = 1.0 / resolution
     for k in range(pts.shape[0]):
-        i = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
-        j = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
-        if i < 0 or j < 0 or i >= height or j >= width:
-            continue
-        c = i * width + j
-        h = np.float64(pts[k, 2]) - ground[c]
-        if h > band_lo and h <= band_hi:
+        c = cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width)
+        if c >= 0 and _in_band(np.float64(pts[k, 2]), ground[c], band_lo, band_hi):
             out[c] = True
     return out
 
@@ -238,7 +271,7 @@ def trace_rays(
     :func:`band_cells`) / holding this scan's hits, and the cells any ray reached in their band.
     """
     ncell = height * width
-    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+    nbits = _nbits(band_lo, band_hi, bin_h)
     pass_bits = np.zeros(ncell, dtype=np.uint32)
     hit_bits = np.zeros(ncell, dtype=np.uint32)
     seen = np.zeros(ncell, dtype=np.bool_)
@@ -263,18 +296,13 @@ def trace_rays(
         px = np.float64(pts[k, 0])
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
-        ei = math.floor((py - origin_y) * inv)
-        ej = math.floor((px - origin_x) * inv)
-        if ei < 0 or ej < 0 or ei >= height or ej >= width:
-            end_cell[k] = -1
-            continue
-        c = ei * width + ej
+        c = cell_of(px, py, origin_x, origin_y, inv, height, width)
         end_cell[k] = c
-        g = ground[c]
-        if not math.isfinite(g):
+        if c < 0:
             continue
-        h = pz - g
-        if h > band_lo and h <= band_hi:
+        g = ground[c]
+        if _in_band(pz, g, band_lo, band_hi):
+            h = pz - g
             hits[c] += weight[k]
             hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, inv_bin, nbits)
             seen[c] = True
@@ -391,28 +419,13 @@ def clear_mask(
     n = pts.shape[0]
     keep = np.ones(n, dtype=np.bool_)
     inv_bin = 1.0 / bin_h
-    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+    nbits = _nbits(band_lo, band_hi, bin_h)
     inv = 1.0 / resolution
     for k in range(n):
-        i = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
-        j = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
-        if i < 0 or j < 0 or i >= height or j >= width:
-            keep[k] = False
-            continue
-        c = i * width + j
-        fb = pass_bits[c] & ~hit_bits[c]
-        if fb == 0:
-            continue
-        if hit_bits[c] == 0 and (pass_bits[c] & np.uint32(1)):
-            fb = np.uint32(0xFFFFFFFF)
-        g = ground[c]
-        if not math.isfinite(g):
-            continue
-        h = np.float64(pts[k, 2]) - g
-        if h <= band_lo or h > band_hi:
-            continue
-        b = min(max(int((h - band_lo) * inv_bin), 0), nbits - 1)
-        if (fb >> np.uint32(b)) & np.uint32(1):
+        c = cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width)
+        if c < 0 or _cleared(
+            np.float64(pts[k, 2]), ground[c], pass_bits[c], hit_bits[c], band_lo, band_hi, inv_bin, nbits
+        ):
             keep[k] = False
     return keep
 
@@ -426,9 +439,9 @@ def in_grid(
     out = np.empty(n, dtype=np.bool_)
     inv = 1.0 / resolution
     for k in range(n):
-        fi = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
-        fj = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
-        out[k] = fi >= 0 and fj >= 0 and fi < height and fj < width
+        out[k] = (
+            cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width) >= 0
+        )
     return out
 
 
@@ -495,11 +508,9 @@ def bin_points(
     inv = 1.0 / resolution
     k_slots = 0
     for k in range(n):
-        fj = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
-        fi = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
-        if fi < 0 or fj < 0 or fi >= height or fj >= width:
+        c = cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width)
+        if c < 0:
             return slot, slot_of, cells[:k_slots], zmin, False
-        c = np.int32(fi) * width + np.int32(fj)
         s = slot_of[c]
         if s < 0:
             s = k_slots
@@ -554,8 +565,7 @@ def band_cells_binned(
     out = np.zeros(ground.shape[0], dtype=np.bool_)
     for k in range(start, pts.shape[0]):
         c = cells[slot[k]]
-        h = np.float64(pts[k, 2]) - ground[c]
-        if h > band_lo and h <= band_hi:
+        if _in_band(np.float64(pts[k, 2]), ground[c], band_lo, band_hi):
             out[c] = True
     return out
 
@@ -579,21 +589,18 @@ def clear_mask_binned(
     n = pts.shape[0] - start
     keep = np.ones(n, dtype=np.bool_)
     inv_bin = 1.0 / bin_h
-    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+    nbits = _nbits(band_lo, band_hi, bin_h)
     for k in range(n):
         c = cells[slot[start + k]]
-        fb = pass_bits[c] & ~hit_bits[c]
-        if fb == 0:
-            continue
-        if hit_bits[c] == 0 and (pass_bits[c] & np.uint32(1)):
-            fb = np.uint32(0xFFFFFFFF)
-        g = ground[c]
-        if not math.isfinite(g):
-            continue
-        h = np.float64(pts[start + k, 2]) - g
-        if h <= band_lo or h > band_hi:
-            continue
-        b = min(max(int((h - band_lo) * inv_bin), 0), nbits - 1)
-        if (fb >> np.uint32(b)) & np.uint32(1):
+        if _cleared(
+            np.float64(pts[start + k, 2]),
+            ground[c],
+            pass_bits[c],
+            hit_bits[c],
+            band_lo,
+            band_hi,
+            inv_bin,
+            nbits,
+        ):
             keep[k] = False
     return keep
