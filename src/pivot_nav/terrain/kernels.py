@@ -398,7 +398,6 @@ def fit_planes(
     surf = np.full(ns, np.nan)
     valid = np.zeros(ns, dtype=np.bool_)
     spread2 = min_spread * min_spread
-    b = np.empty(N_MOMENTS)
     for s in range(ns):
         n = mom[s, 0]
         if n <= 0.0:
@@ -411,26 +410,36 @@ def fit_planes(
         c = cells[s]
         i = c // width
         j = c - i * width
-        b[:] = 0.0
+        # The block's sums in ten scalars (registers; an array would be loaded and stored per
+        # neighbour), added in the same order.
+        b0 = b1 = b2 = b3 = b4 = b5 = b6 = b7 = b8 = b9 = 0.0
         for ii in range(max(0, i - radius), min(height, i + radius + 1)):
+            row = ii * width
             for jj in range(max(0, j - radius), min(width, j + radius + 1)):
-                src = slot_of[ii * width + jj]
+                src = slot_of[row + jj]
                 if src >= 0:  # cells without ground points add exact zeros
-                    for q in range(N_MOMENTS):
-                        b[q] += mom[src, q]
-        nb = b[0]
-        if nb < min_points:
+                    b0 += mom[src, 0]
+                    b1 += mom[src, 1]
+                    b2 += mom[src, 2]
+                    b3 += mom[src, 3]
+                    b4 += mom[src, 4]
+                    b5 += mom[src, 5]
+                    b6 += mom[src, 6]
+                    b7 += mom[src, 7]
+                    b8 += mom[src, 8]
+                    b9 += mom[src, 9]
+        if b0 < min_points:
             continue
-        binv = 1.0 / nb
-        mx = b[1] * binv
-        my = b[2] * binv
-        mz = b[3] * binv
-        cxx = b[4] * binv - mx * mx
-        cxy = b[5] * binv - mx * my
-        cxz = b[6] * binv - mx * mz
-        cyy = b[7] * binv - my * my
-        cyz = b[8] * binv - my * mz
-        czz = b[9] * binv - mz * mz
+        binv = 1.0 / b0
+        mx = b1 * binv
+        my = b2 * binv
+        mz = b3 * binv
+        cxx = b4 * binv - mx * mx
+        cxy = b5 * binv - mx * my
+        cxz = b6 * binv - mx * mz
+        cyy = b7 * binv - my * my
+        cyz = b8 * binv - my * mz
+        czz = b9 * binv - mz * mz
         # The points must cover an area, not a line (one scan ring): smaller xy eigenvalue.
         half = 0.5 * (cxx - cyy)
         if 0.5 * (cxx + cyy) - math.sqrt(half * half + cxy * cxy) < spread2:
