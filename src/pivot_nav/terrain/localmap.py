@@ -154,24 +154,19 @@ class LocalMap:
         args = (grid.origin_x, grid.origin_y, grid.resolution, grid.height, grid.width)
         # Rays: every return in range (one beyond the grid is traced to its edge); the points
         # binned: those inside the grid.
-        rays, n_nonfinite = raykernels.prefilter(
-            xyz, matrix, sensor, cfg.min_range, cfg.max_range, *args, False
+        rays, live, n_nonfinite = raykernels.prefilter(
+            xyz, matrix, sensor, cfg.min_range, cfg.max_range, *args
         )
         if cfg.voxel_size > 0.0:
             # As assess_geometry: downsample the whole scan, then the range and grid filter.
             odom_pts, n_nonfinite = kernels.transform_finite(xyz, matrix)
-            live, _ = raykernels.prefilter(
+            live = raykernels.prefilter(
                 voxel_downsample(odom_pts, cfg.voxel_size), _IDENTITY, sensor, cfg.min_range,
-                cfg.max_range, *args, True,
-            )  # fmt: skip
-        else:
+                cfg.max_range, *args,
+            )[1]  # fmt: skip
+        elif self._reference:
             inside = raykernels.in_grid(rays, *args)
-            if inside.all():
-                live = rays
-            elif self._reference:
-                live = np.ascontiguousarray(rays[inside])
-            else:
-                live = raykernels.select_rows(rays, inside, 0)  # the same rows, without an index array
+            live = rays if inside.all() else np.ascontiguousarray(rays[inside])
         self._expire(t, sensor)
         if self._reference:
             old = self._remembered()

@@ -55,19 +55,21 @@ def prefilter(
     resolution: float,
     height: int,
     width: int,
-    grid_only: bool,
-) -> tuple[NDArray[np.float32], int]:
-    """``R p + t`` of the finite points within [min_range, max_range] of ``sensor`` (odom) that
-    fall inside the grid (any, without ``grid_only``); returns (M, 3) float32 odom points and the
-    non-finite count. Rounding as :func:`pivot_nav.terrain.kernels.bin_scan`."""
+) -> tuple[NDArray[np.float32], NDArray[np.float32], int]:
+    """``R p + t`` of the finite points within [min_range, max_range] of ``sensor`` (odom), in one
+    pass: returns them (M, 3) float32 (the rays), those of them inside the grid (L, 3) float32
+    (the points binned), in their order, and the non-finite count. Rounding as
+    :func:`pivot_nav.terrain.kernels.bin_scan`."""
     n = xyz.shape[0]
     out = np.empty((n, 3), dtype=np.float32)
+    grid = np.empty((n, 3), dtype=np.float32)
     rt = pose_rows(matrix)
     sx, sy, sz = sensor[0], sensor[1], sensor[2]
     r2_lo = min_range * min_range
     r2_hi = max_range * max_range
     inv = 1.0 / resolution
     m = 0
+    g = 0
     nonfinite = 0
     for k in range(n):
         px = np.float64(xyz[k, 0])
@@ -81,13 +83,16 @@ def prefilter(
         y = np.float64(yf)
         if not in_range(x, y, np.float64(zf), sx, sy, sz, r2_lo, r2_hi):
             continue
-        if grid_only and cell_of(x, y, origin_x, origin_y, inv, height, width) < 0:
-            continue
         out[m, 0] = xf
         out[m, 1] = yf
         out[m, 2] = zf
         m += 1
-    return out[:m], nonfinite
+        if cell_of(x, y, origin_x, origin_y, inv, height, width) >= 0:
+            grid[g, 0] = xf
+            grid[g, 1] = yf
+            grid[g, 2] = zf
+            g += 1
+    return out[:m], grid[:g], nonfinite
 
 
 @njit(cache=True)
@@ -106,8 +111,8 @@ def voxel_centroids(
     while size < 2 * n:
         size *= 2
     mask = size - 1
-    keys = np.full(size, -1, dtype=np.int64)
-    idx = np.empty(size, dtype=np.int64)
+    # Open addressing; each entry is (key, slot) side by side, so a probe touches one cache line.
+    table = np.full(2 * size, -1, dtype=np.int64)
     sums = np.zeros((n, 3))
     counts = np.zeros(n, dtype=np.int64)
     inv = 1.0 / voxel
@@ -126,12 +131,13 @@ def voxel_centroids(
             h = (key * np.int64(-7046029254386353131)) >> np.int64(20)
             h = h & mask
             while True:
-                if keys[h] == key:
-                    slot = idx[h]
+                kh = table[2 * h]
+                if kh == key:
+                    slot = table[2 * h + 1]
                     break
-                if keys[h] < 0:
-                    keys[h] = key
-                    idx[h] = used
+                if kh < 0:
+                    table[2 * h] = key
+                    table[2 * h + 1] = used
                     slot = used
                     used += 1
                     break
