@@ -243,7 +243,10 @@ class LocalMap:
             n_cleared = int(old.shape[0] - keep_old.sum())
             if n_cleared:
                 pts, slot = raykernels.compact(pts, slot, keep_old, live.shape[0])
-                self._drop(keep_old)
+                if self._reference:
+                    self._drop(keep_old)
+                else:
+                    self._rebase(pts[live.shape[0] :], keep_old)
         t5 = clock()
         mom, band, over, top = kernels.classify_points(pts, slot, cells, ground, sensor, band_lo, band_hi)
         t6 = clock()
@@ -264,13 +267,17 @@ class LocalMap:
             self._seen_t[live_cells] = t
         else:
             self._top = raykernels.mark_seen(cells, band, top, slot, live.shape[0], seen, self._seen_t, t)
-        obs = self._hits + self._passes
-        low = obs < _COUNT_FLOOR
-        self._hits[low] = 0.0
-        self._passes[low] = 0.0
-        obs[low] = 0.0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            solid = np.where(low, np.nan, self._hits / obs).astype(np.float32)
+        if self._reference:
+            obs = self._hits + self._passes
+            low = obs < _COUNT_FLOOR
+            self._hits[low] = 0.0
+            self._passes[low] = 0.0
+            obs[low] = 0.0
+            with np.errstate(invalid="ignore", divide="ignore"):
+                solid = np.where(low, np.nan, self._hits / obs).astype(np.float32)
+            age = (t - self._seen_t).astype(np.float32)
+        else:
+            solid, obs, age = raykernels.ray_layers(self._hits, self._passes, self._seen_t, t, _COUNT_FLOOR)
         shape = grid.shape
         costmap = Costmap(
             cost=cost,
@@ -284,8 +291,8 @@ class LocalMap:
             height=height,
             step=step_l,
             solid_factor=solid.reshape(shape),
-            observations=obs.reshape(shape).copy(),
-            age_s=(t - self._seen_t).astype(np.float32).reshape(shape),
+            observations=obs.reshape(shape),
+            age_s=age.reshape(shape),
             frame_id="odom",
         )
         # The keyframe's voxels are the ray voxels inside the grid when both use one voxel edge
@@ -433,6 +440,22 @@ class LocalMap:
             at += n
         if self._near.shape[0]:
             self._near = raykernels.select_rows(self._near, keep, at)
+
+    def _rebase(self, kept: NDArray[np.float32], keep: NDArray[np.bool_]) -> None:
+        """What :meth:`_drop` does with ``keep`` (over :meth:`_parts`' points), without copying:
+        each keyframe and the near field become views of their rows of ``kept``, the remembered
+        points that survived the clearing, in the same order (the compacted union's tail)."""
+        at_old = 0
+        at_new = 0
+        for kf in self._keyframes:
+            n = kf.pts.shape[0]
+            if n:
+                m = int(np.count_nonzero(keep[at_old : at_old + n]))
+                kf.pts = kept[at_new : at_new + m]
+                at_old += n
+                at_new += m
+        if self._near.shape[0]:
+            self._near = kept[at_new:]
 
     def _keep(
         self,

@@ -35,6 +35,7 @@ __all__ = [
     "in_grid",
     "mark_seen",
     "prefilter",
+    "ray_layers",
     "select_rows",
     "trace_rays",
     "voxel_centroids",
@@ -610,3 +611,32 @@ def clear_mask_binned(
         ):
             keep[k] = False
     return keep
+
+
+@njit(cache=True)
+def ray_layers(
+    hits: NDArray[np.float32],
+    passes: NDArray[np.float32],
+    seen_t: NDArray[np.float64],
+    t: float,
+    floor: float,
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """The ray layers of each cell in one pass: (solid factor ``hits / (hits + passes)``, NaN where
+    the observations fall below ``floor``, observations ``hits + passes``, age ``t - seen_t``),
+    float32; ``hits`` and ``passes`` below the floor are set to zero in place."""
+    n = hits.shape[0]
+    solid = np.empty(n, dtype=np.float32)
+    obs = np.empty(n, dtype=np.float32)
+    age = np.empty(n, dtype=np.float32)
+    for c in range(n):
+        o = hits[c] + passes[c]
+        if o < floor:
+            hits[c] = 0.0
+            passes[c] = 0.0
+            obs[c] = 0.0
+            solid[c] = np.nan
+        else:
+            obs[c] = o
+            solid[c] = hits[c] / o
+        age[c] = t - seen_t[c]
+    return solid, obs, age
