@@ -109,13 +109,12 @@ def voxel_centroids(
     if n == 0 or voxel <= 0.0:
         return pts.copy(), np.ones(n, dtype=np.float32)
     size = 1
-    while size < 2 * n:
+    while size < n + n // 2:  # load factor under 2/3 even if every point is its own voxel
         size *= 2
     mask = size - 1
     # Open addressing; each entry is (key, slot) side by side, so a probe touches one cache line.
     table = np.full(2 * size, -1, dtype=np.int64)
-    sums = np.zeros((n, 3))
-    counts = np.zeros(n, dtype=np.int64)
+    sums = np.zeros((n, 4))  # x, y, z sums and the count: one cache line a voxel
     inv = 1.0 / voxel
     used = 0
     off = 1 << 20
@@ -148,15 +147,15 @@ def voxel_centroids(
         sums[slot, 0] += pts[k, 0]
         sums[slot, 1] += pts[k, 1]
         sums[slot, 2] += pts[k, 2]
-        counts[slot] += 1
+        sums[slot, 3] += 1.0
     out = np.empty((used, 3), dtype=np.float32)
     w = np.empty(used, dtype=np.float32)
     for s in range(used):
-        c = 1.0 / counts[s]
+        c = 1.0 / sums[s, 3]
         out[s, 0] = sums[s, 0] * c
         out[s, 1] = sums[s, 1] * c
         out[s, 2] = sums[s, 2] * c
-        w[s] = counts[s]
+        w[s] = sums[s, 3]
     return out, w
 
 
