@@ -292,10 +292,12 @@ def trace_rays(
     # (NaN without one) and the obstacle top (raised below by this scan's hits: an obstacle
     # first seen now counts), both float32 and exact: they are minima and maxima of float32
     # points. The band limits are ground + band_lo and ground + band_hi in float64.
+    # A cell without an obstacle top stores +inf: every chord in its band runs below it.
     cell = np.empty((ncell, 2), dtype=np.float32)
     for c in range(ncell):
         cell[c, 0] = np.float32(ground[c])
-        cell[c, 1] = np.float32(top[c])
+        tc = top[c]
+        cell[c, 1] = np.float32(tc) if tc > -np.inf else np.float32(np.inf)
     n = pts.shape[0]
     end_cell = np.empty(n, dtype=np.int64)
     for k in range(n):
@@ -312,7 +314,8 @@ def trace_rays(
             hits[c] += weight[k]
             hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, inv_bin, nbits)
             seen[c] = True
-            if pz > cell[c, 1]:
+            tc = cell[c, 1]
+            if tc == np.inf or pz > tc:
                 cell[c, 1] = np.float32(pz)
     c0 = ci0 * width + cj0
     for k in range(n):
@@ -355,8 +358,7 @@ def trace_rays(
                     seen[c] = True
                     if need_bits[c]:
                         pass_bits[c] |= _slice_bits(lo, min(za, g + band_hi), lo, inv_bin, nbits)
-                    tc = np.float64(cell[c, 1])
-                    if not (tc > -np.inf) or lo < tc:
+                    if lo < np.float64(cell[c, 1]):
                         passes[c] += wk
                 break
             t1 = min(t_mx, t_my, 1.0)
@@ -379,8 +381,7 @@ def trace_rays(
                     seen[c] = True
                     if need_bits[c]:
                         pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
-                    tc = np.float64(cell[c, 1])
-                    if not (tc > -np.inf) or zl < tc:
+                    if zl < np.float64(cell[c, 1]):
                         passes[c] += wk
             if t1 >= 1.0:
                 break
