@@ -35,6 +35,7 @@ TICK_KERNELS = {
     "pivot_nav.terrain.raykernels.bin_points",
     "pivot_nav.terrain.raykernels.trace_rays",
     "pivot_nav.terrain.raykernels.mark_seen",
+    "pivot_nav.terrain.raykernels.ray_layers",
     "pivot_nav.terrain.kernels.grey_opening",
     "pivot_nav.terrain.kernels.classify_points",
     "pivot_nav.terrain.kernels.fit_planes",
