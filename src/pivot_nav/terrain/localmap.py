@@ -181,23 +181,22 @@ class LocalMap:
                 union, _IDENTITY, sensor, 0.0, np.inf, *args
             )  # every point is inside the grid and in range already: pts rows are union rows
         else:
-            crop = self._moved
-            while True:
-                if crop:
-                    self._crop(*args)
-                # One concatenation; the remembered points are a view of its tail.
-                parts = self._parts()
-                union = np.concatenate([live, *parts]) if parts else live
-                old = union[live.shape[0] :] if parts else np.zeros((0, 3), np.float32)
-                t1 = clock()
-                # Every point is in odom, in range and inside the grid already: bin without a copy
-                # (a remembered point found outside, which the grid's scrolling alone removes, is
-                # cropped and the union binned again).
-                pts = union
-                slot, slot_of, cells, zmin, inside_all = raykernels.bin_points(union, *args)
-                if inside_all or crop:
-                    break
-                crop = True
+            # One concatenation; the remembered points are a view of its tail. Where the grid has
+            # scrolled, the tail is cropped to it in place (each keyframe and the near field then
+            # a view of their rows).
+            parts = self._parts()
+            union = np.concatenate([live, *parts]) if parts else live
+            if parts and self._moved:
+                union = self._crop_union(union, live.shape[0], parts, args)
+            t1 = clock()
+            # Every point is in odom, in range and inside the grid already: bin without a copy
+            # (a remembered point found outside all the same is cropped and the union binned again).
+            slot, slot_of, cells, zmin, inside_all = raykernels.bin_points(union, *args)
+            if not inside_all:
+                union = self._crop_union(union, live.shape[0], self._parts(), args)
+                slot, slot_of, cells, zmin, _ = raykernels.bin_points(union, *args)
+            pts = union
+            old = union[live.shape[0] :]
         t2 = clock()
         ground = kernels.grey_opening(zmin.reshape(grid.shape), max(1, cfg.ground_window)).reshape(-1)
         t3 = clock()
@@ -413,21 +412,23 @@ class LocalMap:
             return np.zeros((0, 3), np.float32)
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
-    def _crop(self, origin_x: float, origin_y: float, resolution: float, height: int, width: int) -> None:
-        """Drop the remembered points outside the grid, set by set (what :meth:`_drop` does with
-        :func:`~pivot_nav.terrain.raykernels.in_grid` of :meth:`_remembered`, without it)."""
+    def _crop_union(
+        self,
+        union: NDArray[np.float32],
+        start: int,
+        parts: list[NDArray[np.float32]],
+        args: tuple[float, float, float, int, int],
+    ) -> NDArray[np.float32]:
+        """``union`` without its rows after ``start`` (``parts``, :meth:`_parts`' point sets, in
+        order) that fall outside the grid, compacted in place; the keyframes and the near field
+        become views of their rows."""
         from pivot_nav.terrain import raykernels
 
-        args = (origin_x, origin_y, resolution, height, width)
-        for kf in self._keyframes:
-            if kf.pts.shape[0]:
-                inside = raykernels.in_grid(kf.pts, *args)
-                if not inside.all():
-                    kf.pts = raykernels.select_rows(kf.pts, inside, 0)
-        if self._near.shape[0]:
-            inside = raykernels.in_grid(self._near, *args)
-            if not inside.all():
-                self._near = raykernels.select_rows(self._near, inside, 0)
+        ends = np.cumsum([start, *(p.shape[0] for p in parts)])
+        m, kept = raykernels.crop_rows(union, ends, *args)
+        union = union[:m]
+        self._repoint(union[start:], kept)
+        return union
 
     def _drop(self, keep: NDArray[np.bool_]) -> None:
         """Apply the keep mask of :meth:`_remembered`'s points to the keyframes and the near field."""
@@ -445,17 +446,26 @@ class LocalMap:
         """What :meth:`_drop` does with ``keep`` (over :meth:`_parts`' points), without copying:
         each keyframe and the near field become views of their rows of ``kept``, the remembered
         points that survived the clearing, in the same order (the compacted union's tail)."""
-        at_old = 0
-        at_new = 0
+        counts = []
+        at = 0
+        for part in self._parts():
+            n = part.shape[0]
+            counts.append(int(np.count_nonzero(keep[at : at + n])))
+            at += n
+        self._repoint(kept, np.array(counts, dtype=np.int64))
+
+    def _repoint(self, tail: NDArray[np.float32], counts: NDArray[np.int64]) -> None:
+        """Make :meth:`_parts`' point sets views of ``tail``: ``counts[p]`` rows each, in order."""
+        at = 0
+        p = 0
         for kf in self._keyframes:
-            n = kf.pts.shape[0]
-            if n:
-                m = int(np.count_nonzero(keep[at_old : at_old + n]))
-                kf.pts = kept[at_new : at_new + m]
-                at_old += n
-                at_new += m
+            if kf.pts.shape[0]:
+                m = int(counts[p])
+                kf.pts = tail[at : at + m]
+                at += m
+                p += 1
         if self._near.shape[0]:
-            self._near = kept[at_new:]
+            self._near = tail[at : at + int(counts[p])]
 
     def _keep(
         self,

@@ -32,6 +32,7 @@ __all__ = [
     "clear_mask",
     "clear_mask_binned",
     "compact",
+    "crop_rows",
     "in_grid",
     "mark_seen",
     "prefilter",
@@ -473,6 +474,38 @@ def compact(
             out_slot[at] = slot[k]
             at += 1
     return out, out_slot
+
+
+@njit(cache=True)
+def crop_rows(
+    pts: NDArray[np.float32],
+    ends: NDArray[np.int64],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    height: int,
+    width: int,
+) -> tuple[int, NDArray[np.int64]]:
+    """Drop, in place, the rows from ``ends[0]`` on that fall outside the grid (the rows before it
+    are kept as they are); the rest move up in order. Returns the rows left and, per part
+    ``ends[p]..ends[p + 1]``, how many of its rows are left."""
+    inv = 1.0 / resolution
+    nparts = ends.shape[0] - 1
+    kept = np.zeros(max(nparts, 0), dtype=np.int64)
+    m = ends[0]
+    for p in range(nparts):
+        for k in range(ends[p], ends[p + 1]):
+            if (
+                cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width)
+                >= 0
+            ):
+                if m != k:
+                    pts[m, 0] = pts[k, 0]
+                    pts[m, 1] = pts[k, 1]
+                    pts[m, 2] = pts[k, 2]
+                m += 1
+                kept[p] += 1
+    return m, kept
 
 
 @njit(cache=True)
