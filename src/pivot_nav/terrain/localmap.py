@@ -154,24 +154,19 @@ class LocalMap:
         args = (grid.origin_x, grid.origin_y, grid.resolution, grid.height, grid.width)
         # Rays: every return in range (one beyond the grid is traced to its edge); the points
         # binned: those inside the grid.
-        rays, n_nonfinite = raykernels.prefilter(
-            xyz, matrix, sensor, cfg.min_range, cfg.max_range, *args, False
+        rays, live, n_nonfinite = raykernels.prefilter(
+            xyz, matrix, sensor, cfg.min_range, cfg.max_range, *args
         )
         if cfg.voxel_size > 0.0:
             # As assess_geometry: downsample the whole scan, then the range and grid filter.
             odom_pts, n_nonfinite = kernels.transform_finite(xyz, matrix)
-            live, _ = raykernels.prefilter(
+            live = raykernels.prefilter(
                 voxel_downsample(odom_pts, cfg.voxel_size), _IDENTITY, sensor, cfg.min_range,
-                cfg.max_range, *args, True,
-            )  # fmt: skip
-        else:
+                cfg.max_range, *args,
+            )[1]  # fmt: skip
+        elif self._reference:
             inside = raykernels.in_grid(rays, *args)
-            if inside.all():
-                live = rays
-            elif self._reference:
-                live = np.ascontiguousarray(rays[inside])
-            else:
-                live = raykernels.select_rows(rays, inside, 0)  # the same rows, without an index array
+            live = rays if inside.all() else np.ascontiguousarray(rays[inside])
         self._expire(t, sensor)
         if self._reference:
             old = self._remembered()
@@ -186,23 +181,22 @@ class LocalMap:
                 union, _IDENTITY, sensor, 0.0, np.inf, *args
             )  # every point is inside the grid and in range already: pts rows are union rows
         else:
-            crop = self._moved
-            while True:
-                if crop:
-                    self._crop(*args)
-                # One concatenation; the remembered points are a view of its tail.
-                parts = self._parts()
-                union = np.concatenate([live, *parts]) if parts else live
-                old = union[live.shape[0] :] if parts else np.zeros((0, 3), np.float32)
-                t1 = clock()
-                # Every point is in odom, in range and inside the grid already: bin without a copy
-                # (a remembered point found outside, which the grid's scrolling alone removes, is
-                # cropped and the union binned again).
-                pts = union
-                slot, slot_of, cells, zmin, inside_all = raykernels.bin_points(union, *args)
-                if inside_all or crop:
-                    break
-                crop = True
+            # One concatenation; the remembered points are a view of its tail. Where the grid has
+            # scrolled, the tail is cropped to it in place (each keyframe and the near field then
+            # a view of their rows).
+            parts = self._parts()
+            union = np.concatenate([live, *parts]) if parts else live
+            if parts and self._moved:
+                union = self._crop_union(union, live.shape[0], parts, args)
+            t1 = clock()
+            # Every point is in odom, in range and inside the grid already: bin without a copy
+            # (a remembered point found outside all the same is cropped and the union binned again).
+            slot, slot_of, cells, zmin, inside_all = raykernels.bin_points(union, *args)
+            if not inside_all:
+                union = self._crop_union(union, live.shape[0], self._parts(), args)
+                slot, slot_of, cells, zmin, _ = raykernels.bin_points(union, *args)
+            pts = union
+            old = union[live.shape[0] :]
         t2 = clock()
         ground = kernels.grey_opening(zmin.reshape(grid.shape), max(1, cfg.ground_window)).reshape(-1)
         t3 = clock()
@@ -248,7 +242,10 @@ class LocalMap:
             n_cleared = int(old.shape[0] - keep_old.sum())
             if n_cleared:
                 pts, slot = raykernels.compact(pts, slot, keep_old, live.shape[0])
-                self._drop(keep_old)
+                if self._reference:
+                    self._drop(keep_old)
+                else:
+                    self._rebase(pts[live.shape[0] :], keep_old)
         t5 = clock()
         mom, band, over, top = kernels.classify_points(pts, slot, cells, ground, sensor, band_lo, band_hi)
         t6 = clock()
@@ -269,13 +266,17 @@ class LocalMap:
             self._seen_t[live_cells] = t
         else:
             self._top = raykernels.mark_seen(cells, band, top, slot, live.shape[0], seen, self._seen_t, t)
-        obs = self._hits + self._passes
-        low = obs < _COUNT_FLOOR
-        self._hits[low] = 0.0
-        self._passes[low] = 0.0
-        obs[low] = 0.0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            solid = np.where(low, np.nan, self._hits / obs).astype(np.float32)
+        if self._reference:
+            obs = self._hits + self._passes
+            low = obs < _COUNT_FLOOR
+            self._hits[low] = 0.0
+            self._passes[low] = 0.0
+            obs[low] = 0.0
+            with np.errstate(invalid="ignore", divide="ignore"):
+                solid = np.where(low, np.nan, self._hits / obs).astype(np.float32)
+            age = (t - self._seen_t).astype(np.float32)
+        else:
+            solid, obs, age = raykernels.ray_layers(self._hits, self._passes, self._seen_t, t, _COUNT_FLOOR)
         shape = grid.shape
         costmap = Costmap(
             cost=cost,
@@ -289,8 +290,8 @@ class LocalMap:
             height=height,
             step=step_l,
             solid_factor=solid.reshape(shape),
-            observations=obs.reshape(shape).copy(),
-            age_s=(t - self._seen_t).astype(np.float32).reshape(shape),
+            observations=obs.reshape(shape),
+            age_s=age.reshape(shape),
             frame_id="odom",
         )
         # The keyframe's voxels are the ray voxels inside the grid when both use one voxel edge
@@ -411,21 +412,23 @@ class LocalMap:
             return np.zeros((0, 3), np.float32)
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
-    def _crop(self, origin_x: float, origin_y: float, resolution: float, height: int, width: int) -> None:
-        """Drop the remembered points outside the grid, set by set (what :meth:`_drop` does with
-        :func:`~pivot_nav.terrain.raykernels.in_grid` of :meth:`_remembered`, without it)."""
+    def _crop_union(
+        self,
+        union: NDArray[np.float32],
+        start: int,
+        parts: list[NDArray[np.float32]],
+        args: tuple[float, float, float, int, int],
+    ) -> NDArray[np.float32]:
+        """``union`` without its rows after ``start`` (``parts``, :meth:`_parts`' point sets, in
+        order) that fall outside the grid, compacted in place; the keyframes and the near field
+        become views of their rows."""
         from pivot_nav.terrain import raykernels
 
-        args = (origin_x, origin_y, resolution, height, width)
-        for kf in self._keyframes:
-            if kf.pts.shape[0]:
-                inside = raykernels.in_grid(kf.pts, *args)
-                if not inside.all():
-                    kf.pts = raykernels.select_rows(kf.pts, inside, 0)
-        if self._near.shape[0]:
-            inside = raykernels.in_grid(self._near, *args)
-            if not inside.all():
-                self._near = raykernels.select_rows(self._near, inside, 0)
+        ends = np.cumsum([start, *(p.shape[0] for p in parts)])
+        m, kept = raykernels.crop_rows(union, ends, *args)
+        union = union[:m]
+        self._repoint(union[start:], kept)
+        return union
 
     def _drop(self, keep: NDArray[np.bool_]) -> None:
         """Apply the keep mask of :meth:`_remembered`'s points to the keyframes and the near field."""
@@ -438,6 +441,31 @@ class LocalMap:
             at += n
         if self._near.shape[0]:
             self._near = raykernels.select_rows(self._near, keep, at)
+
+    def _rebase(self, kept: NDArray[np.float32], keep: NDArray[np.bool_]) -> None:
+        """What :meth:`_drop` does with ``keep`` (over :meth:`_parts`' points), without copying:
+        each keyframe and the near field become views of their rows of ``kept``, the remembered
+        points that survived the clearing, in the same order (the compacted union's tail)."""
+        counts = []
+        at = 0
+        for part in self._parts():
+            n = part.shape[0]
+            counts.append(int(np.count_nonzero(keep[at : at + n])))
+            at += n
+        self._repoint(kept, np.array(counts, dtype=np.int64))
+
+    def _repoint(self, tail: NDArray[np.float32], counts: NDArray[np.int64]) -> None:
+        """Make :meth:`_parts`' point sets views of ``tail``: ``counts[p]`` rows each, in order."""
+        at = 0
+        p = 0
+        for kf in self._keyframes:
+            if kf.pts.shape[0]:
+                m = int(counts[p])
+                kf.pts = tail[at : at + m]
+                at += m
+                p += 1
+        if self._near.shape[0]:
+            self._near = tail[at : at + int(counts[p])]
 
     def _keep(
         self,

@@ -21,6 +21,10 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+# Shared with kernels.bin_scan (numba inlines them). A change there does not invalidate this
+# module's on-disk cache: clear __pycache__ after editing them.
+from pivot_nav.terrain.kernels import cell_of, in_range, odom_point, pose_rows
+
 __all__ = [
     "band_cells",
     "band_cells_binned",
@@ -28,9 +32,11 @@ __all__ = [
     "clear_mask",
     "clear_mask_binned",
     "compact",
+    "crop_rows",
     "in_grid",
     "mark_seen",
     "prefilter",
+    "ray_layers",
     "select_rows",
     "trace_rays",
     "voxel_centroids",
@@ -51,20 +57,21 @@ def prefilter(
     resolution: float,
     height: int,
     width: int,
-    grid_only: bool,
-) -> tuple[NDArray[np.float32], int]:
-    """``R p + t`` of the finite points within [min_range, max_range] of ``sensor`` (odom) that
-    fall inside the grid (any, without ``grid_only``); returns (M, 3) float32 odom points and the
-    non-finite count. Rounding as :func:`pivot_nav.terrain.kernels.bin_scan`."""
+) -> tuple[NDArray[np.float32], NDArray[np.float32], int]:
+    """``R p + t`` of the finite points within [min_range, max_range] of ``sensor`` (odom), in one
+    pass: returns them (M, 3) float32 (the rays), those of them inside the grid (L, 3) float32
+    (the points binned), in their order, and the non-finite count. Rounding as
+    :func:`pivot_nav.terrain.kernels.bin_scan`."""
     n = xyz.shape[0]
     out = np.empty((n, 3), dtype=np.float32)
-    r00, r01, r02, tx = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
-    r10, r11, r12, ty = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
-    r20, r21, r22, tz = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
+    grid = np.empty((n, 3), dtype=np.float32)
+    rt = pose_rows(matrix)
+    sx, sy, sz = sensor[0], sensor[1], sensor[2]
     r2_lo = min_range * min_range
     r2_hi = max_range * max_range
     inv = 1.0 / resolution
     m = 0
+    g = 0
     nonfinite = 0
     for k in range(n):
         px = np.float64(xyz[k, 0])
@@ -73,24 +80,21 @@ def prefilter(
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
             nonfinite += 1
             continue
-        xf = np.float32(r00 * px + r01 * py + r02 * pz + tx)
-        yf = np.float32(r10 * px + r11 * py + r12 * pz + ty)
-        zf = np.float32(r20 * px + r21 * py + r22 * pz + tz)
-        dx = np.float64(xf) - sensor[0]
-        dy = np.float64(yf) - sensor[1]
-        dz = np.float64(zf) - sensor[2]
-        r2 = dx * dx + dy * dy + dz * dz
-        if r2 < r2_lo or r2 > r2_hi:
-            continue
-        fj = math.floor((np.float64(xf) - origin_x) * inv)
-        fi = math.floor((np.float64(yf) - origin_y) * inv)
-        if grid_only and (fi < 0 or fj < 0 or fi >= height or fj >= width):
+        xf, yf, zf = odom_point(rt, px, py, pz)
+        x = np.float64(xf)
+        y = np.float64(yf)
+        if not in_range(x, y, np.float64(zf), sx, sy, sz, r2_lo, r2_hi):
             continue
         out[m, 0] = xf
         out[m, 1] = yf
         out[m, 2] = zf
         m += 1
-    return out[:m], nonfinite
+        if cell_of(x, y, origin_x, origin_y, inv, height, width) >= 0:
+            grid[g, 0] = xf
+            grid[g, 1] = yf
+            grid[g, 2] = zf
+            g += 1
+    return out[:m], grid[:g], nonfinite
 
 
 @njit(cache=True)
@@ -106,13 +110,12 @@ def voxel_centroids(
     if n == 0 or voxel <= 0.0:
         return pts.copy(), np.ones(n, dtype=np.float32)
     size = 1
-    while size < 2 * n:
+    while size < n + n // 2:  # load factor under 2/3 even if every point is its own voxel
         size *= 2
     mask = size - 1
-    keys = np.full(size, -1, dtype=np.int64)
-    idx = np.empty(size, dtype=np.int64)
-    sums = np.zeros((n, 3))
-    counts = np.zeros(n, dtype=np.int64)
+    # Open addressing; each entry is (key, slot) side by side, so a probe touches one cache line.
+    table = np.full(2 * size, -1, dtype=np.int64)
+    sums = np.zeros((n, 4))  # x, y, z sums and the count: one cache line a voxel
     inv = 1.0 / voxel
     used = 0
     off = 1 << 20
@@ -129,12 +132,13 @@ def voxel_centroids(
             h = (key * np.int64(-7046029254386353131)) >> np.int64(20)
             h = h & mask
             while True:
-                if keys[h] == key:
-                    slot = idx[h]
+                kh = table[2 * h]
+                if kh == key:
+                    slot = table[2 * h + 1]
                     break
-                if keys[h] < 0:
-                    keys[h] = key
-                    idx[h] = used
+                if kh < 0:
+                    table[2 * h] = key
+                    table[2 * h + 1] = used
                     slot = used
                     used += 1
                     break
@@ -144,15 +148,15 @@ def voxel_centroids(
         sums[slot, 0] += pts[k, 0]
         sums[slot, 1] += pts[k, 1]
         sums[slot, 2] += pts[k, 2]
-        counts[slot] += 1
+        sums[slot, 3] += 1.0
     out = np.empty((used, 3), dtype=np.float32)
     w = np.empty(used, dtype=np.float32)
     for s in range(used):
-        c = 1.0 / counts[s]
+        c = 1.0 / sums[s, 3]
         out[s, 0] = sums[s, 0] * c
         out[s, 1] = sums[s, 1] * c
         out[s, 2] = sums[s, 2] * c
-        w[s] = counts[s]
+        w[s] = sums[s, 3]
     return out, w
 
 
@@ -164,6 +168,47 @@ def _slice_bits(zl: float, zh: float, lo: float, inv_bin: float, nbits: int) -> 
     upto = (np.uint64(1) << np.uint64(b1 + 1)) - np.uint64(1)
     below = (np.uint64(1) << np.uint64(b0)) - np.uint64(1)
     return np.uint32(upto & ~below)
+
+
+@njit(cache=True, inline="always")
+def _nbits(band_lo: float, band_hi: float, bin_h: float) -> int:
+    """How many ``bin_h`` slices the band (band_lo, band_hi] is cut into (1..MAX_BITS)."""
+    return max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+
+
+@njit(cache=True, inline="always")
+def _in_band(z: float, g: float, band_lo: float, band_hi: float) -> bool:
+    """Whether height ``z`` lies in the clearance band of a cell whose ground is ``g`` (False for NaN)."""
+    h = z - g
+    return h > band_lo and h <= band_hi
+
+
+@njit(cache=True, inline="always")
+def _cleared(
+    z: float,
+    g: float,
+    passed: np.uint32,
+    hit: np.uint32,
+    band_lo: float,
+    band_hi: float,
+    inv_bin: float,
+    nbits: int,
+) -> bool:
+    """The rule of :func:`clear_mask` for one remembered point at height ``z`` in a cell with
+    ground ``g``, pass bits ``passed`` and hit bits ``hit`` (scalars: an array argument would
+    cost a reference count per point)."""
+    fb = passed & ~hit
+    if fb == 0:
+        return False
+    if hit == 0 and (passed & np.uint32(1)):
+        fb = np.uint32(0xFFFFFFFF)
+    if not math.isfinite(g):
+        return False
+    h = z - g
+    if h <= band_lo or h > band_hi:
+        return False
+    b = min(max(int((h - band_lo) * inv_bin), 0), nbits - 1)
+    return bool((fb >> np.uint32(b)) & np.uint32(1))
 
 
 # Fast-math flags for the tracer: reassociation and contraction only. NaN and inf stay meaningful
@@ -188,13 +233,8 @@ def band_cells(
     out = np.zeros(height * width, dtype=np.bool_)
     inv = 1.0 / resolution
     for k in range(pts.shape[0]):
-        i = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
-        j = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
-        if i < 0 or j < 0 or i >= height or j >= width:
-            continue
-        c = i * width + j
-        h = np.float64(pts[k, 2]) - ground[c]
-        if h > band_lo and h <= band_hi:
+        c = cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width)
+        if c >= 0 and _in_band(np.float64(pts[k, 2]), ground[c], band_lo, band_hi):
             out[c] = True
     return out
 
@@ -238,7 +278,7 @@ def trace_rays(
     :func:`band_cells`) / holding this scan's hits, and the cells any ray reached in their band.
     """
     ncell = height * width
-    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+    nbits = _nbits(band_lo, band_hi, bin_h)
     pass_bits = np.zeros(ncell, dtype=np.uint32)
     hit_bits = np.zeros(ncell, dtype=np.uint32)
     seen = np.zeros(ncell, dtype=np.bool_)
@@ -249,37 +289,35 @@ def trace_rays(
     cj0 = math.floor((sx - origin_x) * inv)
     if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
         return pass_bits, hit_bits, seen
-    # Per cell, packed for the walk: band bottom, band top (absolute z; NaN without ground), the
-    # obstacle top (raised below by this scan's hits: an obstacle first seen now counts).
-    cell = np.empty((ncell, 4))
+    # Per cell, packed for the walk in 8 bytes (the table stays in a core's cache): the ground
+    # (NaN without one) and the obstacle top (raised below by this scan's hits: an obstacle
+    # first seen now counts), both float32 and exact: they are minima and maxima of float32
+    # points. The band limits are ground + band_lo and ground + band_hi in float64.
+    # A cell without an obstacle top stores +inf: every chord in its band runs below it.
+    cell = np.empty((ncell, 2), dtype=np.float32)
     for c in range(ncell):
-        g = ground[c]
-        cell[c, 0] = g + band_lo
-        cell[c, 1] = g + band_hi
-        cell[c, 2] = top[c]
+        cell[c, 0] = np.float32(ground[c])
+        tc = top[c]
+        cell[c, 1] = np.float32(tc) if tc > -np.inf else np.float32(np.inf)
     n = pts.shape[0]
     end_cell = np.empty(n, dtype=np.int64)
     for k in range(n):
         px = np.float64(pts[k, 0])
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
-        ei = math.floor((py - origin_y) * inv)
-        ej = math.floor((px - origin_x) * inv)
-        if ei < 0 or ej < 0 or ei >= height or ej >= width:
-            end_cell[k] = -1
-            continue
-        c = ei * width + ej
+        c = cell_of(px, py, origin_x, origin_y, inv, height, width)
         end_cell[k] = c
-        g = ground[c]
-        if not math.isfinite(g):
+        if c < 0:
             continue
-        h = pz - g
-        if h > band_lo and h <= band_hi:
+        g = ground[c]
+        if _in_band(pz, g, band_lo, band_hi):
+            h = pz - g
             hits[c] += weight[k]
             hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, inv_bin, nbits)
             seen[c] = True
-            if pz > cell[c, 2]:
-                cell[c, 2] = pz
+            tc = cell[c, 1]
+            if tc == np.inf or pz > tc:
+                cell[c, 1] = np.float32(pz)
     c0 = ci0 * width + cj0
     for k in range(n):
         ce = end_cell[k]
@@ -287,8 +325,7 @@ def trace_rays(
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
         cg = ce if ce >= 0 else c0
-        lo_last = cell[cg, 0]
-        hi_last = cell[cg, 1]
+        g_last = np.float64(cell[cg, 0])
         wk = weight[k]
         dx = px - sx
         dy = py - sy
@@ -316,26 +353,25 @@ def trace_rays(
             if c == ce:
                 # The return's own cell: a hit (counted above); or a ground return whose ray came
                 # down through the cell's band (through grass, say) and passed there.
-                lo = cell[c, 0]
-                if lo == lo and pz - ground[c] <= band_lo and za > lo:
+                g = np.float64(cell[c, 0])
+                lo = g + band_lo
+                if g == g and pz - g <= band_lo and za > lo:
                     seen[c] = True
                     if need_bits[c]:
-                        pass_bits[c] |= _slice_bits(lo, min(za, cell[c, 1]), lo, inv_bin, nbits)
-                    tc = cell[c, 2]
-                    if not (tc > -np.inf) or lo < tc:
+                        pass_bits[c] |= _slice_bits(lo, min(za, g + band_hi), lo, inv_bin, nbits)
+                    if lo < np.float64(cell[c, 1]):
                         passes[c] += wk
                 break
             t1 = min(t_mx, t_my, 1.0)
-            lo = cell[c, 0]
-            if lo == lo:
-                hi = cell[c, 1]
-                lo_last = lo
-                hi_last = hi
+            g = np.float64(cell[c, 0])
+            if g == g:
+                g_last = g
             else:
-                lo = lo_last
-                hi = hi_last
+                g = g_last
             zb = sz + t1 * dz
-            if lo == lo:
+            if g == g:
+                lo = g + band_lo
+                hi = g + band_hi
                 zl = za if za < zb else zb
                 zh = zb if za < zb else za
                 if zh <= lo and down:
@@ -346,8 +382,7 @@ def trace_rays(
                     seen[c] = True
                     if need_bits[c]:
                         pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
-                    tc = cell[c, 2]
-                    if not (tc > -np.inf) or zl < tc:
+                    if zl < np.float64(cell[c, 1]):
                         passes[c] += wk
             if t1 >= 1.0:
                 break
@@ -392,28 +427,13 @@ def clear_mask(
     n = pts.shape[0]
     keep = np.ones(n, dtype=np.bool_)
     inv_bin = 1.0 / bin_h
-    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+    nbits = _nbits(band_lo, band_hi, bin_h)
     inv = 1.0 / resolution
     for k in range(n):
-        i = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
-        j = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
-        if i < 0 or j < 0 or i >= height or j >= width:
-            keep[k] = False
-            continue
-        c = i * width + j
-        fb = pass_bits[c] & ~hit_bits[c]
-        if fb == 0:
-            continue
-        if hit_bits[c] == 0 and (pass_bits[c] & np.uint32(1)):
-            fb = np.uint32(0xFFFFFFFF)
-        g = ground[c]
-        if not math.isfinite(g):
-            continue
-        h = np.float64(pts[k, 2]) - g
-        if h <= band_lo or h > band_hi:
-            continue
-        b = min(max(int((h - band_lo) * inv_bin), 0), nbits - 1)
-        if (fb >> np.uint32(b)) & np.uint32(1):
+        c = cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width)
+        if c < 0 or _cleared(
+            np.float64(pts[k, 2]), ground[c], pass_bits[c], hit_bits[c], band_lo, band_hi, inv_bin, nbits
+        ):
             keep[k] = False
     return keep
 
@@ -427,9 +447,9 @@ def in_grid(
     out = np.empty(n, dtype=np.bool_)
     inv = 1.0 / resolution
     for k in range(n):
-        fi = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
-        fj = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
-        out[k] = fi >= 0 and fj >= 0 and fi < height and fj < width
+        out[k] = (
+            cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width) >= 0
+        )
     return out
 
 
@@ -454,6 +474,38 @@ def compact(
             out_slot[at] = slot[k]
             at += 1
     return out, out_slot
+
+
+@njit(cache=True)
+def crop_rows(
+    pts: NDArray[np.float32],
+    ends: NDArray[np.int64],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    height: int,
+    width: int,
+) -> tuple[int, NDArray[np.int64]]:
+    """Drop, in place, the rows from ``ends[0]`` on that fall outside the grid (the rows before it
+    are kept as they are); the rest move up in order. Returns the rows left and, per part
+    ``ends[p]..ends[p + 1]``, how many of its rows are left."""
+    inv = 1.0 / resolution
+    nparts = ends.shape[0] - 1
+    kept = np.zeros(max(nparts, 0), dtype=np.int64)
+    m = ends[0]
+    for p in range(nparts):
+        for k in range(ends[p], ends[p + 1]):
+            if (
+                cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width)
+                >= 0
+            ):
+                if m != k:
+                    pts[m, 0] = pts[k, 0]
+                    pts[m, 1] = pts[k, 1]
+                    pts[m, 2] = pts[k, 2]
+                m += 1
+                kept[p] += 1
+    return m, kept
 
 
 @njit(cache=True)
@@ -496,11 +548,9 @@ def bin_points(
     inv = 1.0 / resolution
     k_slots = 0
     for k in range(n):
-        fj = math.floor((np.float64(pts[k, 0]) - origin_x) * inv)
-        fi = math.floor((np.float64(pts[k, 1]) - origin_y) * inv)
-        if fi < 0 or fj < 0 or fi >= height or fj >= width:
+        c = cell_of(np.float64(pts[k, 0]), np.float64(pts[k, 1]), origin_x, origin_y, inv, height, width)
+        if c < 0:
             return slot, slot_of, cells[:k_slots], zmin, False
-        c = np.int32(fi) * width + np.int32(fj)
         s = slot_of[c]
         if s < 0:
             s = k_slots
@@ -555,8 +605,7 @@ def band_cells_binned(
     out = np.zeros(ground.shape[0], dtype=np.bool_)
     for k in range(start, pts.shape[0]):
         c = cells[slot[k]]
-        h = np.float64(pts[k, 2]) - ground[c]
-        if h > band_lo and h <= band_hi:
+        if _in_band(np.float64(pts[k, 2]), ground[c], band_lo, band_hi):
             out[c] = True
     return out
 
@@ -580,21 +629,47 @@ def clear_mask_binned(
     n = pts.shape[0] - start
     keep = np.ones(n, dtype=np.bool_)
     inv_bin = 1.0 / bin_h
-    nbits = max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
+    nbits = _nbits(band_lo, band_hi, bin_h)
     for k in range(n):
         c = cells[slot[start + k]]
-        fb = pass_bits[c] & ~hit_bits[c]
-        if fb == 0:
-            continue
-        if hit_bits[c] == 0 and (pass_bits[c] & np.uint32(1)):
-            fb = np.uint32(0xFFFFFFFF)
-        g = ground[c]
-        if not math.isfinite(g):
-            continue
-        h = np.float64(pts[start + k, 2]) - g
-        if h <= band_lo or h > band_hi:
-            continue
-        b = min(max(int((h - band_lo) * inv_bin), 0), nbits - 1)
-        if (fb >> np.uint32(b)) & np.uint32(1):
+        if _cleared(
+            np.float64(pts[start + k, 2]),
+            ground[c],
+            pass_bits[c],
+            hit_bits[c],
+            band_lo,
+            band_hi,
+            inv_bin,
+            nbits,
+        ):
             keep[k] = False
     return keep
+
+
+@njit(cache=True)
+def ray_layers(
+    hits: NDArray[np.float32],
+    passes: NDArray[np.float32],
+    seen_t: NDArray[np.float64],
+    t: float,
+    floor: float,
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """The ray layers of each cell in one pass: (solid factor ``hits / (hits + passes)``, NaN where
+    the observations fall below ``floor``, observations ``hits + passes``, age ``t - seen_t``),
+    float32; ``hits`` and ``passes`` below the floor are set to zero in place."""
+    n = hits.shape[0]
+    solid = np.empty(n, dtype=np.float32)
+    obs = np.empty(n, dtype=np.float32)
+    age = np.empty(n, dtype=np.float32)
+    for c in range(n):
+        o = hits[c] + passes[c]
+        if o < floor:
+            hits[c] = 0.0
+            passes[c] = 0.0
+            obs[c] = 0.0
+            solid[c] = np.nan
+        else:
+            obs[c] = o
+            solid[c] = hits[c] / o
+        age[c] = t - seen_t[c]
+    return solid, obs, age
