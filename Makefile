@@ -28,7 +28,7 @@ test: $(STAMP) ouster
 
 ## The unit tier only (no simulator drives, no DDS, no sample data): a minute or so.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not closed_loop and not ros and not real_data and not slow"
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not closed_loop and not ros and not real_data and not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

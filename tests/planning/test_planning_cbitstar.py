@@ -128,7 +128,8 @@ def test_wall_gives_nopath_with_exactly_its_cells_in_the_corridor() -> None:
     poly = res.regions[0]
     assert poly[:, 0].min() == pytest.approx(7.9) and poly[:, 0].max() == pytest.approx(8.3)
     assert poly[:, 1].min() == pytest.approx(-2.5) and poly[:, 1].max() == pytest.approx(2.5)
-    assert res.elapsed_ms < 1000
+    # Found by the corridor cut alone, before any search (its time belongs in bench_planner).
+    assert res.iterations == 0 and res.edge_evaluations == 0 and res.elapsed_ms > 0
 
 
 def test_two_walls_with_a_closed_gap_are_one_region() -> None:

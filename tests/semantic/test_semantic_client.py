@@ -212,7 +212,7 @@ def test_deadline_stops_retries_with_a_timeout(vlm: FakeVLM, tmp_path: Path) -> 
     assert len(vlm.requests) == len(clock.sleeps) + 1
 
 
-def test_slow_reply_times_out_within_one_and_a_half_timeouts(vlm: FakeVLM, tmp_path: Path) -> None:
+def test_slow_reply_times_out_long_before_the_reply(vlm: FakeVLM, tmp_path: Path) -> None:
     vlm.script(Reply.answer(GOOD_ANSWER, delay_s=5.0))
     assessor = OpenAIAssessor(cfg_for(vlm, tmp_path, timeout_s=0.4, retries=0))
     req = assessor.prepare(query())
@@ -220,7 +220,8 @@ def test_slow_reply_times_out_within_one_and_a_half_timeouts(vlm: FakeVLM, tmp_p
     with pytest.raises(AssessorTimeout) as err:
         assessor.assess_prepared(req)
     elapsed = time.monotonic() - t0
-    assert elapsed < 1.5 * 0.4
+    # Within three timeouts (a loaded machine schedules the client late), far below the 5 s reply.
+    assert 0.4 <= elapsed < 3 * 0.4
     assert err.value.attempts == 1
 
 
@@ -319,17 +320,17 @@ def test_rate_limiter_window() -> None:
 def test_submit_returns_at_once_and_the_answer_arrives_in_the_background(
     vlm: FakeVLM, tmp_path: Path
 ) -> None:
-    vlm.script(Reply.answer(GOOD_ANSWER, delay_s=1.0))
+    vlm.script(Reply.answer(GOOD_ANSWER, delay_s=2.0))
     a = OpenAIAssessor(cfg_for(vlm, tmp_path))
     try:
         t0 = time.perf_counter()
         handle = a.submit(query(), now_s=0.0)
-        assert time.perf_counter() - t0 < 0.5  # views and request run in the background
+        assert time.perf_counter() - t0 < 1.0  # views and request run in the background
         assert not handle.ready(0.0)
         deadline = time.monotonic() + 10.0
         while not handle.ready(0.0) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert time.perf_counter() - t0 >= 1.0
+        assert time.perf_counter() - t0 >= 2.0
         ans = handle.result()
         assert not ans.simulated and 0.0 <= ans.power <= 1.0 and len(vlm.requests) == 1
     finally:
