@@ -39,9 +39,9 @@ bench: $(STAMP)
 	$(BIN)/pip install --quiet -c constraints.txt -e '.[bench]'
 	$(BIN)/python benchmarks/run_all.py
 
-## docs/benchmarks.md from the newest runs/bench-*/ (RUN=runs/bench-... for another).
+## docs/benchmarks.md from the newest runs/bench-*/ (RUN="runs/bench-A runs/bench-B" for others, in order).
 bench-docs: $(STAMP)
-	$(BIN)/python benchmarks/run_all.py --report docs/benchmarks.md $(if $(RUN),--run $(RUN))
+	$(BIN)/python benchmarks/run_all.py --report docs/benchmarks.md $(foreach r,$(RUN),--run $(r))
 
 ## The user's guide as a site (site/); fails on a broken link or a bad docstring reference.
 docs: $(STAMP)

@@ -205,7 +205,7 @@ def bench_rate_in_flight(domain: int, tmp: Path, latency_s: float = 5.0) -> dict
     proc = _start(
         ["ros", "run", "--assessor", "sim", "--scene", "wall", "--taught-path", str(_taught(tmp, 40.0)),
          "--out", str(tmp / "run-vlm"), "--set", "sim.vlm.sleep=true",
-         "--set", f"sim.vlm.latency_s={latency_s}", "--set", "sim.vlm.latency_jitter_s=0"],
+         "--set", f"sim.vlm.latency_s={latency_s}", "--set", "sim.vlm.latency_sigma=0"],
         domain,
         tmp / "node-vlm.log",
     )  # fmt: skip

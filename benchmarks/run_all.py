@@ -8,6 +8,7 @@ Usage::
     python benchmarks/run_all.py semantic --out runs/bench-semantic
     python benchmarks/run_all.py --report docs/benchmarks.md                 # from the newest runs/bench-*
     python benchmarks/run_all.py --report docs/benchmarks.md --run runs/bench-20270101-120000
+    python benchmarks/run_all.py --report docs/benchmarks.md --run runs/bench-A --run runs/bench-B
 
 Each benchmark prints its figures for a person; its headline figures it also hands over with
 :func:`figures.figure` (name, value, unit, target, whether it was met). The run directory
@@ -192,21 +193,23 @@ def latest_run(root: Path = Path("runs")) -> Path:
     return runs[-1]
 
 
-def write_page(run_dir: Path, page: Path, command: str) -> Path:
-    """The benchmarks page from a bench run directory (``pivot report``'s generator).
+def write_page(run_dirs: list[Path], page: Path, command: str) -> Path:
+    """The benchmarks page from bench run directories (``pivot report``'s generator), one
+    section each in the order given (a benchmark run again on its own is a run of its own).
 
-    The run's ``table.md`` is first written again from its ``bench.json``, so the page shows
+    Each run's ``table.md`` is first written again from its ``bench.json``, so the page shows
     what the data says.
     """
     from pivot_nav.io.report import write_report
 
-    if not (run_dir / "bench.json").is_file():
-        raise SystemExit(f"{run_dir} is not a bench run directory (no bench.json)")
-    write_run(run_dir, json.loads((run_dir / "bench.json").read_text(encoding="utf-8")))
+    for run_dir in run_dirs:
+        if not (run_dir / "bench.json").is_file():
+            raise SystemExit(f"{run_dir} is not a bench run directory (no bench.json)")
+        write_run(run_dir, json.loads((run_dir / "bench.json").read_text(encoding="utf-8")))
     intro_path = page.with_name(f"{page.stem}.intro.md")
     intro = intro_path.read_text(encoding="utf-8") if intro_path.is_file() else None
     return write_report(
-        [run_dir], page.parent, page=page.name, title="Benchmarks", intro=intro, command=command
+        list(run_dirs), page.parent, page=page.name, title="Benchmarks", intro=intro, command=command
     )
 
 
@@ -217,16 +220,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("names", nargs="*", help="benchmarks to run (e.g. costmap planner); default all")
     ap.add_argument("--out", type=Path, help="run directory (default runs/bench-<timestamp>)")
     ap.add_argument("--report", type=Path, metavar="PAGE", help="write the benchmarks page PAGE instead")
-    ap.add_argument("--run", type=Path, help="with --report: the bench run directory (default the newest)")
+    ap.add_argument(
+        "--run", type=Path, action="append",
+        help="with --report: a bench run directory (repeatable; default the newest)",
+    )  # fmt: skip
     ap.add_argument("--benchmarks", type=Path, default=HERE, help=argparse.SUPPRESS)  # another folder (tests)
     args = ap.parse_args(args_in)
     command = " ".join(shlex.quote(a) for a in ["python", "benchmarks/run_all.py", *args_in])
     if args.report is not None:
         if args.names:
             ap.error("--report writes the page from a run directory; it runs no benchmark")
-        run_dir = args.run if args.run is not None else latest_run()
-        page = write_page(run_dir, args.report, command)
-        print(f"benchmarks page: {page} (from {run_dir})")
+        run_dirs = args.run if args.run else [latest_run()]
+        page = write_page(run_dirs, args.report, command)
+        print(f"benchmarks page: {page} (from {', '.join(map(str, run_dirs))})")
         return 0
     scripts = discover(args.names, args.benchmarks)
     out = args.out or Path("runs") / f"bench-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"

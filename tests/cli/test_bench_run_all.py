@@ -117,3 +117,16 @@ def test_the_page_comes_from_bench_json_alone(tmp_path: Path) -> None:
     assert "    scan at x.npz: 2.9 ms" in text and str(REPO) not in text  # no machine path
     bad = _run(["--report", str(tmp_path / "p.md"), "--run", str(tmp_path)], tmp_path)
     assert bad.returncode != 0 and "not a bench run directory" in bad.stderr
+    # A benchmark run again on its own: one section per run directory, in the order given.
+    rerun = tmp_path / "bench-rerun"
+    rerun.mkdir()
+    (rerun / "bench_costmap.txt").write_text("again: 2.7 ms\n")
+    (rerun / "bench.json").write_text(json.dumps({**data, "command": "python benchmarks/run_all.py costmap"}))
+    (rerun / "provenance.json").write_text(json.dumps(data["provenance"]))
+    (rerun / "command.txt").write_text("python benchmarks/run_all.py costmap\n")
+    both = _run(["--report", str(tmp_path / "two.md"), "--run", str(run), "--run", str(rerun)], tmp_path)
+    assert both.returncode == 0, both.stdout + both.stderr
+    two = (tmp_path / "two.md").read_text()
+    assert two.count("## 1 benchmark on 2 CPUs") == 2
+    assert two.index("    scan at x.npz: 2.9 ms") < two.index("`python benchmarks/run_all.py costmap`")
+    assert two.index("`python benchmarks/run_all.py costmap`") < two.index("    again: 2.7 ms")
