@@ -10,7 +10,7 @@ from scipy import ndimage
 from pivot_nav.costmap import Costmap
 from pivot_nav.navigation import AssessmentRecord
 from pivot_nav.navigation.descriptor import RegionDescriptor, solid_cells
-from pivot_nav.navigation.revision import fresh_lethal, groups_of_at_least
+from pivot_nav.navigation.revision import fresh_lethal, groups_of_at_least, near_mask
 from pivot_nav.navigation.roi import mask_of
 
 EIGHT = np.ones((3, 3), bool)
@@ -76,6 +76,7 @@ def test_fresh_lethal_and_groups_on_windows_equal_the_whole_grid(seed: int) -> N
     got = fresh_lethal(cm, rec, min_cells=n, relook=relook)
     want = _fresh_whole(cm, rec, n, relook)
     assert got.shape == cm.shape and np.array_equal(got, want)
+    assert np.array_equal(near_mask(cm, rec.lethal_then_xy), _near_whole(cm, rec.lethal_then_xy))
     mask = cm.lethal & (rng.random(cm.shape) < 0.7)
     assert np.array_equal(groups_of_at_least(mask, n), _groups_whole(mask, n))
     solid_p90 = float(rng.uniform(0.0, 0.4)) if seed % 5 else float("nan")

@@ -31,8 +31,8 @@ __all__ = [
 def near_mask(costmap: Costmap, xy: NDArray[np.float64] | None) -> NDArray[np.bool_]:
     """Cells of ``costmap`` within one cell of the points ``xy`` (two robot-centred maps do not
     share cell boundaries: the same obstacle falls one cell over)."""
-    mask = mask_of(costmap, np.zeros((0, 2)) if xy is None else xy)
-    return np.asarray(ndimage.binary_dilation(mask, structure=np.ones((3, 3), bool)), dtype=bool)
+    h, w = costmap.shape
+    return _near_window(costmap, np.zeros((0, 2)) if xy is None else xy, (0, h, 0, w))
 
 
 def fresh_lethal(
