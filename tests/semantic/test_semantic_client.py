@@ -321,7 +321,8 @@ def test_submit_returns_at_once_and_the_answer_arrives_in_the_background(
     vlm: FakeVLM, tmp_path: Path
 ) -> None:
     vlm.script(Reply.answer(GOOD_ANSWER, delay_s=2.0))
-    a = OpenAIAssessor(cfg_for(vlm, tmp_path))
+    # The reply's 2 s delay well inside the request timeout: one request, however busy the machine.
+    a = OpenAIAssessor(cfg_for(vlm, tmp_path, timeout_s=10.0))
     try:
         t0 = time.perf_counter()
         handle = a.submit(query(), now_s=0.0)
