@@ -56,10 +56,14 @@ _TYPES = {
 
 
 class Recorder(Protocol):
-    """Receives the environment's measurements (times in ns of simulated time)."""
+    """Receives the environment's measurements (times in ns of simulated time).
+
+    Each method's default discards its sample (:class:`NullRecorder` is these defaults).
+    """
 
     def battery(self, t_ns: int, voltage: float, current: float) -> None:
         """One battery sample."""
+        return None
 
     def imu(
         self,
@@ -69,53 +73,32 @@ class Recorder(Protocol):
         quat: NDArray[np.float64],
     ) -> None:
         """A batch of IMU samples: accel (n, 3), gyro (n, 3), orientation quaternions (n, 4) xyzw."""
+        return None
 
     def cmd(self, t_ns: int, v: float, omega: float) -> None:
         """One commanded-velocity sample."""
+        return None
 
     def odom(
         self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float
     ) -> None:
         """One odometry sample: position (x, y, z), orientation xyzw, body twist."""
+        return None
 
     def scan(self, t_ns: int, cloud: PointCloud) -> None:
         """One LiDAR scan in the sensor frame."""
+        return None
 
     def close(self) -> None:
         """Finish recording."""
+        return None
 
 
-class NullRecorder:
+class NullRecorder(Recorder):
     """Discards everything (the default of :class:`~pivot_nav.sim.env.SimEnvironment`)."""
 
-    def battery(self, t_ns: int, voltage: float, current: float) -> None:
-        """Discard."""
 
-    def imu(
-        self,
-        t_ns: NDArray[np.int64],
-        accel: NDArray[np.float64],
-        gyro: NDArray[np.float64],
-        quat: NDArray[np.float64],
-    ) -> None:
-        """Discard."""
-
-    def cmd(self, t_ns: int, v: float, omega: float) -> None:
-        """Discard."""
-
-    def odom(
-        self, t_ns: int, pose: tuple[float, float, float], quat: NDArray[np.float64], v: float, omega: float
-    ) -> None:
-        """Discard."""
-
-    def scan(self, t_ns: int, cloud: PointCloud) -> None:
-        """Discard."""
-
-    def close(self) -> None:
-        """Nothing to finish."""
-
-
-class MemoryRecorder:
+class MemoryRecorder(NullRecorder):
     """Keeps the samples as arrays in memory (tests, analysis without a bag)."""
 
     def __init__(self) -> None:
@@ -185,9 +168,6 @@ class MemoryRecorder:
             "odom_v": ovw[:, 0],
             "odom_omega": ovw[:, 1],
         }
-
-    def close(self) -> None:
-        """Nothing to finish."""
 
 
 class BagRecorder:
