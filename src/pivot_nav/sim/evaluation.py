@@ -22,7 +22,7 @@ which is how the paper's table reads: ``1277 m x 0.970 / 3 = 412.9 m``.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -107,18 +107,8 @@ class InterventionRecord:
     collision: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict."""
-        return {
-            "start_m": self.start_m,
-            "end_m": self.end_m,
-            "x": self.x,
-            "y": self.y,
-            "true_positive": self.true_positive,
-            "t_s": self.t_s,
-            "manual_m": self.manual_m,
-            "reason": self.reason,
-            "collision": self.collision,
-        }
+        """Plain JSON-ready dict (the fields, in order)."""
+        return asdict(self)
 
 
 @dataclass
@@ -243,20 +233,18 @@ class TrialMetrics:
     vlm_reused: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict."""
-        return {
-            "method": self.method,
-            "seed": self.seed,
-            "vlm_queries": self.vlm_queries,
-            "hidden_stopper_queries": self.hidden_stopper_queries,
-            "vlm_propagated": self.vlm_propagated,
-            "vlm_reused": self.vlm_reused,
-            "segments": {k: v.to_dict() for k, v in self.segments.items()},
-        }
+        """Plain JSON-ready dict (the fields in order, ``segments`` last)."""
+        out = {k: v for k, v in vars(self).items() if k != "segments"}
+        return {**out, "segments": {k: v.to_dict() for k, v in self.segments.items()}}
 
 
 def _overlap(a0: NDArray[np.float64], a1: NDArray[np.float64], s0: float, s1: float) -> NDArray[np.float64]:
     return np.asarray(np.clip(np.minimum(a1, s1) - np.maximum(a0, s0), 0.0, None), dtype=np.float64)
+
+
+def _within(p: float, s0: float, s1: float, last: bool) -> bool:
+    """Route position ``p`` lies in [s0, s1) (in [s0, s1] on the route's last segment)."""
+    return s0 <= p and (p <= s1 if last else p < s1)
 
 
 def trial_metrics(
@@ -317,30 +305,19 @@ def trial_metrics(
         vlm_propagated=len(propagated_p_m),
         vlm_reused=len(reused_p_m),
     )
-    route0 = float(segments[0][1])
-    route1 = float(segments[-1][2])
+    route0, route1 = float(segments[0][1]), float(segments[-1][2])
     bounds = [(str(n), float(s0), float(s1)) for n, s0, s1 in segments]
     bounds.append((COMPLETE, route0, route1))
     for name, s0, s1 in bounds:
         last = name == COMPLETE or s1 >= route1
         auto = float(_overlap(a0[~step_manual], a1[~step_manual], s0, s1).sum())
-        start_p = a0
-        in_seg = (start_p >= s0) & ((start_p <= s1) if last else (start_p < s1))
+        in_seg = (a0 >= s0) & ((a0 <= s1) if last else (a0 < s1))
         # A step that moves along the route counts in each segment for the share of its way
         # there (a takeover recorded as a few long steps spans segments); a step in place
         # counts where it starts.
         moved = a1 > a0
         share = np.where(moved, _overlap(a0, a1, s0, s1) / np.where(moved, a1 - a0, 1.0), in_seg)
-        ivs = [
-            iv
-            for iv in interventions
-            if not iv.collision and s0 <= iv.start_m and (iv.start_m <= s1 if last else iv.start_m < s1)
-        ]
-        n_col = sum(1 for c in collisions if s0 <= c and (c <= s1 if last else c < s1))
-        n_q = sum(1 for q in query_p_m if s0 <= q and (q <= s1 if last else q < s1))
-        n_h = sum(1 for q in hidden_p_m if s0 <= q and (q <= s1 if last else q < s1))
-        n_prop = sum(1 for q in propagated_p_m if s0 <= q and (q <= s1 if last else q < s1))
-        n_reuse = sum(1 for q in reused_p_m if s0 <= q and (q <= s1 if last else q < s1))
+        ivs = [iv for iv in interventions if not iv.collision and _within(iv.start_m, s0, s1, last)]
         tp = sum(1 for iv in ivs if iv.true_positive)
         out.segments[name] = SegmentMetrics(
             name=name,
@@ -350,13 +327,13 @@ def trial_metrics(
             tp=tp,
             fp=len(ivs) - tp,
             time_s=float((dt * share).sum()),
-            collisions=n_col,
+            collisions=sum(_within(q, s0, s1, last) for q in collisions),
             vlm_wait_s=float(dt[in_seg & held].sum()),
             caution_s=float((dt * share * caution).sum()),
-            vlm_queries=n_q,
-            hidden_stopper_queries=n_h,
-            vlm_propagated=n_prop,
-            vlm_reused=n_reuse,
+            vlm_queries=sum(_within(q, s0, s1, last) for q in query_p_m),
+            hidden_stopper_queries=sum(_within(q, s0, s1, last) for q in hidden_p_m),
+            vlm_propagated=sum(_within(q, s0, s1, last) for q in propagated_p_m),
+            vlm_reused=sum(_within(q, s0, s1, last) for q in reused_p_m),
         )
     return out
 
@@ -388,26 +365,25 @@ class MethodSummary:
     queries_per_100m: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        """The method object of ``results.json``."""
-        return {
-            "autonomy_mean": self.autonomy_mean,
-            "autonomy_std": self.autonomy_std,
-            "interventions": _intish(self.interventions),
-            "tp": _intish(self.tp),
-            "fp": _intish(self.fp),
-            "mdbi_m": self.mdbi_m,
-            "time_min_mean": self.time_min_mean,
-            "time_min_std": self.time_min_std,
-            "collisions": _intish(self.collisions),
-            "vlm_wait_s": self.vlm_wait_s,
-            "caution_s": self.caution_s,
-            "vlm_queries": _intish(self.vlm_queries),
-            "hidden_stopper_queries": _intish(self.hidden_stopper_queries),
-            "vlm_propagated": _intish(self.vlm_propagated),
-            "vlm_reused": _intish(self.vlm_reused),
-            "queries_per_100m": self.queries_per_100m,
-            "upload_mb": self.vlm_queries * UPLOAD_MB_PER_QUERY,
-        }
+        """The method object of ``results.json``: the fields in order but ``trials`` (counts as
+        ints where whole), then ``upload_mb``."""
+        out = {k: _intish(v) if k in _COUNTS else v for k, v in vars(self).items() if k != "trials"}
+        return {**out, "upload_mb": self.vlm_queries * UPLOAD_MB_PER_QUERY}
+
+
+_COUNTS = (
+    "interventions",
+    "tp",
+    "fp",
+    "collisions",
+    "vlm_queries",
+    "hidden_stopper_queries",
+    "vlm_propagated",
+    "vlm_reused",
+)
+"""Per-trial counts: :class:`MethodSummary` holds their means (written as ints where whole)."""
+_MEANS = (*_COUNTS, "vlm_wait_s", "caution_s", "queries_per_100m")
+"""The :class:`MethodSummary` fields that are means over trials of the attribute of that name."""
 
 
 def _intish(v: float) -> int | float:
@@ -432,26 +408,15 @@ def summarize(rows: Sequence[SegmentMetrics]) -> MethodSummary:
         raise EvaluationError(f"summarize got metrics of several segments: {sorted(names)}")
     autonomy = np.array([r.autonomy for r in rows], dtype=np.float64)
     minutes = np.array([r.time_min for r in rows], dtype=np.float64)
-    n_int = float(np.mean([r.interventions for r in rows]))
-    d_auto = float(np.mean([r.d_auto_m for r in rows]))
+    means = {k: float(np.mean([getattr(r, k) for r in rows])) for k in _MEANS}
     return MethodSummary(
         autonomy_mean=float(autonomy.mean()),
         autonomy_std=_std(autonomy),
-        interventions=n_int,
-        tp=float(np.mean([r.tp for r in rows])),
-        fp=float(np.mean([r.fp for r in rows])),
-        mdbi_m=mdbi(d_auto, n_int),
+        mdbi_m=mdbi(float(np.mean([r.d_auto_m for r in rows])), means["interventions"]),
         time_min_mean=float(minutes.mean()),
         time_min_std=_std(minutes),
-        collisions=float(np.mean([r.collisions for r in rows])),
         trials=len(rows),
-        vlm_wait_s=float(np.mean([r.vlm_wait_s for r in rows])),
-        caution_s=float(np.mean([r.caution_s for r in rows])),
-        vlm_queries=float(np.mean([r.vlm_queries for r in rows])),
-        hidden_stopper_queries=float(np.mean([r.hidden_stopper_queries for r in rows])),
-        vlm_propagated=float(np.mean([r.vlm_propagated for r in rows])),
-        vlm_reused=float(np.mean([r.vlm_reused for r in rows])),
-        queries_per_100m=float(np.mean([r.queries_per_100m for r in rows])),
+        **means,
     )
 
 
