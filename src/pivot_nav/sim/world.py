@@ -227,10 +227,6 @@ class World:
         obj = self.object_material_at(xy)
         return np.where(obj != NO_MATERIAL, obj, self.ground_material_at(xy))
 
-    def material_names_at(self, xy: Any) -> list[str]:
-        """Material names of :meth:`material_at`."""
-        return [self.materials.name(int(m)) for m in self.material_at(xy)]
-
     def blocking_at(self, xy: Any, *, clearance: float = 0.2, height: float = 0.83) -> NDArray[np.bool_]:
         """True (N,) where a non-traversable object occupies the band [clearance, height] above ground."""
         return self.blocking_in(*self.cells(xy), clearance=clearance, height=height)
@@ -347,6 +343,15 @@ def _bbox_cells(
     return i0, i1, j0, j1
 
 
+def _box_centres(
+    origin: tuple[float, float], res: float, box: tuple[int, int, int, int]
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """Rows, columns and centres (K, 2) of the cells of ``box`` (i0, i1, j0, j1), row by row."""
+    i0, i1, j0, j1 = box
+    jj, ii = (g.ravel() for g in np.meshgrid(np.arange(j0, j1), np.arange(i0, i1)))
+    return ii, jj, np.stack([origin[0] + (jj + 0.5) * res, origin[1] + (ii + 0.5) * res], axis=1)
+
+
 def _segment_distance(pts: NDArray[np.float64], poly: NDArray[np.float64]) -> NDArray[np.float64]:
     """Distance (N,) of points to the boundary of a polygon."""
     a = poly
@@ -374,17 +379,14 @@ def _rasterise(world: World, obj: WorldObject, clip: tuple[int, int, int, int] |
         i0, i1, j0, j1 = max(i0, clip[0]), min(i1, clip[1]), max(j0, clip[2]), min(j1, clip[3])
     if i0 >= i1 or j0 >= j1:
         return
-    jj, ii = np.meshgrid(np.arange(j0, j1), np.arange(i0, i1))
-    pts = np.stack(
-        [world.origin[0] + (jj.ravel() + 0.5) * res, world.origin[1] + (ii.ravel() + 0.5) * res], axis=1
-    )
+    ii, jj, pts = _box_centres(world.origin, res, (i0, i1, j0, j1))
     sel = points_in_polygon(pts, obj.polygon)
     if _min_width(obj.polygon) < 4.0 * res:
         # Thin objects (fences, branches) still cover every cell they cross.
         sel |= _segment_distance(pts, obj.polygon) <= 0.5 * res
     if not sel.any():
         return
-    ri, rj = ii.ravel()[sel], jj.ravel()[sel]
+    ri, rj = ii[sel], jj[sel]
     g = world.ground_z[ri, rj]
     world.obj_mat[ri, rj] = world.materials.id(obj.material)
     world.obj_bottom[ri, rj] = g + obj.bottom
@@ -455,26 +457,15 @@ class WorldBuilder:
             gx, gy = np.meshgrid(xs, ys[r0 : r0 + step])
             self.ground_z[r0 : r0 + step] = np.asarray(fn(gx, gy), dtype=np.float32)
 
-    def paint_ground(self, mask: NDArray[np.bool_], material: str) -> None:
-        """Set the ground material where the (H, W) ``mask`` is True."""
-        self.ground_mat[mask] = self.materials.id(material)
-
     def paint_polygon(self, polygon: Any, material: str) -> None:
         """Set the ground material of the cells whose centre lies inside ``polygon``."""
         poly = np.asarray(polygon, dtype=np.float64)
         i0, i1, j0, j1 = _bbox_cells(poly, self.origin, self.resolution, self.shape)
         if i0 >= i1 or j0 >= j1:
             return
-        jj, ii = np.meshgrid(np.arange(j0, j1), np.arange(i0, i1))
-        pts = np.stack(
-            [
-                self.origin[0] + (jj.ravel() + 0.5) * self.resolution,
-                self.origin[1] + (ii.ravel() + 0.5) * self.resolution,
-            ],
-            axis=1,
-        )
+        ii, jj, pts = _box_centres(self.origin, self.resolution, (i0, i1, j0, j1))
         inside = points_in_polygon(pts, poly)
-        self.ground_mat[ii.ravel()[inside], jj.ravel()[inside]] = self.materials.id(material)
+        self.ground_mat[ii[inside], jj[inside]] = self.materials.id(material)
 
     def add(self, obj: WorldObject) -> WorldObject:
         """Add an object (rasterised in :meth:`build`, in the order added)."""

@@ -129,13 +129,6 @@ class Scenario:
         k = int(np.argmin(d))
         return float(self.path_s[k] + t[k] * np.hypot(*ab[k])), float(d[k])
 
-    def segment_at(self, s: float) -> Segment:
-        """The segment containing path length ``s``."""
-        for seg in self.segments:
-            if seg.start_m <= s < seg.end_m:
-                return seg
-        return self.segments[-1] if s >= self.segments[-1].start_m else self.segments[0]
-
     def is_traversable_region(self, polygon: Any, *, clearance: float = 0.2, height: float = 0.83) -> bool:
         """Ground truth: can the robot really drive through every cell inside ``polygon``."""
         pts = self.world.cell_centers_in(polygon)
