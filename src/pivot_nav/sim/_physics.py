@@ -90,14 +90,8 @@ def advance(
     tau, max_accel, slope_gain, slip_noise = prm[0], prm[1], prm[2], prm[3]
     mass, width, length = prm[4], prm[5], prm[6]
     idle, eff, v_oc, r_int = prm[7], prm[8], prm[9], prm[10]
-    current_noise, voltage_noise, clearance, height, rest, gravity = (
-        prm[11],
-        prm[12],
-        prm[13],
-        prm[14],
-        prm[15],
-        prm[16],
-    )
+    current_noise, voltage_noise, clearance = prm[11], prm[12], prm[13]
+    height, rest, gravity = prm[14], prm[15], prm[16]
     out = np.empty((n, N_OUT))
     two_pi = 2.0 * math.pi
     for k in range(n):

@@ -25,7 +25,7 @@ from pivot_nav.sim.scenario import Scenario
 from pivot_nav.sim.world import World
 from pivot_nav.transforms import pose_to_matrix, rotation_rpy, wrap_angle
 
-__all__ = ["SimEnvironment", "StepResult", "quaternion_rpy"]
+__all__ = ["SimEnvironment", "StepResult", "matrix_to_pose6", "quaternion_rpy"]
 
 _NS = 1_000_000_000
 _MAX_SUBSTEP = 0.05
@@ -44,6 +44,15 @@ def quaternion_rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]
             cr * cp * cy + sr * sp * sy,
         ]
     )
+
+
+def matrix_to_pose6(m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(x, y, z, roll, pitch, yaw) of a 4x4 pose matrix (the inverse of ``pose_to_matrix``)."""
+    r = m[:3, :3]
+    pitch = math.asin(-float(np.clip(r[2, 0], -1.0, 1.0)))
+    roll = math.atan2(r[2, 1], r[2, 2])
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    return np.array([m[0, 3], m[1, 3], m[2, 3], roll, pitch, yaw])
 
 
 @dataclass(frozen=True)
@@ -180,12 +189,7 @@ class SimEnvironment:
 
     def sensor_pose(self, *, true: bool = False) -> NDArray[np.float64]:
         """(x, y, z, roll, pitch, yaw) of the LiDAR in odom (from the estimated pose unless ``true``)."""
-        m = pose_to_matrix(self.base_pose(true=true)) @ self._mount
-        r = m[:3, :3]
-        pitch = math.asin(-float(np.clip(r[2, 0], -1.0, 1.0)))
-        roll = math.atan2(r[2, 1], r[2, 2])
-        yaw = math.atan2(r[1, 0], r[0, 0])
-        return np.array([m[0, 3], m[1, 3], m[2, 3], roll, pitch, yaw])
+        return matrix_to_pose6(pose_to_matrix(self.base_pose(true=true)) @ self._mount)
 
     # ------------------------------------------------------------------ sensing
 

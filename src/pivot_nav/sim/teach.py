@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.config import PivotConfig
 from pivot_nav.errors import ConfigError
-from pivot_nav.sim.env import SimEnvironment
+from pivot_nav.sim.env import SimEnvironment, matrix_to_pose6
 from pivot_nav.sim.recorder import BagRecorder, MemoryRecorder, Recorder
 from pivot_nav.sim.scenario import Scenario
 from pivot_nav.sim.vlm import error_field, evidence_scores
@@ -220,7 +220,7 @@ class WindowScans:
         ground = float(self.world.ground_height_at(np.array([pose[:2]]))[0])
         sensor = pose_to_matrix(np.array([pose[0], pose[1], ground, 0.0, 0.0, pose[2]])) @ self._mount
         cols = self._columns(sensor, polygon)
-        scan = self.lidar.scan(self.world, _matrix_to_pose6(sensor), self.rng, columns=cols)
+        scan = self.lidar.scan(self.world, matrix_to_pose6(sensor), self.rng, columns=cols)
         cloud = robot_frame_cloud(scan, sensor, pose, lidar_height=self.cfg.robot.lidar_height)
         return Query(cloud=cloud, roi_polygon=to_frame2d(polygon, pose), pose=pose)
 
@@ -238,14 +238,6 @@ class WindowScans:
         c0, c1 = c_of(ref + rel.max()), c_of(ref + rel.min())
         cols = np.arange(int(np.floor(c0)) - 2, int(np.ceil(c1)) + 3)
         return np.asarray(np.unique(cols % n), dtype=np.intp)
-
-
-def _matrix_to_pose6(m: NDArray[np.float64]) -> NDArray[np.float64]:
-    r = m[:3, :3]
-    pitch = math.asin(-float(np.clip(r[2, 0], -1.0, 1.0)))
-    roll = math.atan2(r[2, 1], r[2, 2])
-    yaw = math.atan2(r[1, 0], r[0, 0])
-    return np.array([m[0, 3], m[1, 3], m[2, 3], roll, pitch, yaw])
 
 
 def window_answers(
