@@ -26,7 +26,8 @@ from numpy.typing import NDArray
 
 from pivot_nav.sim.evaluation import METHOD_LABELS, format_table_markdown
 from pivot_nav.sim.kinds import Method
-from pivot_nav.sim.runs import RunRecord, StudyError, json_default
+from pivot_nav.sim.routemap import METHOD_COLOURS, pyplot, render_route_map, save_figure
+from pivot_nav.sim.runs import RunRecord, StudyError, json_default, scene_of
 from pivot_nav.sim.study import StudyResult
 
 __all__ = [
@@ -167,9 +168,6 @@ def _run_rows(rec: RunRecord, study: StudyResult) -> list[list[Any]]:
 
 def _write_sim(run_dir: Path, study: StudyResult) -> dict[str, Path]:
     """results.json, table.md, trials.json and the route map of a study without axes."""
-    from pivot_nav.sim.routemap import render_route_map
-    from pivot_nav.sim.runs import scene_of
-
     paths = {
         "results": run_dir / "results.json",
         "table": run_dir / "table.md",
@@ -296,13 +294,7 @@ def plot_study(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | No
 
     Values are for the complete route (or the one segment run), averaged over the other axes.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from pivot_nav.sim.routemap import METHOD_COLOURS
-
+    plt = pyplot()
     rows = [r for r in (rows if rows is not None else study.rows()) if r["segment"] == "complete"]
     n = len(study.keys)
     fig, axes = plt.subplots(len(_PANELS), n, figsize=(max(7.0, 4.2 * n), 10.5), squeeze=False)
@@ -340,11 +332,7 @@ def plot_study(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] | No
     seeds = ",".join(str(s) for s in study.seeds)
     fig.suptitle(f"Sensitivity study — VLM: {study.vlm}; world seeds {seeds}; {study.trials} trial(s) each")
     fig.tight_layout(rect=(0, 0, 1, 0.97))
-    out = Path(png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, png, dpi=110)
 
 
 def pooled_spread(
@@ -390,13 +378,7 @@ def plot_tradeoff(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] |
     labelled with its value, one colour per method. For ``--vary semantic.caution_max_tau=...``
     this is the trade-off a no-go threshold chooses.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from pivot_nav.sim.routemap import METHOD_COLOURS
-
+    plt = pyplot()
     rows = [r for r in (rows if rows is not None else study.rows()) if r["segment"] == "complete"]
     n = len(study.keys)
     fig, axes = plt.subplots(1, n, figsize=(max(6.5, 5.5 * n), 4.8), squeeze=False)
@@ -434,8 +416,4 @@ def plot_tradeoff(study: StudyResult, png: Path, *, rows: list[dict[str, Any]] |
     title = f"Trade-off — VLM: {study.vlm}; world seeds {seeds}; {study.trials} trial(s) each"
     fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.94))
-    out = Path(png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, png, dpi=110)

@@ -18,7 +18,15 @@ from numpy.typing import NDArray
 
 from pivot_nav.sim.kinds import Method
 
-__all__ = ["CLASS_COLOURS", "MATERIAL_COLOURS", "material_image", "query_labels", "render_route_map"]
+__all__ = [
+    "CLASS_COLOURS",
+    "MATERIAL_COLOURS",
+    "material_image",
+    "pyplot",
+    "query_labels",
+    "render_route_map",
+    "save_figure",
+]
 
 CLASS_COLOURS = {"clear": "#2ca02c", "caution": "#ffbf00", "no-go": "#d62728"}
 COLLISION_COLOUR = "#000000"
@@ -260,10 +268,7 @@ def render_route_map(
         annotate: write tau and the three scores beside each query star and TP/FP beside each
             intervention (in the segment panels).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
@@ -314,8 +319,23 @@ def render_route_map(
     ]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, framealpha=0.9)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
+    return save_figure(fig, png)
+
+
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend (the figures go to files)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig: Any, png: str | Path, **savefig: Any) -> Path:
+    """Write ``fig`` to ``png`` (making its folder) with ``savefig`` options, and close it."""
     out = Path(png)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
+    fig.savefig(out, **savefig)
+    pyplot().close(fig)
     return out

@@ -121,9 +121,7 @@ class TrialJob:
 
     def key(self) -> str:
         """What the run is, as 16 hex digits: every field but where its bag and views go."""
-        d = self.to_dict()
-        for where in ("bag", "views_dir"):
-            d.pop(where)
+        d = {k: v for k, v in self.to_dict().items() if k not in ("bag", "views_dir")}
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
     def label(self) -> str:
@@ -430,10 +428,8 @@ class _Dispatcher:
 
 
 def _group(job: TrialJob) -> tuple[Any, ...]:
-    d = job.to_dict()
+    d = {k: v for k, v in job.to_dict().items() if k not in ("bag", "views_dir")}
     d["overrides"] = [o for o in job.overrides if o.partition("=")[0].strip() not in _RATE_KEYS]
-    for where in ("bag", "views_dir"):
-        d.pop(where)
     return tuple(sorted((k, json.dumps(v, sort_keys=True)) for k, v in d.items()))
 
 

@@ -22,7 +22,7 @@ import itertools
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -180,16 +180,10 @@ def plan_jobs(
                     )  # fmt: skip
                     if bag_dir is not None:
                         prefix = f"p{pi}-" if len(points) > 1 and not shared else ""
-                        job = _with_bag(job, Path(bag_dir) / f"{prefix}{job.label()}")
+                        job = replace(job, bag=str(Path(bag_dir) / f"{prefix}{job.label()}"))
                     jobs.append(job)
                     owners.append(list(range(len(points))) if shared else [pi])
     return points, jobs, owners
-
-
-def _with_bag(job: TrialJob, bag: Path) -> TrialJob:
-    from dataclasses import replace
-
-    return replace(job, bag=str(bag))
 
 
 @dataclass
