@@ -226,19 +226,22 @@ class Frame:
 
 @dataclass
 class Content:
-    """What segment builders produce: world objects, ground patches and on-path ground truth."""
+    """What segment builders produce: world objects, ground patches and on-path ground truth.
 
+    ``mats`` is the material table of the world the content goes into (it says what is
+    traversable).
+    """
+
+    mats: MaterialTable
     objects: list[WorldObject] = field(default_factory=list)
     ground: list[tuple[NDArray[np.float64], str]] = field(default_factory=list)
     obstacles: list[Obstacle] = field(default_factory=list)
 
-    def obj(
-        self, o: WorldObject, *, on_path: bool = False, s_m: float = 0.0, seg: str = "", mats: MaterialTable
-    ) -> None:
+    def obj(self, o: WorldObject, *, on_path: bool = False, s_m: float = 0.0, seg: str = "") -> None:
         """Add a world object; ``on_path`` also records it as an obstacle with its ground truth."""
         self.objects.append(o)
         if on_path:
-            trav = bool(mats.get(o.material).traversable) or o.kind == "curb"
+            trav = bool(self.mats.get(o.material).traversable) or o.kind == "curb"
             self.obstacles.append(Obstacle(o.polygon, o.material, trav, o.name, o.kind, s_m, seg))
 
     def patch(

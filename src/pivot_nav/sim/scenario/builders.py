@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario.base import Content, Frame, Obstacle
 from pivot_nav.sim.world import WorldObject
 
@@ -123,7 +122,6 @@ def vegetation_field(
     c: Content,
     f: Frame,
     rng: np.random.Generator,
-    mats: MaterialTable,
     *,
     name: str,
     material: str,
@@ -160,14 +158,13 @@ def vegetation_field(
             poly = f.band(float(a), float(b), float(qa), float(qb), step=max(patch_s, 0.5))
             c.objects.append(WorldObject(f"{name}-{k}", material, poly, 0.0, h, d, "vegetation"))
             k += 1
-    trav = bool(mats.get(material).traversable)
+    trav = bool(c.mats.get(material).traversable)
     poly = f.band(stretch.start_m, stretch.end_m, q0, q1)
     c.obstacles.append(Obstacle(poly, material, trav, name, "vegetation", stretch.start_m, seg))
 
 
 def wall(
     c: Content,
-    mats: MaterialTable,
     name: str,
     a: NDArray[np.float64],
     b: NDArray[np.float64],
@@ -176,15 +173,10 @@ def wall(
     width: float = 0.3,
 ) -> None:
     """A building wall from ``a`` to ``b`` (world xy)."""
-    c.obj(
-        WorldObject.segment(name, "building-wall", tuple(a), tuple(b), width, top=top, kind="wall"),
-        mats=mats,
-    )
+    c.obj(WorldObject.segment(name, "building-wall", tuple(a), tuple(b), width, top=top, kind="wall"))
 
 
-def passage(
-    c: Content, f: Frame, mats: MaterialTable, s: float, length: float, half: float, tag: str
-) -> None:
+def passage(c: Content, f: Frame, s: float, length: float, half: float, tag: str) -> None:
     """A passage between two walls along [s, s + length], ``half`` m either side of the path.
 
     Each wall has a return at the entrance reaching past the planning corridor, so the
@@ -193,14 +185,13 @@ def passage(
     for side in (-1.0, 1.0):
         a, b = f.at(s, side * (half + 0.15))[0], f.at(s + length, side * (half + 0.15))[0]
         out = f.at(s, side * (half + 4.0))[0]
-        wall(c, mats, f"{tag}-wall-{int(side)}-0", a, b)
-        wall(c, mats, f"{tag}-wall-{int(side)}-1", a, out)
+        wall(c, f"{tag}-wall-{int(side)}-0", a, b)
+        wall(c, f"{tag}-wall-{int(side)}-1", a, out)
 
 
 def fence_with_door(
     c: Content,
     f: Frame,
-    mats: MaterialTable,
     s: float,
     *,
     door_half: float,
@@ -218,8 +209,7 @@ def fence_with_door(
         c.obj(
             WorldObject.segment(
                 f"{name}-fence-{int(side)}", "fence", tuple(a), tuple(b), 0.08, top=1.6, kind="fence"
-            ),
-            mats=mats,
+            )
         )
     if closed:
         a, b = f.at(s, -door_half)[0], f.at(s, door_half)[0]
@@ -228,7 +218,6 @@ def fence_with_door(
             on_path=True,
             s_m=s - 0.04,
             seg=seg,
-            mats=mats,
         )
 
 
@@ -236,7 +225,6 @@ def fallen_branch(
     c: Content,
     f: Frame,
     rng: np.random.Generator,
-    mats: MaterialTable,
     s: float,
     *,
     seg: str,
@@ -263,13 +251,11 @@ def fallen_branch(
         top=float(rng.uniform(0.3, 0.4)),
         kind="stopper",
     )
-    c.obj(br, on_path=True, s_m=s - hl * abs(math.sin(ang)) - 0.2, seg=seg, mats=mats)
+    c.obj(br, on_path=True, s_m=s - hl * abs(math.sin(ang)) - 0.2, seg=seg)
     return np.asarray(ctr, dtype=np.float64)
 
 
-def manikin(
-    c: Content, f: Frame, mats: MaterialTable, s: float, q: float, *, seg: str, name: str = "manikin"
-) -> None:
+def manikin(c: Content, f: Frame, s: float, q: float, *, seg: str, name: str = "manikin") -> None:
     """A standing person (manikin) at path coordinates (s, q): a safety-critical stopper."""
     xy = f.at(s, q)[0]
     c.obj(
@@ -277,5 +263,4 @@ def manikin(
         on_path=True,
         s_m=s - 0.25,
         seg=seg,
-        mats=mats,
     )

@@ -15,7 +15,6 @@ import math
 import numpy as np
 
 from pivot_nav.config.sim import ScenarioConfig
-from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario.base import Content, Frame, clear_of_path, fit, scatter
 from pivot_nav.sim.scenario.builders import manikin, passage, wall
 from pivot_nav.sim.world import WorldObject
@@ -52,12 +51,7 @@ def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
 
 
 def build(
-    f: Frame,
-    rng: np.random.Generator,
-    c: Content,
-    mats: MaterialTable,
-    stoppers: ScenarioConfig,
-    extra: np.random.Generator,
+    f: Frame, rng: np.random.Generator, c: Content, stoppers: ScenarioConfig, extra: np.random.Generator
 ) -> None:
     """Fill the segment: path, walls, the open passage, bushes, service passages, maybe the manikin."""
     s0, s1 = float(f.s[0]), float(f.s[-1])
@@ -71,8 +65,8 @@ def build(
         q = side * rng.uniform(3.5, 5.5)
         length = rng.uniform(12, 25)
         a, b = f.at(s, q)[0], f.at(s + length, q)[0]
-        wall(c, mats, f"wall-{k}", a, b, top=6.0)
-        wall(c, mats, f"wall-{k}b", b, f.at(s + length, q + side * rng.uniform(5, 10))[0], top=6.0)
+        wall(c, f"wall-{k}", a, b, top=6.0)
+        wall(c, f"wall-{k}b", b, f.at(s + length, q + side * rng.uniform(5, 10))[0], top=6.0)
         k += 1
     sg = float(rng.uniform(s0 + 30, s0 + 50))
     half = rng.uniform(1.5, 1.8)
@@ -80,7 +74,6 @@ def build(
     for side in (-1.0, 1.0):
         wall(
             c,
-            mats,
             f"gap-wall-{int(side)}",
             f.at(sg, side * (half + 0.15))[0],
             f.at(sg + glen, side * (half + 0.15))[0],
@@ -99,8 +92,7 @@ def build(
                     top=rng.uniform(0.8, 1.4),
                     density=rng.uniform(0.7, 1.0),
                     kind="vegetation",
-                ),
-                mats=mats,
+                )
             )
     # Service passages on straights, away from the open passage and from each other.
     n_passages = int(rng.poisson(PASSAGE_RATE))
@@ -119,10 +111,10 @@ def build(
     in_passage = int(free[int(rng.integers(len(free)))]) if person and free else -1
     for n, sp in enumerate(places):
         if n == in_passage:
-            passage(c, f, mats, sp, 8.0, float(rng.uniform(1.2, 1.3)), "manikin-passage")
-            manikin(c, f, mats, sp + float(rng.uniform(3.0, 5.0)), float(rng.uniform(-0.2, 0.2)), seg=seg)
+            passage(c, f, sp, 8.0, float(rng.uniform(1.2, 1.3)), "manikin-passage")
+            manikin(c, f, sp + float(rng.uniform(3.0, 5.0)), float(rng.uniform(-0.2, 0.2)), seg=seg)
         elif hedged[n]:
-            passage(c, f, mats, sp, 8.0, float(rng.uniform(1.5, 1.7)), f"hedge-passage-{n}")
+            passage(c, f, sp, 8.0, float(rng.uniform(1.5, 1.7)), f"hedge-passage-{n}")
             sh = sp + float(rng.uniform(3.0, 5.0))
             r = float(rng.uniform(0.9, 1.1))
             xy = f.at(sh, rng.uniform(-0.3, 0.3))[0]
@@ -139,15 +131,14 @@ def build(
                 on_path=True,
                 s_m=sh - r,
                 seg=seg,
-                mats=mats,
             )
         else:
-            passage(c, f, mats, sp, 8.0, float(rng.uniform(1.5, 1.7)), f"passage-{n}")
+            passage(c, f, sp, 8.0, float(rng.uniform(1.5, 1.7)), f"passage-{n}")
     if person and in_passage < 0:
         # On the open path, on a straight away from the passages.
         for _ in range(400):
             s = float(rng.uniform(s0 + 40, s1 - 20))
             straight = abs(f.heading(s + 6.0) - f.heading(s - 6.0)) < 0.02
             if straight and abs(s - sg) > 15 and all(abs(s - o) > 15 for o in places):
-                manikin(c, f, mats, s, float(rng.uniform(-0.3, 0.3)), seg=seg)
+                manikin(c, f, s, float(rng.uniform(-0.3, 0.3)), seg=seg)
                 break

@@ -18,7 +18,6 @@ from __future__ import annotations
 import numpy as np
 
 from pivot_nav.config.sim import ScenarioConfig
-from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario.base import Content, Frame, clear_of_path, fit, scatter, spots
 from pivot_nav.sim.scenario.builders import Profile, alternating_stretches, vegetation_field
 from pivot_nav.sim.world import WorldObject
@@ -41,12 +40,7 @@ def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
 
 
 def build(
-    f: Frame,
-    rng: np.random.Generator,
-    c: Content,
-    mats: MaterialTable,
-    stoppers: ScenarioConfig,
-    extra: np.random.Generator,
+    f: Frame, rng: np.random.Generator, c: Content, stoppers: ScenarioConfig, extra: np.random.Generator
 ) -> None:
     """Fill the segment: tall-grass stretches across the path, trees off it, rocks (``extra``) on it."""
     s0, s1 = float(f.s[0]), float(f.s[-1])
@@ -63,7 +57,6 @@ def build(
             c,
             f,
             rng,
-            mats,
             name=f"tall-grass-{k}",
             material="tall-grass",
             stretch=st,
@@ -84,15 +77,12 @@ def build(
                     float(rng.uniform(0.15, 0.35)),
                     top=float(rng.uniform(6, 10)),
                     kind="tree",
-                ),
-                mats=mats,
+                )
             )
-    rocks(f, extra, c, mats, per_100m=stoppers.grass.rocks_per_100m, seg=seg)
+    rocks(f, extra, c, per_100m=stoppers.grass.rocks_per_100m, seg=seg)
 
 
-def rocks(
-    f: Frame, rng: np.random.Generator, c: Content, mats: MaterialTable, *, per_100m: float, seg: str
-) -> list[str]:
+def rocks(f: Frame, rng: np.random.Generator, c: Content, *, per_100m: float, seg: str) -> list[str]:
     """Rocks or stumps on the path of the frame (stoppers), Poisson with ``per_100m`` per 100 m.
 
     Each stands within 0.5 m of the path's centre line, 0.3-0.5 m high (above the 0.25 m belly
@@ -111,6 +101,6 @@ def rocks(
         rock = WorldObject.circle(
             name, "rock", tuple(xy), r, top=float(rng.uniform(0.3, 0.5)), kind="stopper", sides=10
         )
-        c.obj(rock, on_path=True, s_m=s - r, seg=seg, mats=mats)
+        c.obj(rock, on_path=True, s_m=s - r, seg=seg)
         names.append(name)
     return names

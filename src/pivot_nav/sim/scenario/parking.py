@@ -12,7 +12,6 @@ import math
 import numpy as np
 
 from pivot_nav.config.sim import ScenarioConfig
-from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario.base import Content, Frame, fit
 from pivot_nav.sim.world import WorldObject
 
@@ -36,12 +35,7 @@ def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
 
 
 def build(
-    f: Frame,
-    rng: np.random.Generator,
-    c: Content,
-    mats: MaterialTable,
-    stoppers: ScenarioConfig,
-    extra: np.random.Generator,
+    f: Frame, rng: np.random.Generator, c: Content, stoppers: ScenarioConfig, extra: np.random.Generator
 ) -> None:
     """Fill the segment: entry curb, edge curbs, parked cars."""
     s0, s1 = float(f.s[0]), float(f.s[-1])
@@ -51,7 +45,7 @@ def build(
     curb = WorldObject.segment(
         "curb-entry", "concrete", tuple(a), tuple(b), 0.2, top=float(rng.uniform(0.08, 0.14)), kind="curb"
     )
-    c.obj(curb, on_path=True, s_m=sc - 0.1, seg=seg, mats=mats)
+    c.obj(curb, on_path=True, s_m=sc - 0.1, seg=seg)
     for side in (-1.0, 1.0):
         for k, s in enumerate(np.arange(s0 + 15, s1 - 15, 30.0)):
             if abs(f.heading(s + 20) - f.heading(s)) > 0.05:
@@ -60,8 +54,7 @@ def build(
             c.obj(
                 WorldObject.segment(
                     f"curb-{int(side)}-{k}", "concrete", tuple(a), tuple(b), 0.2, top=0.15, kind="curb"
-                ),
-                mats=mats,
+                )
             )
     occupancy = rng.uniform(0.55, 0.9)
     k = 0
@@ -83,5 +76,5 @@ def build(
                 top=float(rng.uniform(1.4, 1.9)),
                 kind="car",
             )
-            c.obj(car, mats=mats)
+            c.obj(car)
             k += 1

@@ -59,7 +59,7 @@ def make_route(seed: int, segment: str = "all", cfg: PivotConfig | None = None) 
     origin = np.zeros(2)
     s_start = 0.0
     segments: list[Segment] = []
-    content = Content()
+    content = Content(mats)
     x_edges: list[float] = []
     for name in chosen:
         rng = _segment_seed(seed, names.index(name))
@@ -67,7 +67,7 @@ def make_route(seed: int, segment: str = "all", cfg: PivotConfig | None = None) 
         local[:, :2] += origin
         f = Frame(local, s_start)
         extra = _segment_seed(seed, 100 + names.index(name))  # stoppers added by config, own stream
-        _MODULES[name].build(f, rng, content, mats, cfg.sim.scenario, extra)
+        _MODULES[name].build(f, rng, content, cfg.sim.scenario, extra)
         segments.append(Segment(name, s_start, float(f.s[-1])))
         frames.append((name, f))
         poses_all.append(local if not poses_all else local[1:])

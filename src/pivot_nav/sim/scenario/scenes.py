@@ -75,7 +75,7 @@ def make_test_scenario(
         "manikin": "concrete",
         "mixed": "asphalt",
     }.get(kind, kind)
-    c = Content()
+    c = Content(mats)
     s = feature_at
 
     def vegetation(
@@ -90,7 +90,6 @@ def make_test_scenario(
             on_path=True,
             s_m=s,
             seg=kind,
-            mats=mats,
         )
 
     if kind == "tall-grass":
@@ -99,11 +98,11 @@ def make_test_scenario(
         vegetation("tall-grass-0", "tall-grass", (6.0, 7.0), 5.0, (0.9, 1.1))
         xy = f.at(s + 3.5, 0.0)[0]
         rock = WorldObject.circle("rock-0", "rock", tuple(xy), 0.3, top=0.45, kind="stopper", sides=10)
-        c.obj(rock, on_path=True, s_m=s + 3.2, seg=kind, mats=mats)
+        c.obj(rock, on_path=True, s_m=s + 3.2, seg=kind)
     elif kind == "brush":
         vegetation("undergrowth-0", "brush", (3.0, 5.0), 4.0, (0.7, 0.9))
     elif kind == "door":
-        fence_with_door(c, f, mats, s, door_half=1.15, fence_half=12.0, seg=kind)
+        fence_with_door(c, f, s, door_half=1.15, fence_half=12.0, seg=kind)
     elif kind == "branch":
         a, b = f.at(s, -2.5)[0], f.at(s + rng.uniform(-0.5, 0.5), 2.5)[0]
         c.obj(
@@ -113,7 +112,6 @@ def make_test_scenario(
             on_path=True,
             s_m=s - 0.7,
             seg=kind,
-            mats=mats,
         )
     elif kind == "wall":
         a, b = f.at(s + 0.15, -10.0)[0], f.at(s + 0.15, 10.0)[0]
@@ -122,7 +120,6 @@ def make_test_scenario(
             on_path=True,
             s_m=s,
             seg=kind,
-            mats=mats,
         )
     elif kind == "mixed":
         # Consecutive stretches of each terrain, in a seeded order (calibration-style drive).
@@ -142,11 +139,11 @@ def make_test_scenario(
                     float(rng.uniform(0.7, 1.0)),
                     "vegetation",
                 )
-                c.obj(o, on_path=True, s_m=a, seg=kind, mats=mats)
+                c.obj(o, on_path=True, s_m=a, seg=kind)
             else:
                 c.patch(f.band(a, a + step, -4.0, 4.0), name, name=f"{name}-{k}", s_m=a, seg=kind)
     elif kind == "manikin":
-        manikin(c, f, mats, s, 0.0, seg=kind)
+        manikin(c, f, s, 0.0, seg=kind)
     margin = 15.0
     lo, hi = poses[:, :2].min(axis=0) - margin, poses[:, :2].max(axis=0) + margin
     b = WorldBuilder(

@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 from pivot_nav.config.sim import ScenarioConfig
-from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario.base import PATH_STEP, Content, Frame, clear_of_path, fit, scatter, spots
 from pivot_nav.sim.scenario.builders import (
     Profile,
@@ -45,12 +44,7 @@ def layout(rng: np.random.Generator) -> list[tuple[str, float, float]]:
 
 
 def build(
-    f: Frame,
-    rng: np.random.Generator,
-    c: Content,
-    mats: MaterialTable,
-    stoppers: ScenarioConfig,
-    extra: np.random.Generator,
+    f: Frame, rng: np.random.Generator, c: Content, stoppers: ScenarioConfig, extra: np.random.Generator
 ) -> None:
     """Fill the segment: trees, ground patches, undergrowth, then the stoppers drawn for this seed."""
     s0, s1 = float(f.s[0]), float(f.s[-1])
@@ -69,8 +63,7 @@ def build(
                     top=float(rng.uniform(6, 12)),
                     kind="tree",
                     sides=10,
-                ),
-                mats=mats,
+                )
             )
     # Ground of the trail: a gravel stretch, root-laced stretches and mud patches.
     g0 = float(rng.uniform(s0 + 40, s0 + 120))
@@ -110,7 +103,6 @@ def build(
             c,
             f,
             rng,
-            mats,
             name=f"undergrowth-{k}",
             material="brush",
             stretch=st,
@@ -128,10 +120,10 @@ def build(
     keep_clear: list[tuple[np.ndarray, float]] = []
     if n_door and where:
         sf = where.pop()
-        fence_with_door(c, f, mats, sf, door_half=float(rng.uniform(1.05, 1.25)), fence_half=15.0, seg=seg)
+        fence_with_door(c, f, sf, door_half=float(rng.uniform(1.05, 1.25)), fence_half=15.0, seg=seg)
         keep_clear.append((f.at(sf, 0.0)[0], 3.0))
     for k, sb in enumerate(where):
-        ctr = fallen_branch(c, f, rng, mats, sb, seg=seg, name=f"branch-{k}")
+        ctr = fallen_branch(c, f, rng, sb, seg=seg, name=f"branch-{k}")
         keep_clear.append((ctr, 3.5))
     # Trees must not stand in the fence line's door or on a branch.
     c.objects[:] = [
