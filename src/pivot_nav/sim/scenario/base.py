@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.sim.errors import ScenarioError
 from pivot_nav.sim.materials import MaterialTable
-from pivot_nav.sim.world import World, WorldObject
+from pivot_nav.sim.world import World, WorldBuilder, WorldObject
 
 __all__ = [
     "PATH_STEP",
@@ -260,6 +260,20 @@ class Content:
             self.ground.append((piece, material))
         if name:
             self.obstacles.append(Obstacle(poly, material, True, name, "ground", s_m, seg))
+
+    def scenario(
+        self, b: WorldBuilder, poses: NDArray[np.float64], segments: list[Segment], seed: int, name: str
+    ) -> Scenario:
+        """The scenario of this content on the ground of ``b`` (patches painted, then the objects
+        added in order), the taught path along ``poses``, the obstacles in path order."""
+        for poly, material in self.ground:
+            b.paint_polygon(poly, material)
+        for o in self.objects:
+            b.add(o)
+        taught = resample(poses[:, :2], TAUGHT_STEP)
+        stoppers = [o.name for o in self.objects if o.kind == "stopper"]
+        obstacles = sorted(self.obstacles, key=lambda o: o.s_m)
+        return Scenario(b.build(), taught, segments, obstacles, int(seed), name, stoppers)
 
 
 def spots(rng: np.random.Generator, s0: float, s1: float, n: int, min_gap: float) -> list[float]:

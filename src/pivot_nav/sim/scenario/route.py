@@ -17,7 +17,7 @@ from pivot_nav.sim.errors import ScenarioError
 from pivot_nav.sim.kinds import Segment as RouteSegment
 from pivot_nav.sim.materials import MaterialTable
 from pivot_nav.sim.scenario import building, grass, parking, woods
-from pivot_nav.sim.scenario.base import TAUGHT_STEP, Content, Frame, Scenario, Segment, resample, turtle
+from pivot_nav.sim.scenario.base import Content, Frame, Scenario, Segment, turtle
 from pivot_nav.sim.world import WorldBuilder
 
 __all__ = ["SEGMENTS", "make_route"]
@@ -104,12 +104,4 @@ def make_route(seed: int, segment: str = "all", cfg: PivotConfig | None = None) 
             xs < (x_edges[k + 1] if k + 1 < len(chosen) else np.inf)
         )
         b.ground_mat[:, cols] = mats.id(_MODULES[name].GROUND)
-    for poly, material in content.ground:
-        b.paint_polygon(poly, material)
-    for o in content.objects:
-        b.add(o)
-    world = b.build()
-    taught = resample(poses[:, :2], TAUGHT_STEP)
-    stoppers = [o.name for o in content.objects if o.kind == "stopper"]
-    obstacles = sorted(content.obstacles, key=lambda o: o.s_m)
-    return Scenario(world, taught, segments, obstacles, int(seed), f"route-{segment}", stoppers)
+    return content.scenario(b, poses, segments, seed, f"route-{segment}")

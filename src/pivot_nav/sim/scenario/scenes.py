@@ -7,7 +7,7 @@ import numpy as np
 from pivot_nav.config import PivotConfig
 from pivot_nav.sim.errors import ScenarioError
 from pivot_nav.sim.materials import MaterialTable
-from pivot_nav.sim.scenario.base import TAUGHT_STEP, Content, Frame, Scenario, Segment, resample, turtle
+from pivot_nav.sim.scenario.base import Content, Frame, Scenario, Segment, turtle
 from pivot_nav.sim.scenario.builders import fence_with_door, manikin
 from pivot_nav.sim.world import WorldBuilder, WorldObject
 
@@ -149,12 +149,4 @@ def make_test_scenario(
     b = WorldBuilder(
         (lo[0], lo[1], hi[0], hi[1]), resolution=cfg.sim.cell_size, ground_material=ground, materials=mats
     )
-    for poly, material in c.ground:
-        b.paint_polygon(poly, material)
-    for o in c.objects:
-        b.add(o)
-    world = b.build()
-    taught = resample(poses[:, :2], TAUGHT_STEP)
-    stoppers = [o.name for o in c.objects if o.kind == "stopper"]
-    seg = Segment(kind, 0.0, float(f.s[-1]))
-    return Scenario(world, taught, [seg], c.obstacles, int(seed), f"test-{kind}", stoppers)
+    return c.scenario(b, poses, [Segment(kind, 0.0, float(f.s[-1]))], seed, f"test-{kind}")
