@@ -122,53 +122,38 @@ class Lidar:
         rng_out = np.empty(n, dtype=np.float64)
         mat_out = np.empty(n, dtype=np.uint8)
         cos_out = np.empty(n, dtype=np.float64)
-        mats = world.materials
         # Rays differ a lot in cost (upward rays leave at once, grazing ones cross many cells):
         # the threads take them in small chunks so that the work stays balanced.
         previous_chunk = numba.set_parallel_chunksize(_CHUNK)
         try:
-            self._march(march_rays, m, dirs, tau, world, mats, rng_out, mat_out, cos_out)
+            march_rays(
+                np.ascontiguousarray(m[:3, 3]),
+                np.ascontiguousarray(m[:3, :3]),
+                dirs,
+                tau,
+                world.ground_z,
+                world.ground_mat,
+                world.obj_bottom,
+                world.obj_top,
+                world.obj_mat,
+                world.obj_density,
+                world.block_zmax,
+                BLOCK,
+                float(world.origin[0]),
+                float(world.origin[1]),
+                float(world.resolution),
+                world.materials.stop_rate,
+                float(self.max_range),
+                self._ceiling(world, m[:3, 3]),
+                int(world.default_material),
+                _POROUS_COS,
+                rng_out,
+                mat_out,
+                cos_out,
+            )
         finally:
             numba.set_parallel_chunksize(previous_chunk)
         return rng_out, mat_out, cos_out
-
-    def _march(
-        self,
-        march_rays: Any,
-        m: NDArray[np.float64],
-        dirs: NDArray[np.float64],
-        tau: NDArray[np.float64],
-        world: World,
-        mats: Any,
-        rng_out: NDArray[np.float64],
-        mat_out: NDArray[np.uint8],
-        cos_out: NDArray[np.float64],
-    ) -> None:
-        march_rays(
-            np.ascontiguousarray(m[:3, 3]),
-            np.ascontiguousarray(m[:3, :3]),
-            dirs,
-            tau,
-            world.ground_z,
-            world.ground_mat,
-            world.obj_bottom,
-            world.obj_top,
-            world.obj_mat,
-            world.obj_density,
-            world.block_zmax,
-            BLOCK,
-            float(world.origin[0]),
-            float(world.origin[1]),
-            float(world.resolution),
-            mats.stop_rate,
-            float(self.max_range),
-            self._ceiling(world, m[:3, 3]),
-            int(world.default_material),
-            _POROUS_COS,
-            rng_out,
-            mat_out,
-            cos_out,
-        )
 
     def _ceiling(self, world: World, origin: NDArray[np.float64]) -> float:
         """Height above which no ray within ``max_range`` of ``origin`` can hit anything: the

@@ -190,19 +190,14 @@ class WindowScans:
 
     def pose_at(self, d: float) -> tuple[float, float, float]:
         """(x, y, yaw) of the drive at odometry distance ``d`` (yaw along the motion there)."""
+
+        def at(s: float) -> NDArray[np.float64]:
+            return np.array([np.interp(s, self.dist, self.traj[:, k]) for k in (0, 1)])
+
         d = float(np.clip(d, self.dist[0], self.dist[-1]))
-        x, y = (
-            float(np.interp(d, self.dist, self.traj[:, 0])),
-            float(np.interp(d, self.dist, self.traj[:, 1])),
-        )
+        x, y = (float(v) for v in at(d))
         ahead = min(d + 0.5, float(self.dist[-1]))
-        behind = max(ahead - 1.0, float(self.dist[0]))
-        dx = float(
-            np.interp(ahead, self.dist, self.traj[:, 0]) - np.interp(behind, self.dist, self.traj[:, 0])
-        )
-        dy = float(
-            np.interp(ahead, self.dist, self.traj[:, 1]) - np.interp(behind, self.dist, self.traj[:, 1])
-        )
+        dx, dy = (float(v) for v in at(ahead) - at(max(ahead - 1.0, float(self.dist[0]))))
         return x, y, math.atan2(dy, dx) if dx or dy else 0.0
 
     def query(self, d: float, polygon: NDArray[np.float64]) -> Any:

@@ -288,10 +288,10 @@ def evidence_scores(
     if evidence is not None:
         evidence.update(ev)
 
-    def answered(name: str) -> str:
+    def answered(scores: NDArray[np.float64], name: str) -> tuple[float, float, float, str]:
         if evidence is not None:
             evidence["answer"] = name
-        return name
+        return float(scores[0]), float(scores[1]), float(scores[2]), name
 
     if draws is not None and not empty:
         draws.append(
@@ -303,13 +303,12 @@ def evidence_scores(
         scores = np.clip(table[dominant] - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
         if evidence is not None:
             evidence["stopper"] = mats.name(dominant)
-        return float(scores[0]), float(scores[1]), float(scores[2]), answered(mats.name(dominant))
+        return answered(scores, mats.name(dominant))
+    no_go = np.clip(1.0 - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
     if empty or not trav.any():
-        scores = np.clip(1.0 - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
-        return float(scores[0]), float(scores[1]), float(scores[2]), answered("no-evidence")
+        return answered(no_go, "no-evidence")
     if not recognised and u_false < cfg.false_stop_rate:
-        scores = np.clip(1.0 - cfg.stopper_noise * np.abs(noise), 0.0, 1.0)
-        return float(scores[0]), float(scores[1]), float(scores[2]), answered("false-stop")
+        return answered(no_go, "false-stop")
     ids, counts = ids[trav], counts[trav]
     dominant = int(ids[np.argmax(counts)])
     truth = (table[ids] * counts[:, None]).sum(axis=0) / counts.sum()
@@ -329,8 +328,7 @@ def evidence_scores(
             truth=np.clip(truth, 0.0, 1.0), base=scores.copy(), z=np.asarray(score_z, dtype=np.float64)
         )
     sigma = score_noise(cfg, mats, mass=mass) + np.asarray(cfg.noise_relative) * np.clip(scores, 0.0, 1.0)
-    scores = np.clip(scores + sigma * score_z, 0.0, 1.0)
-    return float(scores[0]), float(scores[1]), float(scores[2]), answered(mats.name(dominant))
+    return answered(np.clip(scores + sigma * score_z, 0.0, 1.0), mats.name(dominant))
 
 
 def hidden_stoppers(world: World, roi_world: Any, returns: RoiReturns, pose: Any) -> list[str]:
