@@ -94,11 +94,6 @@ class Lidar:
             intensity_range=cfg.intensity_range,
         )
 
-    @property
-    def directions(self) -> NDArray[np.float64]:
-        """Unit beam directions (rings * columns, 3) in the sensor frame, row-major."""
-        return self._dirs
-
     def sector_rays(self, columns: Any) -> NDArray[np.intp]:
         """Ray indices (row-major) of the given column indices, every ring."""
         cols = np.asarray(columns, dtype=np.intp).reshape(-1)
@@ -108,7 +103,7 @@ class Lidar:
         self, world: World, sensor_pose: Any, rng: np.random.Generator, *, rays: Any = None
     ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]:
         """Noise-free range (NaN: none), material id and incidence cosine of every beam (of the
-        beams ``rays`` only, when given: indices into :attr:`directions`)."""
+        beams ``rays`` only, when given: row-major indices, ring by ring, as :meth:`sector_rays` gives)."""
         import numba
 
         from pivot_nav.sim._raymarch import march_rays

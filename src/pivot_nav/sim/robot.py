@@ -101,22 +101,6 @@ class Robot:
             dtype=np.float64,
         )  # fmt: skip
 
-    @staticmethod
-    def _to_world(pts: NDArray[np.float64], x: float, y: float, yaw: float) -> NDArray[np.float64]:
-        c, s = math.cos(yaw), math.sin(yaw)
-        return np.stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]], axis=1)
-
-    def footprint(
-        self, x: float | None = None, y: float | None = None, yaw: float | None = None
-    ) -> NDArray[np.float64]:
-        """Footprint rectangle (4, 2) in the world at a pose (default: the current one)."""
-        st = self.state
-        L, W = self.robot.length / 2, self.robot.width / 2
-        corners = np.array([[L, W], [-L, W], [-L, -W], [L, -W]])
-        return self._to_world(
-            corners, st.x if x is None else x, st.y if y is None else y, st.yaw if yaw is None else yaw
-        )
-
     def collides(self, world: World, x: float, y: float, yaw: float) -> bool:
         """True when the footprint at (x, y, yaw) touches a non-traversable object in its height band."""
         return world.footprint_blocked(
