@@ -143,12 +143,7 @@ class SimEnvironment:
         self.collisions = 0
         self._cmd = (0.0, 0.0)
         rates = self.cfg.sim.rates
-        self._period = {
-            "battery": round(_NS / rates.battery_hz),
-            "imu": round(_NS / rates.imu_hz),
-            "cmd": round(_NS / rates.cmd_hz),
-            "odom": round(_NS / rates.odom_hz),
-        }
+        self._period = {k: round(_NS / getattr(rates, f"{k}_hz")) for k in ("battery", "imu", "cmd", "odom")}
         self._next = dict.fromkeys(self._period, 0)
         self._prev_v = 0.0
         return self._result(False)

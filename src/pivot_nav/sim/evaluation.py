@@ -34,9 +34,7 @@ from pivot_nav.sim.kinds import Method, Segment
 __all__ = [
     "COMPLETE",
     "HANDBACK_HEADER",
-    "METHODS",
     "SEGMENT_LABELS",
-    "SEGMENT_NAMES",
     "EvaluationError",
     "InterventionRecord",
     "MethodSummary",
@@ -53,13 +51,11 @@ __all__ = [
     "trial_metrics",
 ]
 
-SEGMENT_NAMES = tuple(s.value for s in Segment)
 #: Upload volume of one query (five PNG views and the prompt; ``bench_semantic`` measures
 #: 1.03 MB for a 131k-point scan), for the report's upload figure: simulated queries render
 #: no images.
 UPLOAD_MB_PER_QUERY = 1.03
 COMPLETE = "complete"
-METHODS = tuple(m.value for m in Method)
 SEGMENT_LABELS: dict[str, str] = {
     Segment.BUILDING: "Building Segment",
     Segment.GRASS: "Grass Segment",
@@ -447,7 +443,7 @@ def results_document(
     names = list(segment_names) if segment_names is not None else list(trials[0].segments)
     if COMPLETE not in names:
         names.append(COMPLETE)
-    methods = [m for m in METHODS if any(t.method == m for t in trials)]
+    methods = [m.value for m in Method if any(t.method == m for t in trials)]
     methods += sorted({t.method for t in trials} - set(methods))
     per_method = {m: [t for t in trials if t.method == m] for m in methods}
     segments: dict[str, Any] = {}

@@ -202,12 +202,8 @@ class BagRecorder:
         ts = self._writer.typestore
         self._ts = ts
         self._t = ts.types
-        self.base_frame, self.odom_frame, self.imu_frame, self.lidar_frame = (
-            base_frame,
-            odom_frame,
-            imu_frame,
-            lidar_frame,
-        )
+        self.base_frame, self.odom_frame = base_frame, odom_frame
+        self.imu_frame, self.lidar_frame = imu_frame, lidar_frame
         self.counts: Counter[str] = Counter()
         self._zeros9 = np.zeros(9, dtype=np.float64)
         self._imu_cov = np.diag([1e-4, 1e-4, 1e-4]).ravel()
