@@ -122,15 +122,8 @@ class Robot:
         st = self.state
         material, means, veg_drag = world.footprint_surface(self._surface_pts, st.x, st.y, st.yaw)
         # Traversable objects (vegetation, curbs) are what the wheels and the body push through.
-        return Surface(
-            material=material,
-            rolling_resistance=float(means[0]),
-            roughness=float(means[1]),
-            slip=float(means[2]),
-            friction=float(means[3]),
-            drag=veg_drag,
-            grade=-math.tan(st.pitch),
-        )
+        rr, rough, slip, friction = (float(v) for v in means[:4])
+        return Surface(material, rr, rough, slip, friction, veg_drag, -math.tan(st.pitch))
 
     def step(self, world: World, v_cmd: float, omega_cmd: float, dt: float, rng: np.random.Generator) -> bool:
         """Advance by ``dt`` under a velocity command; returns True when the move collided."""
