@@ -21,7 +21,7 @@ which is how the paper's table reads: ``1277 m x 0.970 / 3 = 412.9 m``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -502,29 +502,28 @@ def stopper_answers(scenario: Any, queries: Sequence[dict[str, Any]]) -> dict[st
 
 
 # ---------------------------------------------------------------------------- table
-TABLE_HEADER = (
-    "Route",
-    "Distance (m)",
-    "Method",
-    "Autonomy Mean (%)",
-    "Autonomy Std",
-    "Interventions Total",
-    "TP",
-    "FP",
-    "MDBI (m)",
-    "Time Mean (min)",
-    "Time Std",
-    "Collisions",
-    "VLM wait (s)",
-    "Caution (s)",
-    "Queries",
-    "Hidden-stopper queries",
-)
-
-
 def _fmt_count(v: Any) -> str:
     f = float(v)
     return str(round(f)) if abs(f - round(f)) < 1e-9 else f"{f:.1f}"
+
+
+_METHOD_CELLS: tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...] = (
+    ("Autonomy Mean (%)", lambda s: f"{s['autonomy_mean']:.1f}"),
+    ("Autonomy Std", lambda s: f"±{s['autonomy_std']:.1f}"),
+    ("Interventions Total", lambda s: _fmt_count(s["interventions"])),
+    ("TP", lambda s: _fmt_count(s["tp"])),
+    ("FP", lambda s: _fmt_count(s["fp"])),
+    ("MDBI (m)", lambda s: "-" if s["mdbi_m"] is None else f"{s['mdbi_m']:.1f}"),
+    ("Time Mean (min)", lambda s: f"{s['time_min_mean']:.1f}"),
+    ("Time Std", lambda s: f"±{s['time_min_std']:.1f}"),
+    ("Collisions", lambda s: _fmt_count(s.get("collisions", 0))),
+    ("VLM wait (s)", lambda s: f"{s.get('vlm_wait_s', 0.0):.0f}"),
+    ("Caution (s)", lambda s: f"{s.get('caution_s', 0.0):.0f}"),
+    ("Queries", lambda s: _fmt_count(s.get("vlm_queries", 0))),
+    ("Hidden-stopper queries", lambda s: _fmt_count(s.get("hidden_stopper_queries", 0))),
+)
+"""The table's columns after route, distance and method: header and cell of a method's results."""
+TABLE_HEADER = ("Route", "Distance (m)", "Method", *(h for h, _ in _METHOD_CELLS))
 
 
 def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
@@ -533,27 +532,8 @@ def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
     for name, entry in results["segments"].items():
         methods = [m for m in entry if m != "distance_m"]
         for k, m in enumerate(methods):
-            s = entry[m]
-            rows.append(
-                [
-                    SEGMENT_LABELS.get(name, name) if k == 0 else "",
-                    f"{entry['distance_m']:.0f}" if k == 0 else "",
-                    METHOD_LABELS.get(m, m),
-                    f"{s['autonomy_mean']:.1f}",
-                    f"±{s['autonomy_std']:.1f}",
-                    _fmt_count(s["interventions"]),
-                    _fmt_count(s["tp"]),
-                    _fmt_count(s["fp"]),
-                    "-" if s["mdbi_m"] is None else f"{s['mdbi_m']:.1f}",
-                    f"{s['time_min_mean']:.1f}",
-                    f"±{s['time_min_std']:.1f}",
-                    _fmt_count(s.get("collisions", 0)),
-                    f"{s.get('vlm_wait_s', 0.0):.0f}",
-                    f"{s.get('caution_s', 0.0):.0f}",
-                    _fmt_count(s.get("vlm_queries", 0)),
-                    _fmt_count(s.get("hidden_stopper_queries", 0)),
-                ]
-            )
+            head = [SEGMENT_LABELS.get(name, name), f"{entry['distance_m']:.0f}"] if k == 0 else ["", ""]
+            rows.append([*head, METHOD_LABELS.get(m, m), *(cell(entry[m]) for _, cell in _METHOD_CELLS)])
     return rows
 
 
@@ -590,16 +570,19 @@ def format_table_rich(results: Mapping[str, Any], *, title: str | None = None) -
 
 
 # ---------------------------------------------------------------------------- hand-back rules
-HANDBACK_HEADER = (
-    "Route",
-    "Method",
-    "Hand-back",
-    "Autonomy Mean (%)",
-    "Interventions (TP/FP)",
-    "Collisions",
-    "Hidden-stopper queries",
-    "Time Mean (min)",
+def _tp_fp(s: Mapping[str, Any]) -> str:
+    return f"{_fmt_count(s['interventions'])} ({_fmt_count(s['tp'])}/{_fmt_count(s['fp'])})"
+
+
+_HANDBACK_CELLS: tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...] = (
+    ("Autonomy Mean (%)", lambda s: f"{s['autonomy_mean']:.1f} ± {s['autonomy_std']:.1f}"),
+    ("Interventions (TP/FP)", _tp_fp),
+    ("Collisions", lambda s: _fmt_count(s.get("collisions", 0))),
+    ("Hidden-stopper queries", lambda s: _fmt_count(s.get("hidden_stopper_queries", 0))),
+    ("Time Mean (min)", lambda s: f"{s['time_min_mean']:.1f}"),
 )
+"""The hand-back table's columns after route, method and run: header and cell of a run's results."""
+HANDBACK_HEADER = ("Route", "Method", "Hand-back", *(h for h, _ in _HANDBACK_CELLS))
 
 
 def format_handback_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
@@ -633,21 +616,7 @@ def format_handback_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
                 s = res["segments"][name].get(m)
                 if s is None:
                     continue
-                lines.append(
-                    "| "
-                    + " | ".join(
-                        [
-                            SEGMENT_LABELS.get(name, name) if first else "",
-                            METHOD_LABELS.get(m, m),
-                            label,
-                            f"{s['autonomy_mean']:.1f} ± {s['autonomy_std']:.1f}",
-                            f"{_fmt_count(s['interventions'])} ({_fmt_count(s['tp'])}/{_fmt_count(s['fp'])})",
-                            _fmt_count(s.get("collisions", 0)),
-                            _fmt_count(s.get("hidden_stopper_queries", 0)),
-                            f"{s['time_min_mean']:.1f}",
-                        ]
-                    )
-                    + " |"
-                )
+                cells = [SEGMENT_LABELS.get(name, name) if first else "", METHOD_LABELS.get(m, m), label]
+                lines.append("| " + " | ".join([*cells, *(cell(s) for _, cell in _HANDBACK_CELLS)]) + " |")
                 first = False
     return "\n".join(lines) + "\n"
