@@ -11,29 +11,6 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = [
-    "MATERIALS",
-    "BagRecorder",
-    "Lidar",
-    "MaterialTable",
-    "MemoryRecorder",
-    "NullRecorder",
-    "Obstacle",
-    "Robot",
-    "Scenario",
-    "Segment",
-    "SimAssessor",
-    "SimEnvironment",
-    "StepResult",
-    "World",
-    "WorldBuilder",
-    "WorldObject",
-    "make_route",
-    "make_test_scenario",
-    "register_sim_assessor",
-    "run_teach",
-]
-
 _LAZY = {
     "MATERIALS": "materials",
     "MaterialTable": "materials",
@@ -55,6 +32,9 @@ _LAZY = {
     "WorldObject": "world",
     "run_teach": "teach",
 }
+"""The names this package exports lazily, and the module of each."""
+
+__all__ = sorted([*_LAZY, "register_sim_assessor"])
 
 
 def __getattr__(name: str) -> Any:
