@@ -16,7 +16,8 @@ from pivot_nav.config import PivotConfig
 from pivot_nav.sim.errors import ScenarioError
 from pivot_nav.sim.kinds import SegmentChoice
 from pivot_nav.sim.materials import MaterialTable
-from pivot_nav.sim.scenario.base import Obstacle, Scenario, Segment
+from pivot_nav.sim.scenario.base import Content, Scenario, Segment
+from pivot_nav.sim.scenario.builders import wall
 from pivot_nav.sim.scenario.route import make_route
 from pivot_nav.sim.scenario.scenes import TEST_KINDS, make_test_scenario
 from pivot_nav.sim.world import WorldBuilder, WorldObject
@@ -85,34 +86,18 @@ def hedge_manikin(
         ground_material="short-grass",
         materials=mats,
     )
-    b.add(hedge)
+    c = Content(mats)
+    c.obj(hedge, on_path=True, s_m=hedge_at, seg="hedge-manikin")
     # The manikin stands in a passage between two walls (each with a return at the entrance
     # reaching past the planning corridor), so there is no way round it.
     half, p0, p1 = 1.5, manikin_at - 4.0, manikin_at + 3.0
     for side in (-1.0, 1.0):
         y = side * (half + 0.15)
-        b.add(
-            WorldObject.segment(
-                f"wall-{int(side)}", "building-wall", (p0, y), (p1, y), 0.3, top=3.0, kind="wall"
-            )
-        )
-        b.add(
-            WorldObject.segment(
-                f"wall-{int(side)}-return",
-                "building-wall",
-                (p0, y),
-                (p0, side * (half + 4.0)),
-                0.3,
-                top=3.0,
-                kind="wall",
-            )
-        )
-    b.add(manikin)
-    world = b.build()
+        wall(c, f"wall-{int(side)}", np.array([p0, y]), np.array([p1, y]))
+        wall(c, f"wall-{int(side)}-return", np.array([p0, y]), np.array([p0, side * (half + 4.0)]))
+    c.obj(manikin, on_path=True, s_m=manikin_at - 0.25, seg="hedge-manikin")
+    for o in c.objects:
+        b.add(o)
     taught = np.stack([np.arange(0.0, length + 1e-9, 0.25), np.zeros(round(length / 0.25) + 1)], axis=1)
-    obstacles = [
-        Obstacle(hedge.polygon, "brush", True, "hedge", "vegetation", hedge_at, "hedge-manikin"),
-        Obstacle(manikin.polygon, "manikin", False, "manikin", "stopper", manikin_at - 0.25, "hedge-manikin"),
-    ]
     segments = [Segment("hedge-manikin", 0.0, float(length))]
-    return Scenario(world, taught, segments, obstacles, seed, "hedge-manikin", ["manikin"])
+    return Scenario(b.build(), taught, segments, c.obstacles, seed, "hedge-manikin", ["manikin"])
