@@ -25,7 +25,7 @@ from pivot_nav.sim.scenario import Scenario
 from pivot_nav.sim.world import World
 from pivot_nav.transforms import pose_to_matrix, rotation_rpy, wrap_angle
 
-__all__ = ["SimEnvironment", "StepResult", "matrix_to_pose6", "quaternion_rpy"]
+__all__ = ["SimEnvironment", "StepResult", "lidar_rig", "matrix_to_pose6", "quaternion_rpy"]
 
 _NS = 1_000_000_000
 _MAX_SUBSTEP = 0.05
@@ -44,6 +44,15 @@ def quaternion_rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]
             cr * cp * cy + sr * sp * sy,
         ]
     )
+
+
+def lidar_rig(cfg: PivotConfig) -> tuple[Lidar, NDArray[np.float64]]:
+    """The simulated LiDAR of ``cfg.sim`` and its mount in base_link (4x4; ``robot.lidar_height`` up)."""
+    sim = cfg.sim
+    mount = np.array([*sim.lidar.mount_xyz, *sim.lidar.mount_rpy], dtype=np.float64)
+    mount[2] += cfg.robot.lidar_height
+    lidar = Lidar.from_config(sim.lidar, rings=sim.lidar_rings, columns=sim.lidar_columns)
+    return lidar, pose_to_matrix(mount)
 
 
 def matrix_to_pose6(m: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -118,11 +127,7 @@ class SimEnvironment:
         self.world = world if world is not None else scenario.world
         self.seed = int(seed)
         self.recorder: Recorder = recorder if recorder is not None else NullRecorder()
-        sim = self.cfg.sim
-        self.lidar = Lidar.from_config(sim.lidar, rings=sim.lidar_rings, columns=sim.lidar_columns)
-        mount = np.array([*sim.lidar.mount_xyz, *sim.lidar.mount_rpy], dtype=np.float64)
-        mount[2] += self.cfg.robot.lidar_height
-        self._mount = pose_to_matrix(mount)
+        self.lidar, self._mount = lidar_rig(self.cfg)
         self.reset()
 
     # ------------------------------------------------------------------ state

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.config import PivotConfig
 from pivot_nav.errors import ConfigError
-from pivot_nav.sim.env import SimEnvironment, matrix_to_pose6
+from pivot_nav.sim.env import SimEnvironment, lidar_rig, matrix_to_pose6
 from pivot_nav.sim.recorder import BagRecorder, MemoryRecorder, Recorder
 from pivot_nav.sim.scenario import Scenario
 from pivot_nav.sim.vlm import error_field, evidence_scores
@@ -174,19 +174,13 @@ class WindowScans:
         *,
         seed: int,
     ) -> None:
-        from pivot_nav.sim.lidar import Lidar
-
         self.world, self.cfg = world, cfg
         self.traj = np.asarray(trajectory, dtype=np.float64).reshape(-1, 2)
         self.dist = np.asarray(odom_distance, dtype=np.float64).reshape(-1)
-        sim = cfg.sim
-        self.lidar = Lidar.from_config(sim.lidar, rings=sim.lidar_rings, columns=sim.lidar_columns)
-        mount = np.array([*sim.lidar.mount_xyz, *sim.lidar.mount_rpy], dtype=np.float64)
-        mount[2] += cfg.robot.lidar_height
-        self._mount = pose_to_matrix(mount)
+        self.lidar, self._mount = lidar_rig(cfg)
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7118]))
         self.lookback = float(cfg.calibration.lookahead_m)
-        self.spacing = float(sim.scan_spacing_m)
+        self.spacing = float(cfg.sim.scan_spacing_m)
 
     def pose_at(self, d: float) -> tuple[float, float, float]:
         """(x, y, yaw) of the drive at odometry distance ``d`` (yaw along the motion there)."""
@@ -324,13 +318,9 @@ def run_teach(
     """
     cfg = cfg or PivotConfig()
     world = scenario.teach_world()
-    rec: Recorder
-    if recorder is not None:
-        rec = recorder
-    elif bag is not None:
-        rec = BagRecorder(bag)
-    else:
-        rec = MemoryRecorder()
+    rec: Recorder = (
+        recorder if recorder is not None else BagRecorder(bag) if bag is not None else MemoryRecorder()
+    )
     env = SimEnvironment(scenario, cfg, seed=seed, recorder=rec, world=world)
     try:
         spacing = cfg.sim.scan_spacing_m if scan_spacing_m is None else scan_spacing_m
