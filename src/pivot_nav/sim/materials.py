@@ -30,11 +30,6 @@ class Material:
         """Can the robot drive over or through it."""
         return bool(self.spec.traversable)
 
-    @property
-    def porous(self) -> bool:
-        """True when LiDAR rays can pass through it (porosity < 1)."""
-        return float(self.spec.porosity) < 1.0
-
 
 class MaterialTable:
     """Materials by id and by name, with (M,) arrays of their parameters indexed by id."""
