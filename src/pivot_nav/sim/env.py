@@ -25,7 +25,7 @@ from pivot_nav.sim.scenario import Scenario
 from pivot_nav.sim.world import World
 from pivot_nav.transforms import pose_to_matrix, rotation_rpy, wrap_angle
 
-__all__ = ["SimEnvironment", "StepResult", "quaternion_rpy"]
+__all__ = ["SimEnvironment", "StepResult", "lidar_rig", "matrix_to_pose6", "quaternion_rpy"]
 
 _NS = 1_000_000_000
 _MAX_SUBSTEP = 0.05
@@ -44,6 +44,24 @@ def quaternion_rpy(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]
             cr * cp * cy + sr * sp * sy,
         ]
     )
+
+
+def lidar_rig(cfg: PivotConfig) -> tuple[Lidar, NDArray[np.float64]]:
+    """The simulated LiDAR of ``cfg.sim`` and its mount in base_link (4x4; ``robot.lidar_height`` up)."""
+    sim = cfg.sim
+    mount = np.array([*sim.lidar.mount_xyz, *sim.lidar.mount_rpy], dtype=np.float64)
+    mount[2] += cfg.robot.lidar_height
+    lidar = Lidar.from_config(sim.lidar, rings=sim.lidar_rings, columns=sim.lidar_columns)
+    return lidar, pose_to_matrix(mount)
+
+
+def matrix_to_pose6(m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(x, y, z, roll, pitch, yaw) of a 4x4 pose matrix (the inverse of ``pose_to_matrix``)."""
+    r = m[:3, :3]
+    pitch = math.asin(-float(np.clip(r[2, 0], -1.0, 1.0)))
+    roll = math.atan2(r[2, 1], r[2, 2])
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    return np.array([m[0, 3], m[1, 3], m[2, 3], roll, pitch, yaw])
 
 
 @dataclass(frozen=True)
@@ -109,11 +127,7 @@ class SimEnvironment:
         self.world = world if world is not None else scenario.world
         self.seed = int(seed)
         self.recorder: Recorder = recorder if recorder is not None else NullRecorder()
-        sim = self.cfg.sim
-        self.lidar = Lidar.from_config(sim.lidar, rings=sim.lidar_rings, columns=sim.lidar_columns)
-        mount = np.array([*sim.lidar.mount_xyz, *sim.lidar.mount_rpy], dtype=np.float64)
-        mount[2] += self.cfg.robot.lidar_height
-        self._mount = pose_to_matrix(mount)
+        self.lidar, self._mount = lidar_rig(self.cfg)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -134,12 +148,7 @@ class SimEnvironment:
         self.collisions = 0
         self._cmd = (0.0, 0.0)
         rates = self.cfg.sim.rates
-        self._period = {
-            "battery": round(_NS / rates.battery_hz),
-            "imu": round(_NS / rates.imu_hz),
-            "cmd": round(_NS / rates.cmd_hz),
-            "odom": round(_NS / rates.odom_hz),
-        }
+        self._period = {k: round(_NS / getattr(rates, f"{k}_hz")) for k in ("battery", "imu", "cmd", "odom")}
         self._next = dict.fromkeys(self._period, 0)
         self._prev_v = 0.0
         return self._result(False)
@@ -180,12 +189,7 @@ class SimEnvironment:
 
     def sensor_pose(self, *, true: bool = False) -> NDArray[np.float64]:
         """(x, y, z, roll, pitch, yaw) of the LiDAR in odom (from the estimated pose unless ``true``)."""
-        m = pose_to_matrix(self.base_pose(true=true)) @ self._mount
-        r = m[:3, :3]
-        pitch = math.asin(-float(np.clip(r[2, 0], -1.0, 1.0)))
-        roll = math.atan2(r[2, 1], r[2, 2])
-        yaw = math.atan2(r[1, 0], r[0, 0])
-        return np.array([m[0, 3], m[1, 3], m[2, 3], roll, pitch, yaw])
+        return matrix_to_pose6(pose_to_matrix(self.base_pose(true=true)) @ self._mount)
 
     # ------------------------------------------------------------------ sensing
 

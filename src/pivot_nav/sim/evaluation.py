@@ -21,8 +21,8 @@ which is how the paper's table reads: ``1277 m x 0.970 / 3 = 412.9 m``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -34,9 +34,7 @@ from pivot_nav.sim.kinds import Method, Segment
 __all__ = [
     "COMPLETE",
     "HANDBACK_HEADER",
-    "METHODS",
     "SEGMENT_LABELS",
-    "SEGMENT_NAMES",
     "EvaluationError",
     "InterventionRecord",
     "MethodSummary",
@@ -53,13 +51,11 @@ __all__ = [
     "trial_metrics",
 ]
 
-SEGMENT_NAMES = tuple(s.value for s in Segment)
 #: Upload volume of one query (five PNG views and the prompt; ``bench_semantic`` measures
 #: 1.03 MB for a 131k-point scan), for the report's upload figure: simulated queries render
 #: no images.
 UPLOAD_MB_PER_QUERY = 1.03
 COMPLETE = "complete"
-METHODS = tuple(m.value for m in Method)
 SEGMENT_LABELS: dict[str, str] = {
     Segment.BUILDING: "Building Segment",
     Segment.GRASS: "Grass Segment",
@@ -107,18 +103,8 @@ class InterventionRecord:
     collision: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict."""
-        return {
-            "start_m": self.start_m,
-            "end_m": self.end_m,
-            "x": self.x,
-            "y": self.y,
-            "true_positive": self.true_positive,
-            "t_s": self.t_s,
-            "manual_m": self.manual_m,
-            "reason": self.reason,
-            "collision": self.collision,
-        }
+        """Plain JSON-ready dict (the fields, in order)."""
+        return asdict(self)
 
 
 @dataclass
@@ -243,20 +229,18 @@ class TrialMetrics:
     vlm_reused: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict."""
-        return {
-            "method": self.method,
-            "seed": self.seed,
-            "vlm_queries": self.vlm_queries,
-            "hidden_stopper_queries": self.hidden_stopper_queries,
-            "vlm_propagated": self.vlm_propagated,
-            "vlm_reused": self.vlm_reused,
-            "segments": {k: v.to_dict() for k, v in self.segments.items()},
-        }
+        """Plain JSON-ready dict (the fields in order, ``segments`` last)."""
+        out = {k: v for k, v in vars(self).items() if k != "segments"}
+        return {**out, "segments": {k: v.to_dict() for k, v in self.segments.items()}}
 
 
 def _overlap(a0: NDArray[np.float64], a1: NDArray[np.float64], s0: float, s1: float) -> NDArray[np.float64]:
     return np.asarray(np.clip(np.minimum(a1, s1) - np.maximum(a0, s0), 0.0, None), dtype=np.float64)
+
+
+def _within(p: float, s0: float, s1: float, last: bool) -> bool:
+    """Route position ``p`` lies in [s0, s1) (in [s0, s1] on the route's last segment)."""
+    return s0 <= p and (p <= s1 if last else p < s1)
 
 
 def trial_metrics(
@@ -317,30 +301,19 @@ def trial_metrics(
         vlm_propagated=len(propagated_p_m),
         vlm_reused=len(reused_p_m),
     )
-    route0 = float(segments[0][1])
-    route1 = float(segments[-1][2])
+    route0, route1 = float(segments[0][1]), float(segments[-1][2])
     bounds = [(str(n), float(s0), float(s1)) for n, s0, s1 in segments]
     bounds.append((COMPLETE, route0, route1))
     for name, s0, s1 in bounds:
         last = name == COMPLETE or s1 >= route1
         auto = float(_overlap(a0[~step_manual], a1[~step_manual], s0, s1).sum())
-        start_p = a0
-        in_seg = (start_p >= s0) & ((start_p <= s1) if last else (start_p < s1))
+        in_seg = (a0 >= s0) & ((a0 <= s1) if last else (a0 < s1))
         # A step that moves along the route counts in each segment for the share of its way
         # there (a takeover recorded as a few long steps spans segments); a step in place
         # counts where it starts.
         moved = a1 > a0
         share = np.where(moved, _overlap(a0, a1, s0, s1) / np.where(moved, a1 - a0, 1.0), in_seg)
-        ivs = [
-            iv
-            for iv in interventions
-            if not iv.collision and s0 <= iv.start_m and (iv.start_m <= s1 if last else iv.start_m < s1)
-        ]
-        n_col = sum(1 for c in collisions if s0 <= c and (c <= s1 if last else c < s1))
-        n_q = sum(1 for q in query_p_m if s0 <= q and (q <= s1 if last else q < s1))
-        n_h = sum(1 for q in hidden_p_m if s0 <= q and (q <= s1 if last else q < s1))
-        n_prop = sum(1 for q in propagated_p_m if s0 <= q and (q <= s1 if last else q < s1))
-        n_reuse = sum(1 for q in reused_p_m if s0 <= q and (q <= s1 if last else q < s1))
+        ivs = [iv for iv in interventions if not iv.collision and _within(iv.start_m, s0, s1, last)]
         tp = sum(1 for iv in ivs if iv.true_positive)
         out.segments[name] = SegmentMetrics(
             name=name,
@@ -350,13 +323,13 @@ def trial_metrics(
             tp=tp,
             fp=len(ivs) - tp,
             time_s=float((dt * share).sum()),
-            collisions=n_col,
+            collisions=sum(_within(q, s0, s1, last) for q in collisions),
             vlm_wait_s=float(dt[in_seg & held].sum()),
             caution_s=float((dt * share * caution).sum()),
-            vlm_queries=n_q,
-            hidden_stopper_queries=n_h,
-            vlm_propagated=n_prop,
-            vlm_reused=n_reuse,
+            vlm_queries=sum(_within(q, s0, s1, last) for q in query_p_m),
+            hidden_stopper_queries=sum(_within(q, s0, s1, last) for q in hidden_p_m),
+            vlm_propagated=sum(_within(q, s0, s1, last) for q in propagated_p_m),
+            vlm_reused=sum(_within(q, s0, s1, last) for q in reused_p_m),
         )
     return out
 
@@ -388,26 +361,25 @@ class MethodSummary:
     queries_per_100m: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        """The method object of ``results.json``."""
-        return {
-            "autonomy_mean": self.autonomy_mean,
-            "autonomy_std": self.autonomy_std,
-            "interventions": _intish(self.interventions),
-            "tp": _intish(self.tp),
-            "fp": _intish(self.fp),
-            "mdbi_m": self.mdbi_m,
-            "time_min_mean": self.time_min_mean,
-            "time_min_std": self.time_min_std,
-            "collisions": _intish(self.collisions),
-            "vlm_wait_s": self.vlm_wait_s,
-            "caution_s": self.caution_s,
-            "vlm_queries": _intish(self.vlm_queries),
-            "hidden_stopper_queries": _intish(self.hidden_stopper_queries),
-            "vlm_propagated": _intish(self.vlm_propagated),
-            "vlm_reused": _intish(self.vlm_reused),
-            "queries_per_100m": self.queries_per_100m,
-            "upload_mb": self.vlm_queries * UPLOAD_MB_PER_QUERY,
-        }
+        """The method object of ``results.json``: the fields in order but ``trials`` (counts as
+        ints where whole), then ``upload_mb``."""
+        out = {k: _intish(v) if k in _COUNTS else v for k, v in vars(self).items() if k != "trials"}
+        return {**out, "upload_mb": self.vlm_queries * UPLOAD_MB_PER_QUERY}
+
+
+_COUNTS = (
+    "interventions",
+    "tp",
+    "fp",
+    "collisions",
+    "vlm_queries",
+    "hidden_stopper_queries",
+    "vlm_propagated",
+    "vlm_reused",
+)
+"""Per-trial counts: :class:`MethodSummary` holds their means (written as ints where whole)."""
+_MEANS = (*_COUNTS, "vlm_wait_s", "caution_s", "queries_per_100m")
+"""The :class:`MethodSummary` fields that are means over trials of the attribute of that name."""
 
 
 def _intish(v: float) -> int | float:
@@ -432,26 +404,15 @@ def summarize(rows: Sequence[SegmentMetrics]) -> MethodSummary:
         raise EvaluationError(f"summarize got metrics of several segments: {sorted(names)}")
     autonomy = np.array([r.autonomy for r in rows], dtype=np.float64)
     minutes = np.array([r.time_min for r in rows], dtype=np.float64)
-    n_int = float(np.mean([r.interventions for r in rows]))
-    d_auto = float(np.mean([r.d_auto_m for r in rows]))
+    means = {k: float(np.mean([getattr(r, k) for r in rows])) for k in _MEANS}
     return MethodSummary(
         autonomy_mean=float(autonomy.mean()),
         autonomy_std=_std(autonomy),
-        interventions=n_int,
-        tp=float(np.mean([r.tp for r in rows])),
-        fp=float(np.mean([r.fp for r in rows])),
-        mdbi_m=mdbi(d_auto, n_int),
+        mdbi_m=mdbi(float(np.mean([r.d_auto_m for r in rows])), means["interventions"]),
         time_min_mean=float(minutes.mean()),
         time_min_std=_std(minutes),
-        collisions=float(np.mean([r.collisions for r in rows])),
         trials=len(rows),
-        vlm_wait_s=float(np.mean([r.vlm_wait_s for r in rows])),
-        caution_s=float(np.mean([r.caution_s for r in rows])),
-        vlm_queries=float(np.mean([r.vlm_queries for r in rows])),
-        hidden_stopper_queries=float(np.mean([r.hidden_stopper_queries for r in rows])),
-        vlm_propagated=float(np.mean([r.vlm_propagated for r in rows])),
-        vlm_reused=float(np.mean([r.vlm_reused for r in rows])),
-        queries_per_100m=float(np.mean([r.queries_per_100m for r in rows])),
+        **means,
     )
 
 
@@ -482,7 +443,7 @@ def results_document(
     names = list(segment_names) if segment_names is not None else list(trials[0].segments)
     if COMPLETE not in names:
         names.append(COMPLETE)
-    methods = [m for m in METHODS if any(t.method == m for t in trials)]
+    methods = [m.value for m in Method if any(t.method == m for t in trials)]
     methods += sorted({t.method for t in trials} - set(methods))
     per_method = {m: [t for t in trials if t.method == m] for m in methods}
     segments: dict[str, Any] = {}
@@ -541,29 +502,28 @@ def stopper_answers(scenario: Any, queries: Sequence[dict[str, Any]]) -> dict[st
 
 
 # ---------------------------------------------------------------------------- table
-TABLE_HEADER = (
-    "Route",
-    "Distance (m)",
-    "Method",
-    "Autonomy Mean (%)",
-    "Autonomy Std",
-    "Interventions Total",
-    "TP",
-    "FP",
-    "MDBI (m)",
-    "Time Mean (min)",
-    "Time Std",
-    "Collisions",
-    "VLM wait (s)",
-    "Caution (s)",
-    "Queries",
-    "Hidden-stopper queries",
-)
-
-
 def _fmt_count(v: Any) -> str:
     f = float(v)
     return str(round(f)) if abs(f - round(f)) < 1e-9 else f"{f:.1f}"
+
+
+_METHOD_CELLS: tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...] = (
+    ("Autonomy Mean (%)", lambda s: f"{s['autonomy_mean']:.1f}"),
+    ("Autonomy Std", lambda s: f"±{s['autonomy_std']:.1f}"),
+    ("Interventions Total", lambda s: _fmt_count(s["interventions"])),
+    ("TP", lambda s: _fmt_count(s["tp"])),
+    ("FP", lambda s: _fmt_count(s["fp"])),
+    ("MDBI (m)", lambda s: "-" if s["mdbi_m"] is None else f"{s['mdbi_m']:.1f}"),
+    ("Time Mean (min)", lambda s: f"{s['time_min_mean']:.1f}"),
+    ("Time Std", lambda s: f"±{s['time_min_std']:.1f}"),
+    ("Collisions", lambda s: _fmt_count(s.get("collisions", 0))),
+    ("VLM wait (s)", lambda s: f"{s.get('vlm_wait_s', 0.0):.0f}"),
+    ("Caution (s)", lambda s: f"{s.get('caution_s', 0.0):.0f}"),
+    ("Queries", lambda s: _fmt_count(s.get("vlm_queries", 0))),
+    ("Hidden-stopper queries", lambda s: _fmt_count(s.get("hidden_stopper_queries", 0))),
+)
+"""The table's columns after route, distance and method: header and cell of a method's results."""
+TABLE_HEADER = ("Route", "Distance (m)", "Method", *(h for h, _ in _METHOD_CELLS))
 
 
 def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
@@ -572,27 +532,8 @@ def table_rows(results: Mapping[str, Any]) -> list[list[str]]:
     for name, entry in results["segments"].items():
         methods = [m for m in entry if m != "distance_m"]
         for k, m in enumerate(methods):
-            s = entry[m]
-            rows.append(
-                [
-                    SEGMENT_LABELS.get(name, name) if k == 0 else "",
-                    f"{entry['distance_m']:.0f}" if k == 0 else "",
-                    METHOD_LABELS.get(m, m),
-                    f"{s['autonomy_mean']:.1f}",
-                    f"±{s['autonomy_std']:.1f}",
-                    _fmt_count(s["interventions"]),
-                    _fmt_count(s["tp"]),
-                    _fmt_count(s["fp"]),
-                    "-" if s["mdbi_m"] is None else f"{s['mdbi_m']:.1f}",
-                    f"{s['time_min_mean']:.1f}",
-                    f"±{s['time_min_std']:.1f}",
-                    _fmt_count(s.get("collisions", 0)),
-                    f"{s.get('vlm_wait_s', 0.0):.0f}",
-                    f"{s.get('caution_s', 0.0):.0f}",
-                    _fmt_count(s.get("vlm_queries", 0)),
-                    _fmt_count(s.get("hidden_stopper_queries", 0)),
-                ]
-            )
+            head = [SEGMENT_LABELS.get(name, name), f"{entry['distance_m']:.0f}"] if k == 0 else ["", ""]
+            rows.append([*head, METHOD_LABELS.get(m, m), *(cell(entry[m]) for _, cell in _METHOD_CELLS)])
     return rows
 
 
@@ -629,16 +570,19 @@ def format_table_rich(results: Mapping[str, Any], *, title: str | None = None) -
 
 
 # ---------------------------------------------------------------------------- hand-back rules
-HANDBACK_HEADER = (
-    "Route",
-    "Method",
-    "Hand-back",
-    "Autonomy Mean (%)",
-    "Interventions (TP/FP)",
-    "Collisions",
-    "Hidden-stopper queries",
-    "Time Mean (min)",
+def _tp_fp(s: Mapping[str, Any]) -> str:
+    return f"{_fmt_count(s['interventions'])} ({_fmt_count(s['tp'])}/{_fmt_count(s['fp'])})"
+
+
+_HANDBACK_CELLS: tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...] = (
+    ("Autonomy Mean (%)", lambda s: f"{s['autonomy_mean']:.1f} ± {s['autonomy_std']:.1f}"),
+    ("Interventions (TP/FP)", _tp_fp),
+    ("Collisions", lambda s: _fmt_count(s.get("collisions", 0))),
+    ("Hidden-stopper queries", lambda s: _fmt_count(s.get("hidden_stopper_queries", 0))),
+    ("Time Mean (min)", lambda s: f"{s['time_min_mean']:.1f}"),
 )
+"""The hand-back table's columns after route, method and run: header and cell of a run's results."""
+HANDBACK_HEADER = ("Route", "Method", "Hand-back", *(h for h, _ in _HANDBACK_CELLS))
 
 
 def format_handback_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
@@ -672,21 +616,7 @@ def format_handback_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
                 s = res["segments"][name].get(m)
                 if s is None:
                     continue
-                lines.append(
-                    "| "
-                    + " | ".join(
-                        [
-                            SEGMENT_LABELS.get(name, name) if first else "",
-                            METHOD_LABELS.get(m, m),
-                            label,
-                            f"{s['autonomy_mean']:.1f} ± {s['autonomy_std']:.1f}",
-                            f"{_fmt_count(s['interventions'])} ({_fmt_count(s['tp'])}/{_fmt_count(s['fp'])})",
-                            _fmt_count(s.get("collisions", 0)),
-                            _fmt_count(s.get("hidden_stopper_queries", 0)),
-                            f"{s['time_min_mean']:.1f}",
-                        ]
-                    )
-                    + " |"
-                )
+                cells = [SEGMENT_LABELS.get(name, name) if first else "", METHOD_LABELS.get(m, m), label]
+                lines.append("| " + " | ".join([*cells, *(cell(s) for _, cell in _HANDBACK_CELLS)]) + " |")
                 first = False
     return "\n".join(lines) + "\n"

@@ -94,11 +94,6 @@ class Lidar:
             intensity_range=cfg.intensity_range,
         )
 
-    @property
-    def directions(self) -> NDArray[np.float64]:
-        """Unit beam directions (rings * columns, 3) in the sensor frame, row-major."""
-        return self._dirs
-
     def sector_rays(self, columns: Any) -> NDArray[np.intp]:
         """Ray indices (row-major) of the given column indices, every ring."""
         cols = np.asarray(columns, dtype=np.intp).reshape(-1)
@@ -108,7 +103,7 @@ class Lidar:
         self, world: World, sensor_pose: Any, rng: np.random.Generator, *, rays: Any = None
     ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]:
         """Noise-free range (NaN: none), material id and incidence cosine of every beam (of the
-        beams ``rays`` only, when given: indices into :attr:`directions`)."""
+        beams ``rays`` only, when given: row-major indices, ring by ring, as :meth:`sector_rays` gives)."""
         import numba
 
         from pivot_nav.sim._raymarch import march_rays
@@ -122,53 +117,38 @@ class Lidar:
         rng_out = np.empty(n, dtype=np.float64)
         mat_out = np.empty(n, dtype=np.uint8)
         cos_out = np.empty(n, dtype=np.float64)
-        mats = world.materials
         # Rays differ a lot in cost (upward rays leave at once, grazing ones cross many cells):
         # the threads take them in small chunks so that the work stays balanced.
         previous_chunk = numba.set_parallel_chunksize(_CHUNK)
         try:
-            self._march(march_rays, m, dirs, tau, world, mats, rng_out, mat_out, cos_out)
+            march_rays(
+                np.ascontiguousarray(m[:3, 3]),
+                np.ascontiguousarray(m[:3, :3]),
+                dirs,
+                tau,
+                world.ground_z,
+                world.ground_mat,
+                world.obj_bottom,
+                world.obj_top,
+                world.obj_mat,
+                world.obj_density,
+                world.block_zmax,
+                BLOCK,
+                float(world.origin[0]),
+                float(world.origin[1]),
+                float(world.resolution),
+                world.materials.stop_rate,
+                float(self.max_range),
+                self._ceiling(world, m[:3, 3]),
+                int(world.default_material),
+                _POROUS_COS,
+                rng_out,
+                mat_out,
+                cos_out,
+            )
         finally:
             numba.set_parallel_chunksize(previous_chunk)
         return rng_out, mat_out, cos_out
-
-    def _march(
-        self,
-        march_rays: Any,
-        m: NDArray[np.float64],
-        dirs: NDArray[np.float64],
-        tau: NDArray[np.float64],
-        world: World,
-        mats: Any,
-        rng_out: NDArray[np.float64],
-        mat_out: NDArray[np.uint8],
-        cos_out: NDArray[np.float64],
-    ) -> None:
-        march_rays(
-            np.ascontiguousarray(m[:3, 3]),
-            np.ascontiguousarray(m[:3, :3]),
-            dirs,
-            tau,
-            world.ground_z,
-            world.ground_mat,
-            world.obj_bottom,
-            world.obj_top,
-            world.obj_mat,
-            world.obj_density,
-            world.block_zmax,
-            BLOCK,
-            float(world.origin[0]),
-            float(world.origin[1]),
-            float(world.resolution),
-            mats.stop_rate,
-            float(self.max_range),
-            self._ceiling(world, m[:3, 3]),
-            int(world.default_material),
-            _POROUS_COS,
-            rng_out,
-            mat_out,
-            cos_out,
-        )
 
     def _ceiling(self, world: World, origin: NDArray[np.float64]) -> float:
         """Height above which no ray within ``max_range`` of ``origin`` can hit anything: the

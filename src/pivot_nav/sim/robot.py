@@ -101,22 +101,6 @@ class Robot:
             dtype=np.float64,
         )  # fmt: skip
 
-    @staticmethod
-    def _to_world(pts: NDArray[np.float64], x: float, y: float, yaw: float) -> NDArray[np.float64]:
-        c, s = math.cos(yaw), math.sin(yaw)
-        return np.stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]], axis=1)
-
-    def footprint(
-        self, x: float | None = None, y: float | None = None, yaw: float | None = None
-    ) -> NDArray[np.float64]:
-        """Footprint rectangle (4, 2) in the world at a pose (default: the current one)."""
-        st = self.state
-        L, W = self.robot.length / 2, self.robot.width / 2
-        corners = np.array([[L, W], [-L, W], [-L, -W], [L, -W]])
-        return self._to_world(
-            corners, st.x if x is None else x, st.y if y is None else y, st.yaw if yaw is None else yaw
-        )
-
     def collides(self, world: World, x: float, y: float, yaw: float) -> bool:
         """True when the footprint at (x, y, yaw) touches a non-traversable object in its height band."""
         return world.footprint_blocked(
@@ -138,15 +122,8 @@ class Robot:
         st = self.state
         material, means, veg_drag = world.footprint_surface(self._surface_pts, st.x, st.y, st.yaw)
         # Traversable objects (vegetation, curbs) are what the wheels and the body push through.
-        return Surface(
-            material=material,
-            rolling_resistance=float(means[0]),
-            roughness=float(means[1]),
-            slip=float(means[2]),
-            friction=float(means[3]),
-            drag=veg_drag,
-            grade=-math.tan(st.pitch),
-        )
+        rr, rough, slip, friction = (float(v) for v in means[:4])
+        return Surface(material, rr, rough, slip, friction, veg_drag, -math.tan(st.pitch))
 
     def step(self, world: World, v_cmd: float, omega_cmd: float, dt: float, rng: np.random.Generator) -> bool:
         """Advance by ``dt`` under a velocity command; returns True when the move collided."""

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.config import PivotConfig
 from pivot_nav.errors import ConfigError
-from pivot_nav.sim.env import SimEnvironment
+from pivot_nav.sim.env import SimEnvironment, lidar_rig, matrix_to_pose6
 from pivot_nav.sim.recorder import BagRecorder, MemoryRecorder, Recorder
 from pivot_nav.sim.scenario import Scenario
 from pivot_nav.sim.vlm import error_field, evidence_scores
@@ -174,35 +174,24 @@ class WindowScans:
         *,
         seed: int,
     ) -> None:
-        from pivot_nav.sim.lidar import Lidar
-
         self.world, self.cfg = world, cfg
         self.traj = np.asarray(trajectory, dtype=np.float64).reshape(-1, 2)
         self.dist = np.asarray(odom_distance, dtype=np.float64).reshape(-1)
-        sim = cfg.sim
-        self.lidar = Lidar.from_config(sim.lidar, rings=sim.lidar_rings, columns=sim.lidar_columns)
-        mount = np.array([*sim.lidar.mount_xyz, *sim.lidar.mount_rpy], dtype=np.float64)
-        mount[2] += cfg.robot.lidar_height
-        self._mount = pose_to_matrix(mount)
+        self.lidar, self._mount = lidar_rig(cfg)
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7118]))
         self.lookback = float(cfg.calibration.lookahead_m)
-        self.spacing = float(sim.scan_spacing_m)
+        self.spacing = float(cfg.sim.scan_spacing_m)
 
     def pose_at(self, d: float) -> tuple[float, float, float]:
         """(x, y, yaw) of the drive at odometry distance ``d`` (yaw along the motion there)."""
+
+        def at(s: float) -> NDArray[np.float64]:
+            return np.array([np.interp(s, self.dist, self.traj[:, k]) for k in (0, 1)])
+
         d = float(np.clip(d, self.dist[0], self.dist[-1]))
-        x, y = (
-            float(np.interp(d, self.dist, self.traj[:, 0])),
-            float(np.interp(d, self.dist, self.traj[:, 1])),
-        )
+        x, y = (float(v) for v in at(d))
         ahead = min(d + 0.5, float(self.dist[-1]))
-        behind = max(ahead - 1.0, float(self.dist[0]))
-        dx = float(
-            np.interp(ahead, self.dist, self.traj[:, 0]) - np.interp(behind, self.dist, self.traj[:, 0])
-        )
-        dy = float(
-            np.interp(ahead, self.dist, self.traj[:, 1]) - np.interp(behind, self.dist, self.traj[:, 1])
-        )
+        dx, dy = (float(v) for v in at(ahead) - at(max(ahead - 1.0, float(self.dist[0]))))
         return x, y, math.atan2(dy, dx) if dx or dy else 0.0
 
     def query(self, d: float, polygon: NDArray[np.float64]) -> Any:
@@ -220,7 +209,7 @@ class WindowScans:
         ground = float(self.world.ground_height_at(np.array([pose[:2]]))[0])
         sensor = pose_to_matrix(np.array([pose[0], pose[1], ground, 0.0, 0.0, pose[2]])) @ self._mount
         cols = self._columns(sensor, polygon)
-        scan = self.lidar.scan(self.world, _matrix_to_pose6(sensor), self.rng, columns=cols)
+        scan = self.lidar.scan(self.world, matrix_to_pose6(sensor), self.rng, columns=cols)
         cloud = robot_frame_cloud(scan, sensor, pose, lidar_height=self.cfg.robot.lidar_height)
         return Query(cloud=cloud, roi_polygon=to_frame2d(polygon, pose), pose=pose)
 
@@ -238,14 +227,6 @@ class WindowScans:
         c0, c1 = c_of(ref + rel.max()), c_of(ref + rel.min())
         cols = np.arange(int(np.floor(c0)) - 2, int(np.ceil(c1)) + 3)
         return np.asarray(np.unique(cols % n), dtype=np.intp)
-
-
-def _matrix_to_pose6(m: NDArray[np.float64]) -> NDArray[np.float64]:
-    r = m[:3, :3]
-    pitch = math.asin(-float(np.clip(r[2, 0], -1.0, 1.0)))
-    roll = math.atan2(r[2, 1], r[2, 2])
-    yaw = math.atan2(r[1, 0], r[0, 0])
-    return np.array([m[0, 3], m[1, 3], m[2, 3], roll, pitch, yaw])
 
 
 def window_answers(
@@ -337,13 +318,9 @@ def run_teach(
     """
     cfg = cfg or PivotConfig()
     world = scenario.teach_world()
-    rec: Recorder
-    if recorder is not None:
-        rec = recorder
-    elif bag is not None:
-        rec = BagRecorder(bag)
-    else:
-        rec = MemoryRecorder()
+    rec: Recorder = (
+        recorder if recorder is not None else BagRecorder(bag) if bag is not None else MemoryRecorder()
+    )
     env = SimEnvironment(scenario, cfg, seed=seed, recorder=rec, world=world)
     try:
         spacing = cfg.sim.scan_spacing_m if scan_spacing_m is None else scan_spacing_m

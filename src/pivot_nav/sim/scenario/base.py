@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.sim.errors import ScenarioError
 from pivot_nav.sim.materials import MaterialTable
-from pivot_nav.sim.world import World, WorldObject
+from pivot_nav.sim.world import World, WorldBuilder, WorldObject
 
 __all__ = [
     "PATH_STEP",
@@ -129,13 +129,6 @@ class Scenario:
         k = int(np.argmin(d))
         return float(self.path_s[k] + t[k] * np.hypot(*ab[k])), float(d[k])
 
-    def segment_at(self, s: float) -> Segment:
-        """The segment containing path length ``s``."""
-        for seg in self.segments:
-            if seg.start_m <= s < seg.end_m:
-                return seg
-        return self.segments[-1] if s >= self.segments[-1].start_m else self.segments[0]
-
     def is_traversable_region(self, polygon: Any, *, clearance: float = 0.2, height: float = 0.83) -> bool:
         """Ground truth: can the robot really drive through every cell inside ``polygon``."""
         pts = self.world.cell_centers_in(polygon)
@@ -233,19 +226,22 @@ class Frame:
 
 @dataclass
 class Content:
-    """What segment builders produce: world objects, ground patches and on-path ground truth."""
+    """What segment builders produce: world objects, ground patches and on-path ground truth.
 
+    ``mats`` is the material table of the world the content goes into (it says what is
+    traversable).
+    """
+
+    mats: MaterialTable
     objects: list[WorldObject] = field(default_factory=list)
     ground: list[tuple[NDArray[np.float64], str]] = field(default_factory=list)
     obstacles: list[Obstacle] = field(default_factory=list)
 
-    def obj(
-        self, o: WorldObject, *, on_path: bool = False, s_m: float = 0.0, seg: str = "", mats: MaterialTable
-    ) -> None:
+    def obj(self, o: WorldObject, *, on_path: bool = False, s_m: float = 0.0, seg: str = "") -> None:
         """Add a world object; ``on_path`` also records it as an obstacle with its ground truth."""
         self.objects.append(o)
         if on_path:
-            trav = bool(mats.get(o.material).traversable) or o.kind == "curb"
+            trav = bool(self.mats.get(o.material).traversable) or o.kind == "curb"
             self.obstacles.append(Obstacle(o.polygon, o.material, trav, o.name, o.kind, s_m, seg))
 
     def patch(
@@ -264,6 +260,20 @@ class Content:
             self.ground.append((piece, material))
         if name:
             self.obstacles.append(Obstacle(poly, material, True, name, "ground", s_m, seg))
+
+    def scenario(
+        self, b: WorldBuilder, poses: NDArray[np.float64], segments: list[Segment], seed: int, name: str
+    ) -> Scenario:
+        """The scenario of this content on the ground of ``b`` (patches painted, then the objects
+        added in order), the taught path along ``poses``, the obstacles in path order."""
+        for poly, material in self.ground:
+            b.paint_polygon(poly, material)
+        for o in self.objects:
+            b.add(o)
+        taught = resample(poses[:, :2], TAUGHT_STEP)
+        stoppers = [o.name for o in self.objects if o.kind == "stopper"]
+        obstacles = sorted(self.obstacles, key=lambda o: o.s_m)
+        return Scenario(b.build(), taught, segments, obstacles, int(seed), name, stoppers)
 
 
 def spots(rng: np.random.Generator, s0: float, s1: float, n: int, min_gap: float) -> list[float]:
