@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from pivot_nav.cli.main import build_app
@@ -61,3 +62,29 @@ def test_compare_names_a_directory_without_results(tmp_path) -> None:
     res = CliRunner().invoke(build_app(), ["compare", str(tmp_path / "empty"), "--json"])
     assert res.exit_code == 2
     assert "no results.json" in json.loads(res.output)["error"]["message"]
+
+
+@pytest.mark.closed_loop
+def test_seeds_compare_runs_over_the_worlds_they_share(tmp_path) -> None:
+    app = build_app()
+    base = ["sim", "--segment", "building", "--method", "geometry", "--no-bags"]
+    base += ["--set", "sim.trial.max_time_s=40"]
+    for name, seeds in (("both", "0-1"), ("one", "1")):
+        res = CliRunner().invoke(app, [*base, "--seeds", seeds, "--out", str(tmp_path / name)])
+        assert res.exit_code == 0, res.output
+    # World 1 out of the two-world run is the one-world run, row for row.
+    sub = CliRunner().invoke(
+        app, ["compare", str(tmp_path / "both"), "--seeds", "1", "--out", str(tmp_path / "sub")]
+    )
+    assert sub.exit_code == 0, sub.output
+    alone = CliRunner().invoke(app, ["compare", str(tmp_path / "one"), "--out", str(tmp_path / "alone")])
+    assert alone.exit_code == 0, alone.output
+    table = (tmp_path / "sub" / "table.md").read_text()
+    assert table == (tmp_path / "alone" / "table.md").read_text()
+    assert "Building Segment" in table
+    # A seed the run does not hold, and a directory without a plan, are named.
+    bad = CliRunner().invoke(app, ["compare", str(tmp_path / "one"), "--seeds", "0", "--json"])
+    assert bad.exit_code == 2 and "has no run of [0]" in json.loads(bad.output)["error"]["message"]
+    (tmp_path / "one" / "plan.json").unlink()
+    res = CliRunner().invoke(app, ["compare", str(tmp_path / "one"), "--seeds", "1", "--json"])
+    assert res.exit_code == 2 and "plan.json" in json.loads(res.output)["error"]["message"]

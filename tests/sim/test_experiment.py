@@ -92,7 +92,9 @@ def test_openai_assessor_against_fake_server(cfg: PivotConfig, tmp_path) -> None
 
 @pytest.mark.slow
 def test_full_route_one_trial_per_method(cfg: PivotConfig) -> None:
-    res = run_study(cfg, StudySpec(seeds=(0,)), workers=2)
+    # In this process: under `make test`'s two pytest workers a local cluster adds nothing but
+    # two more processes, each compiling the kernels from a cold cache.
+    res = run_study(cfg, StudySpec(seeds=(0,)))
     doc = res.results()
     seg = doc["segments"]
     geo, piv = seg["complete"]["geometry"], seg["complete"]["pivot"]

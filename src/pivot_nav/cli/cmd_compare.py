@@ -6,11 +6,16 @@ one row per segment, method and run: autonomy, interventions (TP/FP), collisions
 a region holding a stopper with no LiDAR return on it (``hidden_stopper_queries``), time. The
 table is written as ``table.md`` into the run directory (``--out``), with the command and its
 provenance, so ``pivot report`` puts it on the results page like any run.
+
+With ``--seeds`` each run's results are computed again from its finished runs (``runs/`` and
+``plan.json`` of its directory) over those world seeds only, so that runs over different sets
+of worlds are compared on the worlds they share; nothing is run.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -40,11 +45,61 @@ def _read_run(run_dir: Path) -> tuple[str, dict[str, Any]]:
     return str(label), results
 
 
+def _results_over(run_dir: Path, seeds: list[int]) -> dict[str, Any]:
+    """``results.json`` of ``run_dir`` computed again from its finished runs of ``seeds`` only."""
+    from pivot_nav.cli.cmd_sim import PLAN_FILE
+    from pivot_nav.config import PivotConfig
+    from pivot_nav.sim.evaluation import EvaluationError
+    from pivot_nav.sim.runs import RunStore
+    from pivot_nav.sim.study import StudyResult, StudySpec, plan_jobs, vlm_label
+
+    plan_path = Path(run_dir) / PLAN_FILE
+    try:
+        plan = json.loads(plan_path.read_text(encoding="utf-8"))
+        cfg = PivotConfig.model_validate(plan["config"])
+        spec = StudySpec.from_dict(plan["spec"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise EvaluationError(
+            f"{plan_path} is not the plan of a `pivot sim` run directory ({exc}); --seeds needs it"
+        ) from None
+    if spec.keys:
+        raise EvaluationError(
+            f"{run_dir} is a study over {', '.join(spec.keys)}; --seeds takes `pivot sim` runs"
+        )
+    missing = [s for s in seeds if s not in spec.seeds]
+    if missing:
+        raise EvaluationError(f"{run_dir} ran world seeds {list(spec.seeds)}; it has no run of {missing}")
+    spec = replace(spec, seeds=tuple(seeds))
+    points, jobs, owners = plan_jobs(spec)
+    store = RunStore(Path(run_dir) / "runs", cfg)
+    records = []
+    for job in jobs:
+        rec = store.load(job)
+        if rec is None:
+            raise EvaluationError(
+                f"{run_dir} has no finished run {job.label()} under its plan's config; "
+                f"finish it with `pivot sim --resume {run_dir}`"
+            )
+        records.append(rec)
+    res = StudyResult(
+        spec=spec, points=points, records=records, owners=owners,
+        vlm=vlm_label(cfg, spec.assessor, spec.methods), cfg=cfg,
+    )  # fmt: skip
+    return res.results()
+
+
 def compare(
     runs: Annotated[list[Path], typer.Argument(help="Run directories of `pivot sim` (results.json inside).")],
     label: Annotated[
         list[str] | None,
         typer.Option(help="Label of each run, in order (default: its sim.operator.hand_back)."),
+    ] = None,
+    seeds: Annotated[
+        str | None,
+        typer.Option(
+            metavar="<str>",
+            help="Only these world seeds of each run (e.g. 100-109), from its finished runs.",
+        ),
     ] = None,
     out: OutOption = None,
     json_out: JsonOption = False,
@@ -57,6 +112,11 @@ def compare(
 
     with exit_on_error(json_out):
         read = [_read_run(r) for r in runs]
+        if seeds is not None:
+            from pivot_nav.sim.study import parse_seeds
+
+            chosen = parse_seeds(seeds)
+            read = [(lab, _results_over(r, chosen)) for (lab, _), r in zip(read, runs, strict=True)]
         if label:
             if len(label) != len(read):
                 raise EvaluationError(
@@ -100,6 +160,7 @@ def _run_dir(out: Path | None) -> Path:
 EXAMPLES = examples(
     "pivot compare runs/sim-navigator runs/sim-planner --out runs/handback   # then: pivot report ...",
     "pivot compare runs/A runs/B --label before --label after --json",
+    "pivot compare runs/sim-0-19 runs/sim-0-9-off --seeds 0-9 --label on --label off --out runs/cmp",
 )
 
 

@@ -579,6 +579,10 @@ _HANDBACK_CELLS: tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...] = (
     ("Interventions (TP/FP)", _tp_fp),
     ("Collisions", lambda s: _fmt_count(s.get("collisions", 0))),
     ("Hidden-stopper queries", lambda s: _fmt_count(s.get("hidden_stopper_queries", 0))),
+    ("Queries asked", lambda s: _fmt_count(s.get("vlm_queries", 0))),
+    ("Propagated", lambda s: _fmt_count(s.get("vlm_propagated", 0))),
+    ("Reused", lambda s: _fmt_count(s.get("vlm_reused", 0))),
+    ("VLM wait (s)", lambda s: f"{s.get('vlm_wait_s', 0):.0f}"),
     ("Time Mean (min)", lambda s: f"{s['time_min_mean']:.1f}"),
 )
 """The hand-back table's columns after route, method and run: header and cell of a run's results."""
@@ -591,7 +595,8 @@ def format_handback_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
     ``runs`` are ``(label, results.json object)``, e.g. the same worlds under each operator
     hand-back rule (``sim.operator.hand_back``: ``"navigator"`` and ``"planner"``). The columns
     are per run (means over the runs of each): autonomy, interventions with TP/FP, collisions,
-    queries about a region holding a stopper with no LiDAR return on it, time.
+    queries about a region holding a stopper with no LiDAR return on it, queries asked, answers
+    propagated and reused, time held for answers, time.
 
     Raises:
         EvaluationError: no runs, or runs over different segments.
