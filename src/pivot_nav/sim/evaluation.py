@@ -586,7 +586,7 @@ _HANDBACK_CELLS: tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...] = (
     ("Time Mean (min)", lambda s: f"{s['time_min_mean']:.1f}"),
 )
 """The hand-back table's columns after route, method and run: header and cell of a run's results."""
-HANDBACK_HEADER = ("Route", "Method", "Hand-back", *(h for h, _ in _HANDBACK_CELLS))
+HANDBACK_HEADER = ("Route", "Method", "Run", *(h for h, _ in _HANDBACK_CELLS))
 
 
 def format_handback_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
