@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
@@ -126,6 +127,9 @@ class FakeVLM:
         self._thread: threading.Thread | None = None
         self._count = 0
         self._inflight = 0
+        #: When set, answers every request from its body (replies then do not depend on the
+        #: order concurrent clients' requests arrive in).
+        self.responder: Callable[[dict[str, Any]], Reply] | None = None
         #: Most requests the server was handling at the same moment.
         self.max_in_flight = 0
 
@@ -219,6 +223,8 @@ class FakeVLM:
             self._count += 1
             self._inflight += 1
             self.max_in_flight = max(self.max_in_flight, self._inflight)
+            if self.responder is not None:
+                return self.responder(body)
             return self._script.pop(0) if self._script else self._default
 
     def _render(self, path: str, body: dict[str, Any], reply: Reply) -> str:

@@ -322,10 +322,24 @@ def test_dask_eight_bags_on_two_workers_same_calibration_and_the_bad_bag_is_name
     assert windows[0].startswith("bag,d,") and sum(r.startswith("drive6,") for r in windows) == 6
 
 
+def _answer_of(body: dict) -> Reply:
+    """A varied answer that is a function of the request (its views), not of when it came.
+
+    The answers are arbitrary; the offset picks a set under which at least one modality
+    correlates with the drives (weights can be formed): this test is of the fan-out over
+    Dask against a real server, not of the fit."""
+    import hashlib
+
+    digest = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).digest()
+    return _answers(1, seed=int.from_bytes(digest[:8], "little") + 1)[0]
+
+
 def test_dask_calibrate_two_bags_against_the_fake_server(tmp_path, cluster) -> None:
     bags = [write_drive(tmp_path / f"d{k}", seed=k) for k in range(2)]
     with FakeVLM() as vlm:
-        vlm.script(*_answers(18, seed=4))
+        # Two workers ask at once: answers in script order would go to whichever window's
+        # request came first, and the fit (and whether any modality correlates) with them.
+        vlm.responder = _answer_of
         s = _cli(
             [
                 "calibrate",
