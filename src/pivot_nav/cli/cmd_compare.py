@@ -47,21 +47,12 @@ def _read_run(run_dir: Path) -> tuple[str, dict[str, Any]]:
 
 def _results_over(run_dir: Path, seeds: list[int]) -> dict[str, Any]:
     """``results.json`` of ``run_dir`` computed again from its finished runs of ``seeds`` only."""
-    from pivot_nav.cli.cmd_sim import PLAN_FILE
-    from pivot_nav.config import PivotConfig
+    from pivot_nav.cli.cmd_sim import load_plan
     from pivot_nav.sim.evaluation import EvaluationError
     from pivot_nav.sim.runs import RunStore
-    from pivot_nav.sim.study import StudyResult, StudySpec, plan_jobs, vlm_label
+    from pivot_nav.sim.study import StudyResult, plan_jobs, vlm_label
 
-    plan_path = Path(run_dir) / PLAN_FILE
-    try:
-        plan = json.loads(plan_path.read_text(encoding="utf-8"))
-        cfg = PivotConfig.model_validate(plan["config"])
-        spec = StudySpec.from_dict(plan["spec"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise EvaluationError(
-            f"{plan_path} is not the plan of a `pivot sim` run directory ({exc}); --seeds needs it"
-        ) from None
+    cfg, spec = load_plan(run_dir)
     if spec.keys:
         raise EvaluationError(
             f"{run_dir} is a study over {', '.join(spec.keys)}; --seeds takes `pivot sim` runs"

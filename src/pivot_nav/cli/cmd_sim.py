@@ -68,6 +68,27 @@ DEFAULT_PROFILE = "fast"
 #: The study's plan in its run directory: what ``--resume`` runs again.
 PLAN_FILE = "plan.json"
 
+
+def load_plan(run_dir: str | Path) -> tuple[Any, Any]:
+    """The base config and the study spec of a `pivot sim` or `pivot study` run directory.
+
+    Raises:
+        StudyError: no readable ``plan.json`` of such a run in ``run_dir``.
+    """
+    from pivot_nav.config import PivotConfig
+    from pivot_nav.sim.runs import StudyError
+    from pivot_nav.sim.study import StudySpec
+
+    plan_path = Path(run_dir) / PLAN_FILE
+    try:
+        plan = json.loads(plan_path.read_text(encoding="utf-8"))
+        return PivotConfig.model_validate(plan["config"]), StudySpec.from_dict(plan["spec"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise StudyError(
+            f"{plan_path} is not the plan of a `pivot sim` or `pivot study` run directory ({exc})"
+        ) from None
+
+
 ProfileOption = Annotated[
     str,
     typer.Option(
@@ -129,25 +150,16 @@ def run_study_command(
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from pivot_nav.config import PivotConfig
     from pivot_nav.io.rundir import RunDir
     from pivot_nav.sim.report import write_outputs
     from pivot_nav.sim.runs import RunStore, StudyError, check_workers
-    from pivot_nav.sim.study import StudySpec, run_study
+    from pivot_nav.sim.study import run_study
 
     with exit_on_error(json_out, code=EXIT_BAD_INPUT):
         if resume is not None:
             if config is not None or overrides:
                 raise StudyError("--resume runs the plan and config of RUN_DIR: give no --config or --set")
-            plan_path = Path(resume) / PLAN_FILE
-            try:
-                plan = json.loads(plan_path.read_text(encoding="utf-8"))
-                cfg = PivotConfig.model_validate(plan["config"])
-                spec = StudySpec.from_dict(plan["spec"])
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                raise StudyError(
-                    f"{plan_path} is not the plan of a `pivot sim` or `pivot study` run directory ({exc})"
-                ) from None
+            cfg, spec = load_plan(resume)
             run = RunDir(Path(resume))
         else:
             check_workers(workers, scheduler)
