@@ -94,7 +94,9 @@ def make_run(cfg: PivotConfig, name: str, out: Path | None = None) -> RunDir:
 
 def print_json(obj: Any) -> None:
     """Print one JSON object on stdout (no rich markup)."""
-    sys.stdout.write(json.dumps(obj, default=_json_default) + "\n")
+    from pivot_nav.jsonable import json_default
+
+    sys.stdout.write(json.dumps(obj, default=json_default) + "\n")
     sys.stdout.flush()
 
 
@@ -114,18 +116,6 @@ def print_thresholds(thr: dict[str, Any] | None, calibration: Path | None = None
         f"  or:  --set semantic.clear_max_tau={thr['clear']:.3f} "
         f"--set semantic.caution_max_tau={thr['no_go']:.3f}"
     )
-
-
-def _json_default(o: Any) -> Any:
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def parse_floats(text: str, n: int | tuple[int, ...], what: str) -> list[float]:

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from pivot_nav.cloud import PointCloud
 from pivot_nav.costmap import Costmap
+from pivot_nav.jsonable import json_default
 from pivot_nav.navigation.clock import Clock, HoldPacer, WallClock
 from pivot_nav.navigation.memory import SemanticMemory
 from pivot_nav.navigation.nominal import (
@@ -53,7 +54,6 @@ from pivot_nav.navigation.records import (
     NavStep,
     Pose2,
     as_pose2,
-    json_default,
 )
 from pivot_nav.navigation.revision import (
     FootprintCheck,

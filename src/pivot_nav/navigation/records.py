@@ -32,7 +32,6 @@ __all__ = [
     "NavigationError",
     "Pose2",
     "as_pose2",
-    "json_default",
 ]
 
 Pose2 = tuple[float, float, float]
@@ -329,14 +328,3 @@ def as_pose2(pose: Any) -> Pose2:
     if p.shape[0] < 3 or not np.isfinite(p[:3]).all():
         raise NavigationError(f"pose must be finite (x, y, yaw), got {pose!r}")
     return (float(p[0]), float(p[1]), float(p[2]))
-
-
-def json_default(o: Any) -> Any:
-    """``json.dumps`` fallback for numpy values and enums."""
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, enum.Enum):
-        return o.value
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

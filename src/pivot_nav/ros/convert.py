@@ -28,6 +28,7 @@ from pivot_nav.cloud import PointCloud
 from pivot_nav.cloud.ros import POINTFIELD_DTYPES, pointcloud2_dtype
 from pivot_nav.costmap import Costmap
 from pivot_nav.errors import CloudError
+from pivot_nav.jsonable import json_default
 from pivot_nav.transforms import pose_to_matrix
 
 __all__ = [
@@ -349,14 +350,4 @@ def region_label(rec: Any) -> str:
 
 def event_json(obj: dict[str, Any]) -> str:
     """One event as compact JSON (numpy values converted)."""
-    return json.dumps(obj, default=_json_default, separators=(",", ":"))
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if hasattr(o, "value"):
-        return o.value
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    return json.dumps(obj, default=json_default, separators=(",", ":"))

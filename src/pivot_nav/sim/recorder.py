@@ -392,7 +392,7 @@ class BagRecorder:
 
     def event(self, t_ns: int, topic: str, obj: dict[str, Any]) -> None:
         """A JSON event as std_msgs/String on ``topic``."""
-        from pivot_nav.navigation.records import json_default
+        from pivot_nav.jsonable import json_default
 
         self._write(topic, t_ns, self._t["std_msgs/msg/String"](data=json.dumps(obj, default=json_default)))
 

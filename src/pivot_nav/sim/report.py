@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pivot_nav.jsonable import json_default
 from pivot_nav.sim.evaluation import METHOD_LABELS, format_table_markdown
 from pivot_nav.sim.kinds import Method
 from pivot_nav.sim.routemap import METHOD_COLOURS, pyplot, render_route_map, save_figure
-from pivot_nav.sim.runs import RunRecord, StudyError, json_default, scene_of
+from pivot_nav.sim.runs import RunRecord, StudyError, scene_of
 from pivot_nav.sim.study import StudyResult
 
 __all__ = [

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from pivot_nav.errors import PivotError
+from pivot_nav.jsonable import json_default
 from pivot_nav.sim.kinds import Fault, Method
 
 __all__ = [
@@ -53,7 +54,6 @@ __all__ = [
     "TrialJob",
     "check_workers",
     "execute",
-    "json_default",
     "run_jobs",
     "scene_of",
 ]
@@ -244,17 +244,6 @@ def execute(
 
 
 # ----------------------------------------------------------------------------- the store
-def json_default(o: Any) -> Any:
-    """``json.dumps(default=...)`` for numpy scalars and arrays and paths."""
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
 def _result_from_dict(d: dict[str, Any]) -> Any:
     from pivot_nav.sim.evaluation import InterventionRecord, SegmentMetrics, Track, TrialMetrics
     from pivot_nav.sim.trial import TrialResult
