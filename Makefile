@@ -19,16 +19,19 @@ demo: $(STAMP)
 	$(BIN)/pivot demo --workers 2
 
 ## The whole test suite (sample-data tests skip when ../shared/data is absent), in two passes:
-## everything but the ROS 2 tests on $(TEST_WORKERS) pytest workers, the longest first; then the
-## ROS 2 tests on their own, so that their nodes keep their real-time rates over DDS.
+## everything but the ROS 2 tests on $(TEST_WORKERS) pytest workers, the longest first, handed
+## out one by one (xdist's default first hands each worker a quarter of its share, so one worker
+## got every long test); then the ROS 2 tests on their own, so that their nodes keep their
+## real-time rates over DDS.
 TEST_WORKERS ?= 2
+XDIST := -n $(TEST_WORKERS) --maxschedchunk 1
 test: $(STAMP) ouster
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not ros"
+	$(BIN)/python -m pytest -q $(XDIST) -m "not ros"
 	$(BIN)/python -m pytest -q -m ros
 
 ## The unit tier only (no simulator drives, no DDS, no sample data): a minute or so.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not closed_loop and not ros and not real_data and not slow"
+	$(BIN)/python -m pytest -q $(XDIST) -m "not closed_loop and not ros and not real_data and not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -50,6 +50,21 @@ _CLOSED_LOOP_MODULES = frozenset(
 )
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Under pytest-xdist, give each worker its share of the cores for numba's threads.
+
+    The simulator's ray marcher is a numba ``prange``; with its default of one thread per core in
+    every worker, two workers on two cores run four threads that spin-wait on each other (a
+    closed-loop trial took a third more CPU). Runs before any test module imports numba; an
+    explicit ``NUMBA_NUM_THREADS`` is left as it is. Subprocesses (CLI runs, Dask workers)
+    inherit it.
+    """
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
+    if workers > 1 and "NUMBA_NUM_THREADS" not in os.environ:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        os.environ["NUMBA_NUM_THREADS"] = str(max(1, cores // workers))
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Put each test in its tier (see the module docstring); the ``slow`` ones run first, so that
     with two pytest workers (``make test``) the longest start while the short ones fill the other."""
