@@ -22,11 +22,11 @@ demo: $(STAMP)
 ## everything but the ROS 2 tests on $(TEST_WORKERS) pytest workers, the longest first, handed
 ## out one by one (xdist's default first hands each worker a quarter of its share, so one worker
 ## got every long test); then the ROS 2 tests on their own, so that their nodes keep their
-## real-time rates over DDS.
+## real-time rates over DDS. The slowest 15 of pass 1 are listed (docs/development.md has the budget).
 TEST_WORKERS ?= 2
 XDIST := -n $(TEST_WORKERS) --maxschedchunk 1
 test: $(STAMP) ouster
-	$(BIN)/python -m pytest -q $(XDIST) -m "not ros"
+	$(BIN)/python -m pytest -q $(XDIST) -m "not ros" --durations=15
 	$(BIN)/python -m pytest -q -m ros
 
 ## The unit tier only (no simulator drives, no DDS, no sample data): a minute or so.

@@ -54,4 +54,5 @@ nav:
   - Benchmarks: benchmarks.md
   - On a robot (ROS 2): ros.md
   - Point-cloud formats: formats.md
+  - Development: development.md
   - API reference: api.md
