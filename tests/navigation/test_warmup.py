@@ -33,6 +33,8 @@ TICK_KERNELS = {
     "pivot_nav.terrain.raykernels.prefilter",
     "pivot_nav.terrain.raykernels.voxel_centroids",
     "pivot_nav.terrain.raykernels.bin_points",
+    "pivot_nav.terrain.raykernels.band_voxels",
+    "pivot_nav.terrain.raykernels.band_slices",
     "pivot_nav.terrain.raykernels.trace_rays",
     "pivot_nav.terrain.raykernels.mark_seen",
     "pivot_nav.terrain.raykernels.ray_layers",

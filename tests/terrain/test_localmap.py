@@ -154,17 +154,23 @@ def test_an_obstacle_removed_from_the_world_is_cleared_by_rays() -> None:
 
 def test_vegetation_has_a_lower_solid_factor_than_solid_stoppers() -> None:
     medians = {}
-    for kind in ("tall-grass", "brush", "door", "branch", "wall"):
+    for kind in ("tall-grass", "brush", "door", "branch", "wall", "rock-in-grass"):
         _sc, env, _l, maps, _s = _drive(kind, np.arange(6.0, 11.1, 1.0))
         m = maps[-1][0]
         cells = _object_cells(m, env.world) & (m.observations >= 3)
+        if kind == "rock-in-grass":
+            # the rock's cells alone: the world without its other objects (the grass)
+            rock = env.world.without([o.name for o in env.world.objects if o.material != "rock"])
+            cells &= _object_cells(m, rock)
+            kind = "rock"
         sf = m.solid_factor[cells]
+        assert sf.size >= 3, kind
         medians[kind] = float(np.median(sf))
         q = np.percentile(sf, [10, 25, 50, 75, 90])
         print(f"{kind}: {sf.size} cells, solid factor p10/25/50/75/90 " + " ".join(f"{v:.2f}" for v in q))
-    # measured: tall grass 0.14, brush 0.18 against door 0.53, branch 0.95, wall 0.92
+    # measured: tall grass 0.19, brush 0.18 against door 0.57, branch 0.83, wall 0.95, rock 0.80
     assert max(medians["tall-grass"], medians["brush"]) < min(
-        medians["door"], medians["branch"], medians["wall"]
+        medians["door"], medians["branch"], medians["wall"], medians["rock"]
     )
     assert max(medians["tall-grass"], medians["brush"]) < 0.35
 
@@ -226,10 +232,18 @@ def test_rellis_solid_factor_separates_person_and_fence_from_grass_and_bush(samp
         f"AUROC person+fence vs grass+bush {auroc:.3f}; trees vs grass+bush {tree_auroc:.3f}; "
         f"medians pos {np.median(sf[pos]):.2f} neg {np.median(sf[neg]):.2f} trees {np.median(sf[trees]):.2f}"
     )
-    # Measured 0.786 (trees 0.755), below the 0.85: what is left is counting rays that
-    # pass over the vegetation, which the 2.5-D rule forbids (docs/localmap.md, the table of variants).
-    assert auroc >= 0.75
+    # Measured 0.853 (trees 0.704): docs/localmap.md, the table of variants.
+    assert auroc >= 0.85
     assert np.median(sf[pos]) > np.median(sf[neg])
+    # The descriptor's solid-factor scale (and the solid-evidence margin) is the gap between the
+    # median person and the median bush cell of this scan, by its stated rule.
+    from pivot_nav.config.navigation import PropagateConfig
+    from pivot_nav.navigation.descriptor import SOLID_SCALE
+
+    gap = float(np.median(sf[use & (major == ids["person"])]) - np.median(sf[use & (major == ids["bush"])]))
+    print(f"median person - median bush: {gap:.3f}")
+    assert abs(gap - SOLID_SCALE) < 0.01
+    assert PropagateConfig().solid_margin == SOLID_SCALE
 
 
 @pytest.mark.sample_data

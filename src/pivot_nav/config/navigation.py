@@ -42,10 +42,11 @@ class PropagateConfig(Section):
         description="An answer carries over no farther than this from the cells its query was shown (m).",
     )
     solid_margin: float = Field(
-        0.25,
+        0.29,
         ge=0,
         description="Solid evidence: new cells' 90th-percentile solid factor above the answered region's "
-        "by more than this.",
+        "by more than this; the gap between the median solid factor of a person and of bush on the "
+        "RELLIS-3D scan (0.567 against 0.276, the descriptor's SOLID_SCALE).",
     )
     height_margin_m: float = Field(
         0.25,

@@ -20,8 +20,9 @@ feature              what                                                       
 Each feature is divided by its scale before distances are taken: the geometric thresholds of
 the robot (``geometry.min_obstacle_height``, ``geometry.max_roughness``), so that a distance of
 1 is a difference the geometric level itself would call decisive, and
-for the solid factor ``SOLID_SCALE`` (0.25, the gap between the median solid factor of solid
-objects and of vegetation on the real RELLIS-3D scan: person 0.31 against bush 0.06). Return
+for the solid factor ``SOLID_SCALE`` (0.29, the gap between the median solid factor of solid
+objects and of vegetation on the real RELLIS-3D scan, single scan, the local map's layer:
+person 0.567 against bush 0.276). Return
 density is left out (it falls with range, so it says more about where the robot stood than
 about the terrain); the intensity is not in the costmap.
 """
@@ -59,7 +60,7 @@ FEATURES = ("height_p50", "height_p90", "roughness_p50", "solid_p50", "solid_p90
 DISTANCE_FEATURES = FEATURES[:4]
 _DIST = np.array([f in DISTANCE_FEATURES for f in FEATURES])
 #: Scale of the solid factor in descriptor distances (see the module docstring).
-SOLID_SCALE = 0.25
+SOLID_SCALE = 0.29
 _SEVERITY = {"clear": 0, "caution": 1, "no-go": 2}
 
 
@@ -261,7 +262,7 @@ class AnswerIndex:
     scales: NDArray[np.float64]
     k: int = 3
     max_distance: float = 1.0
-    solid_margin: float = 0.25
+    solid_margin: float = SOLID_SCALE
     height_margin_m: float = 0.25
     path: Path | None = None
     run: str = ""

@@ -12,11 +12,13 @@ see blind. :class:`LocalMap` is fed one scan and its sensor pose (odom) at a tim
   are kept (voxel-downsampled) while they stay that close. The LiDAR sees no ground there, so
   this is what lets a low obstacle in the blind ring stay an obstacle (the navigator's former
   near-field memory of lethal cells, as a case of this map).
-- **ray counters** per cell, in a robot-centred grid aligned to the resolution's lattice that
-  scrolls with the sensor: the returns that end in a cell's clearance band (hits) and the rays
-  that cross it there (pass-throughs, counted only below the cell's obstacle top: a 2.5-D cell
-  is a column, and a ray over a low obstacle says nothing about it), both decayed by
-  ``1 - 1/accumulate_scans`` per scan. ``solid_factor = hits / (hits + passes)``.
+- **ray counters** per voxel, in a robot-centred grid aligned to the resolution's lattice that
+  scrolls with the sensor: each cell's clearance band is cut into voxels as high as the cell is
+  wide, and each voxel counts the returns that end in it (hits) and the rays that cross it
+  (pass-throughs), both decayed by ``1 - 1/accumulate_scans`` per scan. A cell's
+  ``solid_factor`` is the hit-weighted mean of its voxels' ``hits / (hits + passes)``: a ray
+  that passes over a low obstacle crosses the empty voxels above it and says nothing about it
+  (a 2.5-D column would count it against the obstacle).
 
 Each update bins the newest scan (full density) with the remembered points and runs the very
 kernels of :func:`~pivot_nav.terrain.geometry.assess_geometry` on the union (ground opening,
@@ -96,7 +98,7 @@ class LocalMap:
         self._hits = np.zeros(0, np.float32)
         self._passes = np.zeros(0, np.float32)
         self._seen_t = np.zeros(0)
-        self._top = np.zeros(0)
+        self._nslices = 1
         self._t: float | None = None
         self._kf_pose: tuple[float, float, float] | None = None
         self.updates = 0
@@ -149,7 +151,6 @@ class LocalMap:
         self._t = t
         grid = self._lattice(sensor) if self.accumulates else Grid.centred(sensor[:2], cfg)
         self._scroll(grid)
-        ncell = grid.height * grid.width
         xyz, n_self = _self_crop(cloud, cfg)
         args = (grid.origin_x, grid.origin_y, grid.resolution, grid.height, grid.width)
         # Rays: every return in range (one beyond the grid is traced to its edge); the points
@@ -208,21 +209,26 @@ class LocalMap:
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
         # The slices rays crossed matter only where a remembered point may be cleared.
+        # The voxel tops the pass-throughs are judged against: the union's band points.
         if self._reference:
             need_bits = raykernels.band_cells(old, ground, *args, band_lo, band_hi)
+            vtop = raykernels.band_voxels(
+                pts, slot, cells, pts.shape[0], ground, band_lo, band_hi, grid.resolution
+            )[1]
         else:
-            need_bits = raykernels.band_cells_binned(
-                pts, slot, cells, live.shape[0], ground, band_lo, band_hi
+            need_bits, vtop = raykernels.band_voxels(
+                pts, slot, cells, live.shape[0], ground, band_lo, band_hi, grid.resolution
             )
         pass_bits, hit_bits, seen = raykernels.trace_rays(
             ray_pts,
             sensor,
             ground,
-            self._top,
             *args,
             band_lo,
             band_hi,
             bin_h,
+            grid.resolution,
+            vtop,
             self._hits,
             self._passes,
             ray_w,
@@ -256,27 +262,18 @@ class LocalMap:
             n_ground, band, top, cells, ground, planes, grid, sensor, cfg
         )
         t8 = clock()
-        # The obstacle tops the next scan's pass-throughs are judged against.
         if self._reference:
-            self._top = np.full(ncell, -np.inf)
-            has_band = band > 0
-            self._top[cells[has_band]] = top[has_band]
             live_cells = cells[slot[: live.shape[0]]] if live.shape[0] else np.zeros(0, np.int64)
             self._seen_t[seen] = t
             self._seen_t[live_cells] = t
         else:
-            self._top = raykernels.mark_seen(cells, band, top, slot, live.shape[0], seen, self._seen_t, t)
+            raykernels.mark_seen(cells, slot, live.shape[0], seen, self._seen_t, t)
         if self._reference:
-            obs = self._hits + self._passes
-            low = obs < _COUNT_FLOOR
-            self._hits[low] = 0.0
-            self._passes[low] = 0.0
-            obs[low] = 0.0
-            with np.errstate(invalid="ignore", divide="ignore"):
-                solid = np.where(low, np.nan, self._hits / obs).astype(np.float32)
-            age = (t - self._seen_t).astype(np.float32)
+            solid, obs, age = self._ray_layers_reference(t)
         else:
-            solid, obs, age = raykernels.ray_layers(self._hits, self._passes, self._seen_t, t, _COUNT_FLOOR)
+            solid, obs, age = raykernels.ray_layers(
+                self._hits, self._passes, self._nslices, self._seen_t, t, _COUNT_FLOOR
+            )
         shape = grid.shape
         costmap = Costmap(
             cost=cost,
@@ -353,20 +350,45 @@ class LocalMap:
         self._moved = old is None or old != grid
         ncell = grid.height * grid.width
         if old is None or old.shape != grid.shape or not self.accumulates:
-            self._hits = np.zeros(ncell, np.float32)
-            self._passes = np.zeros(ncell, np.float32)
+            self._nslices = self._solid_slices(grid.resolution)
+            self._hits = np.zeros(ncell * self._nslices, np.float32)
+            self._passes = np.zeros(ncell * self._nslices, np.float32)
             self._seen_t = np.full(ncell, np.nan)
-            self._top = np.full(ncell, -np.inf)
             return
         dj = round((grid.origin_x - old.origin_x) / grid.resolution)
         di = round((grid.origin_y - old.origin_y) / grid.resolution)
         if di == 0 and dj == 0:
             return
         shape = grid.shape
-        self._hits = _shift(self._hits.reshape(shape), di, dj, 0.0).reshape(-1)
-        self._passes = _shift(self._passes.reshape(shape), di, dj, 0.0).reshape(-1)
+        voxels = (*shape, self._nslices)
+        self._hits = _shift(self._hits.reshape(voxels), di, dj, 0.0).reshape(-1)
+        self._passes = _shift(self._passes.reshape(voxels), di, dj, 0.0).reshape(-1)
         self._seen_t = _shift(self._seen_t.reshape(shape), di, dj, np.nan).reshape(-1)
-        self._top = _shift(self._top.reshape(shape), di, dj, -np.inf).reshape(-1)
+
+    def _solid_slices(self, resolution: float) -> int:
+        """Voxels per cell of the solid-factor counters: the clearance band cut into slices as
+        high as a cell is wide (cubic voxels)."""
+        from pivot_nav.terrain import raykernels
+
+        band_lo, band_hi = float(self.cfg.min_obstacle_height), self.robot_height + self.cfg.overhang_margin
+        return int(raykernels.band_slices(band_lo, band_hi, resolution))
+
+    def _ray_layers_reference(
+        self, t: float
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+        """:func:`~pivot_nav.terrain.raykernels.ray_layers` in numpy (the reference update's)."""
+        hits = self._hits.reshape(-1, self._nslices).astype(np.float64)
+        tot = hits + self._passes.reshape(-1, self._nslices)
+        obs = tot.sum(axis=1)
+        low = obs < _COUNT_FLOOR
+        self._hits.reshape(-1, self._nslices)[low] = 0.0
+        self._passes.reshape(-1, self._nslices)[low] = 0.0
+        sh = hits.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            num = np.where(hits > 0, hits * hits / tot, 0.0).sum(axis=1)
+            solid = np.where(low, np.nan, np.where(sh > 0, num / sh, 0.0))
+        obs[low] = 0.0
+        return solid.astype(np.float32), obs.astype(np.float32), (t - self._seen_t).astype(np.float32)
 
     def _expire(self, t: float, sensor: NDArray[np.float64]) -> None:
         """Drop keyframes past the window; keep their near-field points; drop far near-field ones."""
@@ -543,7 +565,7 @@ def _self_crop(cloud: PointCloud, cfg: GeometryConfig) -> tuple[NDArray[np.float
 
 def _shift(a: NDArray[Any], di: int, dj: int, fill: float) -> NDArray[Any]:
     """``out[i, j] = a[i + di, j + dj]`` (``fill`` where that falls outside ``a``)."""
-    h, w = a.shape
+    h, w = a.shape[:2]
     out = np.full_like(a, fill)
     if abs(di) >= h or abs(dj) >= w:
         return out

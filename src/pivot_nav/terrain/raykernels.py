@@ -2,15 +2,19 @@
 
 :mod:`pivot_nav.terrain.localmap` calls them on each scan: :func:`prefilter` (odom transform,
 range and grid filter), :func:`voxel_centroids` (a keyframe's bounded copy),
-:func:`trace_rays` (hits and pass-throughs in the clearance band, cell-exact) and
-:func:`clear_mask` (remembered points a ray has since passed through). Grids are flattened
-row-major (cell = i * width + j, row i along y, column j along x), as in
-:mod:`pivot_nav.terrain.kernels`.
+:func:`trace_rays` (hits and pass-throughs per voxel of the clearance band, cell-exact),
+:func:`ray_layers` (the solid factor from them) and :func:`clear_mask` (remembered points a
+ray has since passed through). Grids are flattened row-major (cell = i * width + j, row i
+along y, column j along x), as in :mod:`pivot_nav.terrain.kernels`.
 
-Pass bits: the clearance band of a cell (``ground + band_lo`` .. ``ground + band_hi``) is cut
-into at most 32 slices of ``bin_h`` metres; a ray that crosses the cell sets the bits of the
-slices its chord spans, a return that ends in the band sets the bit of its slice. A cell is a
-2.5-D column, not a voxel: what a ray says is free is the slices it crossed, not the column.
+Two cuts of the clearance band of a cell (``ground + band_lo`` .. ``ground + band_hi``):
+
+- *voxels* ``solid_h`` high (at most 32), each with its own hit and pass-through counters:
+  the solid factor is read per voxel, so that rays passing over a low obstacle, through the
+  empty voxels above it, say nothing about it;
+- *pass bits*: slices ``bin_h`` high; a ray that crosses the cell sets the bits of the slices
+  its chord spans, a return that ends in the band sets the bit of its slice. They are what
+  clearing reads: what a ray says is free is the slices it crossed, not the column.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ from pivot_nav.terrain.kernels import cell_of, in_range, odom_point, pose_rows
 
 __all__ = [
     "band_cells",
-    "band_cells_binned",
+    "band_slices",
+    "band_voxels",
     "bin_points",
     "clear_mask",
     "clear_mask_binned",
@@ -176,6 +181,13 @@ def _nbits(band_lo: float, band_hi: float, bin_h: float) -> int:
     return max(1, min(MAX_BITS, math.ceil((band_hi - band_lo) / bin_h - 1e-9)))
 
 
+@njit(cache=True)
+def band_slices(band_lo: float, band_hi: float, slice_h: float) -> int:
+    """How many ``slice_h`` slices (at most 32) the band (band_lo, band_hi] is cut into: the solid
+    factor's voxels per cell (:func:`trace_rays`)."""
+    return _nbits(band_lo, band_hi, slice_h)
+
+
 @njit(cache=True, inline="always")
 def _in_band(z: float, g: float, band_lo: float, band_hi: float) -> bool:
     """Whether height ``z`` lies in the clearance band of a cell whose ground is ``g`` (False for NaN)."""
@@ -239,12 +251,17 @@ def band_cells(
     return out
 
 
+@njit(cache=True, inline="always")
+def _slice_of(z: float, lo: float, inv_h: float, nslices: int) -> int:
+    """The solid-factor slice (``1 / inv_h`` high, from ``lo``) holding height ``z`` (clipped)."""
+    return min(max(int((z - lo) * inv_h), 0), nslices - 1)
+
+
 @njit(cache=True, fastmath=_FAST)
 def trace_rays(
     pts: NDArray[np.float32],
     sensor: NDArray[np.float64],
     ground: NDArray[np.float64],
-    top: NDArray[np.float64],
     origin_x: float,
     origin_y: float,
     resolution: float,
@@ -253,6 +270,8 @@ def trace_rays(
     band_lo: float,
     band_hi: float,
     bin_h: float,
+    solid_h: float,
+    vtop: NDArray[np.float32],
     hits: NDArray[np.float32],
     passes: NDArray[np.float32],
     weight: NDArray[np.float32],
@@ -260,64 +279,93 @@ def trace_rays(
 ) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_]]:
     """Trace every return from the sensor through the grid (Amanatides-Woo, cell-exact).
 
-    A return whose height above its cell's ground lies in (band_lo, band_hi] is a *hit* of
-    its cell. Along the way, each cell the ray's chord crosses inside that cell's band is a
-    *pass-through*; it counts in ``passes`` only where it runs below the cell's obstacle top
-    (``top``: absolute z of the highest band point the map holds, or of this scan's hits; -inf
-    where none, then the whole band counts): a ray over a low obstacle says nothing about it.
-    A ground return's own cell counts a pass-through when the ray came down through its band
-    there. The ray stops where it leaves the band (below it while descending, above it while
-    rising) or the grid (a return beyond the grid is traced to its edge); cells without a
-    ground estimate take the last one met along the ray (the return's own cell's first), and
-    a ray with none at all is skipped.
+    The clearance band of each cell (heights above its ground in (band_lo, band_hi]) is cut
+    into ``nslices = band_slices(band_lo, band_hi, solid_h)`` voxels ``solid_h`` high. A return
+    whose height lies in its cell's band is a *hit* of its voxel; each voxel a ray's chord
+    crosses on the way is a *pass-through* of that voxel (in the return's own cell, those its
+    chord crosses besides the hit's). Where the chord's lowest point in a voxel lies at or above
+    that voxel's top (``vtop``: the highest point the map holds in it, raised here by this
+    scan's hits; -inf where none), it does not count: a ray over an obstacle says nothing
+    about it, in whichever voxel its top lies. So the rays that pass over a low obstacle add
+    to the empty voxels above it and to none of the obstacle's (see :func:`ray_layers` for the
+    cell's value). A ground return's own cell counts the voxels its ray came down through.
+
+    The ray stops where it leaves the band: below its cell's band while descending (it meets
+    the ground), above its cell's band while rising and above every band top of the cells
+    farther out (above its own cell's band only, it may still meet ground rising ahead); or
+    where it leaves the grid (a return beyond the grid is traced to its edge). Cells without
+    a ground estimate take the last one met along the ray (the return's own cell's first),
+    and a ray with none at all is skipped.
 
     Each return stands for ``weight[k]`` rays (the returns a voxel centroid merged; the rays
-    of one voxel cross the same cells). ``hits`` and ``passes`` (H*W,) are incremented in
-    place. Returns (pass bits, hit bits, observed mask), each (H*W,): the band slices crossed
-    by rays (set only where ``need_bits``, the cells :func:`clear_mask` reads: see
-    :func:`band_cells`) / holding this scan's hits, and the cells any ray reached in their band.
+    of one voxel cross the same cells). ``hits`` and ``passes`` (H*W*nslices,), cell-major, are
+    incremented in place; ``vtop`` is raised in place. Returns (pass bits, hit bits, observed
+    mask), each (H*W,): the clearing slices (``bin_h`` high) crossed by rays (set only where
+    ``need_bits``, the cells :func:`clear_mask` reads: see :func:`band_cells`) / holding this
+    scan's hits, and the cells any ray reached in their band.
     """
     ncell = height * width
     nbits = _nbits(band_lo, band_hi, bin_h)
+    ns = _nbits(band_lo, band_hi, solid_h)
     pass_bits = np.zeros(ncell, dtype=np.uint32)
     hit_bits = np.zeros(ncell, dtype=np.uint32)
     seen = np.zeros(ncell, dtype=np.bool_)
     inv = 1.0 / resolution
     inv_bin = 1.0 / bin_h
+    inv_h = 1.0 / solid_h
     sx, sy, sz = sensor[0], sensor[1], sensor[2]
     ci0 = math.floor((sy - origin_y) * inv)
     cj0 = math.floor((sx - origin_x) * inv)
     if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
         return pass_bits, hit_bits, seen
-    # Per cell, packed for the walk in 8 bytes (the table stays in a core's cache): the ground
-    # (NaN without one) and the obstacle top (raised below by this scan's hits: an obstacle
-    # first seen now counts), both float32 and exact: they are minima and maxima of float32
-    # points. The band limits are ground + band_lo and ground + band_hi in float64.
-    # A cell without an obstacle top stores +inf: every chord in its band runs below it.
-    cell = np.empty((ncell, 2), dtype=np.float32)
-    for c in range(ncell):
-        cell[c, 0] = np.float32(ground[c])
-        tc = top[c]
-        cell[c, 1] = np.float32(tc) if tc > -np.inf else np.float32(np.inf)
+    # The ground per cell as float32 (exact: a minimum of float32 points; NaN without one), so
+    # that the walk's table stays in a core's cache. The band limits are added in float64.
+    # A rising ray above its cell's band may still meet ground rising ahead. cap[r] is the
+    # highest band top of the cells that reach within r cells' distance of the sensor or beyond
+    # (a suffix maximum over rings): a rising ray at horizontal distance d above
+    # cap[floor(d / resolution) - 2] never comes back into a band (every cell it crosses later
+    # holds a point farther than d, so its nearest point is farther than d - sqrt(2) cells).
+    gnd = np.empty(ncell, dtype=np.float32)
+    nring = int(math.hypot(height, width)) + 3
+    cap = np.full(nring, -np.inf)
+    for i in range(height):
+        # nearest distance (in cells) from the sensor to cell row i / column j, along each axis
+        fy = (sy - origin_y) * inv
+        ny = max(0.0, max(i - fy, fy - (i + 1)))
+        for j in range(width):
+            c = i * width + j
+            gc = ground[c]
+            gnd[c] = np.float32(gc)
+            if gc == gc:
+                fx = (sx - origin_x) * inv
+                nx = max(0.0, max(j - fx, fx - (j + 1)))
+                r = int(math.sqrt(nx * nx + ny * ny))
+                if gc + band_hi > cap[r]:
+                    cap[r] = gc + band_hi
+    for r in range(nring - 2, -1, -1):
+        if cap[r + 1] > cap[r]:
+            cap[r] = cap[r + 1]
     n = pts.shape[0]
     end_cell = np.empty(n, dtype=np.int64)
+    end_slice = np.empty(n, dtype=np.int64)
     for k in range(n):
         px = np.float64(pts[k, 0])
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
         c = cell_of(px, py, origin_x, origin_y, inv, height, width)
         end_cell[k] = c
+        end_slice[k] = -1
         if c < 0:
             continue
         g = ground[c]
         if _in_band(pz, g, band_lo, band_hi):
-            h = pz - g
-            hits[c] += weight[k]
-            hit_bits[c] |= _slice_bits(h + g, h + g, g + band_lo, inv_bin, nbits)
+            s = _slice_of(pz, g + band_lo, inv_h, ns)
+            end_slice[k] = s
+            hits[c * ns + s] += weight[k]
+            if pz > vtop[c * ns + s]:
+                vtop[c * ns + s] = pz
+            hit_bits[c] |= _slice_bits(pz, pz, g + band_lo, inv_bin, nbits)
             seen[c] = True
-            tc = cell[c, 1]
-            if tc == np.inf or pz > tc:
-                cell[c, 1] = np.float32(pz)
     c0 = ci0 * width + cj0
     for k in range(n):
         ce = end_cell[k]
@@ -325,11 +373,12 @@ def trace_rays(
         py = np.float64(pts[k, 1])
         pz = np.float64(pts[k, 2])
         cg = ce if ce >= 0 else c0
-        g_last = np.float64(cell[cg, 0])
+        g_last = np.float64(gnd[cg])
         wk = weight[k]
         dx = px - sx
         dy = py - sy
         dz = pz - sz
+        dxy = math.sqrt(dx * dx + dy * dy)
         ci, cj, c = ci0, cj0, c0
         step_j = 1 if dx > 0 else -1
         step_i = 1 if dy > 0 else -1
@@ -351,19 +400,29 @@ def trace_rays(
         up = dz >= 0.0
         while True:
             if c == ce:
-                # The return's own cell: a hit (counted above); or a ground return whose ray came
-                # down through the cell's band (through grass, say) and passed there.
-                g = np.float64(cell[c, 0])
-                lo = g + band_lo
-                if g == g and pz - g <= band_lo and za > lo:
-                    seen[c] = True
-                    if need_bits[c]:
-                        pass_bits[c] |= _slice_bits(lo, min(za, g + band_hi), lo, inv_bin, nbits)
-                    if lo < np.float64(cell[c, 1]):
-                        passes[c] += wk
+                # The return's own cell: the voxels its chord crossed besides the hit's (counted
+                # above); for a ground return, those its ray came down through (grass, say).
+                g = np.float64(gnd[c])
+                if g == g:
+                    lo = g + band_lo
+                    hi = g + band_hi
+                    se = end_slice[k]
+                    zl = za if za < pz else pz
+                    zh = pz if za < pz else za
+                    if zh > lo and zl < hi:
+                        seen[c] = True
+                        if pz - g <= band_lo and need_bits[c]:
+                            pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
+                        zl = max(zl, lo)
+                        s0 = _slice_of(zl, lo, inv_h, ns)
+                        s1 = _slice_of(min(zh, hi), lo, inv_h, ns)
+                        for s in range(s0, s1 + 1):
+                            # the lowest voxel's chord counts only under that voxel's top
+                            if s != se and (s > s0 or zl < vtop[c * ns + s] or vtop[c * ns + s] == -np.inf):
+                                passes[c * ns + s] += wk
                 break
             t1 = min(t_mx, t_my, 1.0)
-            g = np.float64(cell[c, 0])
+            g = np.float64(gnd[c])
             if g == g:
                 g_last = g
             else:
@@ -377,13 +436,23 @@ def trace_rays(
                 if zh <= lo and down:
                     break  # under the band, descending: the ray meets the ground
                 if zl > hi and up:
-                    break  # over the band, rising: it never comes back
+                    # over its cell's band, rising: done unless ground ahead rises to meet it
+                    ring = int(t1 * dxy * inv) - 2
+                    if zl > cap[ring if ring > 0 else 0]:
+                        break
                 if zh > lo and zl < hi:
                     seen[c] = True
+                    zl = max(zl, lo)
+                    zh = min(zh, hi)
                     if need_bits[c]:
-                        pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
-                    if zl < np.float64(cell[c, 1]):
-                        passes[c] += wk
+                        pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
+                    s0 = _slice_of(zl, lo, inv_h, ns)
+                    s1 = _slice_of(zh, lo, inv_h, ns)
+                    v0 = c * ns + s0
+                    if zl < vtop[v0] or vtop[v0] == -np.inf:
+                        passes[v0] += wk  # under the voxel's top (or into a voxel holding no point)
+                    for s in range(s0 + 1, s1 + 1):
+                        passes[c * ns + s] += wk
             if t1 >= 1.0:
                 break
             if t_mx < t_my:
@@ -567,31 +636,23 @@ def bin_points(
 @njit(cache=True)
 def mark_seen(
     cells: NDArray[np.int32],
-    band: NDArray[np.int32],
-    top: NDArray[np.float64],
     slot: NDArray[np.int32],
     n_live: int,
     seen: NDArray[np.bool_],
     seen_t: NDArray[np.float64],
     t: float,
-) -> NDArray[np.float64]:
-    """The obstacle top of each grid cell (the slot's ``top`` where it holds band points, -inf
-    elsewhere), and ``seen_t`` set to ``t`` (in place) where a ray reached (``seen``) or one of
-    the first ``n_live`` points (the newest scan's) fell."""
-    out = np.full(seen.shape[0], -np.inf)
-    for s in range(cells.shape[0]):
-        if band[s] > 0:
-            out[cells[s]] = top[s]
+) -> None:
+    """Set ``seen_t`` to ``t`` (in place) where a ray reached (``seen``) or one of the first
+    ``n_live`` points (the newest scan's) fell."""
     for c in range(seen.shape[0]):
         if seen[c]:
             seen_t[c] = t
     for k in range(n_live):
         seen_t[cells[slot[k]]] = t
-    return out
 
 
 @njit(cache=True)
-def band_cells_binned(
+def band_voxels(
     pts: NDArray[np.float32],
     slot: NDArray[np.int32],
     cells: NDArray[np.int32],
@@ -599,15 +660,31 @@ def band_cells_binned(
     ground: NDArray[np.float64],
     band_lo: float,
     band_hi: float,
-) -> NDArray[np.bool_]:
-    """:func:`band_cells` of the binned points ``pts[start:]`` (all inside the grid), their
-    cells read from the binning (``cells[slot[k]]``) instead of recomputed."""
-    out = np.zeros(ground.shape[0], dtype=np.bool_)
-    for k in range(start, pts.shape[0]):
+    solid_h: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.float32]]:
+    """What the tracer needs of the binned points (all inside the grid, each point's cell read
+    from the binning, ``cells[slot[k]]``), in one pass.
+
+    Returns (:func:`band_cells` of ``pts[start:]``: the cells holding a remembered band point,
+    whose pass bits :func:`clear_mask_binned` reads; the highest z of the points in each
+    solid-factor voxel (H*W*nslices,), float32, -inf where none: :func:`trace_rays`'s
+    voxel tops)."""
+    ncell = ground.shape[0]
+    ns = _nbits(band_lo, band_hi, solid_h)
+    inv_h = 1.0 / solid_h
+    need = np.zeros(ncell, dtype=np.bool_)
+    vtop = np.full(ncell * ns, -np.inf, dtype=np.float32)
+    for k in range(pts.shape[0]):
         c = cells[slot[k]]
-        if _in_band(np.float64(pts[k, 2]), ground[c], band_lo, band_hi):
-            out[c] = True
-    return out
+        g = ground[c]
+        z = np.float64(pts[k, 2])
+        if _in_band(z, g, band_lo, band_hi):
+            v = c * ns + _slice_of(z, g + band_lo, inv_h, ns)
+            if pts[k, 2] > vtop[v]:
+                vtop[v] = pts[k, 2]
+            if k >= start:
+                need[c] = True
+    return need, vtop
 
 
 @njit(cache=True)
@@ -650,26 +727,43 @@ def clear_mask_binned(
 def ray_layers(
     hits: NDArray[np.float32],
     passes: NDArray[np.float32],
+    nslices: int,
     seen_t: NDArray[np.float64],
     t: float,
     floor: float,
 ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
-    """The ray layers of each cell in one pass: (solid factor ``hits / (hits + passes)``, NaN where
-    the observations fall below ``floor``, observations ``hits + passes``, age ``t - seen_t``),
-    float32; ``hits`` and ``passes`` below the floor are set to zero in place."""
-    n = hits.shape[0]
-    solid = np.empty(n, dtype=np.float32)
-    obs = np.empty(n, dtype=np.float32)
-    age = np.empty(n, dtype=np.float32)
-    for c in range(n):
-        o = hits[c] + passes[c]
+    """The ray layers of each cell in one pass, from the per-voxel counters of
+    :func:`trace_rays` (``nslices`` voxels a cell, cell-major).
+
+    Solid factor: the hit-weighted mean over the cell's voxels of ``hits / (hits + passes)``,
+    that is ``sum(h_k^2 / (h_k + p_k)) / sum(h_k)``; 0 where rays crossed the band and none
+    ended in it; NaN where the cell's observations fall below ``floor``. A voxel without hits
+    adds nothing: the rays over a low obstacle cross empty voxels, not the obstacle's.
+    Observations: ``hits + passes`` summed over the voxels. Age: ``t - seen_t``. All float32;
+    the counters of a cell below the floor are set to zero in place."""
+    ncell = seen_t.shape[0]
+    solid = np.empty(ncell, dtype=np.float32)
+    obs = np.empty(ncell, dtype=np.float32)
+    age = np.empty(ncell, dtype=np.float32)
+    for c in range(ncell):
+        o = 0.0
+        sh = 0.0
+        num = 0.0
+        for s in range(c * nslices, (c + 1) * nslices):
+            h = np.float64(hits[s])
+            v = h + np.float64(passes[s])
+            o += v
+            if h > 0.0:
+                sh += h
+                num += h * h / v
         if o < floor:
-            hits[c] = 0.0
-            passes[c] = 0.0
+            for s in range(c * nslices, (c + 1) * nslices):
+                hits[s] = 0.0
+                passes[s] = 0.0
             obs[c] = 0.0
             solid[c] = np.nan
         else:
             obs[c] = o
-            solid[c] = hits[c] / o
+            solid[c] = num / sh if sh > 0.0 else 0.0
         age[c] = t - seen_t[c]
     return solid, obs, age
