@@ -114,6 +114,12 @@ def test_propagation_stops_at_a_rock_in_the_field() -> None:
     got = solid_cells(cm, new, rec.descriptor, solid_margin=0.25, height_margin_m=0.25, min_cells=3)
     assert np.array_equal(got, rock)
     assert "solid" in (level._solid(cm, rec, new) or "")
+    # Read from three rays on: the same cells reached by two rays each are no evidence.
+    cm.observations[rock] = 2.0
+    assert not solid_cells(cm, new, rec.descriptor, solid_margin=0.25, height_margin_m=1.0, min_cells=3).any()
+    cm.observations[rock] = 3.0
+    got = solid_cells(cm, new, rec.descriptor, solid_margin=0.25, height_margin_m=1.0, min_cells=3)
+    assert np.array_equal(got, rock)
 
 
 def test_propagation_stops_at_a_change_of_terrain_tall_grass_to_brush() -> None:

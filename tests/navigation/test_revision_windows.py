@@ -46,6 +46,7 @@ def _world(rng: np.random.Generator) -> Costmap:
     height = np.where(rng.random(cm.shape) < 0.1, np.nan, rng.uniform(0.0, 1.2, cm.shape))
     solid = np.where(rng.random(cm.shape) < 0.3, np.nan, rng.uniform(0.0, 0.8, cm.shape))
     cm.height, cm.solid_factor = height.astype(np.float32), solid.astype(np.float32)
+    cm.observations = rng.uniform(0.0, 12.0, cm.shape).astype(np.float32)
     return cm
 
 
@@ -83,7 +84,8 @@ def test_fresh_lethal_and_groups_on_windows_equal_the_whole_grid(seed: int) -> N
     d = RegionDescriptor(np.array([0.4, float(rng.uniform(0.2, 0.8)), 0.05, 0.1, solid_p90]), cells=10)
     whole = np.zeros(cm.shape, bool)
     ref = d["solid_p90"] if np.isfinite(d["solid_p90"]) else 0.0
-    whole |= region & (np.nan_to_num(cm.solid_factor, nan=-1.0) > ref + 0.25)
+    rayed = cm.observations >= 3 if cm.observations.shape == cm.shape else np.ones(cm.shape, bool)
+    whole |= region & rayed & (np.nan_to_num(cm.solid_factor, nan=-1.0) > ref + 0.25)
     whole |= region & (np.nan_to_num(cm.height, nan=-1.0) > d["height_p90"] + 0.25)
     got_solid = solid_cells(cm, region, d, solid_margin=0.25, height_margin_m=0.25, min_cells=n)
     assert np.array_equal(got_solid, _groups_whole(whole, n))

@@ -43,6 +43,7 @@ from pivot_nav.costmap import Costmap
 __all__ = [
     "DISTANCE_FEATURES",
     "FEATURES",
+    "MIN_SOLID_RAYS",
     "SOLID_SCALE",
     "AnswerIndex",
     "IndexEntry",
@@ -52,6 +53,7 @@ __all__ = [
     "region_descriptor",
     "solid_cells",
     "solid_evidence",
+    "solid_layer",
 ]
 
 FEATURES = ("height_p50", "height_p90", "roughness_p50", "solid_p50", "solid_p90")
@@ -61,6 +63,10 @@ DISTANCE_FEATURES = FEATURES[:4]
 _DIST = np.array([f in DISTANCE_FEATURES for f in FEATURES])
 #: Scale of the solid factor in descriptor distances (see the module docstring).
 SOLID_SCALE = 0.29
+#: Rays (hits + pass-throughs, the costmap's ``observations``) below which a cell's solid factor
+#: is not read: one or two rays that ended in the band read 1.0 whatever the cell holds. Three
+#: is the floor the layer is judged at on RELLIS-3D (cells with at least 3 returns in the band).
+MIN_SOLID_RAYS = 3.0
 _SEVERITY = {"clear": 0, "caution": 1, "no-go": 2}
 
 
@@ -103,6 +109,16 @@ def _quantile(layer: NDArray[Any], mask: NDArray[np.bool_], q: float) -> float:
     return float(np.quantile(vals, q)) if vals.size else float("nan")
 
 
+def solid_layer(costmap: Costmap) -> NDArray[np.float32]:
+    """The costmap's solid factor where at least :data:`MIN_SOLID_RAYS` rays reached the cell,
+    NaN elsewhere (the layer as it is when the costmap has no ``observations``)."""
+    sf = costmap.solid_factor
+    obs = costmap.observations
+    if obs.shape != sf.shape:
+        return sf
+    return np.where(obs >= MIN_SOLID_RAYS, sf, np.float32(np.nan)).astype(np.float32)
+
+
 def region_descriptor(costmap: Costmap, mask: NDArray[np.bool_], *, min_cells: int = 3) -> RegionDescriptor:
     """The descriptor of the cells ``mask`` of ``costmap`` (see the module docstring).
 
@@ -113,12 +129,13 @@ def region_descriptor(costmap: Costmap, mask: NDArray[np.bool_], *, min_cells: i
     lethal = mask & costmap.lethal
     if int(lethal.sum()) >= min_cells:
         mask = lethal
+    solid = solid_layer(costmap)
     vals = [
         _quantile(costmap.height, mask, 0.5),
         _quantile(costmap.height, mask, 0.9),
         _quantile(costmap.roughness, mask, 0.5),
-        _quantile(costmap.solid_factor, mask, 0.5),
-        _quantile(costmap.solid_factor, mask, 0.9),
+        _quantile(solid, mask, 0.5),
+        _quantile(solid, mask, 0.9),
     ]
     return RegionDescriptor(np.asarray(vals, dtype=np.float64), int(mask.sum()))
 
@@ -183,7 +200,8 @@ def solid_cells(
     away: a solid factor above the answered region's 90th percentile by more than
     ``solid_margin``, or a height above its 90th-percentile height by more than
     ``height_margin_m``, in 8-connected groups of at least ``min_cells`` (an object, not a
-    stray cell).
+    stray cell). A solid factor counts only from :data:`MIN_SOLID_RAYS` rays on
+    (:func:`solid_layer`).
     """
     from pivot_nav.navigation.revision import groups_of_at_least
 
@@ -195,7 +213,7 @@ def solid_cells(
     sf_ref = answered["solid_p90"]
     if costmap.solid_factor.shape == costmap.shape:
         ref = sf_ref if np.isfinite(sf_ref) else 0.0
-        hit |= _above(costmap.solid_factor[i, j], ref + solid_margin)
+        hit |= _above(solid_layer(costmap)[i, j], ref + solid_margin)
     h_ref = answered["height_p90"]
     if np.isfinite(h_ref) and costmap.height.shape == costmap.shape:
         hit |= _above(costmap.height[i, j], h_ref + height_margin_m)
