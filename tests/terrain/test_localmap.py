@@ -328,3 +328,22 @@ def test_the_fast_update_gives_the_maps_of_the_straightforward_one() -> None:
         cleared += a.meta["points_cleared"]
     assert fast.remembered_points == ref.remembered_points > 0
     assert cleared > 0 and fast.keyframes == ref.keyframes > 1
+
+
+def test_the_voxel_counters_scroll_with_the_grid() -> None:
+    from pivot_nav.terrain.geometry import Grid
+
+    scene = SyntheticScene(boxes=(SceneBox(center=(4.0, 1.5), size=(1.0, 1.0, 1.0)),))
+    cloud = synthetic_scan(scene, rng=np.random.default_rng(3), rings=16, columns=256)
+    local = LocalMap(GeometryConfig(), near_m=0.0)
+    local.update(cloud, scene.sensor_pose, t_s=0.0)
+    g, ns = local._grid, local._nslices
+    assert g is not None and ns == 4  # a Warthog's 0.25-1.03 m band in 0.2 m voxels
+    before = local._hits.reshape(*g.shape, ns).copy()
+    assert before.sum() > 0
+    # The grid moves 3 cells along x and 2 along y: each voxel's counts stay with its place.
+    r = g.resolution
+    local._scroll(Grid(g.origin_x + 3 * r, g.origin_y + 2 * r, r, g.height, g.width))
+    after = local._hits.reshape(*g.shape, ns)
+    assert np.array_equal(after[:-2, :-3], before[2:, 3:])
+    assert not after[-2:].any() and not after[:, -3:].any()
