@@ -162,7 +162,10 @@ def test_faults_intervene_instead_of_clear(fault: str, cfg: PivotConfig) -> None
     for q in piv.queries:
         assert q["failed"] and q["class"] == "no-go" and q["tau"] == 1.0
         assert ("deadline" if fault == "vlm-timeout" else "AssessmentError") in q["error"]
-    assert m.interventions == 1 and piv.interventions[0].reason == "assessor-failed"
+    # Every stop is the operator's, for the failed assessment (the operator hands back after a
+    # set distance, which may end inside the grass band: a second query, failed in turn).
+    assert m.interventions >= 1 and all(iv.reason == "assessor-failed" for iv in piv.interventions)
+    assert m.interventions == len(piv.interventions) and not any(iv.true_positive for iv in piv.interventions)
     if fault == "vlm-timeout":
         # no answer: the navigator's deadline made it no-go, never clear
         assert piv.queries[0]["latency_s"] == pytest.approx(cfg.navigation.query_deadline_s, abs=1.0)
