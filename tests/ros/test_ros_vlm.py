@@ -1,4 +1,5 @@
-"""The node while a VLM query is in flight: cmd_vel keeps its rate, a bad answer is an intervention.
+"""The node while a VLM query is in flight: cmd_vel keeps its rate, the scans keep being ticked, a bad
+answer is an intervention.
 
 With the asynchronous navigator the robot holds in WAITING while the answer is in flight and
 the node keeps ticking on every scan; cmd_vel (zero) keeps the timer's rate.
@@ -96,9 +97,14 @@ def test_cmd_vel_rate_held_while_a_5s_query_is_in_flight_and_garbage_is_no_clear
     span = (t_int - 0.3) - (t_sem + 0.3)
     assert len(window) / span >= 10.0, f"{len(window)} cmd_vel in {span:.2f} s"
     assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in window)
-    # The robot holds in WAITING while the scans keep being ticked (nothing waits on the VLM).
+    # The robot holds in WAITING while the scans keep being ticked (nothing waits on the VLM): a
+    # loop that waited would publish no costmap for the ~5 s the answer is in flight. (How fast
+    # a tick is, is the benchmarks' business: bench_ros.py.)
     ticks = [t for t, _ in costmaps.since(t_sem + 0.3) if t <= t_int - 0.3]
-    assert len(ticks) / span >= 5.0, f"{len(ticks)} costmaps in {span:.2f} s"
+    gaps = np.diff([t_sem + 0.3, *ticks, t_int - 0.3])
+    print(f"while in flight: {len(window) / span:.1f} cmd_vel/s, {len(ticks) / span:.1f} costmaps/s, "
+          f"longest gap {gaps.max():.2f} s")  # fmt: skip
+    assert len(ticks) >= 5 and gaps.max() < LATENCY_S / 2, f"{len(ticks)} costmaps, gaps {gaps.round(2)} s"
     log = [json.loads(m.data) for m in events.msgs]
     assert [e["dst"] for e in log if e["kind"] == "transition"][:2] == ["semantic", "waiting"]
     (query,) = [e for e in log if e["kind"] == "query"]
