@@ -53,7 +53,7 @@ __all__ = [
     "region_descriptor",
     "solid_cells",
     "solid_evidence",
-    "solid_layer",
+    "solid_values",
 ]
 
 FEATURES = ("height_p50", "height_p90", "roughness_p50", "solid_p50", "solid_p90")
@@ -109,14 +109,13 @@ def _quantile(layer: NDArray[Any], mask: NDArray[np.bool_], q: float) -> float:
     return float(np.quantile(vals, q)) if vals.size else float("nan")
 
 
-def solid_layer(costmap: Costmap) -> NDArray[np.float32]:
-    """The costmap's solid factor where at least :data:`MIN_SOLID_RAYS` rays reached the cell,
-    NaN elsewhere (the layer as it is when the costmap has no ``observations``)."""
-    sf = costmap.solid_factor
-    obs = costmap.observations
-    if obs.shape != sf.shape:
-        return sf
-    return np.where(obs >= MIN_SOLID_RAYS, sf, np.float32(np.nan)).astype(np.float32)
+def solid_values(costmap: Costmap, i: NDArray[np.intp], j: NDArray[np.intp]) -> NDArray[np.float64]:
+    """The costmap's solid factor at cells (i, j), NaN where fewer than :data:`MIN_SOLID_RAYS`
+    rays reached the cell (the values as they are when the costmap has no ``observations``)."""
+    sf = np.asarray(costmap.solid_factor[i, j], dtype=np.float64)
+    if costmap.observations.shape == costmap.solid_factor.shape:
+        sf[costmap.observations[i, j] < MIN_SOLID_RAYS] = np.nan
+    return sf
 
 
 def region_descriptor(costmap: Costmap, mask: NDArray[np.bool_], *, min_cells: int = 3) -> RegionDescriptor:
@@ -129,13 +128,17 @@ def region_descriptor(costmap: Costmap, mask: NDArray[np.bool_], *, min_cells: i
     lethal = mask & costmap.lethal
     if int(lethal.sum()) >= min_cells:
         mask = lethal
-    solid = solid_layer(costmap)
+    solid = (
+        solid_values(costmap, *np.nonzero(mask)) if costmap.solid_factor.shape == mask.shape else np.zeros(0)
+    )
+    solid = solid[np.isfinite(solid)]
+    sf50, sf90 = np.quantile(solid, [0.5, 0.9]) if solid.size else (np.nan, np.nan)
     vals = [
         _quantile(costmap.height, mask, 0.5),
         _quantile(costmap.height, mask, 0.9),
         _quantile(costmap.roughness, mask, 0.5),
-        _quantile(solid, mask, 0.5),
-        _quantile(solid, mask, 0.9),
+        float(sf50),
+        float(sf90),
     ]
     return RegionDescriptor(np.asarray(vals, dtype=np.float64), int(mask.sum()))
 
@@ -201,7 +204,7 @@ def solid_cells(
     ``solid_margin``, or a height above its 90th-percentile height by more than
     ``height_margin_m``, in 8-connected groups of at least ``min_cells`` (an object, not a
     stray cell). A solid factor counts only from :data:`MIN_SOLID_RAYS` rays on
-    (:func:`solid_layer`).
+    (:func:`solid_values`).
     """
     from pivot_nav.navigation.revision import groups_of_at_least
 
@@ -213,7 +216,7 @@ def solid_cells(
     sf_ref = answered["solid_p90"]
     if costmap.solid_factor.shape == costmap.shape:
         ref = sf_ref if np.isfinite(sf_ref) else 0.0
-        hit |= _above(solid_layer(costmap)[i, j], ref + solid_margin)
+        hit |= _above(solid_values(costmap, i, j), ref + solid_margin)
     h_ref = answered["height_p90"]
     if np.isfinite(h_ref) and costmap.height.shape == costmap.shape:
         hit |= _above(costmap.height[i, j], h_ref + height_margin_m)

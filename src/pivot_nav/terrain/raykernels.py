@@ -328,16 +328,16 @@ def trace_rays(
     gnd = np.empty(ncell, dtype=np.float32)
     nring = int(math.hypot(height, width)) + 3
     cap = np.full(nring, -np.inf)
+    fy = (sy - origin_y) * inv
+    fx = (sx - origin_x) * inv
     for i in range(height):
         # nearest distance (in cells) from the sensor to cell row i / column j, along each axis
-        fy = (sy - origin_y) * inv
         ny = max(0.0, max(i - fy, fy - (i + 1)))
         for j in range(width):
             c = i * width + j
             gc = ground[c]
             gnd[c] = np.float32(gc)
             if gc == gc:
-                fx = (sx - origin_x) * inv
                 nx = max(0.0, max(j - fx, fx - (j + 1)))
                 r = int(math.sqrt(nx * nx + ny * ny))
                 if gc + band_hi > cap[r]:
