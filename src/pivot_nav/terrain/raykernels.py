@@ -20,6 +20,7 @@ Two cuts of the clearance band of a cell (``ground + band_lo`` .. ``ground + ban
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -103,24 +104,17 @@ def prefilter(
 
 
 @njit(cache=True)
-def voxel_centroids(
-    pts: NDArray[np.float32], voxel: float
-) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Centroid of the points in each ``voxel``-edged cube (an open-addressing hash, O(N)) and
-    how many points each merged.
-
-    The same centroids as :func:`pivot_nav.terrain.geometry.voxel_downsample` up to their
-    order, without a sort."""
+def _voxel_slots(pts: NDArray[np.float32], voxel: float) -> tuple[NDArray[np.int64], int]:
+    """The voxel (``voxel``-edged cube) of each point as a slot 0..K-1, numbered in order of
+    first appearance (an open-addressing hash, O(N)), and K."""
     n = pts.shape[0]
-    if n == 0 or voxel <= 0.0:
-        return pts.copy(), np.ones(n, dtype=np.float32)
+    slot = np.empty(n, dtype=np.int64)
     size = 1
     while size < n + n // 2:  # load factor under 2/3 even if every point is its own voxel
         size *= 2
     mask = size - 1
     # Open addressing; each entry is (key, slot) side by side, so a probe touches one cache line.
     table = np.full(2 * size, -1, dtype=np.int64)
-    sums = np.zeros((n, 4))  # x, y, z sums and the count: one cache line a voxel
     inv = 1.0 / voxel
     used = 0
     off = 1 << 20
@@ -131,29 +125,46 @@ def voxel_centroids(
         iy = np.int64(math.floor(np.float64(pts[k, 1]) * inv)) + off
         iz = np.int64(math.floor(np.float64(pts[k, 2]) * inv)) + off
         key = (ix << 42) | (iy << 21) | iz
-        if key == last_key:
-            slot = last_slot  # neighbours in a scan line often share a voxel: no probe
-        else:
+        if key != last_key:  # neighbours in a scan line often share a voxel: no probe
             h = (key * np.int64(-7046029254386353131)) >> np.int64(20)
             h = h & mask
             while True:
                 kh = table[2 * h]
                 if kh == key:
-                    slot = table[2 * h + 1]
+                    last_slot = table[2 * h + 1]
                     break
                 if kh < 0:
                     table[2 * h] = key
                     table[2 * h + 1] = used
-                    slot = used
+                    last_slot = used
                     used += 1
                     break
                 h = (h + 1) & mask
             last_key = key
-            last_slot = slot
-        sums[slot, 0] += pts[k, 0]
-        sums[slot, 1] += pts[k, 1]
-        sums[slot, 2] += pts[k, 2]
-        sums[slot, 3] += 1.0
+        slot[k] = last_slot
+    return slot, used
+
+
+@njit(cache=True)
+def voxel_centroids(
+    pts: NDArray[np.float32], voxel: float
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Centroid of the points in each ``voxel``-edged cube (:func:`_voxel_slots`, O(N)) and
+    how many points each merged.
+
+    The same centroids as :func:`pivot_nav.terrain.geometry.voxel_downsample` up to their
+    order, without a sort."""
+    n = pts.shape[0]
+    if n == 0 or voxel <= 0.0:
+        return pts.copy(), np.ones(n, dtype=np.float32)
+    slot, used = _voxel_slots(pts, voxel)
+    sums = np.zeros((used, 4))  # x, y, z sums and the count: one cache line a voxel
+    for k in range(n):
+        s = slot[k]
+        sums[s, 0] += pts[k, 0]
+        sums[s, 1] += pts[k, 1]
+        sums[s, 2] += pts[k, 2]
+        sums[s, 3] += 1.0
     out = np.empty((used, 3), dtype=np.float32)
     w = np.empty(used, dtype=np.float32)
     for s in range(used):
@@ -257,6 +268,40 @@ def _slice_of(z: float, lo: float, inv_h: float, nslices: int) -> int:
     return min(max(int((z - lo) * inv_h), 0), nslices - 1)
 
 
+@njit(cache=True, inline="always")
+def _dda_start(
+    dx: float,
+    dy: float,
+    ci: int,
+    cj: int,
+    sx: float,
+    sy: float,
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    width: int,
+) -> tuple[int, int, int, float, float, float, float]:
+    """Amanatides-Woo set-up of a ray (dx, dy) from a sensor at (``sx``, ``sy``), in cell (row
+    ``ci``, column ``cj``) of the grid: the column, row and flat-index steps, and the ray
+    parameter between column / row boundaries and at the cell's next ones."""
+    step_j = 1 if dx > 0 else -1
+    step_i = 1 if dy > 0 else -1
+    step_c = width if dy > 0 else -width
+    if dx != 0.0:
+        t_dx = resolution / abs(dx)
+        t_mx = (origin_x + (cj + (1 if dx > 0 else 0)) * resolution - sx) / dx
+    else:
+        t_dx = np.inf
+        t_mx = np.inf
+    if dy != 0.0:
+        t_dy = resolution / abs(dy)
+        t_my = (origin_y + (ci + (1 if dy > 0 else 0)) * resolution - sy) / dy
+    else:
+        t_dy = np.inf
+        t_my = np.inf
+    return step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my
+
+
 @njit(cache=True, fastmath=_FAST)
 def trace_rays(
     pts: NDArray[np.float32],
@@ -276,6 +321,8 @@ def trace_rays(
     passes: NDArray[np.float32],
     weight: NDArray[np.float32],
     need_bits: NDArray[np.bool_],
+    bundle_m: float = 0.0,
+    bundle_voxel: float = 0.1,
 ) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_]]:
     """Trace every return from the sensor through the grid (Amanatides-Woo, cell-exact).
 
@@ -366,110 +413,313 @@ def trace_rays(
                 vtop[c * ns + s] = pz
             hit_bits[c] |= _slice_bits(pz, pz, g + band_lo, inv_bin, nbits)
             seen[c] = True
+    # A ray is split at the cylinder of radius bundle_m round the sensor when its return lies
+    # farther than that plus a cell's diagonal (so that neither its cell on the cylinder nor
+    # any bundle's is its return's own).
+    split_m = bundle_m + resolution * math.sqrt(2.0)
+    sensor_t = (sx, sy, sz)
+    lattice = (origin_x, origin_y, resolution, height, width, ci0, cj0)
+    band = (band_lo, band_hi, inv_bin, nbits, inv_h, ns)
+    split = (bundle_m, split_m)
+    arrays = (gnd, cap, vtop, passes, pass_bits, seen, need_bits)
+    ends = (pts, weight, end_cell, end_slice)
+    if bundle_m <= 0.0:
+        _walks(ends, None, None, sensor_t, lattice, band, split, arrays)
+        return pass_bits, hit_bits, seen
+    # Three kinds of walk: the rays not split, from the sensor to their return; the bundles
+    # (see _bundles), from the sensor through every cell entered before the cylinder (the
+    # last one's chord whole); the split rays, from the cell after the one they cross the
+    # cylinder in to their return.
+    bundles = _bundles(pts, weight, sx, sy, sz, bundle_m, split_m, bundle_voxel)
+    _walks(ends, None, None, sensor_t, lattice, band, split, arrays)
+    _walks(ends, bundles, None, sensor_t, lattice, band, split, arrays)
+    _walks(ends, None, True, sensor_t, lattice, band, split, arrays)
+    return pass_bits, hit_bits, seen
+
+
+@njit(cache=True, fastmath=_FAST)
+def _walks(
+    ends: tuple[Any, ...],
+    bundles: NDArray[np.float64] | None,
+    far: bool | None,
+    sensor: tuple[float, float, float],
+    lattice: tuple[Any, ...],
+    band: tuple[Any, ...],
+    split: tuple[float, float],
+    arrays: tuple[Any, ...],
+) -> None:
+    """The walks of :func:`trace_rays` of one kind (``bundles`` and ``far`` are None or not at
+    each call, so that each kind compiles to its own loop): with neither, the rays not split
+    (every ray without bundles), from the sensor to their return; with ``bundles``, the
+    bundles, from the sensor through every cell entered before the cylinder, the last one's
+    chord whole; with ``far``, the split rays, from the cell after the one they cross the
+    cylinder in to their return.
+
+    Each cell's chord (clipped at the return) adds its pass-throughs; a walk ends after the
+    cell the ray leaves at t >= 1 (t = 1 at the return, or on the cylinder for a bundle), where
+    the ray leaves the band or the grid, or in the return's own cell."""
+    pts, weight, end_cell, end_slice = ends
+    sx, sy, sz = sensor
+    origin_x, origin_y, resolution, height, width, ci0, cj0 = lattice
+    band_lo, band_hi, inv_bin, nbits, inv_h, ns = band
+    bundle_m, split_m = split
+    gnd, cap, vtop, passes, pass_bits, seen, need_bits = arrays
+    inv = 1.0 / resolution
     c0 = ci0 * width + cj0
-    for k in range(n):
-        ce = end_cell[k]
-        px = np.float64(pts[k, 0])
-        py = np.float64(pts[k, 1])
-        pz = np.float64(pts[k, 2])
-        cg = ce if ce >= 0 else c0
-        g_last = np.float64(gnd[cg])
-        wk = weight[k]
-        dx = px - sx
-        dy = py - sy
-        dz = pz - sz
-        dxy = math.sqrt(dx * dx + dy * dy)
-        ci, cj, c = ci0, cj0, c0
-        step_j = 1 if dx > 0 else -1
-        step_i = 1 if dy > 0 else -1
-        step_c = width if dy > 0 else -width
-        if dx != 0.0:
-            t_dx = resolution / abs(dx)
-            t_mx = (origin_x + (cj + (1 if dx > 0 else 0)) * resolution - sx) / dx
+    near = bundle_m > 0.0
+    n = pts.shape[0] if bundles is None else bundles.shape[0]
+    for it in range(n):
+        if bundles is None and far is None:
+            k = it
+            pz = np.float64(pts[k, 2])
+            dx = np.float64(pts[k, 0]) - sx
+            dy = np.float64(pts[k, 1]) - sy
+            dz = pz - sz
+            dxy = math.sqrt(dx * dx + dy * dy)
+            if near and dxy > split_m:
+                continue
+            ce = end_cell[k]
+            se = end_slice[k]
+            wk = weight[k]
+            g_last = np.float64(gnd[ce if ce >= 0 else c0])
+            t_clip = 1.0
+            ci, cj, c = ci0, cj0, c0
+            step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
+                dx, dy, ci, cj, sx, sy, origin_x, origin_y, resolution, width
+            )
+            za = sz
+        elif bundles is not None:
+            b = it
+            wk = np.float32(bundles[b, 3])
+            dx = bundles[b, 0]
+            dy = bundles[b, 1]
+            dz = bundles[b, 2]
+            dxy = bundle_m
+            ce = -1
+            se = -1
+            pz = 0.0
+            t_clip = np.inf
+            cb = cell_of(sx + dx, sy + dy, origin_x, origin_y, inv, height, width)
+            g_last = np.float64(gnd[cb]) if cb >= 0 else np.nan
+            if g_last != g_last:
+                g_last = np.float64(gnd[c0])
+            ci, cj, c = ci0, cj0, c0
+            step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
+                dx, dy, ci, cj, sx, sy, origin_x, origin_y, resolution, width
+            )
+            za = sz
         else:
-            t_dx = np.inf
-            t_mx = np.inf
-        if dy != 0.0:
-            t_dy = resolution / abs(dy)
-            t_my = (origin_y + (ci + (1 if dy > 0 else 0)) * resolution - sy) / dy
-        else:
-            t_dy = np.inf
-            t_my = np.inf
-        za = sz
-        down = dz <= 0.0
-        up = dz >= 0.0
-        while True:
-            if c == ce:
-                # The return's own cell: the voxels its chord crossed besides the hit's (counted
-                # above); for a ground return, those its ray came down through (grass, say).
-                g = np.float64(gnd[c])
-                if g == g:
-                    lo = g + band_lo
-                    hi = g + band_hi
-                    se = end_slice[k]
-                    zl = za if za < pz else pz
-                    zh = pz if za < pz else za
-                    if zh > lo and zl < hi:
-                        seen[c] = True
-                        if pz - g <= band_lo and need_bits[c]:
-                            pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
-                        zl = max(zl, lo)
-                        s0 = _slice_of(zl, lo, inv_h, ns)
-                        s1 = _slice_of(min(zh, hi), lo, inv_h, ns)
-                        for s in range(s0, s1 + 1):
-                            # the lowest voxel's chord counts only under that voxel's top
-                            if s != se and (s > s0 or zl < vtop[c * ns + s] or vtop[c * ns + s] == -np.inf):
-                                passes[c * ns + s] += wk
-                break
-            t1 = min(t_mx, t_my, 1.0)
-            g = np.float64(gnd[c])
-            if g == g:
-                g_last = g
-            else:
-                g = g_last
-            zb = sz + t1 * dz
-            if g == g:
-                lo = g + band_lo
-                hi = g + band_hi
-                zl = za if za < zb else zb
-                zh = zb if za < zb else za
-                if zh <= lo and down:
-                    break  # under the band, descending: the ray meets the ground
-                if zl > hi and up:
-                    # over its cell's band, rising: done unless ground ahead rises to meet it
-                    ring = int(t1 * dxy * inv) - 2
-                    if zl > cap[ring if ring > 0 else 0]:
-                        break
-                if zh > lo and zl < hi:
-                    seen[c] = True
-                    zl = max(zl, lo)
-                    zh = min(zh, hi)
-                    if need_bits[c]:
-                        pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
-                    s0 = _slice_of(zl, lo, inv_h, ns)
-                    s1 = _slice_of(zh, lo, inv_h, ns)
-                    v0 = c * ns + s0
-                    if zl < vtop[v0] or vtop[v0] == -np.inf:
-                        passes[v0] += wk  # under the voxel's top (or into a voxel holding no point)
-                    for s in range(s0 + 1, s1 + 1):
-                        passes[c * ns + s] += wk
-            if t1 >= 1.0:
-                break
+            k = it
+            pz = np.float64(pts[k, 2])
+            dx = np.float64(pts[k, 0]) - sx
+            dy = np.float64(pts[k, 1]) - sy
+            dz = pz - sz
+            dxy = math.sqrt(dx * dx + dy * dy)
+            if dxy <= split_m:
+                continue
+            t0 = bundle_m / dxy
+            ci = math.floor((sy + t0 * dy - origin_y) * inv)
+            cj = math.floor((sx + t0 * dx - origin_x) * inv)
+            if ci < 0 or cj < 0 or ci >= height or cj >= width:
+                continue  # the cylinder reaches out of the grid: the bundle went as far as the ray
+            ce = end_cell[k]
+            se = end_slice[k]
+            wk = weight[k]
+            g_last = np.float64(gnd[ce if ce >= 0 else c0])
+            t_clip = 1.0
+            c = ci * width + cj
+            step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
+                dx, dy, ci, cj, sx, sy, origin_x, origin_y, resolution, width
+            )
+            # out of the cell on the cylinder (its bundle's walk counted it)
             if t_mx < t_my:
                 cj += step_j
                 if cj < 0 or cj >= width:
-                    break
+                    continue
                 c += step_j
                 za = sz + t_mx * dz
                 t_mx += t_dx
             else:
                 ci += step_i
                 if ci < 0 or ci >= height:
-                    break
+                    continue
                 c += step_c
                 za = sz + t_my * dz
                 t_my += t_dy
-    return pass_bits, hit_bits, seen
+        # The walk: each cell's chord (clipped at t_clip) adds its pass-throughs; it ends
+        # after the cell the ray leaves at t >= 1, where the ray leaves the band or the grid,
+        # or in the return's own cell ce.
+        if dz < 0.0:
+            # Descending (nearly every ray in band): the chord runs from za down to zb.
+            while c != ce:
+                tm = t_mx if t_mx < t_my else t_my
+                t1 = tm if tm < t_clip else t_clip
+                g = np.float64(gnd[c])
+                if g != g:
+                    g = g_last
+                g_last = g
+                zb = sz + t1 * dz
+                if g == g:
+                    lo = g + band_lo
+                    if za <= lo:
+                        break  # under the band: the ray meets the ground
+                    hi = g + band_hi
+                    if zb < hi:
+                        seen[c] = True
+                        zl = max(zb, lo)
+                        zh = min(za, hi)
+                        if need_bits[c]:
+                            pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
+                        s0 = _slice_of(zl, lo, inv_h, ns)
+                        s1 = _slice_of(zh, lo, inv_h, ns)
+                        v0 = c * ns + s0
+                        if zl < vtop[v0] or vtop[v0] == -np.inf:
+                            passes[v0] += wk  # under the voxel's top (or into one holding no point)
+                        for s in range(s0 + 1, s1 + 1):
+                            passes[c * ns + s] += wk
+                if tm >= 1.0:
+                    break
+                if t_mx < t_my:
+                    cj += step_j
+                    if cj < 0 or cj >= width:
+                        break
+                    c += step_j
+                    t_mx += t_dx
+                else:
+                    ci += step_i
+                    if ci < 0 or ci >= height:
+                        break
+                    c += step_c
+                    t_my += t_dy
+                za = zb
+        else:
+            level = dz == 0.0
+            while c != ce:
+                tm = t_mx if t_mx < t_my else t_my
+                t1 = tm if tm < t_clip else t_clip
+                g = np.float64(gnd[c])
+                if g != g:
+                    g = g_last
+                g_last = g
+                zb = sz + t1 * dz
+                if g == g:
+                    lo = g + band_lo
+                    hi = g + band_hi
+                    zl = za if za < zb else zb
+                    zh = zb if za < zb else za
+                    if zh <= lo and level:
+                        break  # level, under the band: the ray meets the ground
+                    if zl > hi:
+                        # over its cell's band, rising: done unless ground ahead rises to meet it
+                        ring = int(t1 * dxy * inv) - 2
+                        if zl > cap[ring if ring > 0 else 0]:
+                            break
+                    if zh > lo and zl < hi:
+                        seen[c] = True
+                        zl = max(zl, lo)
+                        zh = min(zh, hi)
+                        if need_bits[c]:
+                            pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
+                        s0 = _slice_of(zl, lo, inv_h, ns)
+                        s1 = _slice_of(zh, lo, inv_h, ns)
+                        v0 = c * ns + s0
+                        if zl < vtop[v0] or vtop[v0] == -np.inf:
+                            passes[v0] += wk
+                        for s in range(s0 + 1, s1 + 1):
+                            passes[c * ns + s] += wk
+                if tm >= 1.0:
+                    break
+                if t_mx < t_my:
+                    cj += step_j
+                    if cj < 0 or cj >= width:
+                        break
+                    c += step_j
+                    t_mx += t_dx
+                else:
+                    ci += step_i
+                    if ci < 0 or ci >= height:
+                        break
+                    c += step_c
+                    t_my += t_dy
+                za = zb
+        if c != ce:
+            continue  # the walk stopped before the return's cell
+        # The return's own cell: the voxels its chord crossed besides the hit's (counted
+        # above); for a ground return, those its ray came down through (grass, say).
+        g = np.float64(gnd[c])
+        if g == g:
+            lo = g + band_lo
+            hi = g + band_hi
+            zl = za if za < pz else pz
+            zh = pz if za < pz else za
+            if zh > lo and zl < hi:
+                seen[c] = True
+                if pz - g <= band_lo and need_bits[c]:
+                    pass_bits[c] |= _slice_bits(max(zl, lo), min(zh, hi), lo, inv_bin, nbits)
+                zl = max(zl, lo)
+                s0 = _slice_of(zl, lo, inv_h, ns)
+                s1 = _slice_of(min(zh, hi), lo, inv_h, ns)
+                for s in range(s0, s1 + 1):
+                    # the lowest voxel's chord counts only under that voxel's top
+                    if s != se and (s > s0 or zl < vtop[c * ns + s] or vtop[c * ns + s] == -np.inf):
+                        passes[c * ns + s] += wk
+
+
+@njit(cache=True)
+def _bundles(
+    pts: NDArray[np.float32],
+    weight: NDArray[np.float32],
+    sx: float,
+    sy: float,
+    sz: float,
+    bundle_m: float,
+    split_m: float,
+    voxel: float,
+) -> NDArray[np.float64]:
+    """The bundles of :func:`trace_rays`: where the rays whose return lies farther than
+    ``split_m`` (horizontally) cross the cylinder of radius ``bundle_m`` round the sensor, merged
+    per ``voxel``-edged cube (:func:`_voxel_slots`). Returns (B, 4): each bundle's direction
+    from the sensor, scaled to ``bundle_m`` horizontally (the weighted mean of its crossings'
+    directions), and its weight (the sum of its rays')."""
+    n = pts.shape[0]
+    on_cyl = np.empty((n, 3), dtype=np.float32)
+    w_cyl = np.empty(n)
+    m = 0
+    for k in range(n):
+        dx = np.float64(pts[k, 0]) - sx
+        dy = np.float64(pts[k, 1]) - sy
+        dxy = math.sqrt(dx * dx + dy * dy)
+        if dxy > split_m:
+            f = bundle_m / dxy
+            on_cyl[m, 0] = sx + f * dx
+            on_cyl[m, 1] = sy + f * dy
+            on_cyl[m, 2] = sz + f * (np.float64(pts[k, 2]) - sz)
+            w_cyl[m] = weight[k]
+            m += 1
+    slot, nb = _voxel_slots(on_cyl[:m], voxel)
+    sums = np.zeros((nb, 4))
+    for q in range(m):
+        b = slot[q]
+        wq = w_cyl[q]
+        sums[b, 0] += wq * (np.float64(on_cyl[q, 0]) - sx)
+        sums[b, 1] += wq * (np.float64(on_cyl[q, 1]) - sy)
+        sums[b, 2] += wq * (np.float64(on_cyl[q, 2]) - sz)
+        sums[b, 3] += wq
+    out = np.empty((nb, 4))
+    kept = 0
+    for b in range(nb):
+        dx = sums[b, 0] / sums[b, 3]
+        dy = sums[b, 1] / sums[b, 3]
+        dxy = math.sqrt(dx * dx + dy * dy)
+        if dxy <= 0.0:
+            continue
+        f = bundle_m / dxy  # t = 1 on the cylinder
+        out[kept, 0] = dx * f
+        out[kept, 1] = dy * f
+        out[kept, 2] = sums[b, 2] / sums[b, 3] * f
+        out[kept, 3] = sums[b, 3]
+        kept += 1
+    return out[:kept]
 
 
 @njit(cache=True)
