@@ -497,10 +497,10 @@ def _walks(
             dxy = bundle_m
             ce = -1
             se = -1
-            pz = 0.0
+            pz = np.float64(0.0)
             t_clip = np.inf
             cb = cell_of(sx + dx, sy + dy, origin_x, origin_y, inv, height, width)
-            g_last = np.float64(gnd[cb]) if cb >= 0 else np.nan
+            g_last = np.float64(gnd[cb]) if cb >= 0 else np.float64(np.nan)
             if g_last != g_last:
                 g_last = np.float64(gnd[c0])
             ci, cj, c = ci0, cj0, c0
