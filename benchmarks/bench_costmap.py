@@ -19,7 +19,10 @@ same scans and the floor. Targets: 10 ms (64 x 1024), 20 ms (128 x 1024). ``--re
 times the straightforward update (``LocalMap._reference``: the union re-binned by ``bin_scan``,
 numpy masks; the same maps) on the same drive.
 
-Run: ``python benchmarks/bench_costmap.py [--runs N] [--no-fused] [--reference]``
+``--bundle-sweep`` times the fused update against ``geometry.ray_bundle_m`` instead (see
+:func:`_bundle_sweep`).
+
+Run: ``python benchmarks/bench_costmap.py [--runs N] [--no-fused] [--reference] [--bundle-sweep]``
 """
 
 from __future__ import annotations
@@ -250,6 +253,49 @@ def _bench_fused(
     }
 
 
+def _bundle_sweep(radii: list[float], runs: int) -> None:
+    """``geometry.ray_bundle_m`` against the fused update's CPU time and the maps it changes,
+    on the drive of :func:`_bench_fused` (64 and 128 rings): for each radius, the median CPU
+    time of the update and of its ray stage after the window has filled, and how far the
+    maps move from those of radius 0 (every ray walked whole) over the same updates: the
+    median and 99th percentile of |solid factor change| over cells with a value in both, the
+    share of those cells moving more than 0.05, and the lethal cells that differ."""
+    from pivot_nav.config import GeometryConfig
+    from pivot_nav.terrain import LocalMap
+
+    for rings in (64, 128):
+        drive = _drive_scans(rings, 12 + runs)
+        if drive is None:
+            print("simulator not importable: bundle sweep skipped")
+            return
+        maps: dict[float, list[Any]] = {}
+        print(f"ray_bundle_m sweep, sim {rings}x1024 drive (n={runs} updates after the window filled)")
+        for r in [0.0, *radii]:
+            cfg = GeometryConfig(ray_bundle_m=r)
+            local = LocalMap(cfg)
+            cpu, rays, out = [], [], []
+            for k, (cloud, pose) in enumerate(drive):
+                m = local.update(cloud, pose, t_s=0.5 * k)
+                if k >= 2 * cfg.accumulate_scans:
+                    cpu.append(m.meta["cpu_ms"])
+                    rays.append(m.meta["stages_cpu_ms"]["rays"])
+                    out.append((m.solid_factor.copy(), m.lethal.copy()))
+                    if len(out) >= runs:
+                        break
+            maps[r] = out
+            med_cpu, med_rays = statistics.median(cpu), statistics.median(rays)
+            line = f"    {r:4.1f} m: update cpu {med_cpu:6.2f} ms  rays {med_rays:6.2f} ms"
+            if r > 0.0:
+                pairs = list(zip(maps[0.0], out, strict=True))
+                d = np.concatenate([np.abs(a[0] - b[0])[np.isfinite(a[0]) & np.isfinite(b[0])] for a, b in pairs])
+                lethal = sum(int((a[1] != b[1]).sum()) for a, b in pairs) / len(out)
+                line += (
+                    f"  |d solid| median {np.median(d):.4f} p99 {np.percentile(d, 99):.3f}"
+                    f"  > 0.05: {100 * (d > 0.05).mean():4.1f} %  lethal cells differing {lethal:.1f} per map"
+                )
+            print(line)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Time the geometric costmap on the sample, synthetic and simulated scans; print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -260,8 +306,16 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="time the local map's straightforward update (re-binning the union; the same maps) too",
     )
+    parser.add_argument(
+        "--bundle-sweep",
+        action="store_true",
+        help="only sweep geometry.ray_bundle_m on the drive (time against the maps it changes)",
+    )
     args = parser.parse_args(argv)
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # the kernels are serial; keep numba to one core
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    if args.bundle_sweep:
+        _bundle_sweep([2.0, 3.0, 4.0, 5.0, 6.0, 8.0], max(20, args.runs))
+        return 0  # the kernels are serial; keep numba to one core
     default = {"size_x": 40.0, "size_y": 40.0}
     scans: list[tuple[str, Any, Any, dict[str, float]]] = []
     mono = _monoforce_scan()

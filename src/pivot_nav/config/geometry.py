@@ -135,6 +135,17 @@ class GeometryConfig(Section):
             "count (they cross the same cells); 0 traces every return."
         ),
     )
+    ray_bundle_m: float = Field(
+        3.0,
+        ge=0,
+        description=(
+            "Rays whose return lies farther than this (m, horizontally, plus a cell's diagonal) "
+            "are split on the cylinder of this radius round the sensor: those crossing it "
+            "within one ray_voxel are walked from the sensor to it as one ray weighted by "
+            "their count, each beyond it on its own. The same approximation as ray_voxel's, "
+            "made where every ray passes; 0 (or ray_voxel 0) walks each ray whole."
+        ),
+    )
 
     @field_validator("self_crop")
     @classmethod

@@ -204,10 +204,6 @@ class LocalMap:
         band_lo, band_hi = float(cfg.min_obstacle_height), self.robot_height + cfg.overhang_margin
         bin_h = 0.5 * grid.resolution
         decay = 1.0 - 1.0 / cfg.accumulate_scans if self.accumulates else 0.0
-        self._hits *= np.float32(decay)
-        self._passes *= np.float32(decay)
-        # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
-        ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
         # The slices rays crossed matter only where a remembered point may be cleared.
         # The voxel tops the pass-throughs are judged against: the union's band points.
         if self._reference:
@@ -216,9 +212,15 @@ class LocalMap:
                 pts, slot, cells, pts.shape[0], ground, band_lo, band_hi, grid.resolution
             )[1]
         else:
-            need_bits, vtop = raykernels.band_voxels(
-                pts, slot, cells, live.shape[0], ground, band_lo, band_hi, grid.resolution
+            # The classification of the points, before the clearing (which finishes it).
+            mom, band, over, top, need_bits, vtop = raykernels.classify_voxels(
+                pts, slot, cells, live.shape[0], ground, sensor, band_lo, band_hi, grid.resolution
             )
+        t4 = clock()
+        self._hits *= np.float32(decay)
+        self._passes *= np.float32(decay)
+        # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
+        ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
         pass_bits, hit_bits, seen = raykernels.trace_rays(
             ray_pts,
             sensor,
@@ -233,8 +235,10 @@ class LocalMap:
             self._passes,
             ray_w,
             need_bits,
+            cfg.ray_bundle_m if cfg.ray_voxel > 0.0 else 0.0,
+            cfg.ray_voxel,
         )
-        t4 = clock()
+        t5 = clock()
         n_cleared = 0
         if old.shape[0]:
             if self._reference:
@@ -243,8 +247,9 @@ class LocalMap:
                 )
             else:
                 keep_old = raykernels.clear_mask_binned(
-                    pts, slot, cells, live.shape[0], ground, pass_bits, hit_bits, band_lo, band_hi, bin_h
-                )
+                    pts, slot, cells, live.shape[0], ground, pass_bits, hit_bits, band_lo, band_hi, bin_h,
+                    band, top,
+                )  # fmt: skip
             n_cleared = int(old.shape[0] - keep_old.sum())
             if n_cleared:
                 pts, slot = raykernels.compact(pts, slot, keep_old, live.shape[0])
@@ -252,8 +257,8 @@ class LocalMap:
                     self._drop(keep_old)
                 else:
                     self._rebase(pts[live.shape[0] :], keep_old)
-        t5 = clock()
-        mom, band, over, top = kernels.classify_points(pts, slot, cells, ground, sensor, band_lo, band_hi)
+        if self._reference:  # classified after the clearing, inside its stage
+            mom, band, over, top = kernels.classify_points(pts, slot, cells, ground, sensor, band_lo, band_hi)
         t6 = clock()
         planes = fit_cell_planes(mom, cells, slot_of, grid, sensor, cfg)
         t7 = clock()
@@ -535,7 +540,7 @@ def single_scan_map(
 
 
 _IDENTITY = np.eye(4)
-_STAGES = ("setup", "bin", "ground", "rays", "clear", "classify", "planes", "fuse", "costmap")
+_STAGES = ("setup", "bin", "ground", "classify", "rays", "clear", "planes", "fuse", "costmap")
 
 
 def _clock() -> tuple[float, float]:

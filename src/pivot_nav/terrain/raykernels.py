@@ -28,13 +28,14 @@ from numpy.typing import NDArray
 
 # Shared with kernels.bin_scan (numba inlines them). A change there does not invalidate this
 # module's on-disk cache: clear __pycache__ after editing them.
-from pivot_nav.terrain.kernels import cell_of, in_range, odom_point, pose_rows
+from pivot_nav.terrain.kernels import N_MOMENTS, cell_of, in_range, odom_point, pose_rows
 
 __all__ = [
     "band_cells",
     "band_slices",
     "band_voxels",
     "bin_points",
+    "classify_voxels",
     "clear_mask",
     "clear_mask_binned",
     "compact",
@@ -420,40 +421,92 @@ def trace_rays(
     sensor_t = (sx, sy, sz)
     lattice = (origin_x, origin_y, resolution, height, width, ci0, cj0)
     band = (band_lo, band_hi, inv_bin, nbits, inv_h, ns)
-    split = (bundle_m, split_m)
     arrays = (gnd, cap, vtop, passes, pass_bits, seen, need_bits)
     ends = (pts, weight, end_cell, end_slice)
     if bundle_m <= 0.0:
-        _walks(ends, None, None, sensor_t, lattice, band, split, arrays)
+        _walks(ends, None, None, None, sensor_t, lattice, band, bundle_m, arrays)
         return pass_bits, hit_bits, seen
-    # Three kinds of walk: the rays not split, from the sensor to their return; the bundles
-    # (see _bundles), from the sensor through every cell entered before the cylinder (the
-    # last one's chord whole); the split rays, from the cell after the one they cross the
-    # cylinder in to their return.
-    bundles = _bundles(pts, weight, sx, sy, sz, bundle_m, split_m, bundle_voxel)
-    _walks(ends, None, None, sensor_t, lattice, band, split, arrays)
-    _walks(ends, bundles, None, sensor_t, lattice, band, split, arrays)
-    _walks(ends, None, True, sensor_t, lattice, band, split, arrays)
+    # Three kinds of walk: the rays walked whole, from the sensor to their return; the
+    # bundles (see _bundles), from the sensor through every cell entered before the cylinder
+    # (the last one's chord whole); the split rays, from the cell after the one they cross the
+    # cylinder in to their return. A bundle stands for its rays only where every cell it
+    # crosses has a ground estimate of its own (a cell without one takes each ray's last
+    # one met, which differs from ray to ray); the rays of the others are walked whole. A
+    # split ray's own part is walked only where its bundle reached the cylinder (a bundle that
+    # met the ground or rose clear of every band stops its rays there, as each would).
+    dirs, member = _bundles(pts, weight, sx, sy, sz, bundle_m, split_m, bundle_voxel)
+    grounded = _grounded(dirs, gnd, sensor_t, lattice)
+    whole = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        whole[k] = member[k] < 0 or not grounded[member[k]]
+    reached = np.zeros(dirs.shape[0], dtype=np.bool_)
+    _walks(ends, None, None, whole, sensor_t, lattice, band, bundle_m, arrays)
+    _walks(ends, (dirs, grounded, reached), None, None, sensor_t, lattice, band, bundle_m, arrays)
+    _walks(ends, None, (member, reached), None, sensor_t, lattice, band, bundle_m, arrays)
     return pass_bits, hit_bits, seen
+
+
+@njit(cache=True)
+def _grounded(
+    dirs: NDArray[np.float64],
+    gnd: NDArray[np.float32],
+    sensor: tuple[float, float, float],
+    lattice: tuple[Any, ...],
+) -> NDArray[np.bool_]:
+    """Whether every cell each bundle (``dirs``, :func:`_bundles`) crosses up to the cylinder
+    has a ground estimate of its own (the cell walk of :func:`_walks`, nothing counted)."""
+    sx, sy, _sz = sensor
+    origin_x, origin_y, resolution, height, width, ci0, cj0 = lattice
+    nb = dirs.shape[0]
+    out = np.zeros(nb, dtype=np.bool_)
+    for b in range(nb):
+        ci, cj, c = ci0, cj0, ci0 * width + cj0
+        step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
+            dirs[b, 0], dirs[b, 1], ci, cj, sx, sy, origin_x, origin_y, resolution, width
+        )
+        while True:
+            if gnd[c] != gnd[c]:
+                break
+            tm = t_mx if t_mx < t_my else t_my
+            if tm >= 1.0:
+                out[b] = True
+                break
+            if t_mx < t_my:
+                cj += step_j
+                if cj < 0 or cj >= width:
+                    break
+                c += step_j
+                t_mx += t_dx
+            else:
+                ci += step_i
+                if ci < 0 or ci >= height:
+                    break
+                c += step_c
+                t_my += t_dy
+    return out
 
 
 @njit(cache=True, fastmath=_FAST)
 def _walks(
     ends: tuple[Any, ...],
-    bundles: NDArray[np.float64] | None,
-    far: bool | None,
+    bundles: tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]] | None,
+    far: tuple[NDArray[np.int64], NDArray[np.bool_]] | None,
+    whole: NDArray[np.bool_] | None,
     sensor: tuple[float, float, float],
     lattice: tuple[Any, ...],
     band: tuple[Any, ...],
-    split: tuple[float, float],
+    bundle_m: float,
     arrays: tuple[Any, ...],
 ) -> None:
     """The walks of :func:`trace_rays` of one kind (``bundles`` and ``far`` are None or not at
-    each call, so that each kind compiles to its own loop): with neither, the rays not split
-    (every ray without bundles), from the sensor to their return; with ``bundles``, the
-    bundles, from the sensor through every cell entered before the cylinder, the last one's
-    chord whole; with ``far``, the split rays, from the cell after the one they cross the
-    cylinder in to their return.
+    each call, so that each kind compiles to its own loop): with neither, the rays walked whole
+    (those of ``whole``; every ray where it is None), from the sensor to their return; with
+    ``bundles`` (their directions and weights, :func:`_bundles`, whether each is walked,
+    :func:`_grounded`, and whether each reached the cylinder, set here), the bundles, from
+    the sensor through every cell entered before the cylinder, the last one's chord whole;
+    with ``far`` (each ray's bundle, -1 for none, and the bundles' ``reached``), the split
+    rays whose bundle reached the cylinder, from the cell after the one they cross it in to
+    their return.
 
     Each cell's chord (clipped at the return) adds its pass-throughs; a walk ends after the
     cell the ray leaves at t >= 1 (t = 1 at the return, or on the cylinder for a bundle), where
@@ -462,61 +515,23 @@ def _walks(
     sx, sy, sz = sensor
     origin_x, origin_y, resolution, height, width, ci0, cj0 = lattice
     band_lo, band_hi, inv_bin, nbits, inv_h, ns = band
-    bundle_m, split_m = split
     gnd, cap, vtop, passes, pass_bits, seen, need_bits = arrays
     inv = 1.0 / resolution
     c0 = ci0 * width + cj0
-    near = bundle_m > 0.0
-    n = pts.shape[0] if bundles is None else bundles.shape[0]
+    n = pts.shape[0]
+    if bundles is not None:
+        n = bundles[0].shape[0]
     for it in range(n):
-        if bundles is None and far is None:
+        if far is not None:
             k = it
+            member, reached = far
+            if member[k] < 0 or not reached[member[k]]:
+                continue
             pz = np.float64(pts[k, 2])
             dx = np.float64(pts[k, 0]) - sx
             dy = np.float64(pts[k, 1]) - sy
             dz = pz - sz
             dxy = math.sqrt(dx * dx + dy * dy)
-            if near and dxy > split_m:
-                continue
-            ce = end_cell[k]
-            se = end_slice[k]
-            wk = weight[k]
-            g_last = np.float64(gnd[ce if ce >= 0 else c0])
-            t_clip = 1.0
-            ci, cj, c = ci0, cj0, c0
-            step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
-                dx, dy, ci, cj, sx, sy, origin_x, origin_y, resolution, width
-            )
-            za = sz
-        elif bundles is not None:
-            b = it
-            wk = np.float32(bundles[b, 3])
-            dx = bundles[b, 0]
-            dy = bundles[b, 1]
-            dz = bundles[b, 2]
-            dxy = bundle_m
-            ce = -1
-            se = -1
-            pz = np.float64(0.0)
-            t_clip = np.inf
-            cb = cell_of(sx + dx, sy + dy, origin_x, origin_y, inv, height, width)
-            g_last = np.float64(gnd[cb]) if cb >= 0 else np.float64(np.nan)
-            if g_last != g_last:
-                g_last = np.float64(gnd[c0])
-            ci, cj, c = ci0, cj0, c0
-            step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
-                dx, dy, ci, cj, sx, sy, origin_x, origin_y, resolution, width
-            )
-            za = sz
-        else:
-            k = it
-            pz = np.float64(pts[k, 2])
-            dx = np.float64(pts[k, 0]) - sx
-            dy = np.float64(pts[k, 1]) - sy
-            dz = pz - sz
-            dxy = math.sqrt(dx * dx + dy * dy)
-            if dxy <= split_m:
-                continue
             t0 = bundle_m / dxy
             ci = math.floor((sy + t0 * dy - origin_y) * inv)
             cj = math.floor((sx + t0 * dx - origin_x) * inv)
@@ -546,9 +561,53 @@ def _walks(
                 c += step_c
                 za = sz + t_my * dz
                 t_my += t_dy
+        elif bundles is not None:
+            b = it
+            if not bundles[1][b]:
+                continue
+            dirs = bundles[0]
+            wk = np.float32(dirs[b, 3])
+            dx = dirs[b, 0]
+            dy = dirs[b, 1]
+            dz = dirs[b, 2]
+            dxy = bundle_m
+            ce = -1
+            se = -1
+            pz = np.float64(0.0)
+            t_clip = np.inf
+            cb = cell_of(sx + dx, sy + dy, origin_x, origin_y, inv, height, width)
+            g_last = np.float64(gnd[cb]) if cb >= 0 else np.float64(np.nan)
+            if g_last != g_last:
+                g_last = np.float64(gnd[c0])
+            ci, cj, c = ci0, cj0, c0
+            step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
+                dx, dy, ci, cj, sx, sy, origin_x, origin_y, resolution, width
+            )
+            za = np.float64(sz)
+        else:
+            k = it
+            pz = np.float64(pts[k, 2])
+            dx = np.float64(pts[k, 0]) - sx
+            dy = np.float64(pts[k, 1]) - sy
+            dz = pz - sz
+            dxy = math.sqrt(dx * dx + dy * dy)
+            if whole is not None:  # noqa: SIM102 (numba prunes a test of None only on its own)
+                if not whole[k]:
+                    continue
+            ce = end_cell[k]
+            se = end_slice[k]
+            wk = weight[k]
+            g_last = np.float64(gnd[ce if ce >= 0 else c0])
+            t_clip = 1.0
+            ci, cj, c = ci0, cj0, c0
+            step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
+                dx, dy, ci, cj, sx, sy, origin_x, origin_y, resolution, width
+            )
+            za = np.float64(sz)
         # The walk: each cell's chord (clipped at t_clip) adds its pass-throughs; it ends
         # after the cell the ray leaves at t >= 1, where the ray leaves the band or the grid,
         # or in the return's own cell ce.
+        through = False
         if dz < 0.0:
             # Descending (nearly every ray in band): the chord runs from za down to zb.
             while c != ce:
@@ -578,6 +637,7 @@ def _walks(
                         for s in range(s0 + 1, s1 + 1):
                             passes[c * ns + s] += wk
                 if tm >= 1.0:
+                    through = True
                     break
                 if t_mx < t_my:
                     cj += step_j
@@ -628,6 +688,7 @@ def _walks(
                         for s in range(s0 + 1, s1 + 1):
                             passes[c * ns + s] += wk
                 if tm >= 1.0:
+                    through = True
                     break
                 if t_mx < t_my:
                     cj += step_j
@@ -642,6 +703,8 @@ def _walks(
                     c += step_c
                     t_my += t_dy
                 za = zb
+        if bundles is not None:
+            bundles[2][it] = through
         if c != ce:
             continue  # the walk stopped before the return's cell
         # The return's own cell: the voxels its chord crossed besides the hit's (counted
@@ -675,15 +738,18 @@ def _bundles(
     bundle_m: float,
     split_m: float,
     voxel: float,
-) -> NDArray[np.float64]:
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """The bundles of :func:`trace_rays`: where the rays whose return lies farther than
     ``split_m`` (horizontally) cross the cylinder of radius ``bundle_m`` round the sensor, merged
-    per ``voxel``-edged cube (:func:`_voxel_slots`). Returns (B, 4): each bundle's direction
+    per ``voxel``-edged cube (:func:`_voxel_slots`). Returns ((B, 4): each bundle's direction
     from the sensor, scaled to ``bundle_m`` horizontally (the weighted mean of its crossings'
-    directions), and its weight (the sum of its rays')."""
+    directions), and its weight (the sum of its rays'); the bundle of each ray, -1 for the
+    rays not split)."""
     n = pts.shape[0]
     on_cyl = np.empty((n, 3), dtype=np.float32)
     w_cyl = np.empty(n)
+    ray_of = np.empty(n, dtype=np.int64)
+    member = np.full(n, -1, dtype=np.int64)
     m = 0
     for k in range(n):
         dx = np.float64(pts[k, 0]) - sx
@@ -695,6 +761,7 @@ def _bundles(
             on_cyl[m, 1] = sy + f * dy
             on_cyl[m, 2] = sz + f * (np.float64(pts[k, 2]) - sz)
             w_cyl[m] = weight[k]
+            ray_of[m] = k
             m += 1
     slot, nb = _voxel_slots(on_cyl[:m], voxel)
     sums = np.zeros((nb, 4))
@@ -706,6 +773,7 @@ def _bundles(
         sums[b, 2] += wq * (np.float64(on_cyl[q, 2]) - sz)
         sums[b, 3] += wq
     out = np.empty((nb, 4))
+    index = np.full(nb, -1, dtype=np.int64)
     kept = 0
     for b in range(nb):
         dx = sums[b, 0] / sums[b, 3]
@@ -718,8 +786,11 @@ def _bundles(
         out[kept, 1] = dy * f
         out[kept, 2] = sums[b, 2] / sums[b, 3] * f
         out[kept, 3] = sums[b, 3]
+        index[b] = kept
         kept += 1
-    return out[:kept]
+    for q in range(m):
+        member[ray_of[q]] = index[slot[q]]
+    return out[:kept], member
 
 
 @njit(cache=True)
@@ -938,6 +1009,87 @@ def band_voxels(
 
 
 @njit(cache=True)
+def classify_voxels(
+    pts: NDArray[np.float32],
+    slot: NDArray[np.int32],
+    cells: NDArray[np.int32],
+    start: int,
+    ground: NDArray[np.float64],
+    ref: NDArray[np.float64],
+    band_lo: float,
+    band_hi: float,
+    solid_h: float,
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.int32],
+    NDArray[np.int32],
+    NDArray[np.float64],
+    NDArray[np.bool_],
+    NDArray[np.float32],
+]:
+    """:func:`pivot_nav.terrain.kernels.classify_points` and :func:`band_voxels` in one pass,
+    before the clearing, over the binned points (the newest scan's first, the remembered ones
+    from ``start``).
+
+    The clearing drops only remembered band points, so the plane moments (ground points) and
+    the overhang counts are final here; :func:`clear_mask_binned` then takes each dropped
+    point off its cell's band count and raises the top by the remembered band points it keeps.
+    Returns (moments, band count, overhang count, top z of the ground points and of the
+    newest scan's band points (-inf where none), per slot; the cells holding a remembered band
+    point; the voxel tops, as :func:`band_voxels`)."""
+    ncell = ground.shape[0]
+    nslot = cells.shape[0]
+    ns = _nbits(band_lo, band_hi, solid_h)
+    inv_h = 1.0 / solid_h
+    gs = np.empty(nslot)
+    for q in range(nslot):
+        gs[q] = ground[cells[q]]
+    mom = np.zeros((nslot, N_MOMENTS))
+    band = np.zeros(nslot, dtype=np.int32)
+    over = np.zeros(nslot, dtype=np.int32)
+    top = np.full(nslot, -np.inf)
+    need = np.zeros(ncell, dtype=np.bool_)
+    vtop = np.full(ncell * ns, -np.inf, dtype=np.float32)
+    rx, ry, rz = ref[0], ref[1], ref[2]
+    for k in range(pts.shape[0]):
+        q = slot[k]
+        z = np.float64(pts[k, 2])
+        g = gs[q]
+        h = z - g
+        if h > band_hi:
+            over[q] += 1
+            continue
+        if h > band_lo:
+            band[q] += 1
+            c = cells[q]
+            v = c * ns + _slice_of(z, g + band_lo, inv_h, ns)
+            if pts[k, 2] > vtop[v]:
+                vtop[v] = pts[k, 2]
+            if k >= start:
+                need[c] = True
+                continue  # may be cleared: its top is counted by clear_mask_binned
+            if z > top[q]:
+                top[q] = z
+            continue
+        if z > top[q]:
+            top[q] = z
+        x = np.float64(pts[k, 0]) - rx
+        y = np.float64(pts[k, 1]) - ry
+        z -= rz
+        mom[q, 0] += 1.0
+        mom[q, 1] += x
+        mom[q, 2] += y
+        mom[q, 3] += z
+        mom[q, 4] += x * x
+        mom[q, 5] += x * y
+        mom[q, 6] += x * z
+        mom[q, 7] += y * y
+        mom[q, 8] += y * z
+        mom[q, 9] += z * z
+    return mom, band, over, top, need, vtop
+
+
+@njit(cache=True)
 def clear_mask_binned(
     pts: NDArray[np.float32],
     slot: NDArray[np.int32],
@@ -949,27 +1101,28 @@ def clear_mask_binned(
     band_lo: float,
     band_hi: float,
     bin_h: float,
+    band: NDArray[np.int32],
+    top: NDArray[np.float64],
 ) -> NDArray[np.bool_]:
     """:func:`clear_mask` of the binned points ``pts[start:]`` (all inside the grid), their
     cells read from the binning (``cells[slot[k]]``) instead of recomputed; the mask is over
-    ``pts[start:]``."""
+    ``pts[start:]``. The band counts and tops of :func:`classify_voxels` are finished in
+    place: each dropped point is taken off its slot's ``band``, and ``top`` is raised by the
+    band points kept."""
     n = pts.shape[0] - start
     keep = np.ones(n, dtype=np.bool_)
     inv_bin = 1.0 / bin_h
     nbits = _nbits(band_lo, band_hi, bin_h)
     for k in range(n):
-        c = cells[slot[start + k]]
-        if _cleared(
-            np.float64(pts[start + k, 2]),
-            ground[c],
-            pass_bits[c],
-            hit_bits[c],
-            band_lo,
-            band_hi,
-            inv_bin,
-            nbits,
-        ):
+        q = slot[start + k]
+        c = cells[q]
+        z = np.float64(pts[start + k, 2])
+        g = ground[c]
+        if _cleared(z, g, pass_bits[c], hit_bits[c], band_lo, band_hi, inv_bin, nbits):
             keep[k] = False
+            band[q] -= 1
+        elif _in_band(z, g, band_lo, band_hi) and z > top[q]:
+            top[q] = z
     return keep
 
 
