@@ -240,3 +240,13 @@ def test_cells_answered_without_being_shown_are_new_evidence_within_relook_m() -
 class _Scene:
     def __init__(self, cm: Costmap) -> None:
         self.geometric, self.t, self.pose = cm, 0.0, (0.0, 0.0, 0.0)
+
+
+def test_reuse_reach_follows_propagation_unless_set() -> None:
+    """semantic.reuse.max_distance defaults to navigation.propagate.max_distance (one rule for
+    both); set, it is its own."""
+    assert _level().index is not None and _level().index.max_distance == 1.0
+    level = _level("navigation.propagate.max_distance=0.6")
+    assert level.index is not None and level.index.max_distance == 0.6
+    level = _level("navigation.propagate.max_distance=0.6", "semantic.reuse.max_distance=1.4")
+    assert level.index is not None and level.index.max_distance == 1.4

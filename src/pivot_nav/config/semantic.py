@@ -23,11 +23,11 @@ class ReuseConfig(Section):
         "max_distance, clear or caution, of one class, and none is contradicted by solid evidence.",
     )
     k: int = Field(3, ge=1, description="Answered neighbours that must agree.")
-    max_distance: float = Field(
-        1.0,
+    max_distance: float | None = Field(
+        None,
         gt=0,
-        description="Descriptor distance within which an answered region is a neighbour (the rule of "
-        "navigation.propagate.max_distance).",
+        description="Descriptor distance within which an answered region is a neighbour (None: "
+        "navigation.propagate.max_distance, whose rule it shares).",
     )
     across_runs: bool = Field(
         False,

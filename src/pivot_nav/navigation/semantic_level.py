@@ -96,8 +96,9 @@ class SemanticLevel:
         reuse = cfg.semantic.reuse
         self.index: AnswerIndex | None = None
         if reuse.enabled:
+            reach = self.prop.max_distance if reuse.max_distance is None else reuse.max_distance
             self.index = AnswerIndex(
-                self.scales, k=reuse.k, max_distance=reuse.max_distance,
+                self.scales, k=reuse.k, max_distance=reach,
                 solid_margin=self.prop.solid_margin, height_margin_m=self.prop.height_margin_m,
                 path=_index_path(cfg) if reuse.across_runs else None, run=f"run-{time.time_ns()}",
             )  # fmt: skip
