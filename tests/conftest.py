@@ -105,21 +105,20 @@ def _compile_share(k: int) -> None:
 
     cfg = PivotConfig()
     if k == 0:
-        from pivot_nav.navigation.warmup import warm_up_kernels
+        from pivot_nav.navigation.warmup import warm_up_kernels, warm_up_scan
         from pivot_nav.sim.env import SimEnvironment
         from pivot_nav.sim.scenario import make_scene
         from pivot_nav.terrain import LocalMap, assess_geometry
-        from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
 
         env = SimEnvironment(make_scene("door", 0, cfg), cfg, seed=0)
         env.scan(record=False)
         env.step(0.5, 0.0, 0.1)
-        scene = SyntheticScene(boxes=(SceneBox(center=(4.0, 1.5), size=(1.0, 1.0, 1.0)),))
-        cloud = synthetic_scan(scene, rng=np.random.default_rng(0), rings=16, columns=256)
+        cloud, pose = warm_up_scan()
+        # Two updates: the second has remembered points, so the clearing kernels run too.
         local = LocalMap(cfg.geometry, robot=cfg.robot)
-        local.update(cloud, scene.sensor_pose, t_s=0.0)
-        local.update(cloud, scene.sensor_pose, t_s=0.1)
-        assess_geometry(cloud, scene.sensor_pose, cfg.geometry)
+        local.update(cloud, pose, t_s=0.0)
+        local.update(cloud, pose, t_s=0.1)
+        assess_geometry(cloud, pose, cfg.geometry)
         warm_up_kernels(cfg)
     elif k == 1:
         from pivot_nav.costmap import Costmap

@@ -9,12 +9,22 @@ synthetic scene before the node starts.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
 from pivot_nav.config import PivotConfig
 
-__all__ = ["warm_up_kernels"]
+__all__ = ["warm_up_kernels", "warm_up_scan"]
+
+
+def warm_up_scan() -> tuple[Any, Any]:
+    """The small synthetic scan of the warm-up (16 x 256, a 1 m box 4 m ahead) and its sensor
+    pose: what :func:`warm_up_kernels` ticks on, for anything else that has kernels to load."""
+    from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
+
+    scene = SyntheticScene(boxes=(SceneBox(center=(4.0, 1.5), size=(1.0, 1.0, 1.0)),))
+    return synthetic_scan(scene, rng=np.random.default_rng(0), rings=16, columns=256), scene.sensor_pose
 
 
 def warm_up_kernels(cfg: PivotConfig) -> float:
@@ -31,15 +41,13 @@ def warm_up_kernels(cfg: PivotConfig) -> float:
     from pivot_nav.navigation.clock import ManualClock
     from pivot_nav.navigation.navigator import Navigator
     from pivot_nav.planning import TaughtPath
-    from pivot_nav.terrain.synthetic import SceneBox, SyntheticScene, synthetic_scan
 
     t0 = time.perf_counter()
-    scene = SyntheticScene(boxes=(SceneBox(center=(4.0, 1.5), size=(1.0, 1.0, 1.0)),))
-    cloud = synthetic_scan(scene, rng=np.random.default_rng(0), rings=16, columns=256)
+    cloud, pose = warm_up_scan()
     path = TaughtPath.from_points(np.c_[np.linspace(0.0, 10.0, 21), np.zeros(21)])
     nav = Navigator(path, cfg, semantic=False, clock=ManualClock(0.0))
     try:
-        nav.tick(cloud, (0.0, 0.0, 0.0), scene.sensor_pose, t_s=0.0)
+        nav.tick(cloud, (0.0, 0.0, 0.0), pose, t_s=0.0)
     finally:
         nav.close()
     box = np.zeros((1, 2))
