@@ -287,7 +287,8 @@ def _bundle_sweep(radii: list[float], runs: int) -> None:
             line = f"    {r:4.1f} m: update cpu {med_cpu:6.2f} ms  rays {med_rays:6.2f} ms"
             if r > 0.0:
                 pairs = list(zip(maps[0.0], out, strict=True))
-                d = np.concatenate([np.abs(a[0] - b[0])[np.isfinite(a[0]) & np.isfinite(b[0])] for a, b in pairs])
+                both = [(a[0], b[0], np.isfinite(a[0]) & np.isfinite(b[0])) for a, b in pairs]
+                d = np.concatenate([np.abs(x - y)[ok] for x, y, ok in both])
                 lethal = sum(int((a[1] != b[1]).sum()) for a, b in pairs) / len(out)
                 line += (
                     f"  |d solid| median {np.median(d):.4f} p99 {np.percentile(d, 99):.3f}"
