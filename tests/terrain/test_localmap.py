@@ -347,3 +347,35 @@ def test_the_voxel_counters_scroll_with_the_grid() -> None:
     after = local._hits.reshape(*g.shape, ns)
     assert np.array_equal(after[:-2, :-3], before[2:, 3:])
     assert not after[-2:].any() and not after[:, -3:].any()
+
+
+# ----------------------------------------------------------------------------- ray bundles
+def test_ray_bundles_change_the_fused_map_by_little_and_a_single_scan_not_at_all() -> None:
+    """Bundles (geometry.ray_bundle_m) stand in for the rays near the sensor only where every cell
+    they cross has its own ground: on a fused drive they are used and move few cells; a single
+    scan has no ground in its blind ring, so none is used and its map is the same bit for bit."""
+    stops = np.arange(6.0, 10.1, 1.0)
+    runs = {}
+    for radius in (0.0, 3.0):
+        cfg = PivotConfig()
+        cfg.geometry.ray_bundle_m = radius
+        runs[radius] = _drive("brush", stops, cfg=cfg)
+    whole, bundled = runs[0.0][3], runs[3.0][3]
+    assert all(m.meta["ray_bundles"] == 0 for m, _ in whole)
+    used = [m.meta["ray_bundles"] for m, _ in bundled[2:]]
+    assert min(used) > 500, used  # thousands of rays share a few thousand bundles
+    diffs, lethal, cells = [], 0, 0
+    for (a, _), (b, _) in zip(whole[2:], bundled[2:], strict=True):
+        both = np.isfinite(a.solid_factor) & np.isfinite(b.solid_factor)
+        diffs.append(np.abs(a.solid_factor - b.solid_factor)[both])
+        lethal += int((a.lethal != b.lethal).sum())
+        cells += int((~a.unknown).sum())
+    d = np.concatenate(diffs)
+    p99 = np.percentile(d, 99)
+    print(f"bundles per scan {used}; |d solid| p99 {p99:.4f} max {d.max():.3f}; lethal diff {lethal}/{cells}")
+    assert p99 < 0.01 and (d > 0.05).mean() < 0.001
+    assert lethal <= 0.001 * cells
+    for a, b in zip(runs[0.0][4], runs[3.0][4], strict=True):  # the single scans
+        assert b.meta["ray_bundles"] == 0
+        np.testing.assert_array_equal(a.solid_factor, b.solid_factor)
+        np.testing.assert_array_equal(a.observations, b.observations)

@@ -130,9 +130,10 @@ class LocalMap:
             A :class:`Costmap` in odom (``geometry.size_x`` x ``size_y`` around the sensor) with
             the layers and cost rules of ``assess_geometry`` plus ``solid_factor``,
             ``observations`` and ``age_s``; ``meta`` holds what ``assess_geometry``'s does plus
-            ``keyframes``, ``points_remembered``, ``points_cleared``, ``rays``, the stages
-            ``rays`` and ``clear``, and ``stages_cpu_ms`` / ``cpu_ms``: the stages and the whole
-            update in CPU time of the calling thread (steadier than wall time on a busy machine).
+            ``keyframes``, ``points_remembered``, ``points_cleared``, ``rays``, ``ray_bundles``
+            (the bundles walked near the sensor), the stages ``rays`` and ``clear`` (which follow
+            ``classify``), and ``stages_cpu_ms`` / ``cpu_ms``: the stages and the whole update in
+            CPU time of the calling thread (steadier than wall time on a busy machine).
 
         Raises:
             TerrainError: the pose is malformed or not finite.
@@ -221,7 +222,7 @@ class LocalMap:
         self._passes *= np.float32(decay)
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
-        pass_bits, hit_bits, seen = raykernels.trace_rays(
+        pass_bits, hit_bits, seen, n_bundles = raykernels.trace_rays(
             ray_pts,
             sensor,
             ground,
@@ -319,6 +320,7 @@ class LocalMap:
             keyframes=len(self._keyframes),
             rays=int(rays.shape[0]),
             rays_traced=int(ray_pts.shape[0]),
+            ray_bundles=int(n_bundles),
             dt_s=dt,
             dropped_nonfinite=int(dropped),
             dropped_self=n_self,

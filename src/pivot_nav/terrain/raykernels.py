@@ -324,7 +324,7 @@ def trace_rays(
     need_bits: NDArray[np.bool_],
     bundle_m: float = 0.0,
     bundle_voxel: float = 0.1,
-) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_]]:
+) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_], int]:
     """Trace every return from the sensor through the grid (Amanatides-Woo, cell-exact).
 
     The clearance band of each cell (heights above its ground in (band_lo, band_hi]) is cut
@@ -346,9 +346,14 @@ def trace_rays(
     and a ray with none at all is skipped.
 
     Each return stands for ``weight[k]`` rays (the returns a voxel centroid merged; the rays
-    of one voxel cross the same cells). ``hits`` and ``passes`` (H*W*nslices,), cell-major, are
-    incremented in place; ``vtop`` is raised in place. Returns (pass bits, hit bits, observed
-    mask), each (H*W,): the clearing slices (``bin_h`` high) crossed by rays (set only where
+    of one voxel cross the same cells). With ``bundle_m`` > 0, the rays whose return lies
+    farther than that (horizontally, plus a cell's diagonal) are walked up to the cylinder of
+    that radius round the sensor in bundles, one per ``bundle_voxel`` cube they cross it in,
+    and each on its own beyond it (see :func:`_walks`); a bundle is used only where every cell
+    it crosses has a ground estimate (:func:`_grounded`), and its rays are otherwise walked
+    whole. ``hits`` and ``passes`` (H*W*nslices,), cell-major, are incremented in place;
+    ``vtop`` is raised in place. Returns (pass bits, hit bits, observed mask, bundles walked):
+    each mask (H*W,), the clearing slices (``bin_h`` high) crossed by rays (set only where
     ``need_bits``, the cells :func:`clear_mask` reads: see :func:`band_cells`) / holding this
     scan's hits, and the cells any ray reached in their band.
     """
@@ -365,7 +370,7 @@ def trace_rays(
     ci0 = math.floor((sy - origin_y) * inv)
     cj0 = math.floor((sx - origin_x) * inv)
     if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
-        return pass_bits, hit_bits, seen
+        return pass_bits, hit_bits, seen, 0
     # The ground per cell as float32 (exact: a minimum of float32 points; NaN without one), so
     # that the walk's table stays in a core's cache. The band limits are added in float64.
     # A rising ray above its cell's band may still meet ground rising ahead. cap[r] is the
@@ -425,7 +430,7 @@ def trace_rays(
     ends = (pts, weight, end_cell, end_slice)
     if bundle_m <= 0.0:
         _walks(ends, None, None, None, sensor_t, lattice, band, bundle_m, arrays)
-        return pass_bits, hit_bits, seen
+        return pass_bits, hit_bits, seen, 0
     # Three kinds of walk: the rays walked whole, from the sensor to their return; the
     # bundles (see _bundles), from the sensor through every cell entered before the cylinder
     # (the last one's chord whole); the split rays, from the cell after the one they cross the
@@ -443,7 +448,7 @@ def trace_rays(
     _walks(ends, None, None, whole, sensor_t, lattice, band, bundle_m, arrays)
     _walks(ends, (dirs, grounded, reached), None, None, sensor_t, lattice, band, bundle_m, arrays)
     _walks(ends, None, (member, reached), None, sensor_t, lattice, band, bundle_m, arrays)
-    return pass_bits, hit_bits, seen
+    return pass_bits, hit_bits, seen, int(grounded.sum())
 
 
 @njit(cache=True)
