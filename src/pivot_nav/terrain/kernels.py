@@ -18,6 +18,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 __all__ = [
+    "add_moments",
     "bin_scan",
     "cell_of",
     "classify_points",
@@ -242,6 +243,22 @@ def grey_opening(zmin: NDArray[np.floating[Any]], window: int) -> NDArray[np.flo
     return out
 
 
+@njit(cache=True, inline="always")
+def add_moments(mom: NDArray[np.float64], s: int, x: float, y: float, z: float) -> None:
+    """Add one ground point, (x, y, z) from the reference, to slot ``s``'s plane moments
+    (count, the three sums, the six products: :data:`N_MOMENTS`)."""
+    mom[s, 0] += 1.0
+    mom[s, 1] += x
+    mom[s, 2] += y
+    mom[s, 3] += z
+    mom[s, 4] += x * x
+    mom[s, 5] += x * y
+    mom[s, 6] += x * z
+    mom[s, 7] += y * y
+    mom[s, 8] += y * z
+    mom[s, 9] += z * z
+
+
 @njit(cache=True)
 def classify_points(
     pts: NDArray[np.float32],
@@ -283,19 +300,7 @@ def classify_points(
         if h > ground_band:
             band[s] += 1
             continue
-        x = np.float64(pts[k, 0]) - rx
-        y = np.float64(pts[k, 1]) - ry
-        z -= rz
-        mom[s, 0] += 1.0
-        mom[s, 1] += x
-        mom[s, 2] += y
-        mom[s, 3] += z
-        mom[s, 4] += x * x
-        mom[s, 5] += x * y
-        mom[s, 6] += x * z
-        mom[s, 7] += y * y
-        mom[s, 8] += y * z
-        mom[s, 9] += z * z
+        add_moments(mom, s, np.float64(pts[k, 0]) - rx, np.float64(pts[k, 1]) - ry, z - rz)
     return mom, band, over, top
 
 

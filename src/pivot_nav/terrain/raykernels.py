@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 # Shared with kernels.bin_scan (numba inlines them). A change there does not invalidate this
 # module's on-disk cache: clear __pycache__ after editing them.
-from pivot_nav.terrain.kernels import N_MOMENTS, cell_of, in_range, odom_point, pose_rows
+from pivot_nav.terrain.kernels import N_MOMENTS, add_moments, cell_of, in_range, odom_point, pose_rows
 
 __all__ = [
     "band_cells",
@@ -303,6 +303,34 @@ def _dda_start(
     return step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my
 
 
+@njit(cache=True, inline="always")
+def _dda_step(
+    c: int,
+    ci: int,
+    cj: int,
+    t_mx: float,
+    t_my: float,
+    t_dx: float,
+    t_dy: float,
+    step_j: int,
+    step_i: int,
+    step_c: int,
+    height: int,
+    width: int,
+) -> tuple[bool, int, int, int, float, float]:
+    """One Amanatides-Woo step into the next cell across the nearer boundary (the row boundary
+    on a tie): (still inside the grid, cell, row, column, the next boundaries' ray parameters)."""
+    if t_mx < t_my:
+        cj += step_j
+        if cj < 0 or cj >= width:
+            return False, c, ci, cj, t_mx, t_my
+        return True, c + step_j, ci, cj, t_mx + t_dx, t_my
+    ci += step_i
+    if ci < 0 or ci >= height:
+        return False, c, ci, cj, t_mx, t_my
+    return True, c + step_c, ci, cj, t_mx, t_my + t_dy
+
+
 @njit(cache=True, fastmath=_FAST)
 def trace_rays(
     pts: NDArray[np.float32],
@@ -472,22 +500,14 @@ def _grounded(
         while True:
             if gnd[c] != gnd[c]:
                 break
-            tm = t_mx if t_mx < t_my else t_my
-            if tm >= 1.0:
+            if (t_mx if t_mx < t_my else t_my) >= 1.0:
                 out[b] = True
                 break
-            if t_mx < t_my:
-                cj += step_j
-                if cj < 0 or cj >= width:
-                    break
-                c += step_j
-                t_mx += t_dx
-            else:
-                ci += step_i
-                if ci < 0 or ci >= height:
-                    break
-                c += step_c
-                t_my += t_dy
+            inside, c, ci, cj, t_mx, t_my = _dda_step(
+                c, ci, cj, t_mx, t_my, t_dx, t_dy, step_j, step_i, step_c, height, width
+            )
+            if not inside:
+                break
     return out
 
 
@@ -552,20 +572,12 @@ def _walks(
                 dx, dy, ci, cj, sx, sy, origin_x, origin_y, resolution, width
             )
             # out of the cell on the cylinder (its bundle's walk counted it)
-            if t_mx < t_my:
-                cj += step_j
-                if cj < 0 or cj >= width:
-                    continue
-                c += step_j
-                za = sz + t_mx * dz
-                t_mx += t_dx
-            else:
-                ci += step_i
-                if ci < 0 or ci >= height:
-                    continue
-                c += step_c
-                za = sz + t_my * dz
-                t_my += t_dy
+            za = sz + (t_mx if t_mx < t_my else t_my) * dz
+            inside, c, ci, cj, t_mx, t_my = _dda_step(
+                c, ci, cj, t_mx, t_my, t_dx, t_dy, step_j, step_i, step_c, height, width
+            )
+            if not inside:
+                continue
         elif bundles is not None:
             b = it
             if not bundles[1][b]:
@@ -629,6 +641,8 @@ def _walks(
                         break  # under the band: the ray meets the ground
                     hi = g + band_hi
                     if zb < hi:
+                        # (written out in each loop: an inlined helper with its voxel loop doubled
+                        # the walk's time)
                         seen[c] = True
                         zl = max(zb, lo)
                         zh = min(za, hi)
@@ -644,18 +658,11 @@ def _walks(
                 if tm >= 1.0:
                     through = True
                     break
-                if t_mx < t_my:
-                    cj += step_j
-                    if cj < 0 or cj >= width:
-                        break
-                    c += step_j
-                    t_mx += t_dx
-                else:
-                    ci += step_i
-                    if ci < 0 or ci >= height:
-                        break
-                    c += step_c
-                    t_my += t_dy
+                inside, c, ci, cj, t_mx, t_my = _dda_step(
+                    c, ci, cj, t_mx, t_my, t_dx, t_dy, step_j, step_i, step_c, height, width
+                )
+                if not inside:
+                    break
                 za = zb
         else:
             level = dz == 0.0
@@ -695,18 +702,11 @@ def _walks(
                 if tm >= 1.0:
                     through = True
                     break
-                if t_mx < t_my:
-                    cj += step_j
-                    if cj < 0 or cj >= width:
-                        break
-                    c += step_j
-                    t_mx += t_dx
-                else:
-                    ci += step_i
-                    if ci < 0 or ci >= height:
-                        break
-                    c += step_c
-                    t_my += t_dy
+                inside, c, ci, cj, t_mx, t_my = _dda_step(
+                    c, ci, cj, t_mx, t_my, t_dx, t_dy, step_j, step_i, step_c, height, width
+                )
+                if not inside:
+                    break
                 za = zb
         if bundles is not None:
             bundles[2][it] = through
@@ -1078,19 +1078,7 @@ def classify_voxels(
             continue
         if z > top[q]:
             top[q] = z
-        x = np.float64(pts[k, 0]) - rx
-        y = np.float64(pts[k, 1]) - ry
-        z -= rz
-        mom[q, 0] += 1.0
-        mom[q, 1] += x
-        mom[q, 2] += y
-        mom[q, 3] += z
-        mom[q, 4] += x * x
-        mom[q, 5] += x * y
-        mom[q, 6] += x * z
-        mom[q, 7] += y * y
-        mom[q, 8] += y * z
-        mom[q, 9] += z * z
+        add_moments(mom, q, np.float64(pts[k, 0]) - rx, np.float64(pts[k, 1]) - ry, z - rz)
     return mom, band, over, top, need, vtop
 
 
