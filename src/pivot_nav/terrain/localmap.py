@@ -236,8 +236,8 @@ class LocalMap:
             self._passes,
             ray_w,
             need_bits,
-            cfg.ray_bundle_m if cfg.ray_voxel > 0.0 else 0.0,
-            cfg.ray_voxel,
+            cfg.ray_bundle_m,
+            cfg.ray_voxel,  # the bundles' voxel: none where ray_voxel is 0
         )
         t5 = clock()
         n_cleared = 0

@@ -374,8 +374,9 @@ def trace_rays(
     and a ray with none at all is skipped.
 
     Each return stands for ``weight[k]`` rays (the returns a voxel centroid merged; the rays
-    of one voxel cross the same cells). With ``bundle_m`` > 0, the rays whose return lies
-    farther than that (horizontally, plus a cell's diagonal) are walked up to the cylinder of
+    of one voxel cross the same cells). With ``bundle_m`` and ``bundle_voxel`` > 0, the rays
+    whose return lies farther than ``bundle_m`` (horizontally, plus a cell's diagonal) are
+    walked up to the cylinder of
     that radius round the sensor in bundles, one per ``bundle_voxel`` cube they cross it in,
     and each on its own beyond it (see :func:`_walks`); a bundle is used only where every cell
     it crosses has a ground estimate (:func:`_grounded`), and its rays are otherwise walked
@@ -456,7 +457,7 @@ def trace_rays(
     band = (band_lo, band_hi, inv_bin, nbits, inv_h, ns)
     arrays = (gnd, cap, vtop, passes, pass_bits, seen, need_bits)
     ends = (pts, weight, end_cell, end_slice)
-    if bundle_m <= 0.0:
+    if bundle_m <= 0.0 or bundle_voxel <= 0.0:  # no bundles: every ray walked whole
         _walks(ends, None, None, None, sensor_t, lattice, band, bundle_m, arrays)
         return pass_bits, hit_bits, seen, 0
     # Three kinds of walk: the rays walked whole, from the sensor to their return; the
