@@ -19,6 +19,12 @@ same scans and the floor. Targets: 10 ms (64 x 1024), 20 ms (128 x 1024). ``--re
 times the straightforward update (``LocalMap._reference``: the union re-binned by ``bin_scan``,
 numpy masks; the same maps) on the same drive.
 
+Beside each fused update: the cells the ray walks entered (``meta["ray_cells"]``), the ray
+stage's time per cell, and the walk floor: the same number of cells at the cost of a bare
+cell-exact step measured in the same process (:func:`_bare_walk`: each return's 2-D
+Amanatides-Woo walk with a float32 table read per cell, no band test, no counter), the least
+that any tracer entering those cells one by one spends.
+
 ``--bundle-sweep`` times the fused update against ``geometry.ray_bundle_m`` instead (see
 :func:`_bundle_sweep`).
 
@@ -118,6 +124,78 @@ def _floor_keys(cloud: Any, pose: Any, cfg: Any) -> tuple[np.ndarray, int]:
     return (i * grid.width + j)[ok], grid.height * grid.width
 
 
+def _bare_walk_kernel() -> Any:
+    """The bare walk (compiled on first use): every return's cell-exact 2-D walk from the sensor
+    to it or to the grid's edge, reading one float32 per cell; returns (cells, checksum)."""
+    import math
+
+    from numba import njit
+
+    @njit(cache=False)
+    def walk(
+        pts: np.ndarray, sx: float, sy: float, ox: float, oy: float, res: float, h: int, w: int,
+        table: np.ndarray,
+    ) -> tuple[int, float]:  # fmt: skip
+        ci0 = math.floor((sy - oy) / res)
+        cj0 = math.floor((sx - ox) / res)
+        cells = 0
+        acc = 0.0
+        for k in range(pts.shape[0]):
+            dx = pts[k, 0] - sx
+            dy = pts[k, 1] - sy
+            step_j = 1 if dx > 0 else -1
+            step_c = w if dy > 0 else -w
+            t_dx = res / abs(dx) if dx != 0 else np.inf
+            t_dy = res / abs(dy) if dy != 0 else np.inf
+            t_mx = (ox + (cj0 + (1 if dx > 0 else 0)) * res - sx) / dx if dx != 0 else np.inf
+            t_my = (oy + (ci0 + (1 if dy > 0 else 0)) * res - sy) / dy if dy != 0 else np.inf
+            left_j = (w - 1 - cj0) if dx > 0 else cj0
+            left_i = (h - 1 - ci0) if dy > 0 else ci0
+            c = ci0 * w + cj0
+            while True:
+                acc += table[c]
+                cells += 1
+                if min(t_mx, t_my) >= 1.0:
+                    break
+                if t_mx < t_my:
+                    if left_j == 0:
+                        break
+                    left_j -= 1
+                    c += step_j
+                    t_mx += t_dx
+                else:
+                    if left_i == 0:
+                        break
+                    left_i -= 1
+                    c += step_c
+                    t_my += t_dy
+        return cells, acc
+
+    return walk
+
+
+def _bare_walk(scans: list[tuple[Any, Any]], walk: Any) -> float:
+    """Nanoseconds per cell of :func:`_bare_walk_kernel` over the drive's returns (median of the
+    scans, CPU time; the 40 m x 40 m grid at 0.2 m round each scan's sensor)."""
+    from pivot_nav.config import GeometryConfig
+    from pivot_nav.terrain.geometry import Grid, pose_matrix
+
+    cfg = GeometryConfig()
+    per_cell = []
+    for cloud, pose in scans:
+        m = pose_matrix(pose)
+        pts = cloud.xyz[cloud.valid_mask()].astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+        grid = Grid.centred(m[:2, 3], cfg)
+        table = np.zeros(grid.height * grid.width, np.float32)
+        lattice = (grid.origin_x, grid.origin_y, grid.resolution, grid.height, grid.width)
+        args = (m[0, 3], m[1, 3], *lattice, table)
+        walk(pts[:10], *args)
+        c0 = time.thread_time()
+        cells, _ = walk(pts, *args)
+        per_cell.append(1e9 * (time.thread_time() - c0) / max(cells, 1))
+    return statistics.median(per_cell)
+
+
 def _bench(name: str, cloud: Any, pose: Any, grid: dict[str, float], runs: int) -> dict[str, float]:
     from pivot_nav.config import GeometryConfig
     from pivot_nav.terrain import assess_geometry
@@ -200,6 +278,7 @@ def _bench_fused(
     local = LocalMap(cfg)
     local._reference = reference  # the straightforward update (the same maps), to compare
     fused, fused_cpu, single, single_cpu, rays1, floor, remembered = [], [], [], [], [], [], []
+    walked: list[int] = []
     stages: dict[str, list[float]] = {}
     stages_cpu: dict[str, list[float]] = {}
     for k, (cloud, pose) in enumerate(scans):
@@ -224,6 +303,7 @@ def _bench_fused(
         rays1.append(1e3 * (t3 - t2))
         floor.append(1e3 * (t5 - t4))
         remembered.append(m.meta["points_remembered"])
+        walked.append(m.meta["ray_cells"])
         for stage, ms in m.meta["stages_ms"].items():
             stages.setdefault(stage, []).append(ms)
         for stage, ms in m.meta["stages_cpu_ms"].items():
@@ -243,6 +323,12 @@ def _bench_fused(
     )
     print("    stages (wall median ms): " + "  ".join(f"{k} {med(v):.2f}" for k, v in stages.items()))
     print("    stages (cpu median ms):  " + "  ".join(f"{k} {med(v):.2f}" for k, v in stages_cpu.items()))
+    ns_bare = _bare_walk(scans[warm : warm + 5], _bare_walk_kernel())
+    cells, rays_ms = med(walked), med(stages_cpu["rays"])
+    print(
+        f"    ray cells walked {cells:.0f} per update: ray stage {1e6 * rays_ms / cells:.1f} ns a cell; "
+        f"bare walk {ns_bare:.1f} ns a cell, so the walk floor is {1e-6 * cells * ns_bare:.2f} ms"
+    )
     return {
         "fused_ms": w,
         "fused_cpu_ms": med(fused_cpu),
@@ -250,6 +336,8 @@ def _bench_fused(
         "single_cpu_ms": med(single_cpu),
         "rays_single_ms": med(rays1),
         "floor_ms": med(floor),
+        "ray_cells": cells,
+        "walk_floor_ms": 1e-6 * cells * ns_bare,
     }
 
 

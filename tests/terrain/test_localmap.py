@@ -364,6 +364,9 @@ def test_ray_bundles_change_the_fused_map_by_little_and_a_single_scan_not_at_all
     assert all(m.meta["ray_bundles"] == 0 for m, _ in whole)
     used = [m.meta["ray_bundles"] for m, _ in bundled[2:]]
     assert min(used) > 500, used  # thousands of rays share a few thousand bundles
+    pairs = zip(whole[2:], bundled[2:], strict=True)
+    walked = [(a.meta["ray_cells"], b.meta["ray_cells"]) for (a, _), (b, _) in pairs]
+    assert all(0 < b < a for a, b in walked), walked  # the cells walked: what the ray stage costs
     diffs, lethal, cells = [], 0, 0
     for (a, _), (b, _) in zip(whole[2:], bundled[2:], strict=True):
         both = np.isfinite(a.solid_factor) & np.isfinite(b.solid_factor)
@@ -377,5 +380,6 @@ def test_ray_bundles_change_the_fused_map_by_little_and_a_single_scan_not_at_all
     assert lethal <= 0.001 * cells
     for a, b in zip(runs[0.0][4], runs[3.0][4], strict=True):  # the single scans
         assert b.meta["ray_bundles"] == 0
+        assert a.meta["ray_cells"] == b.meta["ray_cells"] > 0
         np.testing.assert_array_equal(a.solid_factor, b.solid_factor)
         np.testing.assert_array_equal(a.observations, b.observations)

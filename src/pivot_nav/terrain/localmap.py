@@ -131,7 +131,8 @@ class LocalMap:
             the layers and cost rules of ``assess_geometry`` plus ``solid_factor``,
             ``observations`` and ``age_s``; ``meta`` holds what ``assess_geometry``'s does plus
             ``keyframes``, ``points_remembered``, ``points_cleared``, ``rays``, ``ray_bundles``
-            (the bundles walked near the sensor), the stages ``rays`` and ``clear`` (which follow
+            (the bundles walked near the sensor), ``ray_cells`` (the cells the walks entered:
+            what the ray stage's time scales with), the stages ``rays`` and ``clear`` (which follow
             ``classify``), and ``stages_cpu_ms`` / ``cpu_ms``: the stages and the whole update in
             CPU time of the calling thread (steadier than wall time on a busy machine).
 
@@ -222,7 +223,7 @@ class LocalMap:
         self._passes *= np.float32(decay)
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
-        pass_bits, hit_bits, seen, n_bundles = raykernels.trace_rays(
+        pass_bits, hit_bits, seen, n_bundles, n_walked = raykernels.trace_rays(
             ray_pts,
             sensor,
             ground,
@@ -321,6 +322,7 @@ class LocalMap:
             rays=int(rays.shape[0]),
             rays_traced=int(ray_pts.shape[0]),
             ray_bundles=int(n_bundles),
+            ray_cells=int(n_walked),
             dt_s=dt,
             dropped_nonfinite=int(dropped),
             dropped_self=n_self,

@@ -352,7 +352,7 @@ def trace_rays(
     need_bits: NDArray[np.bool_],
     bundle_m: float = 0.0,
     bundle_voxel: float = 0.1,
-) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_], int]:
+) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_], int, int]:
     """Trace every return from the sensor through the grid (Amanatides-Woo, cell-exact).
 
     The clearance band of each cell (heights above its ground in (band_lo, band_hi]) is cut
@@ -381,7 +381,8 @@ def trace_rays(
     and each on its own beyond it (see :func:`_walks`); a bundle is used only where every cell
     it crosses has a ground estimate (:func:`_grounded`), and its rays are otherwise walked
     whole. ``hits`` and ``passes`` (H*W*nslices,), cell-major, are incremented in place;
-    ``vtop`` is raised in place. Returns (pass bits, hit bits, observed mask, bundles walked):
+    ``vtop`` is raised in place. Returns (pass bits, hit bits, observed mask, bundles walked,
+    cells walked: every cell a walk entered, the return's own included):
     each mask (H*W,), the clearing slices (``bin_h`` high) crossed by rays (set only where
     ``need_bits``, the cells :func:`clear_mask` reads: see :func:`band_cells`) / holding this
     scan's hits, and the cells any ray reached in their band.
@@ -399,7 +400,7 @@ def trace_rays(
     ci0 = math.floor((sy - origin_y) * inv)
     cj0 = math.floor((sx - origin_x) * inv)
     if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
-        return pass_bits, hit_bits, seen, 0
+        return pass_bits, hit_bits, seen, 0, 0
     # The ground per cell as float32 (exact: a minimum of float32 points; NaN without one), so
     # that the walk's table stays in a core's cache. The band limits are added in float64.
     # A rising ray above its cell's band may still meet ground rising ahead. cap[r] is the
@@ -408,6 +409,9 @@ def trace_rays(
     # cap[floor(d / resolution) - 2] never comes back into a band (every cell it crosses later
     # holds a point farther than d, so its nearest point is farther than d - sqrt(2) cells).
     gnd = np.empty(ncell, dtype=np.float32)
+    # The cells whose band holds a point (a voxel top; every cell clear_mask reads holds one).
+    # Elsewhere each voxel a chord spans counts it, with no top to test and no pass bit to set.
+    occ = np.zeros(ncell, dtype=np.bool_)
     nring = int(math.hypot(height, width)) + 3
     cap = np.full(nring, -np.inf)
     fy = (sy - origin_y) * inv
@@ -419,6 +423,11 @@ def trace_rays(
             c = i * width + j
             gc = ground[c]
             gnd[c] = np.float32(gc)
+            held = need_bits[c]
+            for v in range(c * ns, (c + 1) * ns):
+                if vtop[v] != -np.inf:
+                    held = True
+            occ[c] = held
             if gc == gc:
                 nx = max(0.0, max(j - fx, fx - (j + 1)))
                 r = int(math.sqrt(nx * nx + ny * ny))
@@ -448,6 +457,7 @@ def trace_rays(
                 vtop[c * ns + s] = pz
             hit_bits[c] |= _slice_bits(pz, pz, g + band_lo, inv_bin, nbits)
             seen[c] = True
+            occ[c] = True
     # A ray is split at the cylinder of radius bundle_m round the sensor when its return lies
     # farther than that plus a cell's diagonal (so that neither its cell on the cylinder nor
     # any bundle's is its return's own).
@@ -455,11 +465,11 @@ def trace_rays(
     sensor_t = (sx, sy, sz)
     lattice = (origin_x, origin_y, resolution, height, width, ci0, cj0)
     band = (band_lo, band_hi, inv_bin, nbits, inv_h, ns)
-    arrays = (gnd, cap, vtop, passes, pass_bits, seen, need_bits)
+    arrays = (gnd, cap, vtop, passes, pass_bits, seen, need_bits, occ)
     ends = (pts, weight, end_cell, end_slice)
     if bundle_m <= 0.0 or bundle_voxel <= 0.0:  # no bundles: every ray walked whole
-        _walks(ends, None, None, None, sensor_t, lattice, band, bundle_m, arrays)
-        return pass_bits, hit_bits, seen, 0
+        walked = _walks(ends, None, None, None, sensor_t, lattice, band, bundle_m, arrays)
+        return pass_bits, hit_bits, seen, 0, walked
     # Three kinds of walk: the rays walked whole, from the sensor to their return; the
     # bundles (see _bundles), from the sensor through every cell entered before the cylinder
     # (the last one's chord whole); the split rays, from the cell after the one they cross the
@@ -474,10 +484,10 @@ def trace_rays(
     for k in range(n):
         whole[k] = member[k] < 0 or not grounded[member[k]]
     reached = np.zeros(dirs.shape[0], dtype=np.bool_)
-    _walks(ends, None, None, whole, sensor_t, lattice, band, bundle_m, arrays)
-    _walks(ends, (dirs, grounded, reached), None, None, sensor_t, lattice, band, bundle_m, arrays)
-    _walks(ends, None, (member, reached), None, sensor_t, lattice, band, bundle_m, arrays)
-    return pass_bits, hit_bits, seen, int(grounded.sum())
+    walked = _walks(ends, None, None, whole, sensor_t, lattice, band, bundle_m, arrays)
+    walked += _walks(ends, (dirs, grounded, reached), None, None, sensor_t, lattice, band, bundle_m, arrays)
+    walked += _walks(ends, None, (member, reached), None, sensor_t, lattice, band, bundle_m, arrays)
+    return pass_bits, hit_bits, seen, int(grounded.sum()), walked
 
 
 @njit(cache=True)
@@ -523,7 +533,7 @@ def _walks(
     band: tuple[Any, ...],
     bundle_m: float,
     arrays: tuple[Any, ...],
-) -> None:
+) -> int:
     """The walks of :func:`trace_rays` of one kind (``bundles`` and ``far`` are None or not at
     each call, so that each kind compiles to its own loop): with neither, the rays walked whole
     (those of ``whole``; every ray where it is None), from the sensor to their return; with
@@ -536,14 +546,16 @@ def _walks(
 
     Each cell's chord (clipped at the return) adds its pass-throughs; a walk ends after the
     cell the ray leaves at t >= 1 (t = 1 at the return, or on the cylinder for a bundle), where
-    the ray leaves the band or the grid, or in the return's own cell."""
+    the ray leaves the band or the grid, or in the return's own cell. Returns the cells
+    entered (each walk's cells, the return's own included)."""
     pts, weight, end_cell, end_slice = ends
     sx, sy, sz = sensor
     origin_x, origin_y, resolution, height, width, ci0, cj0 = lattice
     band_lo, band_hi, inv_bin, nbits, inv_h, ns = band
-    gnd, cap, vtop, passes, pass_bits, seen, need_bits = arrays
+    gnd, cap, vtop, passes, pass_bits, seen, need_bits, occ = arrays
     inv = 1.0 / resolution
     c0 = ci0 * width + cj0
+    walked = 0
     n = pts.shape[0]
     if bundles is not None:
         n = bundles[0].shape[0]
@@ -629,6 +641,7 @@ def _walks(
         if dz < 0.0:
             # Descending (nearly every ray in band): the chord runs from za down to zb.
             while c != ce:
+                walked += 1
                 tm = t_mx if t_mx < t_my else t_my
                 t1 = tm if tm < t_clip else t_clip
                 g = np.float64(gnd[c])
@@ -647,15 +660,19 @@ def _walks(
                         seen[c] = True
                         zl = max(zb, lo)
                         zh = min(za, hi)
-                        if need_bits[c]:
-                            pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
                         s0 = _slice_of(zl, lo, inv_h, ns)
                         s1 = _slice_of(zh, lo, inv_h, ns)
                         v0 = c * ns + s0
-                        if zl < vtop[v0] or vtop[v0] == -np.inf:
-                            passes[v0] += wk  # under the voxel's top (or into one holding no point)
-                        for s in range(s0 + 1, s1 + 1):
-                            passes[c * ns + s] += wk
+                        if not occ[c]:  # no point in the band: every voxel spanned counts
+                            passes[v0] += wk
+                        else:
+                            if need_bits[c]:
+                                pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
+                            if zl < vtop[v0] or vtop[v0] == -np.inf:
+                                passes[v0] += wk  # under the voxel's top (or into one holding no point)
+                        if s1 > s0:
+                            for s in range(s0 + 1, s1 + 1):
+                                passes[c * ns + s] += wk
                 if tm >= 1.0:
                     through = True
                     break
@@ -668,6 +685,7 @@ def _walks(
         else:
             level = dz == 0.0
             while c != ce:
+                walked += 1
                 tm = t_mx if t_mx < t_my else t_my
                 t1 = tm if tm < t_clip else t_clip
                 g = np.float64(gnd[c])
@@ -691,15 +709,19 @@ def _walks(
                         seen[c] = True
                         zl = max(zl, lo)
                         zh = min(zh, hi)
-                        if need_bits[c]:
-                            pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
                         s0 = _slice_of(zl, lo, inv_h, ns)
                         s1 = _slice_of(zh, lo, inv_h, ns)
                         v0 = c * ns + s0
-                        if zl < vtop[v0] or vtop[v0] == -np.inf:
+                        if not occ[c]:  # no point in the band: every voxel spanned counts
                             passes[v0] += wk
-                        for s in range(s0 + 1, s1 + 1):
-                            passes[c * ns + s] += wk
+                        else:
+                            if need_bits[c]:
+                                pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
+                            if zl < vtop[v0] or vtop[v0] == -np.inf:
+                                passes[v0] += wk
+                        if s1 > s0:
+                            for s in range(s0 + 1, s1 + 1):
+                                passes[c * ns + s] += wk
                 if tm >= 1.0:
                     through = True
                     break
@@ -715,6 +737,7 @@ def _walks(
             continue  # the walk stopped before the return's cell
         # The return's own cell: the voxels its chord crossed besides the hit's (counted
         # above); for a ground return, those its ray came down through (grass, say).
+        walked += 1
         g = np.float64(gnd[c])
         if g == g:
             lo = g + band_lo
@@ -732,6 +755,7 @@ def _walks(
                     # the lowest voxel's chord counts only under that voxel's top
                     if s != se and (s > s0 or zl < vtop[c * ns + s] or vtop[c * ns + s] == -np.inf):
                         passes[c * ns + s] += wk
+    return walked
 
 
 @njit(cache=True)
