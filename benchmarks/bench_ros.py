@@ -68,16 +68,17 @@ class _Bus:
     def __init__(self, domain: int) -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
 
         from pivot_nav.config import PivotConfig
         from pivot_nav.ros import prepare_transport
+        from pivot_nav.ros.node import single_executor
 
         prepare_transport(PivotConfig())  # the node's transports (the node inherits the profile)
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain)
         self.node = rclpy.create_node("pivot_bench", context=self.ctx)
-        self.ex = MultiThreadedExecutor(num_threads=2, context=self.ctx)
+        # One thread, C++ where rclpy has it: this side's own overhead stays out of the latency.
+        self.ex = single_executor(self.ctx)
         self.ex.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()

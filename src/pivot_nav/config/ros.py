@@ -53,7 +53,13 @@ class RosConfig(Section):
     )
     costmap_every: int = Field(1, ge=1, description="Publish ~/costmap after every n-th scan.")
     executor_threads: int = Field(
-        3, ge=2, description="Threads of the node's executor (the scan tick never shares one with cmd_vel)."
+        1,
+        ge=1,
+        description=(
+            "Threads of the node's executor; the scan tick runs on a thread of its own either way. "
+            "1: rclpy's events executor where the installed rclpy has one, else its single-threaded "
+            "one; more: its multi-threaded executor."
+        ),
     )
     teach_step_m: float = Field(
         0.25, gt=0, description="pivot ros teach: record a point every this many metres."

@@ -1,17 +1,23 @@
 """``pivot ros run``: the PIVOT navigator as the ROS 2 node ``pivot_navigator``.
 
-Callbacks and their groups (one :class:`~rclpy.executors.MultiThreadedExecutor`)::
+Callbacks and threads::
 
-    io group (mutually exclusive)    points -> check the layout, stamp the arrival (freshness)
-                                     odom   -> latest pose
-                                     cmd_vel timer (cmd_rate_hz, steady clock): watchdog, then the
-                                            tracker on the last plan, zero unless NOMINAL and fresh
-                                     ~/pause (std_srvs/SetBool)
-    nav group (mutually exclusive)   points (newest only) -> decode -> Navigator.tick -> cmd_vel,
-                                            ~/costmap, ~/plan, ~/regions, ~/state
-                                     ~/resume (std_srvs/Trigger), taught_path (latched Path)
+    executor (one thread)   points -> check the layout, stamp the arrival (freshness), hand the
+                                      scan to the tick thread (the newest replaces one not taken)
+                            odom   -> latest pose
+                            cmd_vel timer (cmd_rate_hz, steady clock): watchdog, then the tracker
+                                      on the last plan, zero unless NOMINAL and fresh
+                            ~/pause (std_srvs/SetBool)
+                            ~/resume (std_srvs/Trigger), taught_path (latched Path): under the
+                                      navigator's lock, between two ticks
+    tick thread             the newest scan -> decode -> Navigator.tick -> cmd_vel, ~/costmap,
+                                      ~/plan, ~/regions, ~/state
 
-A slow tick therefore never delays the cmd_vel timer or the watchdog. The watchdog runs on the
+A slow tick therefore never delays the cmd_vel timer or the watchdog (only a resume or a new
+taught path waits for the tick in progress, once). The executor is rclpy's C++ events executor
+where the installed rclpy has one (``rclpy.experimental``; otherwise its single-threaded
+executor): a Python executor spinning several threads costs a fifth to a half of a core on its
+own and holds the interpreter lock the tick needs. The watchdog runs on the
 steady clock, so it also fires when ``/clock`` stops; it zeroes cmd_vel with an event when the
 last scan or odometry arrived more than ``stale_after_s`` ago or ROS time jumped back, and lets
 the robot go again when fresh data arrives. Under ``use_sim_time`` nothing runs before the first
@@ -35,10 +41,9 @@ import rclpy
 from nav_msgs.msg import OccupancyGrid, Odometry
 from nav_msgs.msg import Path as PathMsg
 from numpy.typing import NDArray
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
@@ -163,8 +168,12 @@ class PivotNode(Node):
         self._said: set[str] = set()
         self.nav: Navigator | None = None
 
-        self._io = MutuallyExclusiveCallbackGroup()
-        self._nav_group = MutuallyExclusiveCallbackGroup()
+        # The tick thread: the newest scan not yet taken, the navigator's lock (a tick, a resume
+        # and a new taught path never overlap) and the thread's stop flag.
+        self._scan_cv = threading.Condition()
+        self._pending: PointCloud2 | None = None
+        self._closing = False
+        self._nav_lock = threading.Lock()
         latched = QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
@@ -177,29 +186,52 @@ class PivotNode(Node):
         self.state_pub = self.create_publisher(String, "~/state", latched)
         self.events_pub = self.create_publisher(String, "~/events", QoSProfile(depth=100))
 
-        # Two subscriptions to the scans: the io one stamps arrivals (the watchdog's freshness) and
-        # reports malformed messages even while a tick runs; the nav one ticks on the newest scan.
-        self.create_subscription(
-            PointCloud2, rc.points_topic, self._on_points, qos_profile_sensor_data, callback_group=self._io
-        )
-        newest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.create_subscription(
-            PointCloud2, rc.points_topic, self._tick, newest, callback_group=self._nav_group
-        )
-        self.create_subscription(
-            Odometry, rc.odom_topic, self._on_odom, qos_profile_sensor_data, callback_group=self._io
-        )
-        self.create_service(Trigger, "~/resume", self._on_resume, callback_group=self._nav_group)
-        self.create_service(SetBool, "~/pause", self._on_pause, callback_group=self._io)
+        # One subscription to the scans: it stamps arrivals (the watchdog's freshness), reports
+        # malformed messages even while a tick runs, and hands the newest scan to the tick thread.
+        self.create_subscription(PointCloud2, rc.points_topic, self._on_points, qos_profile_sensor_data)
+        self.create_subscription(Odometry, rc.odom_topic, self._on_odom, qos_profile_sensor_data)
+        self.create_service(Trigger, "~/resume", self._on_resume)
+        self.create_service(SetBool, "~/pause", self._on_pause)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / self.cmd_rate_hz, self._on_timer, callback_group=self._io, clock=steady)
+        self.create_timer(1.0 / self.cmd_rate_hz, self._on_timer, clock=steady)
         if path is not None:
             self._set_path(path, source="file")
         else:
-            self.create_subscription(
-                PathMsg, rc.taught_path_topic, self._on_taught_path, latched, callback_group=self._nav_group
-            )
+            self.create_subscription(PathMsg, rc.taught_path_topic, self._on_taught_path, latched)
         self._publish_state("no-taught-path" if self.nav is None else NavState.NOMINAL.value)
+        self._ticker = threading.Thread(target=self._tick_loop, name="pivot-tick", daemon=True)
+        self._ticker.start()
+
+    def destroy_node(self) -> None:
+        """Stop the tick thread (after the tick in progress), then destroy the node."""
+        self.stop_ticking()
+        super().destroy_node()
+
+    def stop_ticking(self) -> None:
+        """Let the tick in progress finish and the tick thread end; scans after it are not ticked."""
+        with self._scan_cv:
+            self._closing = True
+            self._pending = None
+            self._scan_cv.notify_all()
+        if self._ticker.is_alive() and threading.current_thread() is not self._ticker:
+            self._ticker.join(timeout=10.0)
+
+    def _tick_loop(self) -> None:
+        while True:
+            with self._scan_cv:
+                while self._pending is None and not self._closing:
+                    self._scan_cv.wait()
+                if self._closing:
+                    return
+                msg, self._pending = self._pending, None
+            with self._nav_lock:
+                try:
+                    self._tick(msg)
+                except Exception as exc:  # never a dead tick thread behind a live cmd_vel timer
+                    with self._lock:
+                        self._sh.plan = None
+                    self.publish_cmd(0.0, 0.0)
+                    self.emit("tick-failed", error=f"{type(exc).__name__}: {exc}")
 
     # ------------------------------------------------------------------ events
     def now_s(self) -> float:
@@ -255,6 +287,10 @@ class PivotNode(Node):
             at -= age_s
         with self._lock:
             self._sh.scan_at = max(at, self._sh.scan_at) if self._sh.scan_at is not None else at
+        with self._scan_cv:
+            if not self._closing:
+                self._pending = msg  # a scan not taken yet is replaced: the tick runs on the newest
+                self._scan_cv.notify()
 
     def _on_odom(self, msg: Odometry) -> None:
         pose6 = odom_pose(msg)
@@ -360,9 +396,14 @@ class PivotNode(Node):
         except PivotError as exc:
             self.emit("bad-taught-path", error=f"{type(exc).__name__}: {exc}")
             return
-        self._set_path(path, source="topic")
+        with self._nav_lock:
+            self._set_path(path, source="topic")
 
     def _on_resume(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        with self._nav_lock:
+            return self._resume(resp)
+
+    def _resume(self, resp: Trigger.Response) -> Trigger.Response:
         nav = self.nav
         with self._lock:
             pose6 = self._sh.pose6
@@ -439,8 +480,13 @@ class PivotNode(Node):
 
 
 def spin_until_stopped(node: Node, *, threads: int, stop: threading.Event, context: Any = None) -> None:
-    """Spin ``node`` on a multi-threaded executor until ``stop`` is set or the context shuts down."""
-    executor = MultiThreadedExecutor(num_threads=threads, context=context)
+    """Spin ``node`` until ``stop`` is set or the context shuts down: on one thread (rclpy's
+    events executor where it has one, else its single-threaded executor) when ``threads`` is 1,
+    else on a multi-threaded executor of ``threads`` threads."""
+    if threads == 1:
+        executor = single_executor(context)
+    else:
+        executor = MultiThreadedExecutor(num_threads=threads, context=context)
     executor.add_node(node)
     try:
         while not stop.is_set() and rclpy.ok(context=context):
@@ -450,6 +496,16 @@ def spin_until_stopped(node: Node, *, threads: int, stop: threading.Event, conte
     finally:
         executor.remove_node(node)  # no callback is dispatched to a node being destroyed
         executor.shutdown(timeout_sec=1.0)
+
+
+def single_executor(context: Any = None) -> Any:
+    """rclpy's events executor (C++, ``rclpy.experimental``) where the installed rclpy has it,
+    else its single-threaded executor."""
+    try:
+        from rclpy.experimental import EventsExecutor  # type: ignore[attr-defined]
+    except ImportError:  # rclpy before Kilted
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
 
 
 def run_node(
@@ -478,8 +534,8 @@ def run_node(
     stop = stop or threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    # The executor's threads share the GIL: a 1 ms switch interval (default 5 ms) lets a scan's
-    # tick start while the timer or odometry thread runs Python.
+    # The executor's thread and the tick thread share the GIL: a 1 ms switch interval (default
+    # 5 ms) lets a scan's tick go on while the timer or an odometry callback runs Python.
     sys.setswitchinterval(0.001)
     prepare_transport(cfg, profile_dir=None if events_path is None else events_path.parent)
     rclpy.init(args=["pivot", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
@@ -487,7 +543,8 @@ def run_node(
     node: PivotNode | None = None
     try:
         node = PivotNode(cfg, path=path, assessor=assessor, events_file=fh)
-        spin_until_stopped(node, threads=cfg.ros.executor_threads, stop=stop)
+        spin_until_stopped(node, threads=cfg.ros.executor_threads, stop=stop)  # the tick has its own
+        node.stop_ticking()
         node.publish_cmd(0.0, 0.0)
         node.emit("shutdown")
     finally:
