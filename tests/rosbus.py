@@ -52,22 +52,23 @@ class Recorded:
 
 
 class Bus:
-    """A test node on its own domain, spun by a multi-threaded executor in a thread."""
+    """A test node on its own domain, spun by one executor thread (see ``single_executor``)."""
 
     def __init__(self, domain: int, name: str = "pivot_test") -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
 
         self.domain = domain
         from pivot_nav.config import PivotConfig
         from pivot_nav.ros import prepare_transport
+        from pivot_nav.ros.node import single_executor
 
         prepare_transport(PivotConfig())  # the node's transports; subprocesses started later inherit them
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)
-        self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
+        # One thread, C++ where rclpy has it: the test side leaves the cores to the process under test.
+        self.executor = single_executor(self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
