@@ -122,7 +122,7 @@ class _Shared:
 
 
 class PivotNode(Node):
-    """The navigator node. See the module docstring for topics, services and groups.
+    """The navigator node. See the module docstring for topics, services and threads.
 
     Args:
         cfg: configuration (``ros`` section for topics and the watchdog; the rest for the navigator).
