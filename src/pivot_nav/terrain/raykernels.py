@@ -670,9 +670,8 @@ def _walks(
                                 pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
                             if zl < vtop[v0] or vtop[v0] == -np.inf:
                                 passes[v0] += wk  # under the voxel's top (or into one holding no point)
-                        if s1 > s0:
-                            for s in range(s0 + 1, s1 + 1):
-                                passes[c * ns + s] += wk
+                        for s in range(s0 + 1, s1 + 1):
+                            passes[c * ns + s] += wk
                 if tm >= 1.0:
                     through = True
                     break
@@ -719,9 +718,8 @@ def _walks(
                                 pass_bits[c] |= _slice_bits(zl, zh, lo, inv_bin, nbits)
                             if zl < vtop[v0] or vtop[v0] == -np.inf:
                                 passes[v0] += wk
-                        if s1 > s0:
-                            for s in range(s0 + 1, s1 + 1):
-                                passes[c * ns + s] += wk
+                        for s in range(s0 + 1, s1 + 1):
+                            passes[c * ns + s] += wk
                 if tm >= 1.0:
                     through = True
                     break
