@@ -227,7 +227,7 @@ class PivotNode(Node):
             with self._nav_lock:
                 try:
                     self._tick(msg)
-                except Exception as exc:  # never a dead tick thread behind a live cmd_vel timer
+                except Exception as exc:  # a bad scan or a bug holds the robot, never kills the thread
                     with self._lock:
                         self._sh.plan = None
                     self.publish_cmd(0.0, 0.0)
@@ -442,14 +442,8 @@ class PivotNode(Node):
         if paused or nav.state in (NavState.INTERVENTION, NavState.DONE):
             return
         pose = (float(pose6[0]), float(pose6[1]), float(pose6[5]))
-        try:
-            step = nav.tick(cloud, pose, sensor_pose(pose6, self._mount))  # t: the navigator's clock
-        except Exception as exc:  # a bad scan or a bug must hold the robot, never kill the node
-            with self._lock:
-                self._sh.plan = None
-            self.publish_cmd(0.0, 0.0)
-            self.emit("tick-failed", error=f"{type(exc).__name__}: {exc}")
-            return
+        # t: the navigator's clock; a tick that raises is held by _tick_loop
+        step = nav.tick(cloud, pose, sensor_pose(pose6, self._mount))
         self._ticks += 1
         moving = step.state is NavState.NOMINAL and step.plan is not None
         with self._lock:
