@@ -126,10 +126,14 @@ def _floor_keys(cloud: Any, pose: Any, cfg: Any) -> tuple[np.ndarray, int]:
 
 def _bare_walk_kernel() -> Any:
     """The bare walk (compiled on first use): every return's cell-exact 2-D walk from the sensor
-    to it or to the grid's edge, reading one float32 per cell; returns (cells, checksum)."""
+    to it or to the grid's edge, with the tracer's own set-up and step
+    (``raykernels._dda_start`` / ``_dda_step``), reading one float32 per cell; returns (cells,
+    checksum)."""
     import math
 
     from numba import njit
+
+    from pivot_nav.terrain.raykernels import _dda_start, _dda_step
 
     @njit(cache=False)
     def walk(
@@ -141,34 +145,20 @@ def _bare_walk_kernel() -> Any:
         cells = 0
         acc = 0.0
         for k in range(pts.shape[0]):
-            dx = pts[k, 0] - sx
-            dy = pts[k, 1] - sy
-            step_j = 1 if dx > 0 else -1
-            step_c = w if dy > 0 else -w
-            t_dx = res / abs(dx) if dx != 0 else np.inf
-            t_dy = res / abs(dy) if dy != 0 else np.inf
-            t_mx = (ox + (cj0 + (1 if dx > 0 else 0)) * res - sx) / dx if dx != 0 else np.inf
-            t_my = (oy + (ci0 + (1 if dy > 0 else 0)) * res - sy) / dy if dy != 0 else np.inf
-            left_j = (w - 1 - cj0) if dx > 0 else cj0
-            left_i = (h - 1 - ci0) if dy > 0 else ci0
-            c = ci0 * w + cj0
+            ci, cj, c = ci0, cj0, ci0 * w + cj0
+            step_j, step_i, step_c, t_dx, t_dy, t_mx, t_my = _dda_start(
+                pts[k, 0] - sx, pts[k, 1] - sy, ci, cj, sx, sy, ox, oy, res, w
+            )
             while True:
                 acc += table[c]
                 cells += 1
                 if min(t_mx, t_my) >= 1.0:
                     break
-                if t_mx < t_my:
-                    if left_j == 0:
-                        break
-                    left_j -= 1
-                    c += step_j
-                    t_mx += t_dx
-                else:
-                    if left_i == 0:
-                        break
-                    left_i -= 1
-                    c += step_c
-                    t_my += t_dy
+                inside, c, ci, cj, t_mx, t_my = _dda_step(
+                    c, ci, cj, t_mx, t_my, t_dx, t_dy, step_j, step_i, step_c, h, w
+                )
+                if not inside:
+                    break
         return cells, acc
 
     return walk
