@@ -383,3 +383,30 @@ def test_ray_bundles_change_the_fused_map_by_little_and_a_single_scan_not_at_all
         assert a.meta["ray_cells"] == b.meta["ray_cells"] > 0
         np.testing.assert_array_equal(a.solid_factor, b.solid_factor)
         np.testing.assert_array_equal(a.observations, b.observations)
+
+
+@pytest.mark.parametrize("far", [False, True])
+def test_voxel_centroids_merge_each_voxel_in_order_of_first_appearance(far: bool) -> None:
+    """The ray and keyframe voxels: every voxel's centroid and count, numbered as first met,
+    with the packed hash table (a scan's extent) and the wide one (a box of voxels too big to
+    pack: a point 100 km out at a 1 cm voxel)."""
+    from pivot_nav.terrain import raykernels
+
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(-20.0, 20.0, (5000, 3)).astype(np.float32)
+    pts = np.concatenate([pts, pts[:2000] + np.float32(0.001)])  # shared voxels, mostly
+    voxel = 0.01 if far else 0.5
+    if far:
+        pts[0, 0] = np.float32(1.0e5)
+    out, weight = raykernels.voxel_centroids(pts, voxel)
+    keys = np.floor(pts.astype(np.float64) * (1.0 / voxel)).astype(np.int64)
+    _, first, inverse, counts = np.unique(
+        keys, axis=0, return_index=True, return_inverse=True, return_counts=True
+    )
+    order = np.argsort(first)  # voxels in order of first appearance
+    sums = np.zeros((counts.shape[0], 3))
+    np.add.at(sums, inverse.reshape(-1), pts.astype(np.float64))
+    assert out.shape == (counts.shape[0], 3)
+    assert 2000 < out.shape[0] < pts.shape[0]
+    np.testing.assert_array_equal(weight, counts[order].astype(np.float32))
+    np.testing.assert_allclose(out, (sums / counts[:, None])[order], rtol=0, atol=1e-4)

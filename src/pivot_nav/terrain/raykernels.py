@@ -50,6 +50,7 @@ __all__ = [
 ]
 
 MAX_BITS = 32
+_SLOT_BITS = 24  # a packed voxel-table entry: the key above these bits, the slot in them
 
 
 @njit(cache=True)
@@ -107,38 +108,68 @@ def prefilter(
 @njit(cache=True)
 def _voxel_slots(pts: NDArray[np.float32], voxel: float) -> tuple[NDArray[np.int64], int]:
     """The voxel (``voxel``-edged cube) of each point as a slot 0..K-1, numbered in order of
-    first appearance (an open-addressing hash, O(N)), and K."""
+    first appearance (an open-addressing hash, O(N)), and K.
+
+    Each voxel's key is its index in the box of voxels the points span. Where that box has
+    fewer than 2**39 voxels and there are fewer than 2**24 points (a scan at any voxel edge a
+    map uses), a table entry is one int64, the key and the slot packed: half the table of a
+    (key, slot) pair, which is what a probe's cache misses scale with. Otherwise the entries
+    are pairs and the key packs 21 bits an axis (voxel indices within 2**20 of 0)."""
     n = pts.shape[0]
     slot = np.empty(n, dtype=np.int64)
+    keys = np.empty(n, dtype=np.int64)
+    inv = 1.0 / voxel
+    lo = np.full(3, np.iinfo(np.int64).max, dtype=np.int64)
+    hi = np.full(3, np.iinfo(np.int64).min, dtype=np.int64)
+    for k in range(n):
+        for a in range(3):
+            q = np.int64(math.floor(np.float64(pts[k, a]) * inv))
+            lo[a] = min(lo[a], q)
+            hi[a] = max(hi[a], q)
+    ny = hi[1] - lo[1] + 1
+    nz = hi[2] - lo[2] + 1
+    span = float(hi[0] - lo[0] + 1) * float(ny) * float(nz)
+    packed = n > 0 and span < 2.0 ** (63 - _SLOT_BITS) and n < (1 << _SLOT_BITS)
+    off = 1 << 20
+    for k in range(n):
+        ix = np.int64(math.floor(np.float64(pts[k, 0]) * inv))
+        iy = np.int64(math.floor(np.float64(pts[k, 1]) * inv))
+        iz = np.int64(math.floor(np.float64(pts[k, 2]) * inv))
+        if packed:
+            keys[k] = ((ix - lo[0]) * ny + (iy - lo[1])) * nz + (iz - lo[2])
+        else:
+            keys[k] = ((ix + off) << 42) | ((iy + off) << 21) | (iz + off)
     size = 1
     while size < n + n // 2:  # load factor under 2/3 even if every point is its own voxel
         size *= 2
     mask = size - 1
-    # Open addressing; each entry is (key, slot) side by side, so a probe touches one cache line.
-    table = np.full(2 * size, -1, dtype=np.int64)
-    inv = 1.0 / voxel
+    wide = 1 if packed else 2  # int64 words an entry
+    table = np.full(wide * size, -1, dtype=np.int64)
+    slot_mask = (np.int64(1) << _SLOT_BITS) - 1
     used = 0
-    off = 1 << 20
     last_key = np.int64(-1)
-    last_slot = 0
+    last_slot = np.int64(0)
     for k in range(n):
-        ix = np.int64(math.floor(np.float64(pts[k, 0]) * inv)) + off
-        iy = np.int64(math.floor(np.float64(pts[k, 1]) * inv)) + off
-        iz = np.int64(math.floor(np.float64(pts[k, 2]) * inv)) + off
-        key = (ix << 42) | (iy << 21) | iz
+        key = keys[k]
         if key != last_key:  # neighbours in a scan line often share a voxel: no probe
-            h = (key * np.int64(-7046029254386353131)) >> np.int64(20)
-            h = h & mask
+            h = ((key * np.int64(-7046029254386353131)) >> np.int64(20)) & mask
             while True:
-                kh = table[2 * h]
-                if kh == key:
-                    last_slot = table[2 * h + 1]
-                    break
-                if kh < 0:
-                    table[2 * h] = key
-                    table[2 * h + 1] = used
-                    last_slot = used
+                e = table[wide * h]
+                if e < 0:
+                    if packed:
+                        table[h] = (key << _SLOT_BITS) | used
+                    else:
+                        table[2 * h] = key
+                        table[2 * h + 1] = used
+                    last_slot = np.int64(used)
                     used += 1
+                    break
+                if packed:
+                    if (e >> _SLOT_BITS) == key:
+                        last_slot = e & slot_mask
+                        break
+                elif e == key:
+                    last_slot = table[2 * h + 1]
                     break
                 h = (h + 1) & mask
             last_key = key
