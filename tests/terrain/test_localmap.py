@@ -410,3 +410,53 @@ def test_voxel_centroids_merge_each_voxel_in_order_of_first_appearance(far: bool
     assert 2000 < out.shape[0] < pts.shape[0]
     np.testing.assert_array_equal(weight, counts[order].astype(np.float32))
     np.testing.assert_allclose(out, (sums / counts[:, None])[order], rtol=0, atol=1e-4)
+
+
+# ----------------------------------------------------------------------------- ray threads
+def test_the_ray_walks_give_the_same_map_on_any_number_of_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    """geometry.ray_threads: each thread sums its share of the rays' pass-throughs apart (whole
+    numbers, so exactly) and the sums are added once, so a drive with bundles gives every layer
+    of every map bit for bit on 1 and on 3 threads (numba's count raised to 3 here, so the
+    walks split three ways even where the test worker runs one numba thread)."""
+    import dataclasses
+
+    import numba
+
+    from pivot_nav.costmap import Costmap
+
+    stops = np.arange(6.0, 9.1, 1.0)
+    real = numba.get_num_threads
+    monkeypatch.setattr(numba, "get_num_threads", lambda: max(3, real()))
+    runs = {}
+    for threads in (1, 3):
+        cfg = PivotConfig()
+        cfg.geometry.ray_threads = threads
+        runs[threads] = _drive("brush", stops, cfg=cfg)[3]
+    layers = [
+        f.name
+        for f in dataclasses.fields(Costmap)
+        if f.name not in ("origin", "resolution", "frame_id", "meta")
+    ]
+    for (a, _), (b, _) in zip(runs[1], runs[3], strict=True):
+        assert (a.meta["ray_threads"], b.meta["ray_threads"]) == (1, 3)
+        assert (
+            a.meta["ray_cells"] == b.meta["ray_cells"] > 0 and a.meta["ray_bundles"] == b.meta["ray_bundles"]
+        )
+        for name in layers:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert np.nanmax(runs[3][-1][0].observations) > 1.0
+
+
+def test_one_map_at_a_time_walks_on_several_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    import numba
+
+    from pivot_nav.terrain import localmap
+
+    monkeypatch.setattr(numba, "get_num_threads", lambda: 4)
+    assert localmap._ray_threads(1) == 1
+    assert localmap._ray_threads(0) == 4  # numba's count, and the walks' lock is now held
+    assert localmap._ray_threads(2) == 1  # another map meanwhile: one thread, the same map
+    localmap._PARALLEL.release()
+    assert localmap._ray_threads(8) == 4  # capped at numba's count
+    localmap._PARALLEL.release()
+    assert not localmap._PARALLEL.locked()

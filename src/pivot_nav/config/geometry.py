@@ -146,6 +146,15 @@ class GeometryConfig(Section):
             "made where every ray passes; 0 (or ray_voxel 0) walks each ray whole."
         ),
     )
+    ray_threads: int = Field(
+        1,
+        ge=0,
+        description=(
+            "Threads the ray walks of a local-map update run on (0: numba's thread count). "
+            "The maps are the same, bit for bit, on any number: each thread sums its rays' "
+            "pass-throughs apart, exactly (whole-number weights), and the sums are added once."
+        ),
+    )
 
     @field_validator("self_crop")
     @classmethod

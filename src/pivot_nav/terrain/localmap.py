@@ -38,6 +38,7 @@ rays alone.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -223,23 +224,29 @@ class LocalMap:
         self._passes *= np.float32(decay)
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
-        pass_bits, hit_bits, seen, n_bundles, n_walked = raykernels.trace_rays(
-            ray_pts,
-            sensor,
-            ground,
-            *args,
-            band_lo,
-            band_hi,
-            bin_h,
-            grid.resolution,
-            vtop,
-            self._hits,
-            self._passes,
-            ray_w,
-            need_bits,
-            cfg.ray_bundle_m,
-            cfg.ray_voxel,  # the bundles' voxel: none where ray_voxel is 0
-        )
+        threads = _ray_threads(cfg.ray_threads)
+        try:
+            pass_bits, hit_bits, seen, n_bundles, n_walked = raykernels.trace_rays_threaded(
+                ray_pts,
+                sensor,
+                ground,
+                *args,
+                band_lo,
+                band_hi,
+                bin_h,
+                grid.resolution,
+                vtop,
+                self._hits,
+                self._passes,
+                ray_w,
+                need_bits,
+                cfg.ray_bundle_m,
+                cfg.ray_voxel,  # the bundles' voxel: none where ray_voxel is 0
+                threads,
+            )
+        finally:
+            if threads > 1:
+                _PARALLEL.release()
         t5 = clock()
         n_cleared = 0
         if old.shape[0]:
@@ -323,6 +330,7 @@ class LocalMap:
             rays_traced=int(ray_pts.shape[0]),
             ray_bundles=int(n_bundles),
             ray_cells=int(n_walked),
+            ray_threads=threads,
             dt_s=dt,
             dropped_nonfinite=int(dropped),
             dropped_self=n_self,
@@ -545,6 +553,27 @@ def single_scan_map(
 
 _IDENTITY = np.eye(4)
 _STAGES = ("setup", "bin", "ground", "classify", "rays", "clear", "planes", "fuse", "costmap")
+
+
+# One local map at a time walks its rays on several threads: numba's workqueue threading layer
+# (where neither OpenMP nor TBB loads) must not be entered from two threads at once. Another map
+# updating meanwhile walks on one thread, which gives the same map.
+_PARALLEL = threading.Lock()
+
+
+def _ray_threads(wanted: int) -> int:
+    """The threads this update's ray walks run on: ``wanted`` (0: numba's count), capped at
+    numba's count, and 1 while another map's walks run on several. Where it returns more than
+    1 it holds ``_PARALLEL``, which the caller releases when the walks end."""
+    if wanted == 1:
+        return 1
+    import numba
+
+    n = int(numba.get_num_threads())
+    n = n if wanted == 0 else min(int(wanted), n)
+    if n <= 1 or not _PARALLEL.acquire(blocking=False):
+        return 1
+    return n
 
 
 def _clock() -> tuple[float, float]:

@@ -23,7 +23,7 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
 # Shared with kernels.bin_scan (numba inlines them). A change there does not invalidate this
@@ -46,10 +46,12 @@ __all__ = [
     "ray_layers",
     "select_rows",
     "trace_rays",
+    "trace_rays_threaded",
     "voxel_centroids",
 ]
 
 MAX_BITS = 32
+_BLOCK = 64  # rays a thread walks in a row (neighbours in a scan share cells)
 _SLOT_BITS = 24  # a packed voxel-table entry: the key above these bits, the slot in them
 
 
@@ -412,12 +414,172 @@ def trace_rays(
     and each on its own beyond it (see :func:`_walks`); a bundle is used only where every cell
     it crosses has a ground estimate (:func:`_grounded`), and its rays are otherwise walked
     whole. ``hits`` and ``passes`` (H*W*nslices,), cell-major, are incremented in place;
-    ``vtop`` is raised in place. Returns (pass bits, hit bits, observed mask, bundles walked,
-    cells walked: every cell a walk entered, the return's own included):
+    ``vtop`` is raised in place. The scan's pass-throughs are summed apart and added to
+    ``passes`` once per voxel: with whole-number weights (counts, as the map's are) those sums
+    are exact, so :func:`trace_rays_threaded`, whose threads each sum their share apart, gives
+    the same counters bit for bit. Returns (pass bits, hit bits,
+    observed mask, bundles walked, cells walked: every cell a walk entered, the return's own
+    included):
     each mask (H*W,), the clearing slices (``bin_h`` high) crossed by rays (set only where
     ``need_bits``, the cells :func:`clear_mask` reads: see :func:`band_cells`) / holding this
     scan's hits, and the cells any ray reached in their band.
     """
+    ncell = height * width
+    if not _sensor_inside(sensor, origin_x, origin_y, resolution, height, width):
+        return np.zeros(ncell, np.uint32), np.zeros(ncell, np.uint32), np.zeros(ncell, np.bool_), 0, 0
+    scan = _trace_setup(
+        pts,
+        sensor,
+        ground,
+        origin_x,
+        origin_y,
+        resolution,
+        height,
+        width,
+        band_lo,
+        band_hi,
+        bin_h,
+        solid_h,
+        vtop,
+        hits,
+        weight,
+        need_bits,
+        bundle_m,
+        bundle_voxel,
+        1,
+    )
+    pass_bits, hit_bits, seen, ends, walks, sensor_t, lattice, band, shared, bufs = scan
+    whole, bundles, far = walks
+    gnd, cap, vtop_, need, occ = shared
+    arrays = (gnd, cap, vtop_, bufs[0][0], pass_bits, seen, need, occ)
+    part = (np.int64(0), np.int64(1))  # the parallel walks' types: one compile serves both
+    walked = _walks(ends, None, None, whole, sensor_t, lattice, band, bundle_m, arrays, part)
+    walked += _walks(ends, bundles, None, None, sensor_t, lattice, band, bundle_m, arrays, part)
+    walked += _walks(ends, None, far, None, sensor_t, lattice, band, bundle_m, arrays, part)
+    _add_scan(passes, pass_bits, seen, bufs)
+    return pass_bits, hit_bits, seen, int(bundles[1].sum()), walked
+
+
+def trace_rays_threaded(
+    pts: NDArray[np.float32],
+    sensor: NDArray[np.float64],
+    ground: NDArray[np.float64],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    height: int,
+    width: int,
+    band_lo: float,
+    band_hi: float,
+    bin_h: float,
+    solid_h: float,
+    vtop: NDArray[np.float32],
+    hits: NDArray[np.float32],
+    passes: NDArray[np.float32],
+    weight: NDArray[np.float32],
+    need_bits: NDArray[np.bool_],
+    bundle_m: float = 0.0,
+    bundle_voxel: float = 0.1,
+    threads: int = 2,
+) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray[np.bool_], int, int]:
+    """:func:`trace_rays` with the walks on ``threads`` threads (a numba ``prange``; one
+    thread: :func:`trace_rays` itself). Each thread walks every ``threads``-th block of
+    :data:`_BLOCK` rays (bundles) into pass-through sums of its own, which are then added once
+    per voxel, so the result is the same as :func:`trace_rays`'s, bit for bit. The parallel
+    kernel compiles on the first call (not with :func:`trace_rays`), and numba's threading
+    layer must not be entered from two Python threads at once (the caller serialises)."""
+    if threads <= 1:
+        return trace_rays(
+            pts,
+            sensor,
+            ground,
+            origin_x,
+            origin_y,
+            resolution,
+            height,
+            width,
+            band_lo,
+            band_hi,
+            bin_h,
+            solid_h,
+            vtop,
+            hits,
+            passes,
+            weight,
+            need_bits,
+            bundle_m,
+            bundle_voxel,
+        )
+    ncell = height * width
+    if not _sensor_inside(sensor, origin_x, origin_y, resolution, height, width):
+        return np.zeros(ncell, np.uint32), np.zeros(ncell, np.uint32), np.zeros(ncell, np.bool_), 0, 0
+    scan = _trace_setup(
+        pts,
+        sensor,
+        ground,
+        origin_x,
+        origin_y,
+        resolution,
+        height,
+        width,
+        band_lo,
+        band_hi,
+        bin_h,
+        solid_h,
+        vtop,
+        hits,
+        weight,
+        need_bits,
+        bundle_m,
+        bundle_voxel,
+        threads,
+    )
+    pass_bits, hit_bits, seen, ends, walks, sensor_t, lattice, band, shared, bufs = scan
+    # The bundles' walks set the flags the split rays' read: one parallel pass per kind.
+    walked = 0
+    for kind in range(3):
+        walked += _walks_parallel(kind, ends, walks, sensor_t, lattice, band, bundle_m, shared, bufs)
+    _add_scan(passes, pass_bits, seen, bufs)
+    return pass_bits, hit_bits, seen, int(walks[1][1].sum()), walked
+
+
+@njit(cache=True)
+def _sensor_inside(
+    sensor: NDArray[np.float64], origin_x: float, origin_y: float, resolution: float, height: int, width: int
+) -> bool:
+    """Whether the sensor lies over the grid (no ray is traced otherwise)."""
+    inv = 1.0 / resolution
+    ci0 = math.floor((sensor[1] - origin_y) * inv)
+    cj0 = math.floor((sensor[0] - origin_x) * inv)
+    return not (ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _trace_setup(
+    pts: NDArray[np.float32],
+    sensor: NDArray[np.float64],
+    ground: NDArray[np.float64],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    height: int,
+    width: int,
+    band_lo: float,
+    band_hi: float,
+    bin_h: float,
+    solid_h: float,
+    vtop: NDArray[np.float32],
+    hits: NDArray[np.float32],
+    weight: NDArray[np.float32],
+    need_bits: NDArray[np.bool_],
+    bundle_m: float,
+    bundle_voxel: float,
+    threads: int,
+) -> tuple[Any, ...]:
+    """What the walks of :func:`trace_rays` start from (the sensor lies over the grid): the
+    float32 ground and the band tops' caps, this scan's hits (added to ``hits`` and ``vtop``
+    here), each return's cell and slice, the bundles and which rays are walked whole, and
+    zeroed pass-through sums for ``threads`` threads."""
     ncell = height * width
     nbits = _nbits(band_lo, band_hi, bin_h)
     ns = _nbits(band_lo, band_hi, solid_h)
@@ -430,8 +592,6 @@ def trace_rays(
     sx, sy, sz = sensor[0], sensor[1], sensor[2]
     ci0 = math.floor((sy - origin_y) * inv)
     cj0 = math.floor((sx - origin_x) * inv)
-    if ci0 < 0 or cj0 < 0 or ci0 >= height or cj0 >= width:
-        return pass_bits, hit_bits, seen, 0, 0
     # The ground per cell as float32 (exact: a minimum of float32 points; NaN without one), so
     # that the walk's table stays in a core's cache. The band limits are added in float64.
     # A rising ray above its cell's band may still meet ground rising ahead. cap[r] is the
@@ -496,11 +656,15 @@ def trace_rays(
     sensor_t = (sx, sy, sz)
     lattice = (origin_x, origin_y, resolution, height, width, ci0, cj0)
     band = (band_lo, band_hi, inv_bin, nbits, inv_h, ns)
-    arrays = (gnd, cap, vtop, passes, pass_bits, seen, need_bits, occ)
+    # This scan's pass-throughs, per thread; the pass bits and the observed mask per thread
+    # too where there are several (one thread writes the outputs themselves).
+    nt = max(1, threads)
+    scan_pass = np.zeros((nt, ncell * ns), dtype=np.float32)
+    scan_bits = np.zeros((nt if nt > 1 else 0, ncell), dtype=np.uint32)
+    scan_seen = np.zeros((nt if nt > 1 else 0, ncell), dtype=np.bool_)
+    shared = (gnd, cap, vtop, need_bits, occ)
+    bufs = (scan_pass, scan_bits, scan_seen)
     ends = (pts, weight, end_cell, end_slice)
-    if bundle_m <= 0.0 or bundle_voxel <= 0.0:  # no bundles: every ray walked whole
-        walked = _walks(ends, None, None, None, sensor_t, lattice, band, bundle_m, arrays)
-        return pass_bits, hit_bits, seen, 0, walked
     # Three kinds of walk: the rays walked whole, from the sensor to their return; the
     # bundles (see _bundles), from the sensor through every cell entered before the cylinder
     # (the last one's chord whole); the split rays, from the cell after the one they cross the
@@ -509,16 +673,75 @@ def trace_rays(
     # one met, which differs from ray to ray); the rays of the others are walked whole. A
     # split ray's own part is walked only where its bundle reached the cylinder (a bundle that
     # met the ground or rose clear of every band stops its rays there, as each would).
-    dirs, member = _bundles(pts, weight, sx, sy, sz, bundle_m, split_m, bundle_voxel)
+    # Without bundles every ray is walked whole.
+    if bundle_m > 0.0 and bundle_voxel > 0.0:
+        dirs, member = _bundles(pts, weight, sx, sy, sz, bundle_m, split_m, bundle_voxel)
+    else:
+        dirs = np.empty((0, 4), dtype=np.float64)
+        member = np.full(n, -1, dtype=np.int64)
     grounded = _grounded(dirs, gnd, sensor_t, lattice)
     whole = np.empty(n, dtype=np.bool_)
     for k in range(n):
         whole[k] = member[k] < 0 or not grounded[member[k]]
     reached = np.zeros(dirs.shape[0], dtype=np.bool_)
-    walked = _walks(ends, None, None, whole, sensor_t, lattice, band, bundle_m, arrays)
-    walked += _walks(ends, (dirs, grounded, reached), None, None, sensor_t, lattice, band, bundle_m, arrays)
-    walked += _walks(ends, None, (member, reached), None, sensor_t, lattice, band, bundle_m, arrays)
-    return pass_bits, hit_bits, seen, int(grounded.sum()), walked
+    walks = (whole, (dirs, grounded, reached), (member, reached))
+    return pass_bits, hit_bits, seen, ends, walks, sensor_t, lattice, band, shared, bufs
+
+
+@njit(cache=True, parallel=True)
+def _walks_parallel(
+    kind: int,
+    ends: tuple[Any, ...],
+    walks: tuple[Any, ...],
+    sensor: tuple[float, float, float],
+    lattice: tuple[Any, ...],
+    band: tuple[Any, ...],
+    bundle_m: float,
+    shared: tuple[Any, ...],
+    bufs: tuple[NDArray[np.float32], NDArray[np.uint32], NDArray[np.bool_]],
+) -> int:
+    """One kind of :func:`_walks` (0: whole rays, 1: bundles, 2: split rays) on as many
+    threads as ``bufs`` has rows, each walking its share into sums of its own (the walks read
+    the tables in ``shared`` and write nothing else but a bundle's own ``reached`` flag). The
+    three kinds call the same compiled walks as :func:`trace_rays`."""
+    gnd, cap, vtop, need_bits, occ = shared
+    scan_pass, scan_bits, scan_seen = bufs
+    whole, bundles, far = walks
+    nt = scan_pass.shape[0]
+    walked = np.zeros(nt, dtype=np.int64)
+    for t in prange(nt):
+        arrays = (gnd, cap, vtop, scan_pass[t], scan_bits[t], scan_seen[t], need_bits, occ)
+        part = (np.int64(t), np.int64(nt))
+        if kind == 0:
+            walked[t] = _walks(ends, None, None, whole, sensor, lattice, band, bundle_m, arrays, part)
+        elif kind == 1:
+            walked[t] = _walks(ends, bundles, None, None, sensor, lattice, band, bundle_m, arrays, part)
+        else:
+            walked[t] = _walks(ends, None, far, None, sensor, lattice, band, bundle_m, arrays, part)
+    return int(walked.sum())
+
+
+@njit(cache=True)
+def _add_scan(
+    passes: NDArray[np.float32],
+    pass_bits: NDArray[np.uint32],
+    seen: NDArray[np.bool_],
+    bufs: tuple[NDArray[np.float32], NDArray[np.uint32], NDArray[np.bool_]],
+) -> None:
+    """Add the scan's pass-throughs to the counters (one addition a voxel) and merge the
+    threads' pass bits and observed masks into the outputs (their rows exist only where there
+    are several threads)."""
+    scan_pass, scan_bits, scan_seen = bufs
+    nt = scan_pass.shape[0]
+    for v in range(passes.shape[0]):
+        total = scan_pass[0, v]
+        for t in range(1, nt):
+            total += scan_pass[t, v]  # whole numbers: exact, in any order
+        passes[v] += total
+    for t in range(scan_bits.shape[0]):
+        for c in range(pass_bits.shape[0]):
+            pass_bits[c] |= scan_bits[t, c]
+            seen[c] = seen[c] or scan_seen[t, c]
 
 
 @njit(cache=True)
@@ -564,6 +787,7 @@ def _walks(
     band: tuple[Any, ...],
     bundle_m: float,
     arrays: tuple[Any, ...],
+    part: tuple[np.int64, np.int64],
 ) -> int:
     """The walks of :func:`trace_rays` of one kind (``bundles`` and ``far`` are None or not at
     each call, so that each kind compiles to its own loop): with neither, the rays walked whole
@@ -577,8 +801,10 @@ def _walks(
 
     Each cell's chord (clipped at the return) adds its pass-throughs; a walk ends after the
     cell the ray leaves at t >= 1 (t = 1 at the return, or on the cylinder for a bundle), where
-    the ray leaves the band or the grid, or in the return's own cell. Returns the cells
-    entered (each walk's cells, the return's own included)."""
+    the ray leaves the band or the grid, or in the return's own cell. ``part`` = (p, P): only
+    the rays (bundles) of every P-th block of :data:`_BLOCK`, from the p-th, are walked (the
+    share of one of P threads). Returns the cells entered (each walk's cells, the return's own
+    included)."""
     pts, weight, end_cell, end_slice = ends
     sx, sy, sz = sensor
     origin_x, origin_y, resolution, height, width, ci0, cj0 = lattice
@@ -590,7 +816,10 @@ def _walks(
     n = pts.shape[0]
     if bundles is not None:
         n = bundles[0].shape[0]
+    p_id, n_part = part
     for it in range(n):
+        if n_part > 1 and (it // _BLOCK) % n_part != p_id:
+            continue  # another thread's block
         if far is not None:
             k = it
             member, reached = far
