@@ -25,10 +25,16 @@ cell-exact step measured in the same process (:func:`_bare_walk`: each return's 
 Amanatides-Woo walk with a float32 table read per cell, no band test, no counter), the least
 that any tracer entering those cells one by one spends.
 
+The fused update is then timed with its ray walks on ``--ray-threads`` threads
+(``geometry.ray_threads``; default: every CPU, 1 skips it) against one thread, paired on the
+same drive (:func:`_bench_threads`), wall time only (the calling thread's CPU time leaves the
+other threads out); the maps are the same on any number.
+
 ``--bundle-sweep`` times the fused update against ``geometry.ray_bundle_m`` instead (see
 :func:`_bundle_sweep`).
 
-Run: ``python benchmarks/bench_costmap.py [--runs N] [--no-fused] [--reference] [--bundle-sweep]``
+Run: ``python benchmarks/bench_costmap.py [--runs N] [--no-fused] [--reference] [--ray-threads N]
+[--bundle-sweep]``
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from figures import figure
 
 TARGET_MS = 10.0
 TARGET_MB = 100.0
@@ -255,7 +263,11 @@ def _drive_scans(rings: int, n: int) -> list[tuple[Any, Any]] | None:
 
 
 def _bench_fused(
-    name: str, scans: list[tuple[Any, Any]], runs: int, target_ms: float, reference: bool = False
+    name: str,
+    scans: list[tuple[Any, Any]],
+    runs: int,
+    target_ms: float,
+    reference: bool = False,
 ) -> dict[str, float]:
     from pivot_nav.config import GeometryConfig
     from pivot_nav.terrain import LocalMap, assess_geometry, single_scan_map
@@ -302,12 +314,21 @@ def _bench_fused(
             break
     med = statistics.median
     w = med(fused)
-    met = "met" if med(fused_cpu) <= target_ms else "NOT met"
+    held = med(fused_cpu)  # the target is held to the CPU time: the machine may be shared
+    met = "met" if held <= target_ms else "NOT met"
+    figure(
+        f"{name}: fused update, median (cpu, one thread)",
+        round(held, 2),
+        "ms",
+        target=f"<= {target_ms:.0f} ms",
+        met=held <= target_ms,
+    )
     print(
         f"{name:16s} fused update (n={len(fused)}, {local.keyframes} keyframes, "
         f"{med(remembered):.0f} points remembered)\n"
         f"    wall median {w:6.2f} ms  min {min(fused):5.2f}  max {max(fused):6.2f}  cpu median "
-        f"{med(fused_cpu):6.2f} ms  min {min(fused_cpu):5.2f}  [target <= {target_ms:.0f} ms: {met}]\n"
+        f"{med(fused_cpu):6.2f} ms  min {min(fused_cpu):5.2f}  "
+        f"[target <= {target_ms:.0f} ms: {met}]\n"
         f"    single scan: assess_geometry {med(single):6.2f} ms (cpu {med(single_cpu):6.2f} ms), with rays "
         f"(single_scan_map) {med(rays1):6.2f} ms; floor {med(floor):5.3f} ms"
     )
@@ -329,6 +350,49 @@ def _bench_fused(
         "ray_cells": cells,
         "walk_floor_ms": 1e-6 * cells * ns_bare,
     }
+
+
+def _bench_threads(
+    name: str, scans: list[tuple[Any, Any]], runs: int, target_ms: float, threads: int
+) -> None:
+    """The fused update with its ray walks on one thread and on ``threads``, paired: two maps
+    fed the same drive, the two updates of each scan run back to back (in turn first), so that a
+    shared machine's changing speed falls on both alike. Wall times (the calling thread's CPU
+    time leaves the other threads out)."""
+    from pivot_nav.config import GeometryConfig
+    from pivot_nav.terrain import LocalMap
+
+    maps = {n: LocalMap(GeometryConfig(ray_threads=n)) for n in (1, threads)}
+    warm = 2 * GeometryConfig().accumulate_scans
+    wall: dict[int, list[float]] = {1: [], threads: []}
+    rays: dict[int, list[float]] = {1: [], threads: []}
+    for k, (cloud, pose) in enumerate(scans[: warm + runs]):
+        for n in (1, threads) if k % 2 else (threads, 1):
+            t0 = time.perf_counter()
+            m = maps[n].update(cloud, pose, t_s=0.5 * k)
+            t1 = time.perf_counter()
+            if k >= warm:
+                wall[n].append(1e3 * (t1 - t0))
+                rays[n].append(m.meta["stages_ms"]["rays"])
+    med = statistics.median
+    w1, wn = med(wall[1]), med(wall[threads])
+    ratio = med([b / a for a, b in zip(rays[1], rays[threads], strict=True)])
+    met = wn <= target_ms
+    figure(
+        f"{name}: fused update, median (wall, ray walks on {threads} threads)",
+        round(wn, 2),
+        "ms",
+        target=f"<= {target_ms:.0f} ms",
+        met=met,
+        note=f"1 thread in the same runs {w1:.2f} ms",
+    )
+    print(
+        f"{name:16s} fused update, ray walks on 1 and {threads} threads, paired (n={len(wall[1])})\n"
+        f"    wall median {w1:6.2f} ms (1 thread)  {wn:6.2f} ms ({threads} threads)  "
+        f"[target <= {target_ms:.0f} ms: {'met' if met else 'NOT met'}]\n"
+        f"    ray stage median {med(rays[1]):6.2f} ms (1)  {med(rays[threads]):6.2f} ms ({threads}); "
+        f"paired ratio median {ratio:.3f}"
+    )
 
 
 def _bundle_sweep(radii: list[float], runs: int) -> None:
@@ -386,12 +450,20 @@ def main(argv: list[str] | None = None) -> int:
         help="time the local map's straightforward update (re-binning the union; the same maps) too",
     )
     parser.add_argument(
+        "--ray-threads",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="also time the fused update with its ray walks on N threads (default: every CPU; 1 skips)",
+    )
+    parser.add_argument(
         "--bundle-sweep",
         action="store_true",
         help="only sweep geometry.ray_bundle_m on the drive (time against the maps it changes)",
     )
     args = parser.parse_args(argv)
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    threads = max(1, args.ray_threads)
+    # The kernels are serial but for the threaded ray walks: numba gets the threads they use.
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
     if args.bundle_sweep:
         _bundle_sweep([2.0, 3.0, 4.0, 5.0, 6.0, 8.0], max(20, args.runs))
         return 0  # the kernels are serial; keep numba to one core
@@ -409,7 +481,10 @@ def main(argv: list[str] | None = None) -> int:
         _bench(name, cloud, pose, grid, max(20, args.runs))
     if args.no_fused:
         return 0
-    print("local map (terrain.LocalMap) on the default 40 m x 40 m grid at 0.2 m, single thread")
+    print(
+        "local map (terrain.LocalMap) on the default 40 m x 40 m grid at 0.2 m, single thread"
+        + (f"; then its ray walks on {threads} threads" if threads > 1 else "")
+    )
     runs = max(20, args.runs)
     for rings, target in ((64, 10.0), (128, 20.0)):
         drive = _drive_scans(rings, 12 + runs)
@@ -419,6 +494,8 @@ def main(argv: list[str] | None = None) -> int:
         _bench_fused(f"sim {rings}x1024", drive, runs, target)
         if args.reference:
             _bench_fused(f"sim {rings}x1024 reference", drive, runs, target, reference=True)
+        if threads > 1:
+            _bench_threads(f"sim {rings}x1024", drive, runs, target, threads)
     return 0
 
 
