@@ -322,46 +322,61 @@ def test_dask_eight_bags_on_two_workers_same_calibration_and_the_bad_bag_is_name
     assert windows[0].startswith("bag,d,") and sum(r.startswith("drive6,") for r in windows) == 6
 
 
-def _answer_of(body: dict) -> Reply:
-    """A varied answer that is a function of the request (its views), not of when it came.
-
-    The answers are arbitrary; the offset picks a set under which at least one modality
-    correlates with the drives (weights can be formed): this test is of the fan-out over
-    Dask against a real server, not of the fit."""
+def _answer_of(body: dict, offset: int = 1) -> Reply:
+    """A varied answer that is a function of the request (its views) and ``offset``, not of
+    when it came."""
     import hashlib
 
     digest = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).digest()
-    return _answers(1, seed=int.from_bytes(digest[:8], "little") + 1)[0]
+    return _answers(1, seed=int.from_bytes(digest[:8], "little") + offset)[0]
 
 
 def test_dask_calibrate_two_bags_against_the_fake_server(tmp_path, cluster) -> None:
+    """Two bags fanned out over a Dask cluster against a real HTTP server give what one process
+    gives: the same 18 predictions and the same fit.
+
+    Two workers ask at once, so the server answers each request by its content, not by its
+    order (answers in script order would go to whichever window's request came first). Those
+    answers are arbitrary and the views' PNG bytes differ with the machine's libraries, so the
+    set (``offset``) is the first under which some modality correlates with the drives (weights
+    can be formed), found on one process here: this test is of the fan-out, not of the fit."""
+    import functools
+
     bags = [write_drive(tmp_path / f"d{k}", seed=k) for k in range(2)]
-    with FakeVLM() as vlm:
-        # Two workers ask at once: answers in script order would go to whichever window's
-        # request came first, and the fit (and whether any modality correlates) with them.
-        vlm.responder = _answer_of
-        s = _cli(
-            [
-                "calibrate",
-                *map(str, bags),
-                "--base-url",
-                vlm.url,
-                "--cache-dir",
-                str(tmp_path / "c"),
-                "--json",
-                "--no-plots",
-                "--scheduler",
-                cluster.scheduler_address,
-                "--out",
-                str(tmp_path / "o"),
-                *SMALL_VIEWS,
-            ]
-        )
-        assert len(vlm.requests) == 18
+
+    def calibrate(offset: int, out: Path, *extra: str) -> tuple[dict, int]:
+        with FakeVLM() as vlm:
+            vlm.responder = functools.partial(_answer_of, offset=offset)
+            s = _cli(
+                ["calibrate", *map(str, bags), "--base-url", vlm.url, "--cache-dir", str(out / "c"),
+                 "--json", "--no-plots", "--out", str(out / "o"), *extra, *SMALL_VIEWS]
+            )  # fmt: skip
+            return s, len(vlm.requests)
+
+    for offset in range(1, 13):
+        local, _ = calibrate(offset, tmp_path / f"local{offset}")
+        if "error" not in local:
+            break
+        assert local["error"]["type"] == "CalibrationError", local
+    else:
+        pytest.fail("no answer set of 12 gave a correlating modality")
+    s, asked = calibrate(offset, tmp_path / "dask", "--scheduler", cluster.scheduler_address)
+    assert asked == 18
     assert s.get("bags") == 2, s
     assert s["queries"] == 18 and s["asked"] == 18 and s["n"]["power"] == 18
-    rows = (tmp_path / "o" / "predictions.csv").read_text().splitlines()[1:]
-    assert sorted({r.split(",")[0] for r in rows}) == ["d0", "d1"]
+    for key in ("n", "r", "weights", "thresholds"):
+        assert key in s and s[key] == local[key], key
+    assert sum(s["weights"].values()) == pytest.approx(1.0)
+
+    def predictions(run: str) -> list[list[str]]:
+        """predictions.csv's rows, each without its latency_s (a timing)."""
+        rows = [r.split(",") for r in (tmp_path / run / "o" / "predictions.csv").read_text().splitlines()]
+        at = rows[0].index("latency_s")
+        return [r[:at] + r[at + 1 :] for r in rows]
+
+    rows, local_rows = predictions("dask"), predictions(f"local{offset}")
+    assert sorted({r[0] for r in rows[1:]}) == ["d0", "d1"]
+    assert rows[0] == local_rows[0] and sorted(rows[1:]) == sorted(local_rows[1:])
 
 
 def test_killed_run_resumes_asking_only_the_rest(bag, tmp_path) -> None:
