@@ -92,6 +92,26 @@ def test_provenance_names_the_commit_of_a_git_checkout(tmp_path: Path) -> None:
     assert sec.kind == "sim" and [f.name for f in sec.figures] == ["route_map.png"]
 
 
+def test_provenance_names_the_cpu_the_kernels_were_compiled_for(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Runs are deterministic per CPU (numba compiles for the host), so a run says which."""
+    import llvmlite.binding as llvm
+    import numba
+    import numpy as np
+
+    monkeypatch.delenv("NUMBA_CPU_NAME", raising=False)
+    prov = provenance("pivot demo")
+    assert prov["cpu"] == llvm.get_host_cpu_name() and prov["cpu"]
+    assert (prov["numpy"], prov["numba"]) == (np.__version__, numba.__version__)
+    monkeypatch.setenv("NUMBA_CPU_NAME", "generic")  # numba's own override: compiled for that
+    assert provenance()["cpu"] == "generic"
+    run = _sim_run(tmp_path)
+    write_provenance(run, "pivot sim --seeds 0 --segment grass")
+    page = write_report([run], tmp_path / "docs", command="pivot report").read_text(encoding="utf-8")
+    assert "CPU `generic`" in page
+
+
 def test_bad_run_directories_are_named(tmp_path: Path) -> None:
     with pytest.raises(ReportError, match="does not exist"):
         read_run(tmp_path / "nope")

@@ -112,6 +112,8 @@ def _provenance_line(sec: RunSection) -> str:
         parts.append("commit unknown (not run from a git checkout)")
     if prov.get("pivot_nav_version"):
         parts.append(f"pivot-nav {prov['pivot_nav_version']}")
+    if prov.get("cpu"):
+        parts.append(f"CPU `{prov['cpu']}`")
     if prov.get("created_utc"):
         parts.append(str(prov["created_utc"]))
     return "; ".join(parts) if parts else "provenance unknown (the run directory has no command.txt)"

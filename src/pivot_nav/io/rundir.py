@@ -95,23 +95,50 @@ def _source_commit() -> tuple[str | None, bool | None]:
 
 def provenance(command: str | None = None) -> dict[str, Any]:
     """What produced a run: package version, source commit (and whether it had local changes),
-    Python version, UTC time and the command line."""
+    Python, numpy and numba versions, the CPU the kernels were compiled for, UTC time and the
+    command line.
+
+    Runs are deterministic on one machine, not across CPUs: numba compiles each kernel for the
+    CPU it runs on (its instruction set, and with ``fastmath`` the order of some sums), and
+    numpy picks its SIMD loops by CPU, so a closed-loop run on another CPU can take a decision
+    the other way at a boundary and diverge from there. ``cpu`` says which one a run had."""
     import platform
     from importlib import metadata
 
-    try:
-        version: str | None = metadata.version("pivot-nav")
-    except metadata.PackageNotFoundError:
-        version = None
+    def _version(dist: str) -> str | None:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return None
+
     commit, dirty = _source_commit()
     return {
-        "pivot_nav_version": version,
+        "pivot_nav_version": _version("pivot-nav"),
         "commit": commit,
         "dirty": dirty,
         "python": platform.python_version(),
+        "numpy": _version("numpy"),
+        "numba": _version("numba"),
+        "cpu": _host_cpu(),
         "created_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "command": command,
     }
+
+
+def _host_cpu() -> str | None:
+    """The CPU name LLVM compiles numba's kernels for (``znver4``, ``skylake-avx512``,
+    ``neoverse-n1``...; numba's ``NUMBA_CPU_NAME`` where set), or the platform's machine name
+    when llvmlite is missing."""
+    import os
+    import platform
+
+    if os.environ.get("NUMBA_CPU_NAME"):
+        return os.environ["NUMBA_CPU_NAME"]
+    try:
+        import llvmlite.binding as llvm
+    except ImportError:
+        return platform.machine() or None
+    return str(llvm.get_host_cpu_name()) or None
 
 
 def write_provenance(path: str | Path, command: str | None = None) -> Path:
