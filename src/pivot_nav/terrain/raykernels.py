@@ -449,15 +449,14 @@ def trace_rays(
         1,
     )
     pass_bits, hit_bits, seen, ends, walks, sensor_t, lattice, band, shared, bufs = scan
-    whole, bundles, far = walks
     gnd, cap, vtop_, need, occ = shared
     arrays = (gnd, cap, vtop_, bufs[0][0], pass_bits, seen, need, occ)
     part = (np.int64(0), np.int64(1))  # the parallel walks' types: one compile serves both
-    walked = _walks(ends, None, None, whole, sensor_t, lattice, band, bundle_m, arrays, part)
-    walked += _walks(ends, bundles, None, None, sensor_t, lattice, band, bundle_m, arrays, part)
-    walked += _walks(ends, None, far, None, sensor_t, lattice, band, bundle_m, arrays, part)
+    walked = 0
+    for kind in range(3):
+        walked += _walk_kind(kind, ends, walks, sensor_t, lattice, band, bundle_m, arrays, part)
     _add_scan(passes, pass_bits, seen, bufs)
-    return pass_bits, hit_bits, seen, int(bundles[1].sum()), walked
+    return pass_bits, hit_bits, seen, int(walks[1][1].sum()), walked
 
 
 def trace_rays_threaded(
@@ -702,23 +701,43 @@ def _walks_parallel(
 ) -> int:
     """One kind of :func:`_walks` (0: whole rays, 1: bundles, 2: split rays) on as many
     threads as ``bufs`` has rows, each walking its share into sums of its own (the walks read
-    the tables in ``shared`` and write nothing else but a bundle's own ``reached`` flag). The
-    three kinds call the same compiled walks as :func:`trace_rays`."""
+    the tables in ``shared`` and write nothing else but a bundle's own ``reached`` flag),
+    through the same :func:`_walk_kind` and compiled walks as :func:`trace_rays`."""
     gnd, cap, vtop, need_bits, occ = shared
     scan_pass, scan_bits, scan_seen = bufs
-    whole, bundles, far = walks
+    whole, bundles, far = walks  # (a nested tuple cannot enter the parallel loop whole)
     nt = scan_pass.shape[0]
     walked = np.zeros(nt, dtype=np.int64)
     for t in prange(nt):
         arrays = (gnd, cap, vtop, scan_pass[t], scan_bits[t], scan_seen[t], need_bits, occ)
         part = (np.int64(t), np.int64(nt))
-        if kind == 0:
-            walked[t] = _walks(ends, None, None, whole, sensor, lattice, band, bundle_m, arrays, part)
-        elif kind == 1:
-            walked[t] = _walks(ends, bundles, None, None, sensor, lattice, band, bundle_m, arrays, part)
-        else:
-            walked[t] = _walks(ends, None, far, None, sensor, lattice, band, bundle_m, arrays, part)
+        walked[t] = _walk_kind(
+            kind, ends, (whole, bundles, far), sensor, lattice, band, bundle_m, arrays, part
+        )
     return int(walked.sum())
+
+
+@njit(cache=True)
+def _walk_kind(
+    kind: int,
+    ends: tuple[Any, ...],
+    walks: tuple[Any, ...],
+    sensor: tuple[float, float, float],
+    lattice: tuple[Any, ...],
+    band: tuple[Any, ...],
+    bundle_m: float,
+    arrays: tuple[Any, ...],
+    part: tuple[np.int64, np.int64],
+) -> int:
+    """The walks of one kind (0: whole rays, 1: bundles, 2: split rays; ``walks`` as
+    :func:`_trace_setup` returns them) into ``arrays``, the share ``part`` of one thread: the
+    one place that hands each kind its arguments (see :func:`_walks`)."""
+    whole, bundles, far = walks
+    if kind == 0:
+        return _walks(ends, None, None, whole, sensor, lattice, band, bundle_m, arrays, part)
+    if kind == 1:
+        return _walks(ends, bundles, None, None, sensor, lattice, band, bundle_m, arrays, part)
+    return _walks(ends, None, far, None, sensor, lattice, band, bundle_m, arrays, part)
 
 
 @njit(cache=True)
