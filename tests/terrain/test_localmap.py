@@ -453,10 +453,16 @@ def test_one_map_at_a_time_walks_on_several_threads(monkeypatch: pytest.MonkeyPa
     from pivot_nav.terrain import localmap
 
     monkeypatch.setattr(numba, "get_num_threads", lambda: 4)
-    assert localmap._ray_threads(1) == 1
-    assert localmap._ray_threads(0) == 4  # numba's count, and the walks' lock is now held
-    assert localmap._ray_threads(2) == 1  # another map meanwhile: one thread, the same map
-    localmap._PARALLEL.release()
-    assert localmap._ray_threads(8) == 4  # capped at numba's count
-    localmap._PARALLEL.release()
+    with localmap._ray_threads(1) as n:
+        assert n == 1 and not localmap._PARALLEL.locked()
+    with localmap._ray_threads(0) as n:
+        assert n == 4 and localmap._PARALLEL.locked()  # numba's count, and the walks' lock held
+        with localmap._ray_threads(2) as m:
+            assert m == 1  # another map meanwhile: one thread, the same map
+        assert localmap._PARALLEL.locked()
     assert not localmap._PARALLEL.locked()
+    with localmap._ray_threads(8) as n:
+        assert n == 4  # capped at numba's count
+    with pytest.raises(RuntimeError), localmap._ray_threads(0):
+        raise RuntimeError("an update that fails")
+    assert not localmap._PARALLEL.locked()  # released all the same

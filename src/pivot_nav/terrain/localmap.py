@@ -37,9 +37,11 @@ rays alone.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -224,8 +226,7 @@ class LocalMap:
         self._passes *= np.float32(decay)
         # One ray per voxel of returns (ray_voxel), weighted by the returns it stands for.
         ray_pts, ray_w = raykernels.voxel_centroids(rays, cfg.ray_voxel)
-        threads = _ray_threads(cfg.ray_threads)
-        try:
+        with _ray_threads(cfg.ray_threads) as threads:
             pass_bits, hit_bits, seen, n_bundles, n_walked = raykernels.trace_rays_threaded(
                 ray_pts,
                 sensor,
@@ -244,9 +245,6 @@ class LocalMap:
                 cfg.ray_voxel,  # the bundles' voxel: none where ray_voxel is 0
                 threads,
             )
-        finally:
-            if threads > 1:
-                _PARALLEL.release()
         t5 = clock()
         n_cleared = 0
         if old.shape[0]:
@@ -561,23 +559,29 @@ _STAGES = ("setup", "bin", "ground", "classify", "rays", "clear", "planes", "fus
 _PARALLEL = threading.Lock()
 
 
-def _ray_threads(wanted: int) -> int:
-    """The threads this update's ray walks run on: ``wanted`` (0: numba's count), capped at
-    numba's count, and 1 while another map's walks run on several. Where it returns more than
-    1 it holds ``_PARALLEL``, which the caller releases when the walks end."""
-    if wanted == 1:
-        return 1
-    import numba
+@contextlib.contextmanager
+def _ray_threads(wanted: int) -> Iterator[int]:
+    """The threads this update's ray walks run on, for the ``with`` block: ``wanted`` (0:
+    numba's count), capped at numba's count, and 1 while another map's walks run on several.
+    More than 1 holds ``_PARALLEL`` until the block ends."""
+    n = 1
+    if wanted != 1:
+        import numba
 
-    n = int(numba.get_num_threads())
-    n = n if wanted == 0 else min(int(wanted), n)
+        n = int(numba.get_num_threads())
+        n = n if wanted == 0 else min(int(wanted), n)
     if n <= 1 or not _PARALLEL.acquire(blocking=False):
-        return 1
-    return n
+        yield 1
+        return
+    try:
+        yield n
+    finally:
+        _PARALLEL.release()
 
 
 def _clock() -> tuple[float, float]:
-    """Wall time and the calling thread's CPU time (s): the kernels are serial and run in it."""
+    """Wall time and the calling thread's CPU time (s): the kernels are serial and run in it
+    (but for the ray walks on ``ray_threads`` > 1, whose other threads it leaves out)."""
     return time.perf_counter(), time.thread_time()
 
 
