@@ -275,3 +275,40 @@ def test_self_crop_drops_the_robots_own_returns_in_the_sensor_frame() -> None:
 def test_config_rejects_a_self_crop_box_out_of_order(box: tuple[float, ...]) -> None:
     with pytest.raises(ValueError, match="self_crop"):
         GeometryConfig(self_crop=box)
+
+
+def _covariances(rng: np.random.Generator) -> list[np.ndarray]:
+    """Covariances of ground patches (flat to 1 m rough, tilted up to about 35 deg), blobs,
+    and the degenerate kinds: a line, a point, a disc (double smallest eigenvalue)."""
+    out = []
+    for noise in (1e-4, 1e-3, 1e-2, 1e-1, 0.3):
+        for _ in range(400):
+            xy = rng.uniform(-0.3, 0.3, (30, 2))
+            z = xy @ rng.normal(0.0, 0.4, 2) + rng.normal(0.0, noise, 30)
+            out.append(np.cov(np.c_[xy, z].T, bias=True))
+    out.append(np.zeros((3, 3)))
+    out.append(np.outer([1.0, 2.0, 0.5], [1.0, 2.0, 0.5]))  # a line: rank one
+    out.append(np.diag([1.0, 1.0, 1.0]))  # a blob: one triple eigenvalue
+    out.append(np.diag([0.01, 0.01, 2.0]))  # a pole: the smallest eigenvalue double
+    return out
+
+
+def test_smallest_eigenpair_matches_lapack_and_the_closed_form() -> None:
+    from pivot_nav.terrain import kernels
+
+    rng = np.random.default_rng(7)
+    for a in _covariances(rng):
+        lam, nx, ny, nz = kernels._smallest_eigen(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2])
+        w, v = np.linalg.eigh(a)
+        n = np.array([nx, ny, nz])
+        scale = max(w[2], 1e-300)
+        assert abs(lam - w[0]) <= 1e-12 * scale
+        assert abs(np.linalg.norm(n) - 1.0) < 1e-12 and nz >= 0.0
+        if w[1] - w[0] > 1e-6 * scale:
+            # A simple smallest eigenvalue: the normal is LAPACK's, to rounding.
+            assert np.linalg.norm(np.cross(n, v[:, 0])) < 1e-10
+            t = kernels._smallest_eigen_trig(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2])
+            assert np.linalg.norm(np.cross(n, np.array(t[2:]))) < 1e-10
+        elif scale > 1e-300:
+            # A double one: any unit vector of its eigenspace.
+            assert np.linalg.norm(a @ n - w[0] * n) <= 1e-9 * scale

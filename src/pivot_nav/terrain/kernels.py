@@ -304,8 +304,87 @@ def classify_points(
     return mom, band, over, top
 
 
+@njit(cache=True, inline="always")
+def _null_vector(
+    a00: float, a01: float, a02: float, a11: float, a12: float, a22: float, lam: float
+) -> tuple[bool, float, float, float, float]:
+    """The unit eigenvector of a symmetric 3x3 matrix for its eigenvalue ``lam`` (z >= 0), from
+    the widest cross product of two rows of ``A - lam I``, and its Rayleigh quotient ``n^T A n``
+    (exact to rounding even where ``lam`` lost digits). (False, ...) where every cross product
+    vanishes: ``lam`` is a double eigenvalue and the vector is not unique."""
+    r0x, r0y, r0z = a00 - lam, a01, a02
+    r1x, r1y, r1z = a01, a11 - lam, a12
+    r2x, r2y, r2z = a02, a12, a22 - lam
+    ax, ay, az = r0y * r1z - r0z * r1y, r0z * r1x - r0x * r1z, r0x * r1y - r0y * r1x
+    bx, by, bz = r0y * r2z - r0z * r2y, r0z * r2x - r0x * r2z, r0x * r2y - r0y * r2x
+    cx, cy, cz = r1y * r2z - r1z * r2y, r1z * r2x - r1x * r2z, r1x * r2y - r1y * r2x
+    na = ax * ax + ay * ay + az * az
+    nb = bx * bx + by * by + bz * bz
+    nc = cx * cx + cy * cy + cz * cz
+    if na >= nb and na >= nc:
+        vx, vy, vz, nn = ax, ay, az, na
+    elif nb >= nc:
+        vx, vy, vz, nn = bx, by, bz, nb
+    else:
+        vx, vy, vz, nn = cx, cy, cz, nc
+    if nn <= 1e-300:
+        return False, lam, 0.0, 0.0, 1.0
+    s = 1.0 / math.sqrt(nn)
+    vx *= s
+    vy *= s
+    vz *= s
+    if vz < 0.0:
+        vx, vy, vz = -vx, -vy, -vz
+    rayleigh = (
+        a00 * vx * vx + a11 * vy * vy + a22 * vz * vz + 2.0 * (a01 * vx * vy + a02 * vx * vz + a12 * vy * vz)
+    )
+    return True, max(rayleigh, 0.0), vx, vy, vz
+
+
+# Newton steps on the characteristic polynomial before the closed form takes over (a double
+# smallest eigenvalue converges linearly; a simple one needs 2-5 from zero on a ground patch).
+_NEWTON_STEPS = 16
+
+
 @njit(cache=True)
 def _smallest_eigen(
+    a00: float, a01: float, a02: float, a11: float, a12: float, a22: float
+) -> tuple[float, float, float, float]:
+    """Smallest eigenpair of a symmetric positive semi-definite 3x3 matrix (a covariance):
+    (l_min, nx, ny, nz), the unit vector with nz >= 0.
+
+    The eigenvalue is the smallest root of ``det(l I - A) = l^3 - c2 l^2 + c1 l - c0``, found
+    by Newton's method from 0: below the smallest root the cubic is increasing and concave
+    (its inflection lies at trace / 3, above the smallest eigenvalue), so every step lands
+    between the last one and the root, and the steps shrink quadratically. No trigonometric
+    function is evaluated, which is most of what the closed form (:func:`_smallest_eigen_trig`)
+    costs; where Newton does not settle (a double smallest eigenvalue) the closed form answers.
+    The eigenvector is the widest cross product of two rows of ``A - l I`` and the eigenvalue
+    returned its Rayleigh quotient (:func:`_null_vector`). Both agree with the closed form to
+    rounding (normals within about 1e-14 rad).
+    """
+    c2 = a00 + a11 + a22
+    c1 = a00 * a11 + a00 * a22 + a11 * a22 - a01 * a01 - a02 * a02 - a12 * a12
+    c0 = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+    tol = 1e-15 * abs(c2)
+    lam = 0.0
+    for _ in range(_NEWTON_STEPS):
+        dp = (3.0 * lam - 2.0 * c2) * lam + c1
+        if not dp > 0.0:
+            break  # at or past a double root (or no positive spread at all)
+        step = (((lam - c2) * lam + c1) * lam - c0) / dp
+        lam -= step
+        if abs(step) <= tol:
+            ok, rayleigh, vx, vy, vz = _null_vector(a00, a01, a02, a11, a12, a22, lam)
+            if ok:
+                return rayleigh, vx, vy, vz
+            break
+    l_min, _l_mid, vx, vy, vz = _smallest_eigen_trig(a00, a01, a02, a11, a12, a22)
+    return l_min, vx, vy, vz
+
+
+@njit(cache=True)
+def _smallest_eigen_trig(
     a00: float, a01: float, a02: float, a11: float, a12: float, a22: float
 ) -> tuple[float, float, float, float, float]:
     """Smallest eigenpair and the middle eigenvalue of a symmetric 3x3 matrix (closed form).
@@ -337,35 +416,11 @@ def _smallest_eigen(
     l_max = q + 2.0 * p * math.cos(phi)
     l_min = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
     l_mid = 3.0 * q - l_max - l_min
-    # Rows of A - l_min I; their cross products are parallel to the eigenvector.
-    r0x, r0y, r0z = a00 - l_min, a01, a02
-    r1x, r1y, r1z = a01, a11 - l_min, a12
-    r2x, r2y, r2z = a02, a12, a22 - l_min
-    ax, ay, az = r0y * r1z - r0z * r1y, r0z * r1x - r0x * r1z, r0x * r1y - r0y * r1x
-    bx, by, bz = r0y * r2z - r0z * r2y, r0z * r2x - r0x * r2z, r0x * r2y - r0y * r2x
-    cx, cy, cz = r1y * r2z - r1z * r2y, r1z * r2x - r1x * r2z, r1x * r2y - r1y * r2x
-    na = ax * ax + ay * ay + az * az
-    nb = bx * bx + by * by + bz * bz
-    nc = cx * cx + cy * cy + cz * cz
-    if na >= nb and na >= nc:
-        vx, vy, vz, nn = ax, ay, az, na
-    elif nb >= nc:
-        vx, vy, vz, nn = bx, by, bz, nb
-    else:
-        vx, vy, vz, nn = cx, cy, cz, nc
-    if nn <= 1e-300:
+    ok, rayleigh, vx, vy, vz = _null_vector(a00, a01, a02, a11, a12, a22, l_min)
+    if not ok:
         # Two smallest eigenvalues coincide (points on a line or a point): no unique normal.
         return l_min, l_mid, 0.0, 0.0, 1.0
-    s = 1.0 / math.sqrt(nn)
-    vx *= s
-    vy *= s
-    vz *= s
-    if vz < 0.0:
-        vx, vy, vz = -vx, -vy, -vz
-    rayleigh = (
-        a00 * vx * vx + a11 * vy * vy + a22 * vz * vz + 2.0 * (a01 * vx * vy + a02 * vx * vz + a12 * vy * vz)
-    )
-    return max(rayleigh, 0.0), l_mid, vx, vy, vz
+    return rayleigh, l_mid, vx, vy, vz
 
 
 @njit(cache=True)
@@ -449,7 +504,7 @@ def fit_planes(
         half = 0.5 * (cxx - cyy)
         if 0.5 * (cxx + cyy) - math.sqrt(half * half + cxy * cxy) < spread2:
             continue
-        _lmin, _lmid, nx, ny, nz = _smallest_eigen(cxx, cxy, cxz, cyy, cyz, czz)
+        _lmin, nx, ny, nz = _smallest_eigen(cxx, cxy, cxz, cyy, cyz, czz)
         if nz <= 1e-6:
             continue
         valid[s] = True
