@@ -487,52 +487,17 @@ def trace_rays_threaded(
     per voxel, so the result is the same as :func:`trace_rays`'s, bit for bit. The parallel
     kernel compiles on the first call (not with :func:`trace_rays`), and numba's threading
     layer must not be entered from two Python threads at once (the caller serialises)."""
+    # The arguments trace_rays and _trace_setup share, spelled once (the setup takes no passes).
+    common = (
+        pts, sensor, ground, origin_x, origin_y, resolution, height, width,
+        band_lo, band_hi, bin_h, solid_h, vtop, hits,
+    )  # fmt: skip
     if threads <= 1:
-        return trace_rays(
-            pts,
-            sensor,
-            ground,
-            origin_x,
-            origin_y,
-            resolution,
-            height,
-            width,
-            band_lo,
-            band_hi,
-            bin_h,
-            solid_h,
-            vtop,
-            hits,
-            passes,
-            weight,
-            need_bits,
-            bundle_m,
-            bundle_voxel,
-        )
+        return trace_rays(*common, passes, weight, need_bits, bundle_m, bundle_voxel)
     ncell = height * width
     if not _sensor_inside(sensor, origin_x, origin_y, resolution, height, width):
         return np.zeros(ncell, np.uint32), np.zeros(ncell, np.uint32), np.zeros(ncell, np.bool_), 0, 0
-    scan = _trace_setup(
-        pts,
-        sensor,
-        ground,
-        origin_x,
-        origin_y,
-        resolution,
-        height,
-        width,
-        band_lo,
-        band_hi,
-        bin_h,
-        solid_h,
-        vtop,
-        hits,
-        weight,
-        need_bits,
-        bundle_m,
-        bundle_voxel,
-        threads,
-    )
+    scan = _trace_setup(*common, weight, need_bits, bundle_m, bundle_voxel, threads)
     pass_bits, hit_bits, seen, ends, walks, sensor_t, lattice, band, shared, bufs = scan
     # The bundles' walks set the flags the split rays' read: one parallel pass per kind.
     walked = 0
